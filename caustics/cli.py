@@ -1,0 +1,56 @@
+"""The ``caustics`` command line: one subcommand per module in caustics/commands/."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+
+from . import __version__, commands
+from .context import BACKENDS
+from .errors import CausticsError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports bad usage as one line (no usage dump) and exit 2."""
+
+    def error(self, message: str) -> None:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _common_parents() -> list[argparse.ArgumentParser]:
+    quiet = argparse.ArgumentParser(add_help=False)
+    quiet.add_argument("--quiet", "-q", action="store_true", help="no progress output")
+    gl = argparse.ArgumentParser(add_help=False)
+    gl.add_argument("--gl", choices=BACKENDS, default=None,
+                    help="OpenGL platform (default: $CAUSTICS_GL or auto = EGL, then OSMesa)")
+    return [quiet, gl]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full parser; each commands/ module adds its subcommand via ``register``."""
+    parser = _Parser(prog="caustics", description="Bake seamless, looping caustic textures "
+                     "and lay them aperiodically (Stam 1997).")
+    parser.add_argument("--version", action="version", version=f"caustics {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parents = _common_parents()
+    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
+        if info.name.startswith("_"):  # helpers shared by the commands
+            continue
+        importlib.import_module(f"{commands.__name__}.{info.name}").register(sub, parents)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: returns the exit status (0 ok, 1 runtime error, 2 bad input)."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except CausticsError as exc:
+        print(f"caustics {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"caustics {args.command}: interrupted; finished files are kept, "
+              "re-run to complete", file=sys.stderr)
+        return 130

@@ -1,0 +1,80 @@
+"""Air-to-water optics in numpy: sun direction, Snell refraction, Fresnel, floor hits.
+
+The GL bake evaluates the same formulas in glsl/refract.vert; these serve the
+CPU side (map margins, the CPU reference).  Directions are unit 3-vectors in the
+world frame (z up); the sun vector is the direction its light travels.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import CausticsError
+
+WATER_IOR = 1.333
+# Dispersion of water at 656 / 589 / 486 nm (red, yellow sodium, blue).
+WATER_IOR_RGB = (1.3312, 1.3330, 1.3371)
+
+
+def sun_direction(elevation_deg: float, azimuth_deg: float = 0.0) -> tuple[float, float, float]:
+    """Travel direction of sunlight from the sun's elevation above the horizon and
+    its azimuth (the compass direction the sun stands in: 0 north, 90 east), degrees."""
+    if not (0.0 < elevation_deg <= 90.0):
+        raise CausticsError(f"sun elevation {elevation_deg} deg is not in (0, 90]: "
+                            "use 90 for a sun straight overhead")
+    e, a = math.radians(elevation_deg), math.radians(azimuth_deg)
+    if elevation_deg == 90.0:
+        return (0.0, 0.0, -1.0)
+    return (-math.cos(e) * math.sin(a), -math.cos(e) * math.cos(a), -math.sin(e))
+
+
+def normals(grad_x: np.ndarray, grad_y: np.ndarray) -> np.ndarray:
+    """Unit surface normals (..., 3) of a height field from its world gradients."""
+    n = np.stack([-grad_x, -grad_y, np.ones_like(grad_x)], axis=-1).astype(np.float64)
+    return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
+def refract(d: np.ndarray, n: np.ndarray, ior: float) -> np.ndarray:
+    """Refract unit travel directions ``d`` (..., 3) at unit normals ``n`` (..., 3).
+
+    ``n`` points back towards the incoming light (against ``d``); the light goes
+    from index 1 into index ``ior`` >= 1, so total internal reflection cannot
+    occur.  Returns unit transmitted directions (vector form of Snell's law).
+    """
+    eta = 1.0 / ior
+    cos_i = -np.sum(d * n, axis=-1, keepdims=True)
+    cos_t = np.sqrt(1.0 - eta**2 * (1.0 - cos_i**2))
+    return eta * d + (eta * cos_i - cos_t) * n
+
+
+def fresnel_transmittance(cos_i: np.ndarray, ior: float) -> np.ndarray:
+    """Unpolarised Fresnel transmittance 1 - (Rs + Rp)/2 from air into index ``ior``.
+
+    ``cos_i`` is the cosine of the angle of incidence; values <= 0 (grazing or
+    from behind) transmit nothing.
+    """
+    c_i = np.clip(np.asarray(cos_i, dtype=np.float64), 0.0, 1.0)
+    c_t = np.sqrt(1.0 - (1.0 - c_i**2) / ior**2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r_s = (c_i - ior * c_t) / (c_i + ior * c_t)
+        r_p = (ior * c_i - c_t) / (ior * c_i + c_t)
+    return np.where(c_i > 0.0, 1.0 - 0.5 * (r_s**2 + r_p**2), 0.0)
+
+
+def floor_hits(xy: np.ndarray, height: np.ndarray, grad_x: np.ndarray, grad_y: np.ndarray,
+               sun: tuple[float, float, float], ior: float, depth: float
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Where each surface point's refracted sun ray meets the floor z = -depth.
+
+    Returns floor (x, y) (..., 2) in metres and the in-water path length (m)."""
+    t = refract(np.asarray(sun, dtype=np.float64), normals(grad_x, grad_y), ior)
+    path = (-depth - height) / t[..., 2]
+    return xy + path[..., None] * t[..., :2], path
+
+
+def mean_shift(sun: tuple[float, float, float], ior: float, depth: float) -> np.ndarray:
+    """Horizontal shift (m) of the light from a flat surface onto the floor."""
+    t = refract(np.asarray(sun, dtype=np.float64), np.array([0.0, 0.0, 1.0]), ior)
+    return depth * t[:2] / -t[2]

@@ -1,0 +1,327 @@
+"""Atomic writes, EXR and PNG export."""
+
+import errno
+import io
+import json
+import os
+import struct
+import zlib
+from pathlib import Path
+
+import numpy as np
+import OpenEXR
+import pytest
+from PIL import Image
+
+from caustics import atomic
+from caustics.atomic import atomic_path, ensure_dir, write_json_atomic
+from caustics.errors import CausticsError
+from caustics.exr import read_exr, write_exr
+from caustics.png import WHITE, encode_png, to_png_array, tonemap, write_png
+
+
+def maps(seed=0, shape=(17, 23)):
+    rng = np.random.default_rng(seed)
+    return {name: (rng.random(shape) * 50 - 5).astype(np.float32) for name in "RGB"}
+
+
+def leftovers(directory: Path) -> list[str]:
+    return sorted(p.name for p in directory.iterdir() if ".tmp-" in p.name)
+
+
+def fail_with(err: int):
+    def replace(*_args):
+        raise OSError(err, os.strerror(err))
+
+    return replace
+
+
+# --- atomic ------------------------------------------------------------------
+
+
+def test_atomic_path_writes_a_hidden_sibling_then_renames(tmp_path):
+    target = tmp_path / "map.bin"
+    with atomic_path(target) as tmp:
+        assert tmp.parent == tmp_path
+        assert tmp.name == f".map.bin.tmp-{os.getpid()}"
+        tmp.write_bytes(b"new")
+        assert not target.exists()
+    assert target.read_bytes() == b"new"
+    assert leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("error", [RuntimeError, KeyboardInterrupt])
+def test_atomic_path_cleans_up_and_keeps_old_file_on_exception(tmp_path, error):
+    target = tmp_path / "map.bin"
+    target.write_bytes(b"old")
+    with pytest.raises(error):
+        with atomic_path(target) as tmp:
+            tmp.write_bytes(b"partial")
+            raise error("interrupted")
+    assert target.read_bytes() == b"old"
+    assert leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize(
+    ("err", "words"),
+    [(errno.ENOSPC, "disk full writing"), (errno.EDQUOT, "disk full writing"),
+     (errno.EACCES, "choose a writable --out"), (errno.EROFS, "read-only file system")],
+)  # fmt: skip
+def test_failed_rename_is_a_clear_error_and_leaves_nothing(tmp_path, monkeypatch, err, words):
+    target = tmp_path / "map.json"
+    target.write_text("old")
+    monkeypatch.setattr(atomic.os, "replace", fail_with(err))
+    with pytest.raises(CausticsError, match=words) as info:
+        write_json_atomic(target, {"a": 1})
+    assert str(target) in str(info.value)
+    assert target.read_text() == "old"
+    assert leftovers(tmp_path) == []
+
+
+def test_write_json_atomic_format(tmp_path):
+    path = write_json_atomic(tmp_path / "m.json", {"b": [1, 2], "a": {"d": 1, "c": 2}})
+    text = path.read_text()
+    assert text == json.dumps({"a": {"c": 2, "d": 1}, "b": [1, 2]}, indent=2) + "\n"
+    assert text.index('"a"') < text.index('"b"')
+
+
+def test_ensure_dir_creates_nested_and_rejects_files(tmp_path):
+    out = ensure_dir(tmp_path / "a" / "b")
+    assert out.is_dir()
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(CausticsError, match="is a file, not a directory"):
+        ensure_dir(tmp_path / "file")
+    with pytest.raises(CausticsError, match="is a file; choose another --out"):
+        ensure_dir(tmp_path / "file" / "sub")
+
+
+def test_ensure_dir_reports_unwritable(tmp_path, monkeypatch):
+    # Tests may run as root, which ignores permission bits, so fake the check.
+    monkeypatch.setattr(atomic.os, "access", lambda *_a: False)
+    with pytest.raises(CausticsError, match="permission denied; choose a writable --out"):
+        ensure_dir(tmp_path)
+
+
+# --- EXR -----------------------------------------------------------------------
+
+
+def test_exr_float32_round_trip_is_exact(tmp_path):
+    data = maps()
+    write_exr(tmp_path / "m.exr", data)
+    channels, _ = read_exr(tmp_path / "m.exr", expect=("R", "G", "B"))
+    assert sorted(channels) == ["B", "G", "R"]
+    for name, array in data.items():
+        assert channels[name].dtype == np.float32
+        assert np.array_equal(channels[name], array)
+
+
+def test_exr_is_scanline_zip_with_row_zero_first(tmp_path):
+    ramp = np.repeat(np.arange(5, dtype=np.float32)[:, None], 3, axis=1)
+    write_exr(tmp_path / "m.exr", {"Y": ramp})
+    exr = OpenEXR.File(str(tmp_path / "m.exr"), separate_channels=True)
+    header = exr.header()
+    assert header["compression"] == OpenEXR.ZIP_COMPRESSION
+    assert header["lineOrder"] == OpenEXR.INCREASING_Y
+    assert np.array_equal(exr.channels()["Y"].pixels[:, 0], np.arange(5))
+
+
+def test_exr_half_round_trip_within_half_precision(tmp_path):
+    data = maps(1)
+    write_exr(tmp_path / "h.exr", data, half=True)
+    channels, _ = read_exr(tmp_path / "h.exr")
+    for name, array in data.items():
+        assert np.allclose(channels[name], array, rtol=2**-11, atol=2**-24)
+        assert not np.array_equal(channels[name], array)  # really stored as half
+    assert (tmp_path / "h.exr").stat().st_size < 0.75 * _size_float(tmp_path, data)
+
+
+def _size_float(tmp_path, data):
+    return write_exr(tmp_path / "f.exr", data).stat().st_size
+
+
+def test_exr_half_refuses_values_beyond_half_range(tmp_path):
+    with pytest.raises(CausticsError, match="exceeds 65504"):
+        write_exr(tmp_path / "h.exr", {"Y": np.full((2, 2), 1e5)}, half=True)
+    assert not (tmp_path / "h.exr").exists()
+
+
+def test_exr_attributes_round_trip(tmp_path):
+    attrs = {"caustics:tile": "A3", "caustics:frame": 7, "caustics:depth": 1.5, "caustics:t": 0.1}
+    write_exr(tmp_path / "m.exr", maps(), attributes=attrs)
+    _, got = read_exr(tmp_path / "m.exr")
+    assert got["caustics:tile"] == "A3"
+    assert got["caustics:frame"] == 7
+    assert got["caustics:depth"] == 1.5
+    assert got["caustics:t"] == pytest.approx(0.1, rel=1e-7)  # EXR float is 32-bit
+    assert set(got) == set(attrs)
+
+
+def test_exr_rejects_reserved_or_odd_attributes(tmp_path):
+    with pytest.raises(ValueError, match="reserved"):
+        write_exr(tmp_path / "m.exr", maps(), attributes={"compression": "none"})
+    with pytest.raises(ValueError, match="str, int or float"):
+        write_exr(tmp_path / "m.exr", maps(), attributes={"caustics:x": [1]})
+
+
+def test_exr_bytes_are_deterministic(tmp_path):
+    data = maps(2, shape=(300, 200))
+    a = write_exr(tmp_path / "a.exr", data, attributes={"caustics:tile": "B"}).read_bytes()
+    b = write_exr(tmp_path / "b.exr", data, attributes={"caustics:tile": "B"}).read_bytes()
+    assert a == b
+
+
+def test_exr_missing_file(tmp_path):
+    with pytest.raises(CausticsError, match=r"nope\.exr not found"):
+        read_exr(tmp_path / "nope.exr")
+
+
+def test_exr_foreign_file(tmp_path):
+    path = tmp_path / "picture.exr"
+    write_png(path, np.zeros((4, 4), np.uint8))
+    with pytest.raises(CausticsError, match=r"picture\.exr is not an OpenEXR file"):
+        read_exr(path)
+
+
+@pytest.mark.parametrize("damage", ["truncate", "header", "scramble"])
+def test_exr_truncated_or_corrupt(tmp_path, damage):
+    # A smooth map, so ZIP really compresses it: EXR has no checksums, and damage
+    # inside chunks stored raw (incompressible noise) is undetectable.
+    ramp = np.add.outer(np.arange(64.0), np.arange(64.0)).astype(np.float32)
+    path = write_exr(tmp_path / "bad.exr", {"R": ramp, "G": ramp * 2})
+    data = bytearray(path.read_bytes())
+    if damage == "truncate":
+        data = data[: len(data) // 2]
+    elif damage == "header":
+        data = data[:40]
+    else:
+        middle = len(data) // 2
+        data[middle : middle + 64] = b"\xff" * 64
+    path.write_bytes(bytes(data))
+    with pytest.raises(CausticsError, match=r"bad\.exr is truncated or corrupt") as info:
+        read_exr(path)
+    assert "\n" not in str(info.value)
+
+
+def test_exr_missing_expected_channel(tmp_path):
+    write_exr(tmp_path / "m.exr", {"Y": np.zeros((2, 2), np.float32)})
+    with pytest.raises(CausticsError, match=r"m\.exr lacks channel\(s\) R, G"):
+        read_exr(tmp_path / "m.exr", expect=("R", "G", "Y"))
+
+
+def test_failed_exr_rewrite_keeps_the_earlier_good_file(tmp_path, monkeypatch):
+    path = write_exr(tmp_path / "m.exr", maps(4))
+
+    def disk_fills(self, data):
+        with open(self, "wb") as f:
+            f.write(data[: len(data) // 3])
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(Path, "write_bytes", disk_fills)
+    with pytest.raises(CausticsError, match=r"disk full writing .*m\.exr: free space"):
+        write_exr(path, maps(5))
+    monkeypatch.undo()
+    channels, _ = read_exr(path)
+    assert np.array_equal(channels["R"], maps(4)["R"])
+    assert leftovers(tmp_path) == []
+
+
+# --- PNG -----------------------------------------------------------------------
+
+
+def decode_png(data: bytes):
+    """Minimal PNG decoder for the encoder's output (filter types 0 and 2 only)."""
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    pos, chunks = 8, []
+    while pos < len(data):
+        (length,) = struct.unpack(">I", data[pos : pos + 4])
+        kind, body = data[pos + 4 : pos + 8], data[pos + 8 : pos + 8 + length]
+        assert struct.unpack(">I", data[pos + 8 + length : pos + 12 + length])[0] == zlib.crc32(
+            kind + body
+        )
+        chunks.append((kind, body))
+        pos += 12 + length
+    width, height, bits, colour = struct.unpack(">IIBB", chunks[0][1][:10])
+    raw = zlib.decompress(b"".join(body for kind, body in chunks if kind == b"IDAT"))
+    rows = np.frombuffer(raw, np.uint8).reshape(height, -1)
+    out, prior = [], np.zeros(rows.shape[1] - 1, np.uint8)
+    for row in rows:
+        assert row[0] in (0, 2)
+        prior = row[1:] + (prior if row[0] == 2 else 0)
+        out.append(prior)
+    samples = np.array(out).view(">u2" if bits == 16 else np.uint8)
+    return (
+        samples.reshape(height, width, -1).squeeze(-1)
+        if colour == 0
+        else samples.reshape(height, width, 3)
+    )
+
+
+@pytest.mark.parametrize("bits", [8, 16])
+@pytest.mark.parametrize("shape", [(9, 13), (9, 13, 3)])
+def test_png_round_trip(tmp_path, bits, shape):
+    rng = np.random.default_rng(bits)
+    image = rng.integers(0, 2**bits, size=shape).astype(np.uint8 if bits == 8 else np.uint16)
+    path = write_png(tmp_path / "p.png", image, bits)
+    assert np.array_equal(decode_png(path.read_bytes()), image)
+    with Image.open(path) as im:
+        pil = np.array(im)
+    assert pil.shape == shape
+    # Pillow reads 16-bit RGB as 8-bit, keeping the high byte.
+    expected = image >> 8 if (bits == 16 and len(shape) == 3) else image
+    assert np.array_equal(pil.astype(np.int64), expected.astype(np.int64))
+
+
+def test_png_bytes_are_deterministic_and_atomic(tmp_path):
+    image = np.arange(60, dtype=np.uint16).reshape(4, 5, 3) * 1000
+    assert encode_png(image, 16) == encode_png(image.copy(), 16)
+    write_png(tmp_path / "p.png", image, 16)
+    assert leftovers(tmp_path) == []
+
+
+def test_png_rejects_unquantised_or_odd_images():
+    with pytest.raises(ValueError, match="uint8"):
+        encode_png(np.zeros((2, 2)), 8)
+    with pytest.raises(ValueError, match=r"\(H, W\) or \(H, W, 3\)"):
+        encode_png(np.zeros((2, 2, 4), np.uint8), 8)
+    with pytest.raises(ValueError, match="8 or 16"):
+        encode_png(np.zeros((2, 2), np.uint8), 12)
+
+
+def test_tonemap_is_monotonic_and_bounded():
+    linear = np.unique(np.concatenate([np.linspace(0, 3, 500), np.geomspace(3, 1e4, 500)]))
+    out = tonemap(linear, exposure=1.0)
+    assert out.min() >= 0 and out.max() <= 1
+    assert np.all(np.diff(out) >= 0)
+    below_white = linear < WHITE
+    assert np.all(np.diff(out[below_white]) > 0)
+    assert out[0] == 0 and out[-1] == 1
+
+
+def test_tonemap_auto_exposure_puts_the_percentile_at_white():
+    rng = np.random.default_rng(5)
+    linear = rng.gamma(2.0, 0.5, size=(100, 100))
+    out = tonemap(linear)
+    level = np.percentile(linear, 99.5)
+    assert np.mean(out >= 1.0 - 1e-12) == pytest.approx(0.005, abs=0.001)
+    assert tonemap(np.array([level * 0.999]), exposure=WHITE / level)[0] < 1
+    assert 0.3 < np.median(out) < 0.9
+
+
+def test_tonemap_handles_black_and_non_finite():
+    assert np.all(tonemap(np.zeros((3, 3))) == 0)
+    out = tonemap(np.array([np.nan, -1.0, np.inf, 1.0]))
+    assert out.tolist()[:3] == [0.0, 0.0, 1.0]
+    assert 0 < out[3] <= 1
+
+
+def test_to_png_array_quantises_to_nearest():
+    values = np.array([0.0, 0.5, 1.0, 1.5, -0.2])
+    assert to_png_array(values, 8).tolist() == [0, 128, 255, 255, 0]
+    assert to_png_array(values, 16).dtype == np.uint16
+    assert to_png_array(values, 16).tolist() == [0, 32768, 65535, 65535, 0]
+
+
+def test_tonemapped_png_is_readable(tmp_path):
+    image = to_png_array(tonemap(np.random.default_rng(6).random((8, 8, 3)) * 3), 16)
+    with Image.open(io.BytesIO(encode_png(image, 16))) as im:
+        assert im.size == (8, 8)

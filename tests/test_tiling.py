@@ -1,0 +1,146 @@
+"""Aperiodic Wang tilings: validity, exact sizes, determinism, frequencies, bad sizes."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from caustics import tiling
+from caustics.errors import CausticsError
+
+from .conftest import run_caustics
+
+
+def test_tileset_matches_shared_facts():
+    ts = tiling.ammann()
+    assert ts.count == 16 and ts.edges.shape == (17, 4)
+    counts = np.bincount(tiling.patch(0, 9).ravel(), minlength=16)
+    # ammann16.json "facts_checked": nine steps from tile 0
+    assert tiling.patch(0, 9).shape == (55, 55)
+    assert counts.tolist() == [441, 273, 295, 252, 90, 78, 90, 78, 231, 210, 153, 120, 210,
+                               231, 120, 153]
+
+
+@pytest.mark.parametrize("start", range(16))
+def test_patches_from_every_tile_are_edge_valid(start):
+    for steps in range(1, 10):
+        assert tiling.mismatches(tiling.patch(start, steps)) == []
+
+
+@pytest.mark.parametrize("size", [(1, 1), (1, 7), (7, 1), (2, 3), (8, 5), (34, 21), (55, 89),
+                                  (100, 13), (233, 144)])
+@pytest.mark.parametrize("seed", [0, 1, 5, 12345])
+def test_aperiodic_tilings_are_valid_and_exact(size, seed):
+    w, h = size
+    tiles = tiling.aperiodic(w, h, seed)
+    assert tiles.shape == (h, w)
+    assert tiles.min() >= 0 and tiles.max() < 16
+    assert tiling.mismatches(tiles) == []
+
+
+def test_large_tiling():
+    tiles = tiling.aperiodic(1000, 1000, 7)
+    assert tiles.shape == (1000, 1000)
+    assert tiling.mismatches(tiles) == []
+
+
+def test_seed_determinism_and_variety():
+    a = tiling.aperiodic(30, 20, 3)
+    np.testing.assert_array_equal(a, tiling.aperiodic(30, 20, 3))
+    others = [tiling.aperiodic(30, 20, s) for s in range(4, 10)]
+    assert all(not np.array_equal(a, o) for o in others)
+
+
+def test_frequencies_approach_perron_frobenius():
+    pf = tiling.frequencies()
+    assert pf.sum() == pytest.approx(1.0)
+    errors = []
+    for side in (20, 80, 320):
+        counts = np.bincount(tiling.aperiodic(side, side, 2).ravel(), minlength=16)
+        errors.append(np.abs(counts / counts.sum() - pf).max())
+    assert errors[2] < errors[0]
+    assert errors[2] < 0.005
+
+
+def test_pf_vector_is_a_fixed_point_of_the_substitution():
+    m = tiling.substitution_matrix().astype(float)
+    pf = tiling.frequencies()
+    grown = pf @ m
+    np.testing.assert_allclose(grown / grown.sum(), pf, atol=1e-12)
+
+
+def test_validator_reports_every_mismatch():
+    tiles = tiling.aperiodic(6, 4, 0)
+    assert tiling.mismatches(tiles) == []
+    broken = tiles.copy()
+    # A replacement that differs on all four sides breaks all four of its edges.
+    t = int(broken[1, 2])
+    edges = tiling.ammann().edges
+    repl = next(u for u in range(16) if np.all(edges[u] != edges[t]))
+    broken[1, 2] = repl
+    found = tiling.mismatches(broken)
+    sides = {(m.row, m.col, m.side) for m in found}
+    assert sides == {(1, 1, "east"), (1, 2, "east"), (0, 2, "south"), (1, 2, "south")}
+
+
+def test_periodic_tiling_is_valid_and_uniform():
+    tiles = tiling.periodic(5, 3)
+    assert tiles.shape == (3, 5) and np.all(tiles == tiling.PERIODIC_TILE)
+    assert tiling.mismatches(tiles) == []
+    # an Ammann tile repeated is not a valid tiling: the validator says so
+    assert len(tiling.mismatches(np.zeros((2, 2), dtype=int))) == 4
+
+
+@pytest.mark.parametrize("w,h", [(0, 3), (3, 0), (-1, 2), (2.5, 2), ("3", 3), (True, 2),
+                                 (10**9, 2)])
+def test_invalid_sizes_are_clear_errors(w, h):
+    with pytest.raises(CausticsError, match="tiling (width|height)"):
+        tiling.aperiodic(w, h)
+
+
+def test_cli_writes_edge_valid_json(tmp_path):
+    out = tmp_path / "t.json"
+    png = tmp_path / "t.png"
+    done = run_caustics("tiling", "34x21", "--seed", "5", "--json", str(out), "--png", str(png))
+    assert done.returncode == 0, done.stderr
+    doc = json.loads(out.read_text())
+    tiles = np.array(doc["tiles"])
+    assert (doc["width"], doc["height"]) == (34, 21) and tiles.shape == (21, 34)
+    assert tiling.mismatches(tiles) == []
+    np.testing.assert_array_equal(tiles, tiling.aperiodic(34, 21, 5))
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(tmp_path.iterdir()) == sorted([out, png])  # no temporary files left
+
+
+def test_cli_prints_json_without_files():
+    done = run_caustics("tiling", "3x2", "--seed", "1")
+    assert done.returncode == 0
+    assert np.array(json.loads(done.stdout)["tiles"]).shape == (2, 3)
+
+
+@pytest.mark.parametrize("arg,needle", [("0x3", "out of range"), ("3x-2", "out of range"),
+                                        ("3.5x2", "not a size"), ("abc", "not a size"),
+                                        ("999999999x2", "out of range")])
+def test_cli_bad_sizes(arg, needle):
+    done = run_caustics("tiling", arg)
+    assert done.returncode == 2
+    assert needle in done.stderr and len(done.stderr.strip().splitlines()) == 1
+
+
+def test_cli_unknown_flag():
+    done = run_caustics("tiling", "3x3", "--colour", "red")
+    assert done.returncode == 2
+    assert "unrecognized arguments: --colour" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_tiling_image_shows_edge_colours():
+    img = tiling.image(np.array([[0]]), 20)
+    ts = tiling.ammann()
+    west, north, east, south = ts.edges[0]
+    assert tuple(img[10, 2]) == tuple(tiling.PALETTE[west])
+    assert tuple(img[2, 10]) == tuple(tiling.PALETTE[north])
+    assert tuple(img[10, 17]) == tuple(tiling.PALETTE[east])
+    assert tuple(img[17, 10]) == tuple(tiling.PALETTE[south])
