@@ -1,0 +1,84 @@
+"""``caustics surface --out DIR``: the 16 water-surface tiles as height and normal EXRs.
+
+:func:`add_surface_arguments` and :func:`surface_params_from_args` are the one
+place the surface and water options are defined; ``bake`` reuses them.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..progress import Progress
+from ..surface import SurfaceParams, export_surface
+from ..water import MODELS, SPECTRA, WaterParams
+from ._args import finite_float, positive_float, positive_int
+
+
+def amplitude(text: str) -> float | str:
+    """``auto`` or an RMS height in metres > 0."""
+    return "auto" if text.strip().lower() == "auto" else positive_float(text)
+
+
+def add_surface_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options that define the water surface (defaults = SurfaceParams')."""
+    s, w = SurfaceParams(), WaterParams()
+    g = parser.add_argument_group("water surface")
+    g.add_argument("--frames", type=positive_int, default=s.frames, help="frames per loop")
+    g.add_argument("--tile-res", type=positive_int, default=s.tile_res,
+                   help="lattice steps per tile edge N (maps are N+1 samples wide)")
+    g.add_argument("--kernel", type=positive_int, default=None, metavar="K",
+                   help="kernel half-width in lattice steps (default N/4; K < N/2)")
+    g.add_argument("--tile-size", type=positive_float, default=s.tile_size,
+                   help="tile edge in metres")
+    g.add_argument("--seed", type=int, default=s.seed, help="noise seed")
+    g.add_argument("--model", choices=MODELS, default=w.model,
+                   help="dispersive: waves travel at their own speed; stam: separable "
+                   "time-filtered noise (the paper's method)")
+    g.add_argument("--spectrum", choices=SPECTRA, default=w.spectrum, help="ocean spectrum")
+    g.add_argument("--wind-speed", type=positive_float, default=w.wind_speed, help="m/s")
+    g.add_argument("--wind-dir", type=finite_float, default=w.wind_dir,
+                   help="radians the wind blows towards, counter-clockwise from east")
+    g.add_argument("--amplitude", type=amplitude, default=w.amplitude,
+                   help="RMS height in metres, or auto: median first focus at --depth")
+    g.add_argument("--depth", type=positive_float, default=s.depth,
+                   help="pool depth in metres (used by --amplitude auto)")
+    g.add_argument("--min-wavelength", type=positive_float, default=w.min_wavelength,
+                   help="shortest wave in metres")
+    g.add_argument("--max-wavelength", type=positive_float, default=w.max_wavelength,
+                   help="longest wave in metres")
+    g.add_argument("--loop-seconds", type=positive_float, default=w.loop_seconds,
+                   help="duration of one loop in seconds")
+
+
+def surface_params_from_args(args: argparse.Namespace) -> SurfaceParams:
+    """The SurfaceParams the options describe (CausticsError if inconsistent)."""
+    water = WaterParams(model=args.model, spectrum=args.spectrum, wind_speed=args.wind_speed,
+                        wind_dir=args.wind_dir, amplitude=args.amplitude,
+                        min_wavelength=args.min_wavelength,
+                        max_wavelength=args.max_wavelength, loop_seconds=args.loop_seconds)
+    return SurfaceParams(tile_size=args.tile_size, tile_res=args.tile_res,
+                         kernel_half_width=args.kernel, frames=args.frames, seed=args.seed,
+                         depth=args.depth, water=water)
+
+
+def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
+    """Add the ``surface`` subcommand."""
+    p = sub.add_parser("surface", parents=parents[:1], help="export the water-surface tiles",
+                       description="Synthesize the 16 seamless, looping water tiles "
+                       "(Stam's noise partition) and write per tile and frame a height "
+                       "EXR and a normal EXR plus manifest.json.")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    add_surface_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Synthesize and write the maps; print the manifest path."""
+    params = surface_params_from_args(args)
+    progress = Progress(quiet=args.quiet)
+    progress.message(f"surface: RMS height {params.amplitude * 1000:.3g} mm, "
+                     f"{params.tile_res + 1}^2 samples x {params.frames} frames per tile")
+    manifest = export_surface(params, args.out, progress)
+    progress.message(str(manifest))
+    return 0

@@ -1,0 +1,202 @@
+"""Seamless, looping water-surface tiles: height and slope per Wang tile and frame.
+
+Joins :mod:`caustics.noise` (Stam's partition) and :mod:`caustics.water` (the
+space-time kernel).  A tile is an (N+1) x (N+1) vertex grid over its own
+rectangle [0, 0, L, L] (row 0 north, col 0 west); frame f is at time
+f * loop_seconds / frames and frame ``frames`` equals frame 0.  Arrays are
+float64 while computed and float32 once stored.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+
+from .atomic import ensure_dir, write_json_atomic
+from .errors import CausticsError
+from .exr import write_exr
+from .noise import NoisePartition, TileBuilder, assemble
+from .optics import normals
+from .progress import ProgressFn
+from .water import (
+    FIRST_ORDER,
+    KernelGeometry,
+    KernelOperator,
+    WaterParams,
+    auto_amplitude,
+    build_kernel,
+)
+
+
+@dataclass(frozen=True)
+class SurfaceParams:
+    """Everything that determines the tiles.
+
+    ``tile_size`` L (m), ``tile_res`` N (lattice steps per tile edge),
+    ``kernel_half_width`` K (lattice steps; None = N // 4), ``frames`` T per
+    loop, ``seed``, ``depth`` (m; used only to resolve amplitude "auto") and the
+    ``water`` statistics.
+    """
+
+    tile_size: float = 1.0
+    tile_res: int = 64
+    kernel_half_width: int | None = None
+    frames: int = 32
+    seed: int = 0
+    depth: float = 1.5
+    water: WaterParams = field(default_factory=WaterParams)
+
+    def __post_init__(self) -> None:
+        _check_int("tile_res", self.tile_res, 4, "use at least 4 samples per tile")
+        if self.kernel_half_width is None:
+            object.__setattr__(self, "kernel_half_width", self.tile_res // 4)
+        k = self.kernel_half_width
+        _check_int("kernel_half_width", k, 1, "use K >= 1")
+        if 2 * k + 1 >= self.tile_res:
+            raise CausticsError(f"kernel half-width {k} is too large for tile_res "
+                                f"{self.tile_res}: need K < N/2 - 1/2, i.e. K <= "
+                                f"{(self.tile_res - 2) // 2}, or raise tile_res")
+        _check_int("frames", self.frames, 2, "use at least 2 frames per loop")
+        _check_int("seed", self.seed, 0, "use a non-negative integer")
+        for name in ("tile_size", "depth"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value) or value <= 0:
+                raise CausticsError(f"{name} {value!r} must be a finite number > 0 (metres)")
+        if not isinstance(self.water, WaterParams):
+            raise CausticsError("water must be a WaterParams")
+
+    @property
+    def geometry(self) -> KernelGeometry:
+        """Kernel sampling: spacing L/N, half-width K, frames T."""
+        return KernelGeometry(self.tile_size / self.tile_res, int(self.kernel_half_width),
+                              self.frames)
+
+    @property
+    def amplitude(self) -> float:
+        """RMS height in metres, with "auto" resolved against ``depth``."""
+        if self.water.amplitude == "auto":
+            return auto_amplitude(self.water, self.geometry, float(self.depth))
+        return float(self.water.amplitude)
+
+    @property
+    def partition(self) -> NoisePartition:
+        """The Ammann tile set's noise partition for these sizes and seed."""
+        return NoisePartition(self.tile_res, int(self.kernel_half_width), self.frames,
+                              self.seed)
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready parameters, plus the resolved ``amplitude_m``."""
+        doc = asdict(self)
+        doc["amplitude_m"] = self.amplitude
+        return doc
+
+    @classmethod
+    def from_dict(cls, doc: dict[str, object]) -> SurfaceParams:
+        """Inverse of :meth:`to_dict` (extra keys such as ``amplitude_m`` are ignored)."""
+        try:
+            water = WaterParams(**doc.get("water", {}))  # type: ignore[arg-type]
+            names = {f.name for f in fields(cls)} - {"water"}
+            return cls(water=water, **{k: v for k, v in doc.items() if k in names})
+        except TypeError as exc:
+            raise CausticsError(f"bad surface parameters ({exc}): re-export the manifest"
+                                ) from exc
+
+
+def _check_int(name: str, value: object, low: int, fix: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise CausticsError(f"{name} {value!r} is invalid: {fix}")
+
+
+@dataclass(frozen=True, eq=False)
+class SurfaceTiles:
+    """float32 ``(tiles, T, N+1, N+1)`` heights (m) and world gradients dh/dx, dh/dy."""
+
+    params: SurfaceParams
+    height: np.ndarray
+    grad_x: np.ndarray
+    grad_y: np.ndarray
+
+
+class SurfaceSynthesizer:
+    """Builds one tile at a time (for streaming); border profiles are shared."""
+
+    def __init__(self, params: SurfaceParams, offset: float = 0.0) -> None:
+        self.params = params
+        kernel = build_kernel(params.water, params.geometry, params.amplitude)
+        self.operator = KernelOperator(kernel, FIRST_ORDER, offset)
+        self._builder = TileBuilder(self.operator, params.partition)
+
+    def tile(self, index: int) -> dict[str, np.ndarray]:
+        """Tile ``index``: {"height", "grad_x", "grad_y"} float64 ``(T, N+1, N+1)``."""
+        return self._builder.tile(index)
+
+
+def synthesize_tiles(params: SurfaceParams, progress: ProgressFn | None = None,
+                     offset: float = 0.0) -> SurfaceTiles:
+    """All 16 tiles; ``offset`` shifts time by that many frames (T loops back to 0)."""
+    synth = SurfaceSynthesizer(params, offset)
+    count = params.partition.n_tiles
+    shape = (count, params.frames, params.tile_res + 1, params.tile_res + 1)
+    out = {name: np.empty(shape, dtype=np.float32) for name in FIRST_ORDER}
+    for t in range(count):
+        for name, values in synth.tile(t).items():
+            out[name][t] = values
+        if progress:
+            progress(t + 1, count, "surface tiles")
+    return SurfaceTiles(params, **out)
+
+
+def synthesize_global(params: SurfaceParams, tiles_array: np.ndarray) -> dict[str, np.ndarray]:
+    """The operator on the whole tiling's noise (test path): float64
+    ``(T, H*N+1, W*N+1)`` per name; equals the assembled tiles to rounding."""
+    operator = KernelOperator(build_kernel(params.water, params.geometry, params.amplitude))
+    return operator(params.partition.global_noise(tiles_array))
+
+
+def assemble_tiles(surface: SurfaceTiles, tiles_array: np.ndarray) -> dict[str, np.ndarray]:
+    """The tiles laid out as a tiling: ``(T, H*N+1, W*N+1)`` per name."""
+    n = surface.params.tile_res
+    return {name: assemble(getattr(surface, name), tiles_array, n) for name in FIRST_ORDER}
+
+
+
+def file_name(kind: str, tile: int, frame: int) -> str:
+    """VFX sequence name, e.g. ``height_t03.0007.exr``."""
+    return f"{kind}_t{tile:02d}.{frame:04d}.exr"
+
+
+def export_surface(params: SurfaceParams, out_dir: str | Path,
+                   progress: ProgressFn | None = None) -> Path:
+    """Write per tile and frame a height EXR (channel "height", m) and a normal
+    EXR (channels X, Y, Z), plus ``manifest.json``; returns the manifest path.
+
+    Tiles are synthesized and written one at a time, so memory stays at one tile.
+    """
+    out = ensure_dir(out_dir)
+    synth = SurfaceSynthesizer(params)
+    count, frames, n = params.partition.n_tiles, params.frames, params.tile_res
+    rect = [0.0, 0.0, float(params.tile_size), float(params.tile_size)]
+    files = []
+    for t in range(count):
+        tile = synth.tile(t)
+        normal = normals(tile["grad_x"], tile["grad_y"])
+        for f in range(frames):
+            height_name, normal_name = file_name("height", t, f), file_name("normal", t, f)
+            write_exr(out / height_name, {"height": tile["height"][f].astype(np.float32)})
+            write_exr(out / normal_name, {axis: normal[f, ..., i].astype(np.float32)
+                                          for i, axis in enumerate("XYZ")})
+            for kind, name in (("height", height_name), ("normal", normal_name)):
+                files.append({"file": name, "kind": kind, "tile": t, "frame": f,
+                              "time_s": f * params.water.loop_seconds / frames,
+                              "rect": rect, "resolution": [n + 1, n + 1]})
+            if progress:
+                progress(t * frames + f + 1, count * frames, "surface maps")
+    manifest = {"kind": "caustics-surface", "version": 1, "params": params.to_dict(),
+                "tiles": count, "frames": frames,
+                "samples": "vertex grid: sample (i, j) at x = j*L/N, y = L - i*L/N",
+                "files": files}
+    return write_json_atomic(out / "manifest.json", manifest)

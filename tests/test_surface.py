@@ -1,0 +1,281 @@
+"""Water-surface tiles: seamless edges, loop closure, statistics, export and CLI."""
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from caustics import tiling
+from caustics.cli import main
+from caustics.errors import CausticsError
+from caustics.exr import read_exr
+from caustics.noise import assemble
+from caustics.optics import normals
+from caustics.surface import (
+    SurfaceParams,
+    SurfaceSynthesizer,
+    assemble_tiles,
+    export_surface,
+    synthesize_global,
+    synthesize_tiles,
+)
+from caustics.tiling import EAST, NORTH, SOUTH, WEST
+from caustics.water import WaterParams, first_focus, harmonic_of, phillips
+
+NAMES = ("height", "grad_x", "grad_y")
+SMALL = SurfaceParams(tile_res=16, kernel_half_width=4, frames=8, seed=3,
+                      water=WaterParams(min_wavelength=0.15, max_wavelength=0.6,
+                                        loop_seconds=1.0, amplitude=0.003))
+
+
+@pytest.fixture(scope="module")
+def small():
+    return synthesize_tiles(SMALL)
+
+
+def test_shapes_and_dtype(small):
+    for name in NAMES:
+        values = getattr(small, name)
+        # 16 Ammann tiles + the periodic comparison tile
+        assert values.shape == (17, 8, 17, 17) and values.dtype == np.float32
+
+
+def test_matching_edges_are_identical():
+    # float64 straight from the FFTs, whose rounding depends on array size: only
+    # the shared border profiles make these equal.
+    synth = SurfaceSynthesizer(SMALL)
+    edges = tiling.ammann().edges
+    built = [synth.tile(t) for t in range(len(edges))]
+    n, pairs = SMALL.tile_res, 0
+    for a in range(len(edges)):
+        for b in range(len(edges)):
+            for name in NAMES:
+                v = np.stack([t[name] for t in built])
+                if edges[a, EAST] == edges[b, WEST]:
+                    assert np.array_equal(v[a, :, :, n], v[b, :, :, 0]), (name, a, b)
+                    pairs += 1
+                if edges[a, SOUTH] == edges[b, NORTH]:
+                    assert np.array_equal(v[a, :, n, :], v[b, :, 0, :]), (name, a, b)
+                    pairs += 1
+    assert pairs > 100
+
+
+@pytest.mark.parametrize("tiles", [tiling.aperiodic(5, 4, seed=1), tiling.periodic(3, 2)],
+                         ids=["aperiodic", "periodic"])
+def test_assembled_tiling_equals_global_synthesis(tiles):
+    synth = SurfaceSynthesizer(SMALL)
+    built = [synth.tile(t) for t in range(len(tiling.ammann().edges))]
+    whole = synthesize_global(SMALL, tiles)
+    for name in NAMES:
+        laid = assemble([b[name] for b in built], tiles, SMALL.tile_res)
+        scale = np.abs(whole[name]).max()
+        # Same noise, different FFT sizes: equal to float64 rounding.
+        np.testing.assert_allclose(laid, whole[name], rtol=1e-9, atol=1e-9 * scale)
+
+
+def test_float32_tiles_assemble_seamlessly(small):
+    laid = assemble_tiles(small, tiling.aperiodic(3, 3, seed=4))
+    assert laid["height"].shape == (8, 49, 49)
+
+
+def test_frame_T_equals_frame_0():
+    at_zero = SurfaceSynthesizer(SMALL).tile(6)
+    at_loop = SurfaceSynthesizer(SMALL, offset=SMALL.frames).tile(6)
+    shifted = SurfaceSynthesizer(SMALL, offset=1).tile(6)
+    for name in NAMES:
+        scale = np.abs(at_zero[name]).max()
+        np.testing.assert_allclose(at_loop[name], at_zero[name], atol=1e-9 * scale)
+        # offset 1 is one frame later: the time axis really is being shifted.
+        np.testing.assert_allclose(shifted[name], np.roll(at_zero[name], -1, axis=0),
+                                   atol=1e-9 * scale)
+        assert not np.allclose(shifted[name], at_zero[name], atol=1e-3 * scale)
+
+
+def test_determinism():
+    a = synthesize_tiles(SMALL)
+    b = synthesize_tiles(SMALL)
+    c = synthesize_tiles(replace(SMALL, seed=4))
+    assert np.array_equal(a.height, b.height) and np.array_equal(a.grad_x, b.grad_x)
+    assert not np.allclose(a.height, c.height)
+
+
+# Statistics: 2 m tiles, 64 samples, band 0.1-0.5 m, 16 frames; several seeds because
+# one seed has only 16 distinct tiles (an assembled surface repeats them).
+STATS_WATER = WaterParams(min_wavelength=0.1, max_wavelength=0.5, amplitude=0.003,
+                          wind_dir=0.5)
+SEEDS = 6
+
+
+def stats_params(seed, model="dispersive"):
+    water = replace(STATS_WATER, model=model)
+    return SurfaceParams(tile_size=2.0, tile_res=64, kernel_half_width=16, frames=16,
+                         seed=seed, water=water)
+
+
+@pytest.fixture(scope="module")
+def stats():
+    heights = [synthesize_tiles(stats_params(s)).height.astype(np.float64)
+               for s in range(SEEDS)]
+    return np.stack(heights)  # (seeds, tiles, T, 65, 65)
+
+
+@pytest.mark.parametrize("model", ["dispersive", "stam"])
+def test_frame_variance_is_stationary_and_equals_amplitude(model, stats):
+    if model == "dispersive":
+        h = stats
+    else:
+        h = np.stack([synthesize_tiles(stats_params(s, "stam")).height for s in range(SEEDS)])
+    var = h.astype(np.float64).var(axis=(0, 1, 3, 4))
+    spread = var / var.mean() - 1
+    assert np.abs(spread).max() < 0.05, spread
+    assert abs(np.sqrt(var.mean()) / 0.003 - 1) < 0.03
+
+
+def _periodogram(h, dx, size=128):
+    n = h.shape[-1]
+    taper = np.outer(np.hanning(n), np.hanning(n))
+    centred = h - h.mean(axis=(-1, -2), keepdims=True)
+    power = np.abs(np.fft.fft2(centred * taper, s=(size, size))) ** 2
+    f = 2 * np.pi * np.fft.fftfreq(size, dx)
+    return power.reshape(-1, size, size).mean(axis=0), f[None, :], -f[:, None]  # rows south
+
+
+def test_power_spectrum_follows_the_target(stats):
+    params = stats_params(0)
+    dx = params.tile_size / params.tile_res
+    measured, kx, ky = _periodogram(stats, dx)
+    k = np.hypot(kx, ky)
+    with np.errstate(divide="ignore"):
+        wavelength = 2 * np.pi / k
+    target = np.where((wavelength >= 0.1) & (wavelength <= 0.5)
+                      & (harmonic_of(k, 2.0) <= 8), phillips(kx, ky, STATS_WATER), 0.0)
+    resolution = 2 * np.pi / params.geometry.radius  # the window's k resolution, rad/m
+    def centroid(p):
+        return (p * k).sum() / p.sum()
+    def along_wind(p, direction):
+        near = np.abs(np.cos(np.arctan2(ky, kx) - direction)) >= np.cos(np.pi / 4)
+        return p[near].sum() / p.sum()
+    # Radial: power-weighted mean |k| within a quarter of the window's resolution.
+    assert abs(centroid(measured) - centroid(target)) < 0.25 * resolution
+    # Nothing leaks further than one resolution outside the band.
+    outside = (k < 2 * np.pi / 0.5 - resolution) | (k > 2 * np.pi / 0.1 + resolution)
+    assert measured[outside].sum() / measured.sum() < 0.01
+    # Directional: the (k.w)^2 factor puts ~82 % within 45 degrees of the wind axis.
+    assert abs(along_wind(measured, 0.5) - along_wind(target, 0.5)) < 0.06
+    assert along_wind(measured, -0.5) < 0.5  # y is north: a flipped axis would fail
+
+
+def fd4(h, axis, dx):
+    """Fourth-order central first derivative along ``axis`` (interior only)."""
+    def s(o):
+        return np.take(h, range(2 + o, h.shape[axis] - 2 + o), axis=axis)
+    return (-s(2) + 8 * s(1) - 8 * s(-1) + s(-2)) / (12 * dx)
+
+
+def crop(a, axis):
+    return np.take(a, range(2, a.shape[axis] - 2), axis=axis)
+
+
+def test_gradients_match_finite_differences_of_heights():
+    params = SurfaceParams(tile_res=64, kernel_half_width=16, frames=16,
+                           water=WaterParams(min_wavelength=0.15, amplitude=0.003))
+    tile = SurfaceSynthesizer(params).tile(4)
+    dx = params.tile_size / params.tile_res
+    gx = fd4(tile["height"], 2, dx)
+    gy = -fd4(tile["height"], 1, dx)  # row index grows southwards
+    ref_x, ref_y = crop(tile["grad_x"], 2), crop(tile["grad_y"], 1)
+    assert np.linalg.norm(gx - ref_x) / np.linalg.norm(ref_x) < 0.01
+    assert np.linalg.norm(gy - ref_y) / np.linalg.norm(ref_y) < 0.01
+
+
+def fd4_second(h, axis, dx):
+    """Fourth-order central second derivative along ``axis`` (interior only)."""
+    def s(o):
+        return np.take(h, range(2 + o, h.shape[axis] - 2 + o), axis=axis)
+    return (-s(2) + 16 * s(1) - 30 * s(0) + 16 * s(-1) - s(-2)) / (12 * dx * dx)
+
+
+def measured_median_focus(params, seeds):
+    """Median first-focus depth from finite-difference Hessians of synthesized tiles."""
+    dx = params.tile_size / params.tile_res
+    focus = []
+    for seed in range(seeds):
+        h = synthesize_tiles(replace(params, seed=seed)).height
+        h = h.astype(np.float64)  # (tiles, T, rows, cols)
+        hxx = crop(fd4_second(h, 3, dx), 2)
+        hyy = crop(fd4_second(h, 2, dx), 3)
+        hxy = -fd4(fd4(h, 3, dx), 2, dx)  # minus: rows grow southwards
+        focus.append(first_focus(hxx, hyy, hxy).ravel())
+    return float(np.median(np.concatenate(focus)))
+
+
+def test_auto_amplitude_puts_the_median_focus_at_the_depth():
+    depth = 1.2
+    params = SurfaceParams(tile_res=64, kernel_half_width=16, frames=16, depth=depth,
+                           water=WaterParams(min_wavelength=0.15, amplitude="auto"))
+    measured = measured_median_focus(params, seeds=2)
+    # Measured 1.0 % off; 10 % more amplitude would be 9 % off.
+    assert abs(measured / depth - 1) < 0.03, measured
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"tile_res": 16, "kernel_half_width": 8}, "too large"),
+    ({"tile_res": 16, "kernel_half_width": 0}, "kernel_half_width"),
+    ({"tile_size": 0.0}, "tile_size"),
+    ({"tile_size": float("nan")}, "tile_size"),
+    ({"depth": float("inf")}, "depth"),
+    ({"frames": 1}, "frames"),
+    ({"tile_res": 2}, "tile_res"),
+    ({"seed": -1}, "seed"),
+])
+def test_bad_surface_params(kwargs, match):
+    with pytest.raises(CausticsError, match=match):
+        SurfaceParams(**kwargs)
+
+
+def test_params_round_trip_through_json():
+    doc = json.loads(json.dumps(SMALL.to_dict()))
+    assert SurfaceParams.from_dict(doc) == SMALL
+    assert doc["amplitude_m"] == pytest.approx(0.003)
+    auto = SurfaceParams(water=WaterParams(amplitude="auto"), depth=2.0)
+    assert auto.to_dict()["amplitude_m"] == pytest.approx(auto.amplitude)
+    assert 1e-4 < auto.amplitude < 0.05
+
+
+EXPORT = SurfaceParams(tile_res=8, kernel_half_width=2, frames=4,
+                       water=WaterParams(min_wavelength=0.3, max_wavelength=0.9,
+                                         loop_seconds=1.0, amplitude=0.002))
+
+
+def test_export_writes_maps_and_manifest(tmp_path):
+    manifest = json.loads(export_surface(EXPORT, tmp_path).read_text())
+    assert len(manifest["files"]) == 17 * 4 * 2
+    assert SurfaceParams.from_dict(manifest["params"]) == EXPORT
+    tiles = synthesize_tiles(EXPORT)
+    entry = next(f for f in manifest["files"]
+                 if f["tile"] == 3 and f["frame"] == 2 and f["kind"] == "height")
+    assert entry["file"] == "height_t03.0002.exr" and entry["rect"] == [0, 0, 1, 1]
+    height, _ = read_exr(tmp_path / entry["file"], expect=["height"])
+    assert np.array_equal(height["height"], tiles.height[3, 2])
+    normal, _ = read_exr(tmp_path / "normal_t03.0002.exr", expect=["X", "Y", "Z"])
+    expect = normals(tiles.grad_x[3, 2], tiles.grad_y[3, 2])
+    for i, axis in enumerate("XYZ"):
+        np.testing.assert_allclose(normal[axis], expect[..., i], rtol=1e-6)
+    assert all((tmp_path / f["file"]).is_file() for f in manifest["files"])
+
+
+def test_cli_surface(tmp_path):
+    args = ["surface", "--quiet", "--out", str(tmp_path), "--tile-res", "8", "--kernel", "2",
+            "--frames", "4", "--min-wavelength", "0.3", "--max-wavelength", "0.9",
+            "--loop-seconds", "1", "--amplitude", "auto", "--depth", "1.0"]
+    assert main(args) == 0
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest["params"]["water"]["amplitude"] == "auto"
+    assert manifest["params"]["amplitude_m"] > 0
+
+
+def test_cli_reports_bad_kernel(tmp_path, capsys):
+    assert main(["surface", "--quiet", "--out", str(tmp_path), "--tile-res", "8",
+                 "--kernel", "4"]) == 2
+    assert "too large" in capsys.readouterr().err

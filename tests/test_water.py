@@ -1,0 +1,160 @@
+"""Ocean spectrum, space-time kernels, analytic derivatives and amplitude 'auto'."""
+
+import numpy as np
+import pytest
+
+from caustics.errors import CausticsError
+from caustics.water import (
+    GRAVITY,
+    KernelGeometry,
+    KernelOperator,
+    WaterParams,
+    build_kernel,
+    expected_frame_variance,
+    window,
+)
+
+BAND = WaterParams(min_wavelength=0.25, max_wavelength=0.5, amplitude=0.003, wind_dir=0.3)
+
+
+def rel(a, b):
+    return np.linalg.norm(a - b) / np.linalg.norm(b)
+
+
+def fd_gradient(table, dx):
+    """Central differences inside the kernel grid: (d/dx east, d/dy north)."""
+    gx = (table[:, 1:-1, 2:] - table[:, 1:-1, :-2]) / (2 * dx)
+    gy = (table[:, :-2, 1:-1] - table[:, 2:, 1:-1]) / (2 * dx)  # row - 1 is north
+    return gx, gy
+
+
+def fd_error(n):
+    geo = KernelGeometry(1.0 / n, n // 4, 16)
+    kern = build_kernel(BAND, geo, 0.003)
+    gx, gy = fd_gradient(kern.table("height"), geo.spacing)
+    inner = (slice(None), slice(1, -1), slice(1, -1))
+    return max(rel(gx, kern.table("grad_x")[inner]), rel(gy, kern.table("grad_y")[inner]))
+
+
+def test_gradient_kernels_match_finite_differences_and_converge():
+    coarse, fine = fd_error(32), fd_error(64)
+    assert coarse < 0.1
+    # Central differences are second order: halving dx should cut the error ~4x.
+    assert fine < 0.35 * coarse
+
+
+def test_curvature_kernels_match_finite_differences_of_gradients():
+    geo = KernelGeometry(1.0 / 64, 16, 16)
+    kern = build_kernel(BAND, geo, 0.003, second=True)
+    gxx, gxy = fd_gradient(kern.table("grad_x"), geo.spacing)
+    _, gyy = fd_gradient(kern.table("grad_y"), geo.spacing)
+    inner = (slice(None), slice(1, -1), slice(1, -1))
+    assert rel(gxx, kern.table("hxx")[inner]) < 0.05
+    assert rel(gyy, kern.table("hyy")[inner]) < 0.05
+    assert rel(gxy, kern.table("hxy")[inner]) < 0.05
+
+
+def test_window_derivatives_are_analytic():
+    geo = KernelGeometry(0.01, 20, 2)
+    w = window(geo)
+    gx, gy = fd_gradient(w[""][None], geo.spacing)
+    assert rel(gx, w["x"][None, 1:-1, 1:-1]) < 0.01
+    assert rel(gy, w["y"][None, 1:-1, 1:-1]) < 0.01
+    assert w[""][20, 20] == 1.0 and w[""][20, 0] == 0.0  # 1 at the centre, 0 at r = K dx
+
+
+def test_kernel_loop_closes_at_frame_T():
+    geo = KernelGeometry(1.0 / 32, 8, 16)
+    kern = build_kernel(WaterParams(min_wavelength=0.1, amplitude=0.003), geo, 0.003)
+    for name in ("height", "grad_x", "grad_y"):
+        scale = np.abs(kern.at(name, 0.0)).max()
+        assert np.allclose(kern.at(name, 16.0), kern.at(name, 0.0), atol=1e-12 * scale)
+        # Half-way frames differ: the check above is not vacuous.
+        assert not np.allclose(kern.at(name, 8.5), kern.at(name, 0.0), atol=1e-3 * scale)
+
+
+def test_direct_space_time_sum_at_frame_T_equals_frame_0():
+    """h(T) summed directly with g(T - t') (no wrap-around) equals the FFT operator's frame 0."""
+    geo = KernelGeometry(1.0 / 32, 4, 8)
+    kern = build_kernel(WaterParams(min_wavelength=0.1, loop_seconds=1.0), geo, 0.003)
+    rng = np.random.default_rng(1)
+    noise = rng.standard_normal((8, 14, 15))
+    fast = KernelOperator(kern)(noise)["height"]
+    g = kern.at("height", 8 - np.arange(8))  # g(T - t'), t' = 0..T-1
+    k = 4
+    for i, j in [(0, 0), (3, 4), (5, 6)]:
+        patch = noise[:, i: i + 2 * k + 1, j: j + 2 * k + 1][:, ::-1, ::-1]  # convolution
+        assert np.isclose(np.sum(g * patch), fast[0, i, j], rtol=1e-9, atol=1e-15)
+
+
+@pytest.mark.parametrize("model", ["dispersive", "stam"])
+def test_expected_variance_is_the_amplitude_in_every_frame(model):
+    geo = KernelGeometry(1.0 / 32, 8, 16)
+    kern = build_kernel(WaterParams(model=model, min_wavelength=0.1), geo, 0.004)
+    var = expected_frame_variance(kern)
+    assert np.allclose(var, 0.004**2, rtol=1e-9)
+    # The kernel's own per-frame energy varies; only the time-invariant filter makes
+    # the field stationary.
+    energy = (kern.table("height") ** 2).sum(axis=(1, 2))
+    assert energy.max() / energy.min() > 1.05
+
+
+def _ring_wavenumber(coeff, dx):
+    spec = np.abs(np.fft.fft2(coeff, s=(256, 256))) ** 2
+    f = 2 * np.pi * np.fft.fftfreq(256, dx)
+    k = np.hypot(f[None, :], f[:, None])
+    return float((spec * k).sum() / spec.sum())
+
+
+def test_dispersive_harmonics_follow_deep_water_dispersion():
+    params = WaterParams(min_wavelength=0.08, max_wavelength=0.5, loop_seconds=2.0)
+    geo = KernelGeometry(1.0 / 64, 32, 32)
+    kern = build_kernel(params, geo, 0.003)
+    resolution = 2 * np.pi / geo.radius
+    checked = 0
+    for m, coeff in zip(kern.harmonics, kern.coeffs["height"], strict=True):
+        omega = 2 * np.pi * m / params.loop_seconds
+        expect = omega**2 / GRAVITY
+        # Away from the band edges, where the window's smear is one-sided.
+        if 2 * np.pi / 0.5 + resolution < expect < 2 * np.pi / 0.08 - resolution:
+            assert abs(_ring_wavenumber(coeff, geo.spacing) - expect) < 0.15 * resolution
+            checked += 1
+    assert checked >= 3
+
+
+def test_stam_model_is_separable_in_space_and_time():
+    geo = KernelGeometry(1.0 / 32, 8, 16)
+    stam = build_kernel(WaterParams(model="stam", min_wavelength=0.1), geo, 0.003)
+    disp = build_kernel(WaterParams(min_wavelength=0.1), geo, 0.003)
+    def rank(kern):
+        s = np.linalg.svd(kern.table("height").reshape(16, -1), compute_uv=False)
+        return s[1] / s[0]
+    assert rank(stam) < 1e-10
+    assert rank(disp) > 0.1
+
+
+def test_empty_band_is_an_error():
+    geo = KernelGeometry(1.0 / 32, 8, 2)  # 2 frames: only harmonic 1 (0.5 Hz) fits
+    with pytest.raises(CausticsError, match="add frames or raise min_wavelength"):
+        build_kernel(WaterParams(min_wavelength=0.1), geo, 0.003)
+
+
+def test_unsampled_wavelength_is_an_error():
+    with pytest.raises(CausticsError, match="min_wavelength"):
+        build_kernel(WaterParams(min_wavelength=0.05), KernelGeometry(0.03, 4, 16), 0.003)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"model": "tessendorf"}, "unknown water model"),
+    ({"spectrum": "pm"}, "unknown spectrum"),
+    ({"wind_speed": 0.0}, "wind_speed"),
+    ({"min_wavelength": float("nan")}, "min_wavelength"),
+    ({"loop_seconds": float("inf")}, "loop_seconds"),
+    ({"amplitude": -1.0}, "amplitude"),
+    ({"amplitude": "big"}, "amplitude"),
+    ({"wind_dir": float("nan")}, "wind_dir"),
+    ({"min_wavelength": 0.5, "max_wavelength": 0.4}, "must exceed"),
+])
+def test_bad_water_params(kwargs, match):
+    with pytest.raises(CausticsError, match=match):
+        WaterParams(**kwargs)
