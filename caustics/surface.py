@@ -46,7 +46,7 @@ class SurfaceParams:
     kernel_half_width: int | None = None
     frames: int = 32
     seed: int = 0
-    depth: float = 1.5
+    depth: float = 2.0
     water: WaterParams = field(default_factory=WaterParams)
 
     def __post_init__(self) -> None:

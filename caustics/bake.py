@@ -1,0 +1,257 @@
+"""``caustics bake``: one caustic map per tile and frame, streamed to EXR files.
+
+For every Wang tile (the 16 Ammann tiles and the periodic comparison tile) the
+surface is synthesised for all frames of the loop, the margin its light can
+reach beyond the tile is measured, and each frame is refracted onto the floor
+on the GPU (:mod:`caustics.refraction`) and written atomically.  A manifest
+lists every map with the floor rectangle it covers.  An interrupted bake is
+completed by re-running it: finished maps of the same parameters are kept.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import exr, optics, surface
+from .atomic import ensure_dir, write_json_atomic
+from .contact_sheet import write_contact_sheet
+from .context import GL
+from .errors import CausticsError
+from .progress import ProgressFn
+from .refraction import CausticRenderer, MapGrid, Optics
+from .tiling import PERIODIC_TILE
+
+FORMAT = "caustics-bake"
+FORMAT_VERSION = 1
+BAKED_TILES = tuple(range(PERIODIC_TILE + 1))  # 16 Ammann tiles + the periodic one
+MAX_MAP_RES = 8192
+
+
+@dataclass(frozen=True)
+class BakeParams:
+    """Everything that determines a bake's pixels (lengths in metres)."""
+
+    surface: surface.SurfaceParams = field(default_factory=surface.SurfaceParams)
+    map_res: int = 128                # map pixels across one tile
+    rgb: bool = False                 # three channels with water's dispersion
+    ior: float = optics.WATER_IOR     # used when not rgb
+    absorption: tuple[float, ...] = (0.0,)  # 1/m, one value or one per channel
+    sun_elevation: float = 90.0       # degrees above the horizon
+    sun_azimuth: float = 0.0          # degrees, compass direction of the sun
+    fresnel: bool = True
+    half: bool = False                # store half floats
+
+    def __post_init__(self) -> None:
+        for name in ("ior", "sun_elevation", "sun_azimuth"):
+            if not math.isfinite(getattr(self, name)):
+                raise CausticsError(f"--{name.replace('_', '-')} is not a finite number: "
+                                    "give a real value")
+        if not 8 <= self.map_res <= MAX_MAP_RES:
+            raise CausticsError(f"map resolution {self.map_res} is out of range: use "
+                                f"8 to {MAX_MAP_RES} pixels per tile")
+        if not self.ior > 1.0:
+            raise CausticsError(f"ior {self.ior} must exceed 1 (water is 1.333)")
+        if len(self.absorption) not in (1, self.channels) or not all(
+                math.isfinite(a) and a >= 0 for a in self.absorption):
+            raise CausticsError(f"absorption {self.absorption} must be {self.channels} "
+                                "finite value(s) >= 0 in 1/m, e.g. --absorption 0.05,0.02,0.01")
+        optics.sun_direction(self.sun_elevation, self.sun_azimuth)  # validates
+
+    @property
+    def depth(self) -> float:
+        """Floor depth below the still surface (m); one value for surface and light."""
+        return self.surface.depth
+
+    @property
+    def channels(self) -> int:
+        """1 for mono, 3 for RGB."""
+        return 3 if self.rgb else 1
+
+    @property
+    def channel_names(self) -> tuple[str, ...]:
+        """EXR channel names."""
+        return ("R", "G", "B") if self.rgb else ("Y",)
+
+    @property
+    def pixel_size(self) -> float:
+        """Map pixel side (m)."""
+        return self.surface.tile_size / self.map_res
+
+    def optics(self) -> Optics:
+        """The light path for the renderer."""
+        iors = optics.WATER_IOR_RGB if self.rgb else (self.ior,)
+        absorption = self.absorption * (self.channels // len(self.absorption))
+        return Optics(depth=self.depth, ior=tuple(iors), absorption=tuple(absorption),
+                      sun=optics.sun_direction(self.sun_elevation, self.sun_azimuth),
+                      fresnel=self.fresnel)
+
+    def to_dict(self) -> dict:
+        """JSON-ready parameters, enough to reproduce the bake."""
+        d = asdict(self)
+        d["surface"] = self.surface.to_dict()
+        d["absorption"] = list(self.absorption)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> BakeParams:
+        """Inverse of :meth:`to_dict`."""
+        d = dict(d)
+        d["surface"] = surface.SurfaceParams.from_dict(d["surface"])
+        d["absorption"] = tuple(d["absorption"])
+        return cls(**d)
+
+    def digest(self) -> str:
+        """A short hash of the parameters, stored in every map to recognise it."""
+        text = json.dumps(self.to_dict(), sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class MapRecord:
+    """One baked map: which tile and frame, its file and the floor it covers."""
+
+    tile: int
+    frame: int
+    file: str                          # relative to the bake directory
+    rect: tuple[float, float, float, float]  # x0, y0, x1, y1 (m), tile at (0,0,L,L)
+    pixels: tuple[int, int]            # cols, rows
+    margin_px: int                     # pixels beyond the tile on each side
+    offset_px: tuple[int, int]         # map's top-left pixel minus the tile's (col, row)
+    flux: float                        # total light in the map (sun irradiance x m^2)
+
+
+def map_filename(tile: int, frame: int) -> str:
+    """VFX image-sequence naming: one sequence per tile."""
+    return f"maps/caustic_t{tile:02d}.{frame:04d}.exr"
+
+
+def tile_grid(params: BakeParams, tile_surface: dict[str, np.ndarray]) -> tuple[MapGrid, int,
+                                                                                 tuple[int, int]]:
+    """The map grid of one tile: its light's reach over all frames and channels.
+
+    The map is the tile shifted by the mean refraction shift of an oblique sun
+    (whole pixels, so maps stay on the pool's pixel grid) and widened by the
+    largest lateral displacement of any ray from that shift, plus one pixel.
+    """
+    light = params.optics()
+    size, p, n = params.surface.tile_size, params.pixel_size, params.surface.tile_res
+    lowest = float(tile_surface["height"].min())
+    if lowest <= -params.depth:
+        raise CausticsError(f"depth {params.depth} m does not reach below the wave troughs "
+                            f"(lowest surface point {lowest:.4g} m): every ray would miss the "
+                            f"floor; use --depth greater than {-lowest:.3g}")
+    xy = np.stack(np.meshgrid(np.linspace(0, size, n + 1), np.linspace(size, 0, n + 1)), -1)
+    reach, shift = 0.0, optics.mean_shift(light.sun, light.ior[0], params.depth)
+    for ior in sorted({min(light.ior), max(light.ior)}):
+        shift_c = optics.mean_shift(light.sun, ior, params.depth)
+        hits, _ = optics.floor_hits(xy, tile_surface["height"], tile_surface["grad_x"],
+                                    tile_surface["grad_y"], light.sun, ior, params.depth)
+        reach = max(reach, float(np.abs(hits - xy - shift_c).max()),
+                    float(np.abs(shift_c - shift).max()))
+    margin = math.ceil(reach / p) + 1
+    sx, sy = (int(round(s / p)) for s in shift)
+    offset = (sx - margin, -sy - margin)
+    grid = MapGrid(x0=offset[0] * p, y1=size - offset[1] * p, pixel_size=p,
+                   rows=params.map_res + 2 * margin, cols=params.map_res + 2 * margin)
+    return grid, margin, offset
+
+
+def _existing(out: Path, name: str, digest: str) -> MapRecord | None:
+    """The record of a finished map of this bake, or None if it must be (re)made."""
+    path = out / name
+    if not path.is_file():
+        return None
+    _, attrs = exr.read_exr(path)
+    if attrs.get("caustics:params") != digest:
+        raise CausticsError(f"{path} belongs to a bake with other parameters: choose another "
+                            "--out, or pass --force to replace it")
+    return MapRecord(**json.loads(attrs["caustics:record"]))
+
+
+def _check_manifest(out: Path, digest: str, force: bool) -> None:
+    path = out / "manifest.json"
+    if force or not path.is_file():
+        return
+    try:
+        old = json.loads(path.read_text()).get("params_hash")
+    except (OSError, ValueError, AttributeError):
+        old = None
+    if old != digest:
+        raise CausticsError(f"{out} holds another bake (its manifest.json differs): choose "
+                            "another --out, or pass --force to replace it")
+
+
+def _bake_tile(renderer: CausticRenderer, synth: surface.SurfaceSynthesizer,
+               params: BakeParams, tile: int, out: Path, digest: str,
+               progress: ProgressFn | None, done: int, total: int) -> list[MapRecord]:
+    tile_surface = synth.tile(tile)
+    grid, margin, offset = tile_grid(params, tile_surface)
+    renderer.set_tile((0.0, 0.0, params.surface.tile_size, params.surface.tile_size))
+    light = params.optics()
+    records = []
+    for frame in range(params.surface.frames):
+        image = renderer.render(tile_surface["height"][frame], tile_surface["grad_x"][frame],
+                                tile_surface["grad_y"][frame], grid, light)
+        flux = float(image.sum(dtype=np.float64)) * grid.pixel_size**2 / params.channels
+        rec = MapRecord(tile, frame, map_filename(tile, frame), grid.rect,
+                        (grid.cols, grid.rows), margin, offset, flux)
+        planes = [image] if params.channels == 1 else np.moveaxis(image, -1, 0)
+        exr.write_exr(out / rec.file, dict(zip(params.channel_names, planes, strict=True)),
+                      half=params.half,
+                      attributes={"caustics:params": digest,
+                                  "caustics:record": json.dumps(asdict(rec))})
+        records.append(rec)
+        if progress:
+            progress(done + frame + 1, total, "bake")
+    return records
+
+
+def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
+         progress: ProgressFn | None = None) -> dict:
+    """Bake every tile and frame into ``out``; returns the manifest (also written).
+
+    Maps already in ``out`` from an interrupted run of the same parameters are kept.
+    """
+    digest = params.digest()
+    ensure_dir(out)
+    ensure_dir(out / "maps")
+    _check_manifest(out, digest, force)
+    frames = params.surface.frames
+    total, records = len(BAKED_TILES) * frames, []
+    synth = surface.SurfaceSynthesizer(params.surface)
+    renderer = CausticRenderer(gl, params.surface.tile_res)
+    try:
+        for tile in BAKED_TILES:
+            done = [_existing(out, map_filename(tile, f), digest) if not force else None
+                    for f in range(frames)]
+            if any(r is None for r in done):
+                done = _bake_tile(renderer, synth, params, tile, out, digest, progress,
+                                  len(records), total)
+            records.extend(done)
+    finally:
+        renderer.release()
+    manifest = {"format": FORMAT, "version": FORMAT_VERSION, "params": params.to_dict(),
+                "params_hash": digest, "tile_size": params.surface.tile_size,
+                "pixel_size": params.pixel_size, "frames": frames,
+                "channels": list(params.channel_names), "tiles": list(BAKED_TILES),
+                "maps": [asdict(r) for r in records]}
+    first = [r for r in records if r.frame == 0 and r.tile < PERIODIC_TILE]
+    write_contact_sheet(out / "contact_sheet.png",
+                        [read_map(out, r, params.channel_names) for r in first],
+                        [f"tile {r.tile}" for r in first])
+    write_json_atomic(out / "manifest.json", manifest)
+    return manifest
+
+
+def read_map(out: Path, record: MapRecord | dict, channels: tuple[str, ...]) -> np.ndarray:
+    """A baked map as float32 (rows, cols) or (rows, cols, 3)."""
+    name = record.file if isinstance(record, MapRecord) else record["file"]
+    planes, _ = exr.read_exr(out / name, expect=channels)
+    image = np.stack([planes[c] for c in channels], -1)
+    return image[..., 0] if len(channels) == 1 else image

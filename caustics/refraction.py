@@ -1,0 +1,156 @@
+"""Caustic maps on the GPU: refract every surface triangle onto the floor and add
+its light into a float32 map with ONE, ONE blending (Stam's alpha-buffer pass).
+
+The shaders (glsl/refract.*) implement the piecewise-linear model: per vertex
+Snell refraction, Fresnel transmittance and Beer-Lambert attenuation; per
+triangle its flux (area seen by the sun x mean weight) spread uniformly over its
+refracted image with exact per-pixel coverage.  Maps hold irradiance in units of
+the sun's perpendicular irradiance (see the package docstring).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import moderngl
+import numpy as np
+
+from . import shaders
+from .context import GL
+from .errors import CausticsError
+
+
+@dataclass(frozen=True)
+class Optics:
+    """The light path: one (ior, absorption) pair per output channel."""
+
+    depth: float                        # floor depth below the still surface (m)
+    ior: tuple[float, ...] = (1.333,)   # refractive index per channel
+    absorption: tuple[float, ...] = (0.0,)  # Beer-Lambert coefficient per channel (1/m)
+    sun: tuple[float, float, float] = (0.0, 0.0, -1.0)  # unit travel direction
+    fresnel: bool = True
+
+    @property
+    def channels(self) -> int:
+        """Number of output channels (1 mono, 3 RGB)."""
+        return len(self.ior)
+
+
+@dataclass(frozen=True)
+class MapGrid:
+    """The floor pixels one map covers: north-west corner, pixel size, shape."""
+
+    x0: float            # west edge (m)
+    y1: float            # north edge (m)
+    pixel_size: float    # m
+    rows: int
+    cols: int
+
+    @property
+    def rect(self) -> tuple[float, float, float, float]:
+        """(x0, y0, x1, y1) in metres."""
+        return (self.x0, self.y1 - self.rows * self.pixel_size,
+                self.x0 + self.cols * self.pixel_size, self.y1)
+
+
+def grid_triangles(rows: int, cols: int) -> np.ndarray:
+    """Index triples of a (rows+1) x (cols+1) vertex grid, two triangles per cell:
+    (i,j),(i+1,j),(i,j+1) and (i+1,j),(i+1,j+1),(i,j+1); vertex index i*(cols+1)+j."""
+    i, j = np.mgrid[0:rows, 0:cols]
+    v = (i * (cols + 1) + j).ravel()
+    below, right = v + cols + 1, v + 1
+    return np.stack([np.stack([v, below, right], 1), np.stack([below, below + 1, right], 1)],
+                    1).reshape(-1, 3).astype("u4")
+
+
+def grid_xy(rect: tuple[float, float, float, float], rows: int, cols: int) -> np.ndarray:
+    """World (x, y) of a (rows+1) x (cols+1) vertex grid over ``rect``, row 0 north."""
+    x0, y0, x1, y1 = rect
+    xs = x0 + np.arange(cols + 1) * (x1 - x0) / cols
+    ys = y1 - np.arange(rows + 1) * (y1 - y0) / rows
+    x, y = np.meshgrid(xs, ys)
+    return np.stack([x, y], -1).astype("f4")
+
+
+class CausticRenderer:
+    """Renders caustic maps for one surface-grid size on one GL context.
+
+    The surface is a (rows+1) x (cols+1) vertex grid (a tile: rows = cols = N; a
+    whole pool for the direct path).  The vertex (x, y) and triangle indices are
+    uploaded once per surface rectangle; each call uploads only the frame's
+    heights and gradients.
+    """
+
+    def __init__(self, gl: GL, rows: int, cols: int | None = None) -> None:
+        self.ctx = gl.ctx
+        self.rows, self.cols = rows, rows if cols is None else cols
+        self.prog = shaders.program(self.ctx, "refract.vert", "refract.frag", "refract.geom")
+        vertices = (self.rows + 1) * (self.cols + 1)
+        self.xy = self.ctx.buffer(reserve=vertices * 8)
+        self.surface = self.ctx.buffer(reserve=vertices * 12)
+        self.index = self.ctx.buffer(grid_triangles(self.rows, self.cols).tobytes())
+        self.vao = self.ctx.vertex_array(
+            self.prog, [(self.xy, "2f", "in_xy"), (self.surface, "3f", "in_surface")],
+            index_buffer=self.index, index_element_size=4)
+        self._rect: tuple[float, ...] | None = None
+        self._targets: dict[tuple[int, int, int], moderngl.Framebuffer] = {}
+
+    def _framebuffer(self, rows: int, cols: int, components: int) -> moderngl.Framebuffer:
+        key = (rows, cols, components)
+        if key not in self._targets:
+            limit = self.ctx.info["GL_MAX_TEXTURE_SIZE"]
+            if max(rows, cols) > limit:
+                raise CausticsError(f"map of {cols}x{rows} pixels exceeds this GL's limit of "
+                                    f"{limit}: lower --map-res or the margin (depth, slopes)")
+            rb = self.ctx.renderbuffer((cols, rows), components, dtype="f4")
+            self._targets[key] = self.ctx.framebuffer(color_attachments=[rb])
+        return self._targets[key]
+
+    def set_tile(self, rect: tuple[float, float, float, float]) -> None:
+        """World rectangle (x0, y0, x1, y1) of the surface about to be rendered."""
+        if rect != self._rect:
+            self.xy.write(grid_xy(rect, self.rows, self.cols).tobytes())
+            self._rect = rect
+
+    def render(self, height: np.ndarray, grad_x: np.ndarray, grad_y: np.ndarray,
+               grid: MapGrid, optics: Optics) -> np.ndarray:
+        """One caustic map (rows, cols) or (rows, cols, channels), float32 irradiance.
+
+        ``height`` (m) and the world gradients are (rows+1, cols+1) arrays over the
+        rectangle set with :meth:`set_tile`.
+        """
+        self.surface.write(np.stack([height, grad_x, grad_y], -1).astype("f4").tobytes())
+        comps = 1 if optics.channels == 1 else 4
+        fbo = self._framebuffer(grid.rows, grid.cols, comps)
+        fbo.use()
+        self.ctx.viewport = (0, 0, grid.cols, grid.rows)
+        fbo.clear(0.0, 0.0, 0.0, 0.0)
+        self.ctx.enable(moderngl.BLEND)
+        self.ctx.blend_func = moderngl.ONE, moderngl.ONE
+        self._set_uniforms(grid, optics)
+        for channel, (ior, absorption) in enumerate(zip(optics.ior, optics.absorption,
+                                                        strict=True)):
+            self.prog["u_ior"].value = ior
+            self.prog["u_absorption"].value = absorption
+            self.prog["u_channel"].value = channel
+            self.vao.render(moderngl.TRIANGLES)
+        data = np.frombuffer(fbo.read(components=comps, dtype="f4"), dtype="f4")
+        image = data.reshape(grid.rows, grid.cols, comps)
+        return image[..., 0].copy() if optics.channels == 1 else image[..., :3].copy()
+
+    def _set_uniforms(self, grid: MapGrid, optics: Optics) -> None:
+        values = {"u_sun_dir": tuple(optics.sun), "u_depth": optics.depth,
+                  "u_fresnel": optics.fresnel, "u_map_origin": (grid.x0, grid.y1),
+                  "u_pixel_size": grid.pixel_size, "u_map_pixels": (grid.cols, grid.rows)}
+        for name, value in values.items():
+            if name in self.prog:  # the linker drops uniforms a stage does not use
+                self.prog[name].value = value
+
+    def release(self) -> None:
+        """Free the GL objects."""
+        for fbo in self._targets.values():
+            for attachment in fbo.color_attachments:
+                attachment.release()
+            fbo.release()
+        for obj in (self.vao, self.index, self.surface, self.xy, self.prog):
+            obj.release()
