@@ -187,29 +187,55 @@ def _check_manifest(out: Path, digest: str, force: bool) -> None:
                             "another --out, or pass --force to replace it")
 
 
-def _bake_tile(renderer: CausticRenderer, synth: surface.SurfaceSynthesizer,
-               params: BakeParams, tile: int, out: Path, digest: str,
-               progress: ProgressFn | None, done: int, total: int) -> list[MapRecord]:
-    tile_surface = synth.tile(tile)
-    grid, margin, offset = tile_grid(params, tile_surface)
-    renderer.set_tile((0.0, 0.0, params.surface.tile_size, params.surface.tile_size))
-    light = params.optics()
-    records = []
-    for frame in range(params.surface.frames):
-        image = renderer.render(tile_surface["height"][frame], tile_surface["grad_x"][frame],
-                                tile_surface["grad_y"][frame], grid, light)
-        flux = float(image.sum(dtype=np.float64)) * grid.pixel_size**2 / params.channels
+class _Baker:
+    """One bake in progress: the GL renderer, the surface synthesiser, the output."""
+
+    def __init__(self, gl: GL, params: BakeParams, out: Path, force: bool,
+                 progress: ProgressFn | None) -> None:
+        self.params, self.out, self.force, self.progress = params, out, force, progress
+        self.digest = params.digest()
+        self.synth = surface.SurfaceSynthesizer(params.surface)
+        self.renderer = CausticRenderer(gl, params.surface.tile_res)
+        self.total = len(BAKED_TILES) * params.surface.frames
+        self.count = 0
+
+    def tile(self, tile: int) -> list[MapRecord]:
+        """All frames of one tile; finished maps of this bake are kept, not redone."""
+        frames = range(self.params.surface.frames)
+        records = [None if self.force else _existing(self.out, map_filename(tile, f),
+                                                      self.digest) for f in frames]
+        if any(r is None for r in records):
+            tile_surface = self.synth.tile(tile)
+            grid, margin, offset = tile_grid(self.params, tile_surface)
+            for f in frames:
+                if records[f] is None:
+                    frame = {k: v[f] for k, v in tile_surface.items()}
+                    records[f] = self._render(tile, f, frame, grid, margin, offset)
+                self._tick()
+        else:
+            self.count += len(records) - 1
+            self._tick()
+        return records
+
+    def _render(self, tile: int, frame: int, frame_surface: dict[str, np.ndarray],
+                grid: MapGrid, margin: int, offset: tuple[int, int]) -> MapRecord:
+        p = self.params
+        self.renderer.set_tile((0.0, 0.0, p.surface.tile_size, p.surface.tile_size))
+        image = self.renderer.render(frame_surface["height"], frame_surface["grad_x"],
+                                     frame_surface["grad_y"], grid, p.optics())
+        flux = float(image.sum(dtype=np.float64)) * grid.pixel_size**2 / p.channels
         rec = MapRecord(tile, frame, map_filename(tile, frame), grid.rect,
                         (grid.cols, grid.rows), margin, offset, flux)
-        planes = [image] if params.channels == 1 else np.moveaxis(image, -1, 0)
-        exr.write_exr(out / rec.file, dict(zip(params.channel_names, planes, strict=True)),
-                      half=params.half,
-                      attributes={"caustics:params": digest,
-                                  "caustics:record": json.dumps(asdict(rec))})
-        records.append(rec)
-        if progress:
-            progress(done + frame + 1, total, "bake")
-    return records
+        planes = [image] if p.channels == 1 else np.moveaxis(image, -1, 0)
+        exr.write_exr(self.out / rec.file, dict(zip(p.channel_names, planes, strict=True)),
+                      half=p.half, attributes={"caustics:params": self.digest,
+                                               "caustics:record": json.dumps(asdict(rec))})
+        return rec
+
+    def _tick(self) -> None:
+        self.count += 1
+        if self.progress:
+            self.progress(self.count, self.total, "bake")
 
 
 def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
@@ -218,24 +244,15 @@ def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
 
     Maps already in ``out`` from an interrupted run of the same parameters are kept.
     """
-    digest = params.digest()
     ensure_dir(out)
     ensure_dir(out / "maps")
-    _check_manifest(out, digest, force)
-    frames = params.surface.frames
-    total, records = len(BAKED_TILES) * frames, []
-    synth = surface.SurfaceSynthesizer(params.surface)
-    renderer = CausticRenderer(gl, params.surface.tile_res)
+    _check_manifest(out, params.digest(), force)
+    baker = _Baker(gl, params, out, force, progress)
     try:
-        for tile in BAKED_TILES:
-            done = [_existing(out, map_filename(tile, f), digest) if not force else None
-                    for f in range(frames)]
-            if any(r is None for r in done):
-                done = _bake_tile(renderer, synth, params, tile, out, digest, progress,
-                                  len(records), total)
-            records.extend(done)
+        records = [r for tile in BAKED_TILES for r in baker.tile(tile)]
     finally:
-        renderer.release()
+        baker.renderer.release()
+    digest, frames = baker.digest, params.surface.frames
     manifest = {"format": FORMAT, "version": FORMAT_VERSION, "params": params.to_dict(),
                 "params_hash": digest, "tile_size": params.surface.tile_size,
                 "pixel_size": params.pixel_size, "frames": frames,
@@ -246,7 +263,7 @@ def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
                         [read_map(out, r, params.channel_names) for r in first],
                         [f"tile {r.tile}" for r in first])
     write_json_atomic(out / "manifest.json", manifest)
-    return manifest
+    return json.loads(json.dumps(manifest))  # exactly what the file holds
 
 
 def read_map(out: Path, record: MapRecord | dict, channels: tuple[str, ...]) -> np.ndarray:

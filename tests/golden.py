@@ -1,0 +1,69 @@
+"""Golden images: stored references in assets/golden and the comparison that checks them.
+
+Regenerate (only after a deliberate change of the model, and say why in the
+commit):  .venv/bin/python -m tests.golden
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from caustics import exr
+from caustics.bake import BakeParams, bake, read_map
+from caustics.context import create_context
+from caustics.png import to_png_array, tonemap, write_png
+from caustics.surface import SurfaceParams
+from caustics.water import WaterParams
+
+GOLDEN = Path(__file__).resolve().parents[1] / "assets" / "golden"
+# A small bake: every stage (noise, kernel, refraction, coverage) shapes its maps.
+SMALL_BAKE = BakeParams(
+    surface=SurfaceParams(tile_res=24, kernel_half_width=6, frames=6, seed=11, depth=1.0,
+                          water=WaterParams(amplitude=0.004, min_wavelength=0.1,
+                                            max_wavelength=0.45, loop_seconds=1.0)),
+    map_res=32)
+GOLDEN_MAPS = ((5, 1), (16, 4))  # (tile, frame): an Ammann tile and the periodic one
+
+
+def golden_path(tile: int, frame: int) -> Path:
+    return GOLDEN / f"bake_small_t{tile:02d}.{frame:04d}.exr"
+
+
+def compare(actual: np.ndarray, golden: Path, rel_l1: float, rel_max: float) -> None:
+    """Assert ``actual`` matches the stored image; on failure write actual, expected
+    and diff images (EXR and PNG) and name them in the assertion message."""
+    planes, _ = exr.read_exr(golden)
+    expected = planes["Y"]
+    scale = float(np.abs(expected).max())
+    l1 = float(np.abs(actual - expected).sum() / np.abs(expected).sum()) \
+        if actual.shape == expected.shape else np.inf
+    worst = float(np.abs(actual - expected).max() / scale) if np.isfinite(l1) else np.inf
+    if l1 <= rel_l1 and worst <= rel_max:
+        return
+    folder = Path(tempfile.mkdtemp(prefix="caustics-golden-"))
+    paths = []
+    for name, image in (("actual", actual), ("expected", expected),
+                        ("diff", np.abs(actual - expected) if np.isfinite(l1) else actual)):
+        paths.append(exr.write_exr(folder / f"{name}.exr", {"Y": image}))
+        paths.append(write_png(folder / f"{name}.png", to_png_array(tonemap(image))))
+    raise AssertionError(f"{golden.name}: relative L1 {l1:.3g} (limit {rel_l1}), max "
+                         f"{worst:.3g} of peak (limit {rel_max}); images: "
+                         + ", ".join(map(str, paths)))
+
+
+def regenerate() -> None:
+    """Bake SMALL_BAKE and store the golden maps."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        manifest = bake(create_context(), SMALL_BAKE, out)
+        for tile, frame in GOLDEN_MAPS:
+            record = next(r for r in manifest["maps"] if (r["tile"], r["frame"]) == (tile, frame))
+            exr.write_exr(golden_path(tile, frame), {"Y": read_map(out, record, ("Y",))})
+            print(golden_path(tile, frame))
+
+
+if __name__ == "__main__":
+    regenerate()
