@@ -13,6 +13,8 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -21,7 +23,7 @@ import numpy as np
 from . import exr, optics, surface
 from .atomic import ensure_dir, write_json_atomic
 from .contact_sheet import write_contact_sheet
-from .context import GL
+from .context import GL, create_context
 from .errors import CausticsError
 from .progress import ProgressFn
 from .refraction import CausticRenderer, MapGrid, Optics
@@ -238,21 +240,50 @@ class _Baker:
             self.progress(self.count, self.total, "bake")
 
 
+_worker: _Baker | None = None  # the bake of one worker process
+
+
+def _start_worker(backend: str, params: BakeParams, out: Path, force: bool) -> None:
+    global _worker
+    _worker = _Baker(create_context(backend), params, out, force, None)
+
+
+def _worker_tile(tile: int) -> list[MapRecord]:
+    return _worker.tile(tile)
+
+
+def _bake_records(gl: GL, params: BakeParams, out: Path, force: bool,
+                  progress: ProgressFn | None, jobs: int) -> list[MapRecord]:
+    if jobs == 1:
+        baker = _Baker(gl, params, out, force, progress)
+        try:
+            return [r for tile in BAKED_TILES for r in baker.tile(tile)]
+        finally:
+            baker.renderer.release()
+    # Each worker has its own GL context: spawned, never forked from a live one.
+    records, total = [], len(BAKED_TILES) * params.surface.frames
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_start_worker,
+                             initargs=(gl.backend, params, out, force)) as pool:
+        for tile_records in pool.map(_worker_tile, BAKED_TILES):
+            records.extend(tile_records)
+            if progress:
+                progress(len(records), total, "bake")
+    return records
+
+
 def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
-         progress: ProgressFn | None = None) -> dict:
+         progress: ProgressFn | None = None, jobs: int = 1) -> dict:
     """Bake every tile and frame into ``out``; returns the manifest (also written).
 
+    ``jobs`` > 1 bakes tiles in that many worker processes (identical results).
     Maps already in ``out`` from an interrupted run of the same parameters are kept.
     """
     ensure_dir(out)
     ensure_dir(out / "maps")
-    _check_manifest(out, params.digest(), force)
-    baker = _Baker(gl, params, out, force, progress)
-    try:
-        records = [r for tile in BAKED_TILES for r in baker.tile(tile)]
-    finally:
-        baker.renderer.release()
-    digest, frames = baker.digest, params.surface.frames
+    digest, frames = params.digest(), params.surface.frames
+    _check_manifest(out, digest, force)
+    records = _bake_records(gl, params, out, force, progress, jobs)
     manifest = {"format": FORMAT, "version": FORMAT_VERSION, "params": params.to_dict(),
                 "params_hash": digest, "tile_size": params.surface.tile_size,
                 "pixel_size": params.pixel_size, "frames": frames,

@@ -207,3 +207,10 @@ def test_unwritable_out_is_a_clear_error(tmp_path):
     assert code == 2
     assert str(blocker) in err and "--out" in err and len(err.splitlines()) == 1, err
     assert blocker.read_text() == "not a folder"
+
+
+def test_jobs_give_identical_files(gl, small, tmp_path):
+    out, manifest = small
+    assert bake(gl, SMALL_BAKE, tmp_path, jobs=2) == manifest
+    for rec in manifest["maps"]:
+        assert (tmp_path / rec["file"]).read_bytes() == (out / rec["file"]).read_bytes()

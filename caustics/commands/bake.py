@@ -48,6 +48,8 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     light.add_argument("--no-fresnel", dest="fresnel", action="store_false",
                        help="ignore the Fresnel reflection loss at the surface")
     p.add_argument("--half", action="store_true", help="store half-float EXRs")
+    p.add_argument("--jobs", type=positive_int, default=1,
+                   help="worker processes, each with its own GL context (same results)")
     p.add_argument("--force", action="store_true",
                    help="replace a different bake already in --out")
     add_surface_arguments(p)
@@ -64,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     progress.message(f"bake: {args.out}: {params.surface.frames} frames, RMS height "
                      f"{params.surface.amplitude * 1000:.3g} mm, depth {params.depth} m")
     manifest = bake(create_context(args.gl), params, args.out, force=args.force,
-                    progress=progress)
+                    progress=progress, jobs=args.jobs)
     progress.message(f"bake: wrote {len(manifest['maps'])} maps, {args.out / 'manifest.json'} "
                      f"and {args.out / 'contact_sheet.png'}")
     return 0
