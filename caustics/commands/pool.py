@@ -1,0 +1,63 @@
+"""``caustics pool --bake DIR --size 8x5``: the pool floor's caustics and water surface."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..context import create_context
+from ..pool import PoolOptions, load_bake, make_pool, parse_frames
+from ..progress import Progress
+from ._args import size
+
+
+def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
+    """Add the ``pool`` subcommand."""
+    p = sub.add_parser("pool", parents=parents, help="composite baked tiles into a pool floor",
+                       description="Lay the baked tiles along an aperiodic Wang tiling of "
+                       "WxH tiles, sum every tile's caustic map (with the light it throws "
+                       "onto its neighbours) for every frame, and write the floor (EXR, PNG, "
+                       "looping GIF), the water surface (height and normal EXRs) and "
+                       "manifest.json.  Prints the floor's repetition measure.")
+    p.add_argument("--bake", type=Path, required=True, metavar="DIR",
+                   help="a folder made by caustics bake")
+    p.add_argument("--size", type=size, default=(8, 5), metavar="WxH",
+                   help="tiles across (east) and down (south) (default 8x5)")
+    p.add_argument("--seed", type=int, default=0, help="tiling seed (ignored with --periodic)")
+    p.add_argument("--frames", default=None, metavar="SEL",
+                   help="frames to make, e.g. 0, 0-15, 0,4,8 (default: all, so it loops)")
+    p.add_argument("--periodic", action="store_true",
+                   help="repeat one tile instead (the paper's periodic comparison)")
+    p.add_argument("--direct", action="store_true",
+                   help="reference path: refract the whole pool surface in one pass "
+                   "instead of compositing the baked maps")
+    p.add_argument("--out", type=Path, default=Path("pool"), metavar="DIR",
+                   help="output folder (default: ./pool)")
+    p.add_argument("--png-bits", type=int, choices=(8, 16), default=8,
+                   help="bits per PNG sample")
+    p.add_argument("--preview", choices=("gif", "none"), default="gif",
+                   help="looping preview of the floor (default gif)")
+    p.add_argument("--no-surface", dest="surface", action="store_false",
+                   help="skip the water-surface height and normal EXRs")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Check the bake and the selection, make the pool, print where it is."""
+    bake = load_bake(args.bake)
+    frames = parse_frames(args.frames, bake.frames) if args.frames is not None else None
+    options = PoolOptions(size=args.size, seed=args.seed, frames=frames,
+                          periodic=args.periodic, direct=args.direct, png_bits=args.png_bits,
+                          preview=args.preview == "gif", surface=args.surface)
+    progress = Progress(quiet=args.quiet)
+    width, height = args.size
+    progress.message(f"pool: {width}x{height} {'periodic' if args.periodic else 'aperiodic'} "
+                     f"tiles from {args.bake}, {len(frames or range(bake.frames))} frames")
+    manifest = make_pool(create_context(args.gl), bake, args.out, options, progress)
+    value = manifest["repetition"]["value"]
+    # A result, not progress: printed even with --quiet.
+    print(f"repetition {'n/a' if value is None else f'{value:.4f}'} (lag-one-tile "
+          "autocorrelation of the floor: 1 = repeats every tile, 0 = none)")
+    progress.message(f"pool: wrote {len(manifest['files'])} frames and "
+                     f"{args.out / 'manifest.json'}")
+    return 0

@@ -1,0 +1,353 @@
+"""The pool: compositing baked maps along a tiling, its exports, and bad bakes."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from caustics import cli, exr, png, tiling
+from caustics.bake import BakeParams, bake
+from caustics.errors import CausticsError
+from caustics.pool import PoolOptions, load_bake, make_pool, parse_frames
+from caustics.surface import SurfaceParams, SurfaceSynthesizer
+from caustics.water import WaterParams
+
+TILE_PX = 32     # map_res: floor pixels per tile
+TILE_RES = 16    # surface lattice steps per tile
+FRAMES = 32
+
+
+def small_params(rgb: bool = False, frames: int = FRAMES) -> BakeParams:
+    """A bake small enough for CPU GL, with real caustics (contrast ~0.7, folds),
+    frames close enough in time (1/16 s) that consecutive ones are alike, and
+    enough of them that border statistics average over many noise samples."""
+    water = WaterParams(amplitude=0.008, loop_seconds=frames / 16, min_wavelength=0.15,
+                        max_wavelength=0.6)
+    surface = SurfaceParams(tile_size=1.0, tile_res=TILE_RES, kernel_half_width=4,
+                            frames=frames, depth=0.75, water=water)
+    return BakeParams(surface=surface, map_res=TILE_PX, rgb=rgb)
+
+
+@pytest.fixture(scope="module")
+def baked(gl, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("bake")
+    bake(gl, small_params(), out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def pools(gl, baked, tmp_path_factory):
+    """Pools made once for several tests: name -> (folder, manifest)."""
+    root = tmp_path_factory.mktemp("pools")
+    source = load_bake(baked)
+    quick = {"preview": False, "surface": False}
+    made = {}
+    for name, options in {
+        "composite": PoolOptions(size=(4, 3), seed=1, **quick),
+        "direct": PoolOptions(size=(4, 3), seed=1, direct=True, **quick),
+        "aperiodic": PoolOptions(size=(6, 6), **quick),
+        "periodic": PoolOptions(size=(6, 6), periodic=True, **quick),
+    }.items():
+        made[name] = (root / name, make_pool(gl, source, root / name, options))
+    return made
+
+
+def floor(folder: Path, frame: int) -> np.ndarray:
+    return exr.read_exr(folder / f"floor.{frame:04d}.exr")[0]["Y"].astype(np.float64)
+
+
+def write_evidence(folder: Path, **images: np.ndarray) -> list[str]:
+    """EXRs of the compared images, for a person to look at after a failure."""
+    folder.mkdir(parents=True, exist_ok=True)
+    return [str(exr.write_exr(folder / f"{name}.exr", {"Y": image.astype(np.float32)}))
+            for name, image in images.items()]
+
+
+def cpu_composite(source, tiles: np.ndarray, frame: int) -> tuple[np.ndarray, float]:
+    """Independent numpy sum of the placed maps: (floor, light outside the floor)."""
+    pad = 4 * TILE_PX
+    rows, cols = tiles.shape
+    canvas = np.zeros((rows * TILE_PX + 2 * pad, cols * TILE_PX + 2 * pad))
+    for (r, c), t in np.ndenumerate(tiles):
+        image, record = source.read(int(t), frame), source.records[int(t), frame]
+        y, x = pad + r * TILE_PX + record.offset_px[1], pad + c * TILE_PX + record.offset_px[0]
+        canvas[y: y + image.shape[0], x: x + image.shape[1]] += image
+    inner = canvas[pad:-pad, pad:-pad]
+    p2 = source.params.pixel_size ** 2
+    return inner, (canvas.sum() - inner.sum()) * p2
+
+
+# --- correctness ------------------------------------------------------------------
+
+
+def test_composite_equals_direct_render(pools, tmp_path):
+    """Summing the oversized tile maps equals refracting the whole pool surface at
+    once, on the same pixel grid (so the light thrown across borders is right).
+
+    Both run the same float32 exact-coverage pass, on differently rounded
+    coordinates; near-degenerate triangle images (folds) amplify that rounding,
+    so a few pixels in a thousand differ by up to 1.6e-3 of the mean over these
+    32 frames (the rest by < 1e-4): the bound is 2e-3, and 1e-5 in L1.
+    """
+    (comp, _), (direct, _) = pools["composite"], pools["direct"]
+    for frame in range(FRAMES):
+        actual, expected = floor(comp, frame), floor(direct, frame)
+        diff = np.abs(actual - expected)
+        worst, l1 = diff.max() / expected.mean(), diff.sum() / expected.sum()
+        if worst > 2e-3 or l1 > 1e-5:
+            paths = write_evidence(tmp_path / f"frame{frame}", actual=actual,
+                                   expected=expected, diff=diff)
+            print("composite vs direct:", *paths)
+        assert worst <= 2e-3 and l1 <= 1e-5, (frame, worst, l1)
+
+
+def test_composite_sums_the_placed_maps_and_accounts_for_lost_light(pools, baked):
+    """The GL sum equals an independent numpy placement of the maps, and the floor's
+    light = light of the used maps - light outside the floor (the recorded loss)."""
+    folder, manifest = pools["composite"]
+    source, tiles = load_bake(baked), np.array(manifest["tiling"])
+    p2 = source.params.pixel_size ** 2
+    for record in manifest["files"]:
+        frame = record["frame"]
+        expected, outside = cpu_composite(source, tiles, frame)
+        actual = floor(folder, frame)
+        np.testing.assert_allclose(actual, expected, rtol=1e-5, atol=1e-6 * expected.max())
+        used = sum(source.records[int(t), frame].flux for t in tiles.ravel())
+        assert record["flux_in"] == pytest.approx(used, rel=1e-12)
+        assert outside > 1e-3 * used, "the test pool must lose light over its edge"
+        assert record["flux_lost"] == pytest.approx(outside, rel=1e-4)
+        assert actual.sum() * p2 == pytest.approx(used - record["flux_lost"], rel=1e-5)
+        assert record["flux_total"] == pytest.approx(actual.sum() * p2, rel=1e-6)
+
+
+def test_direct_loses_the_same_light(pools):
+    """The direct render also crops at the floor's edge: same totals per frame."""
+    comp, direct = pools["composite"][1]["files"], pools["direct"][1]["files"]
+    for a, b in zip(comp, direct, strict=True):
+        assert b["flux_total"] == pytest.approx(a["flux_total"], rel=1e-5)
+        assert b["flux_lost"] == pytest.approx(a["flux_lost"], rel=1e-3)
+
+
+def border_statistics(folder: Path) -> tuple[list[float], list[float]]:
+    """Per axis (x, y): mean |step| between the two pixels straddling internal tile
+    borders / mean |step| between pixels inside tiles; and mean brightness of the
+    pixel lines next to internal borders / the mean, away from the floor's edge."""
+    images = [floor(folder, f) for f in range(FRAMES)]
+    steps, brightness = [], []
+    for axis in (0, 1):
+        views = [im if axis == 0 else im.T for im in images]
+        diffs = [np.abs(np.diff(v, axis=1)) for v in views]
+        border = np.zeros(diffs[0].shape[1], bool)
+        border[TILE_PX - 1:: TILE_PX] = True
+        steps.append(np.mean([d[:, border] for d in diffs]) / np.mean([d[:, ~border]
+                                                                       for d in diffs]))
+        # The outer ring of tiles gets no light from beyond the pool; leave it out.
+        inner = [v[TILE_PX:-TILE_PX, TILE_PX:-TILE_PX] for v in views]
+        near = np.isin(np.arange(inner[0].shape[1]) % TILE_PX, (0, TILE_PX - 1))
+        brightness.append(np.mean([v[:, near].mean() / v.mean() for v in inner]))
+    return steps, brightness
+
+
+def test_tile_borders_are_seamless(pools):
+    """No step and no brightness change at tile borders.
+
+    Bounds: every border of one edge colour carries the same noise strip and the
+    Ammann set has only 6 colours, so border statistics sample few independent
+    strips and scatter with the bake's noise seed (seeds 0-5 of this bake: step
+    ratio 0.87 to 1.11, brightness 0.97 to 1.06); this bake gives 0.87 and 1.04
+    (steps), 0.99 and 1.01 (brightness).  Seams go outside the bounds: maps
+    flipped north-south give a step ratio of 1.26, every other tile one pixel
+    east 1.34 (south 1.87), maps cropped to their tile (no light thrown onto
+    the neighbours) brightness 0.77.
+    """
+    steps, brightness = border_statistics(pools["aperiodic"][0])
+    assert all(0.8 <= s <= 1.15 for s in steps), steps
+    assert all(0.93 <= b <= 1.07 for b in brightness), brightness
+
+
+def test_aperiodic_pool_repeats_far_less_than_periodic(pools, capsys):
+    aperiodic = pools["aperiodic"][1]["repetition"]["value"]
+    periodic = pools["periodic"][1]["repetition"]["value"]
+    assert periodic > 0.95, periodic          # one tile repeated: the floor repeats
+    assert aperiodic < 0.5 * periodic, (aperiodic, periodic)
+
+
+def test_sequence_loops_smoothly(pools):
+    """Last frame -> first frame changes no more than any other consecutive pair."""
+    folder = pools["aperiodic"][0]
+    images = [floor(folder, f) for f in range(FRAMES)]
+    steps = [np.abs(images[(f + 1) % FRAMES] - images[f]).mean() for f in range(FRAMES)]
+    # This gives 1.05; frames two or more apart differ 1.23x to 1.56x more than
+    # neighbours, so a loop that skips or repeats a frame fails.
+    assert 0.85 * np.median(steps[:-1]) <= steps[-1] <= 1.15 * np.median(steps[:-1]), steps
+
+
+def test_rgb_bake_composites_every_channel(gl, tmp_path):
+    out = tmp_path / "bake"
+    bake(gl, small_params(rgb=True, frames=4), out)
+    source = load_bake(out)
+    manifest = make_pool(gl, source, tmp_path / "pool", PoolOptions(size=(3, 2), frames=[1],
+                                                                    preview=False))
+    planes = exr.read_exr(tmp_path / "pool" / "floor.0001.exr", expect=("R", "G", "B"))[0]
+    tiles = np.array(manifest["tiling"])
+    for k, name in enumerate("RGB"):
+        pad = 4 * TILE_PX
+        canvas = np.zeros((2 * TILE_PX + 2 * pad, 3 * TILE_PX + 2 * pad))
+        for (r, c), t in np.ndenumerate(tiles):
+            image, record = source.read(int(t), 1)[..., k], source.records[int(t), 1]
+            y, x = pad + r * TILE_PX + record.offset_px[1], pad + c * TILE_PX + record.offset_px[0]
+            canvas[y: y + image.shape[0], x: x + image.shape[1]] += image
+        np.testing.assert_allclose(planes[name], canvas[pad:-pad, pad:-pad], rtol=1e-5,
+                                   atol=1e-6)
+    assert not np.allclose(planes["R"], planes["B"], rtol=1e-3)
+
+
+# --- the command and its exports ---------------------------------------------------
+
+
+def test_cli_writes_floor_surface_preview_and_manifest(baked, tmp_path, capsys):
+    out = tmp_path / "pool"
+    assert cli.main(["pool", "--bake", str(baked), "--size", "3x2", "--out", str(out),
+                     "--png-bits", "16", "--quiet"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert any(line.startswith("repetition ") for line in lines), lines
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["frames"] == list(range(FRAMES)) and manifest["world_size"] == [3.0, 2.0]
+    assert np.array(manifest["tiling"]).shape == (2, 3)
+    assert tiling.mismatches(np.array(manifest["tiling"])) == []
+    assert manifest["bake"]["params_hash"] == BakeParams.from_dict(
+        manifest["bake"]["params"]).digest()
+    for record in manifest["files"]:
+        for key in ("floor_exr", "floor_png", "surface_height", "surface_normal"):
+            assert (out / record[key]).is_file(), record[key]
+    # One exposure for the whole sequence, frame 0's: any frame's PNG is that frame
+    # tone-mapped with it.
+    assert manifest["exposure"] == pytest.approx(png.auto_exposure(floor(out, 0)), rel=1e-6)
+    last = manifest["files"][-1]
+    expected = png.to_png_array(png.tonemap(floor(out, last["frame"]), manifest["exposure"]), 16)
+    with Image.open(out / last["floor_png"]) as image:
+        assert image.size == (3 * TILE_PX, 2 * TILE_PX)
+        np.testing.assert_array_equal(np.asarray(image).astype(np.uint16), expected)
+    with Image.open(out / "floor_preview.gif") as gif:
+        assert gif.n_frames == FRAMES and gif.info["loop"] == 0
+
+
+def test_surface_export_is_the_pool_of_surface_tiles(gl, baked, tmp_path):
+    source = load_bake(baked)
+    manifest = make_pool(gl, source, tmp_path, PoolOptions(size=(3, 2), seed=4, frames=[2, 5],
+                                                            preview=False))
+    tiles, n = np.array(manifest["tiling"]), TILE_RES
+    synth = SurfaceSynthesizer(source.params.surface)
+    for frame in (2, 5):
+        height = exr.read_exr(tmp_path / f"surface_height.{frame:04d}.exr")[0]["height"]
+        normal = exr.read_exr(tmp_path / f"surface_normal.{frame:04d}.exr")[0]
+        assert height.shape == (2 * n + 1, 3 * n + 1)
+        for (r, c), t in np.ndenumerate(tiles):
+            tile = synth.tile(int(t))
+            np.testing.assert_array_equal(height[r * n: r * n + n + 1, c * n: c * n + n + 1],
+                                          tile["height"][frame].astype(np.float32))
+            nx = normal["X"][r * n: r * n + n + 1, c * n: c * n + n + 1]
+            np.testing.assert_allclose(nx * np.sqrt(1 + tile["grad_x"][frame] ** 2
+                                                    + tile["grad_y"][frame] ** 2),
+                                       -tile["grad_x"][frame], atol=1e-6)
+        length = np.sqrt(normal["X"] ** 2 + normal["Y"] ** 2 + normal["Z"] ** 2)
+        np.testing.assert_allclose(length, 1.0, atol=1e-6)
+    assert sorted(p.name for p in tmp_path.glob("floor.*.exr")) == ["floor.0002.exr",
+                                                                    "floor.0005.exr"]
+
+
+def test_same_seed_gives_identical_bytes(gl, baked, tmp_path):
+    source = load_bake(baked)
+    runs = {}
+    for name, seed in (("a", 7), ("b", 7), ("c", 8)):
+        options = PoolOptions(size=(3, 3), seed=seed, frames=[0], preview=False, surface=False)
+        runs[name] = make_pool(gl, source, tmp_path / name, options)
+    same = [(tmp_path / name / "floor.0000.exr").read_bytes() for name in "abc"]
+    assert same[0] == same[1]
+    assert runs["a"]["tiling"] == runs["b"]["tiling"]
+    assert runs["a"]["tiling"] != runs["c"]["tiling"] and same[0] != same[2]
+
+
+@pytest.mark.parametrize("text,frames", [("0", [0]), ("0-3", [0, 1, 2, 3]),
+                                         ("0,4,6", [0, 4, 6]), ("5, 1-2", [1, 2, 5]),
+                                         ("3-3,3", [3])])
+def test_frame_selection(text, frames):
+    assert parse_frames(text, FRAMES) == frames
+
+
+@pytest.mark.parametrize("text,message", [(f"{FRAMES}", "out of range"),
+                                          (f"2-{FRAMES + 5}", "out of range"),
+                                          ("3-1", "backwards"), ("a", "malformed"),
+                                          ("", "malformed"), ("-1", "malformed"),
+                                          ("1,,2", "malformed")])
+def test_bad_frame_selection(text, message):
+    with pytest.raises(CausticsError, match=message):
+        parse_frames(text, FRAMES)
+
+
+# --- bad bakes ---------------------------------------------------------------------
+
+
+def _manifest_edit(**changes):
+    def edit(folder: Path) -> None:
+        doc = json.loads((folder / "manifest.json").read_text())
+        doc.update(changes)
+        (folder / "manifest.json").write_text(json.dumps(doc))
+    return edit
+
+
+def _rewrite_map(transform):
+    """Replace a map of a tile the pool uses (4x3, seed 0, frame 0) with a transformed one."""
+    def edit(folder: Path) -> None:
+        name = f"maps/caustic_t{int(tiling.aperiodic(4, 3, 0)[0, 0]):02d}.0000.exr"
+        planes, attrs = exr.read_exr(folder / name)
+        channels, attributes = transform({"Y": planes["Y"]}, attrs)
+        exr.write_exr(folder / name, channels, attributes=attributes)
+    return edit
+
+
+BAD_BAKES = {
+    "missing": (lambda folder: shutil.rmtree(folder), "not found"),
+    "no manifest": (lambda folder: (folder / "manifest.json").unlink(), "no manifest.json"),
+    "corrupt manifest": (lambda folder: (folder / "manifest.json").write_text("{\"fo"),
+                         "corrupt"),
+    "other tool": (_manifest_edit(format="caustics-surface"), "not a caustics bake"),
+    "other version": (_manifest_edit(version=2), "version 2"),
+    "partial": (lambda folder: (folder / "maps" / "caustic_t16.0003.exr").unlink(),
+                "re-run caustics bake"),
+    "other params": (_rewrite_map(lambda ch, a: (ch, {**a, "caustics:params": "0" * 16})),
+                     "other parameters"),
+    "other size": (_rewrite_map(lambda ch, a: ({"Y": ch["Y"][1:]}, a)), "manifest says"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_BAKES))
+def test_bad_bake_is_one_clear_error_and_leaves_outputs_alone(baked, tmp_path, capsys, case):
+    out = tmp_path / "pool"
+    args = ["pool", "--size", "4x3", "--out", str(out), "--quiet", "--no-surface",
+            "--preview", "none"]
+    assert cli.main(args + ["--bake", str(baked), "--frames", "0,1"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    broken = tmp_path / "bake"
+    shutil.copytree(baked, broken)
+    mutate, message = BAD_BAKES[case]
+    mutate(broken)
+    capsys.readouterr()
+    assert cli.main(args + ["--bake", str(broken)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("caustics pool: error: ") and "\n" not in err, err
+    assert message in err, err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_frames_out_of_range_through_the_cli(baked, tmp_path, capsys):
+    out = tmp_path / "pool"
+    assert cli.main(["pool", "--bake", str(baked), "--frames", f"0-{FRAMES}", "--out",
+                     str(out), "--quiet"]) == 2
+    assert f"the bake has {FRAMES} frames" in capsys.readouterr().err
+    assert not out.exists()
