@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# Set up (idempotent), then run the main job with its defaults into ./out.
+# Set up (idempotent), then run the main job with its defaults into ./out:
+# bake the tiles at depth 2 m, then composite the paper's 8x5 pool from them.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
-mkdir -p out
 .venv/bin/caustics info
-.venv/bin/caustics tiling 8x5 --seed 0 --json out/tiling.json --png out/tiling.png
-echo "wrote out/tiling.json and out/tiling.png"
+.venv/bin/caustics bake --depth 2.0 --out out/bake
+.venv/bin/caustics pool --bake out/bake --size 8x5 --out out/pool
+echo "demo: bake in out/bake (see out/bake/contact_sheet.png), pool in out/pool (floor_preview.gif)"
