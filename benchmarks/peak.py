@@ -1,0 +1,49 @@
+"""Child process of the memory benchmark: bake some tiles, print peak memory as JSON.
+
+Run as ``python -m benchmarks.peak '{"surface": {...}, "map_res": 128, "tiles": [0]}'``
+(``tiles`` null = the whole bake through :func:`caustics.bake.bake`).  A fresh
+process, so its high-water mark (VmHWM) belongs to this bake alone.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from caustics.bake import BakeParams, _Baker, bake
+from caustics.context import create_context
+
+
+def peak_rss_mib() -> float:
+    """This process's peak resident memory (VmHWM) in MiB."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+    raise RuntimeError("no VmHWM in /proc/self/status")
+
+
+def run(spec: dict) -> dict:
+    """Bake ``spec``'s tiles into a temporary folder; seconds and peak memory."""
+    params = BakeParams.from_dict(spec["params"])
+    gl = create_context()
+    start = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        if spec["tiles"] is None:
+            bake(gl, params, Path(tmp))
+        else:
+            (Path(tmp) / "maps").mkdir()
+            # One tile at a time is how bake() streams, so a tile's peak is the bake's.
+            baker = _Baker(gl, params, Path(tmp), True, None)
+            try:
+                for tile in spec["tiles"]:
+                    baker.tile(tile)
+            finally:
+                baker.renderer.release()
+    return {"seconds": time.perf_counter() - start, "peak_rss_mib": peak_rss_mib()}
+
+
+if __name__ == "__main__":
+    print(json.dumps(run(json.loads(sys.argv[1]))))
