@@ -63,22 +63,19 @@ def grid_triangles(rows: int, cols: int) -> np.ndarray:
                     1).reshape(-1, 3).astype("u4")
 
 
-def grid_xy(rect: tuple[float, float, float, float], rows: int, cols: int) -> np.ndarray:
-    """World (x, y) of a (rows+1) x (cols+1) vertex grid over ``rect``, row 0 north."""
-    x0, y0, x1, y1 = rect
-    xs = x0 + np.arange(cols + 1) * (x1 - x0) / cols
-    ys = y1 - np.arange(rows + 1) * (y1 - y0) / rows
-    x, y = np.meshgrid(xs, ys)
-    return np.stack([x, y], -1).astype("f4")
+def grid_cells(rows: int, cols: int) -> np.ndarray:
+    """Lattice position (col, row) of every vertex of a (rows+1) x (cols+1) grid."""
+    i, j = np.mgrid[0:rows + 1, 0:cols + 1]
+    return np.stack([j, i], -1).astype("f4")
 
 
 class CausticRenderer:
     """Renders caustic maps for one surface-grid size on one GL context.
 
     The surface is a (rows+1) x (cols+1) vertex grid (a tile: rows = cols = N; a
-    whole pool for the direct path).  The vertex (x, y) and triangle indices are
-    uploaded once per surface rectangle; each call uploads only the frame's
-    heights and gradients.
+    whole pool for the direct path) whose lattice is aligned with the map's pixel
+    grid.  Lattice positions and triangle indices are uploaded once; each call
+    uploads only the frame's heights and gradients.
     """
 
     def __init__(self, gl: GL, rows: int, cols: int | None = None) -> None:
@@ -86,13 +83,13 @@ class CausticRenderer:
         self.rows, self.cols = rows, rows if cols is None else cols
         self.prog = shaders.program(self.ctx, "refract.vert", "refract.frag", "refract.geom")
         vertices = (self.rows + 1) * (self.cols + 1)
-        self.xy = self.ctx.buffer(reserve=vertices * 8)
+        self.cells = self.ctx.buffer(grid_cells(self.rows, self.cols).tobytes())
         self.surface = self.ctx.buffer(reserve=vertices * 12)
         self.index = self.ctx.buffer(grid_triangles(self.rows, self.cols).tobytes())
         self.vao = self.ctx.vertex_array(
-            self.prog, [(self.xy, "2f", "in_xy"), (self.surface, "3f", "in_surface")],
+            self.prog, [(self.cells, "2f", "in_cell"), (self.surface, "3f", "in_surface")],
             index_buffer=self.index, index_element_size=4)
-        self._rect: tuple[float, ...] | None = None
+        self._rect = (0.0, 0.0, float(self.cols), float(self.rows))
         self._targets: dict[tuple[int, int, int], moderngl.Framebuffer] = {}
 
     def _framebuffer(self, rows: int, cols: int, components: int) -> moderngl.Framebuffer:
@@ -108,9 +105,10 @@ class CausticRenderer:
 
     def set_tile(self, rect: tuple[float, float, float, float]) -> None:
         """World rectangle (x0, y0, x1, y1) of the surface about to be rendered."""
-        if rect != self._rect:
-            self.xy.write(grid_xy(rect, self.rows, self.cols).tobytes())
-            self._rect = rect
+        x0, y0, x1, y1 = rect
+        if not np.isclose((x1 - x0) / self.cols, (y1 - y0) / self.rows):
+            raise ValueError(f"surface rectangle {rect} does not have square cells")
+        self._rect = rect
 
     def render(self, height: np.ndarray, grad_x: np.ndarray, grad_y: np.ndarray,
                grid: MapGrid, optics: Optics) -> np.ndarray:
@@ -138,10 +136,21 @@ class CausticRenderer:
         image = data.reshape(grid.rows, grid.cols, comps)
         return image[..., 0].copy() if optics.channels == 1 else image[..., :3].copy()
 
+    def _lattice_on_map(self, grid: MapGrid) -> tuple[tuple[float, float], float, float]:
+        """Map pixel position of vertex (0, 0), lattice spacing in pixels and metres."""
+        x0, _, x1, y1 = self._rect
+        cell = (x1 - x0) / self.cols
+        origin = ((x0 - grid.x0) / grid.pixel_size, (grid.y1 - y1) / grid.pixel_size)
+        if not np.allclose(origin, np.round(origin), atol=1e-6):
+            raise ValueError(f"surface {self._rect} is not aligned with the map's pixels")
+        return (float(round(origin[0])), float(round(origin[1]))), cell / grid.pixel_size, cell
+
     def _set_uniforms(self, grid: MapGrid, optics: Optics) -> None:
+        origin, cell_pixels, cell = self._lattice_on_map(grid)
         values = {"u_sun_dir": tuple(optics.sun), "u_depth": optics.depth,
-                  "u_fresnel": optics.fresnel, "u_map_origin": (grid.x0, grid.y1),
-                  "u_pixel_size": grid.pixel_size, "u_map_pixels": (grid.cols, grid.rows)}
+                  "u_fresnel": optics.fresnel, "u_pixel_size": grid.pixel_size,
+                  "u_grid_pixels": origin, "u_cell_pixels": cell_pixels,
+                  "u_cell_size": cell, "u_map_pixels": (grid.cols, grid.rows)}
         for name, value in values.items():
             if name in self.prog:  # the linker drops uniforms a stage does not use
                 self.prog[name].value = value
@@ -152,5 +161,5 @@ class CausticRenderer:
             for attachment in fbo.color_attachments:
                 attachment.release()
             fbo.release()
-        for obj in (self.vao, self.index, self.surface, self.xy, self.prog):
+        for obj in (self.vao, self.index, self.surface, self.cells, self.prog):
             obj.release()

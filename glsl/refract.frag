@@ -10,6 +10,7 @@
 // edge, which a SIMD rasteriser (llvmpipe) runs ~30x faster; outside pixels of
 // the bounding box give exactly 0.
 
+flat in vec2 g_anchor;
 flat in vec2 g_a;
 flat in vec2 g_b;
 flat in vec2 g_c;
@@ -41,14 +42,15 @@ float edge_integral(vec2 p, vec2 q) {
 }
 
 float covered_area(vec2 lo) {
-    // Work relative to the pixel corner: the sums then add small numbers, which
-    // float32 can do to ~1e-7 of a pixel instead of ~1e-4.
+    // Work relative to the pixel corner (lo, relative to the anchor): the sums
+    // then add small numbers, which float32 does to ~1e-7 of a pixel.
     vec2 a = g_a - lo, b = g_b - lo, c = g_c - lo;
     return abs(edge_integral(a, b) + edge_integral(b, c) + edge_integral(c, a));
 }
 
 void main() {
-    float fraction = g_inv_area > 0.0 ? covered_area(floor(gl_FragCoord.xy)) * g_inv_area : 1.0;
+    vec2 pixel = floor(gl_FragCoord.xy) - g_anchor;
+    float fraction = g_inv_area > 0.0 ? covered_area(pixel) * g_inv_area : 1.0;
     out_value = vec4(0.0);
     out_value[u_channel] = g_flux * fraction;
 }

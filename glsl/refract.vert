@@ -1,21 +1,28 @@
 #version 330
 // One surface vertex: refract the sunlight through its normal (Snell's law) and
 // follow the refracted ray down to the floor plane z = -u_depth.
-// World units are metres, z up; floor positions leave in map pixels (row-down).
+// World units are metres, z up.  Floor positions leave in map pixels (x east,
+// y down = south) split in two: the vertex's own pixel position, exact because
+// the lattice is aligned with the pixel grid, plus the ray's small lateral
+// displacement.  Differences of nearby vertices then keep full float32
+// precision however large the map (a whole pool in one pass included).
 
 uniform vec3 u_sun_dir;        // unit direction the light travels (z < 0: downwards)
 uniform float u_ior;           // refractive index of water for this channel
 uniform float u_depth;         // floor depth below the still surface (m)
 uniform float u_absorption;    // Beer-Lambert coefficient (1/m) for this channel
 uniform bool u_fresnel;        // weight by the Fresnel transmittance
-uniform vec2 u_map_origin;     // world (x, y) of the map's north-west corner (m)
 uniform float u_pixel_size;    // map pixel side (m)
+uniform vec2 u_grid_pixels;    // map pixel position of vertex (row 0, col 0): whole pixels
+uniform float u_cell_pixels;   // lattice spacing in map pixels
 
-in vec2 in_xy;                 // surface vertex, world x east / y north (m)
+in vec2 in_cell;               // lattice position (col, row) of the vertex
 in vec3 in_surface;            // (height (m), dh/dx, dh/dy)
 
-out vec3 v_surface;            // world position of the surface vertex (m)
-out vec2 v_floor;              // where its refracted ray meets the floor (map pixels)
+out vec2 v_cell;
+out float v_height;            // m
+out vec2 v_base;               // pixel position of the undisplaced vertex (exact)
+out vec2 v_shift;              // lateral displacement of its ray on the floor (pixels)
 out float v_weight;            // transmittance x attenuation carried by the ray
 
 float fresnel_transmittance(float cos_i, float cos_t, float n) {
@@ -33,13 +40,12 @@ void main() {
     vec3 t = refract(u_sun_dir, normal, 1.0 / u_ior);
     float cos_t = -dot(t, normal);
     float path = (-u_depth - h) / t.z;                 // |t| = 1, so this is metres
-    vec2 floor_xy = in_xy + path * t.xy;
 
     float weight = u_fresnel ? fresnel_transmittance(cos_i, cos_t, u_ior) : 1.0;
-    weight *= exp(-u_absorption * path);
-
-    v_surface = vec3(in_xy, h);
-    v_floor = vec2(floor_xy.x - u_map_origin.x, u_map_origin.y - floor_xy.y) / u_pixel_size;
-    v_weight = weight;
+    v_weight = weight * exp(-u_absorption * path);
+    v_cell = in_cell;
+    v_height = h;
+    v_base = u_grid_pixels + in_cell * u_cell_pixels;
+    v_shift = vec2(t.x, -t.y) * (path / u_pixel_size);
     gl_Position = vec4(0.0);  // placed by the geometry shader
 }

@@ -89,21 +89,21 @@ def test_composite_equals_direct_render(pools, tmp_path):
     """Summing the oversized tile maps equals refracting the whole pool surface at
     once, on the same pixel grid (so the light thrown across borders is right).
 
-    Both run the same float32 exact-coverage pass, on differently rounded
-    coordinates; near-degenerate triangle images (folds) amplify that rounding,
-    so a few pixels in a thousand differ by up to 1.6e-3 of the mean over these
-    32 frames (the rest by < 1e-4): the bound is 2e-3, and 1e-5 in L1.
+    Both run the same float32 exact-coverage pass on the same tile-relative
+    coordinates (the shaders keep positions as exact lattice pixels + small ray
+    shifts), so only the order of the float32 additions differs: the bound is
+    the issue's 1e-3 of the mean per pixel, and 1e-5 in L1.
     """
     (comp, _), (direct, _) = pools["composite"], pools["direct"]
     for frame in range(FRAMES):
         actual, expected = floor(comp, frame), floor(direct, frame)
         diff = np.abs(actual - expected)
         worst, l1 = diff.max() / expected.mean(), diff.sum() / expected.sum()
-        if worst > 2e-3 or l1 > 1e-5:
+        if worst > 1e-3 or l1 > 1e-5:
             paths = write_evidence(tmp_path / f"frame{frame}", actual=actual,
                                    expected=expected, diff=diff)
             print("composite vs direct:", *paths)
-        assert worst <= 2e-3 and l1 <= 1e-5, (frame, worst, l1)
+        assert worst <= 1e-3 and l1 <= 1e-5, (frame, worst, l1)
 
 
 def test_composite_sums_the_placed_maps_and_accounts_for_lost_light(pools, baked):
