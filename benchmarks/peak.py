@@ -13,7 +13,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from caustics.bake import BakeParams, _Baker, bake
+from caustics.bake import BAKED_TILES, BakeParams, bake
 from caustics.context import create_context
 
 
@@ -31,17 +31,8 @@ def run(spec: dict) -> dict:
     gl = create_context()
     start = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
-        if spec["tiles"] is None:
-            bake(gl, params, Path(tmp))
-        else:
-            (Path(tmp) / "maps").mkdir()
-            # One tile at a time is how bake() streams, so a tile's peak is the bake's.
-            baker = _Baker(gl, params, Path(tmp), True, None)
-            try:
-                for tile in spec["tiles"]:
-                    baker.tile(tile)
-            finally:
-                baker.renderer.release()
+        # One tile at a time is how bake() streams, so a tile's peak is the bake's.
+        bake(gl, params, Path(tmp), tiles=tuple(spec["tiles"] or BAKED_TILES))
     return {"seconds": time.perf_counter() - start, "peak_rss_mib": peak_rss_mib()}
 
 

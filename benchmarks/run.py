@@ -27,7 +27,7 @@ import moderngl
 import numpy as np
 
 from caustics import glinfo, optics, shaders
-from caustics.bake import BAKED_TILES, BakeParams, _Baker, bake, tile_grid
+from caustics.bake import BAKED_TILES, BakeParams, bake, tile_grid
 from caustics.context import GL, create_context
 from caustics.pool import (
     CompositeFloor,
@@ -274,12 +274,7 @@ def tile_throughput(gl: GL, params: BakeParams, runs: int) -> float:
     """Triangles per second of baking tile 0 end to end (synthesis, GL, EXR)."""
     def once() -> None:
         with tempfile.TemporaryDirectory() as tmp:
-            (Path(tmp) / "maps").mkdir()
-            baker = _Baker(gl, params, Path(tmp), True, None)
-            try:
-                baker.tile(0)
-            finally:
-                baker.renderer.release()
+            bake(gl, params, Path(tmp), tiles=(0,))
 
     return triangles(params, 1) / median_time(once, runs)
 

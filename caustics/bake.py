@@ -128,6 +128,12 @@ class MapRecord:
     flux: float                        # total light in the map (sun irradiance x m^2)
 
 
+def map_flux(image: np.ndarray, pixel_size: float) -> float:
+    """Total light in a map (sun irradiance x m^2; the channel mean for RGB)."""
+    channels = 1 if image.ndim == 2 else image.shape[-1]
+    return float(image.sum(dtype=np.float64)) * pixel_size**2 / channels
+
+
 def map_filename(tile: int, frame: int) -> str:
     """VFX image-sequence naming: one sequence per tile."""
     return f"maps/caustic_t{tile:02d}.{frame:04d}.exr"
@@ -169,7 +175,7 @@ def _existing(out: Path, name: str, digest: str) -> MapRecord | None:
     path = out / name
     if not path.is_file():
         return None
-    _, attrs = exr.read_exr(path)
+    _, attrs = exr.read_header(path)
     if attrs.get("caustics:params") != digest:
         raise CausticsError(f"{path} belongs to a bake with other parameters: choose another "
                             "--out, or pass --force to replace it")
@@ -198,7 +204,7 @@ class _Baker:
         self.digest = params.digest()
         self.synth = surface.SurfaceSynthesizer(params.surface)
         self.renderer = CausticRenderer(gl, params.surface.tile_res)
-        self.total = len(BAKED_TILES) * params.surface.frames
+        self.total = 0  # maps to make, set by the caller
         self.count = 0
 
     def tile(self, tile: int) -> list[MapRecord]:
@@ -225,7 +231,7 @@ class _Baker:
         self.renderer.set_tile((0.0, 0.0, p.surface.tile_size, p.surface.tile_size))
         image = self.renderer.render(frame_surface["height"], frame_surface["grad_x"],
                                      frame_surface["grad_y"], grid, p.optics())
-        flux = float(image.sum(dtype=np.float64)) * grid.pixel_size**2 / p.channels
+        flux = map_flux(image, grid.pixel_size)
         rec = MapRecord(tile, frame, map_filename(tile, frame), grid.rect,
                         (grid.cols, grid.rows), margin, offset, flux)
         planes = [image] if p.channels == 1 else np.moveaxis(image, -1, 0)
@@ -253,19 +259,22 @@ def _worker_tile(tile: int) -> list[MapRecord]:
 
 
 def _bake_records(gl: GL, params: BakeParams, out: Path, force: bool,
-                  progress: ProgressFn | None, jobs: int) -> list[MapRecord]:
+                  progress: ProgressFn | None, jobs: int,
+                  tiles: tuple[int, ...]) -> list[MapRecord]:
+    total = len(tiles) * params.surface.frames
     if jobs == 1:
         baker = _Baker(gl, params, out, force, progress)
+        baker.total = total
         try:
-            return [r for tile in BAKED_TILES for r in baker.tile(tile)]
+            return [r for tile in tiles for r in baker.tile(tile)]
         finally:
             baker.renderer.release()
     # Each worker has its own GL context: spawned, never forked from a live one.
-    records, total = [], len(BAKED_TILES) * params.surface.frames
+    records = []
     with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
                              initializer=_start_worker,
                              initargs=(gl.backend, params, out, force)) as pool:
-        for tile_records in pool.map(_worker_tile, BAKED_TILES):
+        for tile_records in pool.map(_worker_tile, tiles):
             records.extend(tile_records)
             if progress:
                 progress(len(records), total, "bake")
@@ -273,21 +282,23 @@ def _bake_records(gl: GL, params: BakeParams, out: Path, force: bool,
 
 
 def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
-         progress: ProgressFn | None = None, jobs: int = 1) -> dict:
+         progress: ProgressFn | None = None, jobs: int = 1,
+         tiles: tuple[int, ...] = BAKED_TILES) -> dict:
     """Bake every tile and frame into ``out``; returns the manifest (also written).
 
     ``jobs`` > 1 bakes tiles in that many worker processes (identical results).
+    ``tiles`` bakes only those (for measurements; a pool needs them all).
     Maps already in ``out`` from an interrupted run of the same parameters are kept.
     """
     ensure_dir(out)
     ensure_dir(out / "maps")
     digest, frames = params.digest(), params.surface.frames
     _check_manifest(out, digest, force)
-    records = _bake_records(gl, params, out, force, progress, jobs)
+    records = _bake_records(gl, params, out, force, progress, jobs, tiles)
     manifest = {"format": FORMAT, "version": FORMAT_VERSION, "params": params.to_dict(),
                 "params_hash": digest, "tile_size": params.surface.tile_size,
                 "pixel_size": params.pixel_size, "frames": frames,
-                "channels": list(params.channel_names), "tiles": list(BAKED_TILES),
+                "channels": list(params.channel_names), "tiles": list(tiles),
                 "maps": [asdict(r) for r in records]}
     first = [r for r in records if r.frame == 0 and r.tile < PERIODIC_TILE]
     write_contact_sheet(out / "contact_sheet.png",

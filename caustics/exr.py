@@ -16,7 +16,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -120,6 +120,16 @@ def read_exr(
     return channels, attributes
 
 
+def read_header(path: str | os.PathLike[str]) -> tuple[tuple[int, int], dict[str, object]]:
+    """An EXR's size (width, height) in pixels and its custom attributes, without
+    decoding the pixels; the same clear errors as :func:`read_exr`."""
+    source = Path(path)
+    header = _decode_header(source, _read_bytes(source))
+    low, high = header["dataWindow"]
+    width, height = (int(v) for v in np.asarray(high) - np.asarray(low) + 1)
+    return (width, height), {k: v for k, v in header.items() if k not in STANDARD_ATTRIBUTES}
+
+
 def _read_bytes(path: Path) -> bytes:
     try:
         data = path.read_bytes()
@@ -136,20 +146,31 @@ def _read_bytes(path: Path) -> bytes:
     return data
 
 
-def _decode(path: Path, data: bytes) -> tuple[dict[str, np.ndarray], dict[str, object]]:
+@contextlib.contextmanager
+def _corrupt_is_an_error(path: Path) -> Iterator[None]:
     # The bindings print a warning line on stdout before raising; capture it as the reason.
     noise = io.StringIO()
     try:
         with contextlib.redirect_stdout(noise):
-            exr = OpenEXR.File(io.BytesIO(data), separate_channels=True)
-            channels = {name: ch.pixels for name, ch in exr.channels().items()}
-            header = exr.header()
+            yield
     except (RuntimeError, ValueError) as exc:
         # OpenEXR's own messages name '<python_buffer>'; a header failure has no warning.
         reason = noise.getvalue().strip().rpartition(" - ")[2] or "unreadable header"
         raise CausticsError(
             f"{path} is truncated or corrupt ({reason}): delete it and export it again"
         ) from exc
+
+
+def _decode_header(path: Path, data: bytes) -> dict[str, object]:
+    with _corrupt_is_an_error(path):
+        return OpenEXR.File(io.BytesIO(data), header_only=True).header()
+
+
+def _decode(path: Path, data: bytes) -> tuple[dict[str, np.ndarray], dict[str, object]]:
+    with _corrupt_is_an_error(path):
+        exr = OpenEXR.File(io.BytesIO(data), separate_channels=True)
+        channels = {name: ch.pixels for name, ch in exr.channels().items()}
+        header = exr.header()
     pixels = {name: np.asarray(a, dtype=np.float32) for name, a in channels.items()}
     attributes = {k: v for k, v in header.items() if k not in STANDARD_ATTRIBUTES}
     return pixels, attributes

@@ -22,8 +22,6 @@ fluxes in units of sun irradiance x m^2.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import math
 import re
@@ -31,7 +29,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import OpenEXR
 from PIL import Image
 
 from . import bake as bake_mod
@@ -158,27 +155,15 @@ def check_maps(bake: Bake, tiles: tuple[int, ...], frames: list[int]) -> None:
         for frame in frames:
             record = bake.records[tile, frame]
             file = bake.path / record.file
-            header = _exr_header(file)
+            size, header = exr.read_header(file)
             disagree = (f"(the manifest disagrees with its files): bake it again with "
                         f"caustics bake --out {bake.path} --force")
             if header.get("caustics:params") != bake.params_hash:
                 raise CausticsError(f"{file} comes from a bake with other parameters than "
                                     f"{bake.path / 'manifest.json'} {disagree}")
-            low, high = header["dataWindow"]
-            size = tuple(int(v) for v in np.asarray(high) - np.asarray(low) + 1)
             if size != tuple(record.pixels):
                 raise CausticsError(f"{file} is {size[0]}x{size[1]} pixels but the manifest "
                                     f"says {record.pixels[0]}x{record.pixels[1]} {disagree}")
-
-
-def _exr_header(path: Path) -> dict:
-    # The bindings print a warning on stdout before raising; keep it off the terminal.
-    with contextlib.redirect_stdout(io.StringIO()):
-        try:
-            return OpenEXR.File(str(path), header_only=True).header()
-        except (RuntimeError, ValueError, OSError) as exc:
-            raise CausticsError(f"{path} is not a readable EXR ({exc}): bake it again with "
-                                "caustics bake ... --force") from exc
 
 
 def parse_frames(text: str, count: int) -> list[int]:
@@ -297,12 +282,6 @@ class DirectFloor:
         self.renderer.release()
 
 
-def floor_flux(image: np.ndarray, pixel_size: float) -> float:
-    """Total light on a floor image (sun irradiance x m^2; channel mean for RGB)."""
-    channels = 1 if image.ndim == 2 else image.shape[-1]
-    return float(image.sum(dtype=np.float64)) * pixel_size**2 / channels
-
-
 def repetition(image: np.ndarray, lag: int) -> float | None:
     """How much a floor repeats at a lag of ``lag`` pixels (one tile): see REPETITION.
 
@@ -414,7 +393,7 @@ def _frames(bake: Bake, tiles: np.ndarray, frames: list[int], options: PoolOptio
         if water is not None:
             record.update(_write_surface(out, frame, water.frame(frame)))
         incoming = sum(bake.records[int(t), frame].flux for t in tiles.ravel())
-        total = floor_flux(image, bake.params.pixel_size)
+        total = bake_mod.map_flux(image, bake.params.pixel_size)
         record.update(flux_in=incoming, flux_total=total, flux_lost=incoming - total,
                       repetition=repetition(image, bake.params.map_res),
                       time_s=frame * bake.params.surface.water.loop_seconds / bake.frames)
