@@ -38,8 +38,8 @@ from caustics.pool import (
     load_bake,
 )
 from caustics.reference import reference_map
-from caustics.refraction import CausticRenderer, MapGrid, grid_triangles, grid_xy
-from caustics.surface import SurfaceParams, SurfaceSynthesizer
+from caustics.refraction import CausticRenderer, MapGrid, grid_triangles
+from caustics.surface import SurfaceParams, SurfaceSynthesizer, vertex_xy
 
 DEFAULT = BakeParams(surface=SurfaceParams(depth=2.0))  # `caustics bake --depth 2.0`
 FLOOR_TILES = (0, 5, 16)          # a sample of tiles for the raster floor
@@ -143,7 +143,7 @@ def floor_frames(params: BakeParams, tiles: tuple[int, ...]
     """Every frame of ``tiles`` refracted on the CPU: floor points in map pixels."""
     synth, light = SurfaceSynthesizer(params.surface), params.optics()
     n, size = params.surface.tile_res, params.surface.tile_size
-    xy = grid_xy((0.0, 0.0, size, size), n, n).astype(np.float64)
+    xy = vertex_xy((0.0, 0.0, size, size), n)
     out = []
     for tile in tiles:
         surf = synth.tile(tile)

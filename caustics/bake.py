@@ -40,7 +40,7 @@ class BakeParams:
     """Everything that determines a bake's pixels (lengths in metres)."""
 
     surface: surface.SurfaceParams = field(default_factory=surface.SurfaceParams)
-    map_res: int = 128                # map pixels across one tile
+    map_res: int = 256                # map pixels across one tile
     rgb: bool = False                 # three channels with water's dispersion
     ior: float = optics.WATER_IOR     # used when not rgb
     absorption: tuple[float, ...] = (0.0,)  # 1/m, one value or one per channel
@@ -154,7 +154,7 @@ def tile_grid(params: BakeParams, tile_surface: dict[str, np.ndarray]) -> tuple[
         raise CausticsError(f"depth {params.depth} m does not reach below the wave troughs "
                             f"(lowest surface point {lowest:.4g} m): every ray would miss the "
                             f"floor; use --depth greater than {-lowest:.3g}")
-    xy = np.stack(np.meshgrid(np.linspace(0, size, n + 1), np.linspace(size, 0, n + 1)), -1)
+    xy = surface.vertex_xy((0.0, 0.0, size, size), n)
     reach, shift = 0.0, optics.mean_shift(light.sun, light.ior[0], params.depth)
     for ior in sorted({min(light.ior), max(light.ior)}):
         shift_c = optics.mean_shift(light.sun, ior, params.depth)

@@ -39,6 +39,7 @@ import numpy as np
 
 from .optics import fresnel_transmittance, refract
 from .optics import normals as surface_normals
+from .surface import vertex_xy
 
 DEGENERATE_AREA = 1e-12  # in pixel areas
 _MAX_PAIRS = 1 << 20  # (triangle, pixel) pairs clipped per batch, bounds memory
@@ -80,7 +81,7 @@ def reference_map(
     sun_dir = _unit_sun(sun)
     heights, grad_x, grad_y = (np.asarray(a, dtype=np.float64) for a in (heights, grad_x, grad_y))
     _check_inputs(heights, grad_x, grad_y, depth, ior)
-    points = _vertex_positions(heights, rect)
+    points = np.dstack([vertex_xy(rect, heights.shape[0] - 1), heights])
     normals = surface_normals(grad_x, grad_y)
     floor_xy, weight = _trace_vertices(points, normals, sun_dir, ior, depth, fresnel, absorption)
     tris = _triangles(heights.shape[0] - 1)
@@ -110,14 +111,6 @@ def _check_inputs(
     if np.min(heights) <= -depth:
         raise ValueError("the water surface dips below the floor: increase depth")
 
-
-def _vertex_positions(heights: np.ndarray, rect: Sequence[float]) -> np.ndarray:
-    x0, y0, x1, y1 = map(float, rect)
-    n = heights.shape[0] - 1
-    x = x0 + np.arange(n + 1) * (x1 - x0) / n
-    y = y1 - np.arange(n + 1) * (y1 - y0) / n
-    xx, yy = np.meshgrid(x, y)  # [i, j] -> (x_j, y_i)
-    return np.stack([xx, yy, heights], axis=-1)
 
 
 

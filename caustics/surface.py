@@ -42,7 +42,7 @@ class SurfaceParams:
     """
 
     tile_size: float = 1.0
-    tile_res: int = 64
+    tile_res: int = 128
     kernel_half_width: int | None = None
     frames: int = 32
     seed: int = 0
@@ -104,6 +104,15 @@ class SurfaceParams:
         except TypeError as exc:
             raise CausticsError(f"bad surface parameters ({exc}): re-export the manifest"
                                 ) from exc
+
+
+def vertex_xy(rect: tuple[float, float, float, float], n: int) -> np.ndarray:
+    """World (x, y) in metres of an (n+1) x (n+1) vertex grid over ``rect`` =
+    (x0, y0, x1, y1): sample [i, j] at x = x0 + j*(x1-x0)/n, y = y1 - i*(y1-y0)/n."""
+    x0, y0, x1, y1 = map(float, rect)
+    steps = np.arange(n + 1)
+    x, y = np.meshgrid(x0 + steps * (x1 - x0) / n, y1 - steps * (y1 - y0) / n)
+    return np.stack([x, y], axis=-1)
 
 
 def _check_int(name: str, value: object, low: int, fix: str) -> None:
