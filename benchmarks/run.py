@@ -146,12 +146,12 @@ def floor_frames(params: BakeParams, tiles: tuple[int, ...]
     xy = vertex_xy((0.0, 0.0, size, size), n)
     out = []
     for tile in tiles:
-        surf = synth.tile(tile)
-        grid, _, _ = tile_grid(params, surf)
+        spectrum = synth.spectrum(tile)
+        grid, _, _ = tile_grid(params, spectrum)
         for f in range(params.surface.frames):
-            hits, _ = optics.floor_hits(xy, surf["height"][f], surf["grad_x"][f],
-                                        surf["grad_y"][f], light.sun, light.ior[0],
-                                        params.depth)
+            surf = spectrum.frame(f)
+            hits, _ = optics.floor_hits(xy, surf["height"], surf["grad_x"], surf["grad_y"],
+                                        light.sun, light.ior[0], params.depth)
             px = np.stack([hits[..., 0] - grid.x0, grid.y1 - hits[..., 1]], -1)
             out.append(((px / grid.pixel_size).astype("f4"), grid))
     return out
@@ -189,13 +189,13 @@ def bake_end_to_end(gl: GL, params: BakeParams, runs: int, jobs: int = 1,
 
 def gl_vs_reference(gl: GL, params: BakeParams, frames: int = 3) -> dict[str, float]:
     """One tile's first frames refracted by the GL pass and by the numpy reference."""
-    surf = SurfaceSynthesizer(params.surface).tile(0)
-    grid, _, _ = tile_grid(params, surf)
+    spectrum = SurfaceSynthesizer(params.surface).spectrum(0)
+    grid, _, _ = tile_grid(params, spectrum)
     size, light = params.surface.tile_size, params.optics()
     renderer = CausticRenderer(gl, params.surface.tile_res)
     renderer.set_tile((0.0, 0.0, size, size))
-    inputs = [tuple(surf[k][f].astype("f4") for k in ("height", "grad_x", "grad_y"))
-              for f in range(frames)]
+    surfaces = [spectrum.frame(f) for f in range(frames)]
+    inputs = [tuple(s[k].astype("f4") for k in ("height", "grad_x", "grad_y")) for s in surfaces]
     try:
         renderer.render(*inputs[0], grid, light)  # compile outside the timing
         gl_s = median_time(lambda: [renderer.render(*i, grid, light) for i in inputs], 3)
@@ -225,7 +225,7 @@ def pool_composite_vs_direct(gl: GL, bake_dir: Path, frames: int) -> dict[str, f
     tiles = lay_tiles(PoolOptions(size=POOL_SIZE))
     selected = list(range(frames))
     composite = CompositeFloor(gl, bake_, tiles)
-    direct = DirectFloor(gl, bake_, tiles, PoolSurface(bake_.params.surface, tiles, selected))
+    direct = DirectFloor(gl, bake_, tiles, PoolSurface(bake_.params.surface, tiles))
     try:
         times: dict[str, list[float]] = {"composite": [], "direct": []}
         images: dict[str, list[np.ndarray]] = {"composite": [], "direct": []}
@@ -282,10 +282,11 @@ def tile_throughput(gl: GL, params: BakeParams, runs: int) -> float:
 def scaling(gl: GL, mode: Mode) -> dict[str, object]:
     """Throughput against surface grid and map size (one tile), and against --jobs."""
     base = replace(DEFAULT, surface=replace(DEFAULT.surface, frames=mode.scale_frames))
-    by_grid = {n: tile_throughput(gl, replace(base, surface=replace(base.surface, tile_res=n)),
-                                  mode.runs) for n in (64, 96, 128)}
+    # kernel_half_width=None: re-derive the default K = N/4 for each grid size.
+    by_grid = {n: tile_throughput(gl, replace(base, surface=replace(
+        base.surface, tile_res=n, kernel_half_width=None)), mode.runs) for n in (64, 128, 256)}
     by_map = {m: tile_throughput(gl, replace(base, map_res=m), mode.runs)
-              for m in (64, 128, 256)}
+              for m in (128, 256, 512)}
     by_jobs = {jobs: bake_end_to_end(gl, DEFAULT, 1 if mode.name == "quick" else 3,
                                      jobs=jobs)["triangles_per_s"] for jobs in (1, 2, 4)}
     return {"frames": mode.scale_frames, "triangles_per_s_by_tile_res": by_grid,
