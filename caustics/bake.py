@@ -1,8 +1,9 @@
 """``caustics bake``: one caustic map per tile and frame, streamed to EXR files.
 
 For every Wang tile (the 16 Ammann tiles and the periodic comparison tile) the
-surface is synthesised for all frames of the loop, the margin its light can
-reach beyond the tile is measured, and each frame is refracted onto the floor
+surface is synthesised as temporal spectra (memory independent of the frame
+count), the margin its light can reach beyond the tile over all frames of the
+loop is measured frame by frame, and each frame is refracted onto the floor
 on the GPU (:mod:`caustics.refraction`) and written atomically.  A manifest
 lists every map with the floor rectangle it covers.  An interrupted bake is
 completed by re-running it: finished maps of the same parameters are kept.
@@ -28,6 +29,7 @@ from .errors import CausticsError
 from .progress import ProgressFn
 from .refraction import CausticRenderer, MapGrid, Optics
 from .tiling import PERIODIC_TILE
+from .water import FieldSpectrum
 
 FORMAT = "caustics-bake"
 FORMAT_VERSION = 1
@@ -139,35 +141,50 @@ def map_filename(tile: int, frame: int) -> str:
     return f"maps/caustic_t{tile:02d}.{frame:04d}.exr"
 
 
-def tile_grid(params: BakeParams, tile_surface: dict[str, np.ndarray]) -> tuple[MapGrid, int,
-                                                                                 tuple[int, int]]:
+def tile_grid(params: BakeParams, tile_surface: FieldSpectrum
+              ) -> tuple[MapGrid, int, tuple[int, int]]:
     """The map grid of one tile: its light's reach over all frames and channels.
 
     The map is the tile shifted by the mean refraction shift of an oblique sun
     (whole pixels, so maps stay on the pool's pixel grid) and widened by the
     largest lateral displacement of any ray from that shift, plus one pixel.
+    Frames are evaluated one at a time from the tile's spectra.
     """
     light = params.optics()
-    size, p, n = params.surface.tile_size, params.pixel_size, params.surface.tile_res
-    lowest = float(tile_surface["height"].min())
+    size, p = params.surface.tile_size, params.pixel_size
+    shift = optics.mean_shift(light.sun, light.ior[0], params.depth)
+    lowest, reach = _lowest_and_reach(params, tile_surface, shift)
     if lowest <= -params.depth:
         raise CausticsError(f"depth {params.depth} m does not reach below the wave troughs "
                             f"(lowest surface point {lowest:.4g} m): every ray would miss the "
                             f"floor; use --depth greater than {-lowest:.3g}")
-    xy = surface.vertex_xy((0.0, 0.0, size, size), n)
-    reach, shift = 0.0, optics.mean_shift(light.sun, light.ior[0], params.depth)
-    for ior in sorted({min(light.ior), max(light.ior)}):
-        shift_c = optics.mean_shift(light.sun, ior, params.depth)
-        hits, _ = optics.floor_hits(xy, tile_surface["height"], tile_surface["grad_x"],
-                                    tile_surface["grad_y"], light.sun, ior, params.depth)
-        reach = max(reach, float(np.abs(hits - xy - shift_c).max()),
-                    float(np.abs(shift_c - shift).max()))
     margin = math.ceil(reach / p) + 1
     sx, sy = (int(round(s / p)) for s in shift)
     offset = (sx - margin, -sy - margin)
     grid = MapGrid(x0=offset[0] * p, y1=size - offset[1] * p, pixel_size=p,
                    rows=params.map_res + 2 * margin, cols=params.map_res + 2 * margin)
     return grid, margin, offset
+
+
+def _lowest_and_reach(params: BakeParams, tile_surface: FieldSpectrum, shift: np.ndarray
+                      ) -> tuple[float, float]:
+    """Lowest surface point (m) over all frames, and the largest distance (m, per
+    axis) of a floor hit from its vertex moved by ``shift``, for the extreme iors."""
+    light = params.optics()
+    size, n = params.surface.tile_size, params.surface.tile_res
+    xy = surface.vertex_xy((0.0, 0.0, size, size), n)
+    shifts = {ior: optics.mean_shift(light.sun, ior, params.depth)
+              for ior in sorted({min(light.ior), max(light.ior)})}
+    lowest = math.inf
+    reach = max(float(np.abs(s - shift).max()) for s in shifts.values())
+    for f in range(tile_surface.frames):
+        frame = tile_surface.frame(f)
+        lowest = min(lowest, float(frame["height"].min()))
+        for ior, shift_c in shifts.items():
+            hits, _ = optics.floor_hits(xy, frame["height"], frame["grad_x"], frame["grad_y"],
+                                        light.sun, ior, params.depth)
+            reach = max(reach, float(np.abs(hits - xy - shift_c).max()))
+    return lowest, reach
 
 
 def _existing(out: Path, name: str, digest: str) -> MapRecord | None:
@@ -213,12 +230,13 @@ class _Baker:
         records = [None if self.force else _existing(self.out, map_filename(tile, f),
                                                       self.digest) for f in frames]
         if any(r is None for r in records):
-            tile_surface = self.synth.tile(tile)
+            # The tile's spectra, not its frames: each frame is re-evaluated when needed.
+            tile_surface = self.synth.spectrum(tile)
             grid, margin, offset = tile_grid(self.params, tile_surface)
             for f in frames:
                 if records[f] is None:
-                    frame = {k: v[f] for k, v in tile_surface.items()}
-                    records[f] = self._render(tile, f, frame, grid, margin, offset)
+                    records[f] = self._render(tile, f, tile_surface.frame(f), grid, margin,
+                                              offset)
                 self._tick()
         else:
             self.count += len(records) - 1

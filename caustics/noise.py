@@ -6,7 +6,9 @@ Tiles and noise share one lattice: tile (row r, col c) of a tiling has an
 (N+1) x (N+1) vertex grid whose vertex (i, j) is global lattice point
 (r*N + i, c*N + j), so a border line of vertices belongs to both neighbours.
 Its input noise covers lattice points -K .. N+K on both axes: an array
-``(T, N+2K+1, N+2K+1)`` of time series (T frames each).
+``(L, N+2K+1, N+2K+1)`` of L independent noise layers (what a layer means is
+the operator's business: :mod:`caustics.water` draws two per kept temporal
+harmonic, the real and imaginary parts of the noise's spectrum there).
 
 Each axis of that array splits into three ranges::
 
@@ -17,15 +19,15 @@ Each axis of that array splits into three ranges::
 giving Stam's Figure 4 blocks (sizes grow by one over the paper's because
 our tiles are vertex grids, so border vertices are shared, not adjacent):
 
-* one corner block ``(T, 2K+1, 2K+1)``, used at all four corners of every tile
+* one corner block ``(L, 2K+1, 2K+1)``, used at all four corners of every tile
   (every tile corner meets three arbitrary other tiles);
 * one edge block per (colour, orientation): vertical edges (west/east) use
-  ``V[colour]`` of shape ``(T, N-2K-1, 2K+1)``, horizontal edges (north/south)
-  ``Hz[colour]`` of shape ``(T, 2K+1, N-2K-1)``.  Stam transposes one block
+  ``V[colour]`` of shape ``(L, N-2K-1, 2K+1)``, horizontal edges (north/south)
+  ``Hz[colour]`` of shape ``(L, 2K+1, N-2K-1)``.  Stam transposes one block
   for both orientations; a horizontal and a vertical edge never meet, so
   separate blocks cost nothing and avoid a visible mirrored repeat of the
   same noise turned by 90 degrees wherever a colour appears both ways;
-* one centre block per tile ``(T, N-2K-1, N-2K-1)``.
+* one centre block per tile ``(L, N-2K-1, N-2K-1)``.
 
 Every block comes from its own generator,
 ``default_rng(SeedSequence(seed, spawn_key=(kind, index)))``, so any block can
@@ -54,7 +56,7 @@ from .tiling import EAST, NORTH, SOUTH, WEST, ammann
 CORNER, VERTICAL, HORIZONTAL, CENTRE = 0, 1, 2, 3
 
 Operator = Callable[[np.ndarray], dict[str, np.ndarray]]
-"""noise ``(T, R+2K, C+2K)`` -> named outputs ``(T, R, C)`` (a valid local operator)."""
+"""noise ``(L, R+2K, C+2K)`` -> named outputs ``(..., R, C)`` (a valid local operator)."""
 
 
 def ammann_edges() -> tuple[tuple[int, int, int, int], ...]:
@@ -68,13 +70,13 @@ class NoisePartition:
     """The shared noise blocks of a Wang tile set (sizes in lattice samples).
 
     ``tile_res`` N (tile edge in lattice steps), ``half_width`` K (operator
-    half-width), ``frames`` T (samples per time series), ``seed``, and
+    half-width), ``layers`` L (noise samples per lattice point), ``seed``, and
     ``edges[t] = (west, north, east, south)`` colours of tile t.
     """
 
     tile_res: int
     half_width: int
-    frames: int
+    layers: int
     seed: int = 0
     edges: tuple[tuple[int, int, int, int], ...] = ammann_edges()
 
@@ -85,8 +87,8 @@ class NoisePartition:
         if 2 * k + 1 >= n:
             raise CausticsError(f"kernel half-width {k} is too large for tile_res {n}: "
                                 f"need 2K+1 < N, i.e. K <= {(n - 2) // 2} (or raise tile_res)")
-        if self.frames < 1:
-            raise CausticsError(f"frames {self.frames} must be at least 1")
+        if self.layers < 1:
+            raise CausticsError(f"layers {self.layers} must be at least 1")
         if not self.edges or any(len(e) != 4 or min(e) < 0 for e in self.edges):
             raise CausticsError("tile edges must list 4 non-negative colours per tile")
 
@@ -102,25 +104,25 @@ class NoisePartition:
 
     def _draw(self, kind: int, index: int, rows: int, cols: int) -> np.ndarray:
         seq = np.random.SeedSequence(self.seed, spawn_key=(kind, index))
-        return np.random.default_rng(seq).standard_normal((self.frames, rows, cols))
+        return np.random.default_rng(seq).standard_normal((self.layers, rows, cols))
 
     def corner(self) -> np.ndarray:
-        """The corner block, ``(T, 2K+1, 2K+1)``."""
+        """The corner block, ``(L, 2K+1, 2K+1)``."""
         w = 2 * self.half_width + 1
         return self._draw(CORNER, 0, w, w)
 
     def vertical(self, colour: int) -> np.ndarray:
-        """West/east edge block of ``colour``, ``(T, N-2K-1, 2K+1)``."""
+        """West/east edge block of ``colour``, ``(L, N-2K-1, 2K+1)``."""
         k = self.half_width
         return self._draw(VERTICAL, colour, self.tile_res - 2 * k - 1, 2 * k + 1)
 
     def horizontal(self, colour: int) -> np.ndarray:
-        """North/south edge block of ``colour``, ``(T, 2K+1, N-2K-1)``."""
+        """North/south edge block of ``colour``, ``(L, 2K+1, N-2K-1)``."""
         k = self.half_width
         return self._draw(HORIZONTAL, colour, 2 * k + 1, self.tile_res - 2 * k - 1)
 
     def centre(self, tile: int) -> np.ndarray:
-        """The centre block of ``tile``, ``(T, N-2K-1, N-2K-1)``."""
+        """The centre block of ``tile``, ``(L, N-2K-1, N-2K-1)``."""
         m = self.tile_res - 2 * self.half_width - 1
         return self._draw(CENTRE, tile, m, m)
 
@@ -135,12 +137,12 @@ class NoisePartition:
         return np.concatenate([c, self.horizontal(colour), c], axis=2)
 
     def tile_noise(self, tile: int) -> np.ndarray:
-        """A tile's input noise over lattice points -K..N+K: ``(T, N+2K+1, N+2K+1)``."""
+        """A tile's input noise over lattice points -K..N+K: ``(L, N+2K+1, N+2K+1)``."""
         if not 0 <= tile < self.n_tiles:
             raise CausticsError(f"tile index {tile} out of range: use 0..{self.n_tiles - 1}")
         n, w = self.tile_res, 2 * self.half_width + 1
         west, north, east, south = self.edges[tile]
-        noise = np.empty((self.frames, self.size, self.size))
+        noise = np.empty((self.layers, self.size, self.size))
         lo, mid, hi = slice(0, w), slice(w, n), slice(n, n + w)
         corner = self.corner()
         for rows in (lo, hi):
@@ -154,7 +156,7 @@ class NoisePartition:
         return noise
 
     def global_noise(self, tiling: np.ndarray) -> np.ndarray:
-        """Noise of a whole tiling ``tiles[row, col]``: ``(T, H*N+2K+1, W*N+2K+1)``.
+        """Noise of a whole tiling ``tiles[row, col]``: ``(L, H*N+2K+1, W*N+2K+1)``.
 
         Neighbouring tiles' noise overlaps on 2K+1 lattice lines; it agrees there
         for an edge-valid tiling (a CausticsError names the first mismatch).
@@ -162,7 +164,7 @@ class NoisePartition:
         tiling = np.asarray(tiling)
         n, size = self.tile_res, self.size
         rows, cols = tiling.shape
-        out = np.full((self.frames, rows * n + 2 * self.half_width + 1,
+        out = np.full((self.layers, rows * n + 2 * self.half_width + 1,
                        cols * n + 2 * self.half_width + 1), np.nan)
         for r in range(rows):
             for c in range(cols):
@@ -191,22 +193,22 @@ class TileBuilder:
         self._corner: dict[str, np.ndarray] | None = None
 
     def _vertical_profile(self, colour: int) -> dict[str, np.ndarray]:
-        if colour not in self._vertical:  # (T, N+1, 1)
+        if colour not in self._vertical:  # (..., N+1, 1)
             self._vertical[colour] = self.operator(self.partition.vertical_strip(colour))
         return self._vertical[colour]
 
     def _horizontal_profile(self, colour: int) -> dict[str, np.ndarray]:
-        if colour not in self._horizontal:  # (T, 1, N+1)
+        if colour not in self._horizontal:  # (..., 1, N+1)
             self._horizontal[colour] = self.operator(self.partition.horizontal_strip(colour))
         return self._horizontal[colour]
 
     def _corner_value(self) -> dict[str, np.ndarray]:
-        if self._corner is None:  # (T, 1, 1)
+        if self._corner is None:  # (..., 1, 1)
             self._corner = self.operator(self.partition.corner())
         return self._corner
 
     def tile(self, index: int) -> dict[str, np.ndarray]:
-        """Operator outputs of one tile, each ``(T, N+1, N+1)``, borders shared."""
+        """Operator outputs of one tile, each ``(..., N+1, N+1)``, borders shared."""
         n = self.partition.tile_res
         out = self.operator(self.partition.tile_noise(index))
         edge = self.partition.edges[index]
@@ -215,18 +217,18 @@ class TileBuilder:
         south = self._horizontal_profile(edge[SOUTH])
         corner = self._corner_value()
         for name, values in out.items():
-            values[:, :, 0] = west[name][:, :, 0]
-            values[:, :, n] = east[name][:, :, 0]
-            values[:, 0, :] = north[name][:, 0, :]
-            values[:, n, :] = south[name][:, 0, :]
+            values[..., 0] = west[name][..., 0]
+            values[..., n] = east[name][..., 0]
+            values[..., 0, :] = north[name][..., 0, :]
+            values[..., n, :] = south[name][..., 0, :]
             for i in (0, n):
                 for j in (0, n):
-                    values[:, i, j] = corner[name][:, 0, 0]
+                    values[..., i, j] = corner[name][..., 0, 0]
         return out
 
 
 def build_tiles(operator: Operator, partition: NoisePartition) -> list[dict[str, np.ndarray]]:
-    """Every tile of the set: ``[tile] -> {name: (T, N+1, N+1)}``."""
+    """Every tile of the set: ``[tile] -> {name: (..., N+1, N+1)}``."""
     builder = TileBuilder(operator, partition)
     return [builder.tile(t) for t in range(partition.n_tiles)]
 

@@ -5,7 +5,7 @@ A pool of W x H tiles of side L (m) covers x in [0, W*L], y in [0, H*L]; its
 floor images have ``map_res`` pixels per tile and follow the package
 conventions (row 0 north).  Frames are processed one at a time, so memory holds
 one floor frame (plus, for the surface export or ``direct``, the used tiles'
-surfaces for the selected frames, float32).
+surface spectra, independent of the number of frames).
 
 Two ways to make the floor of a frame:
 
@@ -202,24 +202,21 @@ def check_frames(frames: list[int], count: int) -> list[int]:
 class PoolSurface:
     """The pool's water surface, one frame at a time, from the same surface tiles.
 
-    Holds the used tiles' heights and gradients for the selected frames (float32;
-    used tiles x frames x (N+1)^2 x 12 bytes) and assembles a frame's
+    Holds the used tiles' surface spectra (complex; used tiles x kept harmonics x
+    (N+1)^2 x 48 bytes, independent of the frame count) and assembles a frame's
     (H*N+1) x (W*N+1) vertex grids on demand, as :func:`caustics.noise.assemble`.
     """
 
-    def __init__(self, params: SurfaceParams, tiles: np.ndarray, frames: list[int],
+    def __init__(self, params: SurfaceParams, tiles: np.ndarray,
                  progress: ProgressFn | None = None) -> None:
         synth = SurfaceSynthesizer(params)
         used = np.unique(tiles)
         self.tile_res = params.tile_res
-        self._local = np.searchsorted(used, tiles)  # the tiling in indices into _tiles
-        self._frame = {f: k for k, f in enumerate(frames)}
-        self._tiles = []
+        self._local = np.searchsorted(used, tiles)  # the tiling in indices into _spectra
+        self._spectra = []
         self._last: tuple[int, dict[str, np.ndarray]] | None = None
         for k, tile in enumerate(used):
-            values = synth.tile(int(tile))
-            self._tiles.append({name: values[name][frames].astype(np.float32)
-                                for name in FIRST_ORDER})
+            self._spectra.append(synth.spectrum(int(tile)))
             if progress:
                 progress(k + 1, len(used), "surface tiles")
 
@@ -227,8 +224,8 @@ class PoolSurface:
         """Height (m) and world gradients, float32 (H*N+1, W*N+1) each."""
         # The export and the direct path both ask for the frame: assemble it once.
         if self._last is None or self._last[0] != frame:
-            k = self._frame[frame]
-            self._last = (frame, {name: assemble([t[name][k] for t in self._tiles],
+            tiles = [s.frame(frame) for s in self._spectra]
+            self._last = (frame, {name: assemble([t[name].astype(np.float32) for t in tiles],
                                                  self._local, self.tile_res)
                                   for name in FIRST_ORDER})
         return self._last[1]
@@ -362,7 +359,7 @@ def make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions = PoolOp
     if not options.direct:
         check_maps(bake, used, frames)
     out = _check_out(Path(out), bake)
-    water = (PoolSurface(bake.params.surface, tiles, frames, progress)
+    water = (PoolSurface(bake.params.surface, tiles, progress)
              if options.surface or options.direct else None)
     floor = (DirectFloor(gl, bake, tiles, water) if options.direct
              else CompositeFloor(gl, bake, tiles))

@@ -3,8 +3,11 @@
 Joins :mod:`caustics.noise` (Stam's partition) and :mod:`caustics.water` (the
 space-time kernel).  A tile is an (N+1) x (N+1) vertex grid over its own
 rectangle [0, 0, L, L] (row 0 north, col 0 west); frame f is at time
-f * loop_seconds / frames and frame ``frames`` equals frame 0.  Arrays are
-float64 while computed and float32 once stored.
+f * loop_seconds / frames and frame ``frames`` equals frame 0.  A tile is held
+as a :class:`~caustics.water.FieldSpectrum` (its outputs at the kernel's few
+temporal harmonics, independent of the frame count) and its frames are
+evaluated one at a time.  Arrays are float64 while computed and float32 once
+stored.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from .optics import normals
 from .progress import ProgressFn
 from .water import (
     FIRST_ORDER,
+    FieldSpectrum,
     KernelGeometry,
     KernelOperator,
     WaterParams,
@@ -82,12 +86,6 @@ class SurfaceParams:
             return auto_amplitude(self.water, self.geometry, float(self.depth))
         return float(self.water.amplitude)
 
-    @property
-    def partition(self) -> NoisePartition:
-        """The Ammann tile set's noise partition for these sizes and seed."""
-        return NoisePartition(self.tile_res, int(self.kernel_half_width), self.frames,
-                              self.seed)
-
     def to_dict(self) -> dict[str, object]:
         """JSON-ready parameters, plus the resolved ``amplitude_m``."""
         doc = asdict(self)
@@ -131,29 +129,42 @@ class SurfaceTiles:
 
 
 class SurfaceSynthesizer:
-    """Builds one tile at a time (for streaming); border profiles are shared."""
+    """Builds one tile at a time (for streaming); border profiles are shared.
+
+    ``partition`` is the Ammann tile set's noise partition for these sizes and
+    seed, with the operator's noise layers (two per kept temporal harmonic).
+    """
 
     def __init__(self, params: SurfaceParams, offset: float = 0.0) -> None:
         self.params = params
         kernel = build_kernel(params.water, params.geometry, params.amplitude)
         self.operator = KernelOperator(kernel, FIRST_ORDER, offset)
-        self._builder = TileBuilder(self.operator, params.partition)
+        self.partition = NoisePartition(params.tile_res, int(params.kernel_half_width),
+                                        self.operator.layers, params.seed)
+        self._builder = TileBuilder(self.operator, self.partition)
+
+    def spectrum(self, index: int) -> FieldSpectrum:
+        """Tile ``index`` as spectra: ``.frame(f)`` gives {"height" (m), "grad_x",
+        "grad_y"} float64 ``(N+1, N+1)``; memory independent of the frame count."""
+        return self.operator.field(self._builder.tile(index))
 
     def tile(self, index: int) -> dict[str, np.ndarray]:
         """Tile ``index``: {"height", "grad_x", "grad_y"} float64 ``(T, N+1, N+1)``."""
-        return self._builder.tile(index)
+        return self.spectrum(index).series()
 
 
 def synthesize_tiles(params: SurfaceParams, progress: ProgressFn | None = None,
                      offset: float = 0.0) -> SurfaceTiles:
     """All 16 tiles; ``offset`` shifts time by that many frames (T loops back to 0)."""
     synth = SurfaceSynthesizer(params, offset)
-    count = params.partition.n_tiles
+    count = synth.partition.n_tiles
     shape = (count, params.frames, params.tile_res + 1, params.tile_res + 1)
     out = {name: np.empty(shape, dtype=np.float32) for name in FIRST_ORDER}
     for t in range(count):
-        for name, values in synth.tile(t).items():
-            out[name][t] = values
+        spectrum = synth.spectrum(t)
+        for f in range(params.frames):
+            for name, values in spectrum.frame(f).items():
+                out[name][t, f] = values
         if progress:
             progress(t + 1, count, "surface tiles")
     return SurfaceTiles(params, **out)
@@ -162,8 +173,9 @@ def synthesize_tiles(params: SurfaceParams, progress: ProgressFn | None = None,
 def synthesize_global(params: SurfaceParams, tiles_array: np.ndarray) -> dict[str, np.ndarray]:
     """The operator on the whole tiling's noise (test path): float64
     ``(T, H*N+1, W*N+1)`` per name; equals the assembled tiles to rounding."""
-    operator = KernelOperator(build_kernel(params.water, params.geometry, params.amplitude))
-    return operator(params.partition.global_noise(tiles_array))
+    synth = SurfaceSynthesizer(params)
+    return synth.operator.field(synth.operator(synth.partition.global_noise(tiles_array))
+                                ).series()
 
 
 def assemble_tiles(surface: SurfaceTiles, tiles_array: np.ndarray) -> dict[str, np.ndarray]:
@@ -183,20 +195,22 @@ def export_surface(params: SurfaceParams, out_dir: str | Path,
     """Write per tile and frame a height EXR (channel "height", m) and a normal
     EXR (channels X, Y, Z), plus ``manifest.json``; returns the manifest path.
 
-    Tiles are synthesized and written one at a time, so memory stays at one tile.
+    Tiles are synthesized one at a time and written frame by frame, so memory
+    stays at one tile's spectra and one frame.
     """
     out = ensure_dir(out_dir)
     synth = SurfaceSynthesizer(params)
-    count, frames, n = params.partition.n_tiles, params.frames, params.tile_res
+    count, frames, n = synth.partition.n_tiles, params.frames, params.tile_res
     rect = [0.0, 0.0, float(params.tile_size), float(params.tile_size)]
     files = []
     for t in range(count):
-        tile = synth.tile(t)
-        normal = normals(tile["grad_x"], tile["grad_y"])
+        spectrum = synth.spectrum(t)
         for f in range(frames):
+            tile = spectrum.frame(f)
+            normal = normals(tile["grad_x"], tile["grad_y"])
             height_name, normal_name = file_name("height", t, f), file_name("normal", t, f)
-            write_exr(out / height_name, {"height": tile["height"][f].astype(np.float32)})
-            write_exr(out / normal_name, {axis: normal[f, ..., i].astype(np.float32)
+            write_exr(out / height_name, {"height": tile["height"].astype(np.float32)})
+            write_exr(out / normal_name, {axis: normal[..., i].astype(np.float32)
                                           for i, axis in enumerate("XYZ")})
             for kind, name in (("height", height_name), ("normal", normal_name)):
                 files.append({"file": name, "kind": kind, "tile": t, "frame": f,

@@ -7,6 +7,15 @@ circularly over time (period ``frames``) and as a valid convolution over space
 so every frame has the same expected variance ``sum(g**2)``, and the loop is
 exact: frame T is frame 0.
 
+The kernel has only a few temporal harmonics, so the noise is drawn where it
+matters, in the temporal frequency domain: the rfft over T frames of unit
+white noise has, at each harmonic 0 < m < T/2, independent real and imaginary
+parts ~ N(0, T/2), and at m = T/2 a real value ~ N(0, T), independent across
+harmonics.  :class:`KernelOperator` scales two standard-normal noise layers per
+kept harmonic accordingly, so the field has exactly the statistics of filtered
+time-domain noise, while a tile holds its outputs' spectra at those harmonics
+(:class:`FieldSpectrum`) instead of all T frames: memory does not grow with T.
+
 Kernel (both models), with ``A(k) = sqrt(S(k))`` on the band
 ``min_wavelength <= 2*pi/|k| <= max_wavelength``::
 
@@ -270,8 +279,23 @@ def build_kernel(params: WaterParams, geometry: KernelGeometry, amplitude: float
     coeffs = _windowed(c, window(geometry), second)
     kernel = SpaceTimeKernel(geometry, harmonics, coeffs)
     # Expected variance = sum over space and time of g^2 (unit white noise).
-    scale = amplitude / math.sqrt(float(np.sum(kernel.table("height") ** 2)))
+    scale = amplitude / math.sqrt(space_time_inner(kernel, "height", "height"))
     return SpaceTimeKernel(geometry, harmonics, {n: v * scale for n, v in coeffs.items()})
+
+
+def space_time_inner(kernel: SpaceTimeKernel, a: str, b: str) -> float:
+    """sum over the T frames and the kernel grid of g_a * g_b, without a T-frame table.
+
+    Discrete orthogonality of the loop harmonics (distinct, 1 <= m <= T/2):
+    T sum_x [sum_{m<T/2} Re(c_a conj(c_b)) / 2 + Re c_a Re c_b at m = T/2].
+    """
+    frames = kernel.geometry.frames
+    ca, cb = kernel.coeffs[a], kernel.coeffs[b]
+    nyquist = 2 * kernel.harmonics == frames
+    weight = np.where(nyquist, 1.0, 0.5)
+    terms = (ca * np.conj(cb)).real
+    terms[nyquist] = ca[nyquist].real * cb[nyquist].real
+    return float(frames * np.sum(weight[:, None, None] * terms))
 
 
 def expected_frame_variance(kernel: SpaceTimeKernel, name: str = "height") -> np.ndarray:
@@ -297,8 +321,8 @@ def first_focus(hxx: np.ndarray, hyy: np.ndarray, hxy: np.ndarray, ior: float = 
 
 def hessian_covariance(kernel: SpaceTimeKernel) -> np.ndarray:
     """3x3 covariance of (hxx, hyy, hxy) of the field: sums of kernel products."""
-    tables = [kernel.table(n).ravel() for n in SECOND_ORDER]
-    return np.array([[float(a @ b) for b in tables] for a in tables])
+    return np.array([[space_time_inner(kernel, a, b) for b in SECOND_ORDER]
+                     for a in SECOND_ORDER])
 
 
 @lru_cache(maxsize=64)
@@ -344,10 +368,14 @@ def _fast_length(n: int) -> int:
 class KernelOperator:
     """The field operator of a kernel, for :mod:`caustics.noise`'s builders.
 
-    Maps noise ``(T, R+2K, C+2K)`` to ``{name: (T, R, C)}`` (float64): rfft over
-    time, per kept harmonic a zero-padded spatial FFT convolution (batched with
-    fft2), the valid part cropped, irfft over time.  ``offset`` shifts time by
-    that many frames (``offset=T`` must reproduce ``offset=0``).
+    Maps noise layers ``(2H, R+2K, C+2K)`` (standard normal; layers 2h, 2h+1
+    are the real and imaginary parts of the noise spectrum at kept harmonic
+    ``active[h]``, the imaginary one unused at the Nyquist harmonic T/2) to
+    the outputs' temporal spectra ``{name: (H, R, C)}`` (complex128): per
+    harmonic a zero-padded spatial FFT convolution (batched with fft2), the
+    valid part cropped.  :meth:`field` wraps them for frame evaluation.
+    ``offset`` shifts time by that many frames (``offset=T`` must reproduce
+    ``offset=0``).
     """
 
     def __init__(self, kernel: SpaceTimeKernel, names: tuple[str, ...] = FIRST_ORDER,
@@ -355,30 +383,109 @@ class KernelOperator:
         self.kernel = kernel
         self.names = names
         self.active = np.unique(kernel.harmonics)
-        # Temporal spectra of the tabulated kernels; only kept harmonics are non-zero.
-        self._spectra = {n: np.fft.rfft(kernel.table(n, offset), axis=0)[self.active]
-                         for n in names}
+        frames = kernel.geometry.frames
+        self._nyquist = 2 * self.active == frames  # (H,) bool; only the last can be True
+        self._spectra = {n: self._kernel_spectrum(kernel.coeffs[n], offset) for n in names}
         self._padded: dict[tuple[int, int], dict[str, np.ndarray]] = {}
+
+    @property
+    def layers(self) -> int:
+        """Noise layers per lattice point: two per kept harmonic."""
+        return 2 * len(self.active)
+
+    def _kernel_spectrum(self, coeffs: np.ndarray, offset: float) -> np.ndarray:
+        """rfft over the T frames of ``g(t + offset)`` at the kept harmonics, in closed form.
+
+        For ``g(t) = Re c exp(-2 pi i m t / T)``: ``(T/2) conj(c) exp(2 pi i m offset / T)``
+        below Nyquist, ``T Re(c exp(-pi i offset))`` at m = T/2 (no T-frame table needed).
+        """
+        frames = self.kernel.geometry.frames
+        per_harmonic = np.zeros((len(self.active),) + coeffs.shape[1:], dtype=complex)
+        np.add.at(per_harmonic, np.searchsorted(self.active, self.kernel.harmonics), coeffs)
+        shift = np.exp(2j * np.pi * self.active * offset / frames)[:, None, None]
+        out = 0.5 * frames * np.conj(per_harmonic) * shift
+        out[self._nyquist] = out[self._nyquist].real * 2  # conj(z) + z at m = T/2
+        return out
+
+    def _noise_spectrum(self, layers: np.ndarray) -> np.ndarray:
+        """The rfft over time of unit white noise at the kept harmonics, from its layers."""
+        frames = self.kernel.geometry.frames
+        out = (layers[0::2] + 1j * layers[1::2]) * math.sqrt(frames / 2)
+        out[self._nyquist] = layers[0::2][self._nyquist] * math.sqrt(frames)
+        return out
 
     def _kernel_ffts(self, shape: tuple[int, int]) -> dict[str, np.ndarray]:
         if shape not in self._padded:
             self._padded[shape] = {n: np.fft.fft2(s, s=shape) for n, s in self._spectra.items()}
         return self._padded[shape]
 
-    def __call__(self, noise: np.ndarray) -> dict[str, np.ndarray]:
-        """Valid space-time convolution of ``noise`` with every named kernel."""
-        geo = self.kernel.geometry
-        frames, k = geo.frames, geo.half_width
-        if noise.ndim != 3 or noise.shape[0] != frames or min(noise.shape[1:]) < 2 * k + 1:
-            raise ValueError(f"noise shape {noise.shape} does not fit T={frames}, K={k}")
-        rows, cols = noise.shape[1] - 2 * k, noise.shape[2] - 2 * k
+    def __call__(self, layers: np.ndarray) -> dict[str, np.ndarray]:
+        """Valid spatial convolution, per kept harmonic, of the noise with every named kernel."""
+        k = self.kernel.geometry.half_width
+        if (layers.ndim != 3 or layers.shape[0] != self.layers
+                or min(layers.shape[1:]) < 2 * k + 1):
+            raise ValueError(f"noise shape {layers.shape} does not fit {self.layers} layers, "
+                             f"K={k}")
+        rows, cols = layers.shape[1] - 2 * k, layers.shape[2] - 2 * k
         # Circular convolution of the padded size leaves outputs from index 2K on unwrapped.
-        shape = (_fast_length(noise.shape[1]), _fast_length(noise.shape[2]))
-        spectrum = np.fft.fft2(np.fft.rfft(noise, axis=0)[self.active], s=shape)
+        shape = (_fast_length(layers.shape[1]), _fast_length(layers.shape[2]))
+        spectrum = np.fft.fft2(self._noise_spectrum(layers), s=shape)
         out = {}
-        full = np.zeros((frames // 2 + 1, rows, cols), dtype=complex)
         for name, kernel in self._kernel_ffts(shape).items():
-            conv = np.fft.ifft2(spectrum * kernel)
-            full[self.active] = conv[:, 2 * k: 2 * k + rows, 2 * k: 2 * k + cols]
-            out[name] = np.fft.irfft(full, n=frames, axis=0)
+            conv = np.fft.ifft2(spectrum * kernel)[:, 2 * k: 2 * k + rows, 2 * k: 2 * k + cols]
+            out[name] = conv.copy()  # a copy, so the padded array is freed
+            # The Nyquist spectrum of a real series is real; irfft drops this rounding too.
+            out[name][self._nyquist] = out[name][self._nyquist].real
         return out
+
+    def field(self, spectra: dict[str, np.ndarray]) -> FieldSpectrum:
+        """Outputs of :meth:`__call__` (or a builder's tile of them) as a :class:`FieldSpectrum`."""
+        return FieldSpectrum(self.active, self.kernel.geometry.frames, spectra)
+
+
+@dataclass(frozen=True, eq=False)
+class FieldSpectrum:
+    """A looping field held as its temporal spectra at the kept harmonics.
+
+    ``spectra[name][h]`` is complex ``(R, C)``: the rfft over the ``frames`` T of
+    output ``name`` at harmonic ``harmonics[h]`` (every other harmonic is zero),
+    in the output's units times frames.  Frame t is the irfft, evaluated on demand::
+
+        field(t) = (1/T) (2 Re sum_{0<m<T/2} S_m exp(+2 pi i m t / T) + S_{T/2} (-1)^t)
+
+    at ``H (R C)`` complex multiply-adds per output, independent of T.
+    """
+
+    harmonics: np.ndarray
+    frames: int
+    spectra: dict[str, np.ndarray]
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the spectra (the state that would otherwise grow with T)."""
+        return sum(s.nbytes for s in self.spectra.values())
+
+    def frame(self, f: int) -> dict[str, np.ndarray]:
+        """Frame ``f`` of every output, float64 ``(R, C)``; frame f + T is frame f."""
+        # Integer phase m f mod T: frame T is bit-identical to frame 0.
+        angle = 2 * np.pi * ((self.harmonics * f) % self.frames) / self.frames
+        weight = np.where(2 * self.harmonics == self.frames, 1.0, 2.0) / self.frames
+        cos, sin = weight * np.cos(angle), weight * np.sin(angle)
+        return {name: _harmonic_sum(s, cos, sin) for name, s in self.spectra.items()}
+
+    def series(self) -> dict[str, np.ndarray]:
+        """All T frames stacked, float64 ``(T, R, C)`` per output (grows with T)."""
+        frames = [self.frame(f) for f in range(self.frames)]
+        return {name: np.stack([f[name] for f in frames]) for name in self.spectra}
+
+
+def _harmonic_sum(spectra: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:
+    """sum_h Re(spectra[h] (cos[h] + i sin[h])), ``(R, C)``.
+
+    Elementwise real arithmetic, no BLAS: equal spectra give bit-equal values
+    whatever the array's size, so tiles' shared borders stay identical.
+    """
+    out = np.zeros(spectra.shape[1:])
+    for s, c, si in zip(spectra, cos, sin, strict=True):
+        out += c * s.real - si * s.imag
+    return out

@@ -8,7 +8,7 @@ from caustics.errors import CausticsError
 from caustics.noise import NoisePartition, TileBuilder, assemble, build_tiles
 from caustics.tiling import EAST, NORTH, SOUTH, WEST
 
-N, K, T = 12, 2, 3
+N, K, L = 12, 2, 3  # L noise layers
 
 
 def local_op(noise):
@@ -27,14 +27,14 @@ def local_op(noise):
 
 @pytest.fixture(scope="module")
 def part():
-    return NoisePartition(N, K, T, seed=7)
+    return NoisePartition(N, K, L, seed=7)
 
 
 def test_tile_noise_is_made_of_shared_blocks(part):
     w = 2 * K + 1
     noise = part.tile_noise(5)
     west, north, east, south = part.edges[5]
-    assert noise.shape == (T, N + 2 * K + 1, N + 2 * K + 1)
+    assert noise.shape == (L, N + 2 * K + 1, N + 2 * K + 1)
     for rows in (slice(0, w), slice(N, N + w)):
         for cols in (slice(0, w), slice(N, N + w)):
             assert np.array_equal(noise[:, rows, cols], part.corner())
@@ -46,8 +46,8 @@ def test_tile_noise_is_made_of_shared_blocks(part):
 
 
 def test_blocks_are_independent_and_deterministic(part):
-    again = NoisePartition(N, K, T, seed=7)
-    other = NoisePartition(N, K, T, seed=8)
+    again = NoisePartition(N, K, L, seed=7)
+    other = NoisePartition(N, K, L, seed=8)
     assert np.array_equal(part.tile_noise(3), again.tile_noise(3))
     assert not np.array_equal(part.tile_noise(3), other.tile_noise(3))
     # Vertical and horizontal blocks of one colour are different noise, not a transpose.
@@ -59,7 +59,7 @@ def test_global_noise_overlaps_agree_and_contain_every_tile(part):
     tiles = tiling.aperiodic(4, 3, seed=2)
     noise = part.global_noise(tiles)  # raises if any overlap disagreed
     size = part.size
-    assert noise.shape == (T, 3 * N + 2 * K + 1, 4 * N + 2 * K + 1)
+    assert noise.shape == (L, 3 * N + 2 * K + 1, 4 * N + 2 * K + 1)
     for r in range(3):
         for c in range(4):
             view = noise[:, r * N: r * N + size, c * N: c * N + size]

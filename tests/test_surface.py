@@ -92,6 +92,31 @@ def test_frame_T_equals_frame_0():
         assert not np.allclose(shifted[name], at_zero[name], atol=1e-3 * scale)
 
 
+def test_tile_is_the_stack_of_its_spectrum_frames():
+    synth = SurfaceSynthesizer(SMALL)
+    spectrum = synth.spectrum(6)
+    assert spectrum.frames == SMALL.frames
+    tile = synth.tile(6)
+    for name in NAMES:
+        frames = np.stack([spectrum.frame(f)[name] for f in range(spectrum.frames)])
+        assert frames.shape == (8, 17, 17) and frames.dtype == np.float64
+        assert np.array_equal(tile[name], frames)
+        assert np.array_equal(spectrum.frame(SMALL.frames)[name], frames[0])
+
+
+def test_tile_state_does_not_grow_with_the_frame_count():
+    # SMALL's band needs harmonics up to 4 only: 32 and 128 frames keep the same ones.
+    sizes = {}
+    for frames in (32, 128):
+        synth = SurfaceSynthesizer(replace(SMALL, frames=frames))
+        spectrum = synth.spectrum(6)
+        sizes[frames] = (spectrum.nbytes, synth.partition.tile_noise(6).nbytes,
+                         tuple(spectrum.harmonics))
+        assert spectrum.frame(frames - 1)["height"].shape == (17, 17)
+    assert sizes[32] == sizes[128]
+    assert sizes[32][0] == 3 * len(sizes[32][2]) * 17 * 17 * 16  # complex128 per harmonic
+
+
 def test_determinism():
     a = synthesize_tiles(SMALL)
     b = synthesize_tiles(SMALL)

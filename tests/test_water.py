@@ -11,6 +11,7 @@ from caustics.water import (
     WaterParams,
     build_kernel,
     expected_frame_variance,
+    space_time_inner,
     window,
 )
 
@@ -73,18 +74,58 @@ def test_kernel_loop_closes_at_frame_T():
         assert not np.allclose(kern.at(name, 8.5), kern.at(name, 0.0), atol=1e-3 * scale)
 
 
+def layers_of(noise, active):
+    """The operator's noise layers equivalent to time-domain noise ``(T, ...)``:
+    its rfft at the kept harmonics, scaled to unit variance."""
+    frames = noise.shape[0]
+    spectrum = np.fft.rfft(noise, axis=0)[active]
+    layers = np.empty((2 * len(active),) + noise.shape[1:])
+    layers[0::2] = spectrum.real / np.sqrt(frames / 2)
+    layers[1::2] = spectrum.imag / np.sqrt(frames / 2)
+    nyquist = 2 * active == frames
+    layers[0::2][nyquist] = spectrum[nyquist].real / np.sqrt(frames)
+    return layers
+
+
 def test_direct_space_time_sum_at_frame_T_equals_frame_0():
-    """h(T) summed directly with g(T - t') (no wrap-around) equals the FFT operator's frame 0."""
+    """h(T) summed directly with g(T - t') (no wrap-around) over time-domain noise
+    equals frame 0 of the operator on that noise's frequency-domain layers."""
     geo = KernelGeometry(1.0 / 32, 4, 8)
     kern = build_kernel(WaterParams(min_wavelength=0.1, loop_seconds=1.0), geo, 0.003)
+    operator = KernelOperator(kern)
+    assert operator.active[-1] == 4, "the Nyquist harmonic is exercised"
     rng = np.random.default_rng(1)
     noise = rng.standard_normal((8, 14, 15))
-    fast = KernelOperator(kern)(noise)["height"]
+    fast = operator.field(operator(layers_of(noise, operator.active))).frame(0)["height"]
     g = kern.at("height", 8 - np.arange(8))  # g(T - t'), t' = 0..T-1
     k = 4
     for i, j in [(0, 0), (3, 4), (5, 6)]:
         patch = noise[:, i: i + 2 * k + 1, j: j + 2 * k + 1][:, ::-1, ::-1]  # convolution
-        assert np.isclose(np.sum(g * patch), fast[0, i, j], rtol=1e-9, atol=1e-15)
+        assert np.isclose(np.sum(g * patch), fast[i, j], rtol=1e-9, atol=1e-15)
+
+
+def test_frequency_domain_layers_have_the_statistics_of_white_noise():
+    """Unit layers give each frame the expected variance sum(g^2), and frame T is frame 0."""
+    geo = KernelGeometry(1.0 / 32, 4, 8)
+    kern = build_kernel(WaterParams(min_wavelength=0.1, loop_seconds=1.0), geo, 0.003)
+    operator = KernelOperator(kern)
+    layers = np.random.default_rng(2).standard_normal((operator.layers, 400, 400))
+    field = operator.field(operator(layers))
+    frames = field.series()["height"]
+    # Sampling error here is about 1 %; a wrong layer scale (sqrt(T) for sqrt(T/2)) is 100 %.
+    np.testing.assert_allclose(frames.var(axis=(1, 2)), expected_frame_variance(kern),
+                               rtol=0.03)
+    assert np.array_equal(field.frame(8)["height"], frames[0])
+
+
+@pytest.mark.parametrize("frames", [8, 9])  # with and without the Nyquist harmonic
+def test_space_time_inner_equals_the_tabulated_sum(frames):
+    geo = KernelGeometry(1.0 / 32, 4, frames)
+    kern = build_kernel(WaterParams(min_wavelength=0.1, loop_seconds=1.0, wind_dir=0.4), geo,
+                        0.003, second=True)
+    for a, b in [("height", "height"), ("hxx", "hyy"), ("hxx", "hxy"), ("grad_x", "grad_x")]:
+        table = float(kern.table(a).ravel() @ kern.table(b).ravel())
+        assert space_time_inner(kern, a, b) == pytest.approx(table, rel=1e-12)
 
 
 @pytest.mark.parametrize("model", ["dispersive", "stam"])
