@@ -32,7 +32,7 @@ from .tiling import PERIODIC_TILE
 from .water import FieldSpectrum
 
 FORMAT = "caustics-bake"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: surface noise drawn per temporal harmonic
 BAKED_TILES = tuple(range(PERIODIC_TILE + 1))  # 16 Ammann tiles + the periodic one
 MAX_MAP_RES = 8192
 

@@ -5,6 +5,10 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import signal
+import subprocess
+import sys
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -214,3 +218,26 @@ def test_jobs_give_identical_files(gl, small, tmp_path):
     assert bake(gl, SMALL_BAKE, tmp_path, jobs=2) == manifest
     for rec in manifest["maps"]:
         assert (tmp_path / rec["file"]).read_bytes() == (out / rec["file"]).read_bytes()
+
+
+def test_ctrl_c_on_the_cli_leaves_no_partial_file(tmp_path):
+    """A real SIGINT in the middle of a bake: one line, exit 130, no temporary or
+    half-written file and no manifest; the same command then completes the bake."""
+    args = [sys.executable, "-m", "caustics", "bake", "--out", str(tmp_path), *SMALL_CLI,
+            "--frames", "64"]
+    proc = subprocess.Popen(args, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while len(list((tmp_path / "maps").glob("*.exr"))) < 3 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, f"expected an interrupted bake, got {proc.returncode}: {err}"
+    assert "interrupted" in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "manifest.json").exists()
+    assert [p for p in tmp_path.rglob("*") if ".tmp-" in p.name] == []
+    for path in (tmp_path / "maps").glob("*.exr"):
+        exr.read_exr(path)  # every file left behind is complete
+    done = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert len(manifest["maps"]) == len(BAKED_TILES) * 64

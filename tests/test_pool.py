@@ -317,7 +317,7 @@ BAD_BAKES = {
     "corrupt manifest": (lambda folder: (folder / "manifest.json").write_text("{\"fo"),
                          "corrupt"),
     "other tool": (_manifest_edit(format="caustics-surface"), "not a caustics bake"),
-    "other version": (_manifest_edit(version=2), "version 2"),
+    "other version": (_manifest_edit(version=1), "version 1"),
     "partial": (lambda folder: (folder / "maps" / "caustic_t16.0003.exr").unlink(),
                 "re-run caustics bake"),
     "other params": (_rewrite_map(lambda ch, a: (ch, {**a, "caustics:params": "0" * 16})),
