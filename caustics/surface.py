@@ -155,7 +155,8 @@ class SurfaceSynthesizer:
 
 def synthesize_tiles(params: SurfaceParams, progress: ProgressFn | None = None,
                      offset: float = 0.0) -> SurfaceTiles:
-    """All 16 tiles; ``offset`` shifts time by that many frames (T loops back to 0)."""
+    """All 17 tiles (16 Ammann + the periodic one); ``offset`` shifts time by that
+    many frames (T loops back to 0)."""
     synth = SurfaceSynthesizer(params, offset)
     count = synth.partition.n_tiles
     shape = (count, params.frames, params.tile_res + 1, params.tile_res + 1)

@@ -1,4 +1,4 @@
-"""``caustics surface --out DIR``: the 16 water-surface tiles as height and normal EXRs.
+"""``caustics surface --out DIR``: the water-surface tiles as height and normal EXRs.
 
 :func:`add_surface_arguments` and :func:`surface_params_from_args` are the one
 place the surface and water options are defined; ``bake`` reuses them.
@@ -65,8 +65,9 @@ def surface_params_from_args(args: argparse.Namespace) -> SurfaceParams:
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
     """Add the ``surface`` subcommand."""
     p = sub.add_parser("surface", parents=parents[:1], help="export the water-surface tiles",
-                       description="Synthesize the 16 seamless, looping water tiles "
-                       "(Stam's noise partition) and write per tile and frame a height "
+                       description="Synthesize the 16 seamless, looping Ammann water tiles "
+                       "and the periodic comparison tile (Stam's noise partition) and "
+                       "write per tile and frame a height "
                        "EXR and a normal EXR plus manifest.json.")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     add_surface_arguments(p)
