@@ -16,7 +16,7 @@ import json
 import math
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -65,7 +65,10 @@ class BakeParams:
                 math.isfinite(a) and a >= 0 for a in self.absorption):
             raise CausticsError(f"absorption {self.absorption} must be {self.channels} "
                                 "finite value(s) >= 0 in 1/m, e.g. --absorption 0.05,0.02,0.01")
-        optics.sun_direction(self.sun_elevation, self.sun_azimuth)  # validates
+        # Under an oblique sun the same waves focus sooner: amplitude "auto" must know.
+        gain = optics.focusing_gain(optics.sun_direction(self.sun_elevation, self.sun_azimuth),
+                                    self.ior)
+        object.__setattr__(self, "surface", replace(self.surface, focus_gain=gain))
 
     @property
     def depth(self) -> float:

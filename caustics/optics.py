@@ -74,6 +74,20 @@ def floor_hits(xy: np.ndarray, height: np.ndarray, grad_x: np.ndarray, grad_y: n
     return xy + path[..., None] * t[..., :2], path
 
 
+def focusing_gain(sun: tuple[float, float, float], ior: float) -> float:
+    """How much more a small surface slope moves the light on the floor than under
+    a vertical sun, in the plane of incidence (where it is largest).
+
+    A slope s tilts the normal by s: the ray's angle from vertical becomes
+    theta_t(phi - s) + s, which changes at the rate 1 - cos(phi)/(n cos theta_t),
+    and the floor is reached at depth / cos^2(theta_t) per unit angle.  Divided by
+    the vertical sun's 1 - 1/n; 1 for a vertical sun.
+    """
+    cos_i = -float(sun[2])
+    cos_t = math.sqrt(1.0 - (1.0 - cos_i**2) / ior**2)
+    return (1.0 - cos_i / (ior * cos_t)) / ((1.0 - 1.0 / ior) * cos_t**2)
+
+
 def mean_shift(sun: tuple[float, float, float], ior: float, depth: float) -> np.ndarray:
     """Horizontal shift (m) of the light from a flat surface onto the floor."""
     t = refract(np.asarray(sun, dtype=np.float64), np.array([0.0, 0.0, 1.0]), ior)

@@ -41,8 +41,11 @@ class SurfaceParams:
 
     ``tile_size`` L (m), ``tile_res`` N (lattice steps per tile edge),
     ``kernel_half_width`` K (lattice steps; None = N // 4), ``frames`` T per
-    loop, ``seed``, ``depth`` (m; used only to resolve amplitude "auto") and the
-    ``water`` statistics.
+    loop, ``seed``, ``depth`` (m: the floor below the still surface), the
+    ``water`` statistics, and ``focus_gain``: how much more strongly the light
+    focuses than under a vertical sun (set by the bake from its sun; amplitude
+    "auto" puts the median first focus at depth x focus_gain, vertical-sun
+    equivalent).
     """
 
     tile_size: float = 1.0
@@ -52,6 +55,7 @@ class SurfaceParams:
     seed: int = 0
     depth: float = 2.0
     water: WaterParams = field(default_factory=WaterParams)
+    focus_gain: float = 1.0
 
     def __post_init__(self) -> None:
         _check_int("tile_res", self.tile_res, 4, "use at least 4 samples per tile")
@@ -65,7 +69,7 @@ class SurfaceParams:
                                 f"{(self.tile_res - 2) // 2}, or raise tile_res")
         _check_int("frames", self.frames, 2, "use at least 2 frames per loop")
         _check_int("seed", self.seed, 0, "use a non-negative integer")
-        for name in ("tile_size", "depth"):
+        for name in ("tile_size", "depth", "focus_gain"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not math.isfinite(value) or value <= 0:
@@ -81,9 +85,10 @@ class SurfaceParams:
 
     @property
     def amplitude(self) -> float:
-        """RMS height in metres, with "auto" resolved against ``depth``."""
+        """RMS height in metres, with "auto" resolved against ``depth`` x ``focus_gain``."""
         if self.water.amplitude == "auto":
-            return auto_amplitude(self.water, self.geometry, float(self.depth))
+            return auto_amplitude(self.water, self.geometry,
+                                  float(self.depth) * float(self.focus_gain))
         return float(self.water.amplitude)
 
     def to_dict(self) -> dict[str, object]:

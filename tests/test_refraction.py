@@ -9,8 +9,11 @@ import numpy as np
 import pytest
 
 from caustics import optics
+from caustics.bake import BakeParams
 from caustics.reference import reference_map
 from caustics.refraction import CausticRenderer, MapGrid, Optics
+from caustics.surface import SurfaceParams
+from caustics.water import WaterParams
 
 T0 = 1.0 - ((1.333 - 1.0) / (1.333 + 1.0)) ** 2   # normal-incidence transmittance
 
@@ -153,3 +156,32 @@ def test_egl_and_osmesa_agree(tmp_path):
         images.append(np.load(out))
     # Both are llvmpipe here; on other drivers float rounding may differ slightly.
     np.testing.assert_allclose(images[0], images[1], rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("elevation", [90.0, 75.0, 50.0, 30.0])
+def test_focusing_gain_matches_the_refraction(elevation):
+    """The analytic gain equals the measured floor displacement per unit slope in
+    the plane of incidence, relative to a vertical sun's."""
+    def per_slope(sun):
+        eps, depth = 1e-6, 2.0
+        hits = [optics.floor_hits(np.zeros(2), np.array(0.0), np.array(g), np.array(0.0),
+                                  sun, 1.333, depth)[0][0] for g in (-eps, eps)]
+        return abs(hits[1] - hits[0]) / (2 * eps)
+
+    sun = optics.sun_direction(elevation, 90.0)   # light travels west, along x
+    gain = optics.focusing_gain(sun, 1.333)
+    assert gain == pytest.approx(per_slope(sun) / per_slope((0.0, 0.0, -1.0)), rel=1e-5)
+    assert (gain == 1.0) == (elevation == 90.0)
+
+
+def test_auto_amplitude_follows_an_oblique_sun():
+    surface = SurfaceParams(tile_res=24, kernel_half_width=6, frames=6, depth=1.0,
+                            water=WaterParams(min_wavelength=0.1, max_wavelength=0.45,
+                                              loop_seconds=1.0))
+    overhead = BakeParams(surface=surface, map_res=32)
+    low_sun = BakeParams(surface=surface, map_res=32, sun_elevation=45.0)
+    gain = optics.focusing_gain(low_sun.optics().sun, 1.333)
+    assert gain > 1.5
+    # The first focus scales as 1/amplitude, so the oblique sun needs gain times less.
+    assert low_sun.surface.amplitude == pytest.approx(overhead.surface.amplitude / gain,
+                                                      rel=1e-9)
