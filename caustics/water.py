@@ -161,6 +161,13 @@ def phillips(kx: np.ndarray, ky: np.ndarray, params: WaterParams) -> np.ndarray:
     return np.where(k2 > 0, s, 0.0)
 
 
+def shortest_wave(params: WaterParams, geometry: KernelGeometry) -> float:
+    """The shortest wavelength (m) the loop keeps: waves faster than its temporal
+    Nyquist limit are dropped, which with few frames cuts the band's short end."""
+    kx, ky, _, _ = band_components(params, geometry)
+    return float(2 * np.pi / np.hypot(kx, ky).max())
+
+
 def harmonic_of(k: np.ndarray, loop_seconds: float) -> np.ndarray:
     """Loop harmonic m >= 1 nearest to deep-water dispersion omega = sqrt(G k)."""
     m = np.rint(np.sqrt(GRAVITY * k) * loop_seconds / (2 * np.pi)).astype(np.int64)

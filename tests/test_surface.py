@@ -304,3 +304,13 @@ def test_cli_reports_bad_kernel(tmp_path, capsys):
     assert main(["surface", "--quiet", "--out", str(tmp_path), "--tile-res", "8",
                  "--kernel", "4"]) == 2
     assert "too large" in capsys.readouterr().err
+
+
+def test_band_note_warns_when_few_frames_cut_the_band():
+    from caustics.commands.surface import band_note
+    from caustics.water import shortest_wave
+    few = SurfaceParams(tile_res=64, frames=8)
+    shortest = shortest_wave(few.water, few.geometry)
+    assert 0.25 < shortest < 0.35      # m <= 4 harmonics of a 2 s loop: omega <= 14 rad/s
+    assert f"from {shortest:.3g} m only" in band_note(few)
+    assert band_note(SurfaceParams(tile_res=64, frames=32)) == ""

@@ -9,7 +9,7 @@ from ..bake import BakeParams, bake
 from ..context import create_context
 from ..progress import Progress
 from ._args import finite_float, positive_int
-from .surface import add_surface_arguments, surface_params_from_args
+from .surface import add_surface_arguments, band_note, surface_params_from_args
 
 
 def _floats(text: str) -> tuple[float, ...]:
@@ -64,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
                         fresnel=args.fresnel, half=args.half)
     progress = Progress(quiet=args.quiet)
     progress.message(f"bake: {args.out}: {params.surface.frames} frames, RMS height "
-                     f"{params.surface.amplitude * 1000:.3g} mm, depth {params.depth} m")
+                     f"{params.surface.amplitude * 1000:.3g} mm, depth {params.depth} m"
+                     + band_note(params.surface))
     manifest = bake(create_context(args.gl), params, args.out, force=args.force,
                     progress=progress, jobs=args.jobs)
     progress.message(f"bake: wrote {len(manifest['maps'])} maps, {args.out / 'manifest.json'} "

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from ..progress import Progress
 from ..surface import SurfaceParams, export_surface
-from ..water import MODELS, SPECTRA, WaterParams
+from ..water import MODELS, SPECTRA, WaterParams, shortest_wave
 from ._args import finite_float, positive_float, positive_int
 
 
@@ -62,6 +62,16 @@ def surface_params_from_args(args: argparse.Namespace) -> SurfaceParams:
                          depth=args.depth, water=water)
 
 
+def band_note(params: SurfaceParams) -> str:
+    """A warning when the loop's frames drop part of the wave band, else ''."""
+    shortest = shortest_wave(params.water, params.geometry)
+    if shortest < 1.1 * params.water.min_wavelength:
+        return ""
+    return (f"; note: {params.frames} frames per {params.water.loop_seconds:g} s loop keep "
+            f"waves from {shortest:.3g} m only (more --frames keep the band down to "
+            f"{params.water.min_wavelength:g} m)")
+
+
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
     """Add the ``surface`` subcommand."""
     p = sub.add_parser("surface", parents=parents[:1], help="export the water-surface tiles",
@@ -79,7 +89,8 @@ def run(args: argparse.Namespace) -> int:
     params = surface_params_from_args(args)
     progress = Progress(quiet=args.quiet)
     progress.message(f"surface: RMS height {params.amplitude * 1000:.3g} mm, "
-                     f"{params.tile_res + 1}^2 samples x {params.frames} frames per tile")
+                     f"{params.tile_res + 1}^2 samples x {params.frames} frames per tile"
+                     + band_note(params))
     manifest = export_surface(params, args.out, progress)
     progress.message(str(manifest))
     return 0
