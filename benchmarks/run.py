@@ -28,6 +28,7 @@ import numpy as np
 
 from caustics import glinfo, optics, shaders
 from caustics.bake import BAKED_TILES, BakeParams, bake, tile_grid
+from caustics.bake_dir import load_bake
 from caustics.context import GL, create_context
 from caustics.pool import (
     CompositeFloor,
@@ -35,7 +36,6 @@ from caustics.pool import (
     PoolOptions,
     PoolSurface,
     lay_tiles,
-    load_bake,
 )
 from caustics.reference import reference_map
 from caustics.refraction import CausticRenderer, MapGrid, grid_triangles

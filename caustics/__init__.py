@@ -2,12 +2,18 @@
 
 Data flows through one module per stage:
 
-    tiling -> noise -> water -> surface -> refraction (GL) -> bake -> composite (GL) -> pool
-                                                                    \\-> exr / png (export)
+    tiling -> noise -> water -> surface -> refraction (GL) -> bake
+           -> bake_dir (reading a bake back) -> composite (GL) -> pool
+
+with ``optics`` (Snell, Fresnel in numpy), ``exr`` / ``png`` / ``atomic`` (export),
+``context`` (the one place the GL platform is chosen) and ``reference`` (the
+independent CPU model the tests compare against) beside them.
 
 Conventions, stated once and used everywhere
 --------------------------------------------
-* Units: metres for lengths, seconds for time, radians for angles.
+* Units: metres for lengths, seconds for time, radians for angles (the wind
+  direction, counter-clockwise from east), except the sun's position: elevation
+  above the horizon and compass azimuth (0 north, 90 east) in degrees.
 * World frame: right-handed, **z up**; x points east, y points north.  The water
   surface at rest is the plane z = 0, the pool floor is the plane z = -depth.
 * Tilings are row-major arrays ``tiles[row, col]`` with **row 0 at the top (north)**

@@ -12,8 +12,9 @@ from PIL import Image
 
 from caustics import cli, exr, png, tiling
 from caustics.bake import BakeParams, bake
+from caustics.bake_dir import load_bake, parse_frames
 from caustics.errors import CausticsError
-from caustics.pool import PoolOptions, load_bake, make_pool, parse_frames
+from caustics.pool import PoolOptions, make_pool
 from caustics.surface import SurfaceParams, SurfaceSynthesizer
 from caustics.water import WaterParams
 

@@ -5,8 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..bake_dir import load_bake, parse_frames
 from ..context import create_context
-from ..pool import PoolOptions, load_bake, make_pool, parse_frames
+from ..pool import PoolOptions, make_pool
 from ..progress import Progress
 from ._args import size
 
