@@ -195,7 +195,10 @@ def _existing(out: Path, name: str, digest: str) -> MapRecord | None:
     path = out / name
     if not path.is_file():
         return None
-    _, attrs = exr.read_header(path)
+    try:
+        _, attrs = exr.read_header(path)
+    except CausticsError:  # damaged (writes are atomic, so not by us): make it again
+        return None
     if attrs.get("caustics:params") != digest:
         raise CausticsError(f"{path} belongs to a bake with other parameters: choose another "
                             "--out, or pass --force to replace it")

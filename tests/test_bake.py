@@ -241,3 +241,12 @@ def test_ctrl_c_on_the_cli_leaves_no_partial_file(tmp_path):
     assert done.returncode == 0, done.stderr
     manifest = json.loads((tmp_path / "manifest.json").read_text())
     assert len(manifest["maps"]) == len(BAKED_TILES) * 64
+
+
+def test_a_damaged_map_is_made_again(gl, small, tmp_path):
+    out, manifest = small
+    bake(gl, SMALL_BAKE, tmp_path)
+    damaged = tmp_path / manifest["maps"][5]["file"]
+    damaged.write_bytes(damaged.read_bytes()[:40])   # header cut short
+    assert bake(gl, SMALL_BAKE, tmp_path) == manifest
+    assert damaged.read_bytes() == (out / manifest["maps"][5]["file"]).read_bytes()
