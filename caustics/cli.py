@@ -12,8 +12,26 @@ from .context import BACKENDS
 from .errors import CausticsError
 
 
+class _Help(argparse.HelpFormatter):
+    """Appends an option's default to its help, unless the help already says it or
+    the default means "off" (flags, None)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text, default = action.help or "", action.default
+        if "default" in text or default is None or isinstance(default, bool) \
+                or default is argparse.SUPPRESS:
+            return text
+        shown = ",".join(map(str, default)) if isinstance(default, tuple) else str(default)
+        return f"{text} (default: {shown})".replace("%", "%%")
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse that reports bad usage as one line (no usage dump) and exit 2."""
+    """argparse that shows defaults in --help and reports bad usage as one line
+    (no usage dump) with exit status 2."""
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        kwargs.setdefault("formatter_class", _Help)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> None:
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")

@@ -42,7 +42,8 @@ def add_surface_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--amplitude", type=amplitude, default=w.amplitude,
                    help="RMS height in metres, or auto: median first focus at --depth")
     g.add_argument("--depth", type=positive_float, default=s.depth,
-                   help="pool depth in metres (used by --amplitude auto)")
+                   help="floor depth below the still water in metres (the bake's "
+                   "floor, and where --amplitude auto puts the first focus)")
     g.add_argument("--min-wavelength", type=positive_float, default=w.min_wavelength,
                    help="shortest wave in metres")
     g.add_argument("--max-wavelength", type=positive_float, default=w.max_wavelength,
