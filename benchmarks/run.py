@@ -27,19 +27,15 @@ import moderngl
 import numpy as np
 
 from caustics import glinfo, optics, shaders
+from caustics.accumulate import Accumulator
 from caustics.bake import BAKED_TILES, BakeParams, bake, tile_grid
 from caustics.bake_dir import load_bake
 from caustics.context import GL, create_context
-from caustics.pool import (
-    CompositeFloor,
-    DirectFloor,
-    PoolOptions,
-    PoolSurface,
-    lay_tiles,
-)
+from caustics.floor import CompositeFloor, DirectFloor
+from caustics.pool import PoolOptions, lay_tiles
 from caustics.reference import reference_map
 from caustics.refraction import CausticRenderer, MapGrid, grid_triangles
-from caustics.surface import SurfaceParams, SurfaceSynthesizer, vertex_xy
+from caustics.surface import SurfaceParams, SurfaceSynthesizer, TiledSurface, vertex_xy
 
 DEFAULT = BakeParams(surface=SurfaceParams(depth=2.0))  # `caustics bake --depth 2.0`
 FLOOR_TILES = (0, 5, 16)          # a sample of tiles for the raster floor
@@ -110,38 +106,25 @@ class RasterFloor:
         self.ibo = self.ctx.buffer(grid_triangles(n, n).tobytes())
         self.vao = self.ctx.vertex_array(self.prog, [(self.vbo, "2f", "in_floor")],
                                          index_buffer=self.ibo, index_element_size=4)
-        self.targets: dict[tuple[int, int], moderngl.Framebuffer] = {}
+        self.targets = Accumulator(self.ctx, "map", "lower --map-res")
 
     def draw(self, floor_px: np.ndarray, grid: MapGrid) -> np.ndarray:
         """Upload one frame's floor points (map pixels), draw, read back (as the bake)."""
-        key = (grid.rows, grid.cols)
-        if key not in self.targets:
-            rb = self.ctx.renderbuffer((grid.cols, grid.rows), 1, dtype="f4")
-            self.targets[key] = self.ctx.framebuffer(color_attachments=[rb])
-        fbo = self.targets[key]
         self.vbo.write(floor_px.tobytes())
-        fbo.use()
-        self.ctx.viewport = (0, 0, grid.cols, grid.rows)
-        fbo.clear(0.0, 0.0, 0.0, 0.0)
-        self.ctx.enable(moderngl.BLEND)
-        self.ctx.blend_func = moderngl.ONE, moderngl.ONE
-        self.prog["u_map_pixels"].value = (grid.cols, grid.rows)
-        self.vao.render(moderngl.TRIANGLES)
-        return np.frombuffer(fbo.read(components=1, dtype="f4"), dtype="f4")
+        shaders.set_uniforms(self.prog, {"u_map_pixels": (grid.cols, grid.rows)})
+        return self.targets.accumulate(grid.rows, grid.cols, 1,
+                                       lambda: self.vao.render(moderngl.TRIANGLES))
 
     def release(self) -> None:
         """Free the GL objects."""
-        for fbo in self.targets.values():
-            fbo.color_attachments[0].release()
-            fbo.release()
-        for obj in (self.vao, self.ibo, self.vbo, self.prog):
+        for obj in (self.targets, self.vao, self.ibo, self.vbo, self.prog):
             obj.release()
 
 
 def floor_frames(params: BakeParams, tiles: tuple[int, ...]
                  ) -> list[tuple[np.ndarray, MapGrid]]:
     """Every frame of ``tiles`` refracted on the CPU: floor points in map pixels."""
-    synth, light = SurfaceSynthesizer(params.surface), params.optics()
+    synth, light = SurfaceSynthesizer(params.rendered_surface), params.optics()
     n, size = params.surface.tile_res, params.surface.tile_size
     xy = vertex_xy((0.0, 0.0, size, size), n)
     out = []
@@ -189,7 +172,7 @@ def bake_end_to_end(gl: GL, params: BakeParams, runs: int, jobs: int = 1,
 
 def gl_vs_reference(gl: GL, params: BakeParams, frames: int = 3) -> dict[str, float]:
     """One tile's first frames refracted by the GL pass and by the numpy reference."""
-    spectrum = SurfaceSynthesizer(params.surface).spectrum(0)
+    spectrum = SurfaceSynthesizer(params.rendered_surface).spectrum(0)
     grid, _, _ = tile_grid(params, spectrum)
     size, light = params.surface.tile_size, params.optics()
     renderer = CausticRenderer(gl, params.surface.tile_res)
@@ -225,7 +208,7 @@ def pool_composite_vs_direct(gl: GL, bake_dir: Path, frames: int) -> dict[str, f
     tiles = lay_tiles(PoolOptions(size=POOL_SIZE))
     selected = list(range(frames))
     composite = CompositeFloor(gl, bake_, tiles)
-    direct = DirectFloor(gl, bake_, tiles, PoolSurface(bake_.params.surface, tiles))
+    direct = DirectFloor(gl, bake_, tiles, TiledSurface(bake_.params.rendered_surface, tiles))
     try:
         times: dict[str, list[float]] = {"composite": [], "direct": []}
         images: dict[str, list[np.ndarray]] = {"composite": [], "direct": []}

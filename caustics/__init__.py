@@ -3,11 +3,14 @@
 Data flows through one module per stage:
 
     tiling -> noise -> water -> surface -> refraction (GL) -> bake
-           -> bake_dir (reading a bake back) -> composite (GL) -> pool
+           -> bake_dir (reading a bake back) -> composite (GL) -> floor -> pool
 
-with ``optics`` (Snell, Fresnel in numpy), ``exr`` / ``png`` / ``atomic`` (export),
-``context`` (the one place the GL platform is chosen) and ``reference`` (the
-independent CPU model the tests compare against) beside them.
+with ``optics`` (Snell, Fresnel, focusing in numpy), ``formats`` (every on-disk
+format: folder kinds, manifests, file names), ``exr`` / ``png`` / ``atomic``
+(encoders and atomic writes), ``context`` (the one place the GL platform is
+chosen), ``accumulate`` (the one additive float pass) and ``reference`` (the
+independent CPU model the tests compare against) beside them.  ARCHITECTURE.md
+maps them in a page.
 
 Conventions, stated once and used everywhere
 --------------------------------------------

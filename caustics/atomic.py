@@ -17,19 +17,21 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from .errors import CausticsError
+from .errors import CausticsError, RunFailure
 
 _DISK_FULL = {errno.ENOSPC, errno.EDQUOT}
 _NOT_WRITABLE = {errno.EACCES, errno.EPERM, errno.EROFS}
 
 
 def os_error(exc: OSError, path: Path) -> CausticsError:
-    """Translate an OSError met while writing ``path`` into a one-line user error."""
+    """Translate an OSError met while writing ``path`` into a one-line user error:
+    a full disk or a refused write is a :class:`RunFailure` (exit 1), a path
+    that cannot be a file (a directory, a missing parent) bad input (exit 2)."""
     if exc.errno in _DISK_FULL:
-        return CausticsError(f"disk full writing {path}: free space or choose another --out")
+        return RunFailure(f"disk full writing {path}: free space or choose another --out")
     if exc.errno in _NOT_WRITABLE:
         reason = "read-only file system" if exc.errno == errno.EROFS else "permission denied"
-        return CausticsError(f"cannot write {path}: {reason}; choose a writable --out")
+        return RunFailure(f"cannot write {path}: {reason}; choose a writable --out")
     if exc.errno == errno.EISDIR:
         return CausticsError(
             f"cannot write {path}: it is a directory; remove it or choose another --out"
@@ -42,7 +44,7 @@ def os_error(exc: OSError, path: Path) -> CausticsError:
         return CausticsError(
             f"cannot write {path}: part of its directory path is a file; choose another --out"
         )
-    return CausticsError(f"cannot write {path}: {exc.strerror or exc}; choose another --out")
+    return RunFailure(f"cannot write {path}: {exc.strerror or exc}; choose another --out")
 
 
 def temp_path_for(path: Path) -> Path:
@@ -118,5 +120,5 @@ def ensure_dir(path: str | os.PathLike[str]) -> Path:
     except OSError as exc:
         raise os_error(exc, out) from exc
     if not os.access(out, os.W_OK | os.X_OK):
-        raise CausticsError(f"cannot write to {out}: permission denied; choose a writable --out")
+        raise RunFailure(f"cannot write to {out}: permission denied; choose a writable --out")
     return out

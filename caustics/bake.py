@@ -16,23 +16,22 @@ import json
 import math
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from . import exr, optics, surface
-from .atomic import ensure_dir, write_json_atomic
+from . import formats, optics, surface
+from .atomic import ensure_dir
 from .contact_sheet import write_contact_sheet
 from .context import GL, create_context
 from .errors import CausticsError
+from .formats.bake import BakeManifest, MapRecord, map_name, read_map, read_map_header, write_map
 from .progress import ProgressFn
 from .refraction import CausticRenderer, MapGrid, Optics
 from .tiling import PERIODIC_TILE
 from .water import FieldSpectrum
 
-FORMAT = "caustics-bake"
-FORMAT_VERSION = 2  # 2: surface noise drawn per temporal harmonic
 BAKED_TILES = tuple(range(PERIODIC_TILE + 1))  # 16 Ammann tiles + the periodic one
 MAX_MAP_RES = 8192
 
@@ -65,10 +64,19 @@ class BakeParams:
                 math.isfinite(a) and a >= 0 for a in self.absorption):
             raise CausticsError(f"absorption {self.absorption} must be {self.channels} "
                                 "finite value(s) >= 0 in 1/m, e.g. --absorption 0.05,0.02,0.01")
-        # Under an oblique sun the same waves focus sooner: amplitude "auto" must know.
-        gain = optics.focusing_gain(optics.sun_direction(self.sun_elevation, self.sun_azimuth),
-                                    self.ior)
-        object.__setattr__(self, "surface", replace(self.surface, focus_gain=gain))
+        optics.sun_direction(self.sun_elevation, self.sun_azimuth)  # checks the elevation
+
+    @property
+    def focus_gain(self) -> float:
+        """How much more strongly this sun's light focuses than a vertical sun's."""
+        sun = optics.sun_direction(self.sun_elevation, self.sun_azimuth)
+        return optics.focusing_gain(sun, self.ior)
+
+    @property
+    def rendered_surface(self) -> surface.SurfaceParams:
+        """The water the bake refracts: ``surface`` with amplitude "auto" resolved for
+        this sun (the same waves focus sooner under an oblique sun)."""
+        return self.surface.focused(self.focus_gain)
 
     @property
     def depth(self) -> float:
@@ -102,13 +110,16 @@ class BakeParams:
         """JSON-ready parameters, enough to reproduce the bake."""
         d = asdict(self)
         d["surface"] = self.surface.to_dict()
+        del d["surface"]["amplitude_m"]  # a vertical sun's; the bake's own is below
         d["absorption"] = list(self.absorption)
+        d["focus_gain"] = self.focus_gain
+        d["amplitude_m"] = self.rendered_surface.amplitude
         return d
 
     @classmethod
     def from_dict(cls, d: dict) -> BakeParams:
         """Inverse of :meth:`to_dict`."""
-        d = dict(d)
+        d = {k: v for k, v in d.items() if k not in ("focus_gain", "amplitude_m")}
         d["surface"] = surface.SurfaceParams.from_dict(d["surface"])
         d["absorption"] = tuple(d["absorption"])
         return cls(**d)
@@ -119,29 +130,10 @@ class BakeParams:
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-@dataclass(frozen=True)
-class MapRecord:
-    """One baked map: which tile and frame, its file and the floor it covers."""
-
-    tile: int
-    frame: int
-    file: str                          # relative to the bake directory
-    rect: tuple[float, float, float, float]  # x0, y0, x1, y1 (m), tile at (0,0,L,L)
-    pixels: tuple[int, int]            # cols, rows
-    margin_px: int                     # pixels beyond the tile on each side
-    offset_px: tuple[int, int]         # map's top-left pixel minus the tile's (col, row)
-    flux: float                        # total light in the map (sun irradiance x m^2)
-
-
 def map_flux(image: np.ndarray, pixel_size: float) -> float:
     """Total light in a map (sun irradiance x m^2; the channel mean for RGB)."""
     channels = 1 if image.ndim == 2 else image.shape[-1]
     return float(image.sum(dtype=np.float64)) * pixel_size**2 / channels
-
-
-def map_filename(tile: int, frame: int) -> str:
-    """VFX image-sequence naming: one sequence per tile."""
-    return f"maps/caustic_t{tile:02d}.{frame:04d}.exr"
 
 
 def tile_grid(params: BakeParams, tile_surface: FieldSpectrum
@@ -196,26 +188,25 @@ def _existing(out: Path, name: str, digest: str) -> MapRecord | None:
     if not path.is_file():
         return None
     try:
-        _, attrs = exr.read_header(path)
+        _, found, record = read_map_header(path)
     except CausticsError:  # damaged (writes are atomic, so not by us): make it again
         return None
-    if attrs.get("caustics:params") != digest:
+    if found != digest:
         raise CausticsError(f"{path} belongs to a bake with other parameters: choose another "
                             "--out, or pass --force to replace it")
-    return MapRecord(**json.loads(attrs["caustics:record"]))
+    return record
 
 
 def _check_manifest(out: Path, digest: str, force: bool) -> None:
-    path = out / "manifest.json"
-    if force or not path.is_file():
+    if force or not (out / formats.MANIFEST).is_file():
         return
     try:
-        old = json.loads(path.read_text()).get("params_hash")
-    except (OSError, ValueError, AttributeError):
+        old = formats.read_manifest(out, formats.BAKE, "").get("params_hash")
+    except CausticsError:
         old = None
     if old != digest:
-        raise CausticsError(f"{out} holds another bake (its manifest.json differs): choose "
-                            "another --out, or pass --force to replace it")
+        raise CausticsError(f"{out} holds another bake (its manifest.json differs or is "
+                            "damaged): choose another --out, or pass --force to replace it")
 
 
 class _Baker:
@@ -225,7 +216,7 @@ class _Baker:
                  progress: ProgressFn | None) -> None:
         self.params, self.out, self.force, self.progress = params, out, force, progress
         self.digest = params.digest()
-        self.synth = surface.SurfaceSynthesizer(params.surface)
+        self.synth = surface.SurfaceSynthesizer(params.rendered_surface)
         self.renderer = CausticRenderer(gl, params.surface.tile_res)
         self.total = 0  # maps to make, set by the caller
         self.count = 0
@@ -233,7 +224,7 @@ class _Baker:
     def tile(self, tile: int) -> list[MapRecord]:
         """All frames of one tile; finished maps of this bake are kept, not redone."""
         frames = range(self.params.surface.frames)
-        records = [None if self.force else _existing(self.out, map_filename(tile, f),
+        records = [None if self.force else _existing(self.out, map_name(tile, f),
                                                       self.digest) for f in frames]
         if any(r is None for r in records):
             # The tile's spectra, not its frames: each frame is re-evaluated when needed.
@@ -256,12 +247,9 @@ class _Baker:
         image = self.renderer.render(frame_surface["height"], frame_surface["grad_x"],
                                      frame_surface["grad_y"], grid, p.optics())
         flux = map_flux(image, grid.pixel_size)
-        rec = MapRecord(tile, frame, map_filename(tile, frame), grid.rect,
+        rec = MapRecord(tile, frame, map_name(tile, frame), grid.rect,
                         (grid.cols, grid.rows), margin, offset, flux)
-        planes = [image] if p.channels == 1 else np.moveaxis(image, -1, 0)
-        exr.write_exr(self.out / rec.file, dict(zip(p.channel_names, planes, strict=True)),
-                      half=p.half, attributes={"caustics:params": self.digest,
-                                               "caustics:record": json.dumps(asdict(rec))})
+        write_map(self.out, rec, image, p.channel_names, self.digest, p.half)
         return rec
 
     def _tick(self) -> None:
@@ -307,34 +295,25 @@ def _bake_records(gl: GL, params: BakeParams, out: Path, force: bool,
 
 def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
          progress: ProgressFn | None = None, jobs: int = 1,
-         tiles: tuple[int, ...] = BAKED_TILES) -> dict:
+         tiles: tuple[int, ...] = BAKED_TILES) -> BakeManifest:
     """Bake every tile and frame into ``out``; returns the manifest (also written).
 
     ``jobs`` > 1 bakes tiles in that many worker processes (identical results).
     ``tiles`` bakes only those (for measurements; a pool needs them all).
     Maps already in ``out`` from an interrupted run of the same parameters are kept.
     """
-    ensure_dir(out)
+    out = formats.claim(out, formats.BAKE)
     ensure_dir(out / "maps")
-    digest, frames = params.digest(), params.surface.frames
+    digest = params.digest()
     _check_manifest(out, digest, force)
     records = _bake_records(gl, params, out, force, progress, jobs, tiles)
-    manifest = {"format": FORMAT, "version": FORMAT_VERSION, "params": params.to_dict(),
-                "params_hash": digest, "tile_size": params.surface.tile_size,
-                "pixel_size": params.pixel_size, "frames": frames,
-                "channels": list(params.channel_names), "tiles": list(tiles),
-                "maps": [asdict(r) for r in records]}
+    manifest = BakeManifest(params=params.to_dict(), params_hash=digest,
+                            tile_size=params.surface.tile_size, pixel_size=params.pixel_size,
+                            frames=params.surface.frames, channels=params.channel_names,
+                            tiles=tuple(tiles), maps=tuple(records))
     first = [r for r in records if r.frame == 0 and r.tile < PERIODIC_TILE]
-    write_contact_sheet(out / "contact_sheet.png",
+    write_contact_sheet(out / formats.bake.CONTACT_SHEET,
                         [read_map(out, r, params.channel_names) for r in first],
                         [f"tile {r.tile}" for r in first])
-    write_json_atomic(out / "manifest.json", manifest)
-    return json.loads(json.dumps(manifest))  # exactly what the file holds
-
-
-def read_map(out: Path, record: MapRecord | dict, channels: tuple[str, ...]) -> np.ndarray:
-    """A baked map as float32 (rows, cols) or (rows, cols, 3)."""
-    name = record.file if isinstance(record, MapRecord) else record["file"]
-    planes, _ = exr.read_exr(out / name, expect=channels)
-    image = np.stack([planes[c] for c in channels], -1)
-    return image[..., 0] if len(channels) == 1 else image
+    formats.write_manifest(out, formats.BAKE, manifest.to_json())
+    return manifest

@@ -1,35 +1,40 @@
-"""Reading a bake directory back: its manifest checked against its files.
+"""Reading a bake folder back: its manifest checked against its files.
 
-:func:`load_bake` validates ``manifest.json`` (format, version, parameters,
-completeness) and :func:`check_maps` the header of every map a consumer will
-read, so a missing, partial, foreign or inconsistent bake is one clear error
-before anything is written.  Frame selections (``0``, ``0-15``, ``0,4,8``) are
+:func:`load_bake` validates ``manifest.json`` (kind, version, parameters,
+completeness; the format itself is :mod:`caustics.formats.bake`'s) and
+:func:`check_maps` the header of every map a consumer will read, so a
+missing, partial, foreign or inconsistent bake is one clear error before
+anything is written.  Frame selections (``0``, ``0-15``, ``0,4,8``) are
 parsed against the bake's loop here too.
 """
 
 from __future__ import annotations
 
-import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from . import bake as bake_mod
-from . import exr
-from .bake import BakeParams, MapRecord
+from . import formats
+from .bake import BAKED_TILES, BakeParams
 from .errors import CausticsError
+from .formats.bake import BakeManifest, MapRecord, check_map, read_map
 
 
 @dataclass(frozen=True)
 class Bake:
-    """A validated bake directory: its manifest, parameters and map records."""
+    """A validated bake folder: its manifest, parameters and map records."""
 
     path: Path
     params: BakeParams
-    params_hash: str
+    manifest: BakeManifest
     records: dict[tuple[int, int], MapRecord]   # (tile, frame) -> record
+
+    @property
+    def params_hash(self) -> str:
+        """The hash of the bake's parameters, in its manifest and every map."""
+        return self.manifest.params_hash
 
     @property
     def frames(self) -> int:
@@ -43,7 +48,7 @@ class Bake:
 
     def read(self, tile: int, frame: int) -> np.ndarray:
         """One map, float32 (rows, cols) or (rows, cols, 3) irradiance."""
-        return bake_mod.read_map(self.path, self.records[tile, frame], self.channels)
+        return read_map(self.path, self.records[tile, frame], self.channels)
 
     def describe(self) -> dict[str, object]:
         """Where a pool came from, for its manifest."""
@@ -54,7 +59,7 @@ class Bake:
 def load_bake(path: str | Path) -> Bake:
     """Read and check ``path/manifest.json`` and that every map it lists exists.
 
-    Any problem (missing folder, no or corrupt manifest, another format or
+    Any problem (missing folder, no or corrupt manifest, another kind or
     version, a partial bake) raises one CausticsError naming it and the fix.
     """
     path = Path(path)
@@ -62,51 +67,28 @@ def load_bake(path: str | Path) -> Bake:
     if not path.is_dir():
         raise CausticsError(f"bake directory {path} not found: run caustics bake --out {path} "
                             "first, or point --bake at an existing bake")
-    doc = _read_manifest(path, redo)
+    doc = formats.read_manifest(path, formats.BAKE, f"{redo} to complete it")
     try:
-        params = BakeParams.from_dict(doc["params"])
-        records = [MapRecord(**{**r, "rect": tuple(r["rect"]), "pixels": tuple(r["pixels"]),
-                                "offset_px": tuple(r["offset_px"])}) for r in doc["maps"]]
-        digest = str(doc["params_hash"])
-    except (KeyError, TypeError, ValueError, CausticsError) as exc:
-        raise CausticsError(f"{path / 'manifest.json'} is corrupt ({exc}): {redo} "
+        manifest = BakeManifest.from_json(doc)
+        params = BakeParams.from_dict(manifest.params)
+    except (ValueError, CausticsError) as exc:
+        raise CausticsError(f"{path / formats.MANIFEST} is corrupt ({exc}): {redo} "
                             "and --force") from exc
-    if params.digest() != digest:
-        raise CausticsError(f"{path / 'manifest.json'} is inconsistent: its params do not "
-                            f"give its params_hash {digest}; {redo} and --force")
-    index = {(r.tile, r.frame): r for r in records}
+    if params.digest() != manifest.params_hash:
+        raise CausticsError(f"{path / formats.MANIFEST} is inconsistent: its params do not "
+                            f"give its params_hash {manifest.params_hash}; {redo} and --force")
+    index = {(r.tile, r.frame): r for r in manifest.maps}
     _check_complete(path, params, index, redo)
-    return Bake(path, params, digest, index)
-
-
-def _read_manifest(path: Path, redo: str) -> dict:
-    manifest = path / "manifest.json"
-    if not manifest.is_file():
-        raise CausticsError(f"{path} has no manifest.json, so it is not a finished bake: "
-                            f"{redo} to complete it")
-    try:
-        doc = json.loads(manifest.read_text())
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise CausticsError(f"{manifest} is unreadable or corrupt ({exc}): {redo} and "
-                            "--force") from exc
-    if not isinstance(doc, dict) or doc.get("format") != bake_mod.FORMAT:
-        found = doc.get("format") if isinstance(doc, dict) else None
-        raise CausticsError(f"{manifest} is not a caustics bake (format {found!r}): point "
-                            "--bake at a folder made by caustics bake")
-    if doc.get("version") != bake_mod.FORMAT_VERSION:
-        raise CausticsError(f"{manifest} is bake format version {doc.get('version')!r} but "
-                            f"this caustics reads version {bake_mod.FORMAT_VERSION}: bake it "
-                            "again with this version (caustics bake ... --force)")
-    return doc
+    return Bake(path, params, manifest, index)
 
 
 def _check_complete(path: Path, params: BakeParams, index: dict[tuple[int, int], MapRecord],
                     redo: str) -> None:
-    for tile in bake_mod.BAKED_TILES:
+    for tile in BAKED_TILES:
         for frame in range(params.surface.frames):
             record = index.get((tile, frame))
             if record is None:
-                raise CausticsError(f"{path / 'manifest.json'} has no map of tile {tile} "
+                raise CausticsError(f"{path / formats.MANIFEST} has no map of tile {tile} "
                                     f"frame {frame} (a partial bake): {redo} to complete it")
             if not (path / record.file).is_file():
                 raise CausticsError(f"bake {path} is partial: map {record.file} is missing; "
@@ -115,20 +97,12 @@ def _check_complete(path: Path, params: BakeParams, index: dict[tuple[int, int],
 
 def check_maps(bake: Bake, tiles: tuple[int, ...], frames: list[int]) -> None:
     """Check the header of every map a pool will read against the manifest (its
-    ``caustics:params`` hash and pixel size), before anything is written."""
+    parameter hash and pixel size), before anything is written."""
+    fix = f"bake it again with caustics bake --out {bake.path} --force"
     for tile in tiles:
         for frame in frames:
             record = bake.records[tile, frame]
-            file = bake.path / record.file
-            size, header = exr.read_header(file)
-            disagree = (f"(the manifest disagrees with its files): bake it again with "
-                        f"caustics bake --out {bake.path} --force")
-            if header.get("caustics:params") != bake.params_hash:
-                raise CausticsError(f"{file} comes from a bake with other parameters than "
-                                    f"{bake.path / 'manifest.json'} {disagree}")
-            if size != tuple(record.pixels):
-                raise CausticsError(f"{file} is {size[0]}x{size[1]} pixels but the manifest "
-                                    f"says {record.pixels[0]}x{record.pixels[1]} {disagree}")
+            check_map(bake.path / record.file, record, bake.params_hash, fix)
 
 
 def parse_frames(text: str, count: int) -> list[int]:

@@ -67,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except CausticsError as exc:
         print(f"caustics {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return exc.exit_code
     except KeyboardInterrupt:
         print(f"caustics {args.command}: interrupted; finished files are kept, "
               "re-run to complete", file=sys.stderr)

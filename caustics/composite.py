@@ -21,8 +21,8 @@ import moderngl
 import numpy as np
 
 from . import shaders
+from .accumulate import Accumulator
 from .context import GL
-from .errors import CausticsError
 
 
 class Compositor:
@@ -39,20 +39,16 @@ class Compositor:
         self.tile_px, self.channels = tile_px, channels
         rows, cols = self.tiling.shape
         self.shape = (rows * tile_px, cols * tile_px)  # floor pixels (rows, cols)
-        limit = self.ctx.info["GL_MAX_TEXTURE_SIZE"]
-        if max(self.shape) > limit:
-            raise CausticsError(f"pool floor of {self.shape[1]}x{self.shape[0]} pixels exceeds "
-                                f"this GL's limit of {limit}: use a smaller --size or bake "
-                                "with a lower --map-res")
+        self._targets = Accumulator(self.ctx, "pool floor",
+                                    "use a smaller --size or bake with a lower --map-res")
+        self._targets.target(*self.shape, channels)  # refuse an oversized floor up front
         self.used = tuple(int(t) for t in np.unique(self.tiling))
-        self._comps = 1 if channels == 1 else 4
         self.prog = shaders.program(self.ctx, "composite.vert", "composite.frag")
-        self.prog["u_floor_pixels"].value = (self.shape[1], self.shape[0])
+        shaders.set_uniforms(self.prog, {"u_floor_pixels": (self.shape[1], self.shape[0]),
+                                         "u_maps": 0})  # the map array's texture unit
         self.instances = self.ctx.buffer(reserve=self.tiling.size * 5 * 4)
         self.vao = self.ctx.vertex_array(self.prog, [(
             self.instances, "2i 2i 1i/i", "in_map_origin", "in_map_pixels", "in_layer")])
-        target = self.ctx.renderbuffer((self.shape[1], self.shape[0]), self._comps, dtype="f4")
-        self.fbo = self.ctx.framebuffer(color_attachments=[target])
         self._maps: moderngl.TextureArray | None = None
 
     def _map_array(self, rows: int, cols: int) -> moderngl.TextureArray:
@@ -98,22 +94,16 @@ class Compositor:
         """
         self._upload(maps)
         self.instances.write(self._instances(maps, offsets).tobytes())
-        self.fbo.use()
-        self.ctx.viewport = (0, 0, self.shape[1], self.shape[0])
-        self.fbo.clear(0.0, 0.0, 0.0, 0.0)
-        self.ctx.enable(moderngl.BLEND)
-        self.ctx.blend_func = moderngl.ONE, moderngl.ONE
         self._maps.use(location=0)
-        self.prog["u_maps"].value = 0
+        return self._targets.accumulate(*self.shape, self.channels, self._draw)
+
+    def _draw(self) -> None:
+        """One instanced quad per tile of the tiling (corners from gl_VertexID)."""
         self.vao.render(moderngl.TRIANGLE_STRIP, vertices=4, instances=self.tiling.size)
-        data = np.frombuffer(self.fbo.read(components=self._comps, dtype="f4"), dtype="f4")
-        image = data.reshape(self.shape[0], self.shape[1], self._comps)
-        return image[..., 0].copy() if self.channels == 1 else image[..., :3].copy()
 
     def release(self) -> None:
         """Free the GL objects."""
-        for attachment in self.fbo.color_attachments:
-            attachment.release()
-        for obj in (self.fbo, self.vao, self.instances, self.prog, self._maps):
+        self._targets.release()
+        for obj in (self.vao, self.instances, self.prog, self._maps):
             if obj is not None:
                 obj.release()

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import moderngl
 
-from .errors import CausticsError
+from .errors import CausticsError, RunFailure
 
 BACKENDS = ("auto", "egl", "osmesa")
 ENV_VAR = "CAUSTICS_GL"
@@ -121,5 +121,5 @@ def create_context(backend: str | None = None) -> GL:
             first_line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             failures.append(f"{name}: {first_line}")
     hints = "; or ".join(_INSTALL_HINT[name] for name in order)
-    raise CausticsError(f"no OpenGL {GL_REQUIRE // 100}.{GL_REQUIRE // 10 % 10} context "
+    raise RunFailure(f"no OpenGL {GL_REQUIRE // 100}.{GL_REQUIRE // 10 % 10} context "
                         f"({'; '.join(failures)}): {hints}")

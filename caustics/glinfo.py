@@ -8,6 +8,7 @@ import moderngl
 import numpy as np
 
 from . import shaders
+from .accumulate import Accumulator
 from .context import GL
 
 PROBE_SIZE = 32  # pixels per side of the probe target
@@ -33,7 +34,9 @@ PROBE_QUADS = (ProbeQuad(0, 0, 20, 12, 0.25), ProbeQuad(8, 4, 32, 32, 0.5),
                ProbeQuad(10, 2, 14, 30, 1.75))
 
 
-def _quad_vertices(quads: tuple[ProbeQuad, ...], size: int) -> np.ndarray:
+def quad_vertices(quads: tuple[ProbeQuad, ...], size: int) -> np.ndarray:
+    """Clip-space (x, y, weight) rows of ``quads`` on a size x size target, six per quad
+    (two triangles), for probe.vert."""
     rows = []
     for q in quads:
         a, b = 2 * np.array([q.x0, q.y0]) / size - 1, 2 * np.array([q.x1, q.y1]) / size - 1
@@ -45,26 +48,21 @@ def _quad_vertices(quads: tuple[ProbeQuad, ...], size: int) -> np.ndarray:
 
 def draw_probe(gl: GL, components: int, quads: tuple[ProbeQuad, ...] = PROBE_QUADS,
                size: int = PROBE_SIZE) -> np.ndarray:
-    """Draw ``quads`` with ONE, ONE blending into a float32 target of 1 or 4 channels;
-    return the read-back image (size, size, components) as float32."""
+    """Draw ``quads`` with ONE, ONE blending into a float32 target of 1 or 4 channels
+    (R32F, RGBA32F); return the read-back image (size, size, components) as float32,
+    row 0 at GL's y = 0."""
     ctx = gl.ctx
     prog = shaders.program(ctx, "probe.vert", "probe.frag")
-    vbo = ctx.buffer(_quad_vertices(quads, size).tobytes())
+    vbo = ctx.buffer(quad_vertices(quads, size).tobytes())
     vao = ctx.vertex_array(prog, [(vbo, "2f 1f", "in_position", "in_weight")])
-    target = ctx.renderbuffer((size, size), components, dtype="f4")
-    fbo = ctx.framebuffer(color_attachments=[target])
+    targets = Accumulator(ctx)
     try:
-        fbo.use()
-        ctx.viewport = (0, 0, size, size)
-        fbo.clear(0.0, 0.0, 0.0, 0.0)
-        ctx.enable(moderngl.BLEND)
-        ctx.blend_func = moderngl.ONE, moderngl.ONE
-        vao.render(moderngl.TRIANGLES)
-        data = fbo.read(components=components, dtype="f4")
+        image = targets.accumulate(size, size, components,
+                                   lambda: vao.render(moderngl.TRIANGLES))
     finally:
-        for obj in (fbo, target, vao, vbo, prog):
+        for obj in (targets, vao, vbo, prog):
             obj.release()
-    return np.frombuffer(data, dtype="f4").reshape(size, size, components)
+    return image.reshape(size, size, components)
 
 
 def additive_float_works(gl: GL) -> bool:

@@ -1,13 +1,19 @@
-"""Air-to-water optics in numpy: sun direction, Snell refraction, Fresnel, floor hits.
+"""Air-to-water optics in numpy: sun direction, Snell refraction, Fresnel, floor hits,
+and focusing: where a surface's curvature first brings light to a focus.
 
-The GL bake evaluates the same formulas in glsl/refract.vert; these serve the
-CPU side (map margins, the CPU reference).  Directions are unit 3-vectors in the
-world frame (z up); the sun vector is the direction its light travels.
+This module owns what the light does; the water's own statistics (the Hessian
+covariance of a surface) are :mod:`caustics.water`'s, and
+:func:`amplitude_for_focus` turns them into the RMS height of amplitude "auto".
+The GL bake evaluates the same refraction formulas in glsl/refract.vert; these
+serve the CPU side (map margins, the CPU reference, amplitude "auto").
+Directions are unit 3-vectors in the world frame (z up); the sun vector is the
+direction its light travels.
 """
 
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -16,6 +22,7 @@ from .errors import CausticsError
 WATER_IOR = 1.333
 # Dispersion of water at 656 / 589 / 486 nm (red, yellow sodium, blue).
 WATER_IOR_RGB = (1.3312, 1.3330, 1.3371)
+AUTO_SAMPLES = 200_000  # Hessians drawn for amplitude 'auto' (median error ~0.3 %)
 
 
 def sun_direction(elevation_deg: float, azimuth_deg: float = 0.0) -> tuple[float, float, float]:
@@ -92,3 +99,49 @@ def mean_shift(sun: tuple[float, float, float], ior: float, depth: float) -> np.
     """Horizontal shift (m) of the light from a flat surface onto the floor."""
     t = refract(np.asarray(sun, dtype=np.float64), np.array([0.0, 0.0, 1.0]), ior)
     return depth * t[:2] / -t[2]
+
+
+def first_focus(hxx: np.ndarray, hyy: np.ndarray, hxy: np.ndarray, ior: float = WATER_IOR
+                ) -> np.ndarray:
+    """Depth (m) of the first focus under a vertical sun, inf where the surface is convex.
+
+    Curvatures in 1/m.  The floor at depth D sees x + D c grad h (c = 1 - 1/ior);
+    the Jacobian I + D c H first becomes singular at D = 1 / (c |lambda_min|) for
+    lambda_min < 0.
+    """
+    c = 1.0 - 1.0 / ior
+    lam = 0.5 * (hxx + hyy) - np.sqrt(0.25 * (hxx - hyy) ** 2 + hxy**2)
+    with np.errstate(divide="ignore"):
+        return np.where(lam < 0, 1.0 / (c * np.abs(lam)), np.inf)
+
+
+def amplitude_for_focus(covariance: np.ndarray, depth: float, ior: float = WATER_IOR
+                        ) -> float:
+    """RMS height (m) that puts the median first focus of a Gaussian surface at ``depth`` (m).
+
+    ``covariance`` is the 3x3 covariance (1/m^2) of the surface's (hxx, hyy, hxy)
+    at RMS height 1 m, e.g. :func:`caustics.water.hessian_covariance`.  Focus
+    depth goes as 1 / amplitude, so the unit surface's median focus is scaled.
+    """
+    if not (math.isfinite(depth) and depth > 0):
+        raise CausticsError(f"depth {depth} must be finite and > 0: give the pool depth "
+                            "in metres")
+    if not (math.isfinite(ior) and ior > 1):
+        raise CausticsError(f"ior {ior} must be finite and exceed 1 for refraction to "
+                            "focus light")
+    return _median_focus(tuple(np.ravel(covariance).tolist()), ior) / depth
+
+
+@lru_cache(maxsize=64)
+def _median_focus(covariance: tuple[float, ...], ior: float) -> float:
+    """Median :func:`first_focus` (m) of AUTO_SAMPLES Hessians drawn (fixed RNG) from
+    the row-major 3x3 ``covariance``.
+
+    Keyed on the values (a tuple, as arrays cannot be): a bake reads its amplitude
+    more than once, and each read would cost the draws again.
+    """
+    values, vectors = np.linalg.eigh(np.reshape(covariance, (3, 3)))
+    rng = np.random.default_rng(np.random.SeedSequence(0xF0C05))
+    draws = (rng.standard_normal((AUTO_SAMPLES, 3)) * np.sqrt(np.clip(values, 0, None))
+             ) @ vectors.T
+    return float(np.median(first_focus(draws[:, 0], draws[:, 1], draws[:, 2], ior)))

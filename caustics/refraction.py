@@ -16,8 +16,8 @@ import moderngl
 import numpy as np
 
 from . import shaders
+from .accumulate import Accumulator
 from .context import GL
-from .errors import CausticsError
 
 
 @dataclass(frozen=True)
@@ -90,18 +90,8 @@ class CausticRenderer:
             self.prog, [(self.cells, "2f", "in_cell"), (self.surface, "3f", "in_surface")],
             index_buffer=self.index, index_element_size=4)
         self._rect = (0.0, 0.0, float(self.cols), float(self.rows))
-        self._targets: dict[tuple[int, int, int], moderngl.Framebuffer] = {}
-
-    def _framebuffer(self, rows: int, cols: int, components: int) -> moderngl.Framebuffer:
-        key = (rows, cols, components)
-        if key not in self._targets:
-            limit = self.ctx.info["GL_MAX_TEXTURE_SIZE"]
-            if max(rows, cols) > limit:
-                raise CausticsError(f"map of {cols}x{rows} pixels exceeds this GL's limit of "
-                                    f"{limit}: lower --map-res or the margin (depth, slopes)")
-            rb = self.ctx.renderbuffer((cols, rows), components, dtype="f4")
-            self._targets[key] = self.ctx.framebuffer(color_attachments=[rb])
-        return self._targets[key]
+        self._targets = Accumulator(self.ctx, "map",
+                                    "lower --map-res or the margin (depth, slopes)")
 
     def set_tile(self, rect: tuple[float, float, float, float]) -> None:
         """World rectangle (x0, y0, x1, y1) of the surface about to be rendered."""
@@ -118,23 +108,18 @@ class CausticRenderer:
         rectangle set with :meth:`set_tile`.
         """
         self.surface.write(np.stack([height, grad_x, grad_y], -1).astype("f4").tobytes())
-        comps = 1 if optics.channels == 1 else 4
-        fbo = self._framebuffer(grid.rows, grid.cols, comps)
-        fbo.use()
-        self.ctx.viewport = (0, 0, grid.cols, grid.rows)
-        fbo.clear(0.0, 0.0, 0.0, 0.0)
-        self.ctx.enable(moderngl.BLEND)
-        self.ctx.blend_func = moderngl.ONE, moderngl.ONE
-        self._set_uniforms(grid, optics)
-        for channel, (ior, absorption) in enumerate(zip(optics.ior, optics.absorption,
-                                                        strict=True)):
-            self.prog["u_ior"].value = ior
-            self.prog["u_absorption"].value = absorption
-            self.prog["u_channel"].value = channel
-            self.vao.render(moderngl.TRIANGLES)
-        data = np.frombuffer(fbo.read(components=comps, dtype="f4"), dtype="f4")
-        image = data.reshape(grid.rows, grid.cols, comps)
-        return image[..., 0].copy() if optics.channels == 1 else image[..., :3].copy()
+        shaders.set_uniforms(self.prog, self._uniforms(grid, optics))
+
+        def draw() -> None:
+            # One pass per channel: each has its own ior and absorption, and the
+            # fragment shader writes only channel u_channel, so the passes add up.
+            for channel, (ior, absorption) in enumerate(zip(optics.ior, optics.absorption,
+                                                            strict=True)):
+                shaders.set_uniforms(self.prog, {"u_ior": ior, "u_absorption": absorption,
+                                                 "u_channel": channel})
+                self.vao.render(moderngl.TRIANGLES)
+
+        return self._targets.accumulate(grid.rows, grid.cols, optics.channels, draw)
 
     def _lattice_on_map(self, grid: MapGrid) -> tuple[tuple[float, float], float, float]:
         """Map pixel position of vertex (0, 0), lattice spacing in pixels and metres."""
@@ -145,21 +130,16 @@ class CausticRenderer:
             raise ValueError(f"surface {self._rect} is not aligned with the map's pixels")
         return (float(round(origin[0])), float(round(origin[1]))), cell / grid.pixel_size, cell
 
-    def _set_uniforms(self, grid: MapGrid, optics: Optics) -> None:
+    def _uniforms(self, grid: MapGrid, optics: Optics) -> dict[str, object]:
+        """The uniforms shared by every channel's pass."""
         origin, cell_pixels, cell = self._lattice_on_map(grid)
-        values = {"u_sun_dir": tuple(optics.sun), "u_depth": optics.depth,
-                  "u_fresnel": optics.fresnel, "u_pixel_size": grid.pixel_size,
-                  "u_grid_pixels": origin, "u_cell_pixels": cell_pixels,
-                  "u_cell_size": cell, "u_map_pixels": (grid.cols, grid.rows)}
-        for name, value in values.items():
-            if name in self.prog:  # the linker drops uniforms a stage does not use
-                self.prog[name].value = value
+        return {"u_sun_dir": tuple(optics.sun), "u_depth": optics.depth,
+                "u_fresnel": optics.fresnel, "u_pixel_size": grid.pixel_size,
+                "u_grid_pixels": origin, "u_cell_pixels": cell_pixels,
+                "u_cell_size": cell, "u_map_pixels": (grid.cols, grid.rows)}
 
     def release(self) -> None:
         """Free the GL objects."""
-        for fbo in self._targets.values():
-            for attachment in fbo.color_attachments:
-                attachment.release()
-            fbo.release()
+        self._targets.release()
         for obj in (self.vao, self.index, self.surface, self.cells, self.prog):
             obj.release()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from functools import cache
 from pathlib import Path
 
@@ -34,10 +35,39 @@ def source(name: str) -> str:
 
 def program(ctx: moderngl.Context, vert: str, frag: str, geom: str | None = None,
             **kwargs: object) -> moderngl.Program:
-    """Compile and link a program from shader file names in ``glsl/``."""
-    return ctx.program(
-        vertex_shader=source(vert),
-        fragment_shader=source(frag),
-        geometry_shader=source(geom) if geom else None,
-        **kwargs,
-    )
+    """Compile and link a program from shader file names in ``glsl/``.
+
+    Raises :class:`CausticsError` naming the files, with the driver's log, when a
+    shader does not compile or the program does not link.  The program keeps its
+    file names in ``extra`` for :func:`set_uniforms`' errors.
+    """
+    stages = (("vertex_shader", vert), ("geometry_shader", geom), ("fragment_shader", frag))
+    files = {stage: name for stage, name in stages if name}
+    try:
+        prog = ctx.program(**{stage: source(name) for stage, name in files.items()}, **kwargs)
+    except moderngl.Error as err:
+        raise CausticsError(f"shader program {' + '.join(files.values())} failed to build: "
+                            f"{_one_line(str(err), files)}") from err
+    prog.extra = tuple(files.values())
+    return prog
+
+
+def _one_line(log: str, files: dict[str, str]) -> str:
+    """moderngl's multi-line log on one line, its stage headers replaced by file names."""
+    for stage, name in files.items():
+        log = log.replace(stage, name)
+    return "; ".join(line.strip() for line in log.splitlines() if line.strip(" ="))
+
+
+def set_uniforms(prog: moderngl.Program, values: Mapping[str, object]) -> None:
+    """Set each named uniform of a program made by :func:`program`.
+
+    A name the linked program lacks is an error, not a skip: a uniform renamed in
+    glsl/ would otherwise keep its default of 0 and the output would be silently
+    wrong, and one the linker dropped (no stage uses it) is code to remove.
+    """
+    for name, value in values.items():
+        if not isinstance(prog.get(name, None), moderngl.Uniform):
+            raise CausticsError(f"uniform {name} is not in shader program "
+                                f"{' + '.join(prog.extra)}: the code and glsl/ disagree")
+        prog[name].value = value

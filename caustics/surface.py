@@ -13,16 +13,16 @@ stored.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
 
-from .atomic import ensure_dir, write_json_atomic
+from . import formats
 from .errors import CausticsError
-from .exr import write_exr
+from .formats import surface as surface_format
 from .noise import NoisePartition, TileBuilder, assemble
-from .optics import normals
+from .optics import amplitude_for_focus
 from .progress import ProgressFn
 from .water import (
     FIRST_ORDER,
@@ -30,8 +30,8 @@ from .water import (
     KernelGeometry,
     KernelOperator,
     WaterParams,
-    auto_amplitude,
     build_kernel,
+    hessian_covariance,
 )
 
 
@@ -41,11 +41,9 @@ class SurfaceParams:
 
     ``tile_size`` L (m), ``tile_res`` N (lattice steps per tile edge),
     ``kernel_half_width`` K (lattice steps; None = N // 4), ``frames`` T per
-    loop, ``seed``, ``depth`` (m: the floor below the still surface), the
-    ``water`` statistics, and ``focus_gain``: how much more strongly the light
-    focuses than under a vertical sun (set by the bake from its sun; amplitude
-    "auto" puts the median first focus at depth x focus_gain, vertical-sun
-    equivalent).
+    loop, ``seed``, ``depth`` (m: the floor below the still surface) and the
+    ``water`` statistics.  Amplitude "auto" is resolved for a vertical sun;
+    :meth:`focused` resolves it for another sun's focusing gain.
     """
 
     tile_size: float = 1.0
@@ -55,7 +53,6 @@ class SurfaceParams:
     seed: int = 0
     depth: float = 2.0
     water: WaterParams = field(default_factory=WaterParams)
-    focus_gain: float = 1.0
 
     def __post_init__(self) -> None:
         _check_int("tile_res", self.tile_res, 4, "use at least 4 samples per tile")
@@ -69,7 +66,7 @@ class SurfaceParams:
                                 f"{(self.tile_res - 2) // 2}, or raise tile_res")
         _check_int("frames", self.frames, 2, "use at least 2 frames per loop")
         _check_int("seed", self.seed, 0, "use a non-negative integer")
-        for name in ("tile_size", "depth", "focus_gain"):
+        for name in ("tile_size", "depth"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not math.isfinite(value) or value <= 0:
@@ -85,11 +82,24 @@ class SurfaceParams:
 
     @property
     def amplitude(self) -> float:
-        """RMS height in metres, with "auto" resolved against ``depth`` x ``focus_gain``."""
+        """RMS height in metres; "auto" puts the median first focus of a vertical sun
+        at ``depth``."""
+        return self.focused_amplitude(1.0)
+
+    def focused_amplitude(self, focus_gain: float) -> float:
+        """RMS height in metres; "auto" puts the median first focus at ``depth`` for a
+        light that focuses ``focus_gain`` times as strongly as a vertical sun
+        (:func:`caustics.optics.focusing_gain`)."""
         if self.water.amplitude == "auto":
-            return auto_amplitude(self.water, self.geometry,
-                                  float(self.depth) * float(self.focus_gain))
+            return amplitude_for_focus(hessian_covariance(self.water, self.geometry),
+                                       float(self.depth) * float(focus_gain))
         return float(self.water.amplitude)
+
+    def focused(self, focus_gain: float) -> SurfaceParams:
+        """These parameters with amplitude "auto" fixed in metres for ``focus_gain``:
+        the water a bake under that sun refracts."""
+        metres = self.focused_amplitude(focus_gain)
+        return replace(self, water=replace(self.water, amplitude=metres))
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready parameters, plus the resolved ``amplitude_m``."""
@@ -191,41 +201,64 @@ def assemble_tiles(surface: SurfaceTiles, tiles_array: np.ndarray) -> dict[str, 
 
 
 
-def file_name(kind: str, tile: int, frame: int) -> str:
-    """VFX sequence name, e.g. ``height_t03.0007.exr``."""
-    return f"{kind}_t{tile:02d}.{frame:04d}.exr"
+class TiledSurface:
+    """The water surface of a whole tiling, one frame at a time, from the same tiles.
+
+    Holds the used tiles' surface spectra (complex; used tiles x kept harmonics x
+    (N+1)^2 x 48 bytes, independent of the frame count) and assembles a frame's
+    (H*N+1) x (W*N+1) vertex grids on demand, as :func:`caustics.noise.assemble`.
+    """
+
+    def __init__(self, params: SurfaceParams, tiles: np.ndarray,
+                 progress: ProgressFn | None = None) -> None:
+        synth = SurfaceSynthesizer(params)
+        used = np.unique(tiles)
+        self.tile_res = params.tile_res
+        self._local = np.searchsorted(used, tiles)  # the tiling in indices into _spectra
+        self._spectra = []
+        self._last: tuple[int, dict[str, np.ndarray]] | None = None
+        for k, tile in enumerate(used):
+            self._spectra.append(synth.spectrum(int(tile)))
+            if progress:
+                progress(k + 1, len(used), "surface tiles")
+
+    def frame(self, frame: int) -> dict[str, np.ndarray]:
+        """Height (m) and world gradients, float32 (H*N+1, W*N+1) each."""
+        # Several outputs ask for the same frame: assemble it once.
+        if self._last is None or self._last[0] != frame:
+            tiles = [s.frame(frame) for s in self._spectra]
+            self._last = (frame, {name: assemble([t[name].astype(np.float32) for t in tiles],
+                                                 self._local, self.tile_res)
+                                  for name in FIRST_ORDER})
+        return self._last[1]
 
 
 def export_surface(params: SurfaceParams, out_dir: str | Path,
-                   progress: ProgressFn | None = None) -> Path:
+                   progress: ProgressFn | None = None, focus_gain: float = 1.0) -> Path:
     """Write per tile and frame a height EXR (channel "height", m) and a normal
     EXR (channels X, Y, Z), plus ``manifest.json``; returns the manifest path.
 
+    Amplitude "auto" is resolved for ``focus_gain`` (a bake's, to get its water).
     Tiles are synthesized one at a time and written frame by frame, so memory
-    stays at one tile's spectra and one frame.
+    stays at one tile's spectra and one frame.  The folder format is
+    :mod:`caustics.formats.surface`'s.
     """
-    out = ensure_dir(out_dir)
-    synth = SurfaceSynthesizer(params)
+    out = formats.claim(out_dir, formats.SURFACE)
+    synth = SurfaceSynthesizer(params.focused(focus_gain))
     count, frames, n = synth.partition.n_tiles, params.frames, params.tile_res
     rect = [0.0, 0.0, float(params.tile_size), float(params.tile_size)]
     files = []
     for t in range(count):
         spectrum = synth.spectrum(t)
         for f in range(frames):
-            tile = spectrum.frame(f)
-            normal = normals(tile["grad_x"], tile["grad_y"])
-            height_name, normal_name = file_name("height", t, f), file_name("normal", t, f)
-            write_exr(out / height_name, {"height": tile["height"].astype(np.float32)})
-            write_exr(out / normal_name, {axis: normal[..., i].astype(np.float32)
-                                          for i, axis in enumerate("XYZ")})
-            for kind, name in (("height", height_name), ("normal", normal_name)):
-                files.append({"file": name, "kind": kind, "tile": t, "frame": f,
+            names = {q: surface_format.map_name(q, t, f) for q in ("height", "normal")}
+            surface_format.write_frame(out, names, spectrum.frame(f))
+            for quantity, name in names.items():
+                files.append({"file": name, "quantity": quantity, "tile": t, "frame": f,
                               "time_s": f * params.water.loop_seconds / frames,
                               "rect": rect, "resolution": [n + 1, n + 1]})
             if progress:
                 progress(t * frames + f + 1, count * frames, "surface maps")
-    manifest = {"kind": "caustics-surface", "version": 1, "params": params.to_dict(),
-                "tiles": count, "frames": frames,
-                "samples": "vertex grid: sample (i, j) at x = j*L/N, y = L - i*L/N",
-                "files": files}
-    return write_json_atomic(out / "manifest.json", manifest)
+    doc = {**params.to_dict(), "focus_gain": focus_gain,
+           "amplitude_m": params.focused_amplitude(focus_gain)}
+    return surface_format.write_surface_manifest(out, doc, count, frames, files)

@@ -1,5 +1,10 @@
 """Wind-driven water: an ocean spectrum turned into a windowed space-time kernel.
 
+This module owns the water and its statistics: the spectra (:data:`SPECTRA`),
+the space-time kernel, the field operator, and the curvature covariance
+(:func:`hessian_covariance`).  What the light does with that curvature (the
+first focus, amplitude "auto") is :mod:`caustics.optics`'.
+
 The height field is ``h = g (*) w``: white space-time noise ``w`` (unit
 variance per lattice sample and frame) convolved with a kernel ``g(t, x)``,
 circularly over time (period ``frames``) and as a valid convolution over space
@@ -16,7 +21,7 @@ kept harmonic accordingly, so the field has exactly the statistics of filtered
 time-domain noise, while a tile holds its outputs' spectra at those harmonics
 (:class:`FieldSpectrum`) instead of all T frames: memory does not grow with T.
 
-Kernel (both models), with ``A(k) = sqrt(S(k))`` on the band
+Kernel (both models), with ``A(k) = sqrt(S(k))``, ``S = SPECTRA[spectrum]``, on the band
 ``min_wavelength <= 2*pi/|k| <= max_wavelength``::
 
     dispersive:  g(t, x) = win(x) * sum_k A(k) cos(k.x - omega_m(k) t)
@@ -45,7 +50,8 @@ b-K (east positive), i.e. x = (b-K)*dx, y = -(a-K)*dx in metres.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from collections.abc import Callable
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -54,20 +60,21 @@ from .errors import CausticsError
 
 GRAVITY = 9.81  # m/s^2
 MODELS = ("dispersive", "stam")
-SPECTRA = ("phillips",)
 FIRST_ORDER = ("height", "grad_x", "grad_y")
 SECOND_ORDER = ("hxx", "hyy", "hxy")
-AUTO_SAMPLES = 200_000  # Hessians drawn for amplitude 'auto' (median error ~0.3 %)
 
 
 @dataclass(frozen=True)
 class WaterParams:
     """Water-surface statistics (metres, seconds, radians).
 
+    ``spectrum`` names an entry of :data:`SPECTRA`; ``wind_speed`` is in m/s and
     ``wind_dir`` is the direction the wind blows towards (0 = east, pi/2 =
     north); ``amplitude`` is the RMS height in metres, or ``"auto"`` to put
     the median first-focus distance at the pool depth (see
-    :func:`auto_amplitude`).
+    :func:`caustics.optics.amplitude_for_focus`).  ``fetch`` (m, the distance
+    the wind has blown over the water) and ``peak_enhancement`` (gamma >= 1,
+    dimensionless; 1 is Pierson-Moskowitz) shape the ``"jonswap"`` spectrum only.
     """
 
     model: str = "dispersive"
@@ -78,6 +85,11 @@ class WaterParams:
     min_wavelength: float = 0.04
     max_wavelength: float = 0.5
     loop_seconds: float = 2.0
+    # 50 m, a large pool or a sheltered cove: at the default 3 m/s wind the JONSWAP
+    # peak is at 0.17 m, mid-band in the default 4-50 cm on a log scale, so both
+    # its rise and its tail are synthesised.
+    fetch: float = 50.0
+    peak_enhancement: float = 3.3
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -88,6 +100,11 @@ class WaterParams:
                                 f"{', '.join(SPECTRA)}")
         for name in ("wind_speed", "min_wavelength", "max_wavelength", "loop_seconds"):
             _check_positive(name, getattr(self, name))
+        _check_positive("fetch", self.fetch, "metres of open water upwind")
+        _check_positive("peak_enhancement", self.peak_enhancement, "gamma >= 1")
+        if self.peak_enhancement < 1:
+            raise CausticsError(f"peak_enhancement {self.peak_enhancement} must be >= 1: "
+                                "1 is Pierson-Moskowitz, 3.3 the JONSWAP mean")
         if not math.isfinite(self.wind_dir):
             raise CausticsError(f"wind_dir {self.wind_dir} is not finite: give radians")
         if self.amplitude != "auto":
@@ -146,19 +163,69 @@ class SpaceTimeKernel:
         return self.at(name, np.arange(self.geometry.frames) + offset)
 
 
+Spectrum = Callable[[np.ndarray, np.ndarray, WaterParams], np.ndarray]
+
+
+def _spread(kx: np.ndarray, ky: np.ndarray, params: WaterParams,
+            radial: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+    """``radial(k^2) * (k_hat . w_hat)^2 * exp(-(k l)^2)``, 0 at k = 0.
+
+    The directional factor and the small-wave cutoff l = min_wavelength / (2 pi)
+    every spectrum shares, so spectra differ only radially.
+    """
+    k2 = kx**2 + ky**2
+    safe = np.where(k2 > 0, k2, 1.0)
+    small = params.min_wavelength / (2 * np.pi)
+    along = (kx * math.cos(params.wind_dir) + ky * math.sin(params.wind_dir)) ** 2 / safe
+    return np.where(k2 > 0, radial(safe) * along * np.exp(-safe * small**2), 0.0)
+
+
 def phillips(kx: np.ndarray, ky: np.ndarray, params: WaterParams) -> np.ndarray:
     """Phillips spectrum (relative units), wavenumbers in rad/m.
 
     ``exp(-1/(kL)^2) / k^4 * (k_hat . w_hat)^2 * exp(-(k l)^2)`` with
     L = wind_speed^2 / g and small-wave cutoff l = min_wavelength / (2 pi).
     """
-    k2 = kx**2 + ky**2
-    safe = np.where(k2 > 0, k2, 1.0)
     big = params.wind_speed**2 / GRAVITY
-    small = params.min_wavelength / (2 * np.pi)
-    along = (kx * math.cos(params.wind_dir) + ky * math.sin(params.wind_dir)) ** 2 / safe
-    s = np.exp(-1.0 / (safe * big**2)) / safe**2 * along * np.exp(-safe * small**2)
-    return np.where(k2 > 0, s, 0.0)
+    return _spread(kx, ky, params, lambda k2: np.exp(-1.0 / (k2 * big**2)) / k2**2)
+
+
+def _jonswap_frequency(omega: np.ndarray, params: WaterParams) -> np.ndarray:
+    """JONSWAP frequency spectrum S(omega) (m^2 s) of Hasselmann et al. (1973), omega in rad/s."""
+    u, fetch, g = params.wind_speed, params.fetch, GRAVITY
+    alpha = 0.076 * (u**2 / (fetch * g)) ** 0.22
+    peak = 22.0 * (g**2 / (u * fetch)) ** (1 / 3)
+    sigma = np.where(omega <= peak, 0.07, 0.09)
+    shape = np.exp(-((omega - peak) ** 2) / (2 * sigma**2 * peak**2))
+    return (alpha * g**2 / omega**5 * np.exp(-1.25 * (peak / omega) ** 4)
+            * params.peak_enhancement**shape)
+
+
+def jonswap(kx: np.ndarray, ky: np.ndarray, params: WaterParams) -> np.ndarray:
+    """JONSWAP spectrum of fetch-limited seas (relative units), wavenumbers in rad/m.
+
+    ``S(omega) = alpha g^2 omega^-5 exp(-5/4 (omega_p/omega)^4) gamma^r`` with
+    ``r = exp(-(omega - omega_p)^2 / (2 sigma^2 omega_p^2))``, sigma 0.07 below
+    omega_p and 0.09 above, ``alpha = 0.076 (U^2/(F g))^0.22`` and
+    ``omega_p = 22 (g^2/(U F))^(1/3)`` (U = wind_speed, F = fetch, gamma =
+    peak_enhancement); S(omega) peaks at k_p = omega_p^2 / g.  Deep-water
+    dispersion omega = sqrt(g k) moves it to the wavenumber plane:
+    ``S(omega) domega/dk / k`` with domega/dk = g / (2 omega), for gamma = 1 the
+    Pierson-Moskowitz ``k^-4 exp(-5/4 (k_p/k)^2)``, whose plane density peaks at
+    sqrt(5/8) k_p (about 0.98 k_p for gamma = 3.3).  Times Phillips' spreading
+    (k_hat . w_hat)^2 and cutoff exp(-(k l)^2): the two differ only radially.
+    """
+    def radial(k2: np.ndarray) -> np.ndarray:
+        k = np.sqrt(k2)
+        omega = np.sqrt(GRAVITY * k)
+        # dk -> domega along a ray; 1/k turns the density per ring into one per area.
+        return _jonswap_frequency(omega, params) * GRAVITY / (2 * omega) / k
+
+    return _spread(kx, ky, params, radial)
+
+
+# Name -> relative spectral density over the wavenumber plane (rad/m); the CLI's choices.
+SPECTRA: dict[str, Spectrum] = {"phillips": phillips, "jonswap": jonswap}
 
 
 def shortest_wave(params: WaterParams, geometry: KernelGeometry) -> float:
@@ -205,7 +272,7 @@ def band_components(params: WaterParams, geometry: KernelGeometry
     m = harmonic_of(k, params.loop_seconds)
     keep = ((wavelength >= params.min_wavelength) & (wavelength <= params.max_wavelength)
             & (m <= frames // 2))
-    amp = np.sqrt(phillips(kx, ky, params))
+    amp = np.sqrt(SPECTRA[params.spectrum](kx, ky, params))
     keep &= amp > 0
     if not keep.any():
         raise CausticsError(f"no wave fits {frames} frames per {params.loop_seconds} s loop "
@@ -313,47 +380,19 @@ def expected_frame_variance(kernel: SpaceTimeKernel, name: str = "height") -> np
                      for f in range(frames)])
 
 
-def first_focus(hxx: np.ndarray, hyy: np.ndarray, hxy: np.ndarray, ior: float = 1.333
-                ) -> np.ndarray:
-    """Depth (m) of the first focus under a vertical sun, inf where the surface is convex.
-
-    The floor at depth D sees x + D c grad h (c = 1 - 1/ior); the Jacobian
-    I + D c H first becomes singular at D = 1 / (c |lambda_min|) for lambda_min < 0.
-    """
-    c = 1.0 - 1.0 / ior
-    lam = 0.5 * (hxx + hyy) - np.sqrt(0.25 * (hxx - hyy) ** 2 + hxy**2)
-    with np.errstate(divide="ignore"):
-        return np.where(lam < 0, 1.0 / (c * np.abs(lam)), np.inf)
-
-
-def hessian_covariance(kernel: SpaceTimeKernel) -> np.ndarray:
-    """3x3 covariance of (hxx, hyy, hxy) of the field: sums of kernel products."""
-    return np.array([[space_time_inner(kernel, a, b) for b in SECOND_ORDER]
-                     for a in SECOND_ORDER])
-
-
 @lru_cache(maxsize=64)
-def auto_amplitude(params: WaterParams, surface_geometry: KernelGeometry, depth: float,
-                   ior: float = 1.333) -> float:
-    """RMS height (m) that puts the median first-focus distance at ``depth`` (m).
+def hessian_covariance(params: WaterParams, geometry: KernelGeometry) -> np.ndarray:
+    """3x3 covariance (1/m^2) of the field's (hxx, hyy, hxy) at RMS height 1 m.
 
-    The field is Gaussian, so its Hessian at a point is drawn from the kernel's
-    (hxx, hyy, hxy) covariance; the median of :func:`first_focus` over
-    AUTO_SAMPLES draws (fixed RNG) at unit amplitude is scaled, since focus
-    depth goes as 1 / amplitude.
+    Sums of curvature-kernel products; it scales as amplitude^2.  Cached and
+    read-only, because building the curvature kernels is the slow part of
+    amplitude "auto", which a bake resolves more than once.
     """
-    _check_positive("depth", depth, "the pool depth in metres")
-    _check_positive("ior", ior, "a refractive index > 1")
-    if ior <= 1:
-        raise CausticsError(f"ior {ior} must exceed 1 for refraction to focus light")
-    unit = build_kernel(replace(params, amplitude=1.0), surface_geometry, 1.0, second=True)
-    cov = hessian_covariance(unit)
-    values, vectors = np.linalg.eigh(cov)
-    rng = np.random.default_rng(np.random.SeedSequence(0xF0C05))
-    draws = (rng.standard_normal((AUTO_SAMPLES, 3)) * np.sqrt(np.clip(values, 0, None))
-             ) @ vectors.T
-    median = float(np.median(first_focus(draws[:, 0], draws[:, 1], draws[:, 2], ior)))
-    return median / depth
+    unit = build_kernel(params, geometry, 1.0, second=True)
+    cov = np.array([[space_time_inner(unit, a, b) for b in SECOND_ORDER]
+                    for a in SECOND_ORDER])
+    cov.setflags(write=False)
+    return cov
 
 
 def _fast_length(n: int) -> int:

@@ -12,8 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from caustics import exr
-from caustics.bake import BakeParams, bake, read_map
+from caustics.bake import BakeParams, bake
 from caustics.context import create_context
+from caustics.formats.bake import read_map
 from caustics.png import to_png_array, tonemap, write_png
 from caustics.surface import SurfaceParams
 from caustics.water import WaterParams
@@ -60,7 +61,7 @@ def regenerate() -> None:
         out = Path(tmp)
         manifest = bake(create_context(), SMALL_BAKE, out)
         for tile, frame in GOLDEN_MAPS:
-            record = next(r for r in manifest["maps"] if (r["tile"], r["frame"]) == (tile, frame))
+            record = next(r for r in manifest.maps if (r.tile, r.frame) == (tile, frame))
             exr.write_exr(golden_path(tile, frame), {"Y": read_map(out, record, ("Y",))})
             print(golden_path(tile, frame))
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import json
 import signal
 import subprocess
 import sys
@@ -16,11 +15,11 @@ import numpy as np
 import OpenEXR
 import pytest
 
-from caustics import bake as bake_mod
-from caustics import exr
-from caustics.bake import BAKED_TILES, BakeParams, bake, read_map
+from caustics import exr, formats
+from caustics.bake import BAKED_TILES, BakeParams, bake
 from caustics.cli import main
 from caustics.errors import CausticsError
+from caustics.formats.bake import read_map
 from caustics.reference import reference_map
 from caustics.surface import SurfaceSynthesizer
 
@@ -35,19 +34,19 @@ def small(gl, tmp_path_factory):
 
 
 def _record(manifest, tile, frame):
-    return next(r for r in manifest["maps"] if (r["tile"], r["frame"]) == (tile, frame))
+    return next(r for r in manifest.maps if (r.tile, r.frame) == (tile, frame))
 
 
 def test_every_tile_and_frame_is_written(small):
     out, manifest = small
     frames = SMALL_BAKE.surface.frames
-    assert len(manifest["maps"]) == len(BAKED_TILES) * frames
-    for rec in manifest["maps"]:
+    assert len(manifest.maps) == len(BAKED_TILES) * frames
+    for rec in manifest.maps:
         image = read_map(out, rec, ("Y",))
-        assert image.shape == (rec["pixels"][1], rec["pixels"][0])
-        cols = SMALL_BAKE.map_res + 2 * rec["margin_px"]
-        assert rec["pixels"] == [cols, cols]
-        x0, y0, x1, y1 = rec["rect"]
+        assert image.shape == (rec.pixels[1], rec.pixels[0])
+        cols = SMALL_BAKE.map_res + 2 * rec.margin_px
+        assert rec.pixels == (cols, cols)
+        x0, y0, x1, y1 = rec.rect
         assert x1 - x0 == pytest.approx(cols * SMALL_BAKE.pixel_size)
         assert x0 < 0 and y0 < 0 and x1 > 1 and y1 > 1, "maps are larger than their tile"
     assert (out / "contact_sheet.png").read_bytes()[:4] == b"\x89PNG"
@@ -63,11 +62,11 @@ def test_map_energy_equals_flux_entering_its_tile(small):
         for frame in range(SMALL_BAKE.surface.frames):
             rec = _record(manifest, tile, frame)
             ref = reference_map(surf["height"][frame], surf["grad_x"][frame],
-                                surf["grad_y"][frame], (0, 0, 1, 1), rec["rect"],
-                                tuple(rec["pixels"][::-1]), depth=SMALL_BAKE.depth)
+                                surf["grad_y"][frame], (0, 0, 1, 1), rec.rect,
+                                tuple(rec.pixels[::-1]), depth=SMALL_BAKE.depth)
             energy = read_map(out, rec, ("Y",)).sum(dtype=np.float64) * SMALL_BAKE.pixel_size**2
             assert energy == pytest.approx(ref.flux_in, rel=5e-3)   # the issue's +-0.5 %
-            assert rec["flux"] == pytest.approx(energy, rel=1e-6)
+            assert rec.flux == pytest.approx(energy, rel=1e-6)
 
 
 def test_gl_map_matches_cpu_reference(small):
@@ -76,7 +75,7 @@ def test_gl_map_matches_cpu_reference(small):
     for frame in (0, 3):
         rec = _record(manifest, 9, frame)
         ref = reference_map(surf["height"][frame], surf["grad_x"][frame], surf["grad_y"][frame],
-                            (0, 0, 1, 1), rec["rect"], tuple(rec["pixels"][::-1]),
+                            (0, 0, 1, 1), rec.rect, tuple(rec.pixels[::-1]),
                             depth=SMALL_BAKE.depth)
         gpu = read_map(out, rec, ("Y",))
         rel_l1 = np.abs(gpu - ref.irradiance).sum() / ref.irradiance.sum()
@@ -106,12 +105,12 @@ def test_same_seed_gives_identical_files(gl, small, tmp_path):
     out, manifest = small
     again = bake(gl, SMALL_BAKE, tmp_path)
     assert again == manifest
-    for rec in manifest["maps"][::7]:
-        assert (tmp_path / rec["file"]).read_bytes() == (out / rec["file"]).read_bytes()
+    for rec in manifest.maps[::7]:
+        assert (tmp_path / rec.file).read_bytes() == (out / rec.file).read_bytes()
     other = bake(gl, replace(SMALL_BAKE, surface=replace(SMALL_BAKE.surface, seed=12)),
                  tmp_path / "other")
-    assert read_map(tmp_path / "other", other["maps"][0], ("Y",)).tobytes() != \
-        read_map(out, manifest["maps"][0], ("Y",)).tobytes()
+    assert read_map(tmp_path / "other", other.maps[0], ("Y",)).tobytes() != \
+        read_map(out, manifest.maps[0], ("Y",)).tobytes()
 
 
 def test_interrupted_bake_leaves_no_partial_file_and_resumes(gl, small, tmp_path, monkeypatch):
@@ -124,10 +123,10 @@ def test_interrupted_bake_leaves_no_partial_file_and_resumes(gl, small, tmp_path
             raise KeyboardInterrupt
         return real_write(path, *args, **kwargs)
 
-    monkeypatch.setattr(bake_mod.exr, "write_exr", flaky)
+    monkeypatch.setattr(exr, "write_exr", flaky)
     with pytest.raises(KeyboardInterrupt):
         bake(gl, SMALL_BAKE, tmp_path)
-    monkeypatch.setattr(bake_mod.exr, "write_exr", real_write)
+    monkeypatch.setattr(exr, "write_exr", real_write)
     written = sorted((tmp_path / "maps").iterdir())
     assert len(written) == 19 and not (tmp_path / "manifest.json").exists()
     assert all(".tmp-" not in p.name for p in written)
@@ -145,19 +144,19 @@ def test_other_parameters_are_not_overwritten(gl, small, tmp_path):
     with pytest.raises(CausticsError, match="--force"):
         bake(gl, deeper, tmp_path)
     assert (tmp_path / "manifest.json").read_bytes() == before
-    assert bake(gl, deeper, tmp_path, force=True)["params"]["surface"]["depth"] == 1.2
+    assert bake(gl, deeper, tmp_path, force=True).params["surface"]["depth"] == 1.2
 
 
 def test_rgb_half_bake(gl, tmp_path):
     params = replace(SMALL_BAKE, rgb=True, half=True, absorption=(0.5, 0.1, 0.05))
     manifest = bake(gl, params, tmp_path)
-    assert manifest["channels"] == ["R", "G", "B"]
-    rec = manifest["maps"][0]
+    assert manifest.channels == ("R", "G", "B")
+    rec = manifest.maps[0]
     image = read_map(tmp_path, rec, ("R", "G", "B"))
     assert image.shape[-1] == 3
     totals = image.reshape(-1, 3).sum(0)
     assert totals[0] < totals[1] < totals[2], "red is absorbed most"
-    stored = OpenEXR.File(str(tmp_path / rec["file"]), separate_channels=True).channels()
+    stored = OpenEXR.File(str(tmp_path / rec.file), separate_channels=True).channels()
     assert {c: stored[c].pixels.dtype for c in "RGB"} == dict.fromkeys("RGB", np.float16)
 
 
@@ -181,7 +180,7 @@ def test_default_cli_options_and_manifest(tmp_path):
     done = run_caustics("bake", "--out", str(tmp_path), *SMALL_CLI)
     assert done.returncode == 0, done.stderr
     assert done.stderr == ""
-    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    manifest = formats.read_manifest(tmp_path, formats.BAKE, "")
     assert BakeParams.from_dict(manifest["params"]) == SMALL_BAKE
     assert manifest["params_hash"] == SMALL_BAKE.digest()
 
@@ -216,8 +215,8 @@ def test_unwritable_out_is_a_clear_error(tmp_path):
 def test_jobs_give_identical_files(gl, small, tmp_path):
     out, manifest = small
     assert bake(gl, SMALL_BAKE, tmp_path, jobs=2) == manifest
-    for rec in manifest["maps"]:
-        assert (tmp_path / rec["file"]).read_bytes() == (out / rec["file"]).read_bytes()
+    for rec in manifest.maps:
+        assert (tmp_path / rec.file).read_bytes() == (out / rec.file).read_bytes()
 
 
 def test_ctrl_c_on_the_cli_leaves_no_partial_file(tmp_path):
@@ -239,14 +238,14 @@ def test_ctrl_c_on_the_cli_leaves_no_partial_file(tmp_path):
         exr.read_exr(path)  # every file left behind is complete
     done = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    manifest = formats.read_manifest(tmp_path, formats.BAKE, "")
     assert len(manifest["maps"]) == len(BAKED_TILES) * 64
 
 
 def test_a_damaged_map_is_made_again(gl, small, tmp_path):
     out, manifest = small
     bake(gl, SMALL_BAKE, tmp_path)
-    damaged = tmp_path / manifest["maps"][5]["file"]
+    damaged = tmp_path / manifest.maps[5].file
     damaged.write_bytes(damaged.read_bytes()[:40])   # header cut short
     assert bake(gl, SMALL_BAKE, tmp_path) == manifest
-    assert damaged.read_bytes() == (out / manifest["maps"][5]["file"]).read_bytes()
+    assert damaged.read_bytes() == (out / manifest.maps[5].file).read_bytes()

@@ -6,7 +6,6 @@ cleanly, and a user picks one per run anyway.
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
@@ -118,4 +117,3 @@ def test_info_reports_facts(backend):
     assert int(facts["max_texture_size"]) >= 2048
     assert facts["gl_version"][0].isdigit()
     assert facts["float32_additive_blending"] == "True"
-    json.dumps(facts)

@@ -5,6 +5,8 @@ import io
 import json
 import os
 import struct
+import subprocess
+import sys
 import zlib
 from pathlib import Path
 
@@ -42,8 +44,8 @@ def fail_with(err: int):
 def test_atomic_path_writes_a_hidden_sibling_then_renames(tmp_path):
     target = tmp_path / "map.bin"
     with atomic_path(target) as tmp:
-        assert tmp.parent == tmp_path
-        assert tmp.name == f".map.bin.tmp-{os.getpid()}"
+        # Same folder (so the rename is atomic), hidden, and not the target itself.
+        assert tmp.parent == tmp_path and tmp.name.startswith(".") and tmp != target
         tmp.write_bytes(b"new")
         assert not target.exists()
     assert target.read_bytes() == b"new"
@@ -228,8 +230,8 @@ def test_failed_exr_rewrite_keeps_the_earlier_good_file(tmp_path, monkeypatch):
 # --- PNG -----------------------------------------------------------------------
 
 
-def decode_png(data: bytes):
-    """Minimal PNG decoder for the encoder's output (filter types 0 and 2 only)."""
+def png_chunks(data: bytes) -> list[tuple[bytes, bytes]]:
+    """(kind, body) of every chunk of a PNG file, CRCs checked."""
     assert data[:8] == b"\x89PNG\r\n\x1a\n"
     pos, chunks = 8, []
     while pos < len(data):
@@ -240,6 +242,12 @@ def decode_png(data: bytes):
         )
         chunks.append((kind, body))
         pos += 12 + length
+    return chunks
+
+
+def decode_png(data: bytes):
+    """Minimal PNG decoder for the encoder's output (filter types 0 and 2 only)."""
+    chunks = png_chunks(data)
     width, height, bits, colour = struct.unpack(">IIBB", chunks[0][1][:10])
     raw = zlib.decompress(b"".join(body for kind, body in chunks if kind == b"IDAT"))
     rows = np.frombuffer(raw, np.uint8).reshape(height, -1)
@@ -271,9 +279,17 @@ def test_png_round_trip(tmp_path, bits, shape):
     assert np.array_equal(pil.astype(np.int64), expected.astype(np.int64))
 
 
-def test_png_bytes_are_deterministic_and_atomic(tmp_path):
+def test_png_holds_nothing_but_the_pixels_and_is_written_atomically(tmp_path):
+    """Deterministic bytes need a file of pixels alone: no time, text or gamma chunk
+    that could differ between runs, and the same bytes in a fresh process."""
     image = np.arange(60, dtype=np.uint16).reshape(4, 5, 3) * 1000
-    assert encode_png(image, 16) == encode_png(image.copy(), 16)
+    data = encode_png(image, 16)
+    assert [kind for kind, _ in png_chunks(data)] == [b"IHDR", b"IDAT", b"IEND"]
+    code = ("import sys, numpy as np; from caustics.png import encode_png; "
+            "sys.stdout.buffer.write(encode_png(np.arange(60, dtype=np.uint16)"
+            ".reshape(4, 5, 3) * 1000, 16))")
+    other = subprocess.run([sys.executable, "-c", code], capture_output=True, check=True)
+    assert other.stdout == data
     write_png(tmp_path / "p.png", image, 16)
     assert leftovers(tmp_path) == []
 

@@ -97,10 +97,14 @@ def test_generic_builder_assembly_equals_global_operator(part):
         assert np.array_equal(laid, whole[name])
 
 
-def test_builder_streams_tiles_one_at_a_time(part):
-    builder = TileBuilder(local_op, part)
-    every = build_tiles(local_op, part)
-    assert np.array_equal(builder.tile(9)["acc"], every[9]["acc"])
+def test_a_tile_built_alone_is_the_operator_on_its_noise(part):
+    """Streaming: one tile needs no other tile, and away from its border lines
+    (which come from the shared strips) it is the operator on its own noise."""
+    alone = TileBuilder(local_op, part).tile(9)
+    direct = local_op(part.tile_noise(9))
+    for name in ("acc", "peak"):
+        assert np.array_equal(alone[name][:, 1:-1, 1:-1], direct[name][:, 1:-1, 1:-1])
+        assert not np.array_equal(alone[name], TileBuilder(local_op, part).tile(8)[name])
 
 
 @pytest.mark.parametrize("n, k, match", [(12, 0, "too small"), (12, 6, "too large"),

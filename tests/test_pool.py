@@ -10,10 +10,12 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from caustics import cli, exr, png, tiling
+from caustics import cli, exr, formats, png, tiling
 from caustics.bake import BakeParams, bake
 from caustics.bake_dir import load_bake, parse_frames
 from caustics.errors import CausticsError
+from caustics.formats import pool as pool_format
+from caustics.formats.bake import map_name
 from caustics.pool import PoolOptions, make_pool
 from caustics.surface import SurfaceParams, SurfaceSynthesizer
 from caustics.water import WaterParams
@@ -59,7 +61,7 @@ def pools(gl, baked, tmp_path_factory):
 
 
 def floor(folder: Path, frame: int) -> np.ndarray:
-    return exr.read_exr(folder / f"floor.{frame:04d}.exr")[0]["Y"].astype(np.float64)
+    return exr.read_exr(folder / pool_format.floor_name(frame, "exr"))[0]["Y"].astype(np.float64)
 
 
 def write_evidence(folder: Path, **images: np.ndarray) -> list[str]:
@@ -194,7 +196,8 @@ def test_rgb_bake_composites_every_channel(gl, tmp_path):
     source = load_bake(out)
     manifest = make_pool(gl, source, tmp_path / "pool", PoolOptions(size=(3, 2), frames=[1],
                                                                     preview=False))
-    planes = exr.read_exr(tmp_path / "pool" / "floor.0001.exr", expect=("R", "G", "B"))[0]
+    planes = exr.read_exr(tmp_path / "pool" / pool_format.floor_name(1, "exr"),
+                          expect=("R", "G", "B"))[0]
     tiles = np.array(manifest["tiling"])
     for k, name in enumerate("RGB"):
         pad = 4 * TILE_PX
@@ -217,7 +220,7 @@ def test_cli_writes_floor_surface_preview_and_manifest(baked, tmp_path, capsys):
                      "--png-bits", "16", "--quiet"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert any(line.startswith("repetition ") for line in lines), lines
-    manifest = json.loads((out / "manifest.json").read_text())
+    manifest = formats.read_manifest(out, formats.POOL, "")
     assert manifest["frames"] == list(range(FRAMES)) and manifest["world_size"] == [3.0, 2.0]
     assert np.array(manifest["tiling"]).shape == (2, 3)
     assert tiling.mismatches(np.array(manifest["tiling"])) == []
@@ -243,10 +246,11 @@ def test_surface_export_is_the_pool_of_surface_tiles(gl, baked, tmp_path):
     manifest = make_pool(gl, source, tmp_path, PoolOptions(size=(3, 2), seed=4, frames=[2, 5],
                                                             preview=False))
     tiles, n = np.array(manifest["tiling"]), TILE_RES
-    synth = SurfaceSynthesizer(source.params.surface)
+    synth = SurfaceSynthesizer(source.params.rendered_surface)
     for frame in (2, 5):
-        height = exr.read_exr(tmp_path / f"surface_height.{frame:04d}.exr")[0]["height"]
-        normal = exr.read_exr(tmp_path / f"surface_normal.{frame:04d}.exr")[0]
+        names = pool_format.surface_names(frame)
+        height = exr.read_exr(tmp_path / names["height"])[0]["height"]
+        normal = exr.read_exr(tmp_path / names["normal"])[0]
         assert height.shape == (2 * n + 1, 3 * n + 1)
         for (r, c), t in np.ndenumerate(tiles):
             tile = synth.tile(int(t))
@@ -258,8 +262,8 @@ def test_surface_export_is_the_pool_of_surface_tiles(gl, baked, tmp_path):
                                        -tile["grad_x"][frame], atol=1e-6)
         length = np.sqrt(normal["X"] ** 2 + normal["Y"] ** 2 + normal["Z"] ** 2)
         np.testing.assert_allclose(length, 1.0, atol=1e-6)
-    assert sorted(p.name for p in tmp_path.glob("floor.*.exr")) == ["floor.0002.exr",
-                                                                    "floor.0005.exr"]
+    assert sorted(p.name for p in tmp_path.glob("floor.*.exr")) == [
+        pool_format.floor_name(f, "exr") for f in (2, 5)]
 
 
 def test_same_seed_gives_identical_bytes(gl, baked, tmp_path):
@@ -268,7 +272,7 @@ def test_same_seed_gives_identical_bytes(gl, baked, tmp_path):
     for name, seed in (("a", 7), ("b", 7), ("c", 8)):
         options = PoolOptions(size=(3, 3), seed=seed, frames=[0], preview=False, surface=False)
         runs[name] = make_pool(gl, source, tmp_path / name, options)
-    same = [(tmp_path / name / "floor.0000.exr").read_bytes() for name in "abc"]
+    same = [(tmp_path / name / pool_format.floor_name(0, "exr")).read_bytes() for name in "abc"]
     assert same[0] == same[1]
     assert runs["a"]["tiling"] == runs["b"]["tiling"]
     assert runs["a"]["tiling"] != runs["c"]["tiling"] and same[0] != same[2]
@@ -305,7 +309,7 @@ def _manifest_edit(**changes):
 def _rewrite_map(transform):
     """Replace a map of a tile the pool uses (4x3, seed 0, frame 0) with a transformed one."""
     def edit(folder: Path) -> None:
-        name = f"maps/caustic_t{int(tiling.aperiodic(4, 3, 0)[0, 0]):02d}.0000.exr"
+        name = map_name(int(tiling.aperiodic(4, 3, 0)[0, 0]), 0)
         planes, attrs = exr.read_exr(folder / name)
         channels, attributes = transform({"Y": planes["Y"]}, attrs)
         exr.write_exr(folder / name, channels, attributes=attributes)
@@ -317,9 +321,9 @@ BAD_BAKES = {
     "no manifest": (lambda folder: (folder / "manifest.json").unlink(), "no manifest.json"),
     "corrupt manifest": (lambda folder: (folder / "manifest.json").write_text("{\"fo"),
                          "corrupt"),
-    "other tool": (_manifest_edit(format="caustics-surface"), "not a caustics bake"),
+    "other tool": (_manifest_edit(kind="caustics-surface"), "not a caustics-bake"),
     "other version": (_manifest_edit(version=1), "version 1"),
-    "partial": (lambda folder: (folder / "maps" / "caustic_t16.0003.exr").unlink(),
+    "partial": (lambda folder: (folder / map_name(16, 3)).unlink(),
                 "re-run caustics bake"),
     "other params": (_rewrite_map(lambda ch, a: (ch, {**a, "caustics:params": "0" * 16})),
                      "other parameters"),

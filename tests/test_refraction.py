@@ -10,6 +10,7 @@ import pytest
 
 from caustics import optics
 from caustics.bake import BakeParams
+from caustics.errors import CausticsError
 from caustics.reference import reference_map
 from caustics.refraction import CausticRenderer, MapGrid, Optics
 from caustics.surface import SurfaceParams
@@ -183,5 +184,38 @@ def test_auto_amplitude_follows_an_oblique_sun():
     gain = optics.focusing_gain(low_sun.optics().sun, 1.333)
     assert gain > 1.5
     # The first focus scales as 1/amplitude, so the oblique sun needs gain times less.
-    assert low_sun.surface.amplitude == pytest.approx(overhead.surface.amplitude / gain,
-                                                      rel=1e-9)
+    assert low_sun.rendered_surface.amplitude == pytest.approx(
+        overhead.rendered_surface.amplitude / gain, rel=1e-9)
+    assert low_sun.surface == overhead.surface, "the bake does not change its surface"
+    assert low_sun.to_dict()["focus_gain"] == gain
+
+
+def test_first_focus_is_set_by_the_most_concave_curvature():
+    c = 1.0 - 1.0 / 1.333
+    # Curvatures -2 and +1 per metre along axes turned by 30 degrees: only the
+    # trough focuses, at 1 / (2 c), wherever the axes point.
+    turn = np.radians(30.0)
+    rot = np.array([[np.cos(turn), -np.sin(turn)], [np.sin(turn), np.cos(turn)]])
+    h = rot @ np.diag([-2.0, 1.0]) @ rot.T
+    assert optics.first_focus(h[0, 0], h[1, 1], h[0, 1]) == pytest.approx(1 / (2 * c))
+    assert optics.first_focus(np.array(2.0), np.array(1.0), np.array(0.5)) == np.inf
+
+
+def test_amplitude_for_focus_scales_with_depth_and_curvature():
+    cov = np.array([[4.0e4, 1.0e4, 0.0], [1.0e4, 3.0e4, 0.0], [0.0, 0.0, 1.0e4]])  # 1/m^2
+    unit = optics.amplitude_for_focus(cov, 1.0)
+    # Focus depth goes as 1 / amplitude and as 1 / curvature.
+    assert optics.amplitude_for_focus(cov, 2.5) == pytest.approx(unit / 2.5, rel=1e-12)
+    assert optics.amplitude_for_focus(4 * cov, 1.0) == pytest.approx(unit / 2, rel=1e-12)
+    # A stronger lens (higher index) focuses sooner, so needs a smaller amplitude.
+    assert optics.amplitude_for_focus(cov, 1.0, ior=1.5) < unit
+
+
+@pytest.mark.parametrize("depth, ior, match", [
+    (0.0, 1.333, "depth 0.0 must be finite and > 0"),
+    (float("nan"), 1.333, "depth nan"),
+    (1.0, 1.0, "ior 1.0 must be finite and exceed 1"),
+])
+def test_amplitude_for_focus_rejects_bad_inputs(depth, ior, match):
+    with pytest.raises(CausticsError, match=match):
+        optics.amplitude_for_focus(np.eye(3), depth, ior)

@@ -6,12 +6,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from caustics import tiling
+from caustics import formats, tiling
+from caustics.bake import BakeParams
 from caustics.cli import main
 from caustics.errors import CausticsError
 from caustics.exr import read_exr
+from caustics.formats.surface import map_name
 from caustics.noise import assemble
-from caustics.optics import normals
+from caustics.optics import first_focus, normals
 from caustics.surface import (
     SurfaceParams,
     SurfaceSynthesizer,
@@ -21,7 +23,9 @@ from caustics.surface import (
     synthesize_tiles,
 )
 from caustics.tiling import EAST, NORTH, SOUTH, WEST
-from caustics.water import WaterParams, first_focus, harmonic_of, phillips
+from caustics.water import SPECTRA, WaterParams, harmonic_of
+
+from .conftest import run_caustics
 
 NAMES = ("height", "grad_x", "grad_y")
 SMALL = SurfaceParams(tile_res=16, kernel_half_width=4, frames=8, seed=3,
@@ -75,8 +79,17 @@ def test_assembled_tiling_equals_global_synthesis(tiles):
 
 
 def test_float32_tiles_assemble_seamlessly(small):
-    laid = assemble_tiles(small, tiling.aperiodic(3, 3, seed=4))
-    assert laid["height"].shape == (8, 49, 49)
+    """Every tile's block of the assembled float32 tiling is that tile exactly: the
+    border rows and columns that neighbours share agree bit for bit (a seam would
+    leave one of the two tiles different from the assembled array)."""
+    tiles = tiling.aperiodic(3, 3, seed=4)
+    laid = assemble_tiles(small, tiles)
+    n = small.params.tile_res
+    assert laid["height"].shape == (small.params.frames, 3 * n + 1, 3 * n + 1)
+    for name in NAMES:
+        for (r, c), t in np.ndenumerate(tiles):
+            block = laid[name][:, r * n: r * n + n + 1, c * n: c * n + n + 1]
+            assert np.array_equal(block, getattr(small, name)[t]), (name, r, c)
 
 
 def test_frame_T_equals_frame_0():
@@ -132,26 +145,27 @@ STATS_WATER = WaterParams(min_wavelength=0.1, max_wavelength=0.5, amplitude=0.00
 SEEDS = 6
 
 
-def stats_params(seed, model="dispersive"):
-    water = replace(STATS_WATER, model=model)
+def stats_params(seed, model="dispersive", spectrum="phillips"):
+    water = replace(STATS_WATER, model=model, spectrum=spectrum)
     return SurfaceParams(tile_size=2.0, tile_res=64, kernel_half_width=16, frames=16,
                          seed=seed, water=water)
 
 
+def stats_heights(model="dispersive", spectrum="phillips"):
+    """float64 heights (seeds, tiles, T, 65, 65) of every seed's tiles."""
+    return np.stack([synthesize_tiles(stats_params(s, model, spectrum)).height
+                     for s in range(SEEDS)]).astype(np.float64)
+
+
 @pytest.fixture(scope="module")
 def stats():
-    heights = [synthesize_tiles(stats_params(s)).height.astype(np.float64)
-               for s in range(SEEDS)]
-    return np.stack(heights)  # (seeds, tiles, T, 65, 65)
+    return stats_heights()
 
 
 @pytest.mark.parametrize("model", ["dispersive", "stam"])
 def test_frame_variance_is_stationary_and_equals_amplitude(model, stats):
-    if model == "dispersive":
-        h = stats
-    else:
-        h = np.stack([synthesize_tiles(stats_params(s, "stam")).height for s in range(SEEDS)])
-    var = h.astype(np.float64).var(axis=(0, 1, 3, 4))
+    h = stats if model == "dispersive" else stats_heights(model)
+    var = h.var(axis=(0, 1, 3, 4))
     spread = var / var.mean() - 1
     assert np.abs(spread).max() < 0.05, spread
     assert abs(np.sqrt(var.mean()) / 0.003 - 1) < 0.03
@@ -166,15 +180,19 @@ def _periodogram(h, dx, size=128):
     return power.reshape(-1, size, size).mean(axis=0), f[None, :], -f[:, None]  # rows south
 
 
-def test_power_spectrum_follows_the_target(stats):
-    params = stats_params(0)
+@pytest.mark.parametrize("spectrum", list(SPECTRA))
+def test_power_spectrum_follows_the_target(spectrum, stats):
+    # The band's Phillips and JONSWAP (peak at 0.17 m) centroids are 18 rad/m apart,
+    # so the centroid check below tells the two apart.
+    params = stats_params(0, spectrum=spectrum)
     dx = params.tile_size / params.tile_res
-    measured, kx, ky = _periodogram(stats, dx)
+    measured, kx, ky = _periodogram(stats if spectrum == "phillips"
+                                    else stats_heights(spectrum=spectrum), dx)
     k = np.hypot(kx, ky)
     with np.errstate(divide="ignore"):
         wavelength = 2 * np.pi / k
-    target = np.where((wavelength >= 0.1) & (wavelength <= 0.5)
-                      & (harmonic_of(k, 2.0) <= 8), phillips(kx, ky, STATS_WATER), 0.0)
+    target = np.where((wavelength >= 0.1) & (wavelength <= 0.5) & (harmonic_of(k, 2.0) <= 8),
+                      SPECTRA[spectrum](kx, ky, params.water), 0.0)
     resolution = 2 * np.pi / params.geometry.radius  # the window's k resolution, rad/m
     def centroid(p):
         return (p * k).sum() / p.sum()
@@ -274,16 +292,17 @@ EXPORT = SurfaceParams(tile_res=8, kernel_half_width=2, frames=4,
 
 
 def test_export_writes_maps_and_manifest(tmp_path):
-    manifest = json.loads(export_surface(EXPORT, tmp_path).read_text())
+    export_surface(EXPORT, tmp_path)
+    manifest = formats.read_manifest(tmp_path, formats.SURFACE, "")
     assert len(manifest["files"]) == 17 * 4 * 2
     assert SurfaceParams.from_dict(manifest["params"]) == EXPORT
     tiles = synthesize_tiles(EXPORT)
     entry = next(f for f in manifest["files"]
-                 if f["tile"] == 3 and f["frame"] == 2 and f["kind"] == "height")
-    assert entry["file"] == "height_t03.0002.exr" and entry["rect"] == [0, 0, 1, 1]
+                 if f["tile"] == 3 and f["frame"] == 2 and f["quantity"] == "height")
+    assert entry["file"] == map_name("height", 3, 2) and entry["rect"] == [0, 0, 1, 1]
     height, _ = read_exr(tmp_path / entry["file"], expect=["height"])
     assert np.array_equal(height["height"], tiles.height[3, 2])
-    normal, _ = read_exr(tmp_path / "normal_t03.0002.exr", expect=["X", "Y", "Z"])
+    normal, _ = read_exr(tmp_path / map_name("normal", 3, 2), expect=["X", "Y", "Z"])
     expect = normals(tiles.grad_x[3, 2], tiles.grad_y[3, 2])
     for i, axis in enumerate("XYZ"):
         np.testing.assert_allclose(normal[axis], expect[..., i], rtol=1e-6)
@@ -295,15 +314,31 @@ def test_cli_surface(tmp_path):
             "--frames", "4", "--min-wavelength", "0.3", "--max-wavelength", "0.9",
             "--loop-seconds", "1", "--amplitude", "auto", "--depth", "1.0"]
     assert main(args) == 0
-    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    manifest = formats.read_manifest(tmp_path, formats.SURFACE, "")
     assert manifest["params"]["water"]["amplitude"] == "auto"
     assert manifest["params"]["amplitude_m"] > 0
 
 
-def test_cli_reports_bad_kernel(tmp_path, capsys):
-    assert main(["surface", "--quiet", "--out", str(tmp_path), "--tile-res", "8",
-                 "--kernel", "4"]) == 2
-    assert "too large" in capsys.readouterr().err
+def test_cli_surface_jonswap(tmp_path):
+    # A 0.5 s loop: 4 frames keep harmonics 1 and 2, waves down to 0.06 m.
+    done = run_caustics("surface", "--quiet", "--spectrum", "jonswap", "--fetch", "30",
+                        "--out", str(tmp_path), "--tile-res", "16", "--frames", "4",
+                        "--loop-seconds", "0.5", "--min-wavelength", "0.15")
+    assert done.returncode == 0, done.stderr
+    manifest = formats.read_manifest(tmp_path, formats.SURFACE, "")
+    water = manifest["params"]["water"]
+    assert (water["spectrum"], water["fetch"], water["peak_enhancement"]) == ("jonswap", 30, 3.3)
+    assert len(manifest["files"]) == 17 * 4 * 2
+    assert all((tmp_path / f["file"]).is_file() for f in manifest["files"])
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--tile-res", "8", "--kernel", "4"], "too large"),
+    (["--spectrum", "jonswap", "--peak-enhancement", "0.5"], "peak_enhancement 0.5 must be >= 1"),
+])
+def test_cli_reports_bad_values(tmp_path, capsys, args, message):
+    assert main(["surface", "--quiet", "--out", str(tmp_path), *args]) == 2
+    assert message in capsys.readouterr().err
 
 
 def test_band_note_warns_when_few_frames_cut_the_band():
@@ -314,3 +349,25 @@ def test_band_note_warns_when_few_frames_cut_the_band():
     assert 0.25 < shortest < 0.35      # m <= 4 harmonics of a 2 s loop: omega <= 14 rad/s
     assert f"from {shortest:.3g} m only" in band_note(few)
     assert band_note(SurfaceParams(tile_res=64, frames=32)) == ""
+
+
+def test_cli_surface_reproduces_the_water_of_an_oblique_sun_bake(tmp_path):
+    """Amplitude auto depends on the sun; the bake records it and ``surface --sun``
+    gives the very heights the bake refracts."""
+    args = ["surface", "--quiet", "--tile-res", "8", "--kernel", "2", "--frames", "4",
+            "--min-wavelength", "0.3", "--max-wavelength", "0.9", "--loop-seconds", "1",
+            "--depth", "1.0"]
+    assert main([*args, "--out", str(tmp_path / "low"), "--sun", "40,120"]) == 0
+    assert main([*args, "--out", str(tmp_path / "high")]) == 0
+    surface = SurfaceParams(tile_res=8, kernel_half_width=2, frames=4, depth=1.0,
+                            water=WaterParams(min_wavelength=0.3, max_wavelength=0.9,
+                                              loop_seconds=1.0))
+    baked = BakeParams(surface=surface, sun_elevation=40.0, sun_azimuth=120.0)
+    expected = SurfaceSynthesizer(baked.rendered_surface).tile(3)["height"][2]
+    low, _ = read_exr(tmp_path / "low" / map_name("height", 3, 2))
+    high, _ = read_exr(tmp_path / "high" / map_name("height", 3, 2))
+    np.testing.assert_array_equal(low["height"], expected.astype(np.float32))
+    ratio = np.abs(low["height"]).sum() / np.abs(high["height"]).sum()
+    assert ratio == pytest.approx(1 / baked.focus_gain, rel=1e-5)
+    manifest = formats.read_manifest(tmp_path / "low", formats.SURFACE, "")
+    assert manifest["params"]["focus_gain"] == baked.focus_gain

@@ -1,4 +1,4 @@
-"""Ocean spectrum, space-time kernels, analytic derivatives and amplitude 'auto'."""
+"""Ocean spectra, space-time kernels, analytic derivatives and the curvature statistics."""
 
 import numpy as np
 import pytest
@@ -6,11 +6,14 @@ import pytest
 from caustics.errors import CausticsError
 from caustics.water import (
     GRAVITY,
+    SECOND_ORDER,
     KernelGeometry,
     KernelOperator,
     WaterParams,
     build_kernel,
     expected_frame_variance,
+    hessian_covariance,
+    jonswap,
     space_time_inner,
     window,
 )
@@ -195,7 +198,63 @@ def test_unsampled_wavelength_is_an_error():
     ({"amplitude": "big"}, "amplitude"),
     ({"wind_dir": float("nan")}, "wind_dir"),
     ({"min_wavelength": 0.5, "max_wavelength": 0.4}, "must exceed"),
+    ({"fetch": 0.0}, r"fetch 0.0 must be finite and > 0: give metres"),
+    ({"fetch": -50.0}, r"fetch -50.0 must be finite and > 0"),
+    ({"fetch": "far"}, r"fetch 'far' is not a number"),
+    ({"peak_enhancement": 0.5}, r"peak_enhancement 0.5 must be >= 1: 1 is Pierson-Moskowitz"),
+    ({"peak_enhancement": float("nan")}, "peak_enhancement nan must be finite"),
 ])
 def test_bad_water_params(kwargs, match):
     with pytest.raises(CausticsError, match=match):
         WaterParams(**kwargs)
+
+
+def jonswap_peak(params):
+    """k_p = omega_p^2 / g (rad/m), omega_p = 22 (g^2/(U F))^(1/3) (Hasselmann et al. 1973)."""
+    omega_p = 22.0 * (GRAVITY**2 / (params.wind_speed * params.fetch)) ** (1 / 3)
+    return omega_p**2 / GRAVITY
+
+
+@pytest.mark.parametrize("fetch, gamma", [(50.0, 3.3), (400.0, 1.0), (10.0, 7.0)])
+def test_jonswap_peaks_at_k_p(fetch, gamma):
+    params = WaterParams(spectrum="jonswap", fetch=fetch, peak_enhancement=gamma,
+                         wind_dir=0.3)
+    k_p = jonswap_peak(params)
+    k = k_p * np.linspace(0.5, 2.0, 30001)
+    density = jonswap(k * np.cos(0.3), k * np.sin(0.3), params)
+    # Back to the frequency spectrum along the wind: undo the 1/k, the dk -> d omega
+    # Jacobian g / (2 omega) and the small-wave cutoff.
+    omega = np.sqrt(GRAVITY * k)
+    cutoff = np.exp(-(k * params.min_wavelength / (2 * np.pi)) ** 2)
+    per_omega = density * k * 2 * omega / GRAVITY / cutoff
+    assert k[np.argmax(per_omega)] == pytest.approx(k_p, rel=2e-4)
+
+
+def test_jonswap_with_gamma_1_is_pierson_moskowitz():
+    params = WaterParams(spectrum="jonswap", peak_enhancement=1.0, wind_dir=0.3)
+    f = np.linspace(-150.0, 150.0, 80)  # even: k = 0 is not sampled
+    kx, ky = np.meshgrid(f, f)
+    k = np.hypot(kx, ky)
+    along = (kx * np.cos(0.3) + ky * np.sin(0.3)) ** 2 / k**2
+    keep = (k > 0.3 * jonswap_peak(params)) & (along > 1e-3)
+    # omega^-5 exp(-5/4 (omega_p/omega)^4) per rad/s is k^-4 exp(-5/4 (k_p/k)^2) per area.
+    pm = (k**-4 * np.exp(-1.25 * (jonswap_peak(params) / k) ** 2) * along
+          * np.exp(-(k * params.min_wavelength / (2 * np.pi)) ** 2))
+    ratio = jonswap(kx, ky, params)[keep] / pm[keep]
+    assert np.ptp(ratio) < 1e-12 * ratio.mean()
+    # Peak enhancement multiplies by gamma^r, which is gamma at the peak (r = 1).
+    def at_peak(gamma):
+        water = WaterParams(spectrum="jonswap", peak_enhancement=gamma, wind_dir=0.0)
+        return jonswap(np.array([jonswap_peak(water)]), np.zeros(1), water)[0]
+    assert at_peak(3.3) / at_peak(1.0) == pytest.approx(3.3, rel=1e-12)
+
+
+def test_hessian_covariance_is_the_unit_kernels_and_cached():
+    geo = KernelGeometry(1.0 / 32, 8, 16)
+    cov = hessian_covariance(BAND, geo)
+    kern = build_kernel(BAND, geo, 0.003, second=True)
+    expect = [[space_time_inner(kern, a, b) / 0.003**2 for b in SECOND_ORDER]
+              for a in SECOND_ORDER]
+    np.testing.assert_allclose(cov, expect, rtol=1e-12)
+    assert np.all(np.linalg.eigvalsh(cov) > 0)
+    assert hessian_covariance(BAND, geo) is cov and not cov.flags.writeable

@@ -8,20 +8,8 @@ from pathlib import Path
 from ..bake import BakeParams, bake
 from ..context import create_context
 from ..progress import Progress
-from ._args import finite_float, positive_int
+from ._args import add_sun_arguments, floats, positive_int
 from .surface import add_surface_arguments, band_note, surface_params_from_args
-
-
-def _floats(text: str) -> tuple[float, ...]:
-    return tuple(finite_float(part) for part in text.split(","))
-
-
-def _sun(text: str) -> tuple[float, float]:
-    values = _floats(text)
-    if len(values) not in (1, 2):
-        raise argparse.ArgumentTypeError(f"{text!r}: give ELEVATION or ELEVATION,AZIMUTH "
-                                         "in degrees, e.g. 60,135")
-    return (values[0], values[1] if len(values) == 2 else 0.0)
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
@@ -36,14 +24,10 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     light = p.add_argument_group("light")
     light.add_argument("--map-res", type=positive_int, default=d.map_res,
                        help="map pixels across one tile")
-    light.add_argument("--sun", type=_sun, default=(d.sun_elevation, d.sun_azimuth),
-                       metavar="ELEV[,AZIM]", help="sun elevation above the horizon and "
-                       "compass azimuth, degrees (default 90: straight down)")
-    light.add_argument("--ior", type=finite_float, default=d.ior,
-                       help="refractive index of the water (mono maps)")
+    add_sun_arguments(light)
     light.add_argument("--rgb", action="store_true", help="RGB maps with water's dispersion "
                        "(IOR 1.3312/1.3330/1.3371 at 656/589/486 nm)")
-    light.add_argument("--absorption", type=_floats, default=d.absorption, metavar="A[,G,B]",
+    light.add_argument("--absorption", type=floats, default=d.absorption, metavar="A[,G,B]",
                        help="Beer-Lambert absorption in 1/m (one value, or R,G,B with --rgb)")
     light.add_argument("--no-fresnel", dest="fresnel", action="store_false",
                        help="ignore the Fresnel reflection loss at the surface")
@@ -64,10 +48,9 @@ def run(args: argparse.Namespace) -> int:
                         fresnel=args.fresnel, half=args.half)
     progress = Progress(quiet=args.quiet)
     progress.message(f"bake: {args.out}: {params.surface.frames} frames, RMS height "
-                     f"{params.surface.amplitude * 1000:.3g} mm, depth {params.depth} m"
+                     f"{params.rendered_surface.amplitude * 1000:.3g} mm, depth {params.depth} m"
                      + band_note(params.surface))
     manifest = bake(create_context(args.gl), params, args.out, force=args.force,
                     progress=progress, jobs=args.jobs)
-    progress.message(f"bake: wrote {len(manifest['maps'])} maps, {args.out / 'manifest.json'} "
-                     f"and {args.out / 'contact_sheet.png'}")
+    progress.message(f"bake: wrote {len(manifest.maps)} maps and their manifest into {args.out}")
     return 0

@@ -9,10 +9,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..bake import BakeParams
 from ..progress import Progress
 from ..surface import SurfaceParams, export_surface
 from ..water import MODELS, SPECTRA, WaterParams, shortest_wave
-from ._args import finite_float, positive_float, positive_int
+from ._args import add_sun_arguments, finite_float, positive_float, positive_int
 
 
 def amplitude(text: str) -> float | str:
@@ -35,7 +36,13 @@ def add_surface_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--model", choices=MODELS, default=w.model,
                    help="dispersive: waves travel at their own speed; stam: separable "
                    "time-filtered noise (the paper's method)")
-    g.add_argument("--spectrum", choices=SPECTRA, default=w.spectrum, help="ocean spectrum")
+    g.add_argument("--spectrum", choices=tuple(SPECTRA), default=w.spectrum,
+                   help="ocean spectrum: phillips (fully developed), jonswap (fetch-limited)")
+    g.add_argument("--fetch", type=positive_float, default=w.fetch,
+                   help="metres of open water the wind has blown over (--spectrum jonswap)")
+    g.add_argument("--peak-enhancement", type=finite_float, default=w.peak_enhancement,
+                   metavar="GAMMA", help="JONSWAP peak enhancement gamma >= 1, 1 = "
+                   "Pierson-Moskowitz (--spectrum jonswap)")
     g.add_argument("--wind-speed", type=positive_float, default=w.wind_speed, help="m/s")
     g.add_argument("--wind-dir", type=finite_float, default=w.wind_dir,
                    help="radians the wind blows towards, counter-clockwise from east")
@@ -57,7 +64,8 @@ def surface_params_from_args(args: argparse.Namespace) -> SurfaceParams:
     water = WaterParams(model=args.model, spectrum=args.spectrum, wind_speed=args.wind_speed,
                         wind_dir=args.wind_dir, amplitude=args.amplitude,
                         min_wavelength=args.min_wavelength,
-                        max_wavelength=args.max_wavelength, loop_seconds=args.loop_seconds)
+                        max_wavelength=args.max_wavelength, loop_seconds=args.loop_seconds,
+                        fetch=args.fetch, peak_enhancement=args.peak_enhancement)
     return SurfaceParams(tile_size=args.tile_size, tile_res=args.tile_res,
                          kernel_half_width=args.kernel, frames=args.frames, seed=args.seed,
                          depth=args.depth, water=water)
@@ -82,16 +90,21 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
                        "EXR and a normal EXR plus manifest.json.")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     add_surface_arguments(p)
+    add_sun_arguments(p.add_argument_group(
+        "light (amplitude auto focuses for it: give a bake's --sun and --ior to get its water)"))
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Synthesize and write the maps; print the manifest path."""
     params = surface_params_from_args(args)
+    # The bake's own rule for amplitude "auto" under this sun, with its checks.
+    gain = BakeParams(surface=params, ior=args.ior, sun_elevation=args.sun[0],
+                      sun_azimuth=args.sun[1]).focus_gain
     progress = Progress(quiet=args.quiet)
-    progress.message(f"surface: RMS height {params.amplitude * 1000:.3g} mm, "
+    progress.message(f"surface: RMS height {params.focused_amplitude(gain) * 1000:.3g} mm, "
                      f"{params.tile_res + 1}^2 samples x {params.frames} frames per tile"
                      + band_note(params))
-    manifest = export_surface(params, args.out, progress)
+    manifest = export_surface(params, args.out, progress, focus_gain=gain)
     progress.message(str(manifest))
     return 0

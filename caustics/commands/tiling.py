@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from .. import tiling
-from ..atomic import write_json_atomic
+from ..formats import tiling as tiling_format
 from ..png import write_png
 from ._args import size
 
@@ -35,12 +34,11 @@ def run(args: argparse.Namespace) -> int:
     bad = tiling.mismatches(tiles)
     if bad:  # cannot happen for substitution patches; guard the invariant anyway
         raise RuntimeError(f"generated tiling has {len(bad)} edge mismatches: {bad[0]}")
-    doc = {"width": width, "height": height, "seed": args.seed,
-           "periodic": args.periodic, "tiles": tiles.tolist()}
+    doc = tiling_format.document(tiles, args.seed, args.periodic)
     if args.json:
-        write_json_atomic(args.json, doc)
+        tiling_format.write(args.json, doc)
     if args.png:
         write_png(args.png, tiling.image(tiles, args.tile_pixels))
     if not (args.json or args.png):
-        print(json.dumps(doc))
+        print(tiling_format.dumps(doc))
     return 0

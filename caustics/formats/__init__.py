@@ -1,0 +1,112 @@
+"""On-disk formats: the one owner of every folder caustics writes.
+
+Each output folder declares its kind twice: a marker file :data:`MARKER`,
+written before anything else (so a half-made folder is recognised too), and
+the ``kind`` and ``version`` fields of its ``manifest.json``, written last
+(so a manifest means "complete").  A command refuses to write into a folder
+of another kind (:func:`claim`), and every manifest is read through
+:func:`read_manifest`, which checks kind and version with one clear error.
+
+The formats themselves, file names included, live in one submodule each:
+:mod:`.bake` (caustic maps of the tiles), :mod:`.surface` (water-surface
+tiles) and :mod:`.pool` (a composited pool: floor, surface, preview).
+Nothing outside this package builds a file name or parses a manifest.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..atomic import ensure_dir, write_json_atomic
+from ..errors import CausticsError
+
+MANIFEST = "manifest.json"
+MARKER = ".caustics-kind"
+
+
+@dataclass(frozen=True)
+class FolderKind:
+    """A kind of output folder: its name on disk, format version and command."""
+
+    name: str      # e.g. "caustics-bake"
+    version: int   # raised whenever the bytes of the folder change meaning
+    command: str   # the subcommand that makes it, for messages
+
+
+BAKE = FolderKind("caustics-bake", 3, "bake")        # 3: folder kind, focus gain recorded
+SURFACE = FolderKind("caustics-surface", 2, "surface")
+POOL = FolderKind("caustics-pool", 2, "pool")
+KINDS = {kind.name: kind for kind in (BAKE, SURFACE, POOL)}
+
+
+def _json(path: Path) -> object:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+
+
+def folder_kind(folder: Path) -> str | None:
+    """The kind a folder declares (marker first, then its manifest), None if none.
+
+    A manifest without a kind is reported as ``"unknown"``: a foreign file, or a
+    folder written before kinds existed (older bakes said ``format``).
+    """
+    marker = _json(folder / MARKER)
+    if isinstance(marker, dict) and isinstance(marker.get("kind"), str):
+        return marker["kind"]
+    if not (folder / MANIFEST).is_file():
+        return None
+    doc = _json(folder / MANIFEST)
+    if isinstance(doc, dict):
+        found = doc.get("kind", doc.get("format"))
+        if isinstance(found, str):
+            return found
+    return "unknown"
+
+
+def claim(folder: str | Path, kind: FolderKind) -> Path:
+    """Create ``folder`` if needed and mark it as ``kind``; refuse one of another kind."""
+    out = Path(folder)
+    found = folder_kind(out) if out.is_dir() else None
+    if found not in (None, kind.name):
+        what = ("a manifest.json of no caustics kind" if found == "unknown"
+                else f"a {found} folder")
+        raise CausticsError(f"{out} holds {what}, not a {kind.name}: choose another --out "
+                            f"for caustics {kind.command}")
+    ensure_dir(out)
+    if found is None:
+        write_json_atomic(out / MARKER, {"kind": kind.name, "version": kind.version})
+    return out
+
+
+def write_manifest(folder: Path, kind: FolderKind, body: dict) -> Path:
+    """Write ``folder/manifest.json``: ``kind`` and ``version`` first, then ``body``."""
+    return write_json_atomic(folder / MANIFEST, {"kind": kind.name, "version": kind.version,
+                                                 **body})
+
+
+def read_manifest(folder: Path, kind: FolderKind, redo: str) -> dict:
+    """The manifest of a ``kind`` folder, checked for kind and version.
+
+    ``redo`` is the fix for a missing or damaged manifest (e.g. "re-run caustics
+    bake --out DIR with the same options").  Every problem is one CausticsError.
+    """
+    path = folder / MANIFEST
+    if not path.is_file():
+        raise CausticsError(f"{folder} has no {MANIFEST}, so it is not a finished "
+                            f"{kind.name}: {redo}")
+    doc = _json(path)
+    if not isinstance(doc, dict):
+        raise CausticsError(f"{path} is corrupt (unreadable, or not a JSON object): {redo}")
+    found = doc.get("kind", doc.get("format"))
+    if found != kind.name:
+        raise CausticsError(f"{path} is not a {kind.name} (its kind is {found!r}): point "
+                            f"at a folder made by caustics {kind.command}")
+    if doc.get("version") != kind.version:
+        raise CausticsError(f"{path} is {kind.name} format version {doc.get('version')!r}, "
+                            f"but this caustics reads version {kind.version} only: make it "
+                            f"again with this version (caustics {kind.command} ... --force)")
+    return doc

@@ -1,0 +1,143 @@
+"""The bake folder: one caustic map per tile and frame, and the manifest listing them.
+
+::
+
+    BAKEDIR/.caustics-kind               "caustics-bake"
+    BAKEDIR/maps/caustic_tTT.FFFF.exr    tile TT, frame FFFF (one sequence per tile)
+    BAKEDIR/contact_sheet.png            frame 0 of the 16 Ammann tiles, for people
+    BAKEDIR/manifest.json                written last: the bake is complete
+
+Each map is an EXR of floor irradiance (channel Y, or R, G, B; see the package
+docstring for the unit) whose header repeats its :class:`MapRecord` and the
+hash of the bake's parameters, so a map can be recognised on its own.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .. import exr
+from ..errors import CausticsError
+
+PARAMS_ATTR = "caustics:params"   # EXR header: hash of the bake's parameters
+RECORD_ATTR = "caustics:record"   # EXR header: the map's MapRecord as JSON
+CONTACT_SHEET = "contact_sheet.png"
+
+
+def map_name(tile: int, frame: int) -> str:
+    """The map of ``tile`` at ``frame``, relative to the bake folder (VFX sequence naming)."""
+    return f"maps/caustic_t{tile:02d}.{frame:04d}.exr"
+
+
+@dataclass(frozen=True)
+class MapRecord:
+    """One baked map: which tile and frame, its file and the floor it covers."""
+
+    tile: int
+    frame: int
+    file: str                          # relative to the bake folder
+    rect: tuple[float, float, float, float]  # x0, y0, x1, y1 (m), tile at (0,0,L,L)
+    pixels: tuple[int, int]            # cols, rows
+    margin_px: int                     # pixels beyond the tile on each side
+    offset_px: tuple[int, int]         # map's top-left pixel minus the tile's (col, row)
+    flux: float                        # total light in the map (sun irradiance x m^2)
+
+    def to_json(self) -> dict:
+        """JSON-ready fields (tuples become lists)."""
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, doc: object) -> MapRecord:
+        """Inverse of :meth:`to_json`; ValueError if any field is missing or of the wrong type."""
+        if not isinstance(doc, dict) or set(doc) != set(cls.__dataclass_fields__):
+            raise ValueError(f"map record {doc!r} lacks or adds fields")
+        try:
+            rect = tuple(float(v) for v in doc["rect"])
+            pixels, offset = (tuple(int(v) for v in doc[k]) for k in ("pixels", "offset_px"))
+            record = cls(int(doc["tile"]), int(doc["frame"]), str(doc["file"]), rect, pixels,
+                         int(doc["margin_px"]), offset, float(doc["flux"]))
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"map record {doc!r}: {exc}") from exc
+        if len(rect) != 4 or len(pixels) != 2 or len(offset) != 2:
+            raise ValueError(f"map record {doc!r} has a malformed rect, pixels or offset")
+        return record
+
+
+@dataclass(frozen=True)
+class BakeManifest:
+    """What ``manifest.json`` of a bake holds (besides kind and version)."""
+
+    params: dict                 # BakeParams.to_dict(): enough to reproduce the bake
+    params_hash: str             # BakeParams.digest(), also in every map's header
+    tile_size: float             # m
+    pixel_size: float            # m
+    frames: int                  # per loop
+    channels: tuple[str, ...]    # EXR channel names
+    tiles: tuple[int, ...]       # baked tile indices
+    maps: tuple[MapRecord, ...]
+
+    def to_json(self) -> dict:
+        """The manifest body, JSON-ready."""
+        return {"params": self.params, "params_hash": self.params_hash,
+                "tile_size": self.tile_size, "pixel_size": self.pixel_size,
+                "frames": self.frames, "channels": list(self.channels),
+                "tiles": list(self.tiles), "maps": [r.to_json() for r in self.maps]}
+
+    @classmethod
+    def from_json(cls, doc: dict) -> BakeManifest:
+        """Inverse of :meth:`to_json`; ValueError naming the first bad field."""
+        try:
+            return cls(params=dict(doc["params"]), params_hash=str(doc["params_hash"]),
+                       tile_size=float(doc["tile_size"]), pixel_size=float(doc["pixel_size"]),
+                       frames=int(doc["frames"]), channels=tuple(map(str, doc["channels"])),
+                       tiles=tuple(int(t) for t in doc["tiles"]),
+                       maps=tuple(MapRecord.from_json(r) for r in doc["maps"]))
+        except KeyError as exc:
+            raise ValueError(f"no field {exc}") from exc
+        except TypeError as exc:
+            raise ValueError(str(exc)) from exc
+
+
+def write_map(folder: Path, record: MapRecord, image: np.ndarray, channels: tuple[str, ...],
+              params_hash: str, half: bool) -> None:
+    """Write one map (float32 (rows, cols) or (rows, cols, 3)) atomically."""
+    planes = [image] if len(channels) == 1 else list(np.moveaxis(image, -1, 0))
+    exr.write_exr(folder / record.file, dict(zip(channels, planes, strict=True)), half=half,
+                  attributes={PARAMS_ATTR: params_hash,
+                              RECORD_ATTR: json.dumps(record.to_json())})
+
+
+def read_map(folder: Path, record: MapRecord, channels: tuple[str, ...]) -> np.ndarray:
+    """A baked map as float32 (rows, cols) or (rows, cols, 3)."""
+    planes, _ = exr.read_exr(folder / record.file, expect=channels)
+    image = np.stack([planes[c] for c in channels], -1)
+    return image[..., 0] if len(channels) == 1 else image
+
+
+def read_map_header(path: Path) -> tuple[tuple[int, int], str | None, MapRecord | None]:
+    """A map's size (cols, rows), parameter hash and record, from its header alone.
+
+    CausticsError if the file is not a readable EXR; None for a missing attribute.
+    """
+    size, attrs = exr.read_header(path)
+    try:
+        record = MapRecord.from_json(json.loads(attrs[RECORD_ATTR]))
+    except (KeyError, TypeError, ValueError):
+        record = None
+    digest = attrs.get(PARAMS_ATTR)
+    return size, digest if isinstance(digest, str) else None, record
+
+
+def check_map(path: Path, record: MapRecord, params_hash: str, fix: str) -> None:
+    """CausticsError unless the map at ``path`` has ``record``'s size and this bake's hash."""
+    size, digest, _ = read_map_header(path)
+    if digest != params_hash:
+        raise CausticsError(f"{path} comes from a bake with other parameters than its "
+                            f"manifest (the manifest disagrees with its files): {fix}")
+    if size != tuple(record.pixels):
+        raise CausticsError(f"{path} is {size[0]}x{size[1]} pixels but the manifest says "
+                            f"{record.pixels[0]}x{record.pixels[1]}: {fix}")

@@ -1,0 +1,84 @@
+"""The pool folder: per frame the floor's caustics and the water surface, a preview.
+
+::
+
+    POOLDIR/.caustics-kind               "caustics-pool"
+    POOLDIR/floor.FFFF.exr               floor irradiance (Y, or R, G, B), row 0 north
+    POOLDIR/floor.FFFF.png               the same, tone-mapped for people
+    POOLDIR/surface_height.FFFF.exr      the pool's water surface (see .surface)
+    POOLDIR/surface_normal.FFFF.exr
+    POOLDIR/floor_preview.gif            a looping preview
+    POOLDIR/manifest.json                written last
+
+Each per-frame output is one function ``(folder, frame) -> {key: file name}``
+whose keys are stored in the frame's manifest entry; a new output (walls,
+atlases, video) is one more such function here, chosen in :mod:`caustics.pool`.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from .. import exr, png
+from ..atomic import atomic_path
+from . import POOL, surface, write_manifest
+
+PREVIEW = "floor_preview.gif"
+PREVIEW_MAX_SIDE = 512  # pixels; larger floors are box-downscaled in the GIF
+BAKE_ATTR = "caustics:bake"    # EXR header of a floor: the bake's parameter hash
+FRAME_ATTR = "caustics:frame"  # EXR header of a floor: its frame
+
+
+def floor_name(frame: int, ext: str) -> str:
+    """The floor of ``frame`` as ``ext`` ("exr" or "png")."""
+    return f"floor.{frame:04d}.{ext}"
+
+
+def surface_names(frame: int) -> dict[str, str]:
+    """The pool surface's height and normal files of ``frame``."""
+    return {q: f"surface_{q}.{frame:04d}.exr" for q in ("height", "normal")}
+
+
+def write_floor(folder: Path, frame: int, image: np.ndarray, tone: np.ndarray,
+                channels: tuple[str, ...], bake_hash: str, bits: int) -> dict[str, str]:
+    """The floor of one frame as EXR (linear irradiance) and PNG (``tone``, in [0, 1])."""
+    planes = [image] if image.ndim == 2 else list(np.moveaxis(image, -1, 0))
+    names = {"floor_exr": floor_name(frame, "exr"), "floor_png": floor_name(frame, "png")}
+    exr.write_exr(folder / names["floor_exr"], dict(zip(channels, planes, strict=True)),
+                  attributes={BAKE_ATTR: bake_hash, FRAME_ATTR: frame})
+    png.write_png(folder / names["floor_png"], png.to_png_array(tone, bits), bits)
+    return names
+
+
+def write_surface(folder: Path, frame: int, water: dict[str, np.ndarray]) -> dict[str, str]:
+    """The pool's water surface of one frame (height and normal EXRs)."""
+    names = surface_names(frame)
+    surface.write_frame(folder, names, water)
+    return {f"surface_{q}": name for q, name in names.items()}
+
+
+def preview_frame(tone: np.ndarray) -> Image.Image:
+    """One GIF frame of the tone-mapped floor, box-downscaled to PREVIEW_MAX_SIDE."""
+    frame = Image.fromarray(png.to_png_array(tone, 8))
+    factor = math.ceil(max(frame.size) / PREVIEW_MAX_SIDE)
+    if factor > 1:
+        frame = frame.resize((max(frame.width // factor, 1), max(frame.height // factor, 1)),
+                             Image.Resampling.BOX)
+    return frame
+
+
+def write_preview(folder: Path, frames: list[Image.Image], period_ms: int) -> str:
+    """A GIF that loops forever, one frame every ``period_ms`` milliseconds."""
+    with atomic_path(folder / PREVIEW) as tmp:
+        frames[0].save(tmp, format="GIF", save_all=True, append_images=frames[1:], loop=0,
+                       duration=period_ms)
+    return PREVIEW
+
+
+def write_pool_manifest(folder: Path, body: dict) -> Path:
+    """The pool folder's manifest (see :func:`caustics.pool.make_pool` for ``body``)."""
+    return write_manifest(folder, POOL, body)

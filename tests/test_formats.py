@@ -1,0 +1,76 @@
+"""Folder kinds and manifests (caustics.formats): a command never writes into a folder
+of another kind, and every manifest problem is one clear line."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from caustics import formats
+from caustics.cli import main
+from caustics.errors import CausticsError
+
+SURFACE_CLI = ["--quiet", "--tile-res", "8", "--kernel", "2", "--frames", "4",
+               "--loop-seconds", "1", "--min-wavelength", "0.3", "--max-wavelength", "0.9",
+               "--amplitude", "0.002"]
+
+
+def _snapshot(folder):
+    return {p.relative_to(folder): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+def _folder_of(kind, tmp_path):
+    folder = formats.claim(tmp_path / kind.command, kind)
+    formats.write_manifest(folder, kind, {"made": "by the test"})
+    return folder
+
+
+@pytest.mark.parametrize("kind", [formats.BAKE, formats.POOL])
+def test_surface_refuses_a_folder_of_another_kind(tmp_path, capsys, kind):
+    folder = _folder_of(kind, tmp_path)
+    before = _snapshot(folder)
+    assert main(["surface", "--out", str(folder), *SURFACE_CLI]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and f"a {kind.name} folder" in err and "--out" in err, err
+    assert _snapshot(folder) == before
+
+
+def test_a_half_made_folder_is_recognised_by_its_marker(tmp_path):
+    folder = formats.claim(tmp_path / "b", formats.BAKE)   # no manifest yet
+    assert formats.folder_kind(folder) == formats.BAKE.name
+    with pytest.raises(CausticsError, match="caustics-bake folder, not a caustics-surface"):
+        formats.claim(folder, formats.SURFACE)
+    assert formats.claim(folder, formats.BAKE) == folder   # its own kind may resume
+
+
+def test_a_foreign_manifest_is_refused(tmp_path):
+    (tmp_path / "manifest.json").write_text(json.dumps({"name": "someone else's"}))
+    with pytest.raises(CausticsError, match="a manifest.json of no caustics kind"):
+        formats.claim(tmp_path, formats.POOL)
+    assert json.loads((tmp_path / "manifest.json").read_text()) == {"name": "someone else's"}
+    assert not (tmp_path / formats.MARKER).exists()
+
+
+def test_manifest_round_trip_declares_kind_and_version(tmp_path):
+    folder = _folder_of(formats.POOL, tmp_path)
+    doc = formats.read_manifest(folder, formats.POOL, "redo")
+    assert doc == {"kind": "caustics-pool", "version": formats.POOL.version,
+                   "made": "by the test"}
+
+
+@pytest.mark.parametrize("content,needle", [
+    (None, "no manifest.json"),
+    ("{\"kind", "corrupt (unreadable"),
+    ("[1, 2]", "corrupt (unreadable"),
+    (json.dumps({"kind": "caustics-surface", "version": 2}), "its kind is 'caustics-surface'"),
+    (json.dumps({"kind": "caustics-pool", "version": "2"}), "version '2', but"),
+    (json.dumps({"kind": "caustics-pool", "version": 1}), "version 1, but this caustics reads"),
+])
+def test_bad_manifests_are_one_clear_error(tmp_path, content, needle):
+    if content is not None:
+        (tmp_path / "manifest.json").write_text(content)
+    with pytest.raises(CausticsError) as info:
+        formats.read_manifest(tmp_path, formats.POOL, "make it again")
+    message = str(info.value)
+    assert needle in message and "\n" not in message, message
