@@ -1,26 +1,43 @@
-"""Atomic file output: a file either appears complete or not at all.
+"""Atomic output: a file, or a whole folder, appears complete or not at all.
 
-Every writer goes through :func:`atomic_path`: it writes a hidden temporary
-sibling ``.{name}.tmp-{pid}`` (same directory, so the final ``os.replace`` is a
-rename on one file system and therefore atomic) and only replaces the target
-once the write has succeeded.  A failed or interrupted re-run therefore never
-destroys an earlier good file.  The temporary name matches ``*.tmp-*`` in
-``.gitignore``.
+Files: every writer goes through :func:`atomic_path`.  It writes a hidden
+temporary sibling ``.{name}.tmp-{pid}-{n}`` (same directory, so the final
+``os.replace`` is a rename on one file system and therefore atomic; the name is
+shortened to stay within the file-name limit) and replaces the target only once
+the write has succeeded.  A symbolic link is followed, so the file it points to
+is replaced and the link kept; a FIFO or device is written in place.
+
+Folders: :func:`atomic_folder` builds a new folder in a hidden sibling
+``.{name}.partial``, under a lock ``.{name}.lock`` that a second run into the
+same folder finds taken, and switches it in with one atomic exchange of the two
+names when it is complete.  A killed, failed or concurrent run therefore leaves
+either the old complete folder or the new one, never a mixture; what a killed
+run left in ``.{name}.partial`` is swept (or, for a bake, resumed) by the next.
+Temporary names match ``*.tmp-*`` and ``.*.partial`` in ``.gitignore``.
 """
 
 from __future__ import annotations
 
+import ctypes
 import errno
+import fcntl
+import itertools
 import json
 import os
+import shutil
+import stat
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 
 from .errors import CausticsError, RunFailure
 
 _DISK_FULL = {errno.ENOSPC, errno.EDQUOT}
 _NOT_WRITABLE = {errno.EACCES, errno.EPERM, errno.EROFS}
+_NAME_MAX = 255            # bytes per file name on Linux file systems
+_TEMP_COUNTER = itertools.count()
+_RENAME_EXCHANGE = 2       # linux/fs.h: swap two names atomically
+_AT_FDCWD = -100
 
 
 def os_error(exc: OSError, path: Path) -> CausticsError:
@@ -48,8 +65,24 @@ def os_error(exc: OSError, path: Path) -> CausticsError:
 
 
 def temp_path_for(path: Path) -> Path:
-    """The hidden temporary sibling that :func:`atomic_path` writes before renaming."""
-    return path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    """A fresh hidden temporary sibling for :func:`atomic_path` to write before renaming."""
+    suffix = f".tmp-{os.getpid()}-{next(_TEMP_COUNTER)}"
+    stem = os.fsencode(path.name)[: _NAME_MAX - len(suffix) - 1].decode("utf-8", "ignore")
+    return path.with_name(f".{stem}{suffix}")
+
+
+def _real_target(path: Path) -> Path:
+    # A link is followed, so the file it names is replaced and the link stays a link.
+    return Path(os.path.realpath(path)) if path.is_symlink() else path
+
+
+def _is_special(path: Path) -> bool:
+    """A FIFO, socket or device: not a file that can be replaced, only written."""
+    try:
+        mode = path.stat().st_mode
+    except OSError:
+        return False
+    return not (stat.S_ISREG(mode) or stat.S_ISDIR(mode))
 
 
 @contextmanager
@@ -60,8 +93,12 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     directory fails here with a clear message rather than deep inside a library.
     On any exception, KeyboardInterrupt included, the temporary file is removed
     and ``path`` is left untouched.  OSErrors become :class:`CausticsError`.
+    A FIFO or device (``/dev/stdout``) is written directly: it cannot be replaced.
     """
-    target = Path(path)
+    target = _real_target(Path(path))
+    if _is_special(target):
+        yield target
+        return
     tmp = temp_path_for(target)
     try:
         try:
@@ -72,12 +109,14 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         except OSError as exc:
             raise os_error(exc, target) from exc
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        with suppress(OSError):  # e.g. it was never made: a read-only or missing folder
+            tmp.unlink(missing_ok=True)
         raise
 
 
 def _fsync(path: Path) -> None:
-    # Flush the data before the rename so a crash cannot leave a renamed but empty file.
+    # A file: its data before the rename, so a crash cannot leave a renamed but empty
+    # file.  A folder: its entries, so a rename in it is durable.
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -122,3 +161,117 @@ def ensure_dir(path: str | os.PathLike[str]) -> Path:
     if not os.access(out, os.W_OK | os.X_OK):
         raise RunFailure(f"cannot write to {out}: permission denied; choose a writable --out")
     return out
+
+
+# --- folders -----------------------------------------------------------------------
+
+
+def staging_path(folder: Path) -> Path:
+    """Where :func:`atomic_folder` builds the new content of ``folder``."""
+    return folder.with_name(f".{folder.name}.partial")
+
+
+def _lock_path(folder: Path) -> Path:
+    return folder.with_name(f".{folder.name}.lock")
+
+
+def _old_path(folder: Path) -> Path:
+    return folder.with_name(f".{folder.name}.old")
+
+
+@contextmanager
+def folder_lock(folder: Path) -> Iterator[None]:
+    """Hold the lock of ``folder`` (beside it, so it outlives the switch); a second
+    run into the same folder gets a :class:`RunFailure` instead of waiting."""
+    lock = _lock_path(folder)
+    try:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise os_error(exc, lock) from exc
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise RunFailure(f"another caustics run is writing {folder} now: wait for it "
+                             "to finish, or choose another --out") from None
+        yield
+    finally:
+        os.close(fd)  # the kernel drops the lock with the descriptor, or with the process
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two names in one atomic step (Linux renameat2); False where unsupported."""
+    rename = getattr(ctypes.CDLL(None, use_errno=True), "renameat2", None)
+    if rename is None:
+        return False
+    if rename(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    code = ctypes.get_errno()
+    if code in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP):
+        return False
+    raise OSError(code, os.strerror(code), str(b))
+
+
+def _switch(staging: Path, folder: Path) -> None:
+    """Put ``staging`` at ``folder``'s name; the old folder, if any, is removed after."""
+    if not folder.exists():
+        os.rename(staging, folder)
+    elif _exchange(staging, folder):
+        shutil.rmtree(staging)  # now the old content
+    else:  # two renames; _recover puts the old folder back if we die between them
+        os.rename(folder, _old_path(folder))
+        os.rename(staging, folder)
+        shutil.rmtree(_old_path(folder))
+    _fsync(folder.parent)
+
+
+def _recover(folder: Path) -> None:
+    """Undo what a run killed inside the two-rename fallback of :func:`_switch` left."""
+    old = _old_path(folder)
+    if old.is_dir():
+        if folder.exists():
+            shutil.rmtree(old)
+        else:
+            os.rename(old, folder)
+
+
+def sweep_temporaries(folder: Path) -> None:
+    """Remove the temporary files a killed run left anywhere below ``folder``
+    (call only while holding its lock: then no live writer owns them)."""
+    for path in folder.rglob(".*.tmp-*"):
+        with suppress(OSError):
+            path.unlink()
+
+
+@contextmanager
+def atomic_folder(folder: str | os.PathLike[str], resume: bool = False) -> Iterator[Path]:
+    """Yield a staging folder to fill; on success it replaces ``folder`` as a whole.
+
+    ``resume`` keeps what an interrupted run left in the staging folder (and the
+    staging folder itself if this run fails too), for work that can continue;
+    otherwise the staging folder starts empty and is removed on failure.  A
+    symbolic link to a folder is followed.  OSErrors become CausticsError.
+    """
+    target = _real_target(Path(folder))
+    ensure_dir(target.parent)
+    with folder_lock(target):
+        staging = staging_path(target)
+        try:
+            _recover(target)
+            if staging.exists() and not resume:
+                shutil.rmtree(staging)
+            ensure_dir(staging)
+            sweep_temporaries(staging)
+        except OSError as exc:
+            raise os_error(exc, staging) from exc
+        try:
+            yield staging
+            try:
+                _switch(staging, target)
+            except OSError as exc:
+                raise os_error(exc, target) from exc
+        except BaseException:
+            if not resume:
+                with suppress(OSError):
+                    shutil.rmtree(staging)
+            raise

@@ -15,7 +15,11 @@ import hashlib
 import json
 import math
 import multiprocessing
+import os
+import shutil
+import signal
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -25,8 +29,17 @@ from . import formats, optics, surface
 from .atomic import ensure_dir
 from .contact_sheet import write_contact_sheet
 from .context import GL, create_context
-from .errors import CausticsError
-from .formats.bake import BakeManifest, MapRecord, map_name, read_map, read_map_header, write_map
+from .errors import CausticsError, RunFailure
+from .formats.bake import (
+    BakeManifest,
+    MapRecord,
+    checksum,
+    map_name,
+    read_map,
+    read_map_header,
+    stored_pixels,
+    write_map,
+)
 from .progress import ProgressFn
 from .refraction import CausticRenderer, MapGrid, Optics
 from .tiling import PERIODIC_TILE
@@ -182,39 +195,83 @@ def _lowest_and_reach(params: BakeParams, tile_surface: FieldSpectrum, shift: np
     return lowest, reach
 
 
-def _existing(out: Path, name: str, digest: str) -> MapRecord | None:
-    """The record of a finished map of this bake, or None if it must be (re)made."""
-    path = out / name
+def _verified(folder: Path, name: str, channels: tuple[str, ...]
+              ) -> tuple[str | None, MapRecord | None]:
+    """(parameter hash, record) of map ``name`` in ``folder`` if its pixels match its
+    checksum; (None, None) if it is missing or damaged."""
+    path = folder / name
     if not path.is_file():
-        return None
+        return None, None
     try:
         _, found, record = read_map_header(path)
-    except CausticsError:  # damaged (writes are atomic, so not by us): make it again
+        if record is None:
+            return None, None
+        read_map(folder, record, channels)
+    except CausticsError:  # damaged (our writes are atomic, so not by us)
+        return None, None
+    return found, record
+
+
+def _existing(sources: tuple[Path, ...], name: str, digest: str,
+              channels: tuple[str, ...]) -> MapRecord | None:
+    """A finished map of this bake, verified pixel for pixel, or None if it must be
+    (re)made.  ``sources`` are the staging folder (what an interrupted run left)
+    and, if there is one, the complete bake being replaced; a map found there is
+    linked into the staging folder (files are replaced, never changed, so sharing
+    is safe)."""
+    staging = sources[0]
+    for folder in sources:
+        found, record = _verified(folder, name, channels)
+        if found is not None and found != digest and folder == staging:
+            raise CausticsError(f"{staging} holds an interrupted bake with other parameters: "
+                                "pass --force to discard it, or choose another --out")
+        if found == digest:
+            if folder != staging:
+                _share(folder / name, staging / name)
+            return record
+    return None
+
+
+def _share(source: Path, target: Path) -> None:
+    target.unlink(missing_ok=True)
+    try:
+        os.link(source, target)
+    except OSError:  # a file system without hard links
+        shutil.copyfile(source, target)
+
+
+def _check_previous(out: Path, digest: str, force: bool) -> Path | None:
+    """The complete bake of the same parameters at ``out`` whose maps may be kept,
+    None if there is none; CausticsError if ``out`` holds another bake."""
+    if not (out / formats.MANIFEST).is_file():
         return None
-    if found != digest:
-        raise CausticsError(f"{path} belongs to a bake with other parameters: choose another "
-                            "--out, or pass --force to replace it")
-    return record
-
-
-def _check_manifest(out: Path, digest: str, force: bool) -> None:
-    if force or not (out / formats.MANIFEST).is_file():
-        return
     try:
         old = formats.read_manifest(out, formats.BAKE, "").get("params_hash")
-    except CausticsError:
-        old = None
-    if old != digest:
-        raise CausticsError(f"{out} holds another bake (its manifest.json differs or is "
-                            "damaged): choose another --out, or pass --force to replace it")
+    except CausticsError as exc:
+        if force:
+            return None
+        raise CausticsError(f"{out} holds a bake whose manifest.json is damaged or of "
+                            "another version: pass --force to replace it, or choose "
+                            "another --out") from exc
+    if old == digest:
+        return None if force else out
+    if force:
+        return None
+    raise CausticsError(f"{out} holds another bake (other parameters): choose another --out, "
+                        "or pass --force to replace it")
 
 
 class _Baker:
-    """One bake in progress: the GL renderer, the surface synthesiser, the output."""
+    """One bake in progress: the GL renderer, the surface synthesiser, the output.
 
-    def __init__(self, gl: GL, params: BakeParams, out: Path, force: bool,
+    ``sources`` are where finished maps may be found (:func:`_existing`); the
+    first is the staging folder every map is written to.
+    """
+
+    def __init__(self, gl: GL, params: BakeParams, sources: tuple[Path, ...],
                  progress: ProgressFn | None) -> None:
-        self.params, self.out, self.force, self.progress = params, out, force, progress
+        self.params, self.sources, self.progress = params, sources, progress
+        self.out = sources[0]
         self.digest = params.digest()
         self.synth = surface.SurfaceSynthesizer(params.rendered_surface)
         self.renderer = CausticRenderer(gl, params.surface.tile_res)
@@ -224,8 +281,8 @@ class _Baker:
     def tile(self, tile: int) -> list[MapRecord]:
         """All frames of one tile; finished maps of this bake are kept, not redone."""
         frames = range(self.params.surface.frames)
-        records = [None if self.force else _existing(self.out, map_name(tile, f),
-                                                      self.digest) for f in frames]
+        records = [_existing(self.sources, map_name(tile, f), self.digest,
+                             self.params.channel_names) for f in frames]
         if any(r is None for r in records):
             # The tile's spectra, not its frames: each frame is re-evaluated when needed.
             tile_surface = self.synth.spectrum(tile)
@@ -247,9 +304,11 @@ class _Baker:
         image = self.renderer.render(frame_surface["height"], frame_surface["grad_x"],
                                      frame_surface["grad_y"], grid, p.optics())
         flux = map_flux(image, grid.pixel_size)
+        pixels = stored_pixels(image, p.half)
         rec = MapRecord(tile, frame, map_name(tile, frame), grid.rect,
-                        (grid.cols, grid.rows), margin, offset, flux)
-        write_map(self.out, rec, image, p.channel_names, self.digest, p.half)
+                        (grid.cols, grid.rows), margin, offset, flux, checksum(pixels))
+        _stop_if_orphaned()
+        write_map(self.out, rec, pixels, p.channel_names, self.digest, p.half)
         return rec
 
     def _tick(self) -> None:
@@ -259,23 +318,34 @@ class _Baker:
 
 
 _worker: _Baker | None = None  # the bake of one worker process
+_parent: int | None = None     # a worker's parent process
 
 
-def _start_worker(backend: str, params: BakeParams, out: Path, force: bool) -> None:
-    global _worker
-    _worker = _Baker(create_context(backend), params, out, force, None)
+def _start_worker(backend: str, params: BakeParams, sources: tuple[Path, ...]) -> None:
+    global _worker, _parent
+    # The parent alone answers Ctrl-C and SIGTERM: it stops the workers and reports.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _parent = os.getppid()
+    _worker = _Baker(create_context(backend), params, sources, None)
+
+
+def _stop_if_orphaned() -> None:
+    # A worker whose bake died (its lock gone) must not write into a folder that a
+    # new run may now own.
+    if _parent is not None and os.getppid() != _parent:
+        raise SystemExit(1)
 
 
 def _worker_tile(tile: int) -> list[MapRecord]:
     return _worker.tile(tile)
 
 
-def _bake_records(gl: GL, params: BakeParams, out: Path, force: bool,
+def _bake_records(gl: GL, params: BakeParams, sources: tuple[Path, ...],
                   progress: ProgressFn | None, jobs: int,
                   tiles: tuple[int, ...]) -> list[MapRecord]:
     total = len(tiles) * params.surface.frames
     if jobs == 1:
-        baker = _Baker(gl, params, out, force, progress)
+        baker = _Baker(gl, params, sources, progress)
         baker.total = total
         try:
             return [r for tile in tiles for r in baker.tile(tile)]
@@ -283,14 +353,32 @@ def _bake_records(gl: GL, params: BakeParams, out: Path, force: bool,
             baker.renderer.release()
     # Each worker has its own GL context: spawned, never forked from a live one.
     records = []
-    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
-                             initializer=_start_worker,
-                             initargs=(gl.backend, params, out, force)) as pool:
-        for tile_records in pool.map(_worker_tile, tiles):
-            records.extend(tile_records)
-            if progress:
-                progress(len(records), total, "bake")
+    pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_start_worker, initargs=(gl.backend, params, sources))
+    try:
+        try:
+            for tile_records in pool.map(_worker_tile, tiles):
+                records.extend(tile_records)
+                if progress:
+                    progress(len(records), total, "bake")
+        except BrokenProcessPool as exc:
+            raise RunFailure("a bake worker process died (killed, or out of memory): re-run "
+                             "the same command to resume; finished maps are kept") from exc
+    except BaseException:
+        _stop_workers(pool)
+        raise
+    pool.shutdown()
     return records
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Shut the pool down now: on an interrupt its workers must not finish their tiles."""
+    # The executor has no public way to stop running tasks before Python 3.14.
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+        process.join()
 
 
 def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
@@ -300,20 +388,26 @@ def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
 
     ``jobs`` > 1 bakes tiles in that many worker processes (identical results).
     ``tiles`` bakes only those (for measurements; a pool needs them all).
-    Maps already in ``out`` from an interrupted run of the same parameters are kept.
+    The new bake is built beside ``out`` and replaces it whole when complete
+    (:func:`caustics.formats.building`); maps that an interrupted run left, or
+    that ``out`` already holds for the same parameters, are verified and kept
+    unless ``force``.
     """
-    out = formats.claim(out, formats.BAKE)
-    ensure_dir(out / "maps")
+    out = formats.check_kind(out, formats.BAKE)
     digest = params.digest()
-    _check_manifest(out, digest, force)
-    records = _bake_records(gl, params, out, force, progress, jobs, tiles)
-    manifest = BakeManifest(params=params.to_dict(), params_hash=digest,
-                            tile_size=params.surface.tile_size, pixel_size=params.pixel_size,
-                            frames=params.surface.frames, channels=params.channel_names,
-                            tiles=tuple(tiles), maps=tuple(records))
-    first = [r for r in records if r.frame == 0 and r.tile < PERIODIC_TILE]
-    write_contact_sheet(out / formats.bake.CONTACT_SHEET,
-                        [read_map(out, r, params.channel_names) for r in first],
-                        [f"tile {r.tile}" for r in first])
-    formats.write_manifest(out, formats.BAKE, manifest.to_json())
+    previous = _check_previous(out, digest, force)
+    with formats.building(out, formats.BAKE, resume=not force) as staging:
+        ensure_dir(staging / "maps")
+        sources = (staging,) if previous is None else (staging, previous)
+        records = _bake_records(gl, params, sources, progress, jobs, tiles)
+        manifest = BakeManifest(params=params.to_dict(), params_hash=digest,
+                                tile_size=params.surface.tile_size,
+                                pixel_size=params.pixel_size, frames=params.surface.frames,
+                                channels=params.channel_names, tiles=tuple(tiles),
+                                maps=tuple(records))
+        first = [r for r in records if r.frame == 0 and r.tile < PERIODIC_TILE]
+        write_contact_sheet(staging / formats.bake.CONTACT_SHEET,
+                            [read_map(staging, r, params.channel_names) for r in first],
+                            [f"tile {r.tile}" for r in first])
+        formats.write_manifest(staging, formats.BAKE, manifest.to_json())
     return manifest

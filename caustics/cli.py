@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
+import signal
 import sys
 
 from . import __version__, commands
-from .context import BACKENDS
 from .errors import CausticsError
+from .interrupts import deferred
 
 
 class _Help(argparse.HelpFormatter):
@@ -38,6 +39,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _common_parents() -> list[argparse.ArgumentParser]:
+    from .context import BACKENDS  # imports moderngl: only once main() can handle Ctrl-C
+
     quiet = argparse.ArgumentParser(add_help=False)
     quiet.add_argument("--quiet", "-q", action="store_true", help="no progress output")
     gl = argparse.ArgumentParser(add_help=False)
@@ -60,15 +63,32 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, handled like Ctrl-C: every clean-up that survives Ctrl-C runs."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: returns the exit status (0 ok, 1 runtime error, 2 bad input)."""
-    args = build_parser().parse_args(argv)
+    """Entry point: returns the exit status (0 ok, 1 runtime failure, 2 bad input,
+    130 interrupted by Ctrl-C, 143 by SIGTERM)."""
+    signal.signal(signal.SIGTERM, _terminate)
+    name = "caustics"
     try:
+        # The parser imports every command (numpy, moderngl): an early Ctrl-C waits
+        # for the imports to finish, then is reported as one line like any other.
+        with deferred():
+            parser = build_parser()
+        args = parser.parse_args(argv)
+        name = f"caustics {args.command}"
         return int(args.func(args) or 0)
     except CausticsError as exc:
-        print(f"caustics {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{name}: error: {exc}", file=sys.stderr)
         return exc.exit_code
-    except KeyboardInterrupt:
-        print(f"caustics {args.command}: interrupted; finished files are kept, "
-              "re-run to complete", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        how = ("terminated", 143) if isinstance(exc, Terminated) else ("interrupted", 130)
+        print(f"{name}: {how[0]}; no half-written file is left and earlier results are "
+              "kept: re-run the same command to complete", file=sys.stderr)
+        return how[1]

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import moderngl
 
 from .errors import CausticsError, RunFailure
+from .interrupts import deferred
 
 BACKENDS = ("auto", "egl", "osmesa")
 ENV_VAR = "CAUSTICS_GL"
@@ -116,7 +117,8 @@ def create_context(backend: str | None = None) -> GL:
     failures = []
     for name in order:
         try:
-            return GL(_CREATORS[name](), name)
+            with deferred():  # a driver interrupted while it starts may crash at exit
+                return GL(_CREATORS[name](), name)
         except Exception as exc:  # any driver failure: try the next backend
             first_line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             failures.append(f"{name}: {first_line}")

@@ -80,8 +80,8 @@ def make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions = PoolOp
     """Make and export the pool's floor (and surface) for the selected frames.
 
     Everything that can be checked is checked before the first file is written;
-    each file is written atomically and ``manifest.json`` last.  Returns the
-    manifest (also written).
+    the pool is built beside ``out`` and replaces it as a whole when complete,
+    ``manifest.json`` written last.  Returns the manifest (also written).
     """
     tiles = lay_tiles(options)
     frames = check_frames(list(range(bake.frames)) if options.frames is None
@@ -92,21 +92,23 @@ def make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions = PoolOp
         check_maps(bake, tuple(int(t) for t in np.unique(tiles)), frames)
     if Path(out).resolve() == bake.path.resolve():
         raise CausticsError(f"--out {out} is the bake folder: choose another --out")
-    out = formats.claim(out, formats.POOL)
+    formats.check_kind(out, formats.POOL)
     water = (TiledSurface(bake.params.rendered_surface, tiles, progress)
              if options.surface or options.direct else None)
     floor = (DirectFloor(gl, bake, tiles, water) if options.direct
              else CompositeFloor(gl, bake, tiles))
     outputs = _outputs(bake, options, water if options.surface else None)
-    try:
-        records, gif, exposure = _frames(bake, tiles, frames, options, out, floor, outputs,
-                                         progress)
-    finally:
-        floor.release()
-    period_ms = round(1000 * bake.params.surface.water.loop_seconds / bake.frames)
-    preview = pool_format.write_preview(out, gif, period_ms) if gif else None
-    manifest = _manifest(bake, tiles, frames, options, records, exposure, preview)
-    pool_format.write_pool_manifest(out, manifest)
+    # Built beside ``out`` and switched in whole: a failed or killed run keeps the old pool.
+    with formats.building(out, formats.POOL) as staging:
+        try:
+            records, gif, exposure = _frames(bake, tiles, frames, options, staging, floor,
+                                             outputs, progress)
+        finally:
+            floor.release()
+        period_ms = round(1000 * bake.params.surface.water.loop_seconds / bake.frames)
+        preview = pool_format.write_preview(staging, gif, period_ms) if gif else None
+        manifest = _manifest(bake, tiles, frames, options, records, exposure, preview)
+        pool_format.write_pool_manifest(staging, manifest)
     return {"kind": formats.POOL.name, "version": formats.POOL.version, **manifest}
 
 

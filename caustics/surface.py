@@ -243,22 +243,24 @@ def export_surface(params: SurfaceParams, out_dir: str | Path,
     stays at one tile's spectra and one frame.  The folder format is
     :mod:`caustics.formats.surface`'s.
     """
-    out = formats.claim(out_dir, formats.SURFACE)
+    formats.check_kind(out_dir, formats.SURFACE)
     synth = SurfaceSynthesizer(params.focused(focus_gain))
     count, frames, n = synth.partition.n_tiles, params.frames, params.tile_res
     rect = [0.0, 0.0, float(params.tile_size), float(params.tile_size)]
     files = []
-    for t in range(count):
-        spectrum = synth.spectrum(t)
-        for f in range(frames):
-            names = {q: surface_format.map_name(q, t, f) for q in ("height", "normal")}
-            surface_format.write_frame(out, names, spectrum.frame(f))
-            for quantity, name in names.items():
-                files.append({"file": name, "quantity": quantity, "tile": t, "frame": f,
-                              "time_s": f * params.water.loop_seconds / frames,
-                              "rect": rect, "resolution": [n + 1, n + 1]})
-            if progress:
-                progress(t * frames + f + 1, count * frames, "surface maps")
-    doc = {**params.to_dict(), "focus_gain": focus_gain,
-           "amplitude_m": params.focused_amplitude(focus_gain)}
-    return surface_format.write_surface_manifest(out, doc, count, frames, files)
+    with formats.building(out_dir, formats.SURFACE) as out:
+        for t in range(count):
+            spectrum = synth.spectrum(t)
+            for f in range(frames):
+                names = {q: surface_format.map_name(q, t, f) for q in ("height", "normal")}
+                surface_format.write_frame(out, names, spectrum.frame(f))
+                for quantity, name in names.items():
+                    files.append({"file": name, "quantity": quantity, "tile": t, "frame": f,
+                                  "time_s": f * params.water.loop_seconds / frames,
+                                  "rect": rect, "resolution": [n + 1, n + 1]})
+                if progress:
+                    progress(t * frames + f + 1, count * frames, "surface maps")
+        doc = {**params.to_dict(), "focus_gain": focus_gain,
+               "amplitude_m": params.focused_amplitude(focus_gain)}
+        surface_format.write_surface_manifest(out, doc, count, frames, files)
+    return Path(out_dir) / formats.MANIFEST

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import shutil
 import signal
 import subprocess
 import sys
@@ -16,6 +17,7 @@ import OpenEXR
 import pytest
 
 from caustics import exr, formats
+from caustics.atomic import staging_path
 from caustics.bake import BAKED_TILES, BakeParams, bake
 from caustics.cli import main
 from caustics.errors import CausticsError
@@ -123,17 +125,21 @@ def test_interrupted_bake_leaves_no_partial_file_and_resumes(gl, small, tmp_path
             raise KeyboardInterrupt
         return real_write(path, *args, **kwargs)
 
+    target = tmp_path / "b"
     monkeypatch.setattr(exr, "write_exr", flaky)
     with pytest.raises(KeyboardInterrupt):
-        bake(gl, SMALL_BAKE, tmp_path)
+        bake(gl, SMALL_BAKE, target)
     monkeypatch.setattr(exr, "write_exr", real_write)
-    written = sorted((tmp_path / "maps").iterdir())
-    assert len(written) == 19 and not (tmp_path / "manifest.json").exists()
+    partial = staging_path(target)
+    written = sorted((partial / "maps").iterdir())
+    assert len(written) == 19 and not target.exists(), "nothing appears until complete"
     assert all(".tmp-" not in p.name for p in written)
-    stamps = {p: p.stat().st_mtime_ns for p in written}
-    resumed = bake(gl, SMALL_BAKE, tmp_path)
-    assert resumed == manifest
-    assert all(p.stat().st_mtime_ns == t for p, t in stamps.items()), "finished maps kept"
+    stamps = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in written}
+    resumed = bake(gl, SMALL_BAKE, target)
+    assert resumed == manifest and not partial.exists()
+    kept = {n: ((target / "maps" / n).stat().st_ino, (target / "maps" / n).stat().st_mtime_ns)
+            for n in stamps}
+    assert kept == stamps, "finished maps kept, not made again"
 
 
 def test_other_parameters_are_not_overwritten(gl, small, tmp_path):
@@ -221,31 +227,51 @@ def test_jobs_give_identical_files(gl, small, tmp_path):
 
 def test_ctrl_c_on_the_cli_leaves_no_partial_file(tmp_path):
     """A real SIGINT in the middle of a bake: one line, exit 130, no temporary or
-    half-written file and no manifest; the same command then completes the bake."""
-    args = [sys.executable, "-m", "caustics", "bake", "--out", str(tmp_path), *SMALL_CLI,
+    half-written file and no bake yet; the same command then completes the bake."""
+    out = tmp_path / "b"
+    args = [sys.executable, "-m", "caustics", "bake", "--out", str(out), *SMALL_CLI,
             "--frames", "64"]
     proc = subprocess.Popen(args, stderr=subprocess.PIPE, text=True)
+    maps = staging_path(out) / "maps"
     deadline = time.monotonic() + 60
-    while len(list((tmp_path / "maps").glob("*.exr"))) < 3 and time.monotonic() < deadline:
+    while len(list(maps.glob("*.exr"))) < 3 and time.monotonic() < deadline:
         time.sleep(0.01)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, f"expected an interrupted bake, got {proc.returncode}: {err}"
     assert "interrupted" in err and len(err.strip().splitlines()) == 1, err
-    assert not (tmp_path / "manifest.json").exists()
+    assert not out.exists()
     assert [p for p in tmp_path.rglob("*") if ".tmp-" in p.name] == []
-    for path in (tmp_path / "maps").glob("*.exr"):
+    for path in maps.glob("*.exr"):
         exr.read_exr(path)  # every file left behind is complete
     done = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    manifest = formats.read_manifest(tmp_path, formats.BAKE, "")
+    manifest = formats.read_manifest(out, formats.BAKE, "")
     assert len(manifest["maps"]) == len(BAKED_TILES) * 64
 
 
-def test_a_damaged_map_is_made_again(gl, small, tmp_path):
+@pytest.mark.parametrize("damage", ["header cut", "truncated", "bit flip"])
+def test_a_damaged_map_is_made_again(gl, small, tmp_path, damage):
+    """Resume verifies every pixel it keeps (a checksum per map): a map cut short, or
+    one whose compressed data still decodes to other values, is made again."""
     out, manifest = small
-    bake(gl, SMALL_BAKE, tmp_path)
-    damaged = tmp_path / manifest.maps[5].file
-    damaged.write_bytes(damaged.read_bytes()[:40])   # header cut short
-    assert bake(gl, SMALL_BAKE, tmp_path) == manifest
+    bake(gl, SMALL_BAKE, tmp_path / "b")
+    damaged = tmp_path / "b" / manifest.maps[5].file
+    data = bytearray(damaged.read_bytes())
+    if damage == "bit flip":
+        data[len(data) // 2] ^= 0x10
+    damaged.write_bytes(bytes(data[:{"header cut": 40, "truncated": len(data) // 2,
+                                     "bit flip": len(data)}[damage]]))
+    assert bake(gl, SMALL_BAKE, tmp_path / "b") == manifest
     assert damaged.read_bytes() == (out / manifest.maps[5].file).read_bytes()
+
+
+def test_a_damaged_map_is_refused_when_read(small, tmp_path):
+    out, manifest = small
+    record = manifest.maps[3]
+    shutil.copytree(out, tmp_path / "b")
+    planes, attrs = exr.read_exr(tmp_path / "b" / record.file)
+    planes["Y"][2, 2] += 1.0     # a well-formed EXR with other pixels than were baked
+    exr.write_exr(tmp_path / "b" / record.file, planes, attributes=attrs)
+    with pytest.raises(CausticsError, match="is damaged: its pixels do not match"):
+        read_map(tmp_path / "b", record, ("Y",))

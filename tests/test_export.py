@@ -4,9 +4,11 @@ import errno
 import io
 import json
 import os
+import stat
 import struct
 import subprocess
 import sys
+import threading
 import zlib
 from pathlib import Path
 
@@ -20,6 +22,8 @@ from caustics.atomic import atomic_path, ensure_dir, write_json_atomic
 from caustics.errors import CausticsError
 from caustics.exr import read_exr, write_exr
 from caustics.png import WHITE, encode_png, to_png_array, tonemap, write_png
+
+from .conftest import run_caustics
 
 
 def maps(seed=0, shape=(17, 23)):
@@ -78,6 +82,53 @@ def test_failed_rename_is_a_clear_error_and_leaves_nothing(tmp_path, monkeypatch
     assert str(target) in str(info.value)
     assert target.read_text() == "old"
     assert leftovers(tmp_path) == []
+
+
+def test_a_folder_that_cannot_take_the_temporary_is_one_clear_error(tmp_path, monkeypatch):
+    """A read-only mount: creating the temporary fails, and so does removing it; the
+    clean-up must not turn the clear error into a traceback."""
+    def refuse(*_args, **_kwargs):
+        raise OSError(errno.EROFS, os.strerror(errno.EROFS))
+
+    monkeypatch.setattr(atomic.Path, "open", refuse)
+    monkeypatch.setattr(atomic.Path, "unlink", refuse)
+    with pytest.raises(CausticsError, match="read-only file system"):
+        write_json_atomic(tmp_path / "t.json", {"a": 1})
+
+
+def test_a_path_through_a_file_is_one_clear_line(tmp_path):
+    (tmp_path / "file").write_text("x")
+    done = run_caustics("tiling", "3x3", "--png", str(tmp_path / "file" / "x.png"))
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1 and "--out" in done.stderr
+    assert (tmp_path / "file").read_text() == "x"
+
+
+def test_the_longest_legal_file_name_can_be_written(tmp_path):
+    target = tmp_path / ("é" * 100 + "a" * 50 + ".json")  # 255 bytes in UTF-8
+    assert len(os.fsencode(target.name)) == 255
+    write_json_atomic(target, {"a": 1})
+    assert json.loads(target.read_text()) == {"a": 1} and leftovers(tmp_path) == []
+
+
+def test_a_link_is_followed_and_kept(tmp_path):
+    (tmp_path / "real.json").write_text("old")
+    (tmp_path / "link.json").symlink_to("real.json")
+    write_json_atomic(tmp_path / "link.json", {"a": 1})
+    assert (tmp_path / "link.json").is_symlink()
+    assert json.loads((tmp_path / "real.json").read_text()) == {"a": 1}
+
+
+def test_a_fifo_is_written_not_replaced(tmp_path):
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    got = []
+    reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()))
+    reader.start()
+    write_json_atomic(fifo, {"a": 1})
+    reader.join(timeout=10)
+    assert json.loads(got[0]) == {"a": 1}
+    assert stat.S_ISFIFO(fifo.stat().st_mode) and leftovers(tmp_path) == []
 
 
 def test_write_json_atomic_format(tmp_path):

@@ -316,6 +316,20 @@ def _rewrite_map(transform):
     return edit
 
 
+def _edit_record(folder: Path) -> None:
+    """Move one used map by a pixel in the manifest only (its header keeps the truth)."""
+    doc = json.loads((folder / "manifest.json").read_text())
+    name = map_name(int(tiling.aperiodic(4, 3, 0)[0, 0]), 0)
+    record = next(r for r in doc["maps"] if r["file"] == name)
+    record["offset_px"][0] += 1
+    (folder / "manifest.json").write_text(json.dumps(doc))
+
+
+def _damage_pixels(ch, attrs):
+    ch["Y"][3, 3] += 0.5   # a valid EXR whose pixels are not the ones baked
+    return ch, attrs
+
+
 BAD_BAKES = {
     "missing": (lambda folder: shutil.rmtree(folder), "not found"),
     "no manifest": (lambda folder: (folder / "manifest.json").unlink(), "no manifest.json"),
@@ -328,6 +342,8 @@ BAD_BAKES = {
     "other params": (_rewrite_map(lambda ch, a: (ch, {**a, "caustics:params": "0" * 16})),
                      "other parameters"),
     "other size": (_rewrite_map(lambda ch, a: ({"Y": ch["Y"][1:]}, a)), "manifest says"),
+    "edited record": (_edit_record, "differs from the one in the map itself"),
+    "damaged pixels": (_rewrite_map(_damage_pixels), "is damaged"),
 }
 
 

@@ -4,7 +4,9 @@ Each output folder declares its kind twice: a marker file :data:`MARKER`,
 written before anything else (so a half-made folder is recognised too), and
 the ``kind`` and ``version`` fields of its ``manifest.json``, written last
 (so a manifest means "complete").  A command refuses to write into a folder
-of another kind (:func:`claim`), and every manifest is read through
+of another kind (:func:`check_kind`) and builds its new folder beside the old
+one, switching it in whole when complete (:func:`building`).  Every manifest
+is read through
 :func:`read_manifest`, which checks kind and version with one clear error.
 
 The formats themselves, file names included, live in one submodule each:
@@ -16,10 +18,12 @@ Nothing outside this package builds a file name or parses a manifest.
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..atomic import ensure_dir, write_json_atomic
+from ..atomic import atomic_folder, write_json_atomic
 from ..errors import CausticsError
 
 MANIFEST = "manifest.json"
@@ -67,8 +71,8 @@ def folder_kind(folder: Path) -> str | None:
     return "unknown"
 
 
-def claim(folder: str | Path, kind: FolderKind) -> Path:
-    """Create ``folder`` if needed and mark it as ``kind``; refuse one of another kind."""
+def check_kind(folder: str | Path, kind: FolderKind) -> Path:
+    """``folder`` as a Path; CausticsError if it exists as a folder of another kind."""
     out = Path(folder)
     found = folder_kind(out) if out.is_dir() else None
     if found not in (None, kind.name):
@@ -76,10 +80,27 @@ def claim(folder: str | Path, kind: FolderKind) -> Path:
                 else f"a {found} folder")
         raise CausticsError(f"{out} holds {what}, not a {kind.name}: choose another --out "
                             f"for caustics {kind.command}")
-    ensure_dir(out)
-    if found is None:
-        write_json_atomic(out / MARKER, {"kind": kind.name, "version": kind.version})
+    if out.exists() and not out.is_dir():
+        raise CausticsError(f"output {out} is a file, not a folder: remove it or choose "
+                            "another --out")
     return out
+
+
+@contextmanager
+def building(folder: str | Path, kind: FolderKind, resume: bool = False) -> Iterator[Path]:
+    """Build a new ``kind`` folder at ``folder``, replacing what is there as a whole.
+
+    Yields the staging folder (marked with ``kind``) to write into; it becomes
+    ``folder`` when the body succeeds (see :func:`caustics.atomic.atomic_folder`:
+    locked, switched atomically, ``resume`` keeps an interrupted run's files).
+    """
+    out = check_kind(folder, kind)
+    with atomic_folder(out, resume=resume) as staging:
+        if folder_kind(staging) not in (None, kind.name):  # someone else's leftovers
+            raise CausticsError(f"{staging} holds a {folder_kind(staging)} folder: remove "
+                                "it or choose another --out")
+        write_json_atomic(staging / MARKER, {"kind": kind.name, "version": kind.version})
+        yield staging
 
 
 def write_manifest(folder: Path, kind: FolderKind, body: dict) -> Path:

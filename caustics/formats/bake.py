@@ -14,6 +14,7 @@ hash of the bake's parameters, so a map can be recognised on its own.
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -45,6 +46,7 @@ class MapRecord:
     margin_px: int                     # pixels beyond the tile on each side
     offset_px: tuple[int, int]         # map's top-left pixel minus the tile's (col, row)
     flux: float                        # total light in the map (sun irradiance x m^2)
+    checksum: str                      # of the stored pixels (:func:`checksum`)
 
     def to_json(self) -> dict:
         """JSON-ready fields (tuples become lists)."""
@@ -59,7 +61,8 @@ class MapRecord:
             rect = tuple(float(v) for v in doc["rect"])
             pixels, offset = (tuple(int(v) for v in doc[k]) for k in ("pixels", "offset_px"))
             record = cls(int(doc["tile"]), int(doc["frame"]), str(doc["file"]), rect, pixels,
-                         int(doc["margin_px"]), offset, float(doc["flux"]))
+                         int(doc["margin_px"]), offset, float(doc["flux"]),
+                         str(doc["checksum"]))
         except (TypeError, ValueError) as exc:
             raise ValueError(f"map record {doc!r}: {exc}") from exc
         if len(rect) != 4 or len(pixels) != 2 or len(offset) != 2:
@@ -102,20 +105,41 @@ class BakeManifest:
             raise ValueError(str(exc)) from exc
 
 
-def write_map(folder: Path, record: MapRecord, image: np.ndarray, channels: tuple[str, ...],
+def stored_pixels(image: np.ndarray, half: bool) -> np.ndarray:
+    """The float32 values a map file will hold (rounded through float16 if ``half``)."""
+    image = np.asarray(image, dtype=np.float32)
+    return image.astype(np.float16).astype(np.float32) if half else image
+
+
+def checksum(pixels: np.ndarray) -> str:
+    """A map's checksum: SHA-256 (32 hex digits) of its float32 values, row-major,
+    channels interleaved, as :func:`read_map` returns them."""
+    data = np.ascontiguousarray(pixels, dtype=np.float32).tobytes()
+    return hashlib.sha256(data).hexdigest()[:32]
+
+
+def write_map(folder: Path, record: MapRecord, pixels: np.ndarray, channels: tuple[str, ...],
               params_hash: str, half: bool) -> None:
-    """Write one map (float32 (rows, cols) or (rows, cols, 3)) atomically."""
-    planes = [image] if len(channels) == 1 else list(np.moveaxis(image, -1, 0))
+    """Write one map's :func:`stored_pixels` (float32 (rows, cols) or (rows, cols, 3))
+    atomically, its record and the bake's parameter hash in the header."""
+    planes = [pixels] if len(channels) == 1 else list(np.moveaxis(pixels, -1, 0))
     exr.write_exr(folder / record.file, dict(zip(channels, planes, strict=True)), half=half,
                   attributes={PARAMS_ATTR: params_hash,
                               RECORD_ATTR: json.dumps(record.to_json())})
 
 
 def read_map(folder: Path, record: MapRecord, channels: tuple[str, ...]) -> np.ndarray:
-    """A baked map as float32 (rows, cols) or (rows, cols, 3)."""
-    planes, _ = exr.read_exr(folder / record.file, expect=channels)
+    """A baked map as float32 (rows, cols) or (rows, cols, 3), checked against the
+    checksum in ``record``: a damaged map is a CausticsError, never silent garbage."""
+    path = folder / record.file
+    planes, _ = exr.read_exr(path, expect=channels)
     image = np.stack([planes[c] for c in channels], -1)
-    return image[..., 0] if len(channels) == 1 else image
+    image = image[..., 0] if len(channels) == 1 else image
+    if checksum(image) != record.checksum:
+        raise CausticsError(f"{path} is damaged: its pixels do not match the checksum "
+                            f"recorded when it was baked; re-run caustics bake --out "
+                            f"{folder} with the same options to re-make it")
+    return image
 
 
 def read_map_header(path: Path) -> tuple[tuple[int, int], str | None, MapRecord | None]:
@@ -133,11 +157,15 @@ def read_map_header(path: Path) -> tuple[tuple[int, int], str | None, MapRecord 
 
 
 def check_map(path: Path, record: MapRecord, params_hash: str, fix: str) -> None:
-    """CausticsError unless the map at ``path`` has ``record``'s size and this bake's hash."""
-    size, digest, _ = read_map_header(path)
+    """CausticsError unless the map at ``path`` has this bake's hash and, in its
+    header, exactly ``record`` (so an edited manifest cannot misplace a map)."""
+    size, digest, stored = read_map_header(path)
     if digest != params_hash:
         raise CausticsError(f"{path} comes from a bake with other parameters than its "
                             f"manifest (the manifest disagrees with its files): {fix}")
     if size != tuple(record.pixels):
         raise CausticsError(f"{path} is {size[0]}x{size[1]} pixels but the manifest says "
                             f"{record.pixels[0]}x{record.pixels[1]}: {fix}")
+    if stored != record:
+        raise CausticsError(f"{path}: the manifest's record of this map differs from the "
+                            f"one in the map itself (an edited manifest?): {fix}")
