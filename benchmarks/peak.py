@@ -13,7 +13,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from caustics.bake import BAKED_TILES, BakeParams, bake
+from caustics.bake import BakeParams, bake
 from caustics.context import create_context
 
 
@@ -32,7 +32,7 @@ def run(spec: dict) -> dict:
     start = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         # One tile at a time is how bake() streams, so a tile's peak is the bake's.
-        bake(gl, params, Path(tmp), tiles=tuple(spec["tiles"] or BAKED_TILES))
+        bake(gl, params, Path(tmp), tiles=tuple(spec["tiles"] or params.tiles))
     return {"seconds": time.perf_counter() - start, "peak_rss_mib": peak_rss_mib()}
 
 

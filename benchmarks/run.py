@@ -28,11 +28,11 @@ import numpy as np
 
 from caustics import glinfo, optics, shaders
 from caustics.accumulate import Accumulator
-from caustics.bake import BAKED_TILES, BakeParams, bake, tile_grid
+from caustics.bake import BakeParams, bake, tile_grid
 from caustics.bake_dir import load_bake
 from caustics.context import GL, create_context
 from caustics.floor import CompositeFloor, DirectFloor
-from caustics.pool import PoolOptions, lay_tiles
+from caustics.pool import PoolOptions, lay_cells
 from caustics.reference import reference_map
 from caustics.refraction import CausticRenderer, MapGrid, grid_triangles
 from caustics.surface import SurfaceParams, SurfaceSynthesizer, TiledSurface, vertex_xy
@@ -163,7 +163,7 @@ def bake_end_to_end(gl: GL, params: BakeParams, runs: int, jobs: int = 1,
     seconds = median_time(once, runs)
     if keep is not None:
         bake(gl, params, keep, jobs=jobs)
-    count = triangles(params, len(BAKED_TILES))
+    count = triangles(params, len(params.tiles))
     return {"triangles": count, "seconds": seconds, "triangles_per_s": count / seconds}
 
 
@@ -205,10 +205,10 @@ def gl_vs_reference(gl: GL, params: BakeParams, frames: int = 3) -> dict[str, fl
 def pool_composite_vs_direct(gl: GL, bake_dir: Path, frames: int) -> dict[str, float]:
     """Per-frame seconds of an 8x5 pool's floor, composited from maps and refracted whole."""
     bake_ = load_bake(bake_dir)
-    tiles = lay_tiles(PoolOptions(size=POOL_SIZE))
+    _, cells = lay_cells(PoolOptions(size=POOL_SIZE), bake_.variants)
     selected = list(range(frames))
-    composite = CompositeFloor(gl, bake_, tiles)
-    direct = DirectFloor(gl, bake_, tiles, TiledSurface(bake_.params.rendered_surface, tiles))
+    composite = CompositeFloor(gl, bake_, cells)
+    direct = DirectFloor(gl, bake_, cells, TiledSurface(bake_.params.rendered_surface, cells))
     try:
         times: dict[str, list[float]] = {"composite": [], "direct": []}
         images: dict[str, list[np.ndarray]] = {"composite": [], "direct": []}

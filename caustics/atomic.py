@@ -61,6 +61,9 @@ def os_error(exc: OSError, path: Path) -> CausticsError:
         return CausticsError(
             f"cannot write {path}: part of its directory path is a file; choose another --out"
         )
+    if exc.errno == errno.ENAMETOOLONG:
+        return CausticsError(f"cannot write {str(path)[:80]}...: a name in the path is too "
+                             "long (255 bytes at most); choose a shorter one")
     return RunFailure(f"cannot write {path}: {exc.strerror or exc}; choose another --out")
 
 
@@ -73,7 +76,10 @@ def temp_path_for(path: Path) -> Path:
 
 def _real_target(path: Path) -> Path:
     # A link is followed, so the file it names is replaced and the link stays a link.
-    return Path(os.path.realpath(path)) if path.is_symlink() else path
+    try:
+        return Path(os.path.realpath(path)) if path.is_symlink() else path
+    except OSError as exc:  # a name too long to look up
+        raise os_error(exc, path) from exc
 
 
 def _is_special(path: Path) -> bool:

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import formats, optics, surface
+from . import formats, limits, optics, surface
 from .atomic import ensure_dir
 from .contact_sheet import write_contact_sheet
 from .context import GL, create_context
@@ -43,9 +43,9 @@ from .formats.bake import (
 from .progress import ProgressFn
 from .refraction import CausticRenderer, MapGrid, Optics
 from .tiling import PERIODIC_TILE
+from .variants import variant_set
 from .water import FieldSpectrum
 
-BAKED_TILES = tuple(range(PERIODIC_TILE + 1))  # 16 Ammann tiles + the periodic one
 MAX_MAP_RES = 8192
 
 
@@ -64,20 +64,54 @@ class BakeParams:
     half: bool = False                # store half floats
 
     def __post_init__(self) -> None:
+        if not isinstance(self.surface, surface.SurfaceParams):
+            raise CausticsError("surface must be a SurfaceParams")
+        for name in ("rgb", "fresnel", "half"):
+            if not isinstance(getattr(self, name), bool):
+                raise CausticsError(f"{name} {getattr(self, name)!r} must be True or False")
         for name in ("ior", "sun_elevation", "sun_azimuth"):
-            if not math.isfinite(getattr(self, name)):
-                raise CausticsError(f"--{name.replace('_', '-')} is not a finite number: "
-                                    "give a real value")
-        if not 8 <= self.map_res <= MAX_MAP_RES:
-            raise CausticsError(f"map resolution {self.map_res} is out of range: use "
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value):
+                raise CausticsError(f"--{name.replace('_', '-')} {value!r} is not a finite "
+                                    "number: give a real value")
+        if isinstance(self.map_res, bool) or not isinstance(self.map_res, int) \
+                or not 8 <= self.map_res <= MAX_MAP_RES:
+            raise CausticsError(f"map resolution {self.map_res!r} is out of range: use "
                                 f"8 to {MAX_MAP_RES} pixels per tile")
-        if not self.ior > 1.0:
-            raise CausticsError(f"ior {self.ior} must exceed 1 (water is 1.333)")
-        if len(self.absorption) not in (1, self.channels) or not all(
-                math.isfinite(a) and a >= 0 for a in self.absorption):
+        low, high = optics.IOR_RANGE
+        if not low <= self.ior <= high:
+            raise CausticsError(f"ior {self.ior:g} is out of range: use {low:g} to {high:g} "
+                                "(water is 1.333; liquids lie between 1.27 and 1.8 and "
+                                "diamond is 2.42, and a weaker index barely focuses light)")
+        if not isinstance(self.absorption, tuple) \
+                or len(self.absorption) not in (1, self.channels) or not all(
+                    isinstance(a, (int, float)) and not isinstance(a, bool)
+                    and math.isfinite(a) and a >= 0 for a in self.absorption):
             raise CausticsError(f"absorption {self.absorption} must be {self.channels} "
                                 "finite value(s) >= 0 in 1/m, e.g. --absorption 0.05,0.02,0.01")
+        if max(self.absorption) > optics.MAX_ABSORPTION:
+            raise CausticsError(f"absorption {max(self.absorption):g}/m is out of range: "
+                                f"use 0 to {optics.MAX_ABSORPTION:g} per metre (pure water "
+                                "absorbs 0.0002-0.5/m; at 100/m a centimetre of water is "
+                                "opaque)")
         optics.sun_direction(self.sun_elevation, self.sun_azimuth)  # checks the elevation
+        if abs(self.sun_azimuth) > 360.0:  # a compass direction: reduce to one turn
+            object.__setattr__(self, "sun_azimuth", self.sun_azimuth % 360.0)
+        limits.check_memory(f"a bake with {self.map_res}^2-pixel maps of "
+                            f"{self.surface.tile_res}^2-cell tiles", self.memory_estimate(),
+                            "lower --map-res or --tile-res")
+
+    def memory_estimate(self, map_side: int | None = None) -> int:
+        """Peak bytes of one bake process: the surface synthesis
+        (:meth:`SurfaceParams.memory_estimate`), the renderer's vertex buffers and
+        a frame's float64 evaluation, and a map of ``map_side`` pixels a side
+        (default: ``map_res``, no margin) as GL target, read-back and EXR rows."""
+        vertices = (self.surface.tile_res + 1) ** 2
+        side = self.map_res if map_side is None else map_side
+        target = 4 if self.rgb else 1  # RGBA32F or R32F
+        return (self.surface.memory_estimate() + 250 * vertices
+                + side * side * (8 * target + 16 * self.channels))
 
     @property
     def focus_gain(self) -> float:
@@ -90,6 +124,11 @@ class BakeParams:
         """The water the bake refracts: ``surface`` with amplitude "auto" resolved for
         this sun (the same waves focus sooner under an oblique sun)."""
         return self.surface.focused(self.focus_gain)
+
+    @property
+    def tiles(self) -> tuple[int, ...]:
+        """The variant ids a pool may need: every variant of the corner scheme."""
+        return tuple(range(len(variant_set(self.surface.corners).variants)))
 
     @property
     def depth(self) -> float:
@@ -163,10 +202,26 @@ def tile_grid(params: BakeParams, tile_surface: FieldSpectrum
     shift = optics.mean_shift(light.sun, light.ior[0], params.depth)
     lowest, reach = _lowest_and_reach(params, tile_surface, shift)
     if lowest <= -params.depth:
-        raise CausticsError(f"depth {params.depth} m does not reach below the wave troughs "
+        # A fixed amplitude keeps the troughs where they are; amplitude "auto" scales the
+        # waves as 1 / depth, so the troughs clear the floor from sqrt(depth * trough) on.
+        auto = params.surface.water.amplitude == "auto"
+        need = math.sqrt(-lowest * params.depth) if auto else -lowest
+        raise CausticsError(f"depth {params.depth:g} m does not reach below the wave troughs "
                             f"(lowest surface point {lowest:.4g} m): every ray would miss the "
-                            f"floor; use --depth greater than {-lowest:.3g}")
+                            f"floor; use --depth greater than {need:.3g}"
+                            + (" (amplitude auto lowers the waves as the floor deepens)"
+                               if auto else " or a smaller --amplitude"))
+    if not math.isfinite(reach):
+        raise CausticsError(f"the light of these waves does not reach the floor at depth "
+                            f"{params.depth:g} m as finite points: lower --amplitude")
     margin = math.ceil(reach / p) + 1
+    side = params.map_res + 2 * margin
+    fix = (f"its light spreads {margin} pixels beyond the tile at depth {params.depth:g} m; "
+           "lower --map-res, --depth or the wave slopes (--amplitude)")
+    if side > limits.GL_MAX_SIDE:
+        raise CausticsError(f"a map of {side}x{side} pixels exceeds the limit of "
+                            f"{limits.GL_MAX_SIDE} pixels a side: {fix}")
+    limits.check_memory(f"a map of {side}x{side} pixels", params.memory_estimate(side), fix)
     sx, sy = (int(round(s / p)) for s in shift)
     offset = (sx - margin, -sy - margin)
     grid = MapGrid(x0=offset[0] * p, y1=size - offset[1] * p, pixel_size=p,
@@ -383,17 +438,20 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
 
 def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
          progress: ProgressFn | None = None, jobs: int = 1,
-         tiles: tuple[int, ...] = BAKED_TILES) -> BakeManifest:
+         tiles: tuple[int, ...] | None = None) -> BakeManifest:
     """Bake every tile and frame into ``out``; returns the manifest (also written).
 
     ``jobs`` > 1 bakes tiles in that many worker processes (identical results).
-    ``tiles`` bakes only those (for measurements; a pool needs them all).
+    ``tiles`` bakes only those variant ids (for measurements; a pool needs
+    :attr:`BakeParams.tiles`, the default).
     The new bake is built beside ``out`` and replaces it whole when complete
     (:func:`caustics.formats.building`); maps that an interrupted run left, or
     that ``out`` already holds for the same parameters, are verified and kept
     unless ``force``.
     """
     out = formats.check_kind(out, formats.BAKE)
+    tiles = params.tiles if tiles is None else tuple(tiles)
+    variants = variant_set(params.surface.corners)
     digest = params.digest()
     previous = _check_previous(out, digest, force)
     with formats.building(out, formats.BAKE, resume=not force) as staging:
@@ -403,11 +461,17 @@ def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
         manifest = BakeManifest(params=params.to_dict(), params_hash=digest,
                                 tile_size=params.surface.tile_size,
                                 pixel_size=params.pixel_size, frames=params.surface.frames,
-                                channels=params.channel_names, tiles=tuple(tiles),
+                                channels=params.channel_names, tiles=tiles,
+                                variants=variants.variants, corners=variants.corners,
                                 maps=tuple(records))
-        first = [r for r in records if r.frame == 0 and r.tile < PERIODIC_TILE]
+        # One variant of each Ammann tile (the first baked), for people to look at.
+        first = {}
+        for r in records:
+            tile = int(variants.tile_table[r.variant])
+            if r.frame == 0 and tile < PERIODIC_TILE:
+                first.setdefault(tile, r)
         write_contact_sheet(staging / formats.bake.CONTACT_SHEET,
-                            [read_map(staging, r, params.channel_names) for r in first],
-                            [f"tile {r.tile}" for r in first])
+                            [read_map(staging, first[t], params.channel_names)
+                             for t in sorted(first)], [f"tile {t}" for t in sorted(first)])
         formats.write_manifest(staging, formats.BAKE, manifest.to_json())
     return manifest

@@ -17,9 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from . import formats
-from .bake import BAKED_TILES, BakeParams
+from .bake import BakeParams
 from .errors import CausticsError
 from .formats.bake import BakeManifest, MapRecord, check_map, read_map
+from .variants import VariantSet, variant_set
 
 
 @dataclass(frozen=True)
@@ -40,6 +41,11 @@ class Bake:
     def frames(self) -> int:
         """Frames per loop."""
         return self.params.surface.frames
+
+    @property
+    def variants(self) -> VariantSet:
+        """The tile variants of the bake's corner scheme (tile index = variant id)."""
+        return variant_set(self.params.surface.corners)
 
     @property
     def channels(self) -> tuple[str, ...]:
@@ -77,19 +83,24 @@ def load_bake(path: str | Path) -> Bake:
     if params.digest() != manifest.params_hash:
         raise CausticsError(f"{path / formats.MANIFEST} is inconsistent: its params do not "
                             f"give its params_hash {manifest.params_hash}; {redo} and --force")
-    index = {(r.tile, r.frame): r for r in manifest.maps}
+    variants = variant_set(params.surface.corners)
+    if (manifest.variants, manifest.corners) != (variants.variants, variants.corners):
+        raise CausticsError(f"{path / formats.MANIFEST} lists other tile variants than its "
+                            f"corner scheme {params.surface.corners!r} has: {redo} and --force")
+    index = {(r.variant, r.frame): r for r in manifest.maps}
     _check_complete(path, params, index, redo)
     return Bake(path, params, manifest, index)
 
 
 def _check_complete(path: Path, params: BakeParams, index: dict[tuple[int, int], MapRecord],
                     redo: str) -> None:
-    for tile in BAKED_TILES:
+    for tile in params.tiles:
         for frame in range(params.surface.frames):
             record = index.get((tile, frame))
             if record is None:
-                raise CausticsError(f"{path / formats.MANIFEST} has no map of tile {tile} "
-                                    f"frame {frame} (a partial bake): {redo} to complete it")
+                raise CausticsError(f"{path / formats.MANIFEST} has no map of tile variant "
+                                    f"{tile} frame {frame} (a partial bake): {redo} to "
+                                    "complete it")
             if not (path / record.file).is_file():
                 raise CausticsError(f"bake {path} is partial: map {record.file} is missing; "
                                     f"{redo} to complete it")
@@ -108,19 +119,34 @@ def check_maps(bake: Bake, tiles: tuple[int, ...], frames: list[int]) -> None:
 def parse_frames(text: str, count: int) -> list[int]:
     """Frames of a selection like ``0``, ``0-15``, ``0,4,8`` or ``0-3,8`` (inclusive
     ranges), sorted and unique; CausticsError if malformed or not in 0..count-1."""
+    shown = text if len(text) <= 40 else text[:40] + "..."
     frames: set[int] = set()
     for part in text.split(","):
+        if part.strip().startswith("-"):
+            raise CausticsError(f"frame selection {shown!r} is malformed: frames are numbered "
+                                f"0 to {count - 1}, none is negative")
         match = re.fullmatch(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?", part)
         if not match:
-            raise CausticsError(f"frame selection {text!r} is malformed: write frames like "
+            raise CausticsError(f"frame selection {shown!r} is malformed: write frames like "
                                 "0, 0-15 or 0,4,8")
-        first = int(match.group(1))
-        last = int(match.group(2)) if match.group(2) is not None else first
+        # Each end is checked before the range is expanded, so a huge range costs nothing.
+        ends = [_frame_number(g, count) for g in match.groups() if g is not None]
+        first, last = ends[0], ends[-1]
         if last < first:
             raise CausticsError(f"frame range {part.strip()!r} runs backwards: write "
                                 f"{last}-{first}")
         frames.update(range(first, last + 1))
     return check_frames(sorted(frames), count)
+
+
+def _frame_number(digits: str, count: int) -> int:
+    """A frame number of a ``count``-frame bake, or a CausticsError naming the range."""
+    frame = int(digits) if len(digits) <= 18 else count  # longer is out of range anyway
+    if frame >= count:
+        shown = digits if len(digits) <= 20 else digits[:20] + "..."
+        raise CausticsError(f"frame {shown} is out of range: the bake has {count} frames "
+                            f"(0-{count - 1})")
+    return frame
 
 
 def check_frames(frames: list[int], count: int) -> list[int]:
@@ -129,6 +155,9 @@ def check_frames(frames: list[int], count: int) -> list[int]:
         raise CausticsError("no frames selected: give e.g. --frames 0-15, or leave it out "
                             "for all frames")
     for frame in frames:
+        if isinstance(frame, bool) or not isinstance(frame, (int, np.integer)):
+            raise CausticsError(f"frame {frame!r} is not a whole number: give frame numbers "
+                                f"0 to {count - 1}")
         if not 0 <= frame < count:
             raise CausticsError(f"frame {frame} is out of range: the bake has {count} frames "
                                 f"(0-{count - 1})")

@@ -87,6 +87,10 @@ def main(argv: list[str] | None = None) -> int:
     except CausticsError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
         return exc.exit_code
+    except MemoryError:
+        print(f"{name}: error: out of memory: use smaller sizes, fewer --jobs, or a machine "
+              "with more memory", file=sys.stderr)
+        return 1
     except KeyboardInterrupt as exc:
         how = ("terminated", 143) if isinstance(exc, Terminated) else ("interrupted", 130)
         print(f"{name}: {how[0]}; no half-written file is left and earlier results are "

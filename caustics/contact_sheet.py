@@ -1,4 +1,5 @@
-"""A PNG contact sheet of baked maps for people: tone-mapped, labelled with tile numbers."""
+"""Pictures for people: a contact sheet of baked maps (tone-mapped, labelled with tile
+numbers), and numbers drawn on the cells of a tiling's picture."""
 
 from __future__ import annotations
 
@@ -39,3 +40,15 @@ def contact_sheet(maps: list[np.ndarray], labels: list[str], columns: int = 4) -
 def write_contact_sheet(path: Path, maps: list[np.ndarray], labels: list[str]) -> Path:
     """Write :func:`contact_sheet` as an 8-bit PNG (atomically)."""
     return write_png(path, contact_sheet(maps, labels))
+
+
+def label_cells(image: np.ndarray, labels: np.ndarray, pixels_per_tile: int) -> np.ndarray:
+    """``image`` (H*p, W*p, 3) uint8 with ``labels[row, col]`` written in each cell."""
+    picture = Image.fromarray(image)
+    draw = ImageDraw.Draw(picture)
+    for (r, c), label in np.ndenumerate(labels):
+        half = pixels_per_tile // 2
+        xy = (c * pixels_per_tile + half, r * pixels_per_tile + half)
+        draw.text(xy, str(label), fill=(255, 255, 255), anchor="mm", stroke_width=1,
+                  stroke_fill=(0, 0, 0))
+    return np.asarray(picture)

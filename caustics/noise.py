@@ -19,24 +19,28 @@ Each axis of that array splits into three ranges::
 giving Stam's Figure 4 blocks (sizes grow by one over the paper's because
 our tiles are vertex grids, so border vertices are shared, not adjacent):
 
-* one corner block ``(L, 2K+1, 2K+1)``, used at all four corners of every tile
-  (every tile corner meets three arbitrary other tiles);
-* one edge block per (colour, orientation): vertical edges (west/east) use
-  ``V[colour]`` of shape ``(L, N-2K-1, 2K+1)``, horizontal edges (north/south)
-  ``Hz[colour]`` of shape ``(L, 2K+1, N-2K-1)``.  Stam transposes one block
-  for both orientations; a horizontal and a vertical edge never meet, so
-  separate blocks cost nothing and avoid a visible mirrored repeat of the
-  same noise turned by 90 degrees wherever a colour appears both ways;
-* one centre block per tile ``(L, N-2K-1, N-2K-1)``.
+* a corner block ``(L, 2K+1, 2K+1)`` at each tile corner, chosen by the
+  tiling vertex there: one block for all (Stam's scheme, "shared"), or one
+  per vertex configuration (:mod:`caustics.variants`), so the water at the
+  vertices of a tiling stops being identical;
+* an edge block per edge key: vertical edges (west/east) ``(L, N-2K-1, 2K+1)``,
+  horizontal edges (north/south) ``(L, 2K+1, N-2K-1)``, chosen by colour,
+  orientation and the corner blocks at the edge's two ends (both tiles that
+  share the edge know both).  Stam transposes one block for both
+  orientations; a horizontal and a vertical edge never meet, so separate
+  blocks cost nothing and avoid a mirrored repeat turned by 90 degrees;
+* one centre block per Ammann tile ``(L, N-2K-1, N-2K-1)``, shared by its variants.
 
 Every block comes from its own generator,
-``default_rng(SeedSequence(seed, spawn_key=(kind, index)))``, so any block can
-be drawn on its own and one seed always gives the same noise.
+``default_rng(SeedSequence(seed, spawn_key=(kind, *key)))``, so any block can
+be drawn on its own and one seed always gives the same noise; a block's key is
+what chooses it (a corner's configuration, an edge's colour and end corners),
+not its index in a list.
 
 Seamlessness bit for bit: a tile's border line depends only on the strip
 corner + edge + corner of noise, so :class:`TileBuilder` evaluates the operator
-once per (orientation, colour) on that thin strip, once on the corner block for
-the corner vertex, and overwrites every tile's border with those shared
+once per edge key on that thin strip, once per corner block for the corner
+vertex, and overwrites every tile's border with those shared
 arrays.  Matching edges are then identical by construction, for any operator;
 the interior still equals the operator on the tile's noise, and an assembled
 tiling equals the operator applied to the global noise up to float rounding.
@@ -45,12 +49,13 @@ tiling equals the operator applied to the global noise up to float rounding.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import variants
 from .errors import CausticsError
-from .tiling import EAST, NORTH, SOUTH, WEST, ammann
+from .variants import EdgeKey, VariantSet, variant_set
 
 # Block kinds, the first element of each block's RNG spawn key.
 CORNER, VERTICAL, HORIZONTAL, CENTRE = 0, 1, 2, 3
@@ -59,26 +64,22 @@ Operator = Callable[[np.ndarray], dict[str, np.ndarray]]
 """noise ``(L, R+2K, C+2K)`` -> named outputs ``(..., R, C)`` (a valid local operator)."""
 
 
-def ammann_edges() -> tuple[tuple[int, int, int, int], ...]:
-    """Edge colours [west, north, east, south] of the 16 Ammann tiles and the
-    periodic comparison tile (index 16, west == east and north == south)."""
-    return tuple(tuple(int(c) for c in row) for row in ammann().edges)
-
-
 @dataclass(frozen=True)
 class NoisePartition:
-    """The shared noise blocks of a Wang tile set (sizes in lattice samples).
+    """The shared noise blocks of a set of Wang tile variants (sizes in lattice samples).
 
     ``tile_res`` N (tile edge in lattice steps), ``half_width`` K (operator
     half-width), ``layers`` L (noise samples per lattice point), ``seed``, and
-    ``edges[t] = (west, north, east, south)`` colours of tile t.
+    the ``variants`` whose corners and edges choose the blocks (see
+    :mod:`caustics.variants`; the default, scheme "shared", is Stam's partition).
+    Tile index t below is variant id t.
     """
 
     tile_res: int
     half_width: int
     layers: int
     seed: int = 0
-    edges: tuple[tuple[int, int, int, int], ...] = ammann_edges()
+    variants: VariantSet = field(default_factory=lambda: variant_set("shared"))
 
     def __post_init__(self) -> None:
         n, k = self.tile_res, self.half_width
@@ -89,8 +90,6 @@ class NoisePartition:
                                 f"need 2K+1 < N, i.e. K <= {(n - 2) // 2} (or raise tile_res)")
         if self.layers < 1:
             raise CausticsError(f"layers {self.layers} must be at least 1")
-        if not self.edges or any(len(e) != 4 or min(e) < 0 for e in self.edges):
-            raise CausticsError("tile edges must list 4 non-negative colours per tile")
 
     @property
     def size(self) -> int:
@@ -99,67 +98,65 @@ class NoisePartition:
 
     @property
     def n_tiles(self) -> int:
-        """Number of tiles in the set."""
-        return len(self.edges)
+        """Number of tile variants in the set."""
+        return len(self.variants.variants)
 
-    def _draw(self, kind: int, index: int, rows: int, cols: int) -> np.ndarray:
-        seq = np.random.SeedSequence(self.seed, spawn_key=(kind, index))
+    def _draw(self, key: tuple[int, ...], rows: int, cols: int) -> np.ndarray:
+        seq = np.random.SeedSequence(self.seed, spawn_key=key)
         return np.random.default_rng(seq).standard_normal((self.layers, rows, cols))
 
-    def corner(self) -> np.ndarray:
-        """The corner block, ``(L, 2K+1, 2K+1)``."""
+    def corner(self, corner: int) -> np.ndarray:
+        """Corner block ``corner`` (an id of the variant set), ``(L, 2K+1, 2K+1)``."""
         w = 2 * self.half_width + 1
-        return self._draw(CORNER, 0, w, w)
+        # (CORNER, 0) + key: the "shared" scheme's key () gives the paper's one block.
+        return self._draw((CORNER, 0, *self.variants.corners[corner]), w, w)
 
-    def vertical(self, colour: int) -> np.ndarray:
-        """West/east edge block of ``colour``, ``(L, N-2K-1, 2K+1)``."""
-        k = self.half_width
-        return self._draw(VERTICAL, colour, self.tile_res - 2 * k - 1, 2 * k + 1)
-
-    def horizontal(self, colour: int) -> np.ndarray:
-        """North/south edge block of ``colour``, ``(L, 2K+1, N-2K-1)``."""
-        k = self.half_width
-        return self._draw(HORIZONTAL, colour, 2 * k + 1, self.tile_res - 2 * k - 1)
+    def edge(self, edge: EdgeKey) -> np.ndarray:
+        """The block of an edge key: ``(L, N-2K-1, 2K+1)`` for a vertical (west/east)
+        edge, ``(L, 2K+1, N-2K-1)`` for a horizontal one."""
+        orientation, colour, first, second = edge
+        k, corners = self.half_width, self.variants.corners
+        key = (colour, *corners[first], *corners[second])
+        if orientation == variants.VERTICAL:
+            return self._draw((VERTICAL, *key), self.tile_res - 2 * k - 1, 2 * k + 1)
+        return self._draw((HORIZONTAL, *key), 2 * k + 1, self.tile_res - 2 * k - 1)
 
     def centre(self, tile: int) -> np.ndarray:
-        """The centre block of ``tile``, ``(L, N-2K-1, N-2K-1)``."""
+        """The centre block of variant ``tile``: its Ammann tile's, ``(L, N-2K-1, N-2K-1)``."""
         m = self.tile_res - 2 * self.half_width - 1
-        return self._draw(CENTRE, tile, m, m)
+        return self._draw((CENTRE, int(self.variants.tile_table[tile])), m, m)
 
-    def vertical_strip(self, colour: int) -> np.ndarray:
-        """Noise under a west/east border line: corner, edge, corner stacked north to south."""
-        c = self.corner()
-        return np.concatenate([c, self.vertical(colour), c], axis=1)
-
-    def horizontal_strip(self, colour: int) -> np.ndarray:
-        """Noise under a north/south border line: corner, edge, corner west to east."""
-        c = self.corner()
-        return np.concatenate([c, self.horizontal(colour), c], axis=2)
+    def strip(self, edge: EdgeKey) -> np.ndarray:
+        """Noise under a border line: its first corner, the edge, its second corner,
+        stacked north to south (vertical) or west to east (horizontal)."""
+        axis = 1 if edge[0] == variants.VERTICAL else 2
+        return np.concatenate([self.corner(edge[2]), self.edge(edge), self.corner(edge[3])],
+                              axis=axis)
 
     def tile_noise(self, tile: int) -> np.ndarray:
-        """A tile's input noise over lattice points -K..N+K: ``(L, N+2K+1, N+2K+1)``."""
+        """A variant's input noise over lattice points -K..N+K: ``(L, N+2K+1, N+2K+1)``."""
         if not 0 <= tile < self.n_tiles:
             raise CausticsError(f"tile index {tile} out of range: use 0..{self.n_tiles - 1}")
         n, w = self.tile_res, 2 * self.half_width + 1
-        west, north, east, south = self.edges[tile]
+        west, north, east, south = self.variants.edge_keys(tile)
+        nw, ne, se, sw = (int(c) for c in self.variants.corner_table[tile])
         noise = np.empty((self.layers, self.size, self.size))
         lo, mid, hi = slice(0, w), slice(w, n), slice(n, n + w)
-        corner = self.corner()
-        for rows in (lo, hi):
-            for cols in (lo, hi):
-                noise[:, rows, cols] = corner
-        noise[:, mid, lo] = self.vertical(west)
-        noise[:, mid, hi] = self.vertical(east)
-        noise[:, lo, mid] = self.horizontal(north)
-        noise[:, hi, mid] = self.horizontal(south)
+        for rows, cols, corner in ((lo, lo, nw), (lo, hi, ne), (hi, hi, se), (hi, lo, sw)):
+            noise[:, rows, cols] = self.corner(corner)
+        noise[:, mid, lo] = self.edge(west)
+        noise[:, mid, hi] = self.edge(east)
+        noise[:, lo, mid] = self.edge(north)
+        noise[:, hi, mid] = self.edge(south)
         noise[:, mid, mid] = self.centre(tile)
         return noise
 
     def global_noise(self, tiling: np.ndarray) -> np.ndarray:
-        """Noise of a whole tiling ``tiles[row, col]``: ``(L, H*N+2K+1, W*N+2K+1)``.
+        """Noise of a whole tiling of variant ids ``tiles[row, col]``:
+        ``(L, H*N+2K+1, W*N+2K+1)``.
 
         Neighbouring tiles' noise overlaps on 2K+1 lattice lines; it agrees there
-        for an edge-valid tiling (a CausticsError names the first mismatch).
+        for a consistent tiling (a CausticsError names the first mismatch).
         """
         tiling = np.asarray(tiling)
         n, size = self.tile_res, self.size
@@ -172,8 +169,8 @@ class NoisePartition:
                 view = out[:, r * n: r * n + size, c * n: c * n + size]
                 placed = ~np.isnan(view)
                 if not np.array_equal(view[placed], block[placed]):
-                    raise CausticsError(f"tiling is not edge-valid at tile ({r}, {c}): "
-                                        "neighbouring edge colours must match")
+                    raise CausticsError(f"tiling is not consistent at tile ({r}, {c}): "
+                                        "neighbouring edges and corners must match")
                 view[...] = block
         return out
 
@@ -181,49 +178,42 @@ class NoisePartition:
 class TileBuilder:
     """Builds tiles one at a time from an operator, sharing border profiles.
 
-    Border profiles are computed lazily and cached, so streaming tiles one by
-    one costs the same as building all of them at once.
+    Border profiles (per edge key) and corner values (per corner id) are
+    computed lazily and cached, so streaming tiles one by one costs the same
+    as building all of them at once.
     """
 
     def __init__(self, operator: Operator, partition: NoisePartition) -> None:
         self.operator = operator
         self.partition = partition
-        self._vertical: dict[int, dict[str, np.ndarray]] = {}
-        self._horizontal: dict[int, dict[str, np.ndarray]] = {}
-        self._corner: dict[str, np.ndarray] | None = None
+        self._profiles: dict[EdgeKey, dict[str, np.ndarray]] = {}
+        self._corners: dict[int, dict[str, np.ndarray]] = {}
 
-    def _vertical_profile(self, colour: int) -> dict[str, np.ndarray]:
-        if colour not in self._vertical:  # (..., N+1, 1)
-            self._vertical[colour] = self.operator(self.partition.vertical_strip(colour))
-        return self._vertical[colour]
+    def _profile(self, edge: EdgeKey) -> dict[str, np.ndarray]:
+        if edge not in self._profiles:  # (..., N+1, 1) vertical, (..., 1, N+1) horizontal
+            self._profiles[edge] = self.operator(self.partition.strip(edge))
+        return self._profiles[edge]
 
-    def _horizontal_profile(self, colour: int) -> dict[str, np.ndarray]:
-        if colour not in self._horizontal:  # (..., 1, N+1)
-            self._horizontal[colour] = self.operator(self.partition.horizontal_strip(colour))
-        return self._horizontal[colour]
-
-    def _corner_value(self) -> dict[str, np.ndarray]:
-        if self._corner is None:  # (..., 1, 1)
-            self._corner = self.operator(self.partition.corner())
-        return self._corner
+    def _corner_value(self, corner: int) -> dict[str, np.ndarray]:
+        if corner not in self._corners:  # (..., 1, 1)
+            self._corners[corner] = self.operator(self.partition.corner(corner))
+        return self._corners[corner]
 
     def tile(self, index: int) -> dict[str, np.ndarray]:
-        """Operator outputs of one tile, each ``(..., N+1, N+1)``, borders shared."""
+        """Operator outputs of one variant, each ``(..., N+1, N+1)``, borders shared."""
         n = self.partition.tile_res
         out = self.operator(self.partition.tile_noise(index))
-        edge = self.partition.edges[index]
-        west, east = self._vertical_profile(edge[WEST]), self._vertical_profile(edge[EAST])
-        north = self._horizontal_profile(edge[NORTH])
-        south = self._horizontal_profile(edge[SOUTH])
-        corner = self._corner_value()
+        west, north, east, south = (self._profile(e)
+                                    for e in self.partition.variants.edge_keys(index))
+        nw, ne, se, sw = (self._corner_value(int(c))
+                          for c in self.partition.variants.corner_table[index])
         for name, values in out.items():
             values[..., 0] = west[name][..., 0]
             values[..., n] = east[name][..., 0]
             values[..., 0, :] = north[name][..., 0, :]
             values[..., n, :] = south[name][..., 0, :]
-            for i in (0, n):
-                for j in (0, n):
-                    values[..., i, j] = corner[name][..., 0, 0]
+            for (i, j), corner in (((0, 0), nw), ((0, n), ne), ((n, n), se), ((n, 0), sw)):
+                values[..., i, j] = corner[name][..., 0, 0]
         return out
 
 

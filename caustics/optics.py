@@ -23,15 +23,25 @@ WATER_IOR = 1.333
 # Dispersion of water at 656 / 589 / 486 nm (red, yellow sodium, blue).
 WATER_IOR_RGB = (1.3312, 1.3330, 1.3371)
 AUTO_SAMPLES = 200_000  # Hessians drawn for amplitude 'auto' (median error ~0.3 %)
+MIN_ELEVATION = 1.0     # degrees: a lower sun is on the horizon
+IOR_RANGE = (1.1, 2.5)  # refractive indices of water-like media, low to high
+MAX_ABSORPTION = 100.0  # 1/m: a centimetre of water is then opaque
 
 
 def sun_direction(elevation_deg: float, azimuth_deg: float = 0.0) -> tuple[float, float, float]:
     """Travel direction of sunlight from the sun's elevation above the horizon and
     its azimuth (the compass direction the sun stands in: 0 north, 90 east), degrees."""
-    if not (0.0 < elevation_deg <= 90.0):
-        raise CausticsError(f"sun elevation {elevation_deg} deg is not in (0, 90]: "
-                            "use 90 for a sun straight overhead")
-    e, a = math.radians(elevation_deg), math.radians(azimuth_deg)
+    if not (MIN_ELEVATION <= elevation_deg <= 90.0):
+        raise CausticsError(f"sun elevation {elevation_deg} deg is not in "
+                            f"[{MIN_ELEVATION:g}, 90]: use 90 for a sun straight overhead "
+                            f"(below {MIN_ELEVATION:g} deg the sun is on the horizon and "
+                            "the water reflects almost all of its light)")
+    if not math.isfinite(azimuth_deg):
+        raise CausticsError(f"sun azimuth {azimuth_deg} deg is not a finite number: give "
+                            "a compass direction, 0 north, 90 east")
+    # Azimuths beyond one turn are reduced (within a turn they are used as given).
+    e = math.radians(elevation_deg)
+    a = math.radians(azimuth_deg if abs(azimuth_deg) <= 360.0 else azimuth_deg % 360.0)
     if elevation_deg == 90.0:
         return (0.0, 0.0, -1.0)
     return (-math.cos(e) * math.sin(a), -math.cos(e) * math.cos(a), -math.sin(e))

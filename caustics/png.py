@@ -89,8 +89,8 @@ def tonemap(linear: np.ndarray, exposure: float | None = None) -> np.ndarray:
     values = np.nan_to_num(np.asarray(linear, dtype=np.float64), nan=0.0, posinf=np.inf)
     values = np.maximum(values, 0.0)
     scale = auto_exposure(values) if exposure is None else float(exposure)
-    if not scale > 0:
-        raise ValueError(f"exposure must be positive, got {exposure}")
+    if not (np.isfinite(scale) and scale > 0):
+        raise ValueError(f"exposure must be a finite number > 0, got {exposure}")
     x = np.minimum(values * scale, WHITE)  # the curve is 1 from WHITE on; also tames inf
     curve = x * (1.0 + x / WHITE**2) / (1.0 + x)
     return _srgb_oetf(np.clip(curve, 0.0, 1.0))

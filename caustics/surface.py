@@ -21,18 +21,36 @@ import numpy as np
 from . import formats
 from .errors import CausticsError
 from .formats import surface as surface_format
+from .limits import check_memory, check_seed
 from .noise import NoisePartition, TileBuilder, assemble
 from .optics import amplitude_for_focus
 from .progress import ProgressFn
+from .variants import check_scheme, variant_set
 from .water import (
     FIRST_ORDER,
+    MAX_RMS_SLOPE,
     FieldSpectrum,
     KernelGeometry,
     KernelOperator,
     WaterParams,
     build_kernel,
+    harmonics_bound,
     hessian_covariance,
+    kernel_bytes,
+    longest_wave,
+    operator_bytes,
+    rms_slope_per_metre,
 )
+
+MAX_TILE_RES = 4096   # lattice steps per tile; memory_estimate usually binds first
+MAX_FRAMES = 4096     # frames per loop: 17 maps each, 4096 frames are 69632 maps
+# Plausible ranges (low, high, why) of SurfaceParams' lengths in metres.
+SURFACE_LIMITS = {
+    "tile_size": (0.01, 100.0, "a tile holds its waves from 2 samples up to a few tile "
+                  "sizes, centimetre ripples to metre swell"),
+    "depth": (0.001, 1000.0, "caustics fade within tens of metres, and the floor's "
+              "float32 coordinates keep sub-pixel precision to 1000 m"),
+}
 
 
 @dataclass(frozen=True)
@@ -41,8 +59,11 @@ class SurfaceParams:
 
     ``tile_size`` L (m), ``tile_res`` N (lattice steps per tile edge),
     ``kernel_half_width`` K (lattice steps; None = N // 4), ``frames`` T per
-    loop, ``seed``, ``depth`` (m: the floor below the still surface) and the
-    ``water`` statistics.  Amplitude "auto" is resolved for a vertical sun;
+    loop, ``seed``, ``depth`` (m: the floor below the still surface), the
+    ``water`` statistics and the ``corners`` scheme of the noise partition
+    (:data:`caustics.variants.SCHEMES`: "star" gives each tiling vertex a
+    corner block by the edge colours meeting there, "shared" is the paper's
+    one block for all).  Amplitude "auto" is resolved for a vertical sun;
     :meth:`focused` resolves it for another sun's focusing gain.
     """
 
@@ -53,26 +74,71 @@ class SurfaceParams:
     seed: int = 0
     depth: float = 2.0
     water: WaterParams = field(default_factory=WaterParams)
+    corners: str = "star"
 
     def __post_init__(self) -> None:
-        _check_int("tile_res", self.tile_res, 4, "use at least 4 samples per tile")
+        check_scheme(self.corners)
+        _check_int("tile_res", self.tile_res, 8, "use at least 8 samples per tile")
+        if self.tile_res > MAX_TILE_RES:
+            raise CausticsError(f"tile_res {self.tile_res} is out of range: use 8 to "
+                                f"{MAX_TILE_RES} lattice steps per tile")
         if self.kernel_half_width is None:
             object.__setattr__(self, "kernel_half_width", self.tile_res // 4)
         k = self.kernel_half_width
-        _check_int("kernel_half_width", k, 1, "use K >= 1")
+        # K = 1 puts the window's zero on the neighbouring samples: heights without slopes.
+        _check_int("kernel_half_width", k, 2, "use K >= 2 (a half-width of 1 gives water "
+                   "without slopes)")
         if 2 * k + 1 >= self.tile_res:
             raise CausticsError(f"kernel half-width {k} is too large for tile_res "
                                 f"{self.tile_res}: need K < N/2 - 1/2, i.e. K <= "
                                 f"{(self.tile_res - 2) // 2}, or raise tile_res")
         _check_int("frames", self.frames, 2, "use at least 2 frames per loop")
+        if self.frames > MAX_FRAMES:
+            raise CausticsError(f"frames {self.frames} is out of range: use 2 to "
+                                f"{MAX_FRAMES} frames per loop (a bake writes 17 maps "
+                                "per frame)")
         _check_int("seed", self.seed, 0, "use a non-negative integer")
-        for name in ("tile_size", "depth"):
+        check_seed("seed", self.seed)
+        for name, (low, high, why) in SURFACE_LIMITS.items():
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not math.isfinite(value) or value <= 0:
                 raise CausticsError(f"{name} {value!r} must be a finite number > 0 (metres)")
+            if not low <= value <= high:
+                raise CausticsError(f"{name} {value:g} m is out of range: use {low:g} to "
+                                    f"{high:g} m ({why})")
         if not isinstance(self.water, WaterParams):
             raise CausticsError("water must be a WaterParams")
+        self._check_band()
+        check_memory(f"a surface of {self.tile_res}^2 cells with kernel half-width {k} "
+                     f"and up to {harmonics_bound(self.water, self.geometry)} harmonics",
+                     self.memory_estimate(), "lower --tile-res or --kernel (or --frames "
+                     "or --loop-seconds, which set how many harmonics are kept)")
+
+    def _check_band(self) -> None:
+        """The wave band against the sampling: at least two samples per shortest wave,
+        and no wave longer than the kernel's spectral grid holds."""
+        dx, water = self.tile_size / self.tile_res, self.water
+        if water.min_wavelength <= 2 * dx:
+            raise CausticsError(f"min_wavelength {water.min_wavelength:g} m is below 2 "
+                                f"samples (dx = {dx:.4g} m): raise it above {2 * dx:.4g} "
+                                "or raise tile_res")
+        longest = longest_wave(self.geometry)
+        if water.max_wavelength > longest:
+            raise CausticsError(f"max_wavelength {water.max_wavelength:g} m is longer than "
+                                f"the {longest:.4g} m the kernel's spectral grid holds "
+                                f"(tile_size {self.tile_size:g} m, kernel half-width "
+                                f"{self.kernel_half_width}): use at most {longest:.4g} m")
+
+    def memory_estimate(self) -> int:
+        """Peak bytes of synthesising these tiles (:mod:`caustics.water`'s estimates):
+        building a kernel (one derivative order at a time, so the curvature kernels of
+        amplitude "auto" cost no more), one tile's operator call, and the tile spectra
+        that the border profiles and a bake keep."""
+        geometry, n = self.geometry, self.tile_res + 1
+        held = 4 * 48 * harmonics_bound(self.water, geometry) * n * n
+        return max(kernel_bytes(self.water, geometry),
+                   operator_bytes(self.water, geometry, n, n)) + held
 
     @property
     def geometry(self) -> KernelGeometry:
@@ -89,11 +155,32 @@ class SurfaceParams:
     def focused_amplitude(self, focus_gain: float) -> float:
         """RMS height in metres; "auto" puts the median first focus at ``depth`` for a
         light that focuses ``focus_gain`` times as strongly as a vertical sun
-        (:func:`caustics.optics.focusing_gain`)."""
-        if self.water.amplitude == "auto":
-            return amplitude_for_focus(hessian_covariance(self.water, self.geometry),
-                                       float(self.depth) * float(focus_gain))
-        return float(self.water.amplitude)
+        (:func:`caustics.optics.focusing_gain`).
+
+        CausticsError if the waves would be steeper than water gets: an RMS slope
+        above :data:`caustics.water.MAX_RMS_SLOPE`, or an RMS height above
+        max_wavelength/20 (Stokes' limit, see :class:`~caustics.water.WaterParams`).
+        """
+        auto = self.water.amplitude == "auto"
+        if auto:
+            metres = amplitude_for_focus(hessian_covariance(self.water, self.geometry),
+                                         float(self.depth) * float(focus_gain))
+        else:
+            metres = float(self.water.amplitude)
+        per_metre = rms_slope_per_metre(self.water, self.geometry)
+        highest = min(MAX_RMS_SLOPE / per_metre if per_metre > 0 else math.inf,
+                      self.water.max_wavelength / 20)
+        if metres > highest:
+            why = (f"RMS height {metres * 1000:.3g} mm and RMS slope {metres * per_metre:.2f}"
+                   f": water breaks beyond {highest * 1000:.3g} mm and slope {MAX_RMS_SLOPE}")
+            if auto:  # its height goes as 1 / depth
+                raise CausticsError(
+                    f"depth {self.depth:g} m is too shallow for amplitude auto: focusing "
+                    f"the light there needs {why}; use --depth {self.depth * metres / highest:.3g}"
+                    " or more, or give --amplitude in metres")
+            raise CausticsError(f"amplitude {metres:g} m is too steep for these waves ({why}):"
+                                f" use --amplitude {highest:.3g} or less")
+        return metres
 
     def focused(self, focus_gain: float) -> SurfaceParams:
         """These parameters with amplitude "auto" fixed in metres for ``focus_gain``:
@@ -144,22 +231,25 @@ class SurfaceTiles:
 
 
 class SurfaceSynthesizer:
-    """Builds one tile at a time (for streaming); border profiles are shared.
+    """Builds one tile variant at a time (for streaming); border profiles are shared.
 
-    ``partition`` is the Ammann tile set's noise partition for these sizes and
-    seed, with the operator's noise layers (two per kept temporal harmonic).
+    ``partition`` is the noise partition of the tile variants of the
+    ``corners`` scheme (:mod:`caustics.variants`) for these sizes and seed, with
+    the operator's noise layers (two per kept temporal harmonic).  A tile index
+    here is a variant id; :attr:`variants` says which Ammann tile each is.
     """
 
     def __init__(self, params: SurfaceParams, offset: float = 0.0) -> None:
         self.params = params
         kernel = build_kernel(params.water, params.geometry, params.amplitude)
         self.operator = KernelOperator(kernel, FIRST_ORDER, offset)
+        self.variants = variant_set(params.corners)
         self.partition = NoisePartition(params.tile_res, int(params.kernel_half_width),
-                                        self.operator.layers, params.seed)
+                                        self.operator.layers, params.seed, self.variants)
         self._builder = TileBuilder(self.operator, self.partition)
 
     def spectrum(self, index: int) -> FieldSpectrum:
-        """Tile ``index`` as spectra: ``.frame(f)`` gives {"height" (m), "grad_x",
+        """Variant ``index`` as spectra: ``.frame(f)`` gives {"height" (m), "grad_x",
         "grad_y"} float64 ``(N+1, N+1)``; memory independent of the frame count."""
         return self.operator.field(self._builder.tile(index))
 
@@ -170,8 +260,8 @@ class SurfaceSynthesizer:
 
 def synthesize_tiles(params: SurfaceParams, progress: ProgressFn | None = None,
                      offset: float = 0.0) -> SurfaceTiles:
-    """All 17 tiles (16 Ammann + the periodic one); ``offset`` shifts time by that
-    many frames (T loops back to 0)."""
+    """Every tile variant (of the 16 Ammann tiles and the periodic one); ``offset``
+    shifts time by that many frames (T loops back to 0)."""
     synth = SurfaceSynthesizer(params, offset)
     count = synth.partition.n_tiles
     shape = (count, params.frames, params.tile_res + 1, params.tile_res + 1)
@@ -187,8 +277,8 @@ def synthesize_tiles(params: SurfaceParams, progress: ProgressFn | None = None,
 
 
 def synthesize_global(params: SurfaceParams, tiles_array: np.ndarray) -> dict[str, np.ndarray]:
-    """The operator on the whole tiling's noise (test path): float64
-    ``(T, H*N+1, W*N+1)`` per name; equals the assembled tiles to rounding."""
+    """The operator on the whole noise of a tiling of variant ids (test path):
+    float64 ``(T, H*N+1, W*N+1)`` per name; equals the assembled tiles to rounding."""
     synth = SurfaceSynthesizer(params)
     return synth.operator.field(synth.operator(synth.partition.global_noise(tiles_array))
                                 ).series()
@@ -255,12 +345,13 @@ def export_surface(params: SurfaceParams, out_dir: str | Path,
                 names = {q: surface_format.map_name(q, t, f) for q in ("height", "normal")}
                 surface_format.write_frame(out, names, spectrum.frame(f))
                 for quantity, name in names.items():
-                    files.append({"file": name, "quantity": quantity, "tile": t, "frame": f,
+                    files.append({"file": name, "quantity": quantity, "variant": t,
+                                  "tile": int(synth.variants.tile_table[t]), "frame": f,
                                   "time_s": f * params.water.loop_seconds / frames,
                                   "rect": rect, "resolution": [n + 1, n + 1]})
                 if progress:
                     progress(t * frames + f + 1, count * frames, "surface maps")
         doc = {**params.to_dict(), "focus_gain": focus_gain,
                "amplitude_m": params.focused_amplitude(focus_gain)}
-        surface_format.write_surface_manifest(out, doc, count, frames, files)
+        surface_format.write_surface_manifest(out, doc, synth.variants, frames, files)
     return Path(out_dir) / formats.MANIFEST

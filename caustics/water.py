@@ -51,7 +51,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -92,26 +92,53 @@ class WaterParams:
     peak_enhancement: float = 3.3
 
     def __post_init__(self) -> None:
-        if self.model not in MODELS:
+        if not isinstance(self.model, str) or self.model not in MODELS:
             raise CausticsError(f"unknown water model {self.model!r}: use one of "
                                 f"{', '.join(MODELS)}")
-        if self.spectrum not in SPECTRA:
+        if not isinstance(self.spectrum, str) or self.spectrum not in SPECTRA:
             raise CausticsError(f"unknown spectrum {self.spectrum!r}: use one of "
                                 f"{', '.join(SPECTRA)}")
-        for name in ("wind_speed", "min_wavelength", "max_wavelength", "loop_seconds"):
-            _check_positive(name, getattr(self, name))
+        for name in ("min_wavelength", "max_wavelength"):
+            _check_positive(name, getattr(self, name), "metres")
         _check_positive("fetch", self.fetch, "metres of open water upwind")
         _check_positive("peak_enhancement", self.peak_enhancement, "gamma >= 1")
         if self.peak_enhancement < 1:
             raise CausticsError(f"peak_enhancement {self.peak_enhancement} must be >= 1: "
                                 "1 is Pierson-Moskowitz, 3.3 the JONSWAP mean")
-        if not math.isfinite(self.wind_dir):
-            raise CausticsError(f"wind_dir {self.wind_dir} is not finite: give radians")
+        for name, (low, high, why) in LIMITS.items():
+            _check_range(name, getattr(self, name), low, high, why)
+        if not isinstance(self.wind_dir, (int, float)) or isinstance(self.wind_dir, bool) \
+                or not math.isfinite(self.wind_dir):
+            raise CausticsError(f"wind_dir {self.wind_dir!r} is not a finite number: give "
+                                "radians counter-clockwise from east")
+        if abs(self.wind_dir) > 2 * math.pi:  # one turn either way is kept as given
+            object.__setattr__(self, "wind_dir", self.wind_dir % (2 * math.pi))
         if self.amplitude != "auto":
             _check_positive("amplitude", self.amplitude, "metres or 'auto'")
+            # Stokes' limit: no water wave is steeper than H/lambda = 1/7, so the RMS
+            # height of a sea whose longest wave is lambda stays below lambda/20.
+            if self.amplitude > self.max_wavelength / 20:
+                raise CausticsError(
+                    f"amplitude {self.amplitude:g} m is too high for waves up to "
+                    f"max_wavelength {self.max_wavelength:g} m: no wave is steeper than "
+                    f"height/length 1/7, so the RMS height must stay below "
+                    f"{self.max_wavelength / 20:.3g} m; lower --amplitude or use auto")
         if self.max_wavelength <= self.min_wavelength:
             raise CausticsError(f"max_wavelength {self.max_wavelength} must exceed "
                                 f"min_wavelength {self.min_wavelength}")
+
+
+# Plausible ranges (low, high, why) of the water's scalar quantities.
+LIMITS: dict[str, tuple[float, float, str]] = {
+    "wind_speed": (0.1, 50.0, "m/s: calmer air raises no wind waves, and 50 m/s is beyond "
+                   "the strongest sustained hurricane winds"),
+    "loop_seconds": (0.1, 3600.0, "seconds: shorter than the period of a 2 cm wave, or "
+                     "longer than an hour, which no texture loop needs"),
+    "fetch": (1.0, 1e6, "metres: JONSWAP's fetch laws hold from metres to 1000 km of "
+              "open water"),
+    "peak_enhancement": (1.0, 10.0, "(gamma): 1 is Pierson-Moskowitz, 3.3 the JONSWAP "
+                         "mean, and measured seas stay below 7"),
+}
 
 
 def _check_positive(name: str, value: object, unit: str = "a positive number") -> None:
@@ -119,6 +146,16 @@ def _check_positive(name: str, value: object, unit: str = "a positive number") -
         raise CausticsError(f"{name} {value!r} is not a number: give {unit}")
     if not math.isfinite(value) or value <= 0:
         raise CausticsError(f"{name} {value} must be finite and > 0: give {unit}")
+
+
+def _check_range(name: str, value: object, low: float, high: float, why: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value):
+        raise CausticsError(f"{name} {value!r} is not a finite number: use {low:g} to "
+                            f"{high:g} {why}")
+    if not low <= value <= high:
+        raise CausticsError(f"{name} {value:g} is out of range: use {low:g} to {high:g} "
+                            f"{why}")
 
 
 @dataclass(frozen=True)
@@ -272,13 +309,56 @@ def band_components(params: WaterParams, geometry: KernelGeometry
     m = harmonic_of(k, params.loop_seconds)
     keep = ((wavelength >= params.min_wavelength) & (wavelength <= params.max_wavelength)
             & (m <= frames // 2))
-    amp = np.sqrt(SPECTRA[params.spectrum](kx, ky, params))
-    keep &= amp > 0
     if not keep.any():
         raise CausticsError(f"no wave fits {frames} frames per {params.loop_seconds} s loop "
                             f"between {params.min_wavelength} and {params.max_wavelength} m: "
                             "add frames or raise min_wavelength")
+    with np.errstate(over="ignore", under="ignore", divide="ignore", invalid="ignore"):
+        amp = np.sqrt(SPECTRA[params.spectrum](kx, ky, params))
+    keep &= np.isfinite(amp) & (amp > 0)
+    if not keep.any():
+        raise CausticsError(f"a {params.wind_speed:g} m/s wind raises no waves between "
+                            f"{params.min_wavelength} and {params.max_wavelength} m "
+                            f"({params.spectrum} spectrum): raise --wind-speed or choose "
+                            "shorter wavelengths")
     return kx[keep], ky[keep], amp[keep], m[keep]
+
+
+def longest_wave(geometry: KernelGeometry) -> float:
+    """The longest wavelength (m) the kernel's periodic spectral grid holds."""
+    return _grid_size(geometry.half_width) * geometry.spacing
+
+
+def harmonics_bound(params: WaterParams, geometry: KernelGeometry) -> int:
+    """At most how many temporal harmonics the band keeps (without building its grid):
+    the loop harmonics between the band's longest and shortest waves, and at most
+    the T/2 the frames can show."""
+    longest = min(params.max_wavelength, longest_wave(geometry))
+    lowest, highest = harmonic_of(np.array([2 * np.pi / longest,
+                                            2 * np.pi / params.min_wavelength]),
+                                  params.loop_seconds)
+    return int(max(1, min(geometry.frames // 2, highest) - lowest + 1))
+
+
+def kernel_bytes(params: WaterParams, geometry: KernelGeometry) -> int:
+    """Peak bytes of building a kernel: the band's wavenumber grid (about ten float64
+    arrays of M^2) and, per derivative order, the complex spectra and their inverse
+    FFT of every kept harmonic (four M^2 complex arrays each); M = the kernel grid."""
+    grid = _grid_size(geometry.half_width) ** 2
+    return 80 * grid + 64 * harmonics_bound(params, geometry) * grid
+
+
+def operator_bytes(params: WaterParams, geometry: KernelGeometry, rows: int, cols: int
+                   ) -> int:
+    """Peak bytes of one :class:`KernelOperator` call on a ``rows`` x ``cols`` vertex
+    grid, with its outputs: the noise layers, their temporal spectra, the cached
+    kernel FFTs of the three outputs, one convolution's temporaries and the cropped
+    outputs, per kept harmonic."""
+    k = geometry.half_width
+    padded = (rows + 2 * k) * (cols + 2 * k)
+    fast = _fast_length(rows + 2 * k) * _fast_length(cols + 2 * k)
+    harmonics = harmonics_bound(params, geometry)
+    return harmonics * (32 * padded + 96 * fast + 48 * rows * cols)
 
 
 def _patterns(params: WaterParams, geometry: KernelGeometry, orders: tuple[str, ...]
@@ -348,13 +428,51 @@ def build_kernel(params: WaterParams, geometry: KernelGeometry, amplitude: float
     ``second`` adds the curvature kernels hxx, hyy, hxy.
     """
     _check_positive("amplitude", amplitude, "metres")
-    orders = ("", "x", "y") + (("xx", "yy", "xy") if second else ())
-    harmonics, c = _patterns(params, geometry, orders)
-    coeffs = _windowed(c, window(geometry), second)
-    kernel = SpaceTimeKernel(geometry, harmonics, coeffs)
+    kernel = (_raw_kernel(params, geometry, second) if second
+              else _raw_first_order(_shape_of(params), geometry))
     # Expected variance = sum over space and time of g^2 (unit white noise).
     scale = amplitude / math.sqrt(space_time_inner(kernel, "height", "height"))
-    return SpaceTimeKernel(geometry, harmonics, {n: v * scale for n, v in coeffs.items()})
+    return SpaceTimeKernel(geometry, kernel.harmonics,
+                           {n: v * scale for n, v in kernel.coeffs.items()})
+
+
+def _raw_kernel(params: WaterParams, geometry: KernelGeometry, second: bool
+                ) -> SpaceTimeKernel:
+    """The windowed kernel before it is scaled to an amplitude."""
+    orders = ("", "x", "y") + (("xx", "yy", "xy") if second else ())
+    harmonics, c = _patterns(params, geometry, orders)
+    return SpaceTimeKernel(geometry, harmonics, _windowed(c, window(geometry), second))
+
+
+def _shape_of(params: WaterParams) -> WaterParams:
+    """``params`` with the amplitude, which only scales a kernel, left out of the key."""
+    return params if params.amplitude == "auto" else replace(params, amplitude="auto")
+
+
+@lru_cache(maxsize=4)
+def _raw_first_order(params: WaterParams, geometry: KernelGeometry) -> SpaceTimeKernel:
+    """:func:`_raw_kernel` of the first order, cached: the slope check of
+    :func:`rms_slope_per_metre` and the synthesiser then build it once.  Read-only."""
+    kernel = _raw_kernel(params, geometry, False)
+    for values in kernel.coeffs.values():
+        values.setflags(write=False)
+    return kernel
+
+
+def rms_slope_per_metre(params: WaterParams, geometry: KernelGeometry) -> float:
+    """The field's RMS slope |grad h| per metre of RMS height (1/m): the amplitude at
+    which the water gets as steep as it may is MAX_RMS_SLOPE / this."""
+    kernel = _raw_first_order(_shape_of(params), geometry)
+    height = space_time_inner(kernel, "height", "height")
+    slope = space_time_inner(kernel, "grad_x", "grad_x") + space_time_inner(
+        kernel, "grad_y", "grad_y")
+    return math.sqrt(slope / height)
+
+
+# Steeper than any water, as an RMS slope: Cox & Munk (1954) measured about 0.3 under
+# a 20 m/s wind, and a Stokes wave breaks where its slope reaches 0.58 (30 degrees),
+# which a random sea with RMS slope 0.5 (27 degrees) passes everywhere.
+MAX_RMS_SLOPE = 0.5
 
 
 def space_time_inner(kernel: SpaceTimeKernel, a: str, b: str) -> float:

@@ -1,12 +1,14 @@
 """Golden images: stored references in assets/golden and the comparison that checks them.
 
 Regenerate (only after a deliberate change of the model, and say why in the
-commit):  .venv/bin/python -m tests.golden
+commit):  .venv/bin/python -m tests.golden [SCHEME ...]   (default: star)
 """
 
 from __future__ import annotations
 
+import sys
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -26,11 +28,18 @@ SMALL_BAKE = BakeParams(
                           water=WaterParams(amplitude=0.004, min_wavelength=0.1,
                                             max_wavelength=0.45, loop_seconds=1.0)),
     map_res=32)
-GOLDEN_MAPS = ((5, 1), (16, 4))  # (tile, frame): an Ammann tile and the periodic one
+# The same bake with the paper's one shared corner block: its golden maps date from
+# before tile variants existed, so they show that scheme is unchanged.
+SMALL_SHARED = replace(SMALL_BAKE, surface=replace(SMALL_BAKE.surface, corners="shared"))
+# (scheme, variant, frame): Ammann tile 5 and the periodic tile in both schemes.
+GOLDEN_MAPS = (("shared", 5, 1), ("shared", 16, 4), ("star", 20, 1), ("star", 72, 4))
+GOLDEN_BAKES = {"shared": SMALL_SHARED, "star": SMALL_BAKE}
 
 
-def golden_path(tile: int, frame: int) -> Path:
-    return GOLDEN / f"bake_small_t{tile:02d}.{frame:04d}.exr"
+def golden_path(scheme: str, variant: int, frame: int) -> Path:
+    if scheme == "shared":
+        return GOLDEN / f"bake_small_t{variant:02d}.{frame:04d}.exr"
+    return GOLDEN / f"bake_{scheme}_v{variant:03d}.{frame:04d}.exr"
 
 
 def compare(actual: np.ndarray, golden: Path, rel_l1: float, rel_max: float) -> None:
@@ -55,16 +64,16 @@ def compare(actual: np.ndarray, golden: Path, rel_l1: float, rel_max: float) -> 
                          + ", ".join(map(str, paths)))
 
 
-def regenerate() -> None:
-    """Bake SMALL_BAKE and store the golden maps."""
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp)
-        manifest = bake(create_context(), SMALL_BAKE, out)
-        for tile, frame in GOLDEN_MAPS:
-            record = next(r for r in manifest.maps if (r.tile, r.frame) == (tile, frame))
-            exr.write_exr(golden_path(tile, frame), {"Y": read_map(out, record, ("Y",))})
-            print(golden_path(tile, frame))
+def regenerate(schemes: tuple[str, ...] = ("star",)) -> None:
+    """Bake the small bakes of ``schemes`` and store their golden maps."""
+    for scheme in schemes:
+        with tempfile.TemporaryDirectory() as tmp:
+            manifest = bake(create_context(), GOLDEN_BAKES[scheme], Path(tmp))
+            for key in (k for k in GOLDEN_MAPS if k[0] == scheme):
+                record = next(r for r in manifest.maps if (r.variant, r.frame) == key[1:])
+                exr.write_exr(golden_path(*key), {"Y": read_map(Path(tmp), record, ("Y",))})
+                print(golden_path(*key))
 
 
 if __name__ == "__main__":
-    regenerate()
+    regenerate(tuple(sys.argv[1:]) or ("star",))

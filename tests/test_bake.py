@@ -18,7 +18,7 @@ import pytest
 
 from caustics import exr, formats
 from caustics.atomic import staging_path
-from caustics.bake import BAKED_TILES, BakeParams, bake
+from caustics.bake import BakeParams, bake
 from caustics.cli import main
 from caustics.errors import CausticsError
 from caustics.formats.bake import read_map
@@ -26,7 +26,7 @@ from caustics.reference import reference_map
 from caustics.surface import SurfaceSynthesizer
 
 from .conftest import run_caustics
-from .golden import GOLDEN_MAPS, SMALL_BAKE, compare, golden_path
+from .golden import GOLDEN_MAPS, SMALL_BAKE, SMALL_SHARED, compare, golden_path
 
 
 @pytest.fixture(scope="module")
@@ -36,13 +36,13 @@ def small(gl, tmp_path_factory):
 
 
 def _record(manifest, tile, frame):
-    return next(r for r in manifest.maps if (r.tile, r.frame) == (tile, frame))
+    return next(r for r in manifest.maps if (r.variant, r.frame) == (tile, frame))
 
 
 def test_every_tile_and_frame_is_written(small):
     out, manifest = small
     frames = SMALL_BAKE.surface.frames
-    assert len(manifest.maps) == len(BAKED_TILES) * frames
+    assert len(manifest.maps) == len(SMALL_BAKE.tiles) * frames
     for rec in manifest.maps:
         image = read_map(out, rec, ("Y",))
         assert image.shape == (rec.pixels[1], rec.pixels[0])
@@ -85,12 +85,18 @@ def test_gl_map_matches_cpu_reference(small):
         assert rel_l1 <= 1e-4, "same model, exact coverage: only float32 rounding differs"
 
 
-@pytest.mark.parametrize("tile,frame", GOLDEN_MAPS)
-def test_golden_maps(small, tile, frame):
+@pytest.fixture(scope="module")
+def small_shared(gl, tmp_path_factory):
+    out = tmp_path_factory.mktemp("shared")
+    return out, bake(gl, SMALL_SHARED, out)
+
+
+@pytest.mark.parametrize("key", GOLDEN_MAPS, ids=lambda k: "-".join(map(str, k)))
+def test_golden_maps(small, small_shared, key):
     """Guards the whole chain (noise, kernel, optics, coverage) against unintended
     change; the tolerance admits float32 rounding of another GL driver or BLAS."""
-    out, manifest = small
-    compare(read_map(out, _record(manifest, tile, frame), ("Y",)), golden_path(tile, frame),
+    out, manifest = small if key[0] == "star" else small_shared
+    compare(read_map(out, _record(manifest, *key[1:]), ("Y",)), golden_path(*key),
             rel_l1=1e-4, rel_max=1e-3)
 
 
@@ -247,7 +253,7 @@ def test_ctrl_c_on_the_cli_leaves_no_partial_file(tmp_path):
     done = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     manifest = formats.read_manifest(out, formats.BAKE, "")
-    assert len(manifest["maps"]) == len(BAKED_TILES) * 64
+    assert len(manifest["maps"]) == len(SMALL_BAKE.tiles) * 64
 
 
 @pytest.mark.parametrize("damage", ["header cut", "truncated", "bit flip"])

@@ -7,6 +7,7 @@ from caustics import tiling
 from caustics.errors import CausticsError
 from caustics.noise import NoisePartition, TileBuilder, assemble, build_tiles
 from caustics.tiling import EAST, NORTH, SOUTH, WEST
+from caustics.variants import variant_set
 
 N, K, L = 12, 2, 3  # L noise layers
 
@@ -25,38 +26,62 @@ def local_op(noise):
     return {"acc": acc, "peak": peak}
 
 
-@pytest.fixture(scope="module")
-def part():
-    return NoisePartition(N, K, L, seed=7)
+@pytest.fixture(scope="module", params=["shared", "star"])
+def part(request):
+    return NoisePartition(N, K, L, seed=7, variants=variant_set(request.param))
 
 
-def test_tile_noise_is_made_of_shared_blocks(part):
-    w = 2 * K + 1
-    noise = part.tile_noise(5)
-    west, north, east, south = part.edges[5]
+def variant_tiling(part, width, height, seed):
+    """A tiling of the partition's variant ids, from an aperiodic window with margin."""
+    return part.variants.assign(tiling.aperiodic(width + 2, height + 2, seed=seed))
+
+
+def test_tile_noise_is_made_of_its_blocks(part):
+    w, v = 2 * K + 1, part.n_tiles // 2
+    noise = part.tile_noise(v)
+    west, north, east, south = part.variants.edge_keys(v)
+    nw, ne, se, sw = part.variants.corner_table[v]
     assert noise.shape == (L, N + 2 * K + 1, N + 2 * K + 1)
-    for rows in (slice(0, w), slice(N, N + w)):
-        for cols in (slice(0, w), slice(N, N + w)):
-            assert np.array_equal(noise[:, rows, cols], part.corner())
-    assert np.array_equal(noise[:, w:N, :w], part.vertical(west))
-    assert np.array_equal(noise[:, w:N, N:], part.vertical(east))
-    assert np.array_equal(noise[:, :w, w:N], part.horizontal(north))
-    assert np.array_equal(noise[:, N:, w:N], part.horizontal(south))
-    assert np.array_equal(noise[:, w:N, w:N], part.centre(5))
+    for rows, cols, corner in ((slice(0, w), slice(0, w), nw), (slice(0, w), slice(N, N + w), ne),
+                               (slice(N, N + w), slice(N, N + w), se),
+                               (slice(N, N + w), slice(0, w), sw)):
+        assert np.array_equal(noise[:, rows, cols], part.corner(corner))
+    assert np.array_equal(noise[:, w:N, :w], part.edge(west))
+    assert np.array_equal(noise[:, w:N, N:], part.edge(east))
+    assert np.array_equal(noise[:, :w, w:N], part.edge(north))
+    assert np.array_equal(noise[:, N:, w:N], part.edge(south))
+    assert np.array_equal(noise[:, w:N, w:N], part.centre(v))
 
 
 def test_blocks_are_independent_and_deterministic(part):
-    again = NoisePartition(N, K, L, seed=7)
-    other = NoisePartition(N, K, L, seed=8)
+    again = NoisePartition(N, K, L, seed=7, variants=part.variants)
+    other = NoisePartition(N, K, L, seed=8, variants=part.variants)
     assert np.array_equal(part.tile_noise(3), again.tile_noise(3))
     assert not np.array_equal(part.tile_noise(3), other.tile_noise(3))
     # Vertical and horizontal blocks of one colour are different noise, not a transpose.
-    assert not np.allclose(part.vertical(2), part.horizontal(2).transpose(0, 2, 1))
-    assert not np.array_equal(part.centre(0)[:, :3], part.centre(1)[:, :3])
+    vertical = next(e for e in part.variants.edges if e[0] == "vertical" and e[1] == 2)
+    horizontal = next(e for e in part.variants.edges if e[0] == "horizontal" and e[1] == 2)
+    assert not np.allclose(part.edge(vertical), part.edge(horizontal).transpose(0, 2, 1))
+    first, other = 0, int(np.argmax(part.variants.tile_table != part.variants.tile_table[0]))
+    assert not np.array_equal(part.centre(first)[:, :3], part.centre(other)[:, :3])
+
+
+def test_the_paper_scheme_has_one_corner_and_the_variants_many():
+    shared = NoisePartition(N, K, L, seed=7)
+    star = NoisePartition(N, K, L, seed=7, variants=variant_set("star"))
+    assert len(shared.variants.corners) == 1
+    blocks = [star.corner(c) for c in range(len(star.variants.corners))]
+    assert len({b.tobytes() for b in blocks}) == len(blocks) > 30
+    # Variants of one Ammann tile share its centre, and only differ near their border.
+    same_tile = np.flatnonzero(star.variants.tile_table == 3)
+    assert len(same_tile) > 1
+    a, b = (star.tile_noise(int(v)) for v in same_tile[:2])
+    w = 2 * K + 1
+    assert np.array_equal(a[:, w:N, w:N], b[:, w:N, w:N]) and not np.array_equal(a, b)
 
 
 def test_global_noise_overlaps_agree_and_contain_every_tile(part):
-    tiles = tiling.aperiodic(4, 3, seed=2)
+    tiles = variant_tiling(part, 4, 3, seed=2)
     noise = part.global_noise(tiles)  # raises if any overlap disagreed
     size = part.size
     assert noise.shape == (L, 3 * N + 2 * K + 1, 4 * N + 2 * K + 1)
@@ -66,30 +91,33 @@ def test_global_noise_overlaps_agree_and_contain_every_tile(part):
             assert np.array_equal(view, part.tile_noise(int(tiles[r, c])))
 
 
-def test_global_noise_refuses_an_invalid_tiling(part):
-    bad = np.array([[0, 0]])  # tile 0 east (1) != tile 0 west (0)
-    with pytest.raises(CausticsError, match="edge-valid"):
-        part.global_noise(bad)
+def test_global_noise_refuses_an_inconsistent_tiling(part):
+    # Two variants whose shared edge differs: the first's east is not the second's west.
+    east = {v: part.variants.edge_keys(v)[2] for v in range(part.n_tiles)}
+    a, b = next((a, b) for a in range(part.n_tiles) for b in range(part.n_tiles)
+                if part.variants.edge_keys(b)[0][1:2] != east[a][1:2])
+    with pytest.raises(CausticsError, match="not consistent"):
+        part.global_noise(np.array([[a, b]]))
 
 
 def test_generic_builder_matching_edges_are_identical(part):
     tiles = build_tiles(local_op, part)
-    edges = np.array(part.edges)
+    keys = [part.variants.edge_keys(v) for v in range(part.n_tiles)]
     pairs = 0
     for a in range(part.n_tiles):
         for b in range(part.n_tiles):
             for name in ("acc", "peak"):
-                if edges[a, EAST] == edges[b, WEST]:
+                if keys[a][EAST] == keys[b][WEST]:
                     assert np.array_equal(tiles[a][name][:, :, N], tiles[b][name][:, :, 0])
                     pairs += 1
-                if edges[a, SOUTH] == edges[b, NORTH]:
+                if keys[a][SOUTH] == keys[b][NORTH]:
                     assert np.array_equal(tiles[a][name][:, N, :], tiles[b][name][:, 0, :])
                     pairs += 1
     assert pairs > 50
 
 
 def test_generic_builder_assembly_equals_global_operator(part):
-    tiles = tiling.aperiodic(5, 4, seed=3)
+    tiles = variant_tiling(part, 5, 4, seed=3)
     built = build_tiles(local_op, part)
     whole = local_op(part.global_noise(tiles))
     for name in ("acc", "peak"):
@@ -116,4 +144,4 @@ def test_bad_partition_sizes(n, k, match):
 
 def test_bad_tile_index(part):
     with pytest.raises(CausticsError, match="out of range"):
-        part.tile_noise(17)
+        part.tile_noise(part.n_tiles)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -16,8 +17,9 @@ from caustics.bake_dir import load_bake, parse_frames
 from caustics.errors import CausticsError
 from caustics.formats import pool as pool_format
 from caustics.formats.bake import map_name
-from caustics.pool import PoolOptions, make_pool
+from caustics.pool import PoolOptions, lay_cells, make_pool
 from caustics.surface import SurfaceParams, SurfaceSynthesizer
+from caustics.variants import variant_set
 from caustics.water import WaterParams
 
 TILE_PX = 32     # map_res: floor pixels per tile
@@ -113,7 +115,7 @@ def test_composite_sums_the_placed_maps_and_accounts_for_lost_light(pools, baked
     """The GL sum equals an independent numpy placement of the maps, and the floor's
     light = light of the used maps - light outside the floor (the recorded loss)."""
     folder, manifest = pools["composite"]
-    source, tiles = load_bake(baked), np.array(manifest["tiling"])
+    source, tiles = load_bake(baked), np.array(manifest["variants"])
     p2 = source.params.pixel_size ** 2
     for record in manifest["files"]:
         frame = record["frame"]
@@ -198,7 +200,7 @@ def test_rgb_bake_composites_every_channel(gl, tmp_path):
                                                                     preview=False))
     planes = exr.read_exr(tmp_path / "pool" / pool_format.floor_name(1, "exr"),
                           expect=("R", "G", "B"))[0]
-    tiles = np.array(manifest["tiling"])
+    tiles = np.array(manifest["variants"])
     for k, name in enumerate("RGB"):
         pad = 4 * TILE_PX
         canvas = np.zeros((2 * TILE_PX + 2 * pad, 3 * TILE_PX + 2 * pad))
@@ -224,6 +226,9 @@ def test_cli_writes_floor_surface_preview_and_manifest(baked, tmp_path, capsys):
     assert manifest["frames"] == list(range(FRAMES)) and manifest["world_size"] == [3.0, 2.0]
     assert np.array(manifest["tiling"]).shape == (2, 3)
     assert tiling.mismatches(np.array(manifest["tiling"])) == []
+    variants = load_bake(baked).variants
+    assert [[int(variants.tile_table[v]) for v in row] for row in manifest["variants"]] \
+        == manifest["tiling"], "each cell's variant is a variant of its Ammann tile"
     assert manifest["bake"]["params_hash"] == BakeParams.from_dict(
         manifest["bake"]["params"]).digest()
     for record in manifest["files"]:
@@ -245,7 +250,7 @@ def test_surface_export_is_the_pool_of_surface_tiles(gl, baked, tmp_path):
     source = load_bake(baked)
     manifest = make_pool(gl, source, tmp_path, PoolOptions(size=(3, 2), seed=4, frames=[2, 5],
                                                             preview=False))
-    tiles, n = np.array(manifest["tiling"]), TILE_RES
+    tiles, n = np.array(manifest["variants"]), TILE_RES
     synth = SurfaceSynthesizer(source.params.rendered_surface)
     for frame in (2, 5):
         names = pool_format.surface_names(frame)
@@ -306,10 +311,16 @@ def _manifest_edit(**changes):
     return edit
 
 
+def _used_variant() -> int:
+    """A tile variant the 4x3 pool of seed 0 uses (its north-west cell)."""
+    _, cells = lay_cells(PoolOptions(size=(4, 3)), variant_set(small_params().surface.corners))
+    return int(cells[0, 0])
+
+
 def _rewrite_map(transform):
     """Replace a map of a tile the pool uses (4x3, seed 0, frame 0) with a transformed one."""
     def edit(folder: Path) -> None:
-        name = map_name(int(tiling.aperiodic(4, 3, 0)[0, 0]), 0)
+        name = map_name(_used_variant(), 0)
         planes, attrs = exr.read_exr(folder / name)
         channels, attributes = transform({"Y": planes["Y"]}, attrs)
         exr.write_exr(folder / name, channels, attributes=attributes)
@@ -319,7 +330,7 @@ def _rewrite_map(transform):
 def _edit_record(folder: Path) -> None:
     """Move one used map by a pixel in the manifest only (its header keeps the truth)."""
     doc = json.loads((folder / "manifest.json").read_text())
-    name = map_name(int(tiling.aperiodic(4, 3, 0)[0, 0]), 0)
+    name = map_name(_used_variant(), 0)
     record = next(r for r in doc["maps"] if r["file"] == name)
     record["offset_px"][0] += 1
     (folder / "manifest.json").write_text(json.dumps(doc))
@@ -337,6 +348,8 @@ BAD_BAKES = {
                          "corrupt"),
     "other tool": (_manifest_edit(kind="caustics-surface"), "not a caustics-bake"),
     "other version": (_manifest_edit(version=1), "version 1"),
+    "previous format": (_manifest_edit(version=2),
+                        "format version 2, but this caustics reads version 3"),
     "partial": (lambda folder: (folder / map_name(16, 3)).unlink(),
                 "re-run caustics bake"),
     "other params": (_rewrite_map(lambda ch, a: (ch, {**a, "caustics:params": "0" * 16})),
@@ -372,3 +385,33 @@ def test_frames_out_of_range_through_the_cli(baked, tmp_path, capsys):
                      str(out), "--quiet"]) == 2
     assert f"the bake has {FRAMES} frames" in capsys.readouterr().err
     assert not out.exists()
+
+
+# --- the corner problem ---------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def baked_shared(gl, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("shared")
+    params = small_params()
+    bake(gl, replace(params, surface=replace(params.surface, corners="shared")), out)
+    return out
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_tile_variants_end_the_corner_lattice(gl, baked, baked_shared, tmp_path, seed):
+    """With a corner block per vertex star, floor patches at tile corners and edge
+    midpoints repeat no more than patches inside tiles (within 1.5x, the issue's
+    bound); with the paper's one shared corner block the corners repeat (the measure
+    is alive).  Repetition at a lag of one tile falls too."""
+    options = PoolOptions(size=(16, 12), seed=seed, frames=[0, 8, 16], preview=False,
+                          surface=False)
+    figures = {}
+    for name, folder in (("star", baked), ("shared", baked_shared)):
+        manifest = make_pool(gl, load_bake(folder), tmp_path / name, options)
+        figures[name] = (manifest["corners"]["value"], manifest["repetition"]["value"])
+    (star, star_rep), (shared, shared_rep) = figures["star"], figures["shared"]
+    assert star["corners"] <= 1.5 * star["inside"], figures
+    assert star["edges"] <= 1.5 * star["inside"], figures
+    assert shared["corners"] > 3 * shared["inside"] and shared["corners"] > 0.5, figures
+    assert star_rep < 0.5 * shared_rep, figures

@@ -23,6 +23,7 @@ from caustics.surface import (
     synthesize_tiles,
 )
 from caustics.tiling import EAST, NORTH, SOUTH, WEST
+from caustics.variants import SCHEMES, variant_set
 from caustics.water import SPECTRA, WaterParams, harmonic_of
 
 from .conftest import run_caustics
@@ -38,41 +39,53 @@ def small():
     return synthesize_tiles(SMALL)
 
 
+def cells(params, tiles_with_margin):
+    """The variant ids of the inner cells of a tiling window with a one-tile margin."""
+    return variant_set(params.corners).assign(tiles_with_margin)
+
+
 def test_shapes_and_dtype(small):
+    count = len(variant_set(SMALL.corners).variants)
+    assert count == 73, "the star scheme's variants of 16 Ammann tiles + the periodic one"
     for name in NAMES:
         values = getattr(small, name)
-        # 16 Ammann tiles + the periodic comparison tile
-        assert values.shape == (17, 8, 17, 17) and values.dtype == np.float32
+        assert values.shape == (count, 8, 17, 17) and values.dtype == np.float32
 
 
-def test_matching_edges_are_identical():
+@pytest.mark.parametrize("corners", SCHEMES)
+def test_matching_edges_are_identical(corners):
     # float64 straight from the FFTs, whose rounding depends on array size: only
     # the shared border profiles make these equal.
-    synth = SurfaceSynthesizer(SMALL)
-    edges = tiling.ammann().edges
-    built = [synth.tile(t) for t in range(len(edges))]
+    params = replace(SMALL, corners=corners)
+    synth = SurfaceSynthesizer(params)
+    keys = [synth.variants.edge_keys(v) for v in range(synth.partition.n_tiles)]
+    built = np.stack([synth.tile(t)["height"] for t in range(len(keys))])
     n, pairs = SMALL.tile_res, 0
-    for a in range(len(edges)):
-        for b in range(len(edges)):
-            for name in NAMES:
-                v = np.stack([t[name] for t in built])
-                if edges[a, EAST] == edges[b, WEST]:
-                    assert np.array_equal(v[a, :, :, n], v[b, :, :, 0]), (name, a, b)
-                    pairs += 1
-                if edges[a, SOUTH] == edges[b, NORTH]:
-                    assert np.array_equal(v[a, :, n, :], v[b, :, 0, :]), (name, a, b)
-                    pairs += 1
-    assert pairs > 100
+    for a in range(len(keys)):
+        for b in range(len(keys)):
+            if keys[a][EAST] == keys[b][WEST]:
+                assert np.array_equal(built[a, :, :, n], built[b, :, :, 0]), (a, b)
+                pairs += 1
+            if keys[a][SOUTH] == keys[b][NORTH]:
+                assert np.array_equal(built[a, :, n, :], built[b, :, 0, :]), (a, b)
+                pairs += 1
+    assert pairs > 60
 
 
-@pytest.mark.parametrize("tiles", [tiling.aperiodic(5, 4, seed=1), tiling.periodic(3, 2)],
+@pytest.mark.parametrize("corners", SCHEMES)
+@pytest.mark.parametrize("window", [tiling.aperiodic(7, 6, seed=1), tiling.periodic(5, 4)],
                          ids=["aperiodic", "periodic"])
-def test_assembled_tiling_equals_global_synthesis(tiles):
-    synth = SurfaceSynthesizer(SMALL)
-    built = [synth.tile(t) for t in range(len(tiling.ammann().edges))]
-    whole = synthesize_global(SMALL, tiles)
+def test_assembled_tiling_equals_global_synthesis(window, corners):
+    """Seamless by construction, for every corner scheme: the tiles laid out equal the
+    same operator on one global noise field."""
+    params = replace(SMALL, corners=corners)
+    tiles = cells(params, window)
+    synth = SurfaceSynthesizer(params)
+    built = {int(t): synth.tile(int(t)) for t in np.unique(tiles)}
+    whole = synthesize_global(params, tiles)
     for name in NAMES:
-        laid = assemble([b[name] for b in built], tiles, SMALL.tile_res)
+        laid = assemble([built.get(t, built[int(tiles[0, 0])])[name]
+                         for t in range(max(built) + 1)], tiles, SMALL.tile_res)
         scale = np.abs(whole[name]).max()
         # Same noise, different FFT sizes: equal to float64 rounding.
         np.testing.assert_allclose(laid, whole[name], rtol=1e-9, atol=1e-9 * scale)
@@ -82,7 +95,7 @@ def test_float32_tiles_assemble_seamlessly(small):
     """Every tile's block of the assembled float32 tiling is that tile exactly: the
     border rows and columns that neighbours share agree bit for bit (a seam would
     leave one of the two tiles different from the assembled array)."""
-    tiles = tiling.aperiodic(3, 3, seed=4)
+    tiles = cells(SMALL, tiling.aperiodic(5, 5, seed=4))
     laid = assemble_tiles(small, tiles)
     n = small.params.tile_res
     assert laid["height"].shape == (small.params.frames, 3 * n + 1, 3 * n + 1)
@@ -147,8 +160,10 @@ SEEDS = 6
 
 def stats_params(seed, model="dispersive", spectrum="phillips"):
     water = replace(STATS_WATER, model=model, spectrum=spectrum)
+    # The water's statistics do not depend on which noise block goes where: the paper's
+    # 17 tiles (corners "shared") measure them at a quarter of the variants' cost.
     return SurfaceParams(tile_size=2.0, tile_res=64, kernel_half_width=16, frames=16,
-                         seed=seed, water=water)
+                         seed=seed, water=water, corners="shared")
 
 
 def stats_heights(model="dispersive", spectrum="phillips"):
@@ -294,11 +309,11 @@ EXPORT = SurfaceParams(tile_res=8, kernel_half_width=2, frames=4,
 def test_export_writes_maps_and_manifest(tmp_path):
     export_surface(EXPORT, tmp_path)
     manifest = formats.read_manifest(tmp_path, formats.SURFACE, "")
-    assert len(manifest["files"]) == 17 * 4 * 2
+    assert len(manifest["files"]) == len(variant_set("star").variants) * 4 * 2
     assert SurfaceParams.from_dict(manifest["params"]) == EXPORT
     tiles = synthesize_tiles(EXPORT)
     entry = next(f for f in manifest["files"]
-                 if f["tile"] == 3 and f["frame"] == 2 and f["quantity"] == "height")
+                 if f["variant"] == 3 and f["frame"] == 2 and f["quantity"] == "height")
     assert entry["file"] == map_name("height", 3, 2) and entry["rect"] == [0, 0, 1, 1]
     height, _ = read_exr(tmp_path / entry["file"], expect=["height"])
     assert np.array_equal(height["height"], tiles.height[3, 2])
@@ -328,7 +343,7 @@ def test_cli_surface_jonswap(tmp_path):
     manifest = formats.read_manifest(tmp_path, formats.SURFACE, "")
     water = manifest["params"]["water"]
     assert (water["spectrum"], water["fetch"], water["peak_enhancement"]) == ("jonswap", 30, 3.3)
-    assert len(manifest["files"]) == 17 * 4 * 2
+    assert len(manifest["files"]) == len(variant_set("star").variants) * 4 * 2
     assert all((tmp_path / f["file"]).is_file() for f in manifest["files"])
 
 

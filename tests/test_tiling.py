@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from numpy.lib.stride_tricks import sliding_window_view
 
 from caustics import tiling
 from caustics.errors import CausticsError
@@ -51,6 +52,65 @@ def test_seed_determinism_and_variety():
     np.testing.assert_array_equal(a, tiling.aperiodic(30, 20, 3))
     others = [tiling.aperiodic(30, 20, s) for s in range(4, 10)]
     assert all(not np.array_equal(a, o) for o in others)
+
+
+def test_distinct_seeds_give_distinct_tilings():
+    """Seeds 0..variety-1 give pairwise different tilings; for 8x5 that is every one
+    of the 438 windows the tiling has, so 200 seeds give 200 tilings."""
+    first = [tiling.aperiodic(8, 5, s) for s in range(tiling.variety(8, 5))]
+    assert len(first) == 438
+    assert len({t.tobytes() for t in first[:200]}) == 200
+    assert len({t.tobytes() for t in first}) == 438
+    assert all(tiling.mismatches(t) == [] for t in first)
+    np.testing.assert_array_equal(tiling.aperiodic(8, 5, 5), first[5])
+
+
+def _windows(width, height):
+    """How many different windows the tiling has: those of 13-step patches from every
+    tile, each coded as one integer (4 bits a tile)."""
+    codes = []
+    for start in range(16):
+        views = sliding_window_view(tiling.patch(start, 13), (height, width))
+        codes.append((views.reshape(-1, height * width) << (4 * np.arange(height * width))
+                      ).sum(axis=1))
+    return len(np.unique(np.concatenate(codes)))
+
+
+@pytest.mark.parametrize("size", [(1, 1), (2, 1), (1, 2), (2, 2), (3, 2), (6, 1), (5, 3)])
+def test_variety_is_as_large_as_the_tiling_allows(size):
+    w, h = size
+    assert tiling.variety(w, h) == _windows(w, h)
+    assert len({tiling.aperiodic(w, h, s).tobytes() for s in range(tiling.variety(w, h))}) \
+        == tiling.variety(w, h)
+
+
+@pytest.mark.parametrize("seed", [437, 438, 10**6, 10**18, 2**63 - 1])
+def test_large_seeds_are_valid_and_repeatable(seed):
+    tiles = tiling.aperiodic(8, 5, seed)
+    assert tiles.shape == (5, 8) and tiling.mismatches(tiles) == []
+    np.testing.assert_array_equal(tiles, tiling.aperiodic(8, 5, seed))
+
+
+@pytest.mark.parametrize("steps", [0, 2, 4, 10])
+def test_windows_are_those_of_the_full_patch(steps):
+    """The windowed substitution equals cropping the whole patch (tile 2, even steps)."""
+    p = tiling.patch(2, steps)
+    rows, cols = p.shape
+    for r, c, h, w in [(0, 0, rows, cols), (rows // 3, cols // 4, max(1, rows // 2), 1),
+                       (rows - 1, 0, 1, cols), (rows // 2, cols // 2, rows - rows // 2, 1)]:
+        np.testing.assert_array_equal(tiling._window(r, c, h, w), p[r:r + h, c:c + w])
+
+
+def test_long_strips_cost_their_area():
+    tiles = tiling.aperiodic(100000, 1, 3)
+    assert tiles.shape == (1, 100000) and tiling.mismatches(tiles) == []
+    assert tiling.memory_estimate(100000, 1) < 2**27
+
+
+@pytest.mark.parametrize("seed", [-1, 2**63, 1.5, "3", True])
+def test_bad_seeds_are_clear_errors(seed):
+    with pytest.raises(CausticsError, match="tiling seed"):
+        tiling.aperiodic(3, 2, seed)
 
 
 def test_frequencies_approach_perron_frobenius():
@@ -122,7 +182,10 @@ def test_cli_prints_json_without_files():
 
 @pytest.mark.parametrize("arg,needle", [("0x3", "out of range"), ("3x-2", "out of range"),
                                         ("3.5x2", "not a size"), ("abc", "not a size"),
-                                        ("999999999x2", "out of range")])
+                                        ("999999999x2", "out of range"),
+                                        ("-3x2", "sizes must be positive"),
+                                        ("9" * 5000 + "x2", "out of range"),
+                                        ("100000x100000", "GiB")])
 def test_cli_bad_sizes(arg, needle):
     done = run_caustics("tiling", arg)
     assert done.returncode == 2
@@ -144,3 +207,20 @@ def test_tiling_image_shows_edge_colours():
     assert tuple(img[2, 10]) == tuple(tiling.PALETTE[north])
     assert tuple(img[10, 17]) == tuple(tiling.PALETTE[east])
     assert tuple(img[17, 10]) == tuple(tiling.PALETTE[south])
+
+
+def test_cli_reports_each_cells_variant(tmp_path):
+    """The tiling command's variants are the pool's: the same cells for the same seed."""
+    from caustics.pool import PoolOptions, lay_cells
+    from caustics.variants import variant_set
+
+    out = tmp_path / "t.json"
+    done = run_caustics("tiling", "7x5", "--seed", "3", "--variants", "star", "--json",
+                        str(out), "--png", str(tmp_path / "t.png"), "--tile-pixels", "32")
+    assert done.returncode == 0, done.stderr
+    doc = json.loads(out.read_text())
+    tiles, cells = lay_cells(PoolOptions(size=(7, 5), seed=3), variant_set("star"))
+    assert doc["tiles"] == tiles.tolist() and doc["variants"] == cells.tolist()
+    assert doc["corner_scheme"] == "star"
+    assert [[int(variant_set("star").tile_table[v]) for v in row] for row in doc["variants"]] \
+        == doc["tiles"]

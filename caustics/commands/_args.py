@@ -1,23 +1,83 @@
-"""argparse value types shared by the subcommands: each rejects bad input in one line."""
+"""argparse value types shared by the subcommands: each rejects bad input in one line.
+
+The types parse and reject what is not a value at all (a word for a number, an
+empty path, NaN); the physical ranges are checked once, by the library's
+parameter classes, so the Python API refuses the same values with the same words.
+"""
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import re
+from pathlib import Path
 
 from ..bake import BakeParams
+from ..limits import MAX_SEED
+
+# argparse reads an argument that starts with '-' as an option unless it looks like a
+# negative number ('-1', '-.5').  These also start values: '-3x2', '-1,1,1', '-1e5',
+# '-inf', '-nan'.  No option of ours is spelt like that, so they can be values.
+_NEGATIVE_VALUE = re.compile(r"^-(?:\.?\d|inf|nan)", re.IGNORECASE)
+
+
+def accept_negative_values(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Let ``parser`` take '-3x2', '--absorption -1,1,1' or '--wind-dir -inf' as values,
+    so that their type reports what is wrong with them (instead of 'expected one
+    argument').  Returns the parser."""
+    parser._negative_number_matcher = _NEGATIVE_VALUE  # argparse's own hook for this
+    return parser
+
+
+def show(text: str, limit: int = 40) -> str:
+    """``repr(text)`` for a message, shortened to about ``limit`` characters."""
+    return repr(text) if len(text) <= limit else repr(text[:limit]) + "..."
+
+
+def _int(text: str) -> int:
+    match = re.fullmatch(r"\s*[-+]?(\d+)\s*", text)
+    if not match:
+        raise argparse.ArgumentTypeError(f"{show(text)} is not a whole number")
+    if len(match.group(1)) > 30:  # int() would refuse thousands of digits anyway
+        raise argparse.ArgumentTypeError(f"{show(text)} is out of range")
+    return int(text)
+
+
+def whole_number(text: str) -> int:
+    """Any integer (its range is checked where it is used)."""
+    return _int(text)
 
 
 def positive_int(text: str) -> int:
     """An integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    value = _int(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"{value} must be at least 1")
     return value
+
+
+def seed(text: str) -> int:
+    """A seed: a whole number 0 to MAX_SEED."""
+    value = _int(text)
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"seed {value} is out of range: use a whole "
+                                         f"number 0 to {MAX_SEED}")
+    return value
+
+
+def path(text: str) -> Path:
+    """A file or folder name; an empty one (which would mean the current folder) is
+    refused."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"{show(text)} is an empty path: give a file or "
+                                         "folder name, e.g. ./out")
+    # The file system's limits (Linux NAME_MAX and PATH_MAX), so that no call fails on them.
+    longest = max(len(os.fsencode(part)) for part in Path(text).parts)
+    if longest > 255 or len(os.fsencode(text)) > 4095:
+        raise argparse.ArgumentTypeError(f"{show(text)} is too long: use at most 255 bytes "
+                                         "per name and 4095 in all")
+    return Path(text)
 
 
 def finite_float(text: str) -> float:
@@ -25,9 +85,9 @@ def finite_float(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        raise argparse.ArgumentTypeError(f"{show(text)} is not a number") from None
     if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+        raise argparse.ArgumentTypeError(f"{show(text)} is not a finite number")
     return value
 
 
@@ -35,15 +95,18 @@ def positive_float(text: str) -> float:
     """A finite float > 0."""
     value = finite_float(text)
     if value <= 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be greater than 0")
+        raise argparse.ArgumentTypeError(f"{show(text)} must be greater than 0")
     return value
 
 
 def size(text: str) -> tuple[int, int]:
     """``WxH`` -> (W, H), both whole numbers of tiles (range checked by the tiling)."""
-    match = re.fullmatch(r"\s*(-?\d+)\s*[xX]\s*(-?\d+)\s*", text)
+    match = re.fullmatch(r"\s*([-+]?\d+)\s*[xX]\s*([-+]?\d+)\s*", text)
     if not match:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a size: write WxH, e.g. 34x21")
+        raise argparse.ArgumentTypeError(f"{show(text)} is not a size: write WxH, e.g. 34x21")
+    if max(len(match.group(1)), len(match.group(2))) > 30:
+        raise argparse.ArgumentTypeError(f"{show(text)} is out of range: sizes must be "
+                                         "positive, up to 100000 tiles per side")
     return int(match.group(1)), int(match.group(2))
 
 
@@ -56,8 +119,8 @@ def sun(text: str) -> tuple[float, float]:
     """``ELEVATION[,AZIMUTH]`` in degrees -> (elevation, azimuth); azimuth 0 if left out."""
     values = floats(text)
     if len(values) not in (1, 2):
-        raise argparse.ArgumentTypeError(f"{text!r}: give ELEVATION or ELEVATION,AZIMUTH "
-                                         "in degrees, e.g. 60,135")
+        raise argparse.ArgumentTypeError(f"{show(text)}: give ELEVATION or "
+                                         "ELEVATION,AZIMUTH in degrees, e.g. 60,135")
     return (values[0], values[1] if len(values) == 2 else 0.0)
 
 

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from ..bake import BakeParams, bake
 from ..context import create_context
+from ..errors import CausticsError
+from ..limits import GL_MAX_SIDE, check_memory
 from ..progress import Progress
-from ._args import add_sun_arguments, floats, positive_int
+from ..water import rms_slope_per_metre
+from ._args import accept_negative_values, add_sun_arguments, floats, path, positive_int
 from .surface import add_surface_arguments, band_note, surface_params_from_args
 
 
@@ -19,7 +23,8 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
                        description="Refract every surface tile onto the floor at --depth and "
                        "accumulate its light in float32 maps (one EXR per tile and frame), "
                        "plus manifest.json and a contact sheet of frame 0.")
-    p.add_argument("--out", type=Path, default=Path("bake"), metavar="DIR",
+    accept_negative_values(p)  # '--absorption -1' is a value, reported as one
+    p.add_argument("--out", type=path, default=Path("bake"), metavar="DIR",
                    help="output folder (default: ./bake)")
     light = p.add_argument_group("light")
     light.add_argument("--map-res", type=positive_int, default=d.map_res,
@@ -32,12 +37,56 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     light.add_argument("--no-fresnel", dest="fresnel", action="store_false",
                        help="ignore the Fresnel reflection loss at the surface")
     p.add_argument("--half", action="store_true", help="store half-float EXRs")
-    p.add_argument("--jobs", type=positive_int, default=1,
-                   help="worker processes, each with its own GL context (same results)")
+    p.add_argument("--jobs", type=jobs, default=1,
+                   help=f"worker processes, each with its own GL context (same results), "
+                   f"1 to {MAX_JOBS}")
     p.add_argument("--force", action="store_true",
                    help="replace a different bake already in --out")
     add_surface_arguments(p)
     p.set_defaults(func=run)
+
+
+MAX_JOBS = 64  # each worker holds a GL context and a synthesiser
+
+
+def jobs(text: str) -> int:
+    """``--jobs``: 1 to MAX_JOBS worker processes."""
+    value = positive_int(text)
+    if value > MAX_JOBS:
+        raise argparse.ArgumentTypeError(f"{value} is out of range: use 1 to {MAX_JOBS} "
+                                         "workers (more only add GL contexts and memory)")
+    return value
+
+
+def check(params: BakeParams, jobs: int) -> None:
+    """What the parameters imply, before anything is written: the water's amplitude and
+    steepness (resolving amplitude auto), troughs that would certainly reach the floor,
+    and the memory of ``jobs`` workers."""
+    params.digest()  # resolves the amplitude, with its checks
+    amplitude = params.rendered_surface.amplitude
+    # Over a bake's millions of samples the surface certainly dips 3 RMS heights.
+    if params.depth <= 3 * amplitude:
+        auto = params.surface.water.amplitude == "auto"  # its height goes as 1 / depth
+        need = math.sqrt(3 * amplitude * params.depth) if auto else 3 * amplitude
+        raise CausticsError(f"depth {params.depth:g} m does not reach below the wave "
+                            f"troughs (3 RMS heights, {3 * amplitude:.3g} m): every ray would "
+                            f"miss the floor; use --depth greater than {need:.3g}"
+                            + ("" if auto else " or a smaller --amplitude"))
+    # The map's margin is measured tile by tile during the bake; a lower bound here:
+    # slopes of twice their RMS, which every tile has, moving light by depth * (1 - 1/n)
+    # per unit slope under a vertical sun (an oblique one moves it further).
+    slope = 2 * amplitude * rms_slope_per_metre(params.surface.water, params.surface.geometry)
+    margin = math.ceil(params.depth * (1 - 1 / max(params.optics().ior)) * slope
+                       / params.pixel_size)
+    side = params.map_res + 2 * margin
+    fix = (f"its light would spread over {margin} pixels beyond the tile at depth "
+           f"{params.depth:g} m; lower --map-res, --depth or the wave slopes (--amplitude)")
+    if side > GL_MAX_SIDE:
+        raise CausticsError(f"a map of {side}x{side} pixels exceeds the limit of "
+                            f"{GL_MAX_SIDE} pixels a side: {fix}")
+    check_memory(f"a map of {side}x{side} pixels", params.memory_estimate(side), fix)
+    check_memory(f"{jobs} bake workers", jobs * params.memory_estimate(side),
+                 "use fewer --jobs, or a lower --map-res or --tile-res")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -46,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
                         rgb=args.rgb, ior=args.ior, absorption=args.absorption,
                         sun_elevation=args.sun[0], sun_azimuth=args.sun[1],
                         fresnel=args.fresnel, half=args.half)
+    check(params, args.jobs)
     progress = Progress(quiet=args.quiet)
     progress.message(f"bake: {args.out}: {params.surface.frames} frames, RMS height "
                      f"{params.rendered_surface.amplitude * 1000:.3g} mm, depth {params.depth} m"

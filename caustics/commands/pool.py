@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 
 from ..bake_dir import load_bake, parse_frames
 from ..context import create_context
 from ..pool import PoolOptions, make_pool
 from ..progress import Progress
-from ._args import size
+from ._args import accept_negative_values, path, seed, size
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
@@ -20,11 +21,12 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
                        "onto its neighbours) for every frame, and write the floor (EXR, PNG, "
                        "looping GIF), the water surface (height and normal EXRs) and "
                        "manifest.json.  Prints the floor's repetition measure.")
-    p.add_argument("--bake", type=Path, required=True, metavar="DIR",
+    accept_negative_values(p)  # '--size -3x2' and '--frames -1' are reported as values
+    p.add_argument("--bake", type=path, required=True, metavar="DIR",
                    help="a folder made by caustics bake")
     p.add_argument("--size", type=size, default=(8, 5), metavar="WxH",
                    help="tiles across (east) and down (south) (default 8x5)")
-    p.add_argument("--seed", type=int, default=0, help="tiling seed (ignored with --periodic)")
+    p.add_argument("--seed", type=seed, default=0, help="tiling seed (ignored with --periodic)")
     p.add_argument("--frames", default=None, metavar="SEL",
                    help="frames to make, e.g. 0, 0-15, 0,4,8 (default: all, so it loops)")
     p.add_argument("--periodic", action="store_true",
@@ -32,7 +34,7 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     p.add_argument("--direct", action="store_true",
                    help="reference path: refract the whole pool surface in one pass "
                    "instead of compositing the baked maps")
-    p.add_argument("--out", type=Path, default=Path("pool"), metavar="DIR",
+    p.add_argument("--out", type=path, default=Path("pool"), metavar="DIR",
                    help="output folder (default: ./pool)")
     p.add_argument("--png-bits", type=int, choices=(8, 16), default=8,
                    help="bits per PNG sample")
@@ -44,12 +46,14 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
 
 
 def run(args: argparse.Namespace) -> int:
-    """Check the bake and the selection, make the pool, print where it is."""
-    bake = load_bake(args.bake)
-    frames = parse_frames(args.frames, bake.frames) if args.frames is not None else None
-    options = PoolOptions(size=args.size, seed=args.seed, frames=frames,
-                          periodic=args.periodic, direct=args.direct, png_bits=args.png_bits,
+    """Check the options, the bake and the selection, make the pool, print where it is."""
+    options = PoolOptions(size=args.size, seed=args.seed, periodic=args.periodic,
+                          direct=args.direct, png_bits=args.png_bits,
                           preview=args.preview == "gif", surface=args.surface)
+    bake = load_bake(args.bake)
+    options.check_floor(bake.params)  # before a tile is laid
+    frames = parse_frames(args.frames, bake.frames) if args.frames is not None else None
+    options = replace(options, frames=frames)
     progress = Progress(quiet=args.quiet)
     width, height = args.size
     progress.message(f"pool: {width}x{height} {'periodic' if args.periodic else 'aperiodic'} "
@@ -59,6 +63,11 @@ def run(args: argparse.Namespace) -> int:
     # A result, not progress: printed even with --quiet.
     print(f"repetition {'n/a' if value is None else f'{value:.4f}'} (lag-one-tile "
           "autocorrelation of the floor: 1 = repeats every tile, 0 = none)")
+    figures = manifest["corners"]["value"]
+    shown = ", ".join(f"{name} {'n/a' if v is None else f'{v:.3f}'}"
+                      for name, v in figures.items())
+    print(f"corners: {shown} (mean correlation of floor patches at tile corners, edge "
+          "midpoints and, as the baseline, inside tiles: corners far above it repeat)")
     progress.message(f"pool: wrote {len(manifest['files'])} frames and "
                      f"{args.out / 'manifest.json'}")
     return 0

@@ -7,13 +7,21 @@ place the surface and water options are defined; ``bake`` reuses them.
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from ..bake import BakeParams
 from ..progress import Progress
 from ..surface import SurfaceParams, export_surface
+from ..variants import SCHEMES
 from ..water import MODELS, SPECTRA, WaterParams, shortest_wave
-from ._args import add_sun_arguments, finite_float, positive_float, positive_int
+from ._args import (
+    accept_negative_values,
+    add_sun_arguments,
+    finite_float,
+    path,
+    positive_float,
+    positive_int,
+    seed,
+)
 
 
 def amplitude(text: str) -> float | str:
@@ -32,7 +40,7 @@ def add_surface_arguments(parser: argparse.ArgumentParser) -> None:
                    help="kernel half-width in lattice steps (default N/4; K < N/2)")
     g.add_argument("--tile-size", type=positive_float, default=s.tile_size,
                    help="tile edge in metres")
-    g.add_argument("--seed", type=int, default=s.seed, help="noise seed")
+    g.add_argument("--seed", type=seed, default=s.seed, help="noise seed")
     g.add_argument("--model", choices=MODELS, default=w.model,
                    help="dispersive: waves travel at their own speed; stam: separable "
                    "time-filtered noise (the paper's method)")
@@ -55,6 +63,11 @@ def add_surface_arguments(parser: argparse.ArgumentParser) -> None:
                    help="shortest wave in metres")
     g.add_argument("--max-wavelength", type=positive_float, default=w.max_wavelength,
                    help="longest wave in metres")
+    g.add_argument("--corners", choices=SCHEMES, default=s.corners,
+                   help="noise at the tiling's vertices: star = a corner block per star of "
+                   "edge colours (tile variants, no repeated features at corners), "
+                   "config = per 2x2 configuration (more variants), shared = the paper's "
+                   "one block for all (a visible lattice, for comparison)")
     g.add_argument("--loop-seconds", type=positive_float, default=w.loop_seconds,
                    help="duration of one loop in seconds")
 
@@ -67,6 +80,7 @@ def surface_params_from_args(args: argparse.Namespace) -> SurfaceParams:
                         max_wavelength=args.max_wavelength, loop_seconds=args.loop_seconds,
                         fetch=args.fetch, peak_enhancement=args.peak_enhancement)
     return SurfaceParams(tile_size=args.tile_size, tile_res=args.tile_res,
+                         corners=args.corners,
                          kernel_half_width=args.kernel, frames=args.frames, seed=args.seed,
                          depth=args.depth, water=water)
 
@@ -88,7 +102,8 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
                        "and the periodic comparison tile (Stam's noise partition) and "
                        "write per tile and frame a height "
                        "EXR and a normal EXR plus manifest.json.")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    accept_negative_values(p)  # '--wind-dir -inf' is a value, reported as one
+    p.add_argument("--out", type=path, required=True, metavar="DIR", help="output folder")
     add_surface_arguments(p)
     add_sun_arguments(p.add_argument_group(
         "light (amplitude auto focuses for it: give a bake's --sun and --ior to get its water)"))
@@ -98,8 +113,9 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
 def run(args: argparse.Namespace) -> int:
     """Synthesize and write the maps; print the manifest path."""
     params = surface_params_from_args(args)
-    # The bake's own rule for amplitude "auto" under this sun, with its checks.
-    gain = BakeParams(surface=params, ior=args.ior, sun_elevation=args.sun[0],
+    # The bake's own rule for amplitude "auto" under this sun, with its checks (the
+    # smallest maps: their size plays no part in the water, only in a bake's memory).
+    gain = BakeParams(surface=params, map_res=8, ior=args.ior, sun_elevation=args.sun[0],
                       sun_azimuth=args.sun[1]).focus_gain
     progress = Progress(quiet=args.quiet)
     progress.message(f"surface: RMS height {params.focused_amplitude(gain) * 1000:.3g} mm, "

@@ -23,7 +23,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..atomic import atomic_folder, write_json_atomic
+from ..atomic import atomic_folder, os_error, write_json_atomic
 from ..errors import CausticsError
 
 MANIFEST = "manifest.json"
@@ -39,7 +39,7 @@ class FolderKind:
     command: str   # the subcommand that makes it, for messages
 
 
-BAKE = FolderKind("caustics-bake", 3, "bake")        # 3: folder kind, focus gain recorded
+BAKE = FolderKind("caustics-bake", 3, "bake")  # 3: kind, focus gain, checksums, variants
 SURFACE = FolderKind("caustics-surface", 2, "surface")
 POOL = FolderKind("caustics-pool", 2, "pool")
 KINDS = {kind.name: kind for kind in (BAKE, SURFACE, POOL)}
@@ -74,7 +74,10 @@ def folder_kind(folder: Path) -> str | None:
 def check_kind(folder: str | Path, kind: FolderKind) -> Path:
     """``folder`` as a Path; CausticsError if it exists as a folder of another kind."""
     out = Path(folder)
-    found = folder_kind(out) if out.is_dir() else None
+    try:
+        found = folder_kind(out) if out.is_dir() else None
+    except OSError as exc:  # a name too long to look up
+        raise os_error(exc, out) from exc
     if found not in (None, kind.name):
         what = ("a manifest.json of no caustics kind" if found == "unknown"
                 else f"a {found} folder")

@@ -3,13 +3,17 @@
 ::
 
     BAKEDIR/.caustics-kind               "caustics-bake"
-    BAKEDIR/maps/caustic_tTT.FFFF.exr    tile TT, frame FFFF (one sequence per tile)
-    BAKEDIR/contact_sheet.png            frame 0 of the 16 Ammann tiles, for people
+    BAKEDIR/maps/caustic_vVVV.FFFF.exr   tile variant VVV, frame FFFF (a sequence per variant)
+    BAKEDIR/contact_sheet.png            frame 0 of one variant of each Ammann tile, for people
     BAKEDIR/manifest.json                written last: the bake is complete
 
 Each map is an EXR of floor irradiance (channel Y, or R, G, B; see the package
 docstring for the unit) whose header repeats its :class:`MapRecord` and the
-hash of the bake's parameters, so a map can be recognised on its own.
+hash of the bake's parameters, so a map can be recognised on its own.  The
+manifest's ``variants`` table says, for every variant id, its Ammann tile and
+the corner ids at its (nw, ne, se, sw) corners, and ``corners`` the key of every
+corner id (see :mod:`caustics.variants`): what a renderer needs to pick the
+variant of a cell.
 """
 
 from __future__ import annotations
@@ -29,16 +33,17 @@ RECORD_ATTR = "caustics:record"   # EXR header: the map's MapRecord as JSON
 CONTACT_SHEET = "contact_sheet.png"
 
 
-def map_name(tile: int, frame: int) -> str:
-    """The map of ``tile`` at ``frame``, relative to the bake folder (VFX sequence naming)."""
-    return f"maps/caustic_t{tile:02d}.{frame:04d}.exr"
+def map_name(variant: int, frame: int) -> str:
+    """The map of tile ``variant`` at ``frame``, relative to the bake folder (VFX
+    sequence naming)."""
+    return f"maps/caustic_v{variant:03d}.{frame:04d}.exr"
 
 
 @dataclass(frozen=True)
 class MapRecord:
-    """One baked map: which tile and frame, its file and the floor it covers."""
+    """One baked map: which tile variant and frame, its file and the floor it covers."""
 
-    tile: int
+    variant: int                       # tile variant id (caustics.variants)
     frame: int
     file: str                          # relative to the bake folder
     rect: tuple[float, float, float, float]  # x0, y0, x1, y1 (m), tile at (0,0,L,L)
@@ -60,7 +65,7 @@ class MapRecord:
         try:
             rect = tuple(float(v) for v in doc["rect"])
             pixels, offset = (tuple(int(v) for v in doc[k]) for k in ("pixels", "offset_px"))
-            record = cls(int(doc["tile"]), int(doc["frame"]), str(doc["file"]), rect, pixels,
+            record = cls(int(doc["variant"]), int(doc["frame"]), str(doc["file"]), rect, pixels,
                          int(doc["margin_px"]), offset, float(doc["flux"]),
                          str(doc["checksum"]))
         except (TypeError, ValueError) as exc:
@@ -80,7 +85,9 @@ class BakeManifest:
     pixel_size: float            # m
     frames: int                  # per loop
     channels: tuple[str, ...]    # EXR channel names
-    tiles: tuple[int, ...]       # baked tile indices
+    tiles: tuple[int, ...]       # baked variant ids
+    variants: tuple[tuple[int, int, int, int, int], ...]  # id -> (tile, nw, ne, se, sw)
+    corners: tuple[tuple[int, ...], ...]                  # corner id -> its key
     maps: tuple[MapRecord, ...]
 
     def to_json(self) -> dict:
@@ -88,7 +95,9 @@ class BakeManifest:
         return {"params": self.params, "params_hash": self.params_hash,
                 "tile_size": self.tile_size, "pixel_size": self.pixel_size,
                 "frames": self.frames, "channels": list(self.channels),
-                "tiles": list(self.tiles), "maps": [r.to_json() for r in self.maps]}
+                "tiles": list(self.tiles), "variants": [list(v) for v in self.variants],
+                "corners": [list(c) for c in self.corners],
+                "maps": [r.to_json() for r in self.maps]}
 
     @classmethod
     def from_json(cls, doc: dict) -> BakeManifest:
@@ -98,6 +107,8 @@ class BakeManifest:
                        tile_size=float(doc["tile_size"]), pixel_size=float(doc["pixel_size"]),
                        frames=int(doc["frames"]), channels=tuple(map(str, doc["channels"])),
                        tiles=tuple(int(t) for t in doc["tiles"]),
+                       variants=tuple(tuple(int(x) for x in v) for v in doc["variants"]),
+                       corners=tuple(tuple(int(x) for x in c) for c in doc["corners"]),
                        maps=tuple(MapRecord.from_json(r) for r in doc["maps"]))
         except KeyError as exc:
             raise ValueError(f"no field {exc}") from exc

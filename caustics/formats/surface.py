@@ -3,8 +3,8 @@
 ::
 
     SURFACEDIR/.caustics-kind               "caustics-surface"
-    SURFACEDIR/height_tTT.FFFF.exr          channel "height": metres above still water
-    SURFACEDIR/normal_tTT.FFFF.exr          channels X, Y, Z: unit normal, world frame
+    SURFACEDIR/height_vVVV.FFFF.exr         channel "height": metres above still water
+    SURFACEDIR/normal_vVVV.FFFF.exr         channels X, Y, Z: unit normal, world frame
     SURFACEDIR/manifest.json                written last
 
 Maps are vertex grids: sample (i, j) of a tile at x = j*L/N, y = L - i*L/N.
@@ -18,14 +18,16 @@ import numpy as np
 
 from .. import exr
 from ..optics import normals
+from ..variants import VariantSet
 from . import SURFACE, write_manifest
 
 SAMPLES = "vertex grid: sample (i, j) at x = j*L/N, y = L - i*L/N"
 
 
-def map_name(quantity: str, tile: int, frame: int) -> str:
-    """``quantity`` ("height" or "normal") of ``tile`` at ``frame``, e.g. height_t03.0007.exr."""
-    return f"{quantity}_t{tile:02d}.{frame:04d}.exr"
+def map_name(quantity: str, variant: int, frame: int) -> str:
+    """``quantity`` ("height" or "normal") of tile ``variant`` at ``frame``, e.g.
+    height_v003.0007.exr."""
+    return f"{quantity}_v{variant:03d}.{frame:04d}.exr"
 
 
 def write_frame(folder: Path, names: dict[str, str], water: dict[str, np.ndarray]) -> None:
@@ -37,9 +39,12 @@ def write_frame(folder: Path, names: dict[str, str], water: dict[str, np.ndarray
     exr.write_exr(folder / names["normal"], {axis: normal[..., i] for i, axis in enumerate("XYZ")})
 
 
-def write_surface_manifest(folder: Path, params: dict, tiles: int, frames: int,
+def write_surface_manifest(folder: Path, params: dict, variants: VariantSet, frames: int,
                            files: list[dict]) -> Path:
-    """The surface folder's manifest: parameters, counts and one entry per file."""
-    return write_manifest(folder, SURFACE, {"params": params, "tiles": tiles,
-                                            "frames": frames, "samples": SAMPLES,
-                                            "files": files})
+    """The surface folder's manifest: parameters, the tile variants (each one's Ammann
+    tile and (nw, ne, se, sw) corner ids, and every corner id's key, as in a bake),
+    and one entry per file."""
+    return write_manifest(folder, SURFACE, {
+        "params": params, "tiles": len(variants.variants), "frames": frames,
+        "variants": [list(v) for v in variants.variants],
+        "corners": [list(c) for c in variants.corners], "samples": SAMPLES, "files": files})

@@ -10,14 +10,19 @@ import numpy as np
 from ..atomic import write_json_atomic
 
 KIND = "caustics-tiling"
-VERSION = 1
+VERSION = 2  # 2: variants
 
 
-def document(tiles: np.ndarray, seed: int, periodic: bool) -> dict:
-    """The JSON document of a tiling ``tiles[row, col]`` (H x W)."""
+def document(tiles: np.ndarray, seed: int, periodic: bool,
+             variants: np.ndarray | None = None, scheme: str | None = None) -> dict:
+    """The JSON document of a tiling ``tiles[row, col]`` (H x W), with each cell's
+    tile variant id of corner ``scheme`` if ``variants`` is given."""
     height, width = tiles.shape
-    return {"kind": KIND, "version": VERSION, "width": width, "height": height,
-            "seed": seed, "periodic": periodic, "tiles": tiles.tolist()}
+    doc = {"kind": KIND, "version": VERSION, "width": width, "height": height,
+           "seed": seed, "periodic": periodic, "tiles": tiles.tolist()}
+    if variants is not None:
+        doc.update(corner_scheme=scheme, variants=variants.tolist())
+    return doc
 
 
 def write(path: Path, doc: dict) -> Path:
