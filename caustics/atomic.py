@@ -147,13 +147,18 @@ def write_json_atomic(path: str | os.PathLike[str], obj: object) -> Path:
     return write_bytes_atomic(path, text.encode("utf-8"))
 
 
+def check_not_file(path: Path) -> None:
+    """CausticsError if ``path`` exists as something other than a directory."""
+    if path.exists() and not path.is_dir():
+        raise CausticsError(
+            f"output {path} is a file, not a directory: remove it or choose another --out"
+        )
+
+
 def ensure_dir(path: str | os.PathLike[str]) -> Path:
     """Create the output directory ``path`` (and parents) if needed and check it is writable."""
     out = Path(path)
-    if out.exists() and not out.is_dir():
-        raise CausticsError(
-            f"output {out} is a file, not a directory: remove it or choose another --out"
-        )
+    check_not_file(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except FileExistsError as exc:
@@ -259,6 +264,7 @@ def atomic_folder(folder: str | os.PathLike[str], resume: bool = False) -> Itera
     symbolic link to a folder is followed.  OSErrors become CausticsError.
     """
     target = _real_target(Path(folder))
+    check_not_file(target)  # the switch would otherwise swap a file for the folder
     ensure_dir(target.parent)
     with folder_lock(target):
         staging = staging_path(target)

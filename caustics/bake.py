@@ -36,7 +36,7 @@ from .formats.bake import (
     checksum,
     map_name,
     read_map,
-    read_map_header,
+    read_own_map,
     stored_pixels,
     write_map,
 )
@@ -225,7 +225,7 @@ def tile_grid(params: BakeParams, tile_surface: FieldSpectrum
     sx, sy = (int(round(s / p)) for s in shift)
     offset = (sx - margin, -sy - margin)
     grid = MapGrid(x0=offset[0] * p, y1=size - offset[1] * p, pixel_size=p,
-                   rows=params.map_res + 2 * margin, cols=params.map_res + 2 * margin)
+                   rows=side, cols=side)
     return grid, margin, offset
 
 
@@ -254,17 +254,12 @@ def _verified(folder: Path, name: str, channels: tuple[str, ...]
               ) -> tuple[str | None, MapRecord | None]:
     """(parameter hash, record) of map ``name`` in ``folder`` if its pixels match its
     checksum; (None, None) if it is missing or damaged."""
-    path = folder / name
-    if not path.is_file():
+    if not (folder / name).is_file():
         return None, None
     try:
-        _, found, record = read_map_header(path)
-        if record is None:
-            return None, None
-        read_map(folder, record, channels)
+        return read_own_map(folder, name, channels)
     except CausticsError:  # damaged (our writes are atomic, so not by us)
         return None, None
-    return found, record
 
 
 def _existing(sources: tuple[Path, ...], name: str, digest: str,
@@ -298,22 +293,18 @@ def _share(source: Path, target: Path) -> None:
 def _check_previous(out: Path, digest: str, force: bool) -> Path | None:
     """The complete bake of the same parameters at ``out`` whose maps may be kept,
     None if there is none; CausticsError if ``out`` holds another bake."""
-    if not (out / formats.MANIFEST).is_file():
+    if force or not (out / formats.MANIFEST).is_file():
         return None
     try:
         old = formats.read_manifest(out, formats.BAKE, "").get("params_hash")
     except CausticsError as exc:
-        if force:
-            return None
         raise CausticsError(f"{out} holds a bake whose manifest.json is damaged or of "
                             "another version: pass --force to replace it, or choose "
                             "another --out") from exc
-    if old == digest:
-        return None if force else out
-    if force:
-        return None
-    raise CausticsError(f"{out} holds another bake (other parameters): choose another --out, "
-                        "or pass --force to replace it")
+    if old != digest:
+        raise CausticsError(f"{out} holds another bake (other parameters): choose another "
+                            "--out, or pass --force to replace it")
+    return out
 
 
 class _Baker:

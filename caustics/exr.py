@@ -64,6 +64,13 @@ def write_exr(
     return write_bytes_atomic(target, buffer.getvalue())
 
 
+def named_planes(image: np.ndarray, channels: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """An image (rows, cols) for one channel or (rows, cols, C) for C channels as
+    {name: (rows, cols)}, the form :func:`write_exr` takes."""
+    planes = [image] if len(channels) == 1 else list(np.moveaxis(image, -1, 0))
+    return dict(zip(channels, planes, strict=True))
+
+
 def _prepare_channels(
     channels: Mapping[str, np.ndarray], half: bool, path: Path
 ) -> dict[str, np.ndarray]:

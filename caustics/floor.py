@@ -12,9 +12,6 @@ tile, and both lose the light that leaves the floor.
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
-
 import numpy as np
 
 from .bake_dir import Bake
@@ -30,22 +27,19 @@ class CompositeFloor:
     def __init__(self, gl: GL, bake: Bake, tiles: np.ndarray) -> None:
         self.bake = bake
         self.compositor = Compositor(gl, tiles, bake.params.map_res, bake.params.channels)
-        # Decoding the used maps is most of a frame's time; zlib and hashing release
-        # the GIL, so threads decode them side by side (the sum does not depend on order).
-        self._readers = ThreadPoolExecutor(os.cpu_count() or 1)
 
     def frame(self, frame: int) -> np.ndarray:
         """The floor irradiance of ``frame``, float32 (rows, cols[, 3])."""
         used = self.compositor.used
-        maps = dict(zip(used, self._readers.map(lambda t: self.bake.read(t, frame), used),
-                        strict=True))
+        # One map at a time: the EXR reader swaps sys.stdout to catch the bindings'
+        # warnings, which is not safe from several threads.
+        maps = {t: self.bake.read(t, frame) for t in used}
         offsets = {t: self.bake.records[t, frame].offset_px for t in used}
         return self.compositor.composite(maps, offsets)
 
     def release(self) -> None:
-        """Free the GL objects and the reader threads."""
+        """Free the GL objects."""
         self.compositor.release()
-        self._readers.shutdown()
 
 
 class DirectFloor:

@@ -59,8 +59,6 @@ class PoolOptions:
             raise CausticsError(f"pool size {self.size!r} must be (width, height) in tiles, "
                                 "e.g. (8, 5)")
         tiling.check_size(*self.size)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise CausticsError(f"seed {self.seed!r} is invalid: use a non-negative integer")
         limits.check_seed("seed", self.seed)
         if self.frames is not None and (isinstance(self.frames, (str, bytes)) or not all(
                 isinstance(f, (int, np.integer)) and not isinstance(f, bool) and f >= 0
@@ -151,8 +149,6 @@ def make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions = PoolOp
     tiles, cells = lay_cells(options, bake.variants)
     frames = check_frames(list(range(bake.frames)) if options.frames is None
                           else list(options.frames), bake.frames)
-    if options.png_bits not in (8, 16):
-        raise CausticsError(f"PNG bits {options.png_bits} must be 8 or 16")
     if not options.direct:
         check_maps(bake, tuple(int(t) for t in np.unique(cells)), frames)
     if Path(out).resolve() == bake.path.resolve():

@@ -43,7 +43,7 @@ from .water import (
 )
 
 MAX_TILE_RES = 4096   # lattice steps per tile; memory_estimate usually binds first
-MAX_FRAMES = 4096     # frames per loop: 17 maps each, 4096 frames are 69632 maps
+MAX_FRAMES = 4096     # frames per loop: a map per tile variant each (73 by default)
 # Plausible ranges (low, high, why) of SurfaceParams' lengths in metres.
 SURFACE_LIMITS = {
     "tile_size": (0.01, 100.0, "a tile holds its waves from 2 samples up to a few tile "
@@ -95,9 +95,8 @@ class SurfaceParams:
         _check_int("frames", self.frames, 2, "use at least 2 frames per loop")
         if self.frames > MAX_FRAMES:
             raise CausticsError(f"frames {self.frames} is out of range: use 2 to "
-                                f"{MAX_FRAMES} frames per loop (a bake writes 17 maps "
-                                "per frame)")
-        _check_int("seed", self.seed, 0, "use a non-negative integer")
+                                f"{MAX_FRAMES} frames per loop (a bake writes a map per "
+                                "tile variant and frame)")
         check_seed("seed", self.seed)
         for name, (low, high, why) in SURFACE_LIMITS.items():
             value = getattr(self, name)

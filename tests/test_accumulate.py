@@ -11,13 +11,7 @@ from caustics.accumulate import Accumulator
 from caustics.errors import CausticsError
 from caustics.glinfo import PROBE_QUADS, PROBE_SIZE, quad_vertices
 
-
-def analytic_image() -> np.ndarray:
-    """Each probe quad adds its weight over its pixels (row 0 = GL's y = 0)."""
-    img = np.zeros((PROBE_SIZE, PROBE_SIZE))
-    for q in PROBE_QUADS:
-        img[q.y0:q.y1, q.x0:q.x1] += q.weight
-    return img
+from .test_context import analytic_image
 
 
 @pytest.mark.parametrize("channels", [1, 3, 4])

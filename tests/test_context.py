@@ -38,7 +38,7 @@ def _draw_in_process(backend: str, tmp_path) -> np.ndarray:
     return np.load(out)
 
 
-def _analytic_image() -> np.ndarray:
+def analytic_image() -> np.ndarray:
     """Expected image: each quad adds its weight over its pixels (row 0 = bottom in GL)."""
     img = np.zeros((PROBE_SIZE, PROBE_SIZE))
     for q in PROBE_QUADS:
@@ -53,7 +53,7 @@ def test_backend_sums_equal_analytic_coverage(backend, tmp_path):
     # The weights are exact binary fractions, so any dropped or doubled pixel shows.
     assert rgba.sum(dtype=np.float64) == expected
     assert red.sum(dtype=np.float64) == expected
-    np.testing.assert_array_equal(red, _analytic_image())
+    np.testing.assert_array_equal(red, analytic_image())
 
 
 def test_backends_agree(tmp_path):
@@ -64,7 +64,7 @@ def test_backends_agree(tmp_path):
 def test_default_context_has_additive_float(gl):
     img = draw_probe(gl, 4)
     assert img.shape == (PROBE_SIZE, PROBE_SIZE, 4)
-    np.testing.assert_array_equal(img[..., 3], _analytic_image())
+    np.testing.assert_array_equal(img[..., 3], analytic_image())
 
 
 def test_unknown_backend_is_one_clear_error():

@@ -23,7 +23,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..atomic import atomic_folder, os_error, write_json_atomic
+from ..atomic import atomic_folder, check_not_file, os_error, write_json_atomic
 from ..errors import CausticsError
 
 MANIFEST = "manifest.json"
@@ -42,7 +42,6 @@ class FolderKind:
 BAKE = FolderKind("caustics-bake", 3, "bake")  # 3: kind, focus gain, checksums, variants
 SURFACE = FolderKind("caustics-surface", 2, "surface")
 POOL = FolderKind("caustics-pool", 2, "pool")
-KINDS = {kind.name: kind for kind in (BAKE, SURFACE, POOL)}
 
 
 def _json(path: Path) -> object:
@@ -83,9 +82,7 @@ def check_kind(folder: str | Path, kind: FolderKind) -> Path:
                 else f"a {found} folder")
         raise CausticsError(f"{out} holds {what}, not a {kind.name}: choose another --out "
                             f"for caustics {kind.command}")
-    if out.exists() and not out.is_dir():
-        raise CausticsError(f"output {out} is a file, not a folder: remove it or choose "
-                            "another --out")
+    check_not_file(out)
     return out
 
 

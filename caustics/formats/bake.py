@@ -133,8 +133,7 @@ def write_map(folder: Path, record: MapRecord, pixels: np.ndarray, channels: tup
               params_hash: str, half: bool) -> None:
     """Write one map's :func:`stored_pixels` (float32 (rows, cols) or (rows, cols, 3))
     atomically, its record and the bake's parameter hash in the header."""
-    planes = [pixels] if len(channels) == 1 else list(np.moveaxis(pixels, -1, 0))
-    exr.write_exr(folder / record.file, dict(zip(channels, planes, strict=True)), half=half,
+    exr.write_exr(folder / record.file, exr.named_planes(pixels, channels), half=half,
                   attributes={PARAMS_ATTR: params_hash,
                               RECORD_ATTR: json.dumps(record.to_json())})
 
@@ -142,15 +141,42 @@ def write_map(folder: Path, record: MapRecord, pixels: np.ndarray, channels: tup
 def read_map(folder: Path, record: MapRecord, channels: tuple[str, ...]) -> np.ndarray:
     """A baked map as float32 (rows, cols) or (rows, cols, 3), checked against the
     checksum in ``record``: a damaged map is a CausticsError, never silent garbage."""
-    path = folder / record.file
-    planes, _ = exr.read_exr(path, expect=channels)
+    planes, _ = exr.read_exr(folder / record.file, expect=channels)
+    return _checked_pixels(folder, record, planes, channels)
+
+
+def read_own_map(folder: Path, name: str, channels: tuple[str, ...]
+                 ) -> tuple[str | None, MapRecord]:
+    """The parameter hash and record that map ``name`` carries in its header, after
+    checking its pixels against that record's checksum, from one read of the file.
+    CausticsError if it is unreadable, has no record, or is damaged."""
+    planes, attrs = exr.read_exr(folder / name, expect=channels)
+    digest, record = _header_fields(attrs)
+    if record is None:
+        raise CausticsError(f"{folder / name} has no readable map record in its header")
+    _checked_pixels(folder, record, planes, channels)
+    return digest, record
+
+
+def _checked_pixels(folder: Path, record: MapRecord, planes: dict[str, np.ndarray],
+                    channels: tuple[str, ...]) -> np.ndarray:
     image = np.stack([planes[c] for c in channels], -1)
     image = image[..., 0] if len(channels) == 1 else image
     if checksum(image) != record.checksum:
-        raise CausticsError(f"{path} is damaged: its pixels do not match the checksum "
-                            f"recorded when it was baked; re-run caustics bake --out "
+        raise CausticsError(f"{folder / record.file} is damaged: its pixels do not match the "
+                            f"checksum recorded when it was baked; re-run caustics bake --out "
                             f"{folder} with the same options to re-make it")
     return image
+
+
+def _header_fields(attrs: dict[str, object]) -> tuple[str | None, MapRecord | None]:
+    """The parameter hash and record of a map's header attributes (None if absent)."""
+    try:
+        record = MapRecord.from_json(json.loads(attrs[RECORD_ATTR]))
+    except (KeyError, TypeError, ValueError):
+        record = None
+    digest = attrs.get(PARAMS_ATTR)
+    return digest if isinstance(digest, str) else None, record
 
 
 def read_map_header(path: Path) -> tuple[tuple[int, int], str | None, MapRecord | None]:
@@ -159,12 +185,7 @@ def read_map_header(path: Path) -> tuple[tuple[int, int], str | None, MapRecord 
     CausticsError if the file is not a readable EXR; None for a missing attribute.
     """
     size, attrs = exr.read_header(path)
-    try:
-        record = MapRecord.from_json(json.loads(attrs[RECORD_ATTR]))
-    except (KeyError, TypeError, ValueError):
-        record = None
-    digest = attrs.get(PARAMS_ATTR)
-    return size, digest if isinstance(digest, str) else None, record
+    return (size, *_header_fields(attrs))
 
 
 def check_map(path: Path, record: MapRecord, params_hash: str, fix: str) -> None:

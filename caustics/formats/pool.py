@@ -46,9 +46,8 @@ def surface_names(frame: int) -> dict[str, str]:
 def write_floor(folder: Path, frame: int, image: np.ndarray, tone: np.ndarray,
                 channels: tuple[str, ...], bake_hash: str, bits: int) -> dict[str, str]:
     """The floor of one frame as EXR (linear irradiance) and PNG (``tone``, in [0, 1])."""
-    planes = [image] if image.ndim == 2 else list(np.moveaxis(image, -1, 0))
     names = {"floor_exr": floor_name(frame, "exr"), "floor_png": floor_name(frame, "png")}
-    exr.write_exr(folder / names["floor_exr"], dict(zip(channels, planes, strict=True)),
+    exr.write_exr(folder / names["floor_exr"], exr.named_planes(image, channels),
                   attributes={BAKE_ATTR: bake_hash, FRAME_ATTR: frame})
     png.write_png(folder / names["floor_png"], png.to_png_array(tone, bits), bits)
     return names
