@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import sys
 from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 
@@ -154,11 +155,27 @@ def _read_bytes(path: Path) -> bytes:
 
 
 @contextlib.contextmanager
+def _native_stderr_silenced() -> Iterator[None]:
+    """Send file descriptor 2 to /dev/null for the block: OpenEXR's C core reports a
+    corrupt file there itself, a line per chunk, before the bindings raise."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    sink = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(sink, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(sink)
+
+
+@contextlib.contextmanager
 def _corrupt_is_an_error(path: Path) -> Iterator[None]:
     # The bindings print a warning line on stdout before raising; capture it as the reason.
     noise = io.StringIO()
     try:
-        with contextlib.redirect_stdout(noise):
+        with contextlib.redirect_stdout(noise), _native_stderr_silenced():
             yield
     except (RuntimeError, ValueError) as exc:
         # OpenEXR's own messages name '<python_buffer>'; a header failure has no warning.

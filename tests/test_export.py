@@ -104,6 +104,20 @@ def test_a_path_through_a_file_is_one_clear_line(tmp_path):
     assert (tmp_path / "file").read_text() == "x"
 
 
+def test_a_truncated_exr_is_one_line_even_from_the_native_library(tmp_path):
+    """OpenEXR's C core writes its own lines to file descriptor 2 (which capsys does not
+    see) for a truncated file: a fresh process must print only the one error."""
+    path = write_exr(tmp_path / "m.exr", maps(4, shape=(200, 200)))
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 3])
+    code = ("import sys; from caustics.exr import read_exr; from caustics.errors import "
+            f"CausticsError\ntry: read_exr({str(path)!r})\nexcept CausticsError as e: "
+            "print(e, file=sys.stderr)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0 and done.stdout == "", done
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "is truncated or corrupt" in lines[0], done.stderr
+
+
 def test_the_longest_legal_file_name_can_be_written(tmp_path):
     target = tmp_path / ("é" * 100 + "a" * 50 + ".json")  # 255 bytes in UTF-8
     assert len(os.fsencode(target.name)) == 255
