@@ -32,12 +32,18 @@ from caustics.bake import BakeParams, bake, tile_grid
 from caustics.bake_dir import load_bake
 from caustics.context import GL, create_context
 from caustics.floor import CompositeFloor, DirectFloor
-from caustics.pool import PoolOptions, lay_cells
+from caustics.pool import PoolOptions, lay_cells, reach
 from caustics.reference import reference_map
 from caustics.refraction import CausticRenderer, MapGrid, grid_triangles
 from caustics.surface import SurfaceParams, SurfaceSynthesizer, TiledSurface, vertex_xy
+from caustics.walls import WallRenderer
+
+from .coverage import PulledRenderer, boxes_of, quad_indices
 
 DEFAULT = BakeParams(surface=SurfaceParams(depth=2.0))  # `caustics bake --depth 2.0`
+# The same bake with the paper's 17 tiles (one shared corner block): the tile set
+# the bake had before the variants, kept for the comparison.
+SHARED = replace(DEFAULT, surface=replace(DEFAULT.surface, corners="shared"))
 FLOOR_TILES = (0, 5, 16)          # a sample of tiles for the raster floor
 POOL_SIZE = (8, 5)
 REPO = Path(__file__).resolve().parents[1]
@@ -199,6 +205,78 @@ def gl_vs_reference(gl: GL, params: BakeParams, frames: int = 3) -> dict[str, fl
             "cpu_s_per_frame": cpu_s / frames, "speedup": cpu_s / gl_s, "rel_l1": rel_l1}
 
 
+# --- 2b. the coverage pass against its floor ---------------------------------------
+
+
+class BoxFloor(RasterFloor):
+    """The coverage floor: the pixel bounding boxes the bake's geometry shader emits
+    (pre-computed, :func:`benchmarks.coverage.pixel_boxes`) drawn as plain quads with
+    the raster floor's trivial shaders and the same ONE, ONE float blending."""
+
+    def __init__(self, gl: GL, params: BakeParams) -> None:
+        super().__init__(gl, params)
+        quads = 2 * params.surface.tile_res ** 2
+        for obj in (self.vao, self.ibo, self.vbo):
+            obj.release()
+        self.vbo = self.ctx.buffer(reserve=quads * 4 * 8)
+        self.ibo = self.ctx.buffer(quad_indices(quads).tobytes())
+        self.vao = self.ctx.vertex_array(self.prog, [(self.vbo, "2f", "in_floor")],
+                                         index_buffer=self.ibo, index_element_size=4)
+
+
+def measure_coverage(gl: GL, params: BakeParams, tiles: tuple[int, ...], frames: int,
+                     runs: int) -> dict[str, object]:
+    """Seconds per frame (medians over ``runs`` interleaved repeats of ``frames`` frames
+    of each of ``tiles``) of the bake's pass with the geometry shader, the same pass by
+    vertex pulling (instanced and indexed), and the coverage floor."""
+    synth, light, n = SurfaceSynthesizer(params.rendered_surface), params.optics(), \
+        params.surface.tile_res
+    work = []
+    for tile in tiles:
+        spectrum = synth.spectrum(tile)
+        grid, _, _ = tile_grid(params, spectrum)
+        work.append((spectrum, grid, [boxes_of(params, spectrum, grid, f)
+                                      for f in range(frames)]))
+    passes = {"geometry_shader": CausticRenderer(gl, n), "pulled_instanced": PulledRenderer(gl, n),
+              "pulled_indexed": PulledRenderer(gl, n, instanced=False)}
+    floor = BoxFloor(gl, params)
+    times: dict[str, list[float]] = {name: [] for name in [*passes, "coverage_floor"]}
+    try:
+        for renderer in passes.values():
+            renderer.set_tile((0.0, 0.0, params.surface.tile_size, params.surface.tile_size))
+
+        def run_pass(renderer: CausticRenderer) -> list[np.ndarray]:
+            out = []
+            for spectrum, grid, _ in work:
+                renderer.load_spectrum(spectrum)
+                out += [renderer.render_frame(f, grid, light) for f in range(frames)]
+            return out
+
+        def run_floor() -> None:
+            for _, grid, boxes in work:
+                for b in boxes:
+                    floor.draw(b, grid)
+
+        maps = {name: run_pass(r) for name, r in passes.items()}  # compile, and compare
+        run_floor()
+        for _ in range(runs):
+            for name, renderer in passes.items():
+                times[name].append(median_time(lambda r=renderer: run_pass(r), 1))
+            times["coverage_floor"].append(median_time(run_floor, 1))
+    finally:
+        floor.release()
+        for renderer in passes.values():
+            renderer.release()
+    count = len(tiles) * frames
+    out: dict[str, object] = {name: statistics.median(t) / count for name, t in times.items()}
+    out["ratio_to_coverage_floor"] = out["coverage_floor"] / out["geometry_shader"]
+    out["max_rel_diff_pulled"] = max(
+        float(np.abs(a - b).max() / np.abs(a).max()) for name in passes if name != "geometry_shader"
+        for a, b in zip(maps["geometry_shader"], maps[name], strict=True))
+    out["frames"] = count
+    return out
+
+
 # --- 3. the pool: composite against direct ----------------------------------------
 
 
@@ -208,24 +286,33 @@ def pool_composite_vs_direct(gl: GL, bake_dir: Path, frames: int) -> dict[str, f
     _, cells = lay_cells(PoolOptions(size=POOL_SIZE), bake_.variants)
     selected = list(range(frames))
     composite = CompositeFloor(gl, bake_, cells)
-    direct = DirectFloor(gl, bake_, cells, TiledSurface(bake_.params.rendered_surface, cells))
+    water = TiledSurface(bake_.params.rendered_surface, cells)
+    direct = DirectFloor(gl, bake_, cells, water)
+    p, n = bake_.params, bake_.params.surface.tile_res
+    walls = WallRenderer(gl, (POOL_SIZE[1] * n, POOL_SIZE[0] * n), p.surface.tile_size / n,
+                         p.map_res / n, reach(bake_))
+    paths = {"composite": composite.frame, "direct": direct.frame,
+             "walls": lambda f: walls.render(water.frame(f), p.optics())}
     try:
-        times: dict[str, list[float]] = {"composite": [], "direct": []}
-        images: dict[str, list[np.ndarray]] = {"composite": [], "direct": []}
-        composite.frame(0), direct.frame(0)  # compile and allocate outside the timing
+        times: dict[str, list[float]] = {name: [] for name in paths}
+        images: dict[str, list] = {name: [] for name in paths}
+        for path in paths.values():
+            path(0)  # compile and allocate outside the timing
         for f in selected:
-            for name, path in (("composite", composite), ("direct", direct)):
+            water.frame(f)  # assembled once per frame, for direct and walls alike
+            for name, path in paths.items():
                 start = time.perf_counter()
-                images[name].append(path.frame(f))
+                images[name].append(path(f))
                 times[name].append(time.perf_counter() - start)
     finally:
         composite.release()
         direct.release()
-    c, d = (statistics.median(times[k]) for k in ("composite", "direct"))
+        walls.release()
+    c, d, w = (statistics.median(times[k]) for k in ("composite", "direct", "walls"))
     rel_l1 = max(float(np.abs(a - b).sum() / np.abs(b).sum())
                  for a, b in zip(images["composite"], images["direct"], strict=True))
     return {"frames": frames, "composite_s_per_frame": c, "direct_s_per_frame": d,
-            "speedup": d / c, "rel_l1_composite_vs_direct": rel_l1}
+            "walls_s_per_frame": w, "speedup": d / c, "rel_l1_composite_vs_direct": rel_l1}
 
 
 # --- 4. peak memory ----------------------------------------------------------------
@@ -246,6 +333,7 @@ def memory(mode: Mode) -> dict[str, object]:
                                   [0])["peak_rss_mib"] for frames in mode.growth_frames}
     return {"baseline_mib": peak_memory(DEFAULT, [])["peak_rss_mib"],
             "default_bake_mib": peak_memory(DEFAULT, None)["peak_rss_mib"],
+            "shared_bake_mib": peak_memory(SHARED, None)["peak_rss_mib"],
             "large_tile_res": large.surface.tile_res, "large_map_res": large.map_res,
             "large_mib_by_frames": growth}
 
@@ -287,11 +375,20 @@ def measure(gl: GL, mode: Mode) -> dict[str, object]:
     with tempfile.TemporaryDirectory() as tmp:
         floor = raster_floor(gl, DEFAULT, mode.runs)
         e2e = bake_end_to_end(gl, DEFAULT, mode.runs, keep=Path(tmp))
+        shared = bake_end_to_end(gl, SHARED, mode.runs)
         results["raster_floor"] = floor
         results["bake"] = {**e2e, "ratio_to_floor": e2e["triangles_per_s"]
                            / floor["triangles_per_s"]}
+        results["shared_bake"] = {**shared, "variants_over_shared": e2e["seconds"]
+                                  / shared["seconds"]}
         results["reference"] = gl_vs_reference(gl, DEFAULT)
+        # The GL pass against the same pixel boxes drawn with trivial shaders.
+        results["coverage"] = measure_coverage(gl, DEFAULT, FLOOR_TILES, mode.scale_frames,
+                                               mode.runs)
         results["pool"] = pool_composite_vs_direct(gl, Path(tmp), mode.pool_frames)
+    # End to end against the GL pass alone (per map: GPU evaluation, refraction, read-back).
+    per_map = results["bake"]["seconds"] / (len(DEFAULT.tiles) * DEFAULT.surface.frames)
+    results["bake"]["ratio_to_gl_pass"] = results["coverage"]["geometry_shader"] / per_map
     results["memory"] = memory(mode)
     results["scaling"] = scaling(gl, mode)
     results["seconds"] = time.perf_counter() - start
@@ -301,23 +398,36 @@ def measure(gl: GL, mode: Mode) -> dict[str, object]:
 def rows(r: dict) -> list[tuple[str, str]]:
     """The table: (figure, value) pairs."""
     mem, sc, ref, pool = r["memory"], r["scaling"], r["reference"], r["pool"]
+    cov = r["coverage"]
     out = [
         ("raster floor (triangles/s)", f"{r['raster_floor']['triangles_per_s']:.3g}"),
         ("bake end to end (triangles/s)", f"{r['bake']['triangles_per_s']:.3g}"),
         ("bake / floor", f"{r['bake']['ratio_to_floor']:.2f}"),
+        ("bake / GL pass alone (throughput)", f"{r['bake']['ratio_to_gl_pass']:.2f}"),
         ("default bake (s)", f"{r['bake']['seconds']:.2f}"),
+        ("17-tile bake, --corners shared (s)", f"{r['shared_bake']['seconds']:.2f}"),
+        ("default bake / 17-tile bake (time)",
+         f"{r['shared_bake']['variants_over_shared']:.2f}"),
         ("GL pass (s/frame)", f"{ref['gl_s_per_frame']:.4f}"),
         ("CPU reference (s/frame)", f"{ref['cpu_s_per_frame']:.3f}"),
         ("GL speed-up over CPU reference", f"{ref['speedup']:.0f}x"),
         ("GL vs CPU reference (rel L1)", f"{ref['rel_l1']:.2e}"),
+        ("GL pass, geometry shader (s/frame)", f"{cov['geometry_shader']:.4f}"),
+        ("GL pass, vertex pulling instanced / indexed (s/frame)",
+         f"{cov['pulled_instanced']:.4f} / {cov['pulled_indexed']:.4f}"),
+        ("coverage floor (s/frame)", f"{cov['coverage_floor']:.4f}"),
+        ("GL pass / coverage floor", f"{cov['ratio_to_coverage_floor']:.2f}"),
         (f"pool {POOL_SIZE[0]}x{POOL_SIZE[1]} composite (s/frame)",
          f"{pool['composite_s_per_frame']:.4f}"),
         (f"pool {POOL_SIZE[0]}x{POOL_SIZE[1]} direct (s/frame)",
          f"{pool['direct_s_per_frame']:.4f}"),
         ("composite speed-up over direct", f"{pool['speedup']:.1f}x"),
+        (f"pool {POOL_SIZE[0]}x{POOL_SIZE[1]} four walls (s/frame)",
+         f"{pool['walls_s_per_frame']:.4f}"),
         ("composite vs direct (rel L1)", f"{pool['rel_l1_composite_vs_direct']:.2e}"),
         ("peak memory: GL context only (MiB)", f"{mem['baseline_mib']:.0f}"),
         ("peak memory: default bake (MiB)", f"{mem['default_bake_mib']:.0f}"),
+        ("peak memory: 17-tile bake (MiB)", f"{mem['shared_bake_mib']:.0f}"),
     ]
     out += [(f"peak memory: 1 tile, N={mem['large_tile_res']}, map {mem['large_map_res']}, "
              f"T={t} (MiB)", f"{v:.0f}") for t, v in mem["large_mib_by_frames"].items()]

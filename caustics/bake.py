@@ -7,6 +7,10 @@ loop is measured frame by frame, and each frame is refracted onto the floor
 on the GPU (:mod:`caustics.refraction`) and written atomically.  A manifest
 lists every map with the floor rectangle it covers.  An interrupted bake is
 completed by re-running it: finished maps of the same parameters are kept.
+
+Maps are encoded and written on a background thread while the next ones render
+(:mod:`caustics.writer`); tiles go to ``--jobs`` worker processes here, or to
+the workers of a Dask cluster (``--scheduler``, :mod:`caustics.cluster`).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import multiprocessing
 import os
 import shutil
 import signal
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
@@ -45,6 +50,7 @@ from .refraction import CausticRenderer, MapGrid, Optics
 from .tiling import PERIODIC_TILE
 from .variants import variant_set
 from .water import FieldSpectrum
+from .writer import BackgroundWriter
 
 MAX_MAP_RES = 8192
 
@@ -195,7 +201,8 @@ def tile_grid(params: BakeParams, tile_surface: FieldSpectrum
     The map is the tile shifted by the mean refraction shift of an oblique sun
     (whole pixels, so maps stay on the pool's pixel grid) and widened by the
     largest lateral displacement of any ray from that shift, plus one pixel.
-    Frames are evaluated one at a time from the tile's spectra.
+    Both are bounded once per tile from its spectra (:func:`_lowest_and_reach`),
+    so no frame is evaluated on the CPU.
     """
     light = params.optics()
     size, p = params.surface.tile_size, params.pixel_size
@@ -207,7 +214,7 @@ def tile_grid(params: BakeParams, tile_surface: FieldSpectrum
         auto = params.surface.water.amplitude == "auto"
         need = math.sqrt(-lowest * params.depth) if auto else -lowest
         raise CausticsError(f"depth {params.depth:g} m does not reach below the wave troughs "
-                            f"(lowest surface point {lowest:.4g} m): every ray would miss the "
+                            f"(they may reach {lowest:.4g} m): every ray would miss the "
                             f"floor; use --depth greater than {need:.3g}"
                             + (" (amplitude auto lowers the waves as the floor deepens)"
                                if auto else " or a smaller --amplitude"))
@@ -229,24 +236,32 @@ def tile_grid(params: BakeParams, tile_surface: FieldSpectrum
     return grid, margin, offset
 
 
+SLOPE_DIRECTIONS = 16  # directions over a half turn that bound a tile's slope
+
+
 def _lowest_and_reach(params: BakeParams, tile_surface: FieldSpectrum, shift: np.ndarray
                       ) -> tuple[float, float]:
-    """Lowest surface point (m) over all frames, and the largest distance (m, per
-    axis) of a floor hit from its vertex moved by ``shift``, for the extreme iors."""
+    """Bounds, at every time of the loop, on the lowest surface point (m) and on the
+    largest distance (m, per axis) of a floor hit from its vertex moved by ``shift``,
+    for the extreme iors.
+
+    From the spectra's magnitudes (:meth:`FieldSpectrum.bound`), once per tile:
+    |h| <= max B_height and |grad h| <= max over directions u_k of B_{u_k . grad h} /
+    cos(pi / 2K) (every direction lies within pi / 2K of some +-u_k).  They hold
+    for the GPU's float32 frames too: its error (:mod:`caustics.evaluate`) is
+    ~1e-6 of these bounds, far inside the margin's extra pixel.
+    """
     light = params.optics()
-    size, n = params.surface.tile_size, params.surface.tile_res
-    xy = surface.vertex_xy((0.0, 0.0, size, size), n)
-    shifts = {ior: optics.mean_shift(light.sun, ior, params.depth)
-              for ior in sorted({min(light.ior), max(light.ior)})}
-    lowest = math.inf
-    reach = max(float(np.abs(s - shift).max()) for s in shifts.values())
-    for f in range(tile_surface.frames):
-        frame = tile_surface.frame(f)
-        lowest = min(lowest, float(frame["height"].min()))
-        for ior, shift_c in shifts.items():
-            hits, _ = optics.floor_hits(xy, frame["height"], frame["grad_x"], frame["grad_y"],
-                                        light.sun, ior, params.depth)
-            reach = max(reach, float(np.abs(hits - xy - shift_c).max()))
+    lowest = -float(tile_surface.bound({"height": 1.0}).max())
+    angles = np.arange(SLOPE_DIRECTIONS) * np.pi / SLOPE_DIRECTIONS
+    slope = max(float(tile_surface.bound({"grad_x": math.cos(a), "grad_y": math.sin(a)}).max())
+                for a in angles) / math.cos(np.pi / (2 * SLOPE_DIRECTIONS))
+    reach = 0.0
+    for ior in sorted({min(light.ior), max(light.ior)}):
+        # The hit's offset from this ior's own mean shift, plus that shift's from the map's.
+        apart = float(np.abs(optics.mean_shift(light.sun, ior, params.depth) - shift).max())
+        reach = max(reach, apart + optics.offset_bound(light.sun, ior, params.depth,
+                                                       -lowest, slope))
     return lowest, reach
 
 
@@ -307,58 +322,95 @@ def _check_previous(out: Path, digest: str, force: bool) -> Path | None:
     return out
 
 
-class _Baker:
-    """One bake in progress: the GL renderer, the surface synthesiser, the output.
+class MapMaker:
+    """Renders the maps of one bake's parameters: the GL renderer and the surface
+    synthesiser, nothing written (a bake process and a cluster worker use it)."""
 
-    ``sources`` are where finished maps may be found (:func:`_existing`); the
-    first is the staging folder every map is written to.
-    """
-
-    def __init__(self, gl: GL, params: BakeParams, sources: tuple[Path, ...],
-                 progress: ProgressFn | None) -> None:
-        self.params, self.sources, self.progress = params, sources, progress
-        self.out = sources[0]
+    def __init__(self, gl: GL, params: BakeParams) -> None:
+        self.params = params
         self.digest = params.digest()
         self.synth = surface.SurfaceSynthesizer(params.rendered_surface)
         self.renderer = CausticRenderer(gl, params.surface.tile_res)
+
+    def maps(self, tile: int, frames: Sequence[int]
+             ) -> Iterator[tuple[MapRecord, np.ndarray]]:
+        """(record, :func:`stored_pixels`) of each of ``frames`` of ``tile``, in order; the
+        tile's spectra are synthesised once, and not at all for no frames."""
+        if not frames:
+            return
+        # The tile's spectra, not its frames: uploaded once, each frame summed on the GPU.
+        tile_surface = self.synth.spectrum(tile)
+        grid, margin, offset = tile_grid(self.params, tile_surface)
+        self.renderer.load_spectrum(tile_surface)
+        for f in frames:
+            yield self._render(tile, f, grid, margin, offset)
+
+    def _render(self, tile: int, frame: int, grid: MapGrid, margin: int,
+                offset: tuple[int, int]) -> tuple[MapRecord, np.ndarray]:
+        p = self.params
+        self.renderer.set_tile((0.0, 0.0, p.surface.tile_size, p.surface.tile_size))
+        image = self.renderer.render_frame(frame, grid, p.optics())
+        flux = map_flux(image, grid.pixel_size)
+        pixels = stored_pixels(image, p.half)
+        rec = MapRecord(tile, frame, map_name(tile, frame), grid.rect,
+                        (grid.cols, grid.rows), margin, offset, flux, checksum(pixels))
+        return rec, pixels
+
+    def release(self) -> None:
+        """Free the GL objects."""
+        self.renderer.release()
+
+
+def map_writer(params: BakeParams, out: Path, writers: int) -> BackgroundWriter:
+    """The writer of this bake's maps into folder ``out``: ``put(record, pixels)``
+    writes the map on one of ``writers`` threads (0: at once, in the caller)."""
+    digest = params.digest()
+
+    def write(record: MapRecord, pixels: np.ndarray) -> None:
+        _stop_if_orphaned()
+        write_map(out, record, pixels, params.channel_names, digest, params.half)
+
+    return BackgroundWriter(write, writers)
+
+
+def existing_maps(sources: tuple[Path, ...], params: BakeParams, tile: int
+                  ) -> list[MapRecord | None]:
+    """Every frame's finished map of ``tile`` (:func:`_existing`), None where it must be made."""
+    digest = params.digest()
+    return [_existing(sources, map_name(tile, f), digest, params.channel_names)
+            for f in range(params.surface.frames)]
+
+
+class _Baker(MapMaker):
+    """One bake in progress: renders the maps that ``sources`` lack and writes them.
+
+    ``sources`` are where finished maps may be found (:func:`_existing`); the
+    first is the staging folder every map is written to, through a
+    :class:`BackgroundWriter` of ``writers`` threads.
+    """
+
+    def __init__(self, gl: GL, params: BakeParams, sources: tuple[Path, ...],
+                 progress: ProgressFn | None, writers: int = 1) -> None:
+        super().__init__(gl, params)
+        self.sources, self.progress = sources, progress
+        self.writer = map_writer(params, sources[0], writers)
         self.total = 0  # maps to make, set by the caller
         self.count = 0
 
     def tile(self, tile: int) -> list[MapRecord]:
         """All frames of one tile; finished maps of this bake are kept, not redone."""
-        frames = range(self.params.surface.frames)
-        records = [_existing(self.sources, map_name(tile, f), self.digest,
-                             self.params.channel_names) for f in frames]
-        if any(r is None for r in records):
-            # The tile's spectra, not its frames: each frame is re-evaluated when needed.
-            tile_surface = self.synth.spectrum(tile)
-            grid, margin, offset = tile_grid(self.params, tile_surface)
-            for f in frames:
-                if records[f] is None:
-                    records[f] = self._render(tile, f, tile_surface.frame(f), grid, margin,
-                                              offset)
-                self._tick()
-        else:
-            self.count += len(records) - 1
+        records = existing_maps(self.sources, self.params, tile)
+        missing = [f for f, r in enumerate(records) if r is None]
+        if len(missing) < len(records):
+            self._tick(len(records) - len(missing))
+        for rec, pixels in self.maps(tile, missing):
+            self.writer.put(rec, pixels)
+            records[rec.frame] = rec
             self._tick()
         return records
 
-    def _render(self, tile: int, frame: int, frame_surface: dict[str, np.ndarray],
-                grid: MapGrid, margin: int, offset: tuple[int, int]) -> MapRecord:
-        p = self.params
-        self.renderer.set_tile((0.0, 0.0, p.surface.tile_size, p.surface.tile_size))
-        image = self.renderer.render(frame_surface["height"], frame_surface["grad_x"],
-                                     frame_surface["grad_y"], grid, p.optics())
-        flux = map_flux(image, grid.pixel_size)
-        pixels = stored_pixels(image, p.half)
-        rec = MapRecord(tile, frame, map_name(tile, frame), grid.rect,
-                        (grid.cols, grid.rows), margin, offset, flux, checksum(pixels))
-        _stop_if_orphaned()
-        write_map(self.out, rec, pixels, p.channel_names, self.digest, p.half)
-        return rec
-
-    def _tick(self) -> None:
-        self.count += 1
+    def _tick(self, maps: int = 1) -> None:
+        self.count += maps
         if self.progress:
             self.progress(self.count, self.total, "bake")
 
@@ -383,20 +435,30 @@ def _stop_if_orphaned() -> None:
 
 
 def _worker_tile(tile: int) -> list[MapRecord]:
-    return _worker.tile(tile)
+    records = _worker.tile(tile)
+    _worker.writer.drain()  # the parent counts the tile's maps as written
+    return records
 
 
 def _bake_records(gl: GL, params: BakeParams, sources: tuple[Path, ...],
-                  progress: ProgressFn | None, jobs: int,
-                  tiles: tuple[int, ...]) -> list[MapRecord]:
+                  progress: ProgressFn | None, jobs: int, tiles: tuple[int, ...],
+                  writers: int = 1, scheduler: str | None = None,
+                  task_frames: int | None = None) -> list[MapRecord]:
     total = len(tiles) * params.surface.frames
+    if scheduler is not None:
+        from .cluster import cluster_records  # imports Dask, an optional extra
+
+        with map_writer(params, sources[0], writers) as writer:
+            return cluster_records(scheduler, params, sources, tiles, writer.put, progress,
+                                   task_frames)
     if jobs == 1:
-        baker = _Baker(gl, params, sources, progress)
+        baker = _Baker(gl, params, sources, progress, writers)
         baker.total = total
         try:
-            return [r for tile in tiles for r in baker.tile(tile)]
+            with baker.writer:  # every map written before the manifest
+                return [r for tile in tiles for r in baker.tile(tile)]
         finally:
-            baker.renderer.release()
+            baker.release()
     # Each worker has its own GL context: spawned, never forked from a live one.
     records = []
     pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
@@ -427,12 +489,31 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
         process.join()
 
 
+def _check_workers(jobs: int, scheduler: str | None, task_frames: int | None,
+                   writers: int) -> None:
+    """CausticsError for a combination of workers that cannot be."""
+    if scheduler is not None and jobs != 1:
+        raise CausticsError("--scheduler and --jobs cannot be combined: a cluster's workers "
+                            "are its processes; give one of the two")
+    if task_frames is not None and (scheduler is None or task_frames < 1):
+        raise CausticsError(f"--task-frames {task_frames} needs --scheduler and a value of "
+                            "1 or more (frames of a tile per cluster task)")
+    if writers < 0:
+        raise CausticsError(f"writers {writers} must be 0 or more threads")
+
+
 def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
          progress: ProgressFn | None = None, jobs: int = 1,
-         tiles: tuple[int, ...] | None = None) -> BakeManifest:
+         tiles: tuple[int, ...] | None = None, writers: int = 1,
+         scheduler: str | None = None, task_frames: int | None = None) -> BakeManifest:
     """Bake every tile and frame into ``out``; returns the manifest (also written).
 
     ``jobs`` > 1 bakes tiles in that many worker processes (identical results).
+    ``scheduler`` (a Dask address, ``tcp://host:8786``) bakes them on that cluster's
+    workers instead, ``task_frames`` frames of a tile per task (default: all;
+    :mod:`caustics.cluster`), the maps written here.  ``writers`` threads encode
+    and write the maps while the next ones render (0: in turn, as the tests
+    compare; :mod:`caustics.writer`).
     ``tiles`` bakes only those variant ids (for measurements; a pool needs
     :attr:`BakeParams.tiles`, the default).
     The new bake is built beside ``out`` and replaces it whole when complete
@@ -440,6 +521,11 @@ def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
     that ``out`` already holds for the same parameters, are verified and kept
     unless ``force``.
     """
+    _check_workers(jobs, scheduler, task_frames, writers)
+    if scheduler is not None:  # before anything is written
+        from .cluster import check_scheduler  # imports Dask, an optional extra
+
+        check_scheduler(scheduler)
     out = formats.check_kind(out, formats.BAKE)
     tiles = params.tiles if tiles is None else tuple(tiles)
     variants = variant_set(params.surface.corners)
@@ -448,7 +534,8 @@ def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
     with formats.building(out, formats.BAKE, resume=not force) as staging:
         ensure_dir(staging / "maps")
         sources = (staging,) if previous is None else (staging, previous)
-        records = _bake_records(gl, params, sources, progress, jobs, tiles)
+        records = _bake_records(gl, params, sources, progress, jobs, tiles, writers,
+                                scheduler, task_frames)
         manifest = BakeManifest(params=params.to_dict(), params_hash=digest,
                                 tile_size=params.surface.tile_size,
                                 pixel_size=params.pixel_size, frames=params.surface.frames,

@@ -9,6 +9,11 @@ in memory and written through :func:`caustics.atomic.write_bytes_atomic`, so a
 failed write leaves any earlier file intact, and OS errors keep their errno
 (disk full, permission denied) for a clear message.  OpenEXR embeds no time
 stamp, so identical input gives identical bytes.
+
+Threads: a read sends the process's ``sys.stdout`` and file descriptor 2
+elsewhere while OpenEXR decodes, so every OpenEXR call (reads and the encoding
+of writes) holds one lock; the file write and fsync of a map run outside it,
+and writes may come from a background thread (:mod:`caustics.writer`).
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ import contextlib
 import io
 import os
 import sys
+import threading
 from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 
@@ -39,6 +45,8 @@ STANDARD_ATTRIBUTES = frozenset(
 )  # fmt: skip
 
 Attribute = str | int | float
+# One OpenEXR call at a time: a read's capture of stdout and fd 2 is process-wide.
+_NATIVE = threading.Lock()
 
 
 def write_exr(
@@ -60,7 +68,7 @@ def write_exr(
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     header.update(_check_attributes(attributes or {}))
     buffer = io.BytesIO()
-    with OpenEXR.File(header, pixels) as exr:
+    with _NATIVE, OpenEXR.File(header, pixels) as exr:
         exr.write(buffer)
     return write_bytes_atomic(target, buffer.getvalue())
 
@@ -175,7 +183,7 @@ def _corrupt_is_an_error(path: Path) -> Iterator[None]:
     # The bindings print a warning line on stdout before raising; capture it as the reason.
     noise = io.StringIO()
     try:
-        with contextlib.redirect_stdout(noise), _native_stderr_silenced():
+        with _NATIVE, contextlib.redirect_stdout(noise), _native_stderr_silenced():
             yield
     except (RuntimeError, ValueError) as exc:
         # OpenEXR's own messages name '<python_buffer>'; a header failure has no warning.

@@ -44,7 +44,11 @@ def sun_direction(elevation_deg: float, azimuth_deg: float = 0.0) -> tuple[float
     a = math.radians(azimuth_deg if abs(azimuth_deg) <= 360.0 else azimuth_deg % 360.0)
     if elevation_deg == 90.0:
         return (0.0, 0.0, -1.0)
-    return (-math.cos(e) * math.sin(a), -math.cos(e) * math.cos(a), -math.sin(e))
+    # Rounding leaves ~1e-16 where an axis direction has 0 (cos 270 deg); that would
+    # make light exactly along a wall cross it, so such residues are zero.
+    return tuple(0.0 if abs(c) < 1e-12 else c  # type: ignore[return-value]
+                 for c in (-math.cos(e) * math.sin(a), -math.cos(e) * math.cos(a),
+                           -math.sin(e)))
 
 
 def normals(grad_x: np.ndarray, grad_y: np.ndarray) -> np.ndarray:
@@ -155,3 +159,26 @@ def _median_focus(covariance: tuple[float, ...], ior: float) -> float:
     draws = (rng.standard_normal((AUTO_SAMPLES, 3)) * np.sqrt(np.clip(values, 0, None))
              ) @ vectors.T
     return float(np.median(first_focus(draws[:, 0], draws[:, 1], draws[:, 2], ior)))
+
+
+def offset_bound(sun: tuple[float, float, float], ior: float, depth: float,
+                 height: float, slope: float) -> float:
+    """The largest distance (m, per axis) of a floor hit from its surface point moved
+    by :func:`mean_shift`, over every height |h| <= ``height`` (m) and slope
+    |grad h| <= ``slope``.
+
+    A hit moves affinely with h, so the two extreme heights suffice; slopes are
+    sampled over the disk (32 radii, the rim included, x 256 directions).  The
+    largest offset lies on the rim or at a critical point, where sampling errs by
+    a second-order amount (well under 1e-3 of the offset for slopes below 1).
+    """
+    radius = np.linspace(0.0, slope, 33)[:, None]
+    azimuth = np.linspace(0.0, 2 * np.pi, 256, endpoint=False)
+    gx, gy = (radius * np.cos(azimuth)).ravel(), (radius * np.sin(azimuth)).ravel()
+    expected = mean_shift(sun, ior, depth)
+    reach = 0.0
+    for h in (-height, height):
+        hits, _ = floor_hits(np.zeros((gx.size, 2)), np.full(gx.size, h), gx, gy, sun,
+                             ior, depth)
+        reach = max(reach, float(np.abs(hits - expected).max()))
+    return reach

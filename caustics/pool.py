@@ -10,14 +10,21 @@ surface spectra, independent of the number of frames).
 The floor comes from :mod:`caustics.floor` (composited, or refracted directly
 as a reference), its measures from :mod:`caustics.metrics`, and every file is
 written by :mod:`caustics.formats.pool`.  The light that leaves the floor is
-reported per frame as ``lost`` = (flux of the used maps, one per tile
-placement) - (floor total), fluxes in units of sun irradiance x m^2.
+reported per frame as ``lost`` = ``in`` - (floor total) - (walls' totals),
+where ``in`` = (flux of the used maps, one per tile placement) - (the light
+the walls above the water block, ``blocked``), fluxes in units of sun
+irradiance x m^2: zero for a pool with walls and clear water (the walls'
+rays are shorter than the maps', so with absorption it is slightly negative).
+
+The four side walls (:mod:`caustics.walls`) receive the light that would land
+beyond the floor's edge; they are refracted from the pool's own surface, so a
+pool with walls holds the used tiles' surface spectra whatever the outputs.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -33,17 +40,34 @@ from .metrics import CORNERS, REPETITION, corner_figures, repetition
 from .progress import ProgressFn
 from .surface import TiledSurface
 from .variants import VariantSet
+from .walls import WALLS, BlockedLight, Deck, WallRenderer, pool_walls, wall_rows
 from .water import harmonics_bound
 
-# One per-frame output: (folder, frame, floor irradiance, tone-mapped floor) -> files.
-Output = Callable[[Path, int, np.ndarray, np.ndarray], dict[str, str]]
+
+@dataclass
+class FrameImages:
+    """One frame's light: floor and wall irradiance (float32) and their tone-mapped
+    versions in [0, 1] (one exposure for all); no walls with ``--no-walls``."""
+
+    floor: np.ndarray
+    tone: np.ndarray
+    walls: dict[str, np.ndarray] = field(default_factory=dict)
+    wall_tones: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+MAX_FREEBOARD = 100.0  # m: walls above the water, a deep quarry's at most
+
+# One per-frame output: (folder, frame, the frame's images) -> {key: file name}.
+Output = Callable[[Path, int, FrameImages], dict[str, str]]
 
 
 @dataclass(frozen=True)
 class PoolOptions:
     """What to make: ``size`` (W, H) tiles, tiling ``seed``, ``frames`` (None =
     all), ``periodic`` comparison tiling, ``direct`` reference path, PNG bits,
-    a looping GIF ``preview``, and the water ``surface`` export."""
+    a looping GIF ``preview``, the water ``surface`` export, the four side
+    ``walls``, and their height above the water, ``freeboard`` (m), whose shade
+    falls on the water near the sunward walls."""
 
     size: tuple[int, int] = (8, 5)
     seed: int = 0
@@ -53,6 +77,8 @@ class PoolOptions:
     png_bits: int = 8
     preview: bool = True
     surface: bool = True
+    walls: bool = True
+    freeboard: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.size, (tuple, list)) or len(self.size) != 2:
@@ -65,9 +91,13 @@ class PoolOptions:
                 for f in self.frames)):
             raise CausticsError(f"frames {self.frames!r} must be a list of frame numbers "
                                 ">= 0, or None for all")
-        for name in ("periodic", "direct", "preview", "surface"):
+        for name in ("periodic", "direct", "preview", "surface", "walls"):
             if not isinstance(getattr(self, name), bool):
                 raise CausticsError(f"{name} {getattr(self, name)!r} must be True or False")
+        if isinstance(self.freeboard, bool) or not isinstance(self.freeboard, (int, float)) \
+                or not 0.0 <= self.freeboard <= MAX_FREEBOARD:
+            raise CausticsError(f"freeboard {self.freeboard!r} m is out of range: give the "
+                                f"walls' height above the water, 0 to {MAX_FREEBOARD:g} m")
         if self.png_bits not in (8, 16) or isinstance(self.png_bits, bool):
             raise CausticsError(f"PNG bits {self.png_bits!r} must be 8 or 16")
 
@@ -76,16 +106,25 @@ class PoolOptions:
         width, height = self.size
         return width * params.map_res, height * params.map_res
 
+    def needs_water(self) -> bool:
+        """Whether the pool's whole surface is assembled (surface export, direct
+        floor, walls, their shade)."""
+        return self.surface or self.direct or self.walls or self.freeboard > 0
+
     def memory_estimate(self, params: BakeParams) -> int:
-        """Peak bytes of making this pool from a bake of ``params``: a floor frame (GL
-        target, read-back, tone curve and encoders, about 70 bytes a pixel and channel),
-        and for the surface export or ``direct`` the assembled surface grids, the used
-        tiles' spectra and the direct renderer's vertex buffers."""
+        """Peak bytes of making this pool from a bake of ``params``: a floor frame and
+        the walls' (GL target, read-back, tone curve and encoders, about 70 bytes a
+        pixel and channel), and for the surface, walls or ``direct`` the assembled
+        surface grids, the used tiles' spectra and the direct renderer's vertex
+        buffers."""
         width, height = self.size
         columns, rows = self.floor_pixels(params)
+        pixels = columns * rows * (2 if self.freeboard > 0 else 1)  # + the blocked light
+        if self.walls:  # the four walls and the unfolded box picture
+            pixels += 4 * wall_rows(params.depth, params.pixel_size) * (columns + rows)
         channels, target = params.channels, 4 if params.rgb else 1
-        need = columns * rows * (8 * target + 64 * channels)
-        if self.surface or self.direct:
+        need = pixels * (8 * target + 64 * channels)
+        if self.needs_water():
             n = params.surface.tile_res
             vertices = (width * n + 1) * (height * n + 1)
             used = min(width * height, len(params.tiles))
@@ -103,10 +142,10 @@ class PoolOptions:
                                 f"{limits.GL_MAX_SIDE} pixels a side: use a smaller --size "
                                 "or bake with a lower --map-res")
         limits.check_memory(f"a pool of {columns}x{rows} floor pixels"
-                            + (" and its water surface" if self.surface or self.direct
-                               else ""), self.memory_estimate(params),
-                            "use a smaller --size, --no-surface, or a bake with a lower "
-                            "--map-res or --tile-res")
+                            + (" and its water surface" if self.needs_water() else ""),
+                            self.memory_estimate(params),
+                            "use a smaller --size, --no-surface, --no-walls, or a bake "
+                            "with a lower --map-res or --tile-res")
 
 
 def lay_tiles(options: PoolOptions, margin: int = 0) -> np.ndarray:
@@ -127,14 +166,60 @@ def lay_cells(options: PoolOptions, variants: VariantSet) -> tuple[np.ndarray, n
 
 def _outputs(bake: Bake, options: PoolOptions, water: TiledSurface | None) -> list[Output]:
     """The per-frame outputs the options ask for (see :mod:`caustics.formats.pool`)."""
-    def floor(out: Path, frame: int, image: np.ndarray, tone: np.ndarray) -> dict[str, str]:
-        return pool_format.write_floor(out, frame, image, tone, bake.channels,
+    def floor(out: Path, frame: int, images: FrameImages) -> dict[str, str]:
+        return pool_format.write_floor(out, frame, images.floor, images.tone, bake.channels,
                                        bake.params_hash, options.png_bits)
 
-    def surface(out: Path, frame: int, image: np.ndarray, tone: np.ndarray) -> dict[str, str]:
+    def walls(out: Path, frame: int, images: FrameImages) -> dict[str, str]:
+        return pool_format.write_walls(out, frame, images.walls, images.wall_tones,
+                                       bake.channels, bake.params_hash, options.png_bits)
+
+    def surface(out: Path, frame: int, images: FrameImages) -> dict[str, str]:
         return pool_format.write_surface(out, frame, water.frame(frame))
 
-    return [floor] + ([surface] if water is not None else [])
+    return ([floor] + ([walls] if options.walls else [])
+            + ([surface] if options.surface else []))
+
+
+def reach(bake: Bake) -> float:
+    """How far (m) any baked map reaches beyond its tile: the light's widest sideways
+    path, which bounds the strip of surface that can light a wall."""
+    size = bake.params.surface.tile_size
+    return max(max(-r.rect[0], r.rect[2] - size, -r.rect[1], r.rect[3] - size, 0.0)
+               for r in bake.records.values())
+
+
+class _Sides:
+    """What the pool's walls do to each frame (see :mod:`caustics.walls`): the light
+    they receive, and with a freeboard the light they keep off the water."""
+
+    def __init__(self, gl: GL, bake: Bake, cells: np.ndarray, water: TiledSurface,
+                 options: PoolOptions) -> None:
+        params = bake.params
+        n, res, size = params.surface.tile_res, params.map_res, params.surface.tile_size
+        rows, cols = cells.shape
+        self.water, self.optics = water, params.optics()
+        grid = ((rows * n, cols * n), size / n, res / n, reach(bake))
+        deck = (Deck(options.freeboard, (cols * size, rows * size))
+                if options.freeboard > 0 else None)
+        self.walls = WallRenderer(gl, *grid, deck) if options.walls else None
+        self.blocked = (BlockedLight(gl, *grid, deck, self.optics.sun, water.height_bound())
+                        if deck is not None else None)
+
+    def frame(self, frame: int, floor: np.ndarray) -> tuple[np.ndarray, dict, float]:
+        """(the floor less the light the walls block, the walls' images, the
+        blocked flux) of ``frame`` whose composited floor is ``floor``."""
+        water = self.water.frame(frame)
+        walls = self.walls.render(water, self.optics) if self.walls is not None else {}
+        if self.blocked is None:
+            return floor, walls, 0.0
+        shade, blocked = self.blocked.render(water, self.optics)
+        return np.maximum(floor - shade, 0.0), walls, blocked
+
+    def release(self) -> None:
+        for part in (self.walls, self.blocked):
+            if part is not None:
+                part.release()
 
 
 def make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions = PoolOptions(),
@@ -155,55 +240,73 @@ def make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions = PoolOp
         raise CausticsError(f"--out {out} is the bake folder: choose another --out")
     formats.check_kind(out, formats.POOL)
     water = (TiledSurface(bake.params.rendered_surface, cells, progress)
-             if options.surface or options.direct else None)
+             if options.needs_water() else None)
     floor = (DirectFloor(gl, bake, cells, water) if options.direct
              else CompositeFloor(gl, bake, cells))
-    outputs = _outputs(bake, options, water if options.surface else None)
+    sides = (_Sides(gl, bake, cells, water, options)
+             if options.walls or options.freeboard > 0 else None)
+    outputs = _outputs(bake, options, water)
     # Built beside ``out`` and switched in whole: a failed or killed run keeps the old pool.
     with formats.building(out, formats.POOL) as staging:
         try:
-            records, gif, exposure = _frames(bake, cells, frames, options, staging, floor,
-                                             outputs, progress)
+            records, gif, exposure, first = _frames(bake, cells, frames, options, staging,
+                                                    (floor, sides), outputs, progress)
         finally:
             floor.release()
+            if sides is not None:
+                sides.release()
         period_ms = round(1000 * bake.params.surface.water.loop_seconds / bake.frames)
         preview = pool_format.write_preview(staging, gif, period_ms) if gif else None
-        manifest = _manifest(bake, tiles, cells, frames, options, records, exposure, preview)
+        box = (pool_format.write_box(staging, first.tone, first.wall_tones, options.png_bits)
+               if first.walls else None)
+        manifest = _manifest(bake, tiles, cells, frames, options, records, exposure,
+                             {"preview": preview, "box": box})
         pool_format.write_pool_manifest(staging, manifest)
     return {"kind": formats.POOL.name, "version": formats.POOL.version, **manifest}
 
 
 def _frames(bake: Bake, cells: np.ndarray, frames: list[int], options: PoolOptions,
-            out: Path, floor: CompositeFloor | DirectFloor, outputs: list[Output],
-            progress: ProgressFn | None) -> tuple[list[dict], list, float]:
-    """Make, measure and write every frame of the pool of tile variants ``cells``."""
-    records, gif = [], []
+            out: Path, sources: tuple[CompositeFloor | DirectFloor, _Sides | None],
+            outputs: list[Output], progress: ProgressFn | None
+            ) -> tuple[list[dict], list, float, FrameImages]:
+    """Make, measure and write every frame of the pool of tile variants ``cells``;
+    also returns the first frame's images (for the box picture)."""
+    records, gif, first = [], [], None
     exposure = 1.0
+    floor, sides = sources
+    p = bake.params.pixel_size
     for k, frame in enumerate(frames):
-        image = floor.frame(frame)
+        image, walls, blocked = floor.frame(frame), {}, 0.0
+        if sides is not None:
+            image, walls, blocked = sides.frame(frame, image)
         if k == 0:  # one exposure for the sequence, so the animation does not flicker
             exposure = png.auto_exposure(image)
-        tone = png.tonemap(image, exposure)
+        images = FrameImages(image, png.tonemap(image, exposure), walls,
+                             {name: png.tonemap(wall, exposure) for name, wall in walls.items()})
+        first = first or images
         record = {"frame": frame}
         for output in outputs:
-            record.update(output(out, frame, image, tone))
-        incoming = sum(bake.records[int(v), frame].flux for v in cells.ravel())
-        total = map_flux(image, bake.params.pixel_size)
-        record.update(flux_in=incoming, flux_total=total, flux_lost=incoming - total,
+            record.update(output(out, frame, images))
+        incoming = sum(bake.records[int(v), frame].flux for v in cells.ravel()) - blocked
+        total = map_flux(image, p)
+        on_walls = {name: map_flux(wall, p) for name, wall in images.walls.items()}
+        record.update(flux_in=incoming, flux_blocked=blocked, flux_total=total,
+                      flux_walls=on_walls or None,
+                      flux_lost=incoming - total - sum(on_walls.values()),
                       repetition=repetition(image, bake.params.map_res),
                       corners=corner_figures(image, cells.shape, bake.params.map_res),
                       time_s=frame * bake.params.surface.water.loop_seconds / bake.frames)
         records.append(record)
         if options.preview:
-            gif.append(pool_format.preview_frame(tone))
+            gif.append(pool_format.preview_frame(images.tone))
         if progress:
             progress(k + 1, len(frames), "pool")
-    return records, gif, exposure
+    return records, gif, exposure, first
 
 
 def _manifest(bake: Bake, tiles: np.ndarray, cells: np.ndarray, frames: list[int],
               options: PoolOptions, records: list[dict], exposure: float,
-              preview: str | None) -> dict:
+              pictures: dict[str, str | None]) -> dict:
     p, size, res = bake.params.pixel_size, bake.params.surface.tile_size, bake.params.map_res
     height, width = tiles.shape
     known = [r["repetition"] for r in records if r["repetition"] is not None]
@@ -220,9 +323,21 @@ def _manifest(bake: Bake, tiles: np.ndarray, cells: np.ndarray, frames: list[int
             "surface_vertices": ([width * bake.params.surface.tile_res + 1,
                                   height * bake.params.surface.tile_res + 1]
                                  if options.surface else None),
+            "walls": _walls_manifest(bake, width * res, height * res) if options.walls else None,
+            "freeboard": options.freeboard,
             "channels": list(bake.channels), "frames": frames, "loop_frames": bake.frames,
-            "exposure": exposure, "png_bits": options.png_bits, "preview": preview,
+            "exposure": exposure, "png_bits": options.png_bits, **pictures,
             "repetition": {"value": float(np.mean(known)) if known else None,
                            "definition": REPETITION},
             "corners": {"value": corners, "definition": CORNERS},
             "files": records, "bake": bake.describe()}
+
+
+def _walls_manifest(bake: Bake, columns: int, rows: int) -> dict:
+    """Each wall's place in the world and its image size (see :mod:`caustics.walls`)."""
+    p, depth = bake.params.pixel_size, bake.params.depth
+    height = wall_rows(depth, p)
+    return {"order": list(WALLS), "rows": "row 0 at the still water line, down to the floor",
+            "columns": "along the wall, left to right as seen from inside the pool",
+            **{w.name: {**w.world(p, (columns, rows), depth), "pixels": [w.length_px, height]}
+               for w in pool_walls((columns, rows))}}

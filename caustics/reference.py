@@ -131,9 +131,11 @@ def _trace_vertices(
     return floor_xy, transmit * np.exp(-absorption * path)
 
 
-def _triangles(n: int) -> np.ndarray:
-    """Vertex indices (2 n^2, 3) of the grid triangles, in the split stated above."""
-    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+def _triangles(n: int, cols: int | None = None) -> np.ndarray:
+    """Vertex indices (2 n cols, 3) of the triangles of an n x cols cell grid
+    (cols = n by default), in the split stated above."""
+    cols = n if cols is None else cols
+    idx = np.arange((n + 1) * (cols + 1)).reshape(n + 1, cols + 1)
     a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[:-1, 1:], idx[1:, 1:]
     first = np.stack([a, b, c], axis=-1).reshape(-1, 3)
     second = np.stack([b, d, c], axis=-1).reshape(-1, 3)

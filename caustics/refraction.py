@@ -18,6 +18,8 @@ import numpy as np
 from . import shaders
 from .accumulate import Accumulator
 from .context import GL
+from .evaluate import SurfaceEvaluator
+from .water import FieldSpectrum
 
 
 @dataclass(frozen=True)
@@ -92,6 +94,7 @@ class CausticRenderer:
         self._rect = (0.0, 0.0, float(self.cols), float(self.rows))
         self._targets = Accumulator(self.ctx, "map",
                                     "lower --map-res or the margin (depth, slopes)")
+        self._evaluator: SurfaceEvaluator | None = None  # made by load_spectrum
 
     def set_tile(self, rect: tuple[float, float, float, float]) -> None:
         """World rectangle (x0, y0, x1, y1) of the surface about to be rendered."""
@@ -108,6 +111,24 @@ class CausticRenderer:
         rectangle set with :meth:`set_tile`.
         """
         self.surface.write(np.stack([height, grad_x, grad_y], -1).astype("f4").tobytes())
+        return self._draw(grid, optics)
+
+    def load_spectrum(self, spectrum: FieldSpectrum) -> None:
+        """Upload a tile's spectra (once per tile) for :meth:`render_frame`."""
+        if self._evaluator is None:
+            self._evaluator = SurfaceEvaluator(self.ctx, self.rows, self.cols)
+        self._evaluator.load(spectrum)
+
+    def render_frame(self, frame: int, grid: MapGrid, optics: Optics) -> np.ndarray:
+        """:meth:`render` of frame ``frame`` of the spectra given to :meth:`load_spectrum`,
+        evaluated on the GPU into the vertex buffer (:mod:`caustics.evaluate`)."""
+        if self._evaluator is None:
+            raise RuntimeError("load_spectrum before render_frame")
+        self._evaluator.evaluate(frame, self.surface)
+        return self._draw(grid, optics)
+
+    def _draw(self, grid: MapGrid, optics: Optics) -> np.ndarray:
+        """Refract the surface now in the vertex buffer into one map."""
         shaders.set_uniforms(self.prog, self._uniforms(grid, optics))
 
         def draw() -> None:
@@ -141,5 +162,7 @@ class CausticRenderer:
     def release(self) -> None:
         """Free the GL objects."""
         self._targets.release()
+        if self._evaluator is not None:
+            self._evaluator.release()
         for obj in (self.vao, self.index, self.surface, self.cells, self.prog):
             obj.release()

@@ -1,7 +1,13 @@
-"""Tiny loader for the GLSL files in ``glsl/`` (shipped inside the package as caustics/glsl)."""
+"""Tiny loader for the GLSL files in ``glsl/`` (shipped inside the package as caustics/glsl).
+
+A line ``#include "name.glsl"`` is replaced by that file's text, so passes that
+share a stage's code (the exact-coverage emission, the refraction of a ray) keep
+one copy of it.
+"""
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from functools import cache
 from pathlib import Path
@@ -30,12 +36,19 @@ def source(name: str) -> str:
     path = glsl_dir() / name
     if not path.is_file():
         raise CausticsError(f"shader {name} missing from {glsl_dir()}: reinstall caustics")
-    return path.read_text()
+    return _INCLUDE.sub(lambda m: source(m.group(1)), path.read_text())
 
 
-def program(ctx: moderngl.Context, vert: str, frag: str, geom: str | None = None,
-            **kwargs: object) -> moderngl.Program:
+_INCLUDE = re.compile(r'^#include "([\w.]+)"$', re.MULTILINE)
+
+
+def program(ctx: moderngl.Context, vert: str, frag: str | None, geom: str | None = None,
+            defines: Mapping[str, object] | None = None, **kwargs: object) -> moderngl.Program:
     """Compile and link a program from shader file names in ``glsl/``.
+
+    ``frag`` None makes a program that only captures its vertex outputs
+    (transform feedback, ``varyings=[...]`` in ``kwargs``).  ``defines`` become
+    ``#define NAME VALUE`` lines after each stage's ``#version`` line.
 
     Raises :class:`CausticsError` naming the files, with the driver's log, when a
     shader does not compile or the program does not link.  The program keeps its
@@ -44,12 +57,18 @@ def program(ctx: moderngl.Context, vert: str, frag: str, geom: str | None = None
     stages = (("vertex_shader", vert), ("geometry_shader", geom), ("fragment_shader", frag))
     files = {stage: name for stage, name in stages if name}
     try:
-        prog = ctx.program(**{stage: source(name) for stage, name in files.items()}, **kwargs)
+        prog = ctx.program(**{stage: _defined(source(name), defines or {})
+                              for stage, name in files.items()}, **kwargs)
     except moderngl.Error as err:
         raise CausticsError(f"shader program {' + '.join(files.values())} failed to build: "
                             f"{_one_line(str(err), files)}") from err
     prog.extra = tuple(files.values())
     return prog
+
+
+def _defined(text: str, defines: Mapping[str, object]) -> str:
+    version, _, rest = text.partition("\n")
+    return "\n".join([version, *(f"#define {k} {v}" for k, v in defines.items()), rest])
 
 
 def _one_line(log: str, files: dict[str, str]) -> str:

@@ -311,6 +311,10 @@ class TiledSurface:
             if progress:
                 progress(k + 1, len(used), "surface tiles")
 
+    def height_bound(self) -> float:
+        """An upper bound (m) on the surface's height at any vertex and time."""
+        return max(float(s.bound({"height": 1.0}).max()) for s in self._spectra)
+
     def frame(self, frame: int) -> dict[str, np.ndarray]:
         """Height (m) and world gradients, float32 (H*N+1, W*N+1) each."""
         # Several outputs ask for the same frame: assemble it once.

@@ -629,13 +629,29 @@ class FieldSpectrum:
         """Bytes held by the spectra (the state that would otherwise grow with T)."""
         return sum(s.nbytes for s in self.spectra.values())
 
-    def frame(self, f: int) -> dict[str, np.ndarray]:
-        """Frame ``f`` of every output, float64 ``(R, C)``; frame f + T is frame f."""
+    @property
+    def weights(self) -> np.ndarray:
+        """The irfft's weight per kept harmonic, ``(H,)``: 2/T, and 1/T at m = T/2."""
+        return np.where(2 * self.harmonics == self.frames, 1.0, 2.0) / self.frames
+
+    def phasors(self, f: int) -> tuple[np.ndarray, np.ndarray]:
+        """Frame ``f``'s weighted phasors ``(w cos, w sin)`` per harmonic, float64 ``(H,)``:
+        ``field(f) = sum_h Re(S_h) w cos - Im(S_h) w sin``."""
         # Integer phase m f mod T: frame T is bit-identical to frame 0.
         angle = 2 * np.pi * ((self.harmonics * f) % self.frames) / self.frames
-        weight = np.where(2 * self.harmonics == self.frames, 1.0, 2.0) / self.frames
-        cos, sin = weight * np.cos(angle), weight * np.sin(angle)
+        return self.weights * np.cos(angle), self.weights * np.sin(angle)
+
+    def frame(self, f: int) -> dict[str, np.ndarray]:
+        """Frame ``f`` of every output, float64 ``(R, C)``; frame f + T is frame f."""
+        cos, sin = self.phasors(f)
         return {name: _harmonic_sum(s, cos, sin) for name, s in self.spectra.items()}
+
+    def bound(self, combination: dict[str, float]) -> np.ndarray:
+        """Per sample, ``sum_h w_h |sum_name c_name S_name,h|``, float64 ``(R, C)``: an
+        upper bound on ``|sum_name c_name field_name(t)|`` at every time t, fractional
+        frames included (each harmonic's phasor has modulus w_h)."""
+        total = sum(c * self.spectra[name] for name, c in combination.items())
+        return np.tensordot(self.weights, np.abs(total), axes=1)
 
     def series(self) -> dict[str, np.ndarray]:
         """All T frames stacked, float64 ``(T, R, C)`` per output (grows with T)."""

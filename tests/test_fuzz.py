@@ -84,7 +84,9 @@ OPTIONS = {
              "--map-res": ["8", "16", "32", "7", "8193"], "--rgb": [FLAG],
              "--absorption": ["0", "0.1", "0.1,0.2,0.3", "100", "101", "-1,1,1"],
              "--no-fresnel": [FLAG], "--half": [FLAG], "--jobs": ["1", "2", "65"],
-             "--force": [FLAG]},
+             "--force": [FLAG], "--task-frames": ["1", "3", "0"],
+             # addresses refused at once (an unreachable one waits CONNECT_TIMEOUT)
+             "--scheduler": ["no-port", "http://x:1", ""]},
     "pool": {**GL, "--bake": [BAKE, BAKE, MISSING, TMP, FILE, "", " "],
              "--size": ["1x1", "2x2", "4x4", "0x3", "-3x2", "3x-2", "100000x100000",
                         "3000x3", "2.5x2", " 2 X 2 "],
@@ -92,7 +94,8 @@ OPTIONS = {
              "--frames": ["0", "0-1", "1", "0,1", "2", "0-99999999999", "-1", "1-0", ","],
              "--periodic": [FLAG], "--direct": [FLAG], "--no-surface": [FLAG],
              "--out": [*OUT_PATHS, BAKE], "--png-bits": ["8", "16", "4"],
-             "--preview": ["gif", "none", "mp4"]},
+             "--preview": ["gif", "none", "mp4"], "--no-walls": [FLAG],
+             "--freeboard": ["0", "0.3", "-0.1", "nan", "1e9"]},
 }
 SIZES = ["1x1", "8x5", "34x21", "100000x1", "1x100000", "100000x100000", "0x3", "-3x2",
          "3x-2", "abc", "", "2.5x2", "9" * 40 + "x1"]

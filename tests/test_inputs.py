@@ -128,6 +128,14 @@ def test_frame_selection_is_checked_before_it_is_expanded(tmp_path, monkeypatch,
                         selection], *words)
 
 
+@pytest.mark.parametrize("value, words", [("-0.1", ["freeboard -0.1 m is out of range"]),
+                                          ("nan", ["nan"]), ("1e9", ["out of range", "100"])])
+def test_freeboard_is_checked(tmp_path, monkeypatch, small_bake, value, words):
+    monkeypatch.chdir(tmp_path)
+    _refused(tmp_path, ["pool", "--bake", str(small_bake), "--out", "p", "--freeboard",
+                        value], *words)
+
+
 def test_a_huge_frame_range_costs_nothing():
     with pytest.raises(CausticsError, match="out of range"):
         parse_frames("0-99999999999999", 32)

@@ -50,7 +50,7 @@ def pools(gl, baked, tmp_path_factory):
     """Pools made once for several tests: name -> (folder, manifest)."""
     root = tmp_path_factory.mktemp("pools")
     source = load_bake(baked)
-    quick = {"preview": False, "surface": False}
+    quick = {"preview": False, "surface": False, "walls": False}
     made = {}
     for name, options in {
         "composite": PoolOptions(size=(4, 3), seed=1, **quick),
@@ -232,7 +232,8 @@ def test_cli_writes_floor_surface_preview_and_manifest(baked, tmp_path, capsys):
     assert manifest["bake"]["params_hash"] == BakeParams.from_dict(
         manifest["bake"]["params"]).digest()
     for record in manifest["files"]:
-        for key in ("floor_exr", "floor_png", "surface_height", "surface_normal"):
+        for key in ("floor_exr", "floor_png", "surface_height", "surface_normal",
+                    "wall_north_exr", "wall_west_png"):
             assert (out / record[key]).is_file(), record[key]
     # One exposure for the whole sequence, frame 0's: any frame's PNG is that frame
     # tone-mapped with it.
@@ -275,7 +276,8 @@ def test_same_seed_gives_identical_bytes(gl, baked, tmp_path):
     source = load_bake(baked)
     runs = {}
     for name, seed in (("a", 7), ("b", 7), ("c", 8)):
-        options = PoolOptions(size=(3, 3), seed=seed, frames=[0], preview=False, surface=False)
+        options = PoolOptions(size=(3, 3), seed=seed, frames=[0], preview=False, surface=False,
+                              walls=False)
         runs[name] = make_pool(gl, source, tmp_path / name, options)
     same = [(tmp_path / name / pool_format.floor_name(0, "exr")).read_bytes() for name in "abc"]
     assert same[0] == same[1]
@@ -405,7 +407,7 @@ def test_tile_variants_end_the_corner_lattice(gl, baked, baked_shared, tmp_path,
     bound); with the paper's one shared corner block the corners repeat (the measure
     is alive).  Repetition at a lag of one tile falls too."""
     options = PoolOptions(size=(16, 12), seed=seed, frames=[0, 8, 16], preview=False,
-                          surface=False)
+                          surface=False, walls=False)
     figures = {}
     for name, folder in (("star", baked), ("shared", baked_shared)):
         manifest = make_pool(gl, load_bake(folder), tmp_path / name, options)

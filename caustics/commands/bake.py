@@ -37,9 +37,16 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     light.add_argument("--no-fresnel", dest="fresnel", action="store_false",
                        help="ignore the Fresnel reflection loss at the surface")
     p.add_argument("--half", action="store_true", help="store half-float EXRs")
-    p.add_argument("--jobs", type=jobs, default=1,
-                   help=f"worker processes, each with its own GL context (same results), "
-                   f"1 to {MAX_JOBS}")
+    workers = p.add_mutually_exclusive_group()
+    workers.add_argument("--jobs", type=jobs, default=1,
+                         help=f"worker processes, each with its own GL context (same "
+                         f"results), 1 to {MAX_JOBS}")
+    workers.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                         help="bake on the workers of this Dask cluster, e.g. "
+                         "tcp://host:8786 (same results; needs caustics[cluster])")
+    p.add_argument("--task-frames", type=positive_int, default=None, metavar="N",
+                   help="with --scheduler: frames of a tile per cluster task (default: all; "
+                   "fewer spread a few tiles over more workers)")
     p.add_argument("--force", action="store_true",
                    help="replace a different bake already in --out")
     add_surface_arguments(p)
@@ -101,6 +108,7 @@ def run(args: argparse.Namespace) -> int:
                      f"{params.rendered_surface.amplitude * 1000:.3g} mm, depth {params.depth} m"
                      + band_note(params.surface))
     manifest = bake(create_context(args.gl), params, args.out, force=args.force,
-                    progress=progress, jobs=args.jobs)
+                    progress=progress, jobs=args.jobs, scheduler=args.scheduler,
+                    task_frames=args.task_frames)
     progress.message(f"bake: wrote {len(manifest.maps)} maps and their manifest into {args.out}")
     return 0

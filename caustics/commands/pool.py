@@ -10,17 +10,20 @@ from ..bake_dir import load_bake, parse_frames
 from ..context import create_context
 from ..pool import PoolOptions, make_pool
 from ..progress import Progress
-from ._args import accept_negative_values, path, seed, size
+from ._args import accept_negative_values, finite_float, path, seed, size
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
     """Add the ``pool`` subcommand."""
-    p = sub.add_parser("pool", parents=parents, help="composite baked tiles into a pool floor",
+    p = sub.add_parser("pool", parents=parents,
+                       help="composite baked tiles into a pool floor and light its walls",
                        description="Lay the baked tiles along an aperiodic Wang tiling of "
                        "WxH tiles, sum every tile's caustic map (with the light it throws "
                        "onto its neighbours) for every frame, and write the floor (EXR, PNG, "
-                       "looping GIF), the water surface (height and normal EXRs) and "
-                       "manifest.json.  Prints the floor's repetition measure.")
+                       "looping GIF), the four side walls' caustics (EXR and PNG, and floor "
+                       "and walls unfolded into one PNG), the water surface (height and "
+                       "normal EXRs) and manifest.json.  Prints the floor's repetition "
+                       "measure.")
     accept_negative_values(p)  # '--size -3x2' and '--frames -1' are reported as values
     p.add_argument("--bake", type=path, required=True, metavar="DIR",
                    help="a folder made by caustics bake")
@@ -42,6 +45,11 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
                    help="looping preview of the floor (default gif)")
     p.add_argument("--no-surface", dest="surface", action="store_false",
                    help="skip the water-surface height and normal EXRs")
+    p.add_argument("--no-walls", dest="walls", action="store_false",
+                   help="skip the four side walls (their light is then reported as lost)")
+    p.add_argument("--freeboard", type=finite_float, default=0.0, metavar="METRES",
+                   help="height of the walls above the water: near the sunward walls they "
+                   "shade the water, and so the floor and walls below (default 0)")
     p.set_defaults(func=run)
 
 
@@ -49,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
     """Check the options, the bake and the selection, make the pool, print where it is."""
     options = PoolOptions(size=args.size, seed=args.seed, periodic=args.periodic,
                           direct=args.direct, png_bits=args.png_bits,
-                          preview=args.preview == "gif", surface=args.surface)
+                          preview=args.preview == "gif", surface=args.surface,
+                          walls=args.walls, freeboard=args.freeboard)
     bake = load_bake(args.bake)
     options.check_floor(bake.params)  # before a tile is laid
     frames = parse_frames(args.frames, bake.frames) if args.frames is not None else None

@@ -5,6 +5,9 @@
     POOLDIR/.caustics-kind               "caustics-pool"
     POOLDIR/floor.FFFF.exr               floor irradiance (Y, or R, G, B), row 0 north
     POOLDIR/floor.FFFF.png               the same, tone-mapped for people
+    POOLDIR/wall_WALL.FFFF.exr           a side wall's irradiance (WALL north, east,
+    POOLDIR/wall_WALL.FFFF.png             south, west), row 0 at the water line
+    POOLDIR/box.png                      the first frame's floor and walls unfolded
     POOLDIR/surface_height.FFFF.exr      the pool's water surface (see .surface)
     POOLDIR/surface_normal.FFFF.exr
     POOLDIR/floor_preview.gif            a looping preview
@@ -38,6 +41,14 @@ def floor_name(frame: int, ext: str) -> str:
     return f"floor.{frame:04d}.{ext}"
 
 
+def wall_name(wall: str, frame: int, ext: str) -> str:
+    """Wall ``wall`` (north, east, south, west) of ``frame`` as ``ext``."""
+    return f"wall_{wall}.{frame:04d}.{ext}"
+
+
+BOX = "box.png"
+
+
 def surface_names(frame: int) -> dict[str, str]:
     """The pool surface's height and normal files of ``frame``."""
     return {q: f"surface_{q}.{frame:04d}.exr" for q in ("height", "normal")}
@@ -51,6 +62,45 @@ def write_floor(folder: Path, frame: int, image: np.ndarray, tone: np.ndarray,
                   attributes={BAKE_ATTR: bake_hash, FRAME_ATTR: frame})
     png.write_png(folder / names["floor_png"], png.to_png_array(tone, bits), bits)
     return names
+
+
+def write_walls(folder: Path, frame: int, images: dict[str, np.ndarray],
+                tones: dict[str, np.ndarray], channels: tuple[str, ...], bake_hash: str,
+                bits: int) -> dict[str, str]:
+    """Each wall of one frame as EXR and PNG (as :func:`write_floor`)."""
+    names = {}
+    for wall, image in images.items():
+        exr_name, png_name = wall_name(wall, frame, "exr"), wall_name(wall, frame, "png")
+        exr.write_exr(folder / exr_name, exr.named_planes(image, channels),
+                      attributes={BAKE_ATTR: bake_hash, FRAME_ATTR: frame})
+        png.write_png(folder / png_name, png.to_png_array(tones[wall], bits), bits)
+        names.update({f"wall_{wall}_exr": exr_name, f"wall_{wall}_png": png_name})
+    return names
+
+
+def write_box(folder: Path, floor_tone: np.ndarray, wall_tones: dict[str, np.ndarray],
+              bits: int) -> str:
+    """Tone-mapped floor and walls unfolded into one PNG (:func:`unfolded_box`)."""
+    png.write_png(folder / BOX, png.to_png_array(unfolded_box(floor_tone, wall_tones), bits),
+                  bits)
+    return BOX
+
+
+def unfolded_box(floor: np.ndarray, walls: dict[str, np.ndarray]) -> np.ndarray:
+    """Floor and walls in one picture, as the pool's box folded flat: each wall
+    hinged outwards at its floor edge (north above, east right, south below, west
+    left), so light crossing a floor edge continues onto the wall beyond it.
+    ``floor`` is (rows, cols[, c]), the walls as
+    :meth:`caustics.walls.WallRenderer.render` gives them; the corners outside the cross are 0."""
+    depth = walls["north"].shape[0]
+    rows, cols = floor.shape[:2]
+    box = np.zeros((rows + 2 * depth, cols + 2 * depth) + floor.shape[2:], floor.dtype)
+    box[depth:depth + rows, depth:depth + cols] = floor
+    box[:depth, depth:depth + cols] = walls["north"]                     # water line on top
+    box[depth:depth + rows, depth + cols:] = walls["east"][::-1].swapaxes(0, 1)
+    box[depth + rows:, depth:depth + cols] = walls["south"][::-1, ::-1]
+    box[depth:depth + rows, :depth] = walls["west"].swapaxes(0, 1)[::-1]
+    return box
 
 
 def write_surface(folder: Path, frame: int, water: dict[str, np.ndarray]) -> dict[str, str]:

@@ -1,0 +1,148 @@
+"""`caustics bake --scheduler`: a bake on a Dask cluster equals a local one file for file.
+
+One 2-worker LocalCluster (separate processes, like machines: each makes its
+own GL context) serves every test of the module.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import distributed
+import pytest
+
+from caustics import cluster
+from caustics.atomic import staging_path
+from caustics.bake import bake
+from caustics.errors import CausticsError
+
+from .golden import SMALL_BAKE
+from .test_bake import SMALL_CLI, _cli
+from .test_faults import _leftovers, _snapshot
+
+
+@pytest.fixture(scope="module")
+def scheduler():
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as local:
+        yield local.scheduler_address
+
+
+@pytest.fixture(scope="module")
+def local_bake(gl, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("local") / "bake"
+    bake(gl, SMALL_BAKE, out, jobs=1)
+    return out
+
+
+@pytest.fixture
+def sent(monkeypatch) -> list[tuple[int, tuple[int, ...]]]:
+    """The (tile, frames) of every task the client sends."""
+    made, real = [], cluster.tasks
+
+    def spy(records, size):
+        for task in real(records, size):
+            made.append(task)
+            yield task
+
+    monkeypatch.setattr(cluster, "tasks", spy)
+    return made
+
+
+@pytest.mark.parametrize("task_frames", [None, 4])
+def test_a_cluster_bake_equals_a_local_one_file_for_file(gl, scheduler, local_bake, tmp_path,
+                                                         sent, task_frames):
+    bake(gl, SMALL_BAKE, tmp_path / "bake", scheduler=scheduler, task_frames=task_frames)
+    assert _snapshot(tmp_path / "bake") == _snapshot(local_bake)  # maps, manifest, sheet
+    frames = SMALL_BAKE.surface.frames
+    assert len(sent) == len(SMALL_BAKE.tiles) * (1 if task_frames is None else 2)
+    assert {len(f) for _, f in sent} == ({frames} if task_frames is None else {4, frames - 4})
+
+
+def test_an_interrupted_cluster_bake_resumes_sending_only_missing_maps(
+        gl, scheduler, local_bake, tmp_path, sent):
+    def ctrl_c(done: int, total: int, label: str) -> None:
+        if done == 20:  # 20 maps received: some written, some maybe still queued
+            raise KeyboardInterrupt
+
+    out = tmp_path / "bake"
+    with pytest.raises(KeyboardInterrupt):
+        bake(gl, SMALL_BAKE, out, scheduler=scheduler, progress=ctrl_c)
+    kept = {p.name for p in (staging_path(out) / "maps").iterdir()}
+    total = len(SMALL_BAKE.tiles) * SMALL_BAKE.surface.frames
+    assert 0 < len(kept) <= 20 and not out.exists()
+    sent.clear()
+    bake(gl, SMALL_BAKE, out, scheduler=scheduler)
+    resent = {f"caustic_v{t:03d}.{f:04d}.exr" for t, fs in sent for f in fs}
+    assert len(resent) == total - len(kept) and not resent & kept, "kept maps are not sent"
+    assert _snapshot(out) == _snapshot(local_bake) and _leftovers(tmp_path) == []
+
+
+def _die_on_first_map(marker: str) -> None:
+    """Run on one worker: its next task kills the worker process (a lost machine)."""
+    def die(*args: object) -> None:
+        Path(marker).write_text(str(os.getpid()))
+        os._exit(1)
+
+    sys.modules["caustics.cluster"]._render = die
+
+
+def _fail_first_map(marker: str) -> None:
+    """Run on one worker: its next task raises, once (a flaky driver)."""
+    module = sys.modules["caustics.cluster"]
+    real = module._render
+
+    def fail(*args: object) -> object:
+        module._render = real
+        Path(marker).write_text(str(os.getpid()))
+        raise OSError("a flaky device")
+
+    module._render = fail
+
+
+@pytest.mark.parametrize("fault", [_die_on_first_map, _fail_first_map],
+                         ids=["worker killed", "task raised"])
+def test_a_lost_worker_or_failed_task_costs_only_its_tasks(gl, scheduler, local_bake,
+                                                           tmp_path, fault):
+    marker = tmp_path / "fault"
+    with distributed.Client(scheduler, set_as_default=False) as client:
+        client.wait_for_workers(2, timeout=60)
+        victim = sorted(client.scheduler_info()["workers"])[0]
+        client.run(fault, str(marker), workers=[victim])
+    bake(gl, SMALL_BAKE, tmp_path / "bake", scheduler=scheduler)
+    assert marker.is_file(), "the fault never fired: the test tested nothing"
+    assert _snapshot(tmp_path / "bake") == _snapshot(local_bake)
+
+
+def test_an_unreachable_scheduler_is_one_line_naming_it(tmp_path, monkeypatch):
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", 0.5)
+    code, err = _cli("bake", "--out", str(tmp_path / "b"), *SMALL_CLI,
+                     "--scheduler", "tcp://127.0.0.1:9")
+    assert code == 1 and len(err.splitlines()) == 1, err
+    assert "tcp://127.0.0.1:9" in err and "dask scheduler" in err, err
+    assert list(tmp_path.iterdir()) == [], "nothing is written"
+
+
+@pytest.mark.parametrize("args,code,needle", [
+    (["--scheduler", "tcp://127.0.0.1:9", "--jobs", "2"], 2, "not allowed with"),
+    (["--scheduler", "no-port"], 2, "is not a Dask address"),
+    (["--task-frames", "2"], 2, "needs --scheduler"),
+])
+def test_bad_cluster_options_are_one_line(tmp_path, args, code, needle):
+    got, err = _cli("bake", "--out", str(tmp_path / "b"), *SMALL_CLI, *args)
+    assert got == code and needle in err and len(err.splitlines()) == 1, err
+
+
+def test_without_dask_the_fix_is_named(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import fails as if absent
+    code, err = _cli("bake", "--out", str(tmp_path / "b"), *SMALL_CLI,
+                     "--scheduler", "tcp://127.0.0.1:9")
+    assert code == 1 and "pip install caustics[cluster]" in err, err
+    assert len(err.splitlines()) == 1
+
+
+def test_scheduler_and_jobs_together_are_refused_by_the_library(gl, tmp_path):
+    with pytest.raises(CausticsError, match="cannot be combined"):
+        bake(gl, SMALL_BAKE, tmp_path, jobs=2, scheduler="tcp://127.0.0.1:9")
