@@ -63,7 +63,8 @@ Output = Callable[[Path, int, FrameImages], dict[str, str]]
 
 @dataclass(frozen=True)
 class PoolOptions:
-    """What to make: ``size`` (W, H) tiles, tiling ``seed``, ``frames`` (None =
+    """What to make: ``size`` (W, H) tiles, tiling ``seed`` and the pool's north-west
+    cell ``origin`` (row, col) in that infinite tiling, ``frames`` (None =
     all), ``periodic`` comparison tiling, ``direct`` reference path, PNG bits,
     a looping GIF ``preview``, the water ``surface`` export, the four side
     ``walls``, and their height above the water, ``freeboard`` (m), whose shade
@@ -71,6 +72,7 @@ class PoolOptions:
 
     size: tuple[int, int] = (8, 5)
     seed: int = 0
+    origin: tuple[int, int] = (0, 0)
     frames: list[int] | None = None
     periodic: bool = False
     direct: bool = False
@@ -85,7 +87,12 @@ class PoolOptions:
             raise CausticsError(f"pool size {self.size!r} must be (width, height) in tiles, "
                                 "e.g. (8, 5)")
         tiling.check_size(*self.size)
-        limits.check_seed("seed", self.seed)
+        tiling.check_tiling_seed(self.seed)
+        if not isinstance(self.origin, (tuple, list)) or len(self.origin) != 2 or not all(
+                isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+                for v in self.origin):
+            raise CausticsError(f"pool origin {self.origin!r} must be a cell (row, col) of "
+                                "the tiling, e.g. (0, 1000000)")
         if self.frames is not None and (isinstance(self.frames, (str, bytes)) or not all(
                 isinstance(f, (int, np.integer)) and not isinstance(f, bool) and f >= 0
                 for f in self.frames)):
@@ -154,7 +161,7 @@ def lay_tiles(options: PoolOptions, margin: int = 0) -> np.ndarray:
     width, height = options.size
     if options.periodic:
         return tiling.periodic(width, height, margin)
-    return tiling.aperiodic(width, height, options.seed, margin)
+    return tiling.aperiodic(width, height, options.seed, margin, at=options.origin)
 
 
 def lay_cells(options: PoolOptions, variants: VariantSet) -> tuple[np.ndarray, np.ndarray]:
@@ -317,6 +324,7 @@ def _manifest(bake: Bake, tiles: np.ndarray, cells: np.ndarray, frames: list[int
     return {"tiling": tiles.tolist(), "variants": cells.tolist(),
             "corner_scheme": bake.params.surface.corners,
             "size": [width, height], "seed": None if options.periodic else options.seed,
+            "origin": None if options.periodic else list(options.origin),
             "periodic": options.periodic, "method": "direct" if options.direct else "composite",
             "tile_size": size, "pixel_size": p, "tile_pixels": res,
             "world_size": [width * size, height * size], "pixels": [width * res, height * res],

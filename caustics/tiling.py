@@ -121,9 +121,9 @@ def patch(start: int, steps: int) -> np.ndarray:
 
 def memory_estimate(width: int, height: int) -> int:
     """Peak bytes of :func:`aperiodic` for ``width`` x ``height`` tiles: the tiling and
-    the last substitution's int64 temporaries (five arrays of its size at most), the
-    west column and north row of every substitution level, and the seed's window search."""
-    return 40 * width * height + 200 * (width + height + _SPAN) + 2**25
+    its descent's temporaries (five int64 arrays of its size at most) and each row's
+    and column's path down the levels."""
+    return 40 * width * height + 8 * (width + height) * (_levels() + 8) + 2**20
 
 
 def check_size(width: object, height: object) -> tuple[int, int]:
@@ -142,153 +142,135 @@ def check_size(width: object, height: object) -> tuple[int, int]:
     return out[0], out[1]
 
 
-# The seed's window.  Every tiling is a window of one fixed quarter-plane tiling,
-# grown from tile _ROOT: two substitutions put _ROOT back at the north-west corner of
-# its block, so the patches of an even number of steps nest and define it.
+# --- one infinite tiling per seed, by random access ------------------------------
+#
+# A seed's tiling covers the cells (row, col) with -DOMAIN <= row, col < DOMAIN.  It
+# is a window of one fixed quarter-plane Ammann tiling Q, grown from tile _ROOT: two
+# substitutions put _ROOT back at the north-west corner of its block, so the patches
+# of an even number of steps nest and define Q.  The seed picks where the window
+# starts (:func:`origin`).  The tile of a cell is found by descending Q's
+# substitution hierarchy from the root, O(levels) per cell and no stored index:
+# all blocks of a row share their height and all blocks of a column their width,
+# so which child row a cell falls in at each level depends on its row alone (the
+# tiles of Q's west column say how tall each row's expansion is), and which child
+# column on its column alone.  glsl/caustics_mapping.glsl does the same descent.
+
+DOMAIN = 1 << 24      # cells each way from the origin (rows and columns in [-DOMAIN, DOMAIN))
+MAX_TILING_SEED = 2**32 - 1  # a shader's uint
 _ROOT = 2
-_CORNER = 64          # seeds are told apart by the window's first _CORNER rows and columns
-_SPAN = 1 << 16       # large seeds pick a window anywhere in the first _SPAN^2 tiles
-_MARGIN = 1           # windows start a tile in, so each has neighbours on every side
+_OFFSET_BITS = 24     # a seed's window starts up to 2^24 rows and columns into Q
+_EXTENT = (1 << _OFFSET_BITS) + 2 * DOMAIN  # rows and columns of Q the windows use
 
 
-def _lines(rows: int, cols: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """The west column and the north row of the quarter-plane tiling's patch at every
-    substitution level, to an even level that holds ``rows`` x ``cols`` tiles."""
+@lru_cache(maxsize=1)
+def expansion() -> tuple[np.ndarray, np.ndarray]:
+    """``(rows, cols)``, each ``(16, levels + 1)`` int64: how many rows (columns) of
+    the finest level a row (column) whose first tile is t expands into after k
+    substitutions, for k = 0..levels."""
     ts = ammann()
-    west, north = [np.array([_ROOT])], [np.array([_ROOT])]
-    while len(west[-1]) < rows or len(north[-1]) < cols or len(west) % 2 == 0:
-        column, row = west[-1], north[-1]
-        parent, place = _children(ts.shape[column, 0])
-        west.append(ts.children[column[parent], place, 0])
-        parent, place = _children(ts.shape[row, 1])
-        north.append(ts.children[row[parent], 0, place])
-    return west, north
+    rows = [np.ones(ts.count, dtype=np.int64)]
+    cols = [np.ones(ts.count, dtype=np.int64)]
+    while len(rows) % 2 == 0 or min(rows[-1][_ROOT], cols[-1][_ROOT]) < _EXTENT:
+        rows.append(np.array([rows[-1][ts.children[t, :ts.shape[t, 0], 0]].sum()
+                              for t in range(ts.count)]))
+        cols.append(np.array([cols[-1][ts.children[t, 0, :ts.shape[t, 1]]].sum()
+                              for t in range(ts.count)]))
+    return np.stack(rows, 1), np.stack(cols, 1)
 
 
-def _window(row: int, col: int, height: int, width: int) -> np.ndarray:
-    """Rows row..row+height-1 and columns col..col+width-1 of the quarter-plane tiling.
-
-    Only what the window descends from is substituted: going up the levels, each
-    span of rows (columns) shrinks to the parent rows (columns) it comes from,
-    because all blocks of a row share their height (of a column, their width);
-    going down, the parent span is substituted and cropped.  Memory follows the
-    window's area, not its longer side squared.
-    """
-    ts = ammann()
-    west, north = _lines(row + height, col + width)
-    spans = [(row, row + height, col, col + width)]
-    firsts = []
-    for level in range(len(west) - 2, -1, -1):
-        top, bottom, left, right = spans[-1]
-        first_row = np.cumsum(ts.shape[west[level], 0]) - ts.shape[west[level], 0]
-        first_col = np.cumsum(ts.shape[north[level], 1]) - ts.shape[north[level], 1]
-        firsts.append((first_row, first_col))
-        spans.append((int(np.searchsorted(first_row, top, "right")) - 1,
-                      int(np.searchsorted(first_row, bottom - 1, "right")),
-                      int(np.searchsorted(first_col, left, "right")) - 1,
-                      int(np.searchsorted(first_col, right - 1, "right"))))
-    tiles = np.array([[_ROOT]], dtype=np.int64)
-    for (top, _, left, _), (first_row, first_col), (a, b, c, d) in zip(
-            spans[:0:-1], firsts[::-1], spans[-2::-1], strict=True):
-        r0, c0 = int(first_row[top]), int(first_col[left])
-        tiles = substitute(tiles, ts)[a - r0: b - r0, c - c0: d - c0]
-    return np.ascontiguousarray(tiles)
+def _levels() -> int:
+    """Substitution levels from Q's root down to its tiles (even)."""
+    return expansion()[0].shape[1] - 1
 
 
-_HASH = (0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F)  # odd, so invertible modulo 2^64
+def _mix32(x: int) -> int:
+    """A 32-bit integer hash (xor-shift-multiply), the same in glsl/caustics_mapping.glsl."""
+    for shift, key in ((16, 0x7FEB352D), (15, 0x846CA68B)):
+        x = ((x ^ (x >> shift)) * key) & 0xFFFFFFFF
+    return x ^ (x >> 16)
 
 
-def _powers(base: int, count: int) -> np.ndarray:
-    out = np.full(count, base, dtype=np.uint64)
-    out[0] = 1
-    return np.cumprod(out)  # wraps modulo 2^64, as the hash wants
-
-
-def _first_windows(region: np.ndarray, height: int, width: int) -> tuple[np.ndarray, int]:
-    """Offsets (flat, row-major over the offset grid, and that grid's width) of the first
-    occurrence of each distinct ``height`` x ``width`` window of ``region``, in scan order.
-
-    Windows are compared by a polynomial hash modulo 2^64 (prefix sums, so every offset
-    costs the same).  Equal windows hash equally, so the windows kept are pairwise
-    different even if two different ones ever hash alike (one would merely be dropped).
-    """
-    rows, cols = region.shape
-    a, b = _powers(_HASH[0], rows), _powers(_HASH[1], cols)
-    sums = np.zeros((rows + 1, cols + 1), dtype=np.uint64)
-    sums[1:, 1:] = (region.astype(np.uint64) + np.uint64(1)) * a[:, None] * b[None, :]
-    sums = np.cumsum(np.cumsum(sums, axis=0), axis=1)
-    hashes = (sums[height:, width:] - sums[:-height, width:] - sums[height:, :-width]
-              + sums[:-height, :-width])
-    inverse = [pow(h, -1, 2**64) for h in _HASH]  # move every window to the origin
-    hashes *= (_powers(inverse[0], hashes.shape[0])[:, None]
-               * _powers(inverse[1], hashes.shape[1])[None, :])
-    _, first = np.unique(hashes.ravel(), return_index=True)
-    return np.sort(first), hashes.shape[1]
-
-
-@lru_cache(maxsize=64)
-def _distinct(width: int, height: int) -> tuple[np.ndarray, int, tuple[int, int]]:
-    """The distinct corners of windows near the origin: flat offsets, offset-grid width
-    and the corner's (rows, cols)."""
-    corner = (min(height, _CORNER), min(width, _CORNER))
-    # Every window of a size up to 64 occurs among these offsets (measured: all 16
-    # single tiles, 438 8x5 and 7350 34x21 windows, as in whole patches).
-    offsets = 8 * max(corner) + 32
-    region = _window(_MARGIN, _MARGIN, offsets + corner[0] - 1, offsets + corner[1] - 1)
-    first, grid = _first_windows(region, *corner)
-    first.setflags(write=False)
-    return first, grid, corner
-
-
-def variety(width: int, height: int) -> int:
-    """How many seeds give pairwise different ``width`` x ``height`` tilings: seeds 0 to
-    ``variety - 1`` do.  For sizes up to 64 x 64 it is the number of different windows of
-    that size in any Ammann tiling (16 for 1x1, 438 for 8x5, 7350 for 34x21), so no
-    choice of seeds could give more; larger sizes are told apart by their 64 x 64 corner."""
-    width, height = check_size(width, height)
-    return len(_distinct(width, height)[0])
-
-
-def _permute(index: int, count: int) -> int:
-    """A fixed bijection of 0..count-1 that sends neighbouring indices far apart
-    (odd multiplications and xor-shifts modulo a power of two, walked back into range)."""
-    bits = max(2, (count - 1).bit_length())
-    mask = (1 << bits) - 1
-    x = index
-    while True:
-        for key in (0x2545F4914F6CDD1D, 0x9E3779B97F4A7C15, 0xBF58476D1CE4E5B9):
-            x = (x * key + 1) & mask
-            x ^= x >> (bits // 2)
-        if x < count:
-            return x
-
-
-def aperiodic(width: int, height: int, seed: int = 0, margin: int = 0) -> np.ndarray:
-    """A ``height`` x ``width`` edge-valid aperiodic tiling, ``tiles[row, col]``, with
-    ``margin`` (0 or 1) more tiles of the same tiling on every side: the neighbours
-    that decide the tile variants on its border (:mod:`caustics.variants`).
-
-    Every tiling is a window of one quarter-plane Ammann tiling; the seed picks the
-    window.  The same seed always gives the same tiling, and seeds 0 to
-    ``variety(width, height) - 1`` give pairwise different ones: seed k takes, through
-    a fixed bijection that scatters neighbouring seeds, the k-th distinct window
-    near the origin.  That is as far as the tiling allows for sizes up to 64 x 64
-    (438 different 8x5 windows exist, so 439 seeds cannot all differ); larger
-    sizes are told apart by their north-west 64 x 64 corner.  Seeds from ``variety``
-    on take a window anywhere in the first 65536 x 65536 tiles, and may repeat a
-    tiling.  Memory follows the area of the tiling (:func:`memory_estimate`).
-    """
-    width, height = check_size(width, height)
+def check_tiling_seed(seed: object) -> int:
+    """``seed`` as a tiling seed: a whole number 0 to :data:`MAX_TILING_SEED`."""
     seed = check_seed("tiling seed", seed)
-    if margin not in range(_MARGIN + 1):
-        raise CausticsError(f"tiling margin {margin!r} must be 0 or {_MARGIN}")
-    first, grid, _ = _distinct(width, height)
-    if seed < len(first):
-        row, col = divmod(int(first[_permute(seed, len(first))]), grid)
-    else:
-        row, col = divmod(_permute((seed - len(first)) % _SPAN**2, _SPAN**2), _SPAN)
-    return _window(row + _MARGIN - margin, col + _MARGIN - margin, height + 2 * margin,
-                   width + 2 * margin)
+    if seed > MAX_TILING_SEED:
+        raise CausticsError(f"tiling seed {seed} is out of range: use 0 to {MAX_TILING_SEED} "
+                            "(a 32-bit unsigned integer, as the mapping shader takes it)")
+    return seed
+
+
+def origin(seed: int) -> tuple[int, int]:
+    """Where cell (0, 0) of the seed's tiling lies in Q, (row, col), beyond DOMAIN."""
+    seed = check_tiling_seed(seed)
+    mask = (1 << _OFFSET_BITS) - 1
+    return (DOMAIN + (_mix32(seed) & mask), DOMAIN + (_mix32(seed ^ 0x9E3779B9) & mask))
+
+
+def _paths(coords: np.ndarray, axis: int) -> np.ndarray:
+    """Which child row (axis 0) or column (axis 1), 0 or 1, each coordinate of Q
+    descends through at every level: ``(len(coords), levels)`` uint8."""
+    ts, size = ammann(), expansion()[axis]
+    levels = size.shape[1] - 1
+    first = ts.children[:, 0, 0]
+    second = ts.children[:, 1, 0] if axis == 0 else ts.children[:, 0, 1]
+    line = np.full(len(coords), _ROOT)      # Q's west-column (north-row) tile
+    rest = np.asarray(coords, dtype=np.int64).copy()
+    out = np.zeros((len(coords), levels), dtype=np.uint8)
+    for level in range(levels):
+        head = size[first[line], levels - level - 1]  # the first child's expansion
+        down = (ts.shape[line, axis] == 2) & (rest >= head)
+        rest -= np.where(down, head, 0)
+        out[:, level] = down
+        line = np.where(down, second[line], first[line])
+    return out
+
+
+def window(row: int, col: int, height: int, width: int, seed: int = 0) -> np.ndarray:
+    """Rows row..row+height-1 and columns col..col+width-1 of the seed's tiling
+    (coordinates may be negative: the tiling covers [-DOMAIN, DOMAIN) both ways)."""
+    for name, start, count in (("row", row, height), ("column", col, width)):
+        if not (-DOMAIN <= start and start + count <= DOMAIN):
+            raise CausticsError(f"tiling {name}s {start} to {start + count - 1} leave the "
+                                f"tiling's domain of -{DOMAIN} to {DOMAIN - 1}: move the "
+                                "window nearer the origin")
+    q_row, q_col = origin(seed)
+    return _q_window(row + q_row, col + q_col, height, width)
+
+
+def _q_window(row: int, col: int, height: int, width: int) -> np.ndarray:
+    """Rows row..row+height-1 and columns col..col+width-1 of Q, by descent."""
+    across = _paths(np.arange(col, col + width), 1)
+    down = _paths(np.arange(row, row + height), 0)
+    children, tile = ammann().children, _ROOT
+    # Levels where every cell of the window shares its ancestor: one tile.
+    differs = np.any(across != across[:1], 0) | np.any(down != down[:1], 0)
+    common = int(np.argmax(differs)) if differs.any() else across.shape[1]
+    for level in range(common):
+        tile = children[tile, down[0, level], across[0, level]]
+    tiles = np.full((height, width), tile, dtype=np.int64)
+    for level in range(common, across.shape[1]):
+        tiles = children[tiles, down[:, level, None], across[None, :, level]]
+    return tiles
+
+
+def aperiodic(width: int, height: int, seed: int = 0, margin: int = 0,
+              at: tuple[int, int] = (0, 0)) -> np.ndarray:
+    """The ``height`` x ``width`` window whose north-west cell is ``at`` = (row, col)
+    of the seed's infinite aperiodic tiling, ``tiles[row, col]``, with ``margin``
+    more tiles of the same tiling on every side: the neighbours that decide the
+    tile variants on its border (:mod:`caustics.variants`).
+
+    One seed is one tiling: pools of any size with the same seed agree where
+    they overlap (:func:`window` gives any other part of it).  Seeds pick the
+    tiling through a hash, so two seeds may share a small window (an Ammann tiling
+    has only 438 different 8x5 windows) but not, in practice, a large one.
+    """
+    width, height = check_size(width, height)
+    seed = check_tiling_seed(seed)
+    if margin not in (0, 1):
+        raise CausticsError(f"tiling margin {margin!r} must be 0 or 1")
+    row, col = (int(v) for v in at)
+    return window(row - margin, col - margin, height + 2 * margin, width + 2 * margin, seed)
 
 
 def periodic(width: int, height: int, margin: int = 0) -> np.ndarray:

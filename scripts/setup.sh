@@ -12,12 +12,14 @@ have_lib 'libEGL_mesa.so.0 '   || need_pkgs+=(libegl-mesa0)
 have_lib 'libOSMesa.so.8 '     || need_pkgs+=(libosmesa6)
 have_lib 'libgbm.so.1 '        || need_pkgs+=(libgbm1)
 ls /usr/lib/*/dri/swrast_dri.so >/dev/null 2>&1 || need_pkgs+=(libgl1-mesa-dri)
+# The GLSL reference compiler: the tests check that the mapping shader is valid GLSL ES 3.00.
+command -v glslangValidator >/dev/null || need_pkgs+=(glslang-tools)
 if [ ${#need_pkgs[@]} -gt 0 ]; then
-    echo "setup: installing system GL libraries: ${need_pkgs[*]}" >&2
+    echo "setup: installing system packages: ${need_pkgs[*]}" >&2
     sudo_cmd=""
     [ "$(id -u)" -eq 0 ] || sudo_cmd="sudo"
     if ! command -v apt-get >/dev/null; then
-        echo "setup: error: missing ${need_pkgs[*]} and no apt-get: install Mesa EGL and OSMesa with your package manager" >&2
+        echo "setup: error: missing ${need_pkgs[*]} and no apt-get: install Mesa EGL, OSMesa and glslang with your package manager" >&2
         exit 1
     fi
     $sudo_cmd apt-get update -qq

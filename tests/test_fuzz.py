@@ -34,6 +34,7 @@ from hypothesis import strategies as st
 
 from caustics import cli, limits
 from caustics.commands import bake as bake_command
+from caustics.commands import export as export_command
 from caustics.commands import info as info_command
 from caustics.commands import pool as pool_command
 from caustics.commands import surface as surface_command
@@ -77,7 +78,9 @@ WATER = {
 }
 OPTIONS = {
     "info": dict(GL),
-    "tiling": {"--seed": WATER["--seed"], "--periodic": [FLAG], "--json": OUT_PATHS,
+    "tiling": {"--seed": [*WATER["--seed"], "4294967295", "4294967296"],
+               "--origin": ["0,0", "-5,1000000", "16777216,0", "1,2,3", ","],
+               "--periodic": [FLAG], "--json": OUT_PATHS,
                "--png": OUT_PATHS, "--tile-pixels": ["5", "24", "256", "4", "257", "0"]},
     "surface": {"--quiet": [FLAG], "--out": OUT_PATHS, **WATER},
     "bake": {**GL, "--out": OUT_PATHS, **WATER,
@@ -97,6 +100,9 @@ OPTIONS = {
              "--preview": ["gif", "none", "mp4"], "--no-walls": [FLAG],
              "--freeboard": ["0", "0.3", "-0.1", "nan", "1e9"]},
 }
+OPTIONS["export"] = {"--bake": OPTIONS["pool"]["--bake"], "--frames": OPTIONS["pool"]["--frames"],
+                     "--out": OPTIONS["pool"]["--out"], "--png-bits": ["8", "16", "4"],
+                     "--quiet": [FLAG]}
 SIZES = ["1x1", "8x5", "34x21", "100000x1", "1x100000", "100000x100000", "0x3", "-3x2",
          "3x-2", "abc", "", "2.5x2", "9" * 40 + "x1"]
 # Small valid runs: drawn options come after these, so they override them.
@@ -105,7 +111,8 @@ SMALL = ["--tile-res", "8", "--frames", "2", "--min-wavelength", "0.3", "--loop-
 BASE = {"info": ["--quiet"], "tiling": [],
         "surface": [*SMALL, "--out", NEW],
         "bake": [*SMALL, "--map-res", "8", "--out", NEW],
-        "pool": ["--bake", BAKE, "--size", "2x2", "--out", NEW, "--quiet"]}
+        "pool": ["--bake", BAKE, "--size", "2x2", "--out", NEW, "--quiet"],
+        "export": ["tiles", "--bake", BAKE, "--out", NEW, "--quiet"]}
 
 
 @st.composite
@@ -191,6 +198,7 @@ def run_in_process(args: list[str]) -> tuple[object, str]:
              mock.patch.object(surface_command, "export_surface", _reached),
              mock.patch.object(pool_command, "make_pool", _reached_pool),
              mock.patch.object(pool_command, "create_context", lambda *a: None),
+             mock.patch.object(export_command, "export_tiles", _reached),
              mock.patch.object(info_command, "create_context", _reached),
              mock.patch.object(tiling_command, "write_png", _reached),
              mock.patch.object(tiling_command.tiling, "image", _reached),

@@ -17,7 +17,7 @@ from caustics.bake_dir import load_bake, parse_frames
 from caustics.errors import CausticsError
 from caustics.formats import pool as pool_format
 from caustics.formats.bake import map_name
-from caustics.pool import PoolOptions, lay_cells, make_pool
+from caustics.pool import PoolOptions, lay_cells, lay_tiles, make_pool
 from caustics.surface import SurfaceParams, SurfaceSynthesizer
 from caustics.variants import variant_set
 from caustics.water import WaterParams
@@ -417,3 +417,15 @@ def test_tile_variants_end_the_corner_lattice(gl, baked, baked_shared, tmp_path,
     assert star["edges"] <= 1.5 * star["inside"], figures
     assert shared["corners"] > 3 * shared["inside"] and shared["corners"] > 0.5, figures
     assert star_rep < 0.5 * shared_rep, figures
+
+
+def test_pools_of_one_seed_agree_where_they_overlap():
+    """A seed is one infinite tiling: a 3x3 pool is the corner of a 30x20 one, and a
+    pool can be laid anywhere in it (--origin), 10^6 tiles out included."""
+    small = lay_tiles(PoolOptions(size=(3, 3), seed=4))
+    np.testing.assert_array_equal(small, lay_tiles(PoolOptions(size=(30, 20), seed=4))[:3, :3])
+    far = PoolOptions(size=(3, 2), seed=4, origin=(10**6, -10**6))
+    np.testing.assert_array_equal(lay_tiles(far, margin=1),
+                                  tiling.window(10**6 - 1, -10**6 - 1, 4, 5, 4))
+    with pytest.raises(CausticsError, match="domain"):
+        lay_tiles(PoolOptions(size=(3, 2), origin=(2**24, 0)))

@@ -6,7 +6,6 @@ import json
 
 import numpy as np
 import pytest
-from numpy.lib.stride_tricks import sliding_window_view
 
 from caustics import tiling
 from caustics.errors import CausticsError
@@ -54,51 +53,51 @@ def test_seed_determinism_and_variety():
     assert all(not np.array_equal(a, o) for o in others)
 
 
-def test_distinct_seeds_give_distinct_tilings():
-    """Seeds 0..variety-1 give pairwise different tilings; for 8x5 that is every one
-    of the 438 windows the tiling has, so 200 seeds give 200 tilings."""
-    first = [tiling.aperiodic(8, 5, s) for s in range(tiling.variety(8, 5))]
-    assert len(first) == 438
-    assert len({t.tobytes() for t in first[:200]}) == 200
-    assert len({t.tobytes() for t in first}) == 438
-    assert all(tiling.mismatches(t) == [] for t in first)
-    np.testing.assert_array_equal(tiling.aperiodic(8, 5, 5), first[5])
+def test_a_seed_is_one_infinite_tiling():
+    """Windows of one seed agree where they overlap, whatever their sizes and
+    places, negative cells included; other seeds give other tilings."""
+    big = tiling.window(-150, -150, 300, 300, seed=5)
+    np.testing.assert_array_equal(tiling.aperiodic(3, 3, 5), big[150:153, 150:153])
+    np.testing.assert_array_equal(tiling.aperiodic(300, 150, 5, at=(-150, -150)),
+                                  big[:150])
+    np.testing.assert_array_equal(tiling.aperiodic(4, 2, 5, margin=1), big[149:153, 149:155])
+    assert tiling.mismatches(big) == []
+    assert len({tiling.aperiodic(64, 64, s).tobytes() for s in range(200)}) == 200
+    # Only 438 different 8x5 windows exist (and 7350 of 34x21), so the windows at the
+    # origin of two seeds may agree when small: 152 of 200 seeds differ at 8x5.
+    assert len({tiling.aperiodic(8, 5, s).tobytes() for s in range(200)}) > 120
 
 
-def _windows(width, height):
-    """How many different windows the tiling has: those of 13-step patches from every
-    tile, each coded as one integer (4 bits a tile)."""
-    codes = []
-    for start in range(16):
-        views = sliding_window_view(tiling.patch(start, 13), (height, width))
-        codes.append((views.reshape(-1, height * width) << (4 * np.arange(height * width))
-                      ).sum(axis=1))
-    return len(np.unique(np.concatenate(codes)))
-
-
-@pytest.mark.parametrize("size", [(1, 1), (2, 1), (1, 2), (2, 2), (3, 2), (6, 1), (5, 3)])
-def test_variety_is_as_large_as_the_tiling_allows(size):
-    w, h = size
-    assert tiling.variety(w, h) == _windows(w, h)
-    assert len({tiling.aperiodic(w, h, s).tobytes() for s in range(tiling.variety(w, h))}) \
-        == tiling.variety(w, h)
-
-
-@pytest.mark.parametrize("seed", [437, 438, 10**6, 10**18, 2**63 - 1])
-def test_large_seeds_are_valid_and_repeatable(seed):
-    tiles = tiling.aperiodic(8, 5, seed)
-    assert tiles.shape == (5, 8) and tiling.mismatches(tiles) == []
-    np.testing.assert_array_equal(tiles, tiling.aperiodic(8, 5, seed))
-
-
-@pytest.mark.parametrize("steps", [0, 2, 4, 10])
-def test_windows_are_those_of_the_full_patch(steps):
-    """The windowed substitution equals cropping the whole patch (tile 2, even steps)."""
+@pytest.mark.parametrize("steps", [0, 2, 4, 10, 14])
+def test_descent_equals_substitution(steps):
+    """The random-access descent gives the quarter-plane tiling's patches exactly
+    (tile 2, even steps), at every cell and for windows anywhere in them."""
     p = tiling.patch(2, steps)
     rows, cols = p.shape
     for r, c, h, w in [(0, 0, rows, cols), (rows // 3, cols // 4, max(1, rows // 2), 1),
                        (rows - 1, 0, 1, cols), (rows // 2, cols // 2, rows - rows // 2, 1)]:
-        np.testing.assert_array_equal(tiling._window(r, c, h, w), p[r:r + h, c:c + w])
+        np.testing.assert_array_equal(tiling._q_window(r, c, h, w), p[r:r + h, c:c + w])
+
+
+@pytest.mark.parametrize("row, col", [(-2**24, -2**24), (2**24 - 40, 2**24 - 40),
+                                      (10**6, -10**6), (-7, 3 * 10**6)])
+def test_the_tiling_is_valid_across_its_domain(row, col):
+    for seed in (0, 1, 2**32 - 1):
+        tiles = tiling.window(row, col, 40, 40, seed)
+        assert tiles.shape == (40, 40) and tiling.mismatches(tiles) == []
+
+
+@pytest.mark.parametrize("row, col", [(-2**24 - 1, 0), (0, 2**24 - 39)])
+def test_windows_beyond_the_domain_are_one_clear_error(row, col):
+    with pytest.raises(CausticsError, match="domain of -16777216 to 16777215"):
+        tiling.window(row, col, 40, 40)
+
+
+@pytest.mark.parametrize("seed", [437, 438, 10**6, 2**32 - 1])
+def test_large_seeds_are_valid_and_repeatable(seed):
+    tiles = tiling.aperiodic(8, 5, seed)
+    assert tiles.shape == (5, 8) and tiling.mismatches(tiles) == []
+    np.testing.assert_array_equal(tiles, tiling.aperiodic(8, 5, seed))
 
 
 def test_long_strips_cost_their_area():
@@ -107,7 +106,7 @@ def test_long_strips_cost_their_area():
     assert tiling.memory_estimate(100000, 1) < 2**27
 
 
-@pytest.mark.parametrize("seed", [-1, 2**63, 1.5, "3", True])
+@pytest.mark.parametrize("seed", [-1, 2**32, 2**63, 1.5, "3", True])
 def test_bad_seeds_are_clear_errors(seed):
     with pytest.raises(CausticsError, match="tiling seed"):
         tiling.aperiodic(3, 2, seed)
@@ -172,6 +171,21 @@ def test_cli_writes_edge_valid_json(tmp_path):
     np.testing.assert_array_equal(tiles, tiling.aperiodic(34, 21, 5))
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert sorted(tmp_path.iterdir()) == sorted([out, png])  # no temporary files left
+
+
+def test_cli_origin_moves_the_window_in_the_seeds_tiling():
+    done = run_caustics("tiling", "5x4", "--seed", "9", "--origin", "-3,1000000")
+    assert done.returncode == 0, done.stderr
+    doc = json.loads(done.stdout)
+    assert doc["origin"] == [-3, 1000000] and doc["seed"] == 9
+    np.testing.assert_array_equal(np.array(doc["tiles"]),
+                                  tiling.window(-3, 10**6, 4, 5, seed=9))
+    for bad, words in (("1,2,3", "not a cell"), ("0,16777215", "domain"),
+                       ("x", "not a cell")):
+        done = run_caustics("tiling", "5x4", "--origin", bad)
+        assert done.returncode == 2 and words in done.stderr, done.stderr
+    done = run_caustics("tiling", "5x4", "--seed", str(2**32))
+    assert done.returncode == 2 and "0 to 4294967295" in done.stderr
 
 
 def test_cli_prints_json_without_files():

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from ..bake import BakeParams
 from ..limits import MAX_SEED
+from ..tiling import MAX_TILING_SEED
 
 # argparse reads an argument that starts with '-' as an option unless it looks like a
 # negative number ('-1', '-.5').  These also start values: '-3x2', '-1,1,1', '-1e5',
@@ -57,13 +58,31 @@ def positive_int(text: str) -> int:
     return value
 
 
+def _seed(text: str, name: str, top: int) -> int:
+    value = _int(text)
+    if not 0 <= value <= top:
+        raise argparse.ArgumentTypeError(f"{name} {value} is out of range: use a whole "
+                                         f"number 0 to {top}")
+    return value
+
+
 def seed(text: str) -> int:
     """A seed: a whole number 0 to MAX_SEED."""
-    value = _int(text)
-    if not 0 <= value <= MAX_SEED:
-        raise argparse.ArgumentTypeError(f"seed {value} is out of range: use a whole "
-                                         f"number 0 to {MAX_SEED}")
-    return value
+    return _seed(text, "seed", MAX_SEED)
+
+
+def tiling_seed(text: str) -> int:
+    """A tiling seed: a whole number 0 to 2^32 - 1 (the mapping shader's uint)."""
+    return _seed(text, "tiling seed", MAX_TILING_SEED)
+
+
+def cell(text: str) -> tuple[int, int]:
+    """``ROW,COL`` -> a cell of the infinite tiling, e.g. ``-5,1000000``."""
+    match = re.fullmatch(r"\s*([-+]?\d{1,12})\s*,\s*([-+]?\d{1,12})\s*", text)
+    if not match:
+        raise argparse.ArgumentTypeError(f"{show(text)} is not a cell: write ROW,COL, "
+                                         "e.g. 0,1000000")
+    return int(match.group(1)), int(match.group(2))
 
 
 def path(text: str) -> Path:

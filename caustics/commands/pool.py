@@ -10,7 +10,7 @@ from ..bake_dir import load_bake, parse_frames
 from ..context import create_context
 from ..pool import PoolOptions, make_pool
 from ..progress import Progress
-from ._args import accept_negative_values, finite_float, path, seed, size
+from ._args import accept_negative_values, cell, finite_float, path, size, tiling_seed
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
@@ -29,7 +29,11 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
                    help="a folder made by caustics bake")
     p.add_argument("--size", type=size, default=(8, 5), metavar="WxH",
                    help="tiles across (east) and down (south) (default 8x5)")
-    p.add_argument("--seed", type=seed, default=0, help="tiling seed (ignored with --periodic)")
+    p.add_argument("--seed", type=tiling_seed, default=0,
+                   help="which infinite tiling, 0 to 2^32-1 (ignored with --periodic)")
+    p.add_argument("--origin", type=cell, default=(0, 0), metavar="ROW,COL",
+                   help="the pool's north-west cell in that tiling (default 0,0): pools "
+                   "of one seed agree where they overlap")
     p.add_argument("--frames", default=None, metavar="SEL",
                    help="frames to make, e.g. 0, 0-15, 0,4,8 (default: all, so it loops)")
     p.add_argument("--periodic", action="store_true",
@@ -55,7 +59,8 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
 
 def run(args: argparse.Namespace) -> int:
     """Check the options, the bake and the selection, make the pool, print where it is."""
-    options = PoolOptions(size=args.size, seed=args.seed, periodic=args.periodic,
+    options = PoolOptions(size=args.size, seed=args.seed, origin=args.origin,
+                          periodic=args.periodic,
                           direct=args.direct, png_bits=args.png_bits,
                           preview=args.preview == "gif", surface=args.surface,
                           walls=args.walls, freeboard=args.freeboard)

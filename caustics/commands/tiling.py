@@ -11,7 +11,7 @@ from ..formats import tiling as tiling_format
 from ..limits import check_memory
 from ..png import write_png
 from ..variants import SCHEMES, variant_set
-from ._args import accept_negative_values, path, seed, size, whole_number
+from ._args import accept_negative_values, cell, path, size, tiling_seed, whole_number
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
@@ -21,9 +21,12 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
                        "the tile indices (row 0 at the top) and draw them.")
     accept_negative_values(p)  # so that '-3x2' is reported as a size, not as an option
     p.add_argument("size", type=size, metavar="WxH", help="tiles across x tiles down")
-    p.add_argument("--seed", type=seed, default=0, help="chooses the window of the "
-                   "aperiodic tiling: seeds 0 to N-1 give N different tilings, N being "
-                   "how many different WxH windows the tiling has (16 for 1x1, 438 for 8x5)")
+    p.add_argument("--seed", type=tiling_seed, default=0, help="which infinite aperiodic "
+                   "tiling, 0 to 2^32-1: the same seed gives the same tiles at the same "
+                   "cells, whatever the size")
+    p.add_argument("--origin", type=cell, default=(0, 0), metavar="ROW,COL",
+                   help=f"the window's north-west cell in that tiling, each within "
+                   f"+-{tiling.DOMAIN} (default 0,0)")
     p.add_argument("--periodic", action="store_true",
                    help="repeat the one periodic tile instead (for comparisons)")
     p.add_argument("--json", type=path, metavar="FILE", help="write the tiling as JSON")
@@ -65,13 +68,14 @@ def run(args: argparse.Namespace) -> int:
     width, height = check(args)
     # The tiles around the window decide the variants on its border, as in a pool.
     around = (tiling.periodic(width, height, margin=1) if args.periodic
-              else tiling.aperiodic(width, height, args.seed, margin=1))
+              else tiling.aperiodic(width, height, args.seed, margin=1, at=args.origin))
     tiles = around[1:-1, 1:-1]
     bad = tiling.mismatches(tiles)
     if bad:  # cannot happen for substitution patches; guard the invariant anyway
         raise RuntimeError(f"generated tiling has {len(bad)} edge mismatches: {bad[0]}")
     cells = None if args.variants is None else variant_set(args.variants).assign(around)
-    doc = tiling_format.document(tiles, args.seed, args.periodic, cells, args.variants)
+    doc = tiling_format.document(tiles, args.seed, args.periodic, cells, args.variants,
+                                 args.origin)
     if args.json:
         tiling_format.write(args.json, doc)
     if args.png:

@@ -11,7 +11,8 @@ is read through
 
 The formats themselves, file names included, live in one submodule each:
 :mod:`.bake` (caustic maps of the tiles), :mod:`.surface` (water-surface
-tiles) and :mod:`.pool` (a composited pool: floor, surface, preview).
+tiles), :mod:`.pool` (a composited pool: floor, surface, preview) and
+:mod:`.tiles` (a bake's tiles as per-frame atlases for a renderer).
 Nothing outside this package builds a file name or parses a manifest.
 """
 
@@ -37,11 +38,13 @@ class FolderKind:
     name: str      # e.g. "caustics-bake"
     version: int   # raised whenever the bytes of the folder change meaning
     command: str   # the subcommand that makes it, for messages
+    manifest: str = MANIFEST  # the manifest's file name in the folder
 
 
 BAKE = FolderKind("caustics-bake", 3, "bake")  # 3: kind, focus gain, checksums, variants
 SURFACE = FolderKind("caustics-surface", 2, "surface")
 POOL = FolderKind("caustics-pool", 2, "pool")
+TILES = FolderKind("caustics-tiles", 1, "export tiles", "tiles.json")
 
 
 def _json(path: Path) -> object:
@@ -104,9 +107,10 @@ def building(folder: str | Path, kind: FolderKind, resume: bool = False) -> Iter
 
 
 def write_manifest(folder: Path, kind: FolderKind, body: dict) -> Path:
-    """Write ``folder/manifest.json``: ``kind`` and ``version`` first, then ``body``."""
-    return write_json_atomic(folder / MANIFEST, {"kind": kind.name, "version": kind.version,
-                                                 **body})
+    """Write the ``kind``'s manifest (``folder/manifest.json`` unless the kind names
+    another file): ``kind`` and ``version`` first, then ``body``."""
+    return write_json_atomic(folder / kind.manifest,
+                             {"kind": kind.name, "version": kind.version, **body})
 
 
 def read_manifest(folder: Path, kind: FolderKind, redo: str) -> dict:
@@ -115,9 +119,9 @@ def read_manifest(folder: Path, kind: FolderKind, redo: str) -> dict:
     ``redo`` is the fix for a missing or damaged manifest (e.g. "re-run caustics
     bake --out DIR with the same options").  Every problem is one CausticsError.
     """
-    path = folder / MANIFEST
+    path = folder / kind.manifest
     if not path.is_file():
-        raise CausticsError(f"{folder} has no {MANIFEST}, so it is not a finished "
+        raise CausticsError(f"{folder} has no {kind.manifest}, so it is not a finished "
                             f"{kind.name}: {redo}")
     doc = _json(path)
     if not isinstance(doc, dict):

@@ -1,0 +1,110 @@
+"""The tiles folder: a bake's tile set as per-frame atlases, ready for a GPU.
+
+::
+
+    TILESDIR/.caustics-kind        "caustics-tiles"
+    TILESDIR/atlas.FFFF.exr        every variant's caustic map of frame FFFF, float32
+                                   irradiance (Y, or R, G, B): the bake's values exactly
+    TILESDIR/atlas.FFFF.png        the same, linear, quantised: irradiance =
+                                   value / (2^bits - 1) * png scale (tiles.json)
+    TILESDIR/height.FFFF.exr       every variant's water heights (channel "height", m)
+    TILESDIR/normal.FFFF.exr       and unit normals (X, Y, Z), vertex grids (see .surface)
+    TILESDIR/tiles.json            written last: everything a renderer needs
+
+An atlas is a grid of equal square slots, one per variant in variant order,
+each holding its image at the slot's top-left and zeros elsewhere; row 0 of
+every image is north.  :data:`CONVENTIONS` is the text ``tiles.json`` carries
+so that a renderer needs nothing else; :func:`caustics.export.export_tiles`
+writes the folder.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .. import exr, png
+from . import TILES, read_manifest, surface, write_manifest
+from .pool import BAKE_ATTR, FRAME_ATTR
+
+# What tiles.json states about its numbers (one string each, for people writing renderers).
+CONVENTIONS = {
+    "units": "lengths in metres, times in seconds; irradiance in units of the sun's "
+             "irradiance on a plane perpendicular to its rays",
+    "axes": "right-handed, z up, x east, y north; still water at z = 0, the floor at "
+            "z = -depth",
+    "images": "arrays and images are [row, col] with row 0 at the north (the top) and col 0 "
+              "at the west; EXR scanline 0 and the PNG's first row are row 0",
+    "cells": "a floor of tiles is an array cells[row, col] of variant ids, row 0 north; "
+             "with its north-west corner at (x0, y1), cell (col, row) covers x in "
+             "[x0 + col*L, x0 + (col+1)*L], y in [y1 - (row+1)*L, y1 - row*L], L = tile_size",
+    "placement": "pixel (i, j) (row i, col j) of the map of the variant at cell (col, row), "
+                 "with offset_px (ox, oy), is floor pixel (row*tile_pixels + oy + i, "
+                 "col*tile_pixels + ox + j): it covers x in [x0 + (col*tile_pixels + ox + j)"
+                 "*p, x0 + (col*tile_pixels + ox + j + 1)*p], y in [y1 - (row*tile_pixels "
+                 "+ oy + i + 1)*p, y1 - (row*tile_pixels + oy + i)*p], p = pixel_size; in "
+                 "the atlas it is pixel (slot_px[1] + i, slot_px[0] + j), for 0 <= i < "
+                 "map_px[1], 0 <= j < map_px[0]",
+    "sum": "overlap-add (additive blending ONE, ONE, no normalisation): the irradiance of a "
+           "floor pixel in cell (col, row) is the sum, over the cells (col + dc, row + dr) "
+           "with |dc|, |dr| <= reach_cells, of the map pixel of that cell's variant that "
+           "lands on it (by 'placement'; none if outside the map); cells beyond the floor "
+           "add nothing",
+    "time": "frame f is at time f * loop_seconds / loop_frames; at time t, with u = (t mod "
+            "loop_seconds) / loop_seconds * loop_frames, f = floor(u), w = u - f, the value "
+            "is (1 - w) * frame f + w * frame (f + 1) mod loop_frames (every frame exported)",
+    "water": "height and normal atlases hold each variant's vertex grid of (tile_res + 1)^2 "
+             "samples: sample (i, j) of the cell (col, row) lies at x = x0 + col*L + "
+             "j*L/tile_res, y = y1 - row*L - i*L/tile_res; the border samples of "
+             "neighbouring cells are equal",
+}
+SLOT_WHY = ("slot sides are multiples of 8 and every slot keeps at least gutter_px zero "
+            "pixels right of and below its map: 4x4 and 8x8 compression blocks and the texels "
+            "of mip levels 1 to 3 never straddle two slots, and bilinear filtering up to mip "
+            "level 3 reads zeros, not the next slot")
+
+
+def atlas_name(frame: int, ext: str) -> str:
+    """The caustic atlas of ``frame`` as ``ext`` ("exr" or "png")."""
+    return f"atlas.{frame:04d}.{ext}"
+
+
+def water_names(frame: int) -> dict[str, str]:
+    """The height and normal atlases of ``frame``: {"height": ..., "normal": ...}."""
+    return {q: f"{q}.{frame:04d}.exr" for q in ("height", "normal")}
+
+
+def png_levels(bits: int) -> int:
+    """The PNG value that stands for the png scale: 65535 (16 bits) or 255 (8)."""
+    return (1 << bits) - 1
+
+
+def write_atlas(folder: Path, frame: int, atlas: np.ndarray, channels: tuple[str, ...],
+                bake_hash: str, scale: float, bits: int) -> dict[str, str]:
+    """One frame's caustic atlas: float32 EXR of ``atlas`` (irradiance, (rows, cols)
+    or (rows, cols, 3)) and a linear PNG of ``atlas / scale`` in ``bits`` bits."""
+    names = {"atlas_exr": atlas_name(frame, "exr"), "atlas_png": atlas_name(frame, "png")}
+    exr.write_exr(folder / names["atlas_exr"], exr.named_planes(atlas, channels),
+                  attributes={BAKE_ATTR: bake_hash, FRAME_ATTR: frame})
+    linear = np.asarray(atlas, dtype=np.float64) / scale
+    png.write_png(folder / names["atlas_png"], png.to_png_array(linear, bits), bits)
+    return names
+
+
+def write_water(folder: Path, frame: int, water: dict[str, np.ndarray]) -> dict[str, str]:
+    """One frame's height and normal atlases from ``water`` ("height" (m), "grad_x",
+    "grad_y" atlases), written as the surface folder writes a tile's."""
+    names = water_names(frame)
+    surface.write_frame(folder, names, water)
+    return names
+
+
+def write_tiles_manifest(folder: Path, body: dict) -> Path:
+    """``tiles.json`` (see :func:`caustics.export.export_tiles` for ``body``)."""
+    return write_manifest(folder, TILES, body)
+
+
+def read_tiles_manifest(folder: Path) -> dict:
+    """``tiles.json`` of a tiles folder, checked for kind and version."""
+    return read_manifest(folder, TILES, f"re-run caustics export tiles --out {folder}")
