@@ -12,11 +12,16 @@ equal to the file.  :class:`TileLookup` runs it into an integer texture.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import moderngl
 import numpy as np
 
 from . import shaders, tiling
+from .accumulate import Accumulator
 from .context import GL
+from .errors import CausticsError
+from .formats import tiles as tiles_format
 
 LIBRARY = "caustics_mapping.glsl"
 BEGIN, END = "// BEGIN TABLES", "// END TABLES"
@@ -60,6 +65,8 @@ def glsl_tables() -> str:
         f"const uint CAUSTICS_OFFSET_MASK = {(1 << tiling._OFFSET_BITS) - 1}u;",
         "// children[t][i][j] at 4 t + 2 i + j (-1: none); block rows, columns of tile t",
         _array("CAUSTICS_CHILDREN", ts.children),
+        "// edge colours [west, north, east, south] of tile t at 4 t + side",
+        _array("CAUSTICS_EDGES", ts.edges[:ts.count]),
         _array("CAUSTICS_BLOCK_ROWS", ts.shape[:, 0]),
         _array("CAUSTICS_BLOCK_COLS", ts.shape[:, 1]),
         "// a row starting with tile t spans CAUSTICS_FIB[k + CAUSTICS_BLOCK_ROWS[t] - 1] rows",
@@ -109,3 +116,91 @@ class TileLookup:
         self._release_target()
         self.vao.release()
         self.prog.release()
+
+
+TABLE_WIDTH, TABLE_ROWS = 256, 20  # caustics_table's layout (glsl/caustics_mapping.glsl)
+MAX_REACH = 2                      # cells: CAUSTICS_MAX_REACH
+
+
+def table(manifest: dict) -> np.ndarray:
+    """caustics_table, ``(TABLE_ROWS, TABLE_WIDTH, 4)`` int32, from a tiles.json
+    (:func:`caustics.formats.tiles.read_tiles_manifest`): corner ids by star code,
+    the sorted variant codes, each variant's slot, offset and map size."""
+    scheme, variants = manifest["corner_scheme"], manifest["variants"]
+    if scheme not in ("star", "shared"):
+        raise CausticsError(f"render-time mapping reads corner schemes star and shared, not "
+                            f"{scheme!r}: bake with --corners star")
+    if manifest["reach_cells"] > MAX_REACH or len(variants) > TABLE_WIDTH:
+        raise CausticsError(f"this bake's maps reach {manifest['reach_cells']} cells "
+                            f"(at most {MAX_REACH} are looked up): bake with a lower --depth")
+    out = np.zeros((TABLE_ROWS, TABLE_WIDTH, 4), dtype=np.int32)
+    corners = out[:16].reshape(-1, 4)
+    corners[:, 0] = -1 if scheme == "star" else 0
+    for index, key in enumerate(manifest["corner_keys"]):
+        if scheme == "star" and max(key) < 8:  # the periodic tile's key is never looked up
+            north, east, south, west = key
+            corners[512 * north + 64 * east + 8 * south + west, 0] = index
+    codes = sorted(((v["tile"] * 64 + v["corners"][0]) * 64**3 + v["corners"][1] * 64**2
+                    + v["corners"][2] * 64 + v["corners"][3], v["id"]) for v in variants)
+    out[16, :len(codes), :2] = codes
+    for v in variants:
+        out[17, v["id"]] = [*v["slot_px"], *v["offset_px"]]
+        out[18, v["id"], :2] = v["map_px"]
+    out[19, 0] = [len(variants), manifest["tile_pixels"], manifest["reach_cells"],
+                  len(manifest["channels"])]
+    return out
+
+
+class FloorMapper:
+    """caustics_irradiance over windows of a floor of any size, from a tiles export:
+    every exported frame uploaded once as a layer of the atlas array."""
+
+    def __init__(self, gl: GL, tiles_dir: str | Path, seed: int) -> None:
+        folder = Path(tiles_dir)
+        self.manifest = tiles_format.read_tiles_manifest(folder)
+        self.ctx, self.channels = gl.ctx, len(self.manifest["channels"])
+        self.tile_px = self.manifest["tile_pixels"]
+        frames = self.manifest["frames"]
+        if len(frames) != self.manifest["loop_frames"]:
+            raise CausticsError(f"{folder} holds {len(frames)} of the loop's "
+                                f"{self.manifest['loop_frames']} frames: export them all")
+        names = tuple(self.manifest["channels"])
+        layers = [tiles_format.read_atlas(folder, f, names) for f in frames]
+        height, width = layers[0].shape[:2]
+        self.atlas = self.ctx.texture_array((width, height, len(layers)),
+                                            1 if self.channels == 1 else 3, dtype="f4")
+        self.atlas.write(np.stack(layers).astype("f4").tobytes())
+        self.atlas.filter = moderngl.NEAREST, moderngl.NEAREST
+        self.table = self.ctx.texture((TABLE_WIDTH, TABLE_ROWS), 4, dtype="i4",
+                                      data=table(self.manifest).tobytes())
+        self.prog = shaders.program(self.ctx, "fullscreen.vert", "mapping_floor.frag")
+        shaders.set_uniforms(self.prog, {
+            "caustics_atlas": 0, "caustics_table": 1,
+            "caustics_seed": tiling.check_tiling_seed(seed),
+            "caustics_frames": len(layers),
+            "caustics_loop_seconds": float(self.manifest["loop_seconds"])})
+        self.vao = self.ctx.vertex_array(self.prog, [])
+        self._targets = Accumulator(self.ctx, "mapped floor", "draw a smaller window")
+
+    def render(self, row: int, col: int, rows: int, cols: int, time: float,
+               lit: tuple[int, int, int, int] | None = None) -> np.ndarray:
+        """Irradiance of the ``rows`` x ``cols`` cells from cell (row, col) at ``time``
+        (s), float32 (rows*tile_px, cols*tile_px[, 3]); only the cells in ``lit`` =
+        (row0, col0, rows, cols) throw light (default: every cell, a floor without
+        walls).  Row 0 north."""
+        low, high = -tiling.DOMAIN, tiling.DOMAIN
+        r0, c0, nr, nc = lit if lit is not None else (low, low, high - low, high - low)
+        shaders.set_uniforms(self.prog, {"u_first_cell": (col, row), "u_time": float(time),
+                                         "caustics_cells": (c0, r0, c0 + nc, r0 + nr)})
+        self.atlas.use(location=0)
+        self.table.use(location=1)
+        px = self.tile_px
+        return self._targets.accumulate(
+            rows * px, cols * px, self.channels,
+            lambda: self.vao.render(moderngl.TRIANGLES, vertices=3))
+
+    def release(self) -> None:
+        """Free the GL objects."""
+        self._targets.release()
+        for obj in (self.vao, self.prog, self.table, self.atlas):
+            obj.release()

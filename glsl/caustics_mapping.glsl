@@ -1,6 +1,12 @@
 // caustics_mapping.glsl: aperiodic texture mapping at render time (GLSL 3.30 core
 // and GLSL ES 3.00: include it after your #version and precision lines).
 //
+// Two functions.  caustics_tile(cell, seed) needs nothing but this file.
+// caustics_irradiance(cell, frac, time) also reads an export of
+// `caustics export tiles`: the atlas frames as the layers of caustics_atlas, and
+// caustics_table, an integer texture the host builds from tiles.json
+// (caustics.mapping.table in Python; layout below).
+//
 // caustics_tile(cell, seed) is the Ammann tile (0..15) at a cell of the seed's
 // infinite aperiodic tiling, the same tiling `caustics tiling --seed S` and
 // `caustics pool --seed S` lay: cell.x is the column (east), cell.y the row
@@ -22,6 +28,12 @@ const int CAUSTICS_CHILDREN[64] = int[64](
     11, 3, 0, 12, 8, 7, 0, 12, 9, 3, 0, 14, 9, 5, 0, 13,
     1, -1, 13, -1, 6, -1, 15, -1, 7, -1, 12, -1, 2, -1, 15, -1,
     10, 4, -1, -1, 8, 1, -1, -1, 10, 2, -1, -1, 9, 5, -1, -1);
+// edge colours [west, north, east, south] of tile t at 4 t + side
+const int CAUSTICS_EDGES[64] = int[64](
+    0, 1, 1, 0, 3, 2, 2, 3, 2, 4, 4, 2, 5, 3, 3, 5,
+    2, 4, 2, 3, 5, 3, 2, 3, 3, 2, 4, 2, 3, 2, 3, 5,
+    4, 0, 3, 1, 2, 0, 5, 1, 4, 0, 2, 0, 3, 1, 5, 1,
+    1, 5, 0, 2, 1, 3, 0, 4, 1, 5, 1, 3, 0, 2, 0, 4);
 const int CAUSTICS_BLOCK_ROWS[16] = int[16](
     1, 2, 2, 2, 2, 2, 2, 2, 2, 2, 2, 2, 1, 1, 1, 1);
 const int CAUSTICS_BLOCK_COLS[16] = int[16](
@@ -61,4 +73,99 @@ int caustics_tile(ivec2 cell, uint seed) {
         tile = CAUSTICS_CHILDREN[4 * tile + (down ? 2 : 0) + (right ? 1 : 0)];
     }
     return tile;
+}
+
+// --- the caustics of a floor of any size ------------------------------------------
+//
+// caustics_table, RGBA32I, CAUSTICS_TABLE_WIDTH texels wide:
+//   rows 0-15   texel code: the corner block id of the vertex whose star (the edge
+//               colours meeting there, clockwise from north) packs to code =
+//               512 north + 64 east + 8 south + west; -1 where none occurs
+//   row 16      texel i: (code, variant id) of the i-th variant, sorted by code =
+//               tile 64^4 + nw 64^3 + ne 64^2 + se 64 + sw (its corner block ids)
+//   row 17      texel v: variant v's slot in the atlas (x, y) and its map's offset
+//               from its cell's north-west pixel (x, y), in pixels
+//   row 18      texel v: variant v's map size (width, height) in pixels
+//   row 19      texel 0: (variants, pixels per tile, reach in cells, channels)
+
+const int CAUSTICS_TABLE_WIDTH = 256;
+const int CAUSTICS_MAX_REACH = 2;              // cells; tiles.json's reach_cells
+const int CAUSTICS_BLOCK = 2 * CAUSTICS_MAX_REACH + 3;
+
+uniform highp sampler2DArray caustics_atlas;   // layer f: atlas.FFFF of frame f
+uniform highp isampler2D caustics_table;
+uniform uint caustics_seed;                    // the tiling seed
+uniform int caustics_frames;                   // the loop's frames (atlas layers)
+uniform float caustics_loop_seconds;
+uniform ivec4 caustics_cells;                  // lit cells: columns [x, z), rows [y, w)
+
+int caustics_block[CAUSTICS_BLOCK * CAUSTICS_BLOCK];  // tiles around the cell asked for
+
+int caustics_block_tile(ivec2 local) {
+    return caustics_block[(local.y + CAUSTICS_MAX_REACH + 1) * CAUSTICS_BLOCK
+                          + local.x + CAUSTICS_MAX_REACH + 1];
+}
+
+// The corner block id of the vertex at the north-west corner of block cell ``local``.
+int caustics_corner(ivec2 local) {
+    int nw = caustics_block_tile(local + ivec2(-1, -1));
+    int ne = caustics_block_tile(local + ivec2(0, -1));
+    int se = caustics_block_tile(local);
+    int sw = caustics_block_tile(local + ivec2(-1, 0));
+    int code = 512 * CAUSTICS_EDGES[4 * nw + 2] + 64 * CAUSTICS_EDGES[4 * ne + 3]
+             + 8 * CAUSTICS_EDGES[4 * sw + 2] + CAUSTICS_EDGES[4 * nw + 3];
+    return texelFetch(caustics_table, ivec2(code % CAUSTICS_TABLE_WIDTH,
+                                            code / CAUSTICS_TABLE_WIDTH), 0).r;
+}
+
+// The variant id of block cell ``local``: its tile and its four corners' blocks.
+int caustics_block_variant(ivec2 local, int count) {
+    int code = caustics_block_tile(local) * 16777216 + caustics_corner(local) * 262144
+             + caustics_corner(local + ivec2(1, 0)) * 4096
+             + caustics_corner(local + ivec2(1, 1)) * 64 + caustics_corner(local + ivec2(0, 1));
+    int lo = 0, hi = count;                    // binary search of the sorted codes
+    for (int step = 0; step < 12 && hi - lo > 1; ++step) {
+        int mid = (lo + hi) / 2;
+        if (texelFetch(caustics_table, ivec2(mid, 16), 0).r <= code) lo = mid; else hi = mid;
+    }
+    return texelFetch(caustics_table, ivec2(lo, 16), 0).g;
+}
+
+// Floor irradiance (units of the sun's perpendicular irradiance; mono in all three
+// components) at ``frac`` in [0, 1)^2 of ``cell`` (x east, y south, from the cell's
+// north-west corner), at ``time`` seconds of the loop: the maps of the cell and of
+// its neighbours within reach added (overlap-add), frames interpolated linearly.
+// Texels are fetched by integer address, so the sum is exact at any cell.
+vec3 caustics_irradiance(ivec2 cell, vec2 frac, float time) {
+    ivec4 head = texelFetch(caustics_table, ivec2(0, 19), 0);
+    int tile_px = head.y, reach = head.z;
+    for (int dy = -reach - 1; dy <= reach + 1; ++dy)
+        for (int dx = -reach - 1; dx <= reach + 1; ++dx)
+            caustics_block[(dy + CAUSTICS_MAX_REACH + 1) * CAUSTICS_BLOCK + dx
+                           + CAUSTICS_MAX_REACH + 1] = caustics_tile(cell + ivec2(dx, dy),
+                                                                     caustics_seed);
+    float phase = mod(time, caustics_loop_seconds) / caustics_loop_seconds
+                * float(caustics_frames);
+    int first = int(floor(phase));
+    float later = phase - float(first);
+    first = first % caustics_frames;
+    int second = (first + 1) % caustics_frames;
+    ivec2 pixel = clamp(ivec2(floor(frac * float(tile_px))), ivec2(0), ivec2(tile_px - 1));
+    vec3 sum = vec3(0.0);
+    for (int dy = -reach; dy <= reach; ++dy) {
+        for (int dx = -reach; dx <= reach; ++dx) {
+            ivec2 from = cell + ivec2(dx, dy);
+            if (from.x < caustics_cells.x || from.x >= caustics_cells.z
+                || from.y < caustics_cells.y || from.y >= caustics_cells.w) continue;
+            int v = caustics_block_variant(ivec2(dx, dy), head.x);
+            ivec4 place = texelFetch(caustics_table, ivec2(v, 17), 0);
+            ivec2 size = texelFetch(caustics_table, ivec2(v, 18), 0).xy;
+            ivec2 texel = pixel - ivec2(dx, dy) * tile_px - place.zw;
+            if (any(lessThan(texel, ivec2(0))) || any(greaterThanEqual(texel, size))) continue;
+            ivec2 at = place.xy + texel;
+            sum += (1.0 - later) * texelFetch(caustics_atlas, ivec3(at, first), 0).rgb
+                 + later * texelFetch(caustics_atlas, ivec3(at, second), 0).rgb;
+        }
+    }
+    return head.w == 1 ? vec3(sum.r) : sum;
 }

@@ -1,4 +1,5 @@
-"""Render-time mapping: the tiling's descent in GLSL equals the Python tiling."""
+"""Render-time mapping: the tiling's descent in GLSL equals the Python tiling, and
+caustics_irradiance over an exported tile set equals the compositor's floor."""
 
 from __future__ import annotations
 
@@ -8,8 +9,16 @@ import subprocess
 import numpy as np
 import pytest
 
-from caustics import shaders, tiling
-from caustics.mapping import LIBRARY, TileLookup, glsl_tables, library_tables
+from caustics import exr, shaders, tiling
+from caustics.bake import bake
+from caustics.bake_dir import load_bake
+from caustics.errors import CausticsError
+from caustics.export import export_tiles
+from caustics.formats.tiles import read_tiles_manifest
+from caustics.mapping import LIBRARY, FloorMapper, TileLookup, glsl_tables, library_tables, table
+from caustics.pool import PoolOptions, make_pool
+
+from .test_pool import small_params
 
 
 @pytest.fixture(scope="module")
@@ -51,3 +60,78 @@ def test_the_library_compiles_as_glsl_es_300_and_330(tmp_path, version):
     path.write_text(source)
     done = subprocess.run([validator, str(path)], capture_output=True, text=True)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+# --- caustics_irradiance: the tile set looked up at render time ---------------------
+
+
+@pytest.fixture(scope="module")
+def exported(gl, tmp_path_factory):
+    """A small star-scheme bake (73 variants, 4 frames) and its tiles export."""
+    root = tmp_path_factory.mktemp("mapping")
+    bake(gl, small_params(frames=4), root / "bake")
+    export_tiles(load_bake(root / "bake"), root / "tiles")
+    return root
+
+
+@pytest.fixture(scope="module")
+def mapper(gl, exported):
+    floor = FloorMapper(gl, exported / "tiles", seed=3)
+    yield floor
+    floor.release()
+
+
+def _composite(gl, exported, origin, frame, size=(8, 5)):
+    source = load_bake(exported / "bake")
+    out = exported / f"pool_{origin[0]}_{origin[1]}_{size[0]}"
+    manifest = make_pool(gl, source, out, PoolOptions(
+        size=size, seed=3, origin=origin, frames=[frame], walls=False, surface=False,
+        preview=False))
+    return exr.read_exr(out / manifest["files"][0]["floor_exr"])[0]["Y"], source
+
+
+@pytest.mark.parametrize("origin", [(0, 0), (10**6, -10**6)])
+@pytest.mark.parametrize("frame", [0, 3])
+def test_irradiance_equals_the_composite(gl, exported, mapper, origin, frame):
+    """caustics_irradiance over an 8x5 pool (the light of its own cells only, as a
+    pool's walls keep it) equals the GL compositor's floor to 1e-5 of its mean, at
+    the origin and 10^6 tiles out: both add the same float32 texels (measured: equal
+    bit for bit)."""
+    floor, source = _composite(gl, exported, origin, frame)
+    time = frame * source.params.surface.water.loop_seconds / source.frames
+    ours = mapper.render(*origin, 5, 8, time, lit=(*origin, 5, 8))
+    assert ours.shape == floor.shape
+    assert np.abs(ours - floor).max() <= 1e-5 * floor.mean()
+
+
+def test_an_unbounded_floor_adds_the_neighbours_light(gl, exported, mapper):
+    """Without bounds every cell throws light: the middle 3x3 cells of a 5x5 pool
+    (whose neighbours within reach are all in the pool) are the same."""
+    floor, _ = _composite(gl, exported, (-2, -2), 0, size=(5, 5))
+    px = mapper.tile_px
+    ours = mapper.render(-1, -1, 3, 3, 0.0)
+    np.testing.assert_allclose(ours, floor[px:4 * px, px:4 * px], rtol=1e-6, atol=1e-7)
+    bounded = mapper.render(-1, -1, 3, 3, 0.0, lit=(-1, -1, 3, 3))
+    assert not np.allclose(bounded, ours, rtol=1e-3)
+
+
+def test_time_interpolates_frames_and_loops(gl, exported, mapper):
+    """Between frames the irradiance is the linear mix of the two; the loop wraps
+    from the last frame to the first."""
+    source = load_bake(exported / "bake")
+    loop, frames = source.params.surface.water.loop_seconds, source.frames
+    at = [mapper.render(0, 0, 2, 3, f * loop / frames) for f in range(frames)]
+    np.testing.assert_allclose(mapper.render(0, 0, 2, 3, 0.25 * loop / frames),
+                               0.75 * at[0] + 0.25 * at[1], rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(mapper.render(0, 0, 2, 3, (frames - 0.5) * loop / frames),
+                               0.5 * at[-1] + 0.5 * at[0], rtol=1e-5, atol=1e-7)
+    np.testing.assert_array_equal(mapper.render(0, 0, 2, 3, loop), at[0])
+
+
+def test_the_table_refuses_what_the_shader_cannot_read(exported):
+    manifest = read_tiles_manifest(exported / "tiles")
+    assert table(manifest).shape == (20, 256, 4)
+    with pytest.raises(CausticsError, match="corner schemes star and shared"):
+        table({**manifest, "corner_scheme": "config"})
+    with pytest.raises(CausticsError, match="reach 3 cells"):
+        table({**manifest, "reach_cells": 3})

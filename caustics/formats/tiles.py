@@ -92,6 +92,13 @@ def write_atlas(folder: Path, frame: int, atlas: np.ndarray, channels: tuple[str
     return names
 
 
+def read_atlas(folder: Path, entry: dict, channels: tuple[str, ...]) -> np.ndarray:
+    """The float32 caustic atlas of one of tiles.json's ``frames`` entries:
+    (rows, cols, channels), whatever the channel count."""
+    planes = exr.read_exr(Path(folder) / entry["atlas_exr"], expect=tuple(channels))[0]
+    return np.stack([planes[c] for c in channels], -1).astype(np.float32)
+
+
 def write_water(folder: Path, frame: int, water: dict[str, np.ndarray]) -> dict[str, str]:
     """One frame's height and normal atlases from ``water`` ("height" (m), "grad_x",
     "grad_y" atlases), written as the surface folder writes a tile's."""
