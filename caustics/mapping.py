@@ -151,6 +151,20 @@ def table(manifest: dict) -> np.ndarray:
     return out
 
 
+def means(manifest: dict, layers: list[np.ndarray]) -> np.ndarray:
+    """caustics_means, ``(frames, variants, 3)`` float32: each variant's map's light
+    spread over its own cell (the sum of its pixels / pixels per cell), per frame
+    (mono in the first component)."""
+    px = manifest["tile_pixels"]
+    out = np.zeros((len(layers), len(manifest["variants"]), 3), dtype=np.float32)
+    for f, atlas in enumerate(layers):
+        for v in manifest["variants"]:
+            (x, y), (w, h) = v["slot_px"], v["map_px"]
+            total = atlas[y:y + h, x:x + w].reshape(h * w, -1).sum(0, dtype=np.float64)
+            out[f, v["id"], :total.size] = total / px**2
+    return out
+
+
 class FloorMapper:
     """caustics_irradiance over windows of a floor of any size, from a tiles export:
     every exported frame uploaded once as a layer of the atlas array."""
@@ -170,12 +184,16 @@ class FloorMapper:
         self.atlas = self.ctx.texture_array((width, height, len(layers)),
                                             1 if self.channels == 1 else 3, dtype="f4")
         self.atlas.write(np.stack(layers).astype("f4").tobytes())
-        self.atlas.filter = moderngl.NEAREST, moderngl.NEAREST
+        # Mipmaps for caustics_irradiance_filtered; the exact lookup fetches level 0.
+        self.atlas.build_mipmaps()
+        self.atlas.filter = moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR
+        self.means = self.ctx.texture((len(self.manifest["variants"]), len(layers)), 3,
+                                      data=means(self.manifest, layers).tobytes(), dtype="f4")
         self.table = self.ctx.texture((TABLE_WIDTH, TABLE_ROWS), 4, dtype="i4",
                                       data=table(self.manifest).tobytes())
         self.prog = shaders.program(self.ctx, "fullscreen.vert", "mapping_floor.frag")
         shaders.set_uniforms(self.prog, {
-            "caustics_atlas": 0, "caustics_table": 1,
+            "caustics_atlas": 0, "caustics_table": 1, "caustics_means": 2,
             "caustics_seed": tiling.check_tiling_seed(seed),
             "caustics_frames": len(layers),
             "caustics_loop_seconds": float(self.manifest["loop_seconds"])})
@@ -183,24 +201,31 @@ class FloorMapper:
         self._targets = Accumulator(self.ctx, "mapped floor", "draw a smaller window")
 
     def render(self, row: int, col: int, rows: int, cols: int, time: float,
-               lit: tuple[int, int, int, int] | None = None) -> np.ndarray:
+               lit: tuple[int, int, int, int] | None = None, scale: int = 1,
+               filtered: bool = False) -> np.ndarray:
         """Irradiance of the ``rows`` x ``cols`` cells from cell (row, col) at ``time``
-        (s), float32 (rows*tile_px, cols*tile_px[, 3]); only the cells in ``lit`` =
-        (row0, col0, rows, cols) throw light (default: every cell, a floor without
-        walls).  Row 0 north."""
+        (s), float32 (rows*tile_px/scale, cols*tile_px/scale[, 3]): one image pixel
+        per ``scale`` map pixels, exact (``caustics_irradiance``, scale 1) or
+        ``filtered``.  Only the cells in ``lit`` = (row0, col0, rows, cols) throw
+        light (default: every cell, a floor without walls).  Row 0 north."""
         low, high = -tiling.DOMAIN, tiling.DOMAIN
         r0, c0, nr, nc = lit if lit is not None else (low, low, high - low, high - low)
+        if (rows * self.tile_px) % scale or (cols * self.tile_px) % scale or \
+                (scale != 1 and not filtered):
+            raise CausticsError(f"scale {scale} must divide the window's pixels, and be 1 "
+                                "for the exact lookup")
         shaders.set_uniforms(self.prog, {"u_first_cell": (col, row), "u_time": float(time),
-                                         "caustics_cells": (c0, r0, c0 + nc, r0 + nr)})
-        self.atlas.use(location=0)
-        self.table.use(location=1)
+                                         "caustics_cells": (c0, r0, c0 + nc, r0 + nr),
+                                         "u_scale": float(scale), "u_filtered": filtered})
+        for unit, texture in enumerate((self.atlas, self.table, self.means)):
+            texture.use(location=unit)
         px = self.tile_px
         return self._targets.accumulate(
-            rows * px, cols * px, self.channels,
+            rows * px // scale, cols * px // scale, self.channels,
             lambda: self.vao.render(moderngl.TRIANGLES, vertices=3))
 
     def release(self) -> None:
         """Free the GL objects."""
         self._targets.release()
-        for obj in (self.vao, self.prog, self.table, self.atlas):
+        for obj in (self.vao, self.prog, self.table, self.means, self.atlas):
             obj.release()

@@ -98,6 +98,8 @@ uniform uint caustics_seed;                    // the tiling seed
 uniform int caustics_frames;                   // the loop's frames (atlas layers)
 uniform float caustics_loop_seconds;
 uniform ivec4 caustics_cells;                  // lit cells: columns [x, z), rows [y, w)
+uniform highp sampler2D caustics_means;        // texel (v, f): variant v's mean irradiance
+                                               // over its cell in frame f (filtered lookup)
 
 int caustics_block[CAUSTICS_BLOCK * CAUSTICS_BLOCK];  // tiles around the cell asked for
 
@@ -131,6 +133,30 @@ int caustics_block_variant(ivec2 local, int count) {
     return texelFetch(caustics_table, ivec2(lo, 16), 0).g;
 }
 
+// The frames at ``time`` and the weight of the later one.
+ivec3 caustics_frames_at(float time, out float later) {
+    float phase = mod(time, caustics_loop_seconds) / caustics_loop_seconds
+                * float(caustics_frames);
+    int first = int(floor(phase));
+    later = phase - float(first);
+    first = first % caustics_frames;
+    return ivec3(first, (first + 1) % caustics_frames, 0);
+}
+
+// Fill caustics_block with the tiles within reach + 1 of ``cell``.
+void caustics_fill_block(ivec2 cell, int reach) {
+    for (int dy = -reach - 1; dy <= reach + 1; ++dy)
+        for (int dx = -reach - 1; dx <= reach + 1; ++dx)
+            caustics_block[(dy + CAUSTICS_MAX_REACH + 1) * CAUSTICS_BLOCK + dx
+                           + CAUSTICS_MAX_REACH + 1] = caustics_tile(cell + ivec2(dx, dy),
+                                                                     caustics_seed);
+}
+
+bool caustics_lit(ivec2 from) {
+    return from.x >= caustics_cells.x && from.x < caustics_cells.z
+        && from.y >= caustics_cells.y && from.y < caustics_cells.w;
+}
+
 // Floor irradiance (units of the sun's perpendicular irradiance; mono in all three
 // components) at ``frac`` in [0, 1)^2 of ``cell`` (x east, y south, from the cell's
 // north-west corner), at ``time`` seconds of the loop: the maps of the cell and of
@@ -139,32 +165,70 @@ int caustics_block_variant(ivec2 local, int count) {
 vec3 caustics_irradiance(ivec2 cell, vec2 frac, float time) {
     ivec4 head = texelFetch(caustics_table, ivec2(0, 19), 0);
     int tile_px = head.y, reach = head.z;
-    for (int dy = -reach - 1; dy <= reach + 1; ++dy)
-        for (int dx = -reach - 1; dx <= reach + 1; ++dx)
-            caustics_block[(dy + CAUSTICS_MAX_REACH + 1) * CAUSTICS_BLOCK + dx
-                           + CAUSTICS_MAX_REACH + 1] = caustics_tile(cell + ivec2(dx, dy),
-                                                                     caustics_seed);
-    float phase = mod(time, caustics_loop_seconds) / caustics_loop_seconds
-                * float(caustics_frames);
-    int first = int(floor(phase));
-    float later = phase - float(first);
-    first = first % caustics_frames;
-    int second = (first + 1) % caustics_frames;
+    caustics_fill_block(cell, reach);
+    float later;
+    ivec3 frames = caustics_frames_at(time, later);
     ivec2 pixel = clamp(ivec2(floor(frac * float(tile_px))), ivec2(0), ivec2(tile_px - 1));
     vec3 sum = vec3(0.0);
     for (int dy = -reach; dy <= reach; ++dy) {
         for (int dx = -reach; dx <= reach; ++dx) {
-            ivec2 from = cell + ivec2(dx, dy);
-            if (from.x < caustics_cells.x || from.x >= caustics_cells.z
-                || from.y < caustics_cells.y || from.y >= caustics_cells.w) continue;
+            if (!caustics_lit(cell + ivec2(dx, dy))) continue;
             int v = caustics_block_variant(ivec2(dx, dy), head.x);
             ivec4 place = texelFetch(caustics_table, ivec2(v, 17), 0);
             ivec2 size = texelFetch(caustics_table, ivec2(v, 18), 0).xy;
             ivec2 texel = pixel - ivec2(dx, dy) * tile_px - place.zw;
             if (any(lessThan(texel, ivec2(0))) || any(greaterThanEqual(texel, size))) continue;
             ivec2 at = place.xy + texel;
-            sum += (1.0 - later) * texelFetch(caustics_atlas, ivec3(at, first), 0).rgb
-                 + later * texelFetch(caustics_atlas, ivec3(at, second), 0).rgb;
+            sum += (1.0 - later) * texelFetch(caustics_atlas, ivec3(at, frames.x), 0).rgb
+                 + later * texelFetch(caustics_atlas, ivec3(at, frames.y), 0).rgb;
+        }
+    }
+    return head.w == 1 ? vec3(sum.r) : sum;
+}
+
+// caustics_irradiance for a pixel that covers a patch of floor: ``dx`` and ``dy``
+// are the derivatives of the floor position, in map pixels (east, south), along
+// the screen's x and y (from the continuous position, so cell borders do not
+// change them).  Up to 2 map pixels a screen pixel (mip level 1) each
+// neighbour's map is sampled trilinearly with those gradients: the maps are
+// summed after filtering, which equals filtering the sum, and each slot's zero
+// gutter (8 pixels) keeps mip levels up to 3 from mixing slots.  From 4 to 8 map
+// pixels (levels 2 to 3) it blends into the far field, each cell's mean
+// irradiance (caustics_means), which is what a footprint of many cells averages.
+// Needs the atlas with mipmaps and LINEAR_MIPMAP_LINEAR.
+vec3 caustics_irradiance_filtered(ivec2 cell, vec2 frac, float time, vec2 dx, vec2 dy) {
+    ivec4 head = texelFetch(caustics_table, ivec2(0, 19), 0);
+    int tile_px = head.y, reach = head.z;
+    caustics_fill_block(cell, reach);
+    float later;
+    ivec3 frames = caustics_frames_at(time, later);
+    float lod = log2(max(max(length(dx), length(dy)), 1e-6));
+    float far = clamp(lod - 2.0, 0.0, 1.0);
+    vec3 sum = vec3(0.0);
+    if (far > 0.0 && caustics_lit(cell)) {
+        int v = caustics_block_variant(ivec2(0), head.x);
+        sum += far * ((1.0 - later) * texelFetch(caustics_means, ivec2(v, frames.x), 0).rgb
+                      + later * texelFetch(caustics_means, ivec2(v, frames.y), 0).rgb);
+    }
+    if (far < 1.0) {
+        vec2 atlas = vec2(textureSize(caustics_atlas, 0).xy);
+        vec2 at_px = frac * float(tile_px);
+        for (int oy = -reach; oy <= reach; ++oy) {
+            for (int ox = -reach; ox <= reach; ++ox) {
+                if (!caustics_lit(cell + ivec2(ox, oy))) continue;
+                int v = caustics_block_variant(ivec2(ox, oy), head.x);
+                ivec4 place = texelFetch(caustics_table, ivec2(v, 17), 0);
+                vec2 size = vec2(texelFetch(caustics_table, ivec2(v, 18), 0).xy);
+                vec2 texel = at_px - vec2(ivec2(ox, oy) * tile_px + place.zw);
+                if (any(lessThan(texel, vec2(-1.0))) || any(greaterThan(texel, size + 1.0)))
+                    continue;
+                vec2 uv = (vec2(place.xy) + texel) / atlas;
+                sum += (1.0 - far) * (
+                    (1.0 - later) * textureGrad(caustics_atlas, vec3(uv, float(frames.x)),
+                                                dx / atlas, dy / atlas).rgb
+                    + later * textureGrad(caustics_atlas, vec3(uv, float(frames.y)),
+                                          dx / atlas, dy / atlas).rgb);
+            }
         }
     }
     return head.w == 1 ? vec3(sum.r) : sum;

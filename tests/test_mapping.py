@@ -135,3 +135,28 @@ def test_the_table_refuses_what_the_shader_cannot_read(exported):
         table({**manifest, "corner_scheme": "config"})
     with pytest.raises(CausticsError, match="reach 3 cells"):
         table({**manifest, "reach_cells": 3})
+
+
+@pytest.mark.parametrize("scale", [2, 4, 8, 16, 32])
+def test_the_filtered_lookup_averages_the_exact_floor(mapper, scale):
+    """caustics_irradiance_filtered, one screen pixel per ``scale`` x ``scale`` map
+    pixels, against the box average of the exact floor over the same pixels.  The
+    floor's mean is kept to 0.5 % (measured <= 0.13 %: trilinear mips, and the
+    far field's per-cell means, conserve light) and the pictures agree to 12 %
+    relative L1 (measured 1.2 to 8.8 %: trilinear is not a box, and levels 2-3
+    blend into the far field); a wrong gradient, level or map placement blurs
+    or moves the light by far more."""
+    exact = mapper.render(0, 0, 8, 8, 0.0)
+    ours = mapper.render(0, 0, 8, 8, 0.0, scale=scale, filtered=True)
+    rows, cols = exact.shape
+    box = exact.reshape(rows // scale, scale, cols // scale, scale).mean((1, 3))
+    assert ours.mean() == pytest.approx(exact.mean(), rel=5e-3)
+    assert np.abs(ours - box).sum() / box.sum() < 0.12
+
+
+def test_the_filtered_lookup_is_the_exact_one_at_one_map_pixel_a_pixel(mapper):
+    exact = mapper.render(0, 0, 3, 4, 0.0)
+    filtered = mapper.render(0, 0, 3, 4, 0.0, scale=1, filtered=True)
+    assert np.abs(filtered - exact).max() <= 1e-3 * exact.mean()  # measured 9e-5
+    with pytest.raises(CausticsError, match="scale 3"):
+        mapper.render(0, 0, 3, 4, 0.0, scale=3, filtered=True)
