@@ -12,6 +12,11 @@ spectra (variants x kept harmonics x (N+1)^2 x 48 bytes, independent of the
 frame count: about 0.5 GB for the default bake).  Every map is read twice:
 once for the PNG scale (the largest value of the whole loop, so that one scale
 serves every frame) and once for its frame's atlas.
+
+Beside the atlases it writes what a renderer needs to start: caustics_table
+(:func:`caustics.mapping.table`) raw, the GLSL library, and two examples from
+``caustics/examples`` (a moderngl script and a WebGL 2 page) that draw a floor
+from the folder.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import formats, limits
+from . import formats, limits, shaders
 from .bake_dir import Bake, check_frames, check_maps
 from .errors import CausticsError
 from .formats import tiles as tiles_format
@@ -32,6 +37,7 @@ from .progress import ProgressFn
 from .surface import SurfaceSynthesizer
 from .water import FIRST_ORDER, FieldSpectrum, harmonics_bound
 
+EXAMPLES_DIR = Path(__file__).resolve().parent / "examples"
 SLOT_ALIGN = 8               # pixels: slot sides are multiples of this (see SLOT_WHY)
 GUTTER_PX = 8                # zero pixels at least right of and below every map
 MAX_SIDE = limits.GL_MAX_SIDE  # pixels: the largest texture side GPUs take
@@ -222,8 +228,26 @@ def export_tiles(bake: Bake, out: str | Path, frames: list[int] | None = None,
             if progress:
                 progress(k + 1, len(frames), "tiles: frames")
         body = _manifest(bake, records, plan, entries)
+        body["mapping"] = _write_mapping(staging, body)
         tiles_format.write_tiles_manifest(staging, body)
     return {"kind": formats.TILES.name, "version": formats.TILES.version, **body}
+
+
+def _write_mapping(out: Path, body: dict) -> dict | None:
+    """caustics_table, the mapping library and the examples, if the render-time mapping
+    reads this tile set (else None: tiles.json's ``mapping`` is null)."""
+    from .mapping import LIBRARY, table  # imports moderngl, which a plain export never uses
+
+    try:
+        values = table(body)
+    except CausticsError:
+        return None
+    missing = [n for n in tiles_format.EXAMPLE_NAMES if not (EXAMPLES_DIR / n).is_file()]
+    if missing:
+        raise CausticsError(f"{', '.join(missing)} missing from {EXAMPLES_DIR}: reinstall caustics")
+    examples = {name: (EXAMPLES_DIR / name).read_bytes() for name in tiles_format.EXAMPLE_NAMES}
+    library = (shaders.glsl_dir() / LIBRARY).read_bytes()
+    return tiles_format.write_mapping(out, values, library, examples)
 
 
 def _variant_entries(bake: Bake, records: Sequence[MapRecord], plan: _Plan) -> list[dict]:

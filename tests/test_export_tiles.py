@@ -211,6 +211,7 @@ def test_cli_exports_the_selected_frames(exported, baked, tmp_path, capsys):
     doc = tiles_format.read_tiles_manifest(out)
     assert [e["frame"] for e in doc["frames"]] == [1, 3]
     expected = {n for e in doc["frames"] for k, n in e.items() if k not in ("frame", "time_s")}
+    expected |= set(tiles_format.mapping_files(doc))  # the table, library and examples
     assert {p.name for p in out.iterdir()} == expected | {"tiles.json", ".caustics-kind"}
     assert doc["frames"][1]["time_s"] == pytest.approx(3 * doc["loop_seconds"] / FRAMES)
     for name in expected:  # a selection writes the same bytes: one scale for the loop

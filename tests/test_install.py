@@ -28,6 +28,8 @@ def test_wheel_installs_and_draws(tmp_path):
     wheel = next(dist.glob("caustics-*.whl"))
     names = zipfile.ZipFile(wheel).namelist()
     assert "caustics/glsl/probe.vert" in names and "caustics/ammann16.json" in names
+    assert {f"caustics/examples/{n}" for n in ("example_floor.py", "example_floor.frag",
+                                               "index.html", "example.js")} <= set(names)
     venv = tmp_path / "venv"
     _run(sys.executable, "-m", "venv", venv)
     py = venv / "bin" / "python"

@@ -7,9 +7,24 @@
                                    irradiance (Y, or R, G, B): the bake's values exactly
     TILESDIR/atlas.FFFF.png        the same, linear, quantised: irradiance =
                                    value / (2^bits - 1) * png scale (tiles.json)
+    TILESDIR/atlas.FFFF.f16        the same, raw for a browser or an engine: little-endian
+                                   IEEE 754 half floats, [row][col][channel] (rows =
+                                   atlas size_px[1], cols = size_px[0], channels as in
+                                   tiles.json), row 0 north, no header
     TILESDIR/height.FFFF.exr       every variant's water heights (channel "height", m)
     TILESDIR/normal.FFFF.exr       and unit normals (X, Y, Z), vertex grids (see .surface)
+    TILESDIR/table.i32             caustics_table (glsl/caustics_mapping.glsl), raw:
+                                   little-endian int32, [row][texel][component], 20 x 256
+                                   x 4 (caustics.mapping.table of tiles.json)
+    TILESDIR/caustics_mapping.glsl the render-time mapping library, byte for byte
+    TILESDIR/example_floor.py      two small examples that draw a floor from this folder
+    TILESDIR/index.html, example.js  (moderngl; WebGL 2 in a browser), see their headers,
+    TILESDIR/example_floor.frag    and the view's shader main they share
     TILESDIR/tiles.json            written last: everything a renderer needs
+
+``table.i32``, the library and the examples are written when the render-time
+mapping reads the bake (corner schemes star and shared, maps reaching at most
+2 cells); tiles.json's ``mapping`` names them (null otherwise).
 
 An atlas is a grid of equal square slots, one per variant in variant order,
 each holding its image at the slot's top-left and zeros elsewhere; row 0 of
@@ -25,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import exr, png
+from ..atomic import write_bytes_atomic
 from . import TILES, read_manifest, surface, write_manifest
 from .pool import BAKE_ATTR, FRAME_ATTR
 
@@ -58,6 +74,11 @@ CONVENTIONS = {
              "samples: sample (i, j) of the cell (col, row) lies at x = x0 + col*L + "
              "j*L/tile_res, y = y1 - row*L - i*L/tile_res; the border samples of "
              "neighbouring cells are equal",
+    "raw": "atlas_f16 files are the caustic atlas (the EXR's values rounded to half floats) as "
+           "little-endian IEEE 754 half floats, [row][col][channel], atlas size_px[1] rows of "
+           "size_px[0] columns of len(channels) values, row 0 north, no header; table.i32 is "
+           "caustics_table as little-endian int32, [row][texel][component], 20 rows of 256 "
+           "texels of 4 (RGBA32I, row 0 first: upload it as is)",
 }
 SLOT_WHY = ("slot sides are multiples of 8 and every slot keeps at least gutter_px zero "
             "pixels right of and below its map: 4x4 and 8x8 compression blocks and the texels "
@@ -66,13 +87,58 @@ SLOT_WHY = ("slot sides are multiples of 8 and every slot keeps at least gutter_
 
 
 def atlas_name(frame: int, ext: str) -> str:
-    """The caustic atlas of ``frame`` as ``ext`` ("exr" or "png")."""
+    """The caustic atlas of ``frame`` as ``ext`` ("exr", "png" or "f16")."""
     return f"atlas.{frame:04d}.{ext}"
 
 
 def water_names(frame: int) -> dict[str, str]:
     """The height and normal atlases of ``frame``: {"height": ..., "normal": ...}."""
     return {q: f"{q}.{frame:04d}.exr" for q in ("height", "normal")}
+
+
+TABLE_NAME = "table.i32"
+LIBRARY_NAME = "caustics_mapping.glsl"
+EXAMPLE_NAMES = ("example_floor.py", "example_floor.frag", "index.html", "example.js")
+
+
+def mapping_entry() -> dict:
+    """tiles.json's ``mapping``: the names of the render-time mapping's files."""
+    return {"table_i32": TABLE_NAME, "table_shape": [20, 256, 4], "library": LIBRARY_NAME,
+            "examples": list(EXAMPLE_NAMES)}
+
+
+def mapping_files(manifest: dict) -> list[str]:
+    """Every file of tiles.json's ``mapping`` (none if it is null)."""
+    entry = manifest.get("mapping")
+    return [] if entry is None else [entry["table_i32"], entry["library"], *entry["examples"]]
+
+
+def write_mapping(folder: Path, table: np.ndarray, library: bytes,
+                  examples: dict[str, bytes]) -> dict:
+    """``table.i32`` (``table``, int32), the library's bytes and the examples' (by
+    name, :data:`EXAMPLE_NAMES`); returns tiles.json's ``mapping``."""
+    if set(examples) != set(EXAMPLE_NAMES):
+        raise ValueError(f"examples {sorted(examples)} are not {EXAMPLE_NAMES}")
+    write_bytes_atomic(folder / TABLE_NAME, np.ascontiguousarray(table, dtype="<i4").tobytes())
+    write_bytes_atomic(folder / LIBRARY_NAME, library)
+    for name in EXAMPLE_NAMES:
+        write_bytes_atomic(folder / name, examples[name])
+    return mapping_entry()
+
+
+def read_table(folder: Path, manifest: dict) -> np.ndarray:
+    """``table.i32`` of a tiles folder as (20, 256, 4) int32."""
+    entry = manifest["mapping"]
+    data = np.fromfile(Path(folder) / entry["table_i32"], dtype="<i4")
+    return data.reshape(entry["table_shape"]).astype(np.int32)
+
+
+def read_atlas_f16(folder: Path, manifest: dict, entry: dict) -> np.ndarray:
+    """The half-float caustic atlas of one of tiles.json's ``frames`` entries:
+    (rows, cols, channels) float16."""
+    width, height = manifest["atlas"]["size_px"]
+    data = np.fromfile(Path(folder) / entry["atlas_f16"], dtype="<f2")
+    return data.reshape(height, width, len(manifest["channels"])).astype(np.float16)
 
 
 def png_levels(bits: int) -> int:
@@ -83,12 +149,16 @@ def png_levels(bits: int) -> int:
 def write_atlas(folder: Path, frame: int, atlas: np.ndarray, channels: tuple[str, ...],
                 bake_hash: str, scale: float, bits: int) -> dict[str, str]:
     """One frame's caustic atlas: float32 EXR of ``atlas`` (irradiance, (rows, cols)
-    or (rows, cols, 3)) and a linear PNG of ``atlas / scale`` in ``bits`` bits."""
-    names = {"atlas_exr": atlas_name(frame, "exr"), "atlas_png": atlas_name(frame, "png")}
+    or (rows, cols, 3)), a linear PNG of ``atlas / scale`` in ``bits`` bits, and the
+    raw half floats (see :data:`CONVENTIONS` "raw")."""
+    names = {"atlas_exr": atlas_name(frame, "exr"), "atlas_png": atlas_name(frame, "png"),
+             "atlas_f16": atlas_name(frame, "f16")}
     exr.write_exr(folder / names["atlas_exr"], exr.named_planes(atlas, channels),
                   attributes={BAKE_ATTR: bake_hash, FRAME_ATTR: frame})
     linear = np.asarray(atlas, dtype=np.float64) / scale
     png.write_png(folder / names["atlas_png"], png.to_png_array(linear, bits), bits)
+    write_bytes_atomic(folder / names["atlas_f16"],
+                       np.ascontiguousarray(atlas, dtype="<f2").tobytes())
     return names
 
 
