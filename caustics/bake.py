@@ -419,12 +419,13 @@ _worker: _Baker | None = None  # the bake of one worker process
 _parent: int | None = None     # a worker's parent process
 
 
-def _start_worker(backend: str, params: BakeParams, sources: tuple[Path, ...]) -> None:
+def _start_worker(backend: str, params: BakeParams, sources: tuple[Path, ...],
+                  writers: int) -> None:
     global _worker, _parent
     # The parent alone answers Ctrl-C and SIGTERM: it stops the workers and reports.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _parent = os.getppid()
-    _worker = _Baker(create_context(backend), params, sources, None)
+    _worker = _Baker(create_context(backend), params, sources, None, writers)
 
 
 def _stop_if_orphaned() -> None:
@@ -462,7 +463,8 @@ def _bake_records(gl: GL, params: BakeParams, sources: tuple[Path, ...],
     # Each worker has its own GL context: spawned, never forked from a live one.
     records = []
     pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_start_worker, initargs=(gl.backend, params, sources))
+                               initializer=_start_worker,
+                               initargs=(gl.backend, params, sources, writers))
     try:
         try:
             for tile_records in pool.map(_worker_tile, tiles):

@@ -142,6 +142,9 @@ def _result(distributed: ModuleType, future: object, address: str) -> Rendered:
                          ) from None
     except (OSError, CancelledError) as exc:
         raise RunFailure(f"lost the Dask scheduler at {address} ({exc}): {fix}") from None
+    except Exception as exc:  # a worker's own failure (GL, driver), after its retries
+        raise RunFailure(f"a bake task failed on a Dask worker ({type(exc).__name__}: "
+                         f"{exc}): see the workers' logs, then {fix}") from None
     if isinstance(result, CausticsError):
         raise result
     return result

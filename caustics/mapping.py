@@ -130,9 +130,12 @@ def table(manifest: dict) -> np.ndarray:
     if scheme not in ("star", "shared"):
         raise CausticsError(f"render-time mapping reads corner schemes star and shared, not "
                             f"{scheme!r}: bake with --corners star")
-    if manifest["reach_cells"] > MAX_REACH or len(variants) > TABLE_WIDTH:
+    if manifest["reach_cells"] > MAX_REACH:
         raise CausticsError(f"this bake's maps reach {manifest['reach_cells']} cells "
                             f"(at most {MAX_REACH} are looked up): bake with a lower --depth")
+    if len(variants) > TABLE_WIDTH or max(v["id"] for v in variants) >= TABLE_WIDTH:
+        raise CausticsError(f"this bake has {len(variants)} tile variants, more than the "
+                            f"{TABLE_WIDTH} the lookup table holds: bake with --corners star")
     out = np.zeros((TABLE_ROWS, TABLE_WIDTH, 4), dtype=np.int32)
     corners = out[:16].reshape(-1, 4)
     corners[:, 0] = -1 if scheme == "star" else 0
@@ -174,10 +177,12 @@ class FloorMapper:
         self.manifest = tiles_format.read_tiles_manifest(folder)
         self.ctx, self.channels = gl.ctx, len(self.manifest["channels"])
         self.tile_px = self.manifest["tile_pixels"]
-        frames = self.manifest["frames"]
-        if len(frames) != self.manifest["loop_frames"]:
-            raise CausticsError(f"{folder} holds {len(frames)} of the loop's "
-                                f"{self.manifest['loop_frames']} frames: export them all")
+        frames = sorted(self.manifest["frames"], key=lambda entry: entry["frame"])
+        if [f["frame"] for f in frames] != list(range(self.manifest["loop_frames"])):
+            raise CausticsError(f"{folder} holds frames {[f['frame'] for f in frames]} of "
+                                f"the loop's {self.manifest['loop_frames']}: export them all")
+        # Everything that can refuse is checked before a GL object exists.
+        seed, lookup = tiling.check_tiling_seed(seed), table(self.manifest)
         names = tuple(self.manifest["channels"])
         layers = [tiles_format.read_atlas(folder, f, names) for f in frames]
         height, width = layers[0].shape[:2]
@@ -190,11 +195,11 @@ class FloorMapper:
         self.means = self.ctx.texture((len(self.manifest["variants"]), len(layers)), 3,
                                       data=means(self.manifest, layers).tobytes(), dtype="f4")
         self.table = self.ctx.texture((TABLE_WIDTH, TABLE_ROWS), 4, dtype="i4",
-                                      data=table(self.manifest).tobytes())
+                                      data=lookup.tobytes())
         self.prog = shaders.program(self.ctx, "fullscreen.vert", "mapping_floor.frag")
         shaders.set_uniforms(self.prog, {
             "caustics_atlas": 0, "caustics_table": 1, "caustics_means": 2,
-            "caustics_seed": tiling.check_tiling_seed(seed),
+            "caustics_seed": seed,
             "caustics_frames": len(layers),
             "caustics_loop_seconds": float(self.manifest["loop_seconds"])})
         self.vao = self.ctx.vertex_array(self.prog, [])
@@ -210,6 +215,8 @@ class FloorMapper:
         light (default: every cell, a floor without walls).  Row 0 north."""
         low, high = -tiling.DOMAIN, tiling.DOMAIN
         r0, c0, nr, nc = lit if lit is not None else (low, low, high - low, high - low)
+        if isinstance(scale, bool) or not isinstance(scale, int) or scale < 1:
+            raise CausticsError(f"scale {scale!r} must be a whole number of map pixels >= 1")
         if (rows * self.tile_px) % scale or (cols * self.tile_px) % scale or \
                 (scale != 1 and not filtered):
             raise CausticsError(f"scale {scale} must divide the window's pixels, and be 1 "

@@ -24,6 +24,7 @@ pool with walls holds the used tiles' surface spectra whatever the outputs.
 from __future__ import annotations
 
 from collections.abc import Callable
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -126,9 +127,13 @@ class PoolOptions:
         buffers."""
         width, height = self.size
         columns, rows = self.floor_pixels(params)
-        pixels = columns * rows * (2 if self.freeboard > 0 else 1)  # + the blocked light
-        if self.walls:  # the four walls and the unfolded box picture
-            pixels += 4 * wall_rows(params.depth, params.pixel_size) * (columns + rows)
+        pixels = columns * rows
+        if self.freeboard > 0:  # the blocked light's target: the floor and the light's reach
+            reach = 4 * params.map_res  # two tiles each side at most (mapping.MAX_REACH)
+            pixels += (columns + reach) * (rows + reach)
+        if self.walls:  # the four walls, the unfolded box picture, the first frame kept
+            walls = 4 * wall_rows(params.depth, params.pixel_size) * (columns + rows)
+            pixels += 2 * walls + columns * rows
         channels, target = params.channels, 4 if params.rgb else 1
         need = pixels * (8 * target + 64 * channels)
         if self.needs_water():
@@ -210,8 +215,13 @@ class _Sides:
         deck = (Deck(options.freeboard, (cols * size, rows * size))
                 if options.freeboard > 0 else None)
         self.walls = WallRenderer(gl, *grid, deck) if options.walls else None
-        self.blocked = (BlockedLight(gl, *grid, deck, self.optics.sun, water.height_bound())
-                        if deck is not None else None)
+        try:
+            self.blocked = (BlockedLight(gl, *grid, deck, self.optics.sun,
+                                         water.height_bound()) if deck is not None else None)
+        except BaseException:
+            if self.walls is not None:
+                self.walls.release()
+            raise
 
     def frame(self, frame: int, floor: np.ndarray) -> tuple[np.ndarray, dict, float]:
         """(the floor less the light the walls block, the walls' images, the
@@ -248,27 +258,29 @@ def make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions = PoolOp
     formats.check_kind(out, formats.POOL)
     water = (TiledSurface(bake.params.rendered_surface, cells, progress)
              if options.needs_water() else None)
-    floor = (DirectFloor(gl, bake, cells, water) if options.direct
-             else CompositeFloor(gl, bake, cells))
-    sides = (_Sides(gl, bake, cells, water, options)
-             if options.walls or options.freeboard > 0 else None)
     outputs = _outputs(bake, options, water)
-    # Built beside ``out`` and switched in whole: a failed or killed run keeps the old pool.
-    with formats.building(out, formats.POOL) as staging:
-        try:
+    # GL objects are released however the run ends (a lock held, a shader, a full disk).
+    with ExitStack() as gl_objects:
+        floor = (DirectFloor(gl, bake, cells, water) if options.direct
+                 else CompositeFloor(gl, bake, cells))
+        gl_objects.callback(floor.release)
+        sides = None
+        if options.walls or options.freeboard > 0:
+            sides = _Sides(gl, bake, cells, water, options)
+            gl_objects.callback(sides.release)
+        # Built beside ``out`` and switched in whole: a failed or killed run keeps the
+        # old pool.
+        with formats.building(out, formats.POOL) as staging:
             records, gif, exposure, first = _frames(bake, cells, frames, options, staging,
                                                     (floor, sides), outputs, progress)
-        finally:
-            floor.release()
-            if sides is not None:
-                sides.release()
-        period_ms = round(1000 * bake.params.surface.water.loop_seconds / bake.frames)
-        preview = pool_format.write_preview(staging, gif, period_ms) if gif else None
-        box = (pool_format.write_box(staging, first.tone, first.wall_tones, options.png_bits)
-               if first.walls else None)
-        manifest = _manifest(bake, tiles, cells, frames, options, records, exposure,
-                             {"preview": preview, "box": box})
-        pool_format.write_pool_manifest(staging, manifest)
+            gl_objects.close()
+            period_ms = round(1000 * bake.params.surface.water.loop_seconds / bake.frames)
+            preview = pool_format.write_preview(staging, gif, period_ms) if gif else None
+            box = (pool_format.write_box(staging, first.tone, first.wall_tones,
+                                         options.png_bits) if first.walls else None)
+            manifest = _manifest(bake, tiles, cells, frames, options, records, exposure,
+                                 {"preview": preview, "box": box})
+            pool_format.write_pool_manifest(staging, manifest)
     return {"kind": formats.POOL.name, "version": formats.POOL.version, **manifest}
 
 

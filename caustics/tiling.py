@@ -270,6 +270,12 @@ def aperiodic(width: int, height: int, seed: int = 0, margin: int = 0,
     if margin not in (0, 1):
         raise CausticsError(f"tiling margin {margin!r} must be 0 or 1")
     row, col = (int(v) for v in at)
+    for name, start, count in (("row", row, height), ("column", col, width)):
+        if not (-DOMAIN + margin <= start and start + count <= DOMAIN - margin):
+            raise CausticsError(f"tiling {name}s {start} to {start + count - 1} leave the "
+                                f"tiling's domain of {-DOMAIN + margin} to "
+                                f"{DOMAIN - 1 - margin} (one cell in, for the neighbours at "
+                                "the border): move the window nearer the origin")
     return window(row - margin, col - margin, height + 2 * margin, width + 2 * margin, seed)
 
 

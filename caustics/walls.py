@@ -54,7 +54,7 @@ class Wall:
     def world(self, pixel_size: float, floor_px: tuple[int, int], depth: float) -> dict:
         """Where the wall is (metres, z up): its left and right ends at the water
         line, the unit vectors of its columns (u) and rows (v), its inward normal."""
-        cols, rows = floor_px
+        _, rows = floor_px
 
         def xy(col: float, row: float) -> list[float]:
             return [col * pixel_size, (rows - row) * pixel_size]

@@ -189,12 +189,13 @@ vec3 caustics_irradiance(ivec2 cell, vec2 frac, float time) {
 // caustics_irradiance for a pixel that covers a patch of floor: ``dx`` and ``dy``
 // are the derivatives of the floor position, in map pixels (east, south), along
 // the screen's x and y (from the continuous position, so cell borders do not
-// change them).  Up to 2 map pixels a screen pixel (mip level 1) each
+// change them).  Below 4 map pixels a screen pixel (mip level 2) each
 // neighbour's map is sampled trilinearly with those gradients: the maps are
 // summed after filtering, which equals filtering the sum, and each slot's zero
 // gutter (8 pixels) keeps mip levels up to 3 from mixing slots.  From 4 to 8 map
-// pixels (levels 2 to 3) it blends into the far field, each cell's mean
-// irradiance (caustics_means), which is what a footprint of many cells averages.
+// pixels (levels 2 to 3) it blends linearly in the level into the far field,
+// each cell's mean irradiance (caustics_means), which is what a footprint of
+// many cells averages; from 8 on it is the far field alone.
 // Needs the atlas with mipmaps and LINEAR_MIPMAP_LINEAR.
 vec3 caustics_irradiance_filtered(ivec2 cell, vec2 frac, float time, vec2 dx, vec2 dy) {
     ivec4 head = texelFetch(caustics_table, ivec2(0, 19), 0);

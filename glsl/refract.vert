@@ -32,7 +32,7 @@ out float v_height;            // m
 out vec2 v_base;               // pixel position of the undisplaced vertex (exact)
 out vec2 v_shift;              // lateral displacement of its ray on the floor (pixels)
 out float v_weight;            // transmittance x attenuation carried by the ray
-out float v_transmittance;     // Fresnel transmittance alone (wall.geom attenuates itself)
+out float v_transmittance;     // Fresnel x wall shade, no absorption (wall.geom attenuates)
 out float v_path;              // in-water length (m) of the ray to the floor plane
 
 // The share of the sunlight around surface point (x, y, h) that passed over the
@@ -42,6 +42,7 @@ out float v_path;              // in-water length (m) of the ray to the floor pl
 float clears_walls(vec2 base_pixels, float h) {
     vec2 xy = u_map_origin + vec2(base_pixels.x, -base_pixels.y) * u_pixel_size;
     vec2 back = -u_sun_dir.xy;                // towards the sun, seen from above
+    if (back == vec2(0.0)) return 1.0;        // overhead: walls shade nothing
     vec2 run = vec2(back.x > 0.0 ? (u_pool_size.x - xy.x) / back.x
                     : back.x < 0.0 ? xy.x / -back.x : 1e30,
                     back.y > 0.0 ? (u_pool_size.y - xy.y) / back.y

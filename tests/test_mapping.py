@@ -135,6 +135,18 @@ def test_the_table_refuses_what_the_shader_cannot_read(exported):
         table({**manifest, "corner_scheme": "config"})
     with pytest.raises(CausticsError, match="reach 3 cells"):
         table({**manifest, "reach_cells": 3})
+    far = [{**manifest["variants"][0], "id": 300}]
+    with pytest.raises(CausticsError, match="more than the 256 the lookup table holds"):
+        table({**manifest, "variants": far})
+
+
+def test_the_mapper_refuses_an_export_missing_frames(gl, exported, mapper, tmp_path):
+    partial = tmp_path / "tiles"
+    export_tiles(load_bake(exported / "bake"), partial, frames=[0, 2])
+    with pytest.raises(CausticsError, match=r"holds frames \[0, 2\] of the loop's 4"):
+        FloorMapper(gl, partial, seed=0)
+    with pytest.raises(CausticsError, match="scale 0"):
+        mapper.render(0, 0, 1, 1, 0.0, scale=0, filtered=True)
 
 
 @pytest.mark.parametrize("scale", [2, 4, 8, 16, 32])

@@ -350,8 +350,9 @@ BAD_BAKES = {
                          "corrupt"),
     "other tool": (_manifest_edit(kind="caustics-surface"), "not a caustics-bake"),
     "other version": (_manifest_edit(version=1), "version 1"),
-    "previous format": (_manifest_edit(version=2),
-                        "format version 2, but this caustics reads version 3"),
+    "previous format": (_manifest_edit(version=formats.BAKE.version - 1),
+                        f"format version {formats.BAKE.version - 1}, but this caustics reads "
+                        f"version {formats.BAKE.version}"),
     "partial": (lambda folder: (folder / map_name(16, 3)).unlink(),
                 "re-run caustics bake"),
     "other params": (_rewrite_map(lambda ch, a: (ch, {**a, "caustics:params": "0" * 16})),

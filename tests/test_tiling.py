@@ -180,8 +180,10 @@ def test_cli_origin_moves_the_window_in_the_seeds_tiling():
     assert doc["origin"] == [-3, 1000000] and doc["seed"] == 9
     np.testing.assert_array_equal(np.array(doc["tiles"]),
                                   tiling.window(-3, 10**6, 4, 5, seed=9))
-    for bad, words in (("1,2,3", "not a cell"), ("0,16777215", "domain"),
-                       ("x", "not a cell")):
+    edge = run_caustics("tiling", "2x2", "--origin", "-16777215,16777213")
+    assert edge.returncode == 0, edge.stderr
+    for bad, words in (("1,2,3", "not a cell"), ("0,16777215", "domain of -16777215"),
+                       ("-16777216,0", "rows -16777216 to -16777213"), ("x", "not a cell")):
         done = run_caustics("tiling", "5x4", "--origin", bad)
         assert done.returncode == 2 and words in done.stderr, done.stderr
     done = run_caustics("tiling", "5x4", "--seed", str(2**32))

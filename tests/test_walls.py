@@ -303,3 +303,20 @@ def test_freeboard_shades_the_water_by_its_height(gl, tmp_path):
             columns[-1] * strip / DEPTH, rel=2e-3)
     assert widths[0.0] == pytest.approx(strip, abs=1e-3)
     assert widths[freeboard] == pytest.approx(strip + freeboard / math.tan(e), abs=1e-3)
+
+
+def test_an_overhead_sun_clears_any_freeboard(gl, tmp_path):
+    """Sunlight straight down passes every wall, however high: a freeboard blocks
+    nothing and the floor and walls are those of a pool without one."""
+    bake(gl, params(), tmp_path / "bake")
+    source = load_bake(tmp_path / "bake")
+    records = {}
+    for f in (0.0, 0.2):
+        manifest = make_pool(gl, source, tmp_path / f"pool{f}",
+                             PoolOptions(size=(3, 2), frames=[1], freeboard=f, **QUICK))
+        records[f] = manifest["files"][0]
+    assert records[0.2]["flux_blocked"] == 0.0
+    assert records[0.2]["flux_total"] == pytest.approx(records[0.0]["flux_total"], rel=1e-7)
+    for wall in WALLS:
+        assert records[0.2]["flux_walls"][wall] == pytest.approx(
+            records[0.0]["flux_walls"][wall], rel=1e-6)

@@ -31,11 +31,13 @@ def _register_tiles(kinds: argparse._SubParsersAction,
     t = kinds.add_parser("tiles", parents=parents[:1],
                          help="the baked tiles as per-frame atlases for a GPU",
                          description="Write per frame one atlas of every tile variant's "
-                         "oversized caustic map (float32 EXR and linear PNG), atlases of "
-                         "the tiles' water height and normals, and tiles.json: the layout, "
-                         "each variant's place and offset, and how to sum and interpolate, "
-                         "so that a renderer lays the tiles on a floor of any size at "
-                         "render time.")
+                         "oversized caustic map (float32 EXR, linear PNG, raw half "
+                         "floats), atlases of the tiles' water height and normals, the "
+                         "lookup table (table.i32) and shader (caustics_mapping.glsl), two "
+                         "examples (example_floor.py, index.html), and tiles.json: the "
+                         "layout, each variant's place and offset, and how to sum and "
+                         "interpolate, so that a renderer lays the tiles on a floor of any "
+                         "size at render time.")
     accept_negative_values(t)  # '--frames -1' is reported as a value
     t.add_argument("--bake", type=path, required=True, metavar="DIR",
                    help="a folder made by caustics bake")

@@ -25,8 +25,8 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
                    "tiling, 0 to 2^32-1: the same seed gives the same tiles at the same "
                    "cells, whatever the size")
     p.add_argument("--origin", type=cell, default=(0, 0), metavar="ROW,COL",
-                   help=f"the window's north-west cell in that tiling, each within "
-                   f"+-{tiling.DOMAIN} (default 0,0)")
+                   help=f"the window's north-west cell in that tiling; the window lies "
+                   f"within +-{tiling.DOMAIN - 1} (default 0,0)")
     p.add_argument("--periodic", action="store_true",
                    help="repeat the one periodic tile instead (for comparisons)")
     p.add_argument("--json", type=path, metavar="FILE", help="write the tiling as JSON")

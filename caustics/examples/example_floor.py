@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -185,15 +186,19 @@ def create_context() -> moderngl.Context:
 
 
 def write_image(path: Path, image: np.ndarray) -> None:
-    """``image`` (uint8, (h, w, 1 or 3)) as PNG (Pillow), or PGM/PPM without it."""
+    """``image`` (uint8, (h, w, 1 or 3)) as PNG (Pillow), or PGM/PPM without it;
+    written under a temporary name and renamed, so a failed run leaves no half file."""
+    partial = path.with_name(f".{path.name}.partial")
     try:
         from PIL import Image
     except ImportError:
         height, width, channels = image.shape
         magic = b"P5" if channels == 1 else b"P6"
-        path.write_bytes(magic + f"\n{width} {height}\n255\n".encode() + image.tobytes())
-        return
-    Image.fromarray(image[..., 0] if image.shape[2] == 1 else image).save(path)
+        partial.write_bytes(magic + f"\n{width} {height}\n255\n".encode() + image.tobytes())
+    else:
+        Image.fromarray(image[..., 0] if image.shape[2] == 1 else image).save(
+            partial, format="PNG")
+    os.replace(partial, path)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -237,9 +242,9 @@ def main(argv: list[str] | None = None) -> int:
             if start < -DOMAIN or start + count > DOMAIN:
                 raise ExampleError(f"{what} {start} with {count} cells leaves the tiling's "
                                    f"domain of +-2^24 cells")
-        ctx = create_context()
         if args.exposure is not None and not args.exposure > 0:
             raise ExampleError(f"--exposure {args.exposure} must be a positive number")
+        ctx = create_context()
         floor = Floor(ctx, folder, args.seed, args.exposure)
         image = floor.draw((args.col0, args.row0), screen, scale, (cols, rows), lit,
                            args.time, filtered=args.floor is not None)

@@ -41,7 +41,8 @@ class FolderKind:
     manifest: str = MANIFEST  # the manifest's file name in the folder
 
 
-BAKE = FolderKind("caustics-bake", 3, "bake")  # 3: kind, focus gain, checksums, variants
+BAKE = FolderKind("caustics-bake", 4, "bake")  # 3: kind, focus gain, checksums, variants;
+# 4: frames summed on the GPU in float32, margins from a bound (maps differ from 3's)
 SURFACE = FolderKind("caustics-surface", 2, "surface")
 POOL = FolderKind("caustics-pool", 2, "pool")
 TILES = FolderKind("caustics-tiles", 1, "export tiles", "tiles.json")
