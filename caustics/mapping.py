@@ -23,7 +23,7 @@ from .context import GL
 from .errors import CausticsError
 from .formats import tiles as tiles_format
 
-LIBRARY = "caustics_mapping.glsl"
+LIBRARY = tiles_format.LIBRARY_NAME  # in glsl/, and the same name in every export
 BEGIN, END = "// BEGIN TABLES", "// END TABLES"
 
 

@@ -78,19 +78,20 @@ def reference_map(
     floor at z = -depth (m); ``sun``: direction of travel, pointing down;
     ``absorption``: 1/m.
     """
-    sun_dir = _unit_sun(sun)
+    sun_dir = unit_sun(sun)
     heights, grad_x, grad_y = (np.asarray(a, dtype=np.float64) for a in (heights, grad_x, grad_y))
     _check_inputs(heights, grad_x, grad_y, depth, ior)
     points = np.dstack([vertex_xy(rect, heights.shape[0] - 1), heights])
     normals = surface_normals(grad_x, grad_y)
     floor_xy, weight = _trace_vertices(points, normals, sun_dir, ior, depth, fresnel, absorption)
-    tris = _triangles(heights.shape[0] - 1)
-    flux = _projected_area(points.reshape(-1, 3)[tris], sun_dir) * weight.ravel()[tris].mean(1)
+    tris = triangles(heights.shape[0] - 1)
+    flux = projected_area(points.reshape(-1, 3)[tris], sun_dir) * weight.ravel()[tris].mean(1)
     irradiance, lost = deposit_triangles(floor_xy.reshape(-1, 2)[tris], flux, map_rect, map_shape)
     return ReferenceResult(irradiance, float(flux.sum()), lost)
 
 
-def _unit_sun(sun: Sequence[float]) -> np.ndarray:
+def unit_sun(sun: Sequence[float]) -> np.ndarray:
+    """The sun's travel direction as a unit vector; ValueError unless it points down."""
     s = np.asarray(sun, dtype=np.float64)
     s = s / np.linalg.norm(s)
     if not s[2] < 0:
@@ -131,7 +132,7 @@ def _trace_vertices(
     return floor_xy, transmit * np.exp(-absorption * path)
 
 
-def _triangles(n: int, cols: int | None = None) -> np.ndarray:
+def triangles(n: int, cols: int | None = None) -> np.ndarray:
     """Vertex indices (2 n cols, 3) of the triangles of an n x cols cell grid
     (cols = n by default), in the split stated above."""
     cols = n if cols is None else cols
@@ -142,7 +143,7 @@ def _triangles(n: int, cols: int | None = None) -> np.ndarray:
     return np.concatenate([first, second])
 
 
-def _projected_area(tri_points: np.ndarray, sun: np.ndarray) -> np.ndarray:
+def projected_area(tri_points: np.ndarray, sun: np.ndarray) -> np.ndarray:
     """Area (m^2) of each 3-D triangle (T, 3, 3) seen along the sun, 0 if facing away."""
     e1 = tri_points[:, 1] - tri_points[:, 0]
     e2 = tri_points[:, 2] - tri_points[:, 0]

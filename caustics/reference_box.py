@@ -22,7 +22,7 @@ import numpy as np
 
 from .optics import fresnel_transmittance, refract
 from .optics import normals as surface_normals
-from .reference import _projected_area, _triangles, _unit_sun
+from .reference import projected_area, triangles, unit_sun
 
 WALL_ORDER = ("north", "east", "south", "west")
 
@@ -49,13 +49,13 @@ def cast_walls(heights: np.ndarray, grad_x: np.ndarray, grad_y: np.ndarray,
     a pool of ``size`` = (width, height) metres whose whole surface is the vertex
     grid ``heights`` (rows+1, cols+1, metres, row 0 north) with its world
     gradients, cast with m^2 rays per surface triangle; ``absorption`` in 1/m."""
-    sun_dir = _unit_sun(sun)
+    sun_dir = unit_sun(sun)
     width, length = size
     rows, cols = np.shape(heights)[0] - 1, np.shape(heights)[1] - 1
     x, y = np.meshgrid(np.linspace(0.0, width, cols + 1), np.linspace(length, 0.0, rows + 1))
     verts = np.dstack([x, y, heights, grad_x, grad_y]).reshape(-1, 5).astype(np.float64)
-    tris = _triangles(rows, cols)
-    flux = _projected_area(verts[:, :3][tris], sun_dir)
+    tris = triangles(rows, cols)
+    flux = projected_area(verts[:, :3][tris], sun_dir)
     weights = _sub_centroids(m)
     samples = np.einsum("sk,tkc->tsc", weights, verts[tris]).reshape(-1, 5)
     share = np.repeat(flux / len(weights), len(weights))

@@ -65,6 +65,28 @@ def grid_triangles(rows: int, cols: int) -> np.ndarray:
                     1).reshape(-1, 3).astype("u4")
 
 
+def refraction_uniforms(optics: Optics, pixel_size: float, cell_size: float,
+                        cell_pixels: float, grid_pixels: tuple[float, float],
+                        map_pixels: tuple[int, int]) -> dict[str, object]:
+    """refract.vert's and the geometry shaders' uniforms shared by every channel's
+    pass: the light, the map's pixel size (m), the lattice spacing (m and map
+    pixels), vertex (0, 0)'s map pixel and the map's (width, height) in pixels."""
+    return {"u_sun_dir": tuple(optics.sun), "u_depth": optics.depth,
+            "u_fresnel": optics.fresnel, "u_pixel_size": pixel_size,
+            "u_grid_pixels": grid_pixels, "u_cell_pixels": float(cell_pixels),
+            "u_cell_size": cell_size, "u_map_pixels": map_pixels}
+
+
+def draw_channels(prog: moderngl.Program, vao: moderngl.VertexArray, optics: Optics) -> None:
+    """Draw ``vao`` once per channel with that channel's ior and absorption; the
+    fragment shader (refract.frag) writes only channel u_channel, so the passes add up."""
+    for channel, (ior, absorption) in enumerate(zip(optics.ior, optics.absorption,
+                                                    strict=True)):
+        shaders.set_uniforms(prog, {"u_ior": ior, "u_absorption": absorption,
+                                    "u_channel": channel})
+        vao.render(moderngl.TRIANGLES)
+
+
 def grid_cells(rows: int, cols: int) -> np.ndarray:
     """Lattice position (col, row) of every vertex of a (rows+1) x (cols+1) grid."""
     i, j = np.mgrid[0:rows + 1, 0:cols + 1]
@@ -130,17 +152,8 @@ class CausticRenderer:
     def _draw(self, grid: MapGrid, optics: Optics) -> np.ndarray:
         """Refract the surface now in the vertex buffer into one map."""
         shaders.set_uniforms(self.prog, self._uniforms(grid, optics))
-
-        def draw() -> None:
-            # One pass per channel: each has its own ior and absorption, and the
-            # fragment shader writes only channel u_channel, so the passes add up.
-            for channel, (ior, absorption) in enumerate(zip(optics.ior, optics.absorption,
-                                                            strict=True)):
-                shaders.set_uniforms(self.prog, {"u_ior": ior, "u_absorption": absorption,
-                                                 "u_channel": channel})
-                self.vao.render(moderngl.TRIANGLES)
-
-        return self._targets.accumulate(grid.rows, grid.cols, optics.channels, draw)
+        return self._targets.accumulate(grid.rows, grid.cols, optics.channels,
+                                        lambda: draw_channels(self.prog, self.vao, optics))
 
     def _lattice_on_map(self, grid: MapGrid) -> tuple[tuple[float, float], float, float]:
         """Map pixel position of vertex (0, 0), lattice spacing in pixels and metres."""
@@ -152,12 +165,10 @@ class CausticRenderer:
         return (float(round(origin[0])), float(round(origin[1]))), cell / grid.pixel_size, cell
 
     def _uniforms(self, grid: MapGrid, optics: Optics) -> dict[str, object]:
-        """The uniforms shared by every channel's pass."""
+        """The uniforms shared by every channel's pass onto ``grid``."""
         origin, cell_pixels, cell = self._lattice_on_map(grid)
-        return {"u_sun_dir": tuple(optics.sun), "u_depth": optics.depth,
-                "u_fresnel": optics.fresnel, "u_pixel_size": grid.pixel_size,
-                "u_grid_pixels": origin, "u_cell_pixels": cell_pixels,
-                "u_cell_size": cell, "u_map_pixels": (grid.cols, grid.rows)}
+        return refraction_uniforms(optics, grid.pixel_size, cell, cell_pixels, origin,
+                                   (grid.cols, grid.rows))
 
     def release(self) -> None:
         """Free the GL objects."""

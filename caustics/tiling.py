@@ -228,13 +228,21 @@ def _paths(coords: np.ndarray, axis: int) -> np.ndarray:
 def window(row: int, col: int, height: int, width: int, seed: int = 0) -> np.ndarray:
     """Rows row..row+height-1 and columns col..col+width-1 of the seed's tiling
     (coordinates may be negative: the tiling covers [-DOMAIN, DOMAIN) both ways)."""
-    for name, start, count in (("row", row, height), ("column", col, width)):
-        if not (-DOMAIN <= start and start + count <= DOMAIN):
-            raise CausticsError(f"tiling {name}s {start} to {start + count - 1} leave the "
-                                f"tiling's domain of -{DOMAIN} to {DOMAIN - 1}: move the "
-                                "window nearer the origin")
+    _check_domain(row, col, height, width)
     q_row, q_col = origin(seed)
     return _q_window(row + q_row, col + q_col, height, width)
+
+
+def _check_domain(row: int, col: int, height: int, width: int, inset: int = 0) -> None:
+    """CausticsError unless the window lies ``inset`` cells inside the domain (a
+    margin's neighbours must fit too)."""
+    why = " (one cell in, for the neighbours at the border)" if inset else ""
+    for name, start, count in (("row", row, height), ("column", col, width)):
+        if not (-DOMAIN + inset <= start and start + count <= DOMAIN - inset):
+            raise CausticsError(f"tiling {name}s {start} to {start + count - 1} leave the "
+                                f"tiling's domain of {-DOMAIN + inset} to "
+                                f"{DOMAIN - 1 - inset}{why}: move the window nearer the "
+                                "origin")
 
 
 def _q_window(row: int, col: int, height: int, width: int) -> np.ndarray:
@@ -270,12 +278,7 @@ def aperiodic(width: int, height: int, seed: int = 0, margin: int = 0,
     if margin not in (0, 1):
         raise CausticsError(f"tiling margin {margin!r} must be 0 or 1")
     row, col = (int(v) for v in at)
-    for name, start, count in (("row", row, height), ("column", col, width)):
-        if not (-DOMAIN + margin <= start and start + count <= DOMAIN - margin):
-            raise CausticsError(f"tiling {name}s {start} to {start + count - 1} leave the "
-                                f"tiling's domain of {-DOMAIN + margin} to "
-                                f"{DOMAIN - 1 - margin} (one cell in, for the neighbours at "
-                                "the border): move the window nearer the origin")
+    _check_domain(row, col, height, width, inset=margin)
     return window(row - margin, col - margin, height + 2 * margin, width + 2 * margin, seed)
 
 

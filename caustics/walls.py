@@ -30,8 +30,9 @@ import numpy as np
 
 from . import shaders
 from .accumulate import Accumulator
+from .bake import map_flux
 from .context import GL
-from .refraction import Optics, grid_cells, grid_triangles
+from .refraction import Optics, draw_channels, grid_cells, grid_triangles, refraction_uniforms
 
 WALLS = ("north", "east", "south", "west")  # clockwise seen from above: each meets the next
 
@@ -133,13 +134,8 @@ class _Strip:
         return c0, r0
 
     def draw(self, optics: Optics) -> None:
-        """One pass per channel: each has its own ior and absorption, and refract.frag
-        writes only channel u_channel, so the passes add up."""
-        for channel, (ior, absorption) in enumerate(zip(optics.ior, optics.absorption,
-                                                        strict=True)):
-            shaders.set_uniforms(self.prog, {"u_ior": ior, "u_absorption": absorption,
-                                             "u_channel": channel})
-            self.vao.render(moderngl.TRIANGLES)
+        """Refract the uploaded surface, one pass per channel."""
+        draw_channels(self.prog, self.vao, optics)
 
     def release(self) -> None:
         for obj in (self.vao, self.index, self.surface, self.cells):
@@ -198,13 +194,11 @@ class WallRenderer:
             for strip in bands:
                 c0, r0 = strip.upload(water)
                 shaders.set_uniforms(strip.prog, {
-                    "u_sun_dir": tuple(optics.sun), "u_depth": optics.depth,
-                    "u_fresnel": optics.fresnel, "u_pixel_size": p,
-                    "u_cell_size": self.cell_size, "u_cell_pixels": float(self.cell_px),
-                    "u_grid_pixels": (c0 * self.cell_px, r0 * self.cell_px),
-                    "u_map_pixels": (wall.length_px, rows), "u_wall_along": wall.along,
-                    "u_wall_inward": wall.inward, "u_wall_origin": wall.origin,
-                    "u_wall_length": float(wall.length_px)})
+                    **refraction_uniforms(optics, p, self.cell_size, self.cell_px,
+                                          (c0 * self.cell_px, r0 * self.cell_px),
+                                          (wall.length_px, rows)),
+                    "u_wall_along": wall.along, "u_wall_inward": wall.inward,
+                    "u_wall_origin": wall.origin, "u_wall_length": float(wall.length_px)})
                 if self.deck is not None:
                     shaders.set_uniforms(strip.prog, self.deck.uniforms(
                         "lit", (0.0, self.deck.size[1])))
@@ -273,17 +267,14 @@ class BlockedLight:
             for strip in self._strips:
                 c0, r0 = strip.upload(water)
                 shaders.set_uniforms(self.prog, {
-                    "u_sun_dir": tuple(optics.sun), "u_depth": optics.depth,
-                    "u_fresnel": optics.fresnel, "u_pixel_size": p,
-                    "u_cell_size": self.cell_size, "u_cell_pixels": float(self.cell_px),
-                    "u_grid_pixels": (c0 * self.cell_px + m, r0 * self.cell_px + m),
-                    "u_map_pixels": (shape[1], shape[0]), **self.deck.uniforms("blocked", origin)})
+                    **refraction_uniforms(optics, p, self.cell_size, self.cell_px,
+                                          (c0 * self.cell_px + m, r0 * self.cell_px + m),
+                                          (shape[1], shape[0])),
+                    **self.deck.uniforms("blocked", origin)})
                 strip.draw(optics)
 
         image = self._targets.accumulate(*shape, optics.channels, draw)
-        channels = 1 if image.ndim == 2 else image.shape[-1]
-        total = float(image.sum(dtype=np.float64)) * p * p / channels
-        return image[m:m + rows, m:m + cols], total
+        return image[m:m + rows, m:m + cols], map_flux(image, p)
 
     def release(self) -> None:
         """Free the GL objects."""

@@ -97,14 +97,15 @@ def water_names(frame: int) -> dict[str, str]:
 
 
 TABLE_NAME = "table.i32"
-LIBRARY_NAME = "caustics_mapping.glsl"
+LIBRARY_NAME = "caustics_mapping.glsl"  # the glsl/ library keeps its name in an export
 EXAMPLE_NAMES = ("example_floor.py", "example_floor.frag", "index.html", "example.js")
 
 
-def mapping_entry() -> dict:
-    """tiles.json's ``mapping``: the names of the render-time mapping's files."""
-    return {"table_i32": TABLE_NAME, "table_shape": [20, 256, 4], "library": LIBRARY_NAME,
-            "examples": list(EXAMPLE_NAMES)}
+def mapping_entry(table_shape: tuple[int, ...]) -> dict:
+    """tiles.json's ``mapping``: the names of the render-time mapping's files and the
+    table's shape."""
+    return {"table_i32": TABLE_NAME, "table_shape": list(table_shape),
+            "library": LIBRARY_NAME, "examples": list(EXAMPLE_NAMES)}
 
 
 def mapping_files(manifest: dict) -> list[str]:
@@ -123,11 +124,11 @@ def write_mapping(folder: Path, table: np.ndarray, library: bytes,
     write_bytes_atomic(folder / LIBRARY_NAME, library)
     for name in EXAMPLE_NAMES:
         write_bytes_atomic(folder / name, examples[name])
-    return mapping_entry()
+    return mapping_entry(np.shape(table))
 
 
 def read_table(folder: Path, manifest: dict) -> np.ndarray:
-    """``table.i32`` of a tiles folder as (20, 256, 4) int32."""
+    """``table.i32`` of a tiles folder as int32 of tiles.json's ``table_shape``."""
     entry = manifest["mapping"]
     data = np.fromfile(Path(folder) / entry["table_i32"], dtype="<i4")
     return data.reshape(entry["table_shape"]).astype(np.int32)
