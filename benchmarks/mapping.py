@@ -1,14 +1,15 @@
-"""Render-time mapping against the compositor: what a floor pixel costs each way.
+"""Render-time mapping: what a floor pixel costs, with and without the variant cache.
 
     .venv/bin/python -m benchmarks.mapping [--runs N]
 
 A small bake (32 px tiles, 73 variants, 4 frames) is exported, then one frame of
 a 64 x 40-tile floor (2048 x 1280 pixels, the default pool's pixel count) is
-made three ways: the compositor (:class:`caustics.floor.CompositeFloor`: the
-placed maps drawn as quads, the tiling known in advance), and the mapping
-library's ``caustics_irradiance`` and ``caustics_irradiance_filtered``
-(:class:`caustics.mapping.FloorMapper`: every pixel finds its own tiles by
-descent).  Also ``caustics_tile`` over 1000 x 1000 cells.  Medians of ``runs``.
+made by the mapping library's ``caustics_irradiance``: as the pool does it
+(:class:`caustics.floor.MappedFloor`: the frame's maps read and packed into an
+atlas, every cell's variant given by the host), and from the export
+(:class:`caustics.mapping.FloorMapper`) with the variant cache filled on the GPU,
+without it (every pixel descends the tiling for the 49 cells around it), and
+filtered.  Also ``caustics_tile`` over 1000 x 1000 cells.  Medians of ``runs``.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from caustics.bake import bake
 from caustics.bake_dir import load_bake
 from caustics.context import create_context
 from caustics.export import export_tiles
-from caustics.floor import CompositeFloor
+from caustics.floor import MappedFloor
 from caustics.mapping import FloorMapper, TileLookup
 from caustics.pool import PoolOptions, lay_cells
 from tests.test_pool import small_params
@@ -43,20 +44,28 @@ def main(argv: list[str] | None = None) -> int:
         source = load_bake(root / "bake")
         export_tiles(source, root / "tiles")
         _, cells = lay_cells(PoolOptions(size=FLOOR), source.variants)
-        composite = CompositeFloor(gl, source, cells)
+        pool = MappedFloor(gl, source, cells, (0, 0))
         mapper = FloorMapper(gl, root / "tiles", seed=0)
+        plain = FloorMapper(gl, root / "tiles", seed=0, cached=False)
         lookup = TileLookup(gl)
         width, height = FLOOR
         lit = (0, 0, height, width)
+
+        def pool_frame() -> None:
+            pool.frame(0)
+            pool.window(0, 0, height, width)
+
         times = {
-            "compositor (maps drawn as quads)": median_time(lambda: composite.frame(0), runs),
-            "caustics_irradiance (exact)": median_time(
+            "pool frame (maps read, atlas, cells given)": median_time(pool_frame, runs),
+            "caustics_irradiance, variant cache": median_time(
                 lambda: mapper.render(0, 0, height, width, 0.0, lit=lit), runs),
+            "caustics_irradiance, descent per pixel": median_time(
+                lambda: plain.render(0, 0, height, width, 0.0, lit=lit), runs),
             "caustics_irradiance_filtered, 1 map px a pixel": median_time(
                 lambda: mapper.render(0, 0, height, width, 0.0, lit=lit, filtered=True), runs),
             "caustics_tile, 1000 x 1000 cells": median_time(
                 lambda: lookup.window(0, 0, 1000, 1000, 0), runs)}
-        for part in (composite, mapper, lookup):
+        for part in (pool, mapper, plain, lookup):
             part.release()
     pixels = width * height * source.params.map_res ** 2
     print(f"one frame of a {width}x{height}-tile floor, {pixels / 1e6:.2f} M pixels; "

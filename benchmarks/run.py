@@ -31,7 +31,7 @@ from caustics.accumulate import Accumulator
 from caustics.bake import BakeParams, bake, tile_grid
 from caustics.bake_dir import load_bake
 from caustics.context import GL, create_context
-from caustics.floor import CompositeFloor, DirectFloor
+from caustics.floor import DirectFloor, MappedFloor
 from caustics.pool import PoolOptions, lay_cells, reach
 from caustics.reference import reference_map
 from caustics.refraction import CausticRenderer, MapGrid, grid_triangles
@@ -281,17 +281,22 @@ def measure_coverage(gl: GL, params: BakeParams, tiles: tuple[int, ...], frames:
 
 
 def pool_composite_vs_direct(gl: GL, bake_dir: Path, frames: int) -> dict[str, float]:
-    """Per-frame seconds of an 8x5 pool's floor, composited from maps and refracted whole."""
+    """Per-frame seconds of an 8x5 pool's floor, composited from maps (the mapping
+    shader, :class:`MappedFloor`) and refracted whole."""
     bake_ = load_bake(bake_dir)
     _, cells = lay_cells(PoolOptions(size=POOL_SIZE), bake_.variants)
     selected = list(range(frames))
-    composite = CompositeFloor(gl, bake_, cells)
+    composite = MappedFloor(gl, bake_, cells, (0, 0))
     water = TiledSurface(bake_.params.rendered_surface, cells)
     direct = DirectFloor(gl, bake_, cells, water)
     p, n = bake_.params, bake_.params.surface.tile_res
     walls = WallRenderer(gl, (POOL_SIZE[1] * n, POOL_SIZE[0] * n), p.surface.tile_size / n,
                          p.map_res / n, reach(bake_))
-    paths = {"composite": composite.frame, "direct": direct.frame,
+    def whole(floor: MappedFloor | DirectFloor, frame: int) -> np.ndarray:
+        floor.frame(frame)
+        return floor.window(0, 0, *cells.shape)
+
+    paths = {"composite": lambda f: whole(composite, f), "direct": lambda f: whole(direct, f),
              "walls": lambda f: walls.render(water.frame(f), p.optics())}
     try:
         times: dict[str, list[float]] = {name: [] for name in paths}

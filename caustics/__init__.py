@@ -3,7 +3,8 @@
 Data flows through one module per stage:
 
     tiling -> noise -> water -> surface -> refraction (GL) -> bake
-           -> bake_dir (reading a bake back) -> composite (GL) -> floor -> pool
+           -> bake_dir (reading a bake back) -> mapping (GL) -> floor -> pool
+           -> render_pool / ocean (GL scenes), export (tiles), gltf
 
 with ``optics`` (Snell, Fresnel, focusing in numpy), ``formats`` (every on-disk
 format: folder kinds, manifests, file names), ``exr`` / ``png`` / ``atomic``

@@ -82,7 +82,8 @@ def main(argv: list[str] | None = None) -> int:
         with deferred():
             parser = build_parser()
         args = parser.parse_args(argv)
-        name = f"caustics {args.command}"
+        # "caustics export tiles", "caustics render pool": the sub-subcommand too
+        name = " ".join(["caustics", args.command, *filter(None, [getattr(args, "what", None)])])
         return int(args.func(args) or 0)
     except CausticsError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)

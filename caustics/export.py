@@ -250,13 +250,45 @@ def _write_mapping(out: Path, body: dict) -> dict | None:
     return tiles_format.write_mapping(out, values, library, examples)
 
 
-def _variant_entries(bake: Bake, records: Sequence[MapRecord], plan: _Plan) -> list[dict]:
-    table = bake.variants.variants
-    return [{"id": r.variant, "tile": table[r.variant][0], "corners": list(table[r.variant][1:]),
-             "slot_px": list(plan.caustic.origin(k)), "water_slot_px": list(plan.water.origin(k)),
-             "map_px": list(r.pixels), "offset_px": list(r.offset_px), "margin_px": r.margin_px,
-             "rect": list(r.rect)}
-            for k, r in enumerate(records)]
+def lookup_body(bake: Bake, records: Sequence[MapRecord], caustic: Grid,
+                packed: Sequence[int]) -> dict:
+    """The part of tiles.json that :func:`caustics.mapping.table` reads, for an atlas
+    of the ``packed`` variants (slot k holds ``packed[k]``'s map; every other
+    variant of ``records`` has no map, size 0)."""
+    table, slot = bake.variants.variants, {v: k for k, v in enumerate(packed)}
+    return {
+        "tile_pixels": bake.params.map_res, "channels": list(bake.channels),
+        "reach_cells": reach_cells(records, bake.params.map_res),
+        "corner_scheme": bake.params.surface.corners,
+        "corner_keys": [list(c) for c in bake.manifest.corners],
+        "variants": [{"id": r.variant, "tile": table[r.variant][0],
+                      "corners": list(table[r.variant][1:]),
+                      "slot_px": list(caustic.origin(slot[r.variant]))
+                      if r.variant in slot else [0, 0],
+                      "map_px": list(r.pixels) if r.variant in slot else [0, 0],
+                      "offset_px": list(r.offset_px)} for r in records]}
+
+
+def packed_tiles(bake: Bake, used: Sequence[int]) -> tuple[Grid, list[int], dict]:
+    """The atlas layout of the ``used`` variants' maps alone, the variant of each
+    slot, and the atlas's :func:`lookup_body` (the pool's per-frame atlas)."""
+    records = placements(bake)
+    chosen = [r for r in records if r.variant in set(used)]
+    caustic = layout(len(chosen), slot_side(chosen), "caustic", "use a smaller --size, "
+                     "or bake with a lower --map-res")
+    packed = [r.variant for r in chosen]
+    return caustic, packed, lookup_body(bake, records, caustic, packed)
+
+
+def _lookup(bake: Bake, records: Sequence[MapRecord], plan: _Plan) -> dict:
+    """:func:`lookup_body` of every variant, each entry with its water slot, margin
+    and rectangle too."""
+    body = lookup_body(bake, records, plan.caustic, [r.variant for r in records])
+    body["variants"] = [{**entry, "water_slot_px": list(plan.water.origin(k)),
+                         "margin_px": r.margin_px, "rect": list(r.rect)}
+                        for k, (entry, r) in enumerate(zip(body["variants"], records,
+                                                           strict=True))]
+    return body
 
 
 def _manifest(bake: Bake, records: Sequence[MapRecord], plan: _Plan,
@@ -266,10 +298,8 @@ def _manifest(bake: Bake, records: Sequence[MapRecord], plan: _Plan,
     levels = tiles_format.png_levels(plan.bits)
     return {
         "conventions": tiles_format.CONVENTIONS,
-        "tile_size": params.surface.tile_size, "tile_pixels": params.map_res,
-        "pixel_size": params.pixel_size, "tile_res": params.surface.tile_res,
-        "reach_cells": reach_cells(records, params.map_res),
-        "channels": list(bake.channels),
+        "tile_size": params.surface.tile_size, "pixel_size": params.pixel_size,
+        "tile_res": params.surface.tile_res,
         "atlas": {**plan.caustic.to_json(), "gutter_px": GUTTER_PX, "align_px": SLOT_ALIGN,
                   "why": tiles_format.SLOT_WHY, "exr": "float32 irradiance, the maps' values",
                   "png": {"bits": plan.bits, "scale": plan.scale, "levels": levels,
@@ -277,9 +307,13 @@ def _manifest(bake: Bake, records: Sequence[MapRecord], plan: _Plan,
                                     "scale = the largest irradiance of the whole loop)"}},
         "water": {**plan.water.to_json(), "height": "channel height: metres above the still "
                   "water", "normal": "channels X, Y, Z: the unit normal, world frame"},
-        "variants": _variant_entries(bake, records, plan),
-        "corner_scheme": params.surface.corners,
-        "corner_keys": [list(c) for c in bake.manifest.corners],
+        **_lookup(bake, records, plan),
         "loop_frames": bake.frames, "loop_seconds": params.surface.water.loop_seconds,
         "frames": entries, "bake": bake.describe(),
     }
+
+
+def water_spectra(bake: Bake, progress: ProgressFn | None = None) -> list[FieldSpectrum]:
+    """Every variant's surface spectra, in variant order, of the water ``bake``
+    refracted (its height and normal atlases' source; also the ocean render's)."""
+    return _spectra(bake, progress)

@@ -13,6 +13,7 @@ equal to the file.  :class:`TileLookup` runs it into an integer texture.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TypeVar
 
 import moderngl
 import numpy as np
@@ -118,16 +119,20 @@ class TileLookup:
         self.prog.release()
 
 
+_Owned = TypeVar("_Owned")  # a GL object (or holder of them) with .release()
 TABLE_WIDTH, TABLE_ROWS = 256, 20  # caustics_table's layout (glsl/caustics_mapping.glsl)
 MAX_REACH = 2                      # cells: CAUSTICS_MAX_REACH
 
 
-def table(manifest: dict) -> np.ndarray:
+def table(manifest: dict, corners: bool = True) -> np.ndarray:
     """caustics_table, ``(TABLE_ROWS, TABLE_WIDTH, 4)`` int32, from a tiles.json
     (:func:`caustics.formats.tiles.read_tiles_manifest`): corner ids by star code,
-    the sorted variant codes, each variant's slot, offset and map size."""
+    the sorted variant codes, each variant's slot, offset and map size, the maps'
+    reach beyond their cells.  Without
+    ``corners`` rows 0-16 stay 0: for a host that gives every cell's variant in
+    the variant cache, so any corner scheme (and a periodic tiling) is drawn."""
     scheme, variants = manifest["corner_scheme"], manifest["variants"]
-    if scheme not in ("star", "shared"):
+    if scheme not in ("star", "shared") and corners:
         raise CausticsError(f"render-time mapping reads corner schemes star and shared, not "
                             f"{scheme!r}: bake with --corners star")
     if manifest["reach_cells"] > MAX_REACH:
@@ -137,6 +142,23 @@ def table(manifest: dict) -> np.ndarray:
         raise CausticsError(f"this bake has {len(variants)} tile variants, more than the "
                             f"{TABLE_WIDTH} the lookup table holds: bake with --corners star")
     out = np.zeros((TABLE_ROWS, TABLE_WIDTH, 4), dtype=np.int32)
+    if corners:
+        _corner_rows(out, manifest)
+    for v in variants:
+        out[17, v["id"]] = [*v["slot_px"], *v["offset_px"]]
+        out[18, v["id"], :2] = v["map_px"]
+    px = manifest["tile_pixels"]
+    out[19, 0] = [len(variants), px, manifest["reach_cells"], len(manifest["channels"])]
+    out[19, 1] = np.max([(-ox, -oy, ox + w - px, oy + h - px) for v in variants
+                         if v["map_px"][0] > 0
+                         for (ox, oy), (w, h) in [(v["offset_px"], v["map_px"])]]
+                        + [(0, 0, 0, 0)], axis=0).clip(0)
+    return out
+
+
+def _corner_rows(out: np.ndarray, manifest: dict) -> None:
+    """Rows 0-16 of caustics_table: corner ids by star code, sorted variant codes."""
+    scheme, variants = manifest["corner_scheme"], manifest["variants"]
     corners = out[:16].reshape(-1, 4)
     corners[:, 0] = -1 if scheme == "star" else 0
     for index, key in enumerate(manifest["corner_keys"]):
@@ -146,12 +168,6 @@ def table(manifest: dict) -> np.ndarray:
     codes = sorted(((v["tile"] * 64 + v["corners"][0]) * 64**3 + v["corners"][1] * 64**2
                     + v["corners"][2] * 64 + v["corners"][3], v["id"]) for v in variants)
     out[16, :len(codes), :2] = codes
-    for v in variants:
-        out[17, v["id"]] = [*v["slot_px"], *v["offset_px"]]
-        out[18, v["id"], :2] = v["map_px"]
-    out[19, 0] = [len(variants), manifest["tile_pixels"], manifest["reach_cells"],
-                  len(manifest["channels"])]
-    return out
 
 
 def means(manifest: dict, layers: list[np.ndarray]) -> np.ndarray:
@@ -168,15 +184,160 @@ def means(manifest: dict, layers: list[np.ndarray]) -> np.ndarray:
     return out
 
 
-class FloorMapper:
-    """caustics_irradiance over windows of a floor of any size, from a tiles export:
-    every exported frame uploaded once as a layer of the atlas array."""
+class VariantCache:
+    """caustics_block_variant of every cell of a window, drawn once into the R32I
+    texture ``caustics_variant_cache`` that the mapping program compiled with
+    CAUSTICS_VARIANT_CACHE reads (so a pixel does not descend the hierarchy)."""
 
-    def __init__(self, gl: GL, tiles_dir: str | Path, seed: int) -> None:
+    def __init__(self, ctx: moderngl.Context, seed: int) -> None:
+        self.ctx = ctx
+        self.prog = shaders.program(ctx, "fullscreen.vert", "variant_lookup.frag")
+        shaders.set_uniforms(self.prog, {"caustics_table": 1, "caustics_seed": seed})
+        self.vao = ctx.vertex_array(self.prog, [])
+        self.texture: moderngl.Texture | None = None
+        self._fbo: moderngl.Framebuffer | None = None
+
+    def fill(self, row: int, col: int, rows: int, cols: int) -> moderngl.Texture:
+        """The variants of cells [row, row + rows) x [col, col + cols), texel (x, y) =
+        cell (col + x, row + y), with caustics_table bound to unit 1."""
+        self._target(rows, cols)
+        self._fbo.use()
+        self.ctx.viewport = (0, 0, cols, rows)
+        self.ctx.disable(moderngl.BLEND)
+        shaders.set_uniforms(self.prog, {"u_first_cell": (col, row)})
+        self.vao.render(moderngl.TRIANGLES, vertices=3)
+        return self.texture
+
+    def write(self, variants: np.ndarray) -> moderngl.Texture:
+        """A window's variants given by the host (int32 ``[row, col]``) instead."""
+        rows, cols = variants.shape
+        self._target(rows, cols)
+        self.texture.write(np.ascontiguousarray(variants, dtype="i4").tobytes())
+        return self.texture
+
+    def _target(self, rows: int, cols: int) -> None:
+        if self.texture is None or self.texture.size != (cols, rows):
+            self._release_target()
+            self.texture = self.ctx.texture((cols, rows), 1, dtype="i4")
+            self.texture.filter = moderngl.NEAREST, moderngl.NEAREST
+            self._fbo = self.ctx.framebuffer(color_attachments=[self.texture])
+
+    def _release_target(self) -> None:
+        for obj in (self._fbo, self.texture):
+            if obj is not None:
+                obj.release()
+        self._fbo = self.texture = None
+
+    def release(self) -> None:
+        """Free the GL objects."""
+        self._release_target()
+        self.vao.release()
+        self.prog.release()
+
+
+class MappingPass:
+    """caustics_irradiance over windows of the seed's floor (GL): the lookup table,
+    ``layers`` atlas frames of ``size`` = (width, height) pixels, each variant's
+    mean irradiance per frame (for the filtered lookup) and, with ``cached``, the
+    per-window variant cache.  Layers are written by the caller."""
+
+    def __init__(self, gl: GL, lookup: np.ndarray, seed: int, size: tuple[int, int],
+                 layers: int, loop_seconds: float, cached: bool = True) -> None:
+        self.ctx, self.cached = gl.ctx, cached
+        head = lookup[19, 0]
+        self.variants, self.tile_px, self.channels = int(head[0]), int(head[1]), int(head[3])
+        self._objects: list = []
+        try:
+            self.atlas = self._own(self.ctx.texture_array(
+                (*size, layers), 1 if self.channels == 1 else 3, dtype="f4"))
+            self.atlas.filter = moderngl.NEAREST, moderngl.NEAREST
+            self.means = self._own(self.ctx.texture((self.variants, layers), 3, dtype="f4"))
+            self.table = self._own(self.ctx.texture((TABLE_WIDTH, TABLE_ROWS), 4, dtype="i4",
+                                                    data=lookup.tobytes()))
+            defines = {"CAUSTICS_VARIANT_CACHE": 1} if cached else {}
+            self.prog = self._own(shaders.program(self.ctx, "fullscreen.vert",
+                                                  "mapping_floor.frag", defines=defines))
+            shaders.set_uniforms(self.prog, {
+                "caustics_atlas": 0, "caustics_table": 1, "caustics_means": 2,
+                "caustics_frames": layers, "caustics_loop_seconds": float(loop_seconds),
+                # with the cache only the cache's pass descends the tiling
+                **({"caustics_variant_cache": 3} if cached else {"caustics_seed": seed})})
+            self.vao = self._own(self.ctx.vertex_array(self.prog, []))
+            self.cache = self._own(VariantCache(self.ctx, seed)) if cached else None
+            self._targets = self._own(Accumulator(self.ctx, "mapped floor",
+                                                  "draw a smaller window"))
+        except BaseException:
+            self.release()
+            raise
+
+    def _own(self, obj: _Owned) -> _Owned:
+        self._objects.append(obj)
+        return obj
+
+    def write_layer(self, layer: int, atlas: np.ndarray, means: np.ndarray) -> None:
+        """Atlas frame ``layer`` (float32 (height, width[, 3])) and its variants' means
+        (``(variants, 3)``, :func:`means`)."""
+        width, height = self.atlas.size[:2]
+        self.atlas.write(np.ascontiguousarray(atlas, dtype="f4").tobytes(),
+                         viewport=(0, 0, layer, width, height, 1))
+        self.means.write(np.ascontiguousarray(means, dtype="f4").tobytes(),
+                         viewport=(0, layer, self.variants, 1))
+
+    def build_mipmaps(self) -> None:
+        """Mipmaps for caustics_irradiance_filtered (the exact lookup fetches level 0)."""
+        self.atlas.build_mipmaps()
+        self.atlas.filter = moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR
+
+    def render(self, row: int, col: int, rows: int, cols: int, time: float,
+               lit: tuple[int, int, int, int] | None = None, scale: int = 1,
+               filtered: bool = False, variants: np.ndarray | None = None) -> np.ndarray:
+        """Irradiance of the ``rows`` x ``cols`` cells from cell (row, col) at ``time``
+        (s), float32 (rows*tile_px/scale, cols*tile_px/scale[, 3]): one image pixel
+        per ``scale`` map pixels, exact (``caustics_irradiance``, scale 1) or
+        ``filtered``.  Only the cells in ``lit`` = (row0, col0, rows, cols) throw
+        light (default: every cell, a floor without walls).  Row 0 north.
+        ``variants`` (with the cache) gives the cells' variants instead of the
+        tiling: ``[row, col]`` from (row, col) - MAX_REACH, MAX_REACH more each side."""
+        low, high = -tiling.DOMAIN, tiling.DOMAIN
+        r0, c0, nr, nc = lit if lit is not None else (low, low, high - low, high - low)
+        if isinstance(scale, bool) or not isinstance(scale, int) or scale < 1:
+            raise CausticsError(f"scale {scale!r} must be a whole number of map pixels >= 1")
+        if (rows * self.tile_px) % scale or (cols * self.tile_px) % scale or \
+                (scale != 1 and not filtered):
+            raise CausticsError(f"scale {scale} must divide the window's pixels, and be 1 "
+                                "for the exact lookup")
+        self.table.use(location=1)
+        uniforms = {"u_first_cell": (col, row), "u_time": float(time),
+                    "caustics_cells": (c0, r0, c0 + nc, r0 + nr),
+                    "u_scale": float(scale), "u_filtered": filtered}
+        if self.cache is not None:  # the window and the neighbours whose light reaches it
+            cache = (self.cache.write(variants) if variants is not None else
+                     self.cache.fill(row - MAX_REACH, col - MAX_REACH, rows + 2 * MAX_REACH,
+                                     cols + 2 * MAX_REACH))
+            cache.use(location=3)
+            uniforms["caustics_variant_origin"] = (col - MAX_REACH, row - MAX_REACH)
+        shaders.set_uniforms(self.prog, uniforms)
+        self.atlas.use(location=0)
+        self.means.use(location=2)
+        px = self.tile_px
+        return self._targets.accumulate(
+            rows * px // scale, cols * px // scale, self.channels,
+            lambda: self.vao.render(moderngl.TRIANGLES, vertices=3))
+
+    def release(self) -> None:
+        """Free the GL objects."""
+        while self._objects:
+            self._objects.pop().release()
+
+
+class FloorMapper(MappingPass):
+    """caustics_irradiance over windows of a floor of any size, from a tiles export:
+    every exported frame uploaded once as a layer of the atlas array (with mipmaps,
+    for the filtered lookup)."""
+
+    def __init__(self, gl: GL, tiles_dir: str | Path, seed: int, cached: bool = True) -> None:
         folder = Path(tiles_dir)
         self.manifest = tiles_format.read_tiles_manifest(folder)
-        self.ctx, self.channels = gl.ctx, len(self.manifest["channels"])
-        self.tile_px = self.manifest["tile_pixels"]
         frames = sorted(self.manifest["frames"], key=lambda entry: entry["frame"])
         if [f["frame"] for f in frames] != list(range(self.manifest["loop_frames"])):
             raise CausticsError(f"{folder} holds frames {[f['frame'] for f in frames]} of "
@@ -186,53 +347,9 @@ class FloorMapper:
         names = tuple(self.manifest["channels"])
         layers = [tiles_format.read_atlas(folder, f, names) for f in frames]
         height, width = layers[0].shape[:2]
-        self.atlas = self.ctx.texture_array((width, height, len(layers)),
-                                            1 if self.channels == 1 else 3, dtype="f4")
-        self.atlas.write(np.stack(layers).astype("f4").tobytes())
-        # Mipmaps for caustics_irradiance_filtered; the exact lookup fetches level 0.
-        self.atlas.build_mipmaps()
-        self.atlas.filter = moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR
-        self.means = self.ctx.texture((len(self.manifest["variants"]), len(layers)), 3,
-                                      data=means(self.manifest, layers).tobytes(), dtype="f4")
-        self.table = self.ctx.texture((TABLE_WIDTH, TABLE_ROWS), 4, dtype="i4",
-                                      data=lookup.tobytes())
-        self.prog = shaders.program(self.ctx, "fullscreen.vert", "mapping_floor.frag")
-        shaders.set_uniforms(self.prog, {
-            "caustics_atlas": 0, "caustics_table": 1, "caustics_means": 2,
-            "caustics_seed": seed,
-            "caustics_frames": len(layers),
-            "caustics_loop_seconds": float(self.manifest["loop_seconds"])})
-        self.vao = self.ctx.vertex_array(self.prog, [])
-        self._targets = Accumulator(self.ctx, "mapped floor", "draw a smaller window")
-
-    def render(self, row: int, col: int, rows: int, cols: int, time: float,
-               lit: tuple[int, int, int, int] | None = None, scale: int = 1,
-               filtered: bool = False) -> np.ndarray:
-        """Irradiance of the ``rows`` x ``cols`` cells from cell (row, col) at ``time``
-        (s), float32 (rows*tile_px/scale, cols*tile_px/scale[, 3]): one image pixel
-        per ``scale`` map pixels, exact (``caustics_irradiance``, scale 1) or
-        ``filtered``.  Only the cells in ``lit`` = (row0, col0, rows, cols) throw
-        light (default: every cell, a floor without walls).  Row 0 north."""
-        low, high = -tiling.DOMAIN, tiling.DOMAIN
-        r0, c0, nr, nc = lit if lit is not None else (low, low, high - low, high - low)
-        if isinstance(scale, bool) or not isinstance(scale, int) or scale < 1:
-            raise CausticsError(f"scale {scale!r} must be a whole number of map pixels >= 1")
-        if (rows * self.tile_px) % scale or (cols * self.tile_px) % scale or \
-                (scale != 1 and not filtered):
-            raise CausticsError(f"scale {scale} must divide the window's pixels, and be 1 "
-                                "for the exact lookup")
-        shaders.set_uniforms(self.prog, {"u_first_cell": (col, row), "u_time": float(time),
-                                         "caustics_cells": (c0, r0, c0 + nc, r0 + nr),
-                                         "u_scale": float(scale), "u_filtered": filtered})
-        for unit, texture in enumerate((self.atlas, self.table, self.means)):
-            texture.use(location=unit)
-        px = self.tile_px
-        return self._targets.accumulate(
-            rows * px // scale, cols * px // scale, self.channels,
-            lambda: self.vao.render(moderngl.TRIANGLES, vertices=3))
-
-    def release(self) -> None:
-        """Free the GL objects."""
-        self._targets.release()
-        for obj in (self.vao, self.prog, self.table, self.means, self.atlas):
-            obj.release()
+        super().__init__(gl, lookup, seed, (width, height), len(layers),
+                         self.manifest["loop_seconds"], cached)
+        for f, (layer, mean) in enumerate(zip(layers, means(self.manifest, layers),
+                                              strict=True)):
+            self.write_layer(f, layer, mean)
+        self.build_mipmaps()

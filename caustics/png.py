@@ -8,19 +8,22 @@ top (north), which is also PNG's first scanline.
 
 from __future__ import annotations
 
+import itertools
 import os
 import struct
 import zlib
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
 
-from .atomic import write_bytes_atomic
+from .atomic import atomic_path, write_bytes_atomic
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _COLOUR_TYPE = {2: 0, 3: 2}  # image ndim -> PNG colour type (0 grey, 2 RGB)
 _FILTER_UP = 2  # each row minus the row above: good for smooth caustic images
 _ZLIB_LEVEL = 9
+IDAT_BYTES = 1 << 20  # compressed bytes per IDAT chunk: streamed images need not fit one
 
 # Tone curve: auto exposure puts this percentile of the irradiance at white.
 AUTO_PERCENTILE = 99.5
@@ -41,10 +44,44 @@ def write_png(path: str | os.PathLike[str], image: np.ndarray, bits: int = 8) ->
 def encode_png(image: np.ndarray, bits: int = 8) -> bytes:
     """The PNG file bytes for ``image`` (see :func:`write_png`)."""
     pixels = _check_image(image, bits)
-    height, width = pixels.shape[:2]
-    header = struct.pack(">IIBBBBB", width, height, bits, _COLOUR_TYPE[pixels.ndim], 0, 0, 0)
-    data = zlib.compress(_filtered_rows(pixels, bits), _ZLIB_LEVEL)
-    return PNG_SIGNATURE + _chunk(b"IHDR", header) + _chunk(b"IDAT", data) + _chunk(b"IEND", b"")
+    return b"".join(_stream(pixels.shape[1], pixels.shape[0], pixels.ndim, bits, [pixels]))
+
+
+def write_png_bands(path: str | os.PathLike[str], width: int, height: int,
+                    bands: Iterable[np.ndarray], bits: int = 8) -> Path:
+    """Write a PNG from bands of rows (top first, quantised as for :func:`write_png`),
+    holding one band at a time; the same bytes as :func:`write_png` of the whole."""
+    first = iter(bands)
+    head = next(first)
+    parts = _stream(width, height, head.ndim, bits, itertools.chain([head], first))
+    with atomic_path(path) as tmp, open(tmp, "wb") as out:
+        for part in parts:
+            out.write(part)
+    return Path(path)
+
+
+def _stream(width: int, height: int, ndim: int, bits: int,
+            bands: Iterable[np.ndarray]) -> Iterator[bytes]:
+    """PNG signature, header, IDAT chunks of at most IDAT_BYTES, end."""
+    header = struct.pack(">IIBBBBB", width, height, bits, _COLOUR_TYPE[ndim], 0, 0, 0)
+    yield PNG_SIGNATURE + _chunk(b"IHDR", header)
+    deflate, pending, above, rows = zlib.compressobj(_ZLIB_LEVEL), b"", None, 0
+    for band in bands:
+        pixels = _check_image(band, bits)
+        if pixels.shape[1] != width or pixels.ndim != ndim:
+            raise ValueError(f"PNG band of shape {pixels.shape} does not fit {width} columns")
+        filtered, above = _filtered_rows(pixels, bits, above)
+        rows += pixels.shape[0]
+        pending += deflate.compress(filtered)
+        while len(pending) >= IDAT_BYTES:
+            yield _chunk(b"IDAT", pending[:IDAT_BYTES])
+            pending = pending[IDAT_BYTES:]
+    if rows != height:
+        raise ValueError(f"PNG bands hold {rows} rows, not {height}")
+    pending += deflate.flush()
+    for start in range(0, len(pending), IDAT_BYTES):
+        yield _chunk(b"IDAT", pending[start:start + IDAT_BYTES])
+    yield _chunk(b"IEND", b"")
 
 
 def _check_image(image: np.ndarray, bits: int) -> np.ndarray:
@@ -62,14 +99,17 @@ def _check_image(image: np.ndarray, bits: int) -> np.ndarray:
     return pixels
 
 
-def _filtered_rows(pixels: np.ndarray, bits: int) -> bytes:
+def _filtered_rows(pixels: np.ndarray, bits: int,
+                   above: np.ndarray | None = None) -> tuple[bytes, np.ndarray]:
+    """The rows, each tagged and Up-filtered against the one before (``above``: the
+    previous band's last row), and this band's last row."""
     # PNG samples are big-endian; view every row as its raw bytes.
     raw = pixels.astype(">u2" if bits == 16 else np.uint8).reshape(pixels.shape[0], -1)
     rows = raw.view(np.uint8).reshape(pixels.shape[0], -1)
-    above = np.vstack([np.zeros_like(rows[:1]), rows[:-1]])
-    filtered = rows - above  # uint8 arithmetic wraps modulo 256, as the Up filter requires
+    first = np.zeros_like(rows[:1]) if above is None else above[None]
+    filtered = rows - np.vstack([first, rows[:-1]])  # uint8 wraps modulo 256, as Up requires
     tagged = np.hstack([np.full((rows.shape[0], 1), _FILTER_UP, np.uint8), filtered])
-    return tagged.tobytes()
+    return tagged.tobytes(), rows[-1]
 
 
 def _chunk(kind: bytes, data: bytes) -> bytes:
@@ -93,7 +133,7 @@ def tonemap(linear: np.ndarray, exposure: float | None = None) -> np.ndarray:
         raise ValueError(f"exposure must be a finite number > 0, got {exposure}")
     x = np.minimum(values * scale, WHITE)  # the curve is 1 from WHITE on; also tames inf
     curve = x * (1.0 + x / WHITE**2) / (1.0 + x)
-    return _srgb_oetf(np.clip(curve, 0.0, 1.0))
+    return srgb_oetf(np.clip(curve, 0.0, 1.0))
 
 
 def auto_exposure(linear: np.ndarray) -> float:
@@ -104,7 +144,8 @@ def auto_exposure(linear: np.ndarray) -> float:
     return WHITE / level if level > 0 else 1.0
 
 
-def _srgb_oetf(v: np.ndarray) -> np.ndarray:
+def srgb_oetf(v: np.ndarray) -> np.ndarray:
+    """The sRGB transfer function of linear values in [0, 1]."""
     # 1.055 v^(1/2.4) - 0.055, arranged so that white maps to exactly 1.0.
     return np.where(v <= 0.0031308, 12.92 * v, 1.0 + 1.055 * (np.power(v, 1 / 2.4) - 1.0))
 

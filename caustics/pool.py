@@ -3,13 +3,21 @@ with the water surface of the same pool.
 
 A pool of W x H tiles of side L (m) covers x in [0, W*L], y in [0, H*L]; its
 floor images have ``map_res`` pixels per tile and follow the package
-conventions (row 0 north).  Frames are processed one at a time, so memory holds
-one floor frame (plus, for the surface export or ``direct``, the used tiles'
-surface spectra, independent of the number of frames).
+conventions (row 0 north).  Frames are processed one at a time, and each
+frame's floor in chunks of cells (:func:`chunks`, about CHUNK_PX pixels a side)
+streamed into a tiled, mip-mapped EXR, so the floor's memory does not depend on
+its area and a floor may be any number of tiles wide.  What needs the whole
+floor at once bounds it to GL's image side: the walls, their shade and the box
+picture, and the ``direct`` reference.  The surface export and the walls hold
+the pool's whole surface (and the used tiles' surface spectra, independent of
+the number of frames).
 
-The floor comes from :mod:`caustics.floor` (composited, or refracted directly
-as a reference), its measures from :mod:`caustics.metrics`, and every file is
-written by :mod:`caustics.formats.pool`.  The light that leaves the floor is
+The floor comes from :mod:`caustics.floor` (the render-time mapping's shader,
+or refracted directly as a reference), its measures from
+:mod:`caustics.metrics` (on the first chunk: the whole floor up to CHUNK_PX
+pixels a side, the default pool's), and every file is written by
+:mod:`caustics.formats.pool`.  The exposure of the PNGs is the first frame's
+first chunk's.  The light that leaves the floor is
 reported per frame as ``lost`` = ``in`` - (floor total) - (walls' totals),
 where ``in`` = (flux of the used maps, one per tile placement) - (the light
 the walls above the water block, ``blocked``), fluxes in units of sun
@@ -23,6 +31,7 @@ pool with walls holds the used tiles' surface spectra whatever the outputs.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from contextlib import ExitStack
 from dataclasses import dataclass, field
@@ -30,12 +39,12 @@ from pathlib import Path
 
 import numpy as np
 
-from . import formats, limits, png, tiling
+from . import formats, limits, png, tiled_exr, tiling
 from .bake import BakeParams, map_flux
 from .bake_dir import Bake, check_frames, check_maps
 from .context import GL
 from .errors import CausticsError
-from .floor import CompositeFloor, DirectFloor
+from .floor import DirectFloor, MappedFloor
 from .formats import pool as pool_format
 from .metrics import CORNERS, REPETITION, corner_figures, repetition
 from .progress import ProgressFn
@@ -47,16 +56,16 @@ from .water import harmonics_bound
 
 @dataclass
 class FrameImages:
-    """One frame's light: floor and wall irradiance (float32) and their tone-mapped
-    versions in [0, 1] (one exposure for all); no walls with ``--no-walls``."""
+    """One frame's walls' irradiance (float32) and their tone-mapped versions in
+    [0, 1] (the floor's exposure); none with ``--no-walls``.  The floor itself is
+    streamed to its files a chunk at a time (:class:`caustics.formats.pool.FloorWriter`)."""
 
-    floor: np.ndarray
-    tone: np.ndarray
     walls: dict[str, np.ndarray] = field(default_factory=dict)
     wall_tones: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 MAX_FREEBOARD = 100.0  # m: walls above the water, a deep quarry's at most
+CHUNK_PX = 2048        # floor pixels: a frame is made in windows of at most this side
 
 # One per-frame output: (folder, frame, the frame's images) -> {key: file name}.
 Output = Callable[[Path, int, FrameImages], dict[str, str]]
@@ -119,45 +128,66 @@ class PoolOptions:
         floor, walls, their shade)."""
         return self.surface or self.direct or self.walls or self.freeboard > 0
 
+    def whole_floor(self) -> bool:
+        """Whether a frame's whole floor is held at once (the walls, their shade and
+        the box picture, or the ``direct`` reference), so it must fit a GL image."""
+        return self.walls or self.direct or self.freeboard > 0
+
     def memory_estimate(self, params: BakeParams) -> int:
-        """Peak bytes of making this pool from a bake of ``params``: a floor frame and
-        the walls' (GL target, read-back, tone curve and encoders, about 70 bytes a
-        pixel and channel), and for the surface, walls or ``direct`` the assembled
-        surface grids, the used tiles' spectra and the direct renderer's vertex
-        buffers."""
+        """Peak bytes of making this pool from a bake of ``params``: a chunk of floor
+        (GL target, read-back, tone curve and encoders, about 70 bytes a pixel and
+        channel) and the frame's atlas of maps; with walls the walls and the whole
+        floor read back for the box picture; and for the surface, walls or
+        ``direct`` the assembled surface grids, the used tiles' spectra and the
+        direct renderer's vertex buffers."""
         width, height = self.size
         columns, rows = self.floor_pixels(params)
-        pixels = columns * rows
+        pixels = min(columns, CHUNK_PX) * min(rows, CHUNK_PX)
+        used = min(width * height, len(params.tiles))
+        atlas = used * (2 * params.map_res) ** 2  # maps reach half a tile each side, or less
         if self.freeboard > 0:  # the blocked light's target: the floor and the light's reach
             reach = 4 * params.map_res  # two tiles each side at most (mapping.MAX_REACH)
             pixels += (columns + reach) * (rows + reach)
         if self.walls:  # the four walls, the unfolded box picture, the first frame kept
             walls = 4 * wall_rows(params.depth, params.pixel_size) * (columns + rows)
             pixels += 2 * walls + columns * rows
+        if self.direct:
+            pixels += columns * rows
         channels, target = params.channels, 4 if params.rgb else 1
-        need = pixels * (8 * target + 64 * channels)
+        need = pixels * (8 * target + 64 * channels) + atlas * 8 * channels
         if self.needs_water():
             n = params.surface.tile_res
             vertices = (width * n + 1) * (height * n + 1)
-            used = min(width * height, len(params.tiles))
             harmonics = harmonics_bound(params.surface.water, params.surface.geometry)
             need += (36 * vertices + used * 48 * harmonics * (n + 1) ** 2
                      + (250 * vertices if self.direct else 0))
         return need + params.surface.memory_estimate()
 
     def check_floor(self, params: BakeParams) -> None:
-        """Refuse, before any tile is laid, a floor larger than GL allows or than the
-        memory budget for a bake of ``params``."""
+        """Refuse, before any tile is laid, a whole floor larger than GL allows or a
+        pool larger than the memory budget for a bake of ``params``."""
         columns, rows = self.floor_pixels(params)
-        if max(columns, rows) > limits.GL_MAX_SIDE:
+        if self.whole_floor() and max(columns, rows) > limits.GL_MAX_SIDE:
             raise CausticsError(f"pool floor of {columns}x{rows} pixels exceeds the limit of "
-                                f"{limits.GL_MAX_SIDE} pixels a side: use a smaller --size "
-                                "or bake with a lower --map-res")
+                                f"{limits.GL_MAX_SIDE} pixels a side that its walls (and "
+                                "--freeboard, --direct) need: use a smaller --size, "
+                                "--no-walls, or bake with a lower --map-res")
         limits.check_memory(f"a pool of {columns}x{rows} floor pixels"
                             + (" and its water surface" if self.needs_water() else ""),
                             self.memory_estimate(params),
                             "use a smaller --size, --no-surface, --no-walls, or a bake "
                             "with a lower --map-res or --tile-res")
+
+
+def chunks(shape: tuple[int, int], tile_px: int) -> list[tuple[int, int, int, int]]:
+    """(row, col, rows, cols) of the windows of cells a floor of ``shape`` (rows,
+    cols) cells is made in, row by row: about :data:`CHUNK_PX` pixels a side, and a
+    whole number of the floor EXR's tiles."""
+    unit = tiled_exr.TILE // math.gcd(tile_px, tiled_exr.TILE)  # cells
+    side = max(unit, CHUNK_PX // tile_px // unit * unit)
+    rows, cols = shape
+    return [(r, c, min(side, rows - r), min(side, cols - c))
+            for r in range(0, rows, side) for c in range(0, cols, side)]
 
 
 def lay_tiles(options: PoolOptions, margin: int = 0) -> np.ndarray:
@@ -176,12 +206,8 @@ def lay_cells(options: PoolOptions, variants: VariantSet) -> tuple[np.ndarray, n
     return around[1:-1, 1:-1], variants.assign(around)
 
 
-def _outputs(bake: Bake, options: PoolOptions, water: TiledSurface | None) -> list[Output]:
-    """The per-frame outputs the options ask for (see :mod:`caustics.formats.pool`)."""
-    def floor(out: Path, frame: int, images: FrameImages) -> dict[str, str]:
-        return pool_format.write_floor(out, frame, images.floor, images.tone, bake.channels,
-                                       bake.params_hash, options.png_bits)
-
+def _outputs(options: PoolOptions, bake: Bake, water: TiledSurface | None) -> list[Output]:
+    """The per-frame outputs besides the floor (see :mod:`caustics.formats.pool`)."""
     def walls(out: Path, frame: int, images: FrameImages) -> dict[str, str]:
         return pool_format.write_walls(out, frame, images.walls, images.wall_tones,
                                        bake.channels, bake.params_hash, options.png_bits)
@@ -189,8 +215,7 @@ def _outputs(bake: Bake, options: PoolOptions, water: TiledSurface | None) -> li
     def surface(out: Path, frame: int, images: FrameImages) -> dict[str, str]:
         return pool_format.write_surface(out, frame, water.frame(frame))
 
-    return ([floor] + ([walls] if options.walls else [])
-            + ([surface] if options.surface else []))
+    return ([walls] if options.walls else []) + ([surface] if options.surface else [])
 
 
 def reach(bake: Bake) -> float:
@@ -223,15 +248,15 @@ class _Sides:
                 self.walls.release()
             raise
 
-    def frame(self, frame: int, floor: np.ndarray) -> tuple[np.ndarray, dict, float]:
-        """(the floor less the light the walls block, the walls' images, the
-        blocked flux) of ``frame`` whose composited floor is ``floor``."""
+    def frame(self, frame: int) -> tuple[dict, np.ndarray | None, float]:
+        """The walls' images of ``frame``, and with a freeboard the light they keep
+        off the floor (an image of the floor's shape, to subtract) and its flux."""
         water = self.water.frame(frame)
         walls = self.walls.render(water, self.optics) if self.walls is not None else {}
         if self.blocked is None:
-            return floor, walls, 0.0
+            return walls, None, 0.0
         shade, blocked = self.blocked.render(water, self.optics)
-        return np.maximum(floor - shade, 0.0), walls, blocked
+        return walls, shade, blocked
 
     def release(self) -> None:
         for part in (self.walls, self.blocked):
@@ -258,11 +283,11 @@ def make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions = PoolOp
     formats.check_kind(out, formats.POOL)
     water = (TiledSurface(bake.params.rendered_surface, cells, progress)
              if options.needs_water() else None)
-    outputs = _outputs(bake, options, water)
+    outputs = _outputs(options, bake, water)
     # GL objects are released however the run ends (a lock held, a shader, a full disk).
     with ExitStack() as gl_objects:
         floor = (DirectFloor(gl, bake, cells, water) if options.direct
-                 else CompositeFloor(gl, bake, cells))
+                 else MappedFloor(gl, bake, cells, options.origin))
         gl_objects.callback(floor.release)
         sides = None
         if options.walls or options.freeboard > 0:
@@ -274,50 +299,89 @@ def make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions = PoolOp
             records, gif, exposure, first = _frames(bake, cells, frames, options, staging,
                                                     (floor, sides), outputs, progress)
             gl_objects.close()
-            period_ms = round(1000 * bake.params.surface.water.loop_seconds / bake.frames)
-            preview = pool_format.write_preview(staging, gif, period_ms) if gif else None
-            box = (pool_format.write_box(staging, first.tone, first.wall_tones,
-                                         options.png_bits) if first.walls else None)
+            fps = bake.frames / bake.params.surface.water.loop_seconds
+            preview = pool_format.write_preview(staging, gif, fps) if gif else None
+            box = (pool_format.write_box(staging, _box_floor(staging, frames[0], exposure),
+                                         first.wall_tones, options.png_bits)
+                   if first.walls else None)
             manifest = _manifest(bake, tiles, cells, frames, options, records, exposure,
                                  {"preview": preview, "box": box})
             pool_format.write_pool_manifest(staging, manifest)
     return {"kind": formats.POOL.name, "version": formats.POOL.version, **manifest}
 
 
+def _box_floor(folder: Path, frame: int, exposure: float) -> np.ndarray:
+    """The tone-mapped floor of ``frame`` read back whole (pools with walls fit GL)."""
+    return png.tonemap(pool_format.floor_level(folder, frame, 0), exposure)
+
+
+@dataclass
+class _Measures:
+    """A frame's numbers, summed over its chunks (the figures of the first chunk)."""
+
+    total: float = 0.0
+    repetition: float | None = None
+    corners: dict = field(default_factory=dict)
+
+
+def _floor_frame(bake: Bake, cells: np.ndarray, frame: int, sources: tuple,
+                 writer: pool_format.FloorWriter, exposure: float | None
+                 ) -> tuple[_Measures, float, FrameImages, float]:
+    """Make one frame's floor a chunk at a time into ``writer``: its measures, the
+    exposure (from the first chunk of the first frame, unless given), its walls and
+    the flux they block."""
+    floor, sides = sources
+    res, measures = bake.params.map_res, _Measures()
+    walls, shade, blocked = sides.frame(frame) if sides is not None else ({}, None, 0.0)
+    floor.frame(frame)
+    for k, (row, col, rows, cols) in enumerate(chunks(cells.shape, res)):
+        image = floor.window(row, col, rows, cols)
+        if shade is not None:
+            image = np.maximum(image - shade[row * res:(row + rows) * res,
+                                             col * res:(col + cols) * res], 0.0)
+        if k == 0:  # one exposure for the sequence, so the animation does not flicker
+            exposure = png.auto_exposure(image) if exposure is None else exposure
+            measures.repetition = repetition(image, res)
+            measures.corners = corner_figures(image, (rows, cols), res)
+        measures.total += map_flux(image, bake.params.pixel_size)
+        writer.add(col * res, row * res, image)
+    images = FrameImages(walls, {name: png.tonemap(wall, exposure)
+                                 for name, wall in walls.items()})
+    return measures, exposure, images, blocked
+
+
 def _frames(bake: Bake, cells: np.ndarray, frames: list[int], options: PoolOptions,
-            out: Path, sources: tuple[CompositeFloor | DirectFloor, _Sides | None],
+            out: Path, sources: tuple[MappedFloor | DirectFloor, _Sides | None],
             outputs: list[Output], progress: ProgressFn | None
             ) -> tuple[list[dict], list, float, FrameImages]:
     """Make, measure and write every frame of the pool of tile variants ``cells``;
     also returns the first frame's images (for the box picture)."""
-    records, gif, first = [], [], None
-    exposure = 1.0
-    floor, sides = sources
-    p = bake.params.pixel_size
+    records, gif, first, exposure = [], [], None, None
+    p, size = bake.params.pixel_size, options.floor_pixels(bake.params)
     for k, frame in enumerate(frames):
-        image, walls, blocked = floor.frame(frame), {}, 0.0
-        if sides is not None:
-            image, walls, blocked = sides.frame(frame, image)
-        if k == 0:  # one exposure for the sequence, so the animation does not flicker
-            exposure = png.auto_exposure(image)
-        images = FrameImages(image, png.tonemap(image, exposure), walls,
-                             {name: png.tonemap(wall, exposure) for name, wall in walls.items()})
+        writer = pool_format.FloorWriter(out, frame, size, bake.channels, bake.params_hash)
+        try:
+            measures, exposure, images, blocked = _floor_frame(bake, cells, frame, sources,
+                                                               writer, exposure)
+            record = {"frame": frame, **writer.close(exposure, options.png_bits)}
+        except BaseException:
+            writer.abort()
+            raise
         first = first or images
-        record = {"frame": frame}
         for output in outputs:
             record.update(output(out, frame, images))
         incoming = sum(bake.records[int(v), frame].flux for v in cells.ravel()) - blocked
-        total = map_flux(image, p)
         on_walls = {name: map_flux(wall, p) for name, wall in images.walls.items()}
-        record.update(flux_in=incoming, flux_blocked=blocked, flux_total=total,
+        record.update(flux_in=incoming, flux_blocked=blocked, flux_total=measures.total,
                       flux_walls=on_walls or None,
-                      flux_lost=incoming - total - sum(on_walls.values()),
-                      repetition=repetition(image, bake.params.map_res),
-                      corners=corner_figures(image, cells.shape, bake.params.map_res),
+                      flux_lost=incoming - measures.total - sum(on_walls.values()),
+                      repetition=measures.repetition, corners=measures.corners,
                       time_s=frame * bake.params.surface.water.loop_seconds / bake.frames)
         records.append(record)
         if options.preview:
-            gif.append(pool_format.preview_frame(images.tone))
+            level = pool_format.preview_level(size)
+            gif.append(pool_format.preview_frame(
+                pool_format.floor_level(out, frame, level), exposure))
         if progress:
             progress(k + 1, len(frames), "pool")
     return records, gif, exposure, first
@@ -340,6 +404,7 @@ def _manifest(bake: Bake, tiles: np.ndarray, cells: np.ndarray, frames: list[int
             "periodic": options.periodic, "method": "direct" if options.direct else "composite",
             "tile_size": size, "pixel_size": p, "tile_pixels": res,
             "world_size": [width * size, height * size], "pixels": [width * res, height * res],
+            "floor_png_level": pool_format.png_level((width * res, height * res)),
             "surface_vertices": ([width * bake.params.surface.tile_res + 1,
                                   height * bake.params.surface.tile_res + 1]
                                  if options.surface else None),

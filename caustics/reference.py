@@ -32,7 +32,7 @@ Model, for one frame of one surface tile
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -293,3 +293,20 @@ def _polygon_area(poly: np.ndarray, count: np.ndarray) -> np.ndarray:
     following = np.take_along_axis(poly, nxt[..., None], axis=1)
     cross = poly[..., 0] * following[..., 1] - following[..., 0] * poly[..., 1]
     return 0.5 * np.abs(np.sum(np.where(k < count[:, None], cross, 0.0), axis=1))
+
+
+def overlap_add(cells: np.ndarray, maps: Mapping[int, np.ndarray],
+                offsets: Mapping[int, tuple[int, int]], tile_px: int, pad: int) -> np.ndarray:
+    """Stam's sum, in numpy: each cell's map (``maps[variant]``) added at its place,
+    ``offsets[variant]`` = (col, row) of its top-left pixel minus its cell's, onto
+    a floor of ``cells`` (variant ids, H x W) widened by ``pad`` pixels each side
+    (at least the maps' reach).
+    float64 (rows, cols[, C]); the floor itself is ``[pad:-pad, pad:-pad]``."""
+    rows, cols = cells.shape
+    first = maps[int(cells.flat[0])]
+    canvas = np.zeros((rows * tile_px + 2 * pad, cols * tile_px + 2 * pad) + first.shape[2:])
+    for (r, c), v in np.ndenumerate(cells):
+        image, (ox, oy) = maps[int(v)], offsets[int(v)]
+        y, x = pad + r * tile_px + oy, pad + c * tile_px + ox
+        canvas[y: y + image.shape[0], x: x + image.shape[1]] += image
+    return canvas

@@ -87,6 +87,9 @@ int caustics_tile(ivec2 cell, uint seed) {
 //               from its cell's north-west pixel (x, y), in pixels
 //   row 18      texel v: variant v's map size (width, height) in pixels
 //   row 19      texel 0: (variants, pixels per tile, reach in cells, channels)
+//               texel 1: how far any map reaches beyond its cell's west, north,
+//               east and south edges, in pixels (so a pixel visits only the
+//               neighbours whose maps can cover it)
 
 const int CAUSTICS_TABLE_WIDTH = 256;
 const int CAUSTICS_MAX_REACH = 2;              // cells; tiles.json's reach_cells
@@ -102,6 +105,16 @@ uniform highp sampler2D caustics_means;        // texel (v, f): variant v's mean
                                                // over its cell in frame f (filtered lookup)
 
 int caustics_block[CAUSTICS_BLOCK * CAUSTICS_BLOCK];  // tiles around the cell asked for
+
+#ifdef CAUSTICS_VARIANT_CACHE
+// Optional: every cell's variant precomputed once into an integer texture (texel =
+// cell - caustics_variant_origin; caustics.mapping.VariantCache fills it with
+// caustics_block_variant), so a pixel fetches 1 texel per neighbour instead of
+// descending the hierarchy for the 49 cells around it.  Define it before the
+// #include for floors drawn many times; the results are the same.
+uniform highp isampler2D caustics_variant_cache;
+uniform ivec2 caustics_variant_origin;
+#endif
 
 int caustics_block_tile(ivec2 local) {
     return caustics_block[(local.y + CAUSTICS_MAX_REACH + 1) * CAUSTICS_BLOCK
@@ -131,6 +144,16 @@ int caustics_block_variant(ivec2 local, int count) {
         if (texelFetch(caustics_table, ivec2(mid, 16), 0).r <= code) lo = mid; else hi = mid;
     }
     return texelFetch(caustics_table, ivec2(lo, 16), 0).g;
+}
+
+// The variant id of the cell ``offset`` from ``cell`` (caustics_fill_block(cell, ...)
+// first, unless the cache is on).
+int caustics_variant(ivec2 cell, ivec2 offset, int count) {
+#ifdef CAUSTICS_VARIANT_CACHE
+    return texelFetch(caustics_variant_cache, cell + offset - caustics_variant_origin, 0).r;
+#else
+    return caustics_block_variant(offset, count);
+#endif
 }
 
 // The frames at ``time`` and the weight of the later one.
@@ -165,22 +188,28 @@ bool caustics_lit(ivec2 from) {
 vec3 caustics_irradiance(ivec2 cell, vec2 frac, float time) {
     ivec4 head = texelFetch(caustics_table, ivec2(0, 19), 0);
     int tile_px = head.y, reach = head.z;
+#ifndef CAUSTICS_VARIANT_CACHE
     caustics_fill_block(cell, reach);
+#endif
     float later;
     ivec3 frames = caustics_frames_at(time, later);
     ivec2 pixel = clamp(ivec2(floor(frac * float(tile_px))), ivec2(0), ivec2(tile_px - 1));
+    // The neighbour d covers pixels [d T - west, d T + T + east) of this cell.
+    ivec4 extent = texelFetch(caustics_table, ivec2(1, 19), 0);
+    ivec2 lo = max(-((tile_px - 1 - pixel + extent.zw) / tile_px), ivec2(-reach));
+    ivec2 hi = min((pixel + extent.xy) / tile_px, ivec2(reach));
     vec3 sum = vec3(0.0);
-    for (int dy = -reach; dy <= reach; ++dy) {
-        for (int dx = -reach; dx <= reach; ++dx) {
+    for (int dy = lo.y; dy <= hi.y; ++dy) {
+        for (int dx = lo.x; dx <= hi.x; ++dx) {
             if (!caustics_lit(cell + ivec2(dx, dy))) continue;
-            int v = caustics_block_variant(ivec2(dx, dy), head.x);
+            int v = caustics_variant(cell, ivec2(dx, dy), head.x);
             ivec4 place = texelFetch(caustics_table, ivec2(v, 17), 0);
             ivec2 size = texelFetch(caustics_table, ivec2(v, 18), 0).xy;
             ivec2 texel = pixel - ivec2(dx, dy) * tile_px - place.zw;
             if (any(lessThan(texel, ivec2(0))) || any(greaterThanEqual(texel, size))) continue;
             ivec2 at = place.xy + texel;
-            sum += (1.0 - later) * texelFetch(caustics_atlas, ivec3(at, frames.x), 0).rgb
-                 + later * texelFetch(caustics_atlas, ivec3(at, frames.y), 0).rgb;
+            sum += (1.0 - later) * texelFetch(caustics_atlas, ivec3(at, frames.x), 0).rgb;
+            if (later > 0.0) sum += later * texelFetch(caustics_atlas, ivec3(at, frames.y), 0).rgb;
         }
     }
     return head.w == 1 ? vec3(sum.r) : sum;
@@ -200,14 +229,16 @@ vec3 caustics_irradiance(ivec2 cell, vec2 frac, float time) {
 vec3 caustics_irradiance_filtered(ivec2 cell, vec2 frac, float time, vec2 dx, vec2 dy) {
     ivec4 head = texelFetch(caustics_table, ivec2(0, 19), 0);
     int tile_px = head.y, reach = head.z;
+#ifndef CAUSTICS_VARIANT_CACHE
     caustics_fill_block(cell, reach);
+#endif
     float later;
     ivec3 frames = caustics_frames_at(time, later);
     float lod = log2(max(max(length(dx), length(dy)), 1e-6));
     float far = clamp(lod - 2.0, 0.0, 1.0);
     vec3 sum = vec3(0.0);
     if (far > 0.0 && caustics_lit(cell)) {
-        int v = caustics_block_variant(ivec2(0), head.x);
+        int v = caustics_variant(cell, ivec2(0), head.x);
         sum += far * ((1.0 - later) * texelFetch(caustics_means, ivec2(v, frames.x), 0).rgb
                       + later * texelFetch(caustics_means, ivec2(v, frames.y), 0).rgb);
     }
@@ -217,7 +248,7 @@ vec3 caustics_irradiance_filtered(ivec2 cell, vec2 frac, float time, vec2 dx, ve
         for (int oy = -reach; oy <= reach; ++oy) {
             for (int ox = -reach; ox <= reach; ++ox) {
                 if (!caustics_lit(cell + ivec2(ox, oy))) continue;
-                int v = caustics_block_variant(ivec2(ox, oy), head.x);
+                int v = caustics_variant(cell, ivec2(ox, oy), head.x);
                 ivec4 place = texelFetch(caustics_table, ivec2(v, 17), 0);
                 vec2 size = vec2(texelFetch(caustics_table, ivec2(v, 18), 0).xy);
                 vec2 texel = at_px - vec2(ivec2(ox, oy) * tile_px + place.zw);

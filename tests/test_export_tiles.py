@@ -241,7 +241,7 @@ def test_bad_input_is_one_line_and_writes_nothing(baked, tmp_path, capsys, case,
                                              else source), "--out", str(out), "--quiet"]
     assert cli.main(args + (["--frames", "2-4"] if case == "frames" else [])) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("caustics export: error: ") and "\n" not in err, err
+    assert err.startswith("caustics export tiles: error: ") and "\n" not in err, err
     assert message in err, err
     assert not (tmp_path / "tiles").exists()
     assert {p: p.read_bytes() for p in source.rglob("*") if p.is_file()} == before

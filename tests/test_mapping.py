@@ -17,6 +17,7 @@ from caustics.export import export_tiles
 from caustics.formats.tiles import read_tiles_manifest
 from caustics.mapping import LIBRARY, FloorMapper, TileLookup, glsl_tables, library_tables, table
 from caustics.pool import PoolOptions, make_pool
+from caustics.reference import overlap_add
 
 from .test_pool import small_params
 
@@ -82,32 +83,57 @@ def mapper(gl, exported):
 
 
 def _composite(gl, exported, origin, frame, size=(8, 5)):
+    """The pool's floor (drawn by the same shader, its variants from Python) and an
+    independent numpy overlap-add of the same maps."""
     source = load_bake(exported / "bake")
     out = exported / f"pool_{origin[0]}_{origin[1]}_{size[0]}"
-    manifest = make_pool(gl, source, out, PoolOptions(
-        size=size, seed=3, origin=origin, frames=[frame], walls=False, surface=False,
-        preview=False))
-    return exr.read_exr(out / manifest["files"][0]["floor_exr"])[0]["Y"], source
+    options = PoolOptions(size=size, seed=3, origin=origin, frames=[frame], walls=False,
+                          surface=False, preview=False)
+    manifest = make_pool(gl, source, out, options)
+    cells = np.array(manifest["variants"])
+    used = [int(v) for v in np.unique(cells)]
+    pad = 4 * source.params.map_res  # beyond any map's reach (MAX_REACH cells)
+    expected = overlap_add(cells, {v: source.read(v, frame) for v in used},
+                           {v: source.records[v, frame].offset_px for v in used},
+                           source.params.map_res, pad)[pad:-pad, pad:-pad]
+    floor = exr.read_exr(out / manifest["files"][0]["floor_exr"])[0]["Y"]
+    return floor, expected, source
 
 
 @pytest.mark.parametrize("origin", [(0, 0), (10**6, -10**6)])
 @pytest.mark.parametrize("frame", [0, 3])
 def test_irradiance_equals_the_composite(gl, exported, mapper, origin, frame):
     """caustics_irradiance over an 8x5 pool (the light of its own cells only, as a
-    pool's walls keep it) equals the GL compositor's floor to 1e-5 of its mean, at
-    the origin and 10^6 tiles out: both add the same float32 texels (measured: equal
-    bit for bit)."""
-    floor, source = _composite(gl, exported, origin, frame)
+    pool's walls keep it), its variants found on the GPU, equals the pool's floor
+    (its variants from Python) and a numpy overlap-add of the maps to 1e-5 of the
+    mean, at the origin and 10^6 tiles out: all add the same float32 texels, so
+    only the order of additions differs."""
+    floor, expected, source = _composite(gl, exported, origin, frame)
     time = frame * source.params.surface.water.loop_seconds / source.frames
     ours = mapper.render(*origin, 5, 8, time, lit=(*origin, 5, 8))
-    assert ours.shape == floor.shape
+    assert ours.shape == floor.shape == expected.shape
     assert np.abs(ours - floor).max() <= 1e-5 * floor.mean()
+    assert np.abs(ours - expected).max() <= 1e-5 * expected.mean()
+
+
+def test_the_variant_cache_changes_nothing(gl, exported, mapper):
+    """The cached lookup (variants found once per window) equals descending the tiling
+    at every pixel (the exported library without CAUSTICS_VARIANT_CACHE) exactly."""
+    plain = FloorMapper(gl, exported / "tiles", seed=3, cached=False)
+    try:
+        for origin in [(0, 0), (-3, 10**6)]:
+            for filtered, scale in [(False, 1), (True, 8)]:
+                a = mapper.render(*origin, 3, 4, 0.7, scale=scale, filtered=filtered)
+                b = plain.render(*origin, 3, 4, 0.7, scale=scale, filtered=filtered)
+                np.testing.assert_array_equal(a, b)
+    finally:
+        plain.release()
 
 
 def test_an_unbounded_floor_adds_the_neighbours_light(gl, exported, mapper):
     """Without bounds every cell throws light: the middle 3x3 cells of a 5x5 pool
     (whose neighbours within reach are all in the pool) are the same."""
-    floor, _ = _composite(gl, exported, (-2, -2), 0, size=(5, 5))
+    floor, _, _ = _composite(gl, exported, (-2, -2), 0, size=(5, 5))
     px = mapper.tile_px
     ours = mapper.render(-1, -1, 3, 3, 0.0)
     np.testing.assert_allclose(ours, floor[px:4 * px, px:4 * px], rtol=1e-6, atol=1e-7)

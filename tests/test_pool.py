@@ -18,6 +18,7 @@ from caustics.errors import CausticsError
 from caustics.formats import pool as pool_format
 from caustics.formats.bake import map_name
 from caustics.pool import PoolOptions, lay_cells, lay_tiles, make_pool
+from caustics.reference import overlap_add
 from caustics.surface import SurfaceParams, SurfaceSynthesizer
 from caustics.variants import variant_set
 from caustics.water import WaterParams
@@ -75,13 +76,9 @@ def write_evidence(folder: Path, **images: np.ndarray) -> list[str]:
 
 def cpu_composite(source, tiles: np.ndarray, frame: int) -> tuple[np.ndarray, float]:
     """Independent numpy sum of the placed maps: (floor, light outside the floor)."""
-    pad = 4 * TILE_PX
-    rows, cols = tiles.shape
-    canvas = np.zeros((rows * TILE_PX + 2 * pad, cols * TILE_PX + 2 * pad))
-    for (r, c), t in np.ndenumerate(tiles):
-        image, record = source.read(int(t), frame), source.records[int(t), frame]
-        y, x = pad + r * TILE_PX + record.offset_px[1], pad + c * TILE_PX + record.offset_px[0]
-        canvas[y: y + image.shape[0], x: x + image.shape[1]] += image
+    pad, used = 4 * TILE_PX, [int(t) for t in np.unique(tiles)]
+    canvas = overlap_add(tiles, {t: source.read(t, frame) for t in used},
+                         {t: source.records[t, frame].offset_px for t in used}, TILE_PX, pad)
     inner = canvas[pad:-pad, pad:-pad]
     p2 = source.params.pixel_size ** 2
     return inner, (canvas.sum() - inner.sum()) * p2

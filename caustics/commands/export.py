@@ -2,7 +2,8 @@
 
 ``export tiles --bake DIR``: the bake's tile set as per-frame atlases and
 ``tiles.json``, for a renderer that lays the tiles at render time
-(:mod:`caustics.export`).  Each kind of export is one sub-subcommand here.
+(:mod:`caustics.export`); ``export gltf --pool DIR``: a pool frame as a glTF 2.0
+scene (:mod:`caustics.gltf`).  Each kind of export is one sub-subcommand here.
 """
 
 from __future__ import annotations
@@ -14,16 +15,17 @@ from .. import formats
 from ..bake_dir import load_bake, parse_frames
 from ..export import export_tiles
 from ..progress import Progress
-from ._args import accept_negative_values, path
+from ._args import accept_negative_values, path, whole_number
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
-    """Add the ``export`` subcommand and its kinds (``tiles``)."""
+    """Add the ``export`` subcommand and its kinds (``tiles``, ``gltf``)."""
     p = sub.add_parser("export", help="export baked results for renderers",
                        description="Write baked results in forms other programs read; "
-                       "give the kind of export (tiles).")
+                       "give the kind of export (tiles, gltf).")
     kinds = p.add_subparsers(dest="what", required=True, metavar="WHAT")
     _register_tiles(kinds, parents)
+    _register_gltf(kinds, parents)
 
 
 def _register_tiles(kinds: argparse._SubParsersAction,
@@ -62,4 +64,38 @@ def run_tiles(args: argparse.Namespace) -> int:
     width, height = manifest["atlas"]["size_px"]
     progress.message(f"export tiles: {width}x{height}-pixel atlases, wrote "
                      f"{args.out / formats.TILES.manifest}")
+    return 0
+
+
+def _register_gltf(kinds: argparse._SubParsersAction,
+                   parents: list[argparse.ArgumentParser]) -> None:
+    g = kinds.add_parser("gltf", parents=parents[:1],
+                         help="one frame of a pool as a glTF 2.0 scene (pool.glb)",
+                         description="Write one frame of a pool folder as pool.glb, a glTF "
+                         "2.0 binary for Blender, three.js and the like: the floor and the "
+                         "four walls with the albedo as base colour and the caustic PNGs as "
+                         "emissive textures, and the water surface as a clear mesh "
+                         "(KHR_materials_transmission, _ior, _volume); y up, metres.")
+    accept_negative_values(g)  # '--frame -1' is reported as a frame the pool lacks
+    g.add_argument("--pool", type=path, required=True, metavar="DIR",
+                   help="a folder made by caustics pool (with its walls and surface)")
+    g.add_argument("--out", type=path, default=Path("gltf"), metavar="DIR",
+                   help="output folder (default: ./gltf)")
+    g.add_argument("--frame", type=whole_number, default=0, metavar="N",
+                   help="the pool's frame to export (default: 0)")
+    g.add_argument("--albedo", type=path, default=None, metavar="IMAGE",
+                   help="an image (PNG, JPEG, EXR) for the base colour, laid over the "
+                   "floor and repeated on the walls (default: pool tiles)")
+    g.set_defaults(func=run_gltf)
+
+
+def run_gltf(args: argparse.Namespace) -> int:
+    """Export the pool's frame as glTF, say where it is."""
+    from ..gltf import export_gltf  # pygltflib loads only for this command
+
+    progress = Progress(quiet=args.quiet)
+    manifest = export_gltf(args.pool, args.out, args.frame, args.albedo, progress)
+    water = manifest["nodes"]["water"]["vertices"]
+    progress.message(f"export gltf: frame {args.frame} of {args.pool}, {water} water "
+                     f"vertices, wrote {args.out / manifest['files']['glb']}")
     return 0

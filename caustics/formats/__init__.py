@@ -12,7 +12,9 @@ is read through
 The formats themselves, file names included, live in one submodule each:
 :mod:`.bake` (caustic maps of the tiles), :mod:`.surface` (water-surface
 tiles), :mod:`.pool` (a composited pool: floor, surface, preview) and
-:mod:`.tiles` (a bake's tiles as per-frame atlases for a renderer).
+:mod:`.tiles` (a bake's tiles as per-frame atlases for a renderer),
+:mod:`.render` (pictures and looping videos of the pool and ocean scenes) and
+:mod:`.gltf` (a pool frame as a glTF 2.0 scene).
 Nothing outside this package builds a file name or parses a manifest.
 """
 
@@ -45,7 +47,9 @@ BAKE = FolderKind("caustics-bake", 4, "bake")  # 3: kind, focus gain, checksums,
 # 4: frames summed on the GPU in float32, margins from a bound (maps differ from 3's)
 SURFACE = FolderKind("caustics-surface", 2, "surface")
 POOL = FolderKind("caustics-pool", 2, "pool")
-TILES = FolderKind("caustics-tiles", 1, "export tiles", "tiles.json")
+TILES = FolderKind("caustics-tiles", 2, "export tiles", "tiles.json")
+GLTF = FolderKind("caustics-gltf", 1, "export gltf")  # a pool's scene as one glTF binary
+RENDER = FolderKind("caustics-render", 1, "render")  # a pool or ocean rendered through a camera
 
 
 def _json(path: Path) -> object:

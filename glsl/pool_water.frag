@@ -1,0 +1,105 @@
+#version 330
+// What a pixel of the pool's water shows: Fresnel's share of the sky and sun
+// reflected, plus the rest refracted (Snell) into the pool box, whose floor or
+// wall it meets is found analytically (the box's planes), shaded as albedo x
+// (caustic irradiance + sky light, + the floor's light on a wall) and dimmed by
+// Beer-Lambert along the way.
+// Radiance in units of the sun's irradiance per steradian (see sky.glsl).
+
+#include "sky.glsl"
+
+uniform vec3 u_eye;                // m, the camera
+uniform float u_ior;               // refractive index of the water
+uniform float u_depth;             // m, floor below the still water
+uniform vec2 u_pool_size;          // m: width (east), length (north)
+uniform sampler2D u_normal;        // unit world normals on the vertex grid (as the heights)
+uniform ivec2 u_vertices;          // that grid's (columns, rows)
+uniform vec3 u_absorption;         // 1/m per channel, along the view ray and the sky light
+uniform float u_glint_scale;       // the sun disc's solid angle in glints, x the sun's
+uniform sampler2D u_floor_light;   // irradiance / sun, texel row 0 north
+uniform sampler2D u_wall_light_north;  // row 0 at the water line, columns left to right
+uniform sampler2D u_wall_light_east;   //   as seen from inside the pool
+uniform sampler2D u_wall_light_south;
+uniform sampler2D u_wall_light_west;
+uniform float u_wall_image_depth;  // m spanned by a wall image's rows
+uniform sampler2D u_albedo;        // covers the floor (row 0 north), repeated on the walls
+uniform vec3 u_floor_exitance;     // the floor's mean diffuse exitance / sun irradiance
+// Each wall's left end at the water line (m), its unit "along" vector and its
+// length (m), in the order north, east, south, west, as the pool's manifest has them.
+uniform vec3 u_wall_left[4];
+uniform vec3 u_wall_along[4];
+uniform float u_wall_length[4];
+
+in vec3 v_world;
+out vec4 f_radiance;
+
+// Diffuse sky light a flat surface lets through (Fresnel over a uniform sky).
+const float SKY_TRANSMITTANCE = 0.93;
+
+// Distance along unit d from p (inside the box) to the box's side planes x = 0, W
+// and y = 0, L, and to the floor; 1e30 for a plane the ray runs parallel to.
+vec3 exit_distances(vec3 p, vec3 d) {
+    vec2 side = vec2(1e30);
+    for (int k = 0; k < 2; ++k) {
+        if (d[k] > 0.0) side[k] = (u_pool_size[k] - p[k]) / d[k];
+        if (d[k] < 0.0) side[k] = -p[k] / d[k];
+    }
+    return vec3(side, d.z < 0.0 ? (-u_depth - p.z) / d.z : 1e30);
+}
+
+// The wall (0 north, 1 east, 2 south, 3 west) a ray leaving through a side meets.
+int wall_of(vec3 t, vec3 d) {
+    if (t.x < t.y) return d.x > 0.0 ? 1 : 3;
+    return d.y > 0.0 ? 0 : 2;
+}
+
+vec3 wall_light(int wall, vec2 uv) {
+    // Every texture is read (uniform control flow keeps its derivatives defined).
+    vec3 north = texture(u_wall_light_north, uv).rgb;
+    vec3 east = texture(u_wall_light_east, uv).rgb;
+    vec3 south = texture(u_wall_light_south, uv).rgb;
+    vec3 west = texture(u_wall_light_west, uv).rgb;
+    return wall == 0 ? north : wall == 1 ? east : wall == 2 ? south : west;
+}
+
+// Radiance leaving the floor or wall point a refracted ray d from p reaches,
+// arriving back at the surface (absorbed along the way).
+vec3 pool_radiance(vec3 p, vec3 d) {
+    vec3 t = exit_distances(p, d);
+    float s = min(min(t.x, t.y), t.z);
+    vec3 hit = p + s * d;
+    bool on_floor = t.z <= min(t.x, t.y);
+    int wall = wall_of(t, d);
+    vec3 left = u_wall_left[wall], along = u_wall_along[wall];
+    float run = dot(hit - left, along);
+    vec2 floor_uv = vec2(hit.x, u_pool_size.y - hit.y) / u_pool_size;
+    vec2 wall_uv = vec2(run / u_wall_length[wall], -hit.z / u_wall_image_depth);
+    vec3 light = on_floor ? texture(u_floor_light, floor_uv).rgb : wall_light(wall, wall_uv);
+    vec2 albedo_uv = on_floor ? floor_uv : vec2(run, -hit.z) / u_pool_size;
+    vec3 albedo = texture(u_albedo, albedo_uv).rgb;
+    // The sky through the surface: all of it on the floor, half on a wall.  A wall
+    // also faces the lit floor, half its view (an infinite floor's view factor),
+    // whose light comes up through the water from below.
+    vec3 sky = sky_irradiance() * SKY_TRANSMITTANCE * exp(u_absorption * hit.z)
+               * (on_floor ? 1.0 : 0.5);
+    vec3 bounce = on_floor ? vec3(0.0)
+                           : 0.5 * u_floor_exitance * exp(-u_absorption * (u_depth + hit.z));
+    return albedo / PI * (light + sky + bounce) * exp(-u_absorption * s);
+}
+
+void main() {
+    vec3 view = normalize(v_world - u_eye);
+    // Sample (col, row) of the grid is texel centre ((col, row) + 0.5) / (columns, rows).
+    vec2 grid = vec2(v_world.x, u_pool_size.y - v_world.y) / u_pool_size
+                * vec2(u_vertices - 1);
+    vec3 normal = normalize(texture(u_normal, (grid + 0.5) / vec2(u_vertices)).xyz);
+    float cos_i = max(-dot(view, normal), 0.0);
+    float reflectance = fresnel_reflectance(cos_i, 1.0, u_ior);
+    vec3 mirrored = reflect(view, normal);
+    vec3 reflected = sky_radiance(mirrored) + sun_radiance(mirrored, u_glint_scale);
+    vec3 refracted = refract(view, normal, 1.0 / u_ior);
+    // Radiance / n^2 is conserved across the surface: leaving the water it is
+    // divided by n^2, and weighted by 1 - R (a path's transmittance is reciprocal).
+    vec3 seen = pool_radiance(v_world, refracted) / (u_ior * u_ior);
+    f_radiance = vec4(reflectance * reflected + (1.0 - reflectance) * seen, 1.0);
+}

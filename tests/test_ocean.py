@@ -1,0 +1,238 @@
+"""``caustics render ocean``: Fig. 9's open sea of instanced water tiles.
+
+Regenerate the golden picture (only after a deliberate change of the shading):
+.venv/bin/python -m tests.test_ocean
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from pathlib import Path
+
+import moderngl
+import numpy as np
+import pytest
+
+from caustics import exr
+from caustics.bake import BakeParams, bake
+from caustics.bake_dir import load_bake
+from caustics.camera import Camera
+from caustics.context import create_context
+from caustics.errors import CausticsError
+from caustics.formats import render as render_format
+from caustics.ocean import DRAW_CALLS, OceanOptions, OceanRenderer, render_ocean, sea_uniforms
+from caustics.optics import fresnel_transmittance
+from caustics.surface import SurfaceParams
+from caustics.video import read_mp4
+from caustics.water import WaterParams
+
+from .golden import GOLDEN, compare
+
+FRAMES = 8
+LOOP_SECONDS = 0.5
+# A bake small enough to make in a second: the render reads only its water.
+TINY = BakeParams(
+    surface=SurfaceParams(tile_res=8, kernel_half_width=2, frames=FRAMES, seed=4, depth=1.0,
+                          corners="shared",
+                          water=WaterParams(amplitude=0.004, min_wavelength=0.3,
+                                            max_wavelength=0.9, loop_seconds=LOOP_SECONDS)),
+    map_res=8)
+GOLDEN_OCEAN = GOLDEN / "ocean_small.0003.exr"
+# The haze is as thick for these 12 m as the default's 80 m are for 60 tiles.
+GOLDEN_OPTIONS = OceanOptions(size=(96, 54), tiles=(12, 12), seed=3, frames=[3], video=False,
+                              haze_m=16.0)
+# Glints are thousands of sky radiances: clipped at 5 skies (0.05 each) the comparison
+# weighs the sky, the sea and the haze, and a glint counts by its pixels.
+GLINT_CLIP = 0.25
+
+
+@pytest.fixture(scope="module")
+def tiny_bake(gl, tmp_path_factory):
+    out = tmp_path_factory.mktemp("bake")
+    bake(gl, TINY, out)
+    return load_bake(out)
+
+
+def side_by_side(picture: np.ndarray) -> np.ndarray:
+    """R, G and B side by side, clipped: the one-channel image tests.golden compares."""
+    clipped = np.minimum(picture, GLINT_CLIP)
+    return np.concatenate([clipped[..., c] for c in range(3)], axis=1)
+
+
+def test_golden_picture(gl, tiny_bake, tmp_path):
+    """A small ocean (frame 3, 12x12 tiles, the default camera and light) against the
+    stored picture.  Tolerance: relative L1 0.2 % of the picture's light (llvmpipe
+    repeats it exactly, a GPU's rounding moves less, and 10 % more or less haze six
+    times as much); no limit on single pixels, whose glints may flip between GL
+    drivers."""
+    manifest = render_ocean(gl, tiny_bake, tmp_path / "ocean", GOLDEN_OPTIONS)
+    planes, _ = exr.read_exr(tmp_path / "ocean" / manifest["files"][0]["exr"])
+    picture = np.stack([planes[c] for c in "RGB"], axis=-1)
+    compare(side_by_side(picture), GOLDEN_OCEAN, rel_l1=2e-3, rel_max=1.0)
+
+
+class Recorder:
+    """Every buffer and texture made on a context, with its bytes, and every draw."""
+
+    def __init__(self, ctx: moderngl.Context, monkeypatch) -> None:
+        self.made: list[tuple[str, int]] = []
+        self.draws: list[int] = []
+        for name in ("buffer", "texture", "texture_array", "renderbuffer",
+                     "depth_renderbuffer"):
+            monkeypatch.setattr(ctx, name, self._recording(name, getattr(ctx, name)))
+        render = moderngl.VertexArray.render
+
+        def counted(vao, *args, **kwargs):
+            self.draws.append(kwargs.get("instances", 1))
+            return render(vao, *args, **kwargs)
+        monkeypatch.setattr(moderngl.VertexArray, "render", counted)
+
+    def _recording(self, name: str, make):
+        def made(*args, **kwargs):
+            obj = make(*args, **kwargs)
+            self.made.append((name, _bytes(obj)))
+            return obj
+        return made
+
+
+def _bytes(obj) -> int:
+    if isinstance(obj, moderngl.Buffer):
+        return obj.size
+    layers = obj.size[2] if len(obj.size) == 3 else 1
+    return obj.width * obj.height * layers * obj.components * int(obj.dtype[1])
+
+
+def flat_layers(variants: int, n: int) -> np.ndarray:
+    """Still water: every vertex's normal straight up, height 0."""
+    layers = np.zeros((variants, n + 1, n + 1, 4), np.float32)
+    layers[..., 2] = 1.0
+    return layers
+
+
+def draw(gl, monkeypatch, tiles: int, n: int = 8, variants: int = 17):
+    """One frame of a tiles x tiles sea: what it allocated, drew and rasterised."""
+    with monkeypatch.context() as patch:
+        recorder = Recorder(gl.ctx, patch)
+        cells = np.arange(tiles * tiles).reshape(tiles, tiles) % variants
+        sea = OceanRenderer(gl, cells, n, 1.0, variants, (64, 36))
+        camera = Camera((tiles / 2, -1.0, 1.5), (tiles / 2, tiles, 0.0), 40.0)
+        query = gl.ctx.query(primitives=True)
+        with query:
+            sea.render(flat_layers(variants, n), camera, sea_uniforms(OceanOptions(), 1.333))
+        sea.release()
+    return recorder, query.primitives
+
+
+def test_memory_and_draws_do_not_grow_with_tiles(gl, monkeypatch):
+    """3600 tiles hold the same GL buffers and textures as 36, but for the cells
+    texture (4 bytes a cell), and draw the same calls: every tile is an instance."""
+    small, small_primitives = draw(gl, monkeypatch, 6)
+    large, large_primitives = draw(gl, monkeypatch, 60)
+    small.made.remove(("texture", 4 * 6 * 6))  # the cells: one int32 a tile
+    large.made.remove(("texture", 4 * 60 * 60))
+    assert sorted(small.made) == sorted(large.made)
+    assert len(small.draws) == len(large.draws) == DRAW_CALLS
+    assert sorted(small.draws) == [1, 36] and sorted(large.draws) == [1, 3600]
+    # The one instanced draw really rasterised every tile's 2 N^2 triangles (plus the
+    # background's one).
+    assert (small_primitives, large_primitives) == (2 * 64 * 36 + 1, 2 * 64 * 3600 + 1)
+
+
+def test_flat_water_reflects_the_sky_by_fresnel(gl):
+    """Still water seen from a camera looking level: the sea at a pixel is
+    R x (the sky the pixel mirrored in the horizon sees) + (1 - R) x deep water, R the
+    Fresnel reflectance (caustics.optics) at the pixel's view angle, over the tiles
+    and over the sea beyond them.  Tolerance 1e-4 relative: float32 shading."""
+    width, height, variants, n = 64, 48, 17, 8
+    deep = (0.001, 0.002, 0.003)
+    options = OceanOptions(sun=(30.0, 180.0), haze_m=None, deep_water=deep)  # sun behind
+    camera = Camera((3.0, 0.5, 1.0), (3.0, 10.0, 1.0), 40.0)
+    sea = OceanRenderer(gl, np.zeros((6, 6), int), n, 1.0, variants, (width, height))
+    picture = sea.render(flat_layers(variants, n), camera, sea_uniforms(options, 1.333))
+    sea.release()
+    y, x = np.mgrid[height // 2:height, 0:width]
+    _, rays = camera.ray(x, y, width, height)
+    reflectance = (1.0 - fresnel_transmittance(-rays[..., 2], 1.333))[..., None]
+    expected = reflectance * picture[height // 2 - 1::-1] + (1 - reflectance) * np.array(deep)
+    np.testing.assert_allclose(picture[height // 2:], expected, rtol=1e-4)
+
+
+def test_each_instance_shows_its_cells_variant(gl):
+    """Seen from straight above, each cell shows the water of the variant the cells
+    array gives it, at its place (row 0 north, column 0 west): here variant v is
+    still water tilted by 0.35 + 0.02 v radians east, which reflects a brighter sky the more it is
+    tilted, so the cells' centres rank as their variants.  Only cells the border's
+    fade (2 m here) does not reach are compared."""
+    n, variants, side, px = 8, 20, 8, 16
+    rng = np.random.default_rng(5)
+    cells = rng.integers(variants, size=(side, side))
+    cells[2:-2, 2:-2] = rng.permutation(variants)[:16].reshape(4, 4)
+    layers = flat_layers(variants, n)
+    tilt = 0.35 + 0.02 * np.arange(variants)
+    layers[..., 0] = (np.sin(tilt) / np.cos(tilt))[:, None, None]
+    layers[..., :3] /= np.linalg.norm(layers[..., :3], axis=-1, keepdims=True)
+    eye_height = 1000.0  # so the view's own tilt across the picture is a fraction of a step
+    fov = 2 * np.degrees(np.arctan(side / 2 / eye_height))
+    camera = Camera((side / 2, side / 2, eye_height), (side / 2, side / 2, 0.0), fov)
+    sea = OceanRenderer(gl, cells, n, 1.0, variants, (side * px, side * px))
+    options = OceanOptions(sun=(20.0, 180.0), haze_m=None, deep_water=(0.0, 0.0, 0.0))
+    picture = sea.render(layers, camera, sea_uniforms(options, 1.333))
+    sea.release()
+    centres = picture[px // 2::px, px // 2::px, 1][2:-2, 2:-2]
+    inner = cells[2:-2, 2:-2]
+    assert (np.argsort(centres, axis=None) == np.argsort(inner, axis=None)).all()
+
+
+def test_video_loops(gl, tiny_bake, tmp_path):
+    """The whole loop as a video: every frame, at loop frames / loop seconds, and the
+    last frame leads into the first no more abruptly than frames follow each other."""
+    out = tmp_path / "ocean"
+    manifest = render_ocean(gl, tiny_bake, out, OceanOptions(size=(64, 36), tiles=(8, 8)))
+    frames, fps = read_mp4(out / manifest["video"]["mp4"])
+    assert frames.shape == (FRAMES, 36, 64, 3)
+    assert fps == pytest.approx(FRAMES / LOOP_SECONDS, abs=0.01)
+    steps = [np.abs(frames[(k + 1) % FRAMES].astype(float) - frames[k]).mean()
+             for k in range(FRAMES)]
+    assert steps[-1] <= 1.5 * np.median(steps[:-1])
+    assert min(steps) > 0  # the water moves
+    body = render_format.read_render_manifest(out)
+    assert (body["instances"], body["draw_calls"], body["tiles"]) == (64, DRAW_CALLS, [8, 8])
+    assert [f["frame"] for f in body["files"]] == list(range(FRAMES))
+    assert all((out / f[ext]).is_file() for f in body["files"] for ext in ("exr", "png"))
+
+
+@pytest.mark.parametrize("change", [
+    {"size": (640, 0)}, {"size": "640x360"}, {"tiles": (0, 60)}, {"tiles": (2000, 2)},
+    {"seed": -1}, {"frames": [-1]}, {"frames": "0"}, {"video": 1},
+    {"camera": Camera((0.0, 0.0, -1.0), (0.0, 1.0, -1.0), 40.0)}, {"camera": "0,0,1"},
+    {"sun": (0.0, 0.0)}, {"sun": (12.0,)}, {"haze_m": 0.0}, {"haze_m": float("nan")},
+    {"deep_water": (0.1, 0.1)}, {"deep_water": (-0.1, 0.0, 0.0)},
+])
+def test_bad_options_are_one_line(change):
+    with pytest.raises(CausticsError) as err:
+        OceanOptions(**change)
+    assert "\n" not in str(err.value)
+
+
+def test_odd_video_size_is_refused_before_writing(gl, tiny_bake, tmp_path):
+    with pytest.raises(CausticsError, match="even"):
+        render_ocean(gl, tiny_bake, tmp_path / "ocean", OceanOptions(size=(65, 36)))
+    assert not (tmp_path / "ocean").exists()
+
+
+def regenerate() -> None:
+    """Store the golden picture of :data:`GOLDEN_OPTIONS`."""
+    gl = create_context()
+    with tempfile.TemporaryDirectory() as tmp:
+        bake(gl, TINY, Path(tmp) / "bake")
+        manifest = render_ocean(gl, load_bake(Path(tmp) / "bake"), Path(tmp) / "ocean",
+                                GOLDEN_OPTIONS)
+        planes, _ = exr.read_exr(Path(tmp) / "ocean" / manifest["files"][0]["exr"])
+    picture = np.stack([planes[c] for c in "RGB"], axis=-1)
+    print(exr.write_exr(GOLDEN_OCEAN, {"Y": side_by_side(picture)}))
+
+
+if __name__ == "__main__":
+    regenerate()
+    sys.exit(0)

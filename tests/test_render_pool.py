@@ -1,0 +1,387 @@
+"""``caustics render pool``: refraction (Snell) and reflection (Fresnel) checked in numpy,
+the sky's light, a golden picture, the looping video, and one-line errors.
+
+Regenerate the golden picture (only after a deliberate change of the shading,
+and say why):  .venv/bin/python -m tests.test_render_pool
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from caustics import cli, exr, optics, png
+from caustics.albedo import GROUT_ALBEDO, GROUT_M, TILE_ALBEDO, TILE_M, pool_tiles
+from caustics.bake import bake
+from caustics.bake_dir import load_bake
+from caustics.camera import Camera
+from caustics.context import create_context
+from caustics.pool import PoolOptions, make_pool
+from caustics.pool_scene import DECK_ALBEDO
+from caustics.render_pool import PoolRenderOptions, render_pool
+from caustics.video import read_mp4
+from tests.golden import GOLDEN, compare
+from tests.test_walls import DEPTH, params
+
+POOL_SIZE = (2, 2)   # tiles of 1 m
+GOLDEN_FRAME = 1
+GOLDEN_PATH = GOLDEN / f"render_pool_fig7.{GOLDEN_FRAME:04d}.exr"
+# numpy copy of glsl/sky.glsl's sky: the reference the GL sky is checked against.
+SKY_ZENITH = np.array([0.012, 0.024, 0.050])
+SKY_HORIZON = np.array([0.050, 0.055, 0.060])
+SKY_FALLOFF = 3.0
+
+
+def sky_radiance(d: np.ndarray) -> np.ndarray:
+    mu = np.clip(d[..., 2:3], 0.0, 1.0)
+    return SKY_ZENITH + (SKY_HORIZON - SKY_ZENITH) * (1.0 - mu) ** SKY_FALLOFF
+
+
+def make_test_pool(gl, folder: Path, amplitude: float, rgb: bool = False, frames: int = 2,
+                   sun: tuple[float, float] = (90.0, 0.0)) -> Path:
+    """A 2 x 2 m pool from a small bake (test_walls' tiles); RGB ones absorb."""
+    p = params(sun, amplitude=amplitude, rgb=rgb, frames=frames,
+               absorption=(0.3, 0.08, 0.04) if rgb else (0.0,))
+    bake(gl, p, folder / "bake")
+    make_pool(gl, load_bake(folder / "bake"), folder / "pool",
+              PoolOptions(size=POOL_SIZE, preview=False))
+    return folder / "pool"
+
+
+@pytest.fixture(scope="module")
+def flat_pool(gl, tmp_path_factory) -> Path:
+    return make_test_pool(gl, tmp_path_factory.mktemp("flat"), 1e-6)  # flat to 1e-6 m
+
+
+@pytest.fixture(scope="module")
+def wavy_render(gl, tmp_path_factory) -> tuple[Path, dict]:
+    """All four frames of a wavy RGB pool with absorption, default view, and its video."""
+    folder = tmp_path_factory.mktemp("wavy")
+    pool = make_test_pool(gl, folder, 0.008, rgb=True, frames=4)
+    return folder / "render", render_pool(gl, pool, folder / "render",
+                                          PoolRenderOptions(size=(96, 54)))
+
+
+def frame_picture(folder: Path, manifest: dict, index: int = 0) -> np.ndarray:
+    planes, _ = exr.read_exr(folder / manifest["files"][index]["exr"])
+    return np.stack([planes[c] for c in "RGB"], axis=-1)
+
+
+# --- Snell: where the floor and walls are seen through flat water --------------------
+
+
+def box_hits(camera: Camera, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel, where its ray refracted at flat water (z = 0) leaves the 2 x 2 m box
+    (m), and which face: 0 floor, 1 north, 2 east, 3 south, 4 west, -1 no water."""
+    y, x = np.mgrid[0:height, 0:width]
+    eye, d = camera.ray(x, y, width, height)
+    surface = eye + d * (-eye[2] / np.minimum(d[..., 2:3], -1e-12))
+    t = optics.refract(d, np.array([0.0, 0.0, 1.0]), optics.WATER_IOR)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sides = [np.where(t[..., k] > 0, (POOL_SIZE[k] - surface[..., k]) / t[..., k],
+                          np.where(t[..., k] < 0, -surface[..., k] / t[..., k], np.inf))
+                 for k in (0, 1)]
+    reach = np.stack([(-DEPTH - surface[..., 2]) / t[..., 2], *sides], -1)
+    exit_face = reach.argmin(-1)   # 0 floor, 1 an east/west wall, 2 a north/south wall
+    face = np.select([exit_face == 0, exit_face == 2, exit_face == 1],
+                     [0, np.where(t[..., 1] > 0, 1, 3), np.where(t[..., 0] > 0, 2, 4)])
+    hit = surface + t * reach.min(-1)[..., None]
+    on_water = ((surface[..., 0] > 0) & (surface[..., 0] < POOL_SIZE[0])
+                & (surface[..., 1] > 0) & (surface[..., 1] < POOL_SIZE[1]) & (d[..., 2] < 0))
+    return hit, np.where(on_water, face, -1)
+
+
+NORTH_VIEW = Camera((1.0, -0.25, 0.6), (1.0, 1.2, -DEPTH), 40.0)
+
+
+def test_grout_lines_are_where_snell_puts_them(gl, flat_pool, tmp_path):
+    """Flat water: cast each pixel's ray in numpy (Camera.ray), refract it at z = 0
+    (optics.refract) and follow it to z = -depth.  Along an image row that stays
+    inside one tile row, the grout lines x = k TILE_M appear where the hits cross
+    them; the render's dark bands must be centred there to half a pixel (the
+    albedo texture's filtering keeps a band's centre, so this catches any error in
+    the camera, the refraction or the box intersection)."""
+    width, height = 320, 180
+    manifest = render_pool(gl, flat_pool, tmp_path / "r", PoolRenderOptions(
+        size=(width, height), camera=NORTH_VIEW, video=False))
+    picture = frame_picture(tmp_path / "r", manifest).mean(-1)
+    hits, face = box_hits(NORTH_VIEW, width, height)
+    cols = np.arange(width)
+    for row in range(height // 2, height, 4):
+        hit = hits[row]
+        mid_tile = np.abs((hit[:, 1] / TILE_M) % 1.0 - 0.5) < 0.25  # far from y grout lines
+        if (face[row] == 0).all() and mid_tile.all():
+            break
+    else:
+        pytest.fail("no image row sees the floor inside one row of tiles")
+    # The grout lines are wider than a pixel's footprint: the render resolves them.
+    assert GROUT_M > np.gradient(hit[:, 0]).max()
+    lines = [k * TILE_M for k in range(1, round(POOL_SIZE[0] / TILE_M))
+             if hit[0, 0] < k * TILE_M < hit[-1, 0]]
+    assert len(lines) >= 3
+    for x in lines:
+        expected = float(np.interp(x, hit[:, 0], cols))
+        window = cols[abs(cols - expected) <= 5]
+        darkness = picture[row, window].max() - picture[row, window]
+        seen = float((window * darkness).sum() / darkness.sum())
+        assert seen == pytest.approx(expected, abs=0.5), x
+
+
+def test_floor_and_wall_light_is_where_the_pool_put_it(gl, tmp_path):
+    """Flat water, sun 45 deg in the south: the light travels north, so the floor strip
+    of width D tan(theta_t) along the south wall is in shade and the north wall is lit
+    (test_walls checks the pool's images).  Seen from the south through the water
+    (white albedo), the render's dark-to-lit edge on the floor lies where the numpy
+    rays cross y = D tan(theta_t), to one pixel (the floor image's 3 cm pixels blur
+    it), and the north wall is brighter than the unlit east and west walls: a floor
+    or wall image read flipped, or the wrong wall, fails both."""
+    folder = tmp_path
+    pool = make_test_pool(gl, folder, 1e-6, sun=(45.0, 180.0))
+    white = folder / "white.png"
+    png.write_png(white, np.full((2, 2, 3), 255, np.uint8))
+    camera, width, height = Camera((1.0, -0.5, 1.0), (1.0, 1.3, -DEPTH), 55.0), 160, 120
+    manifest = render_pool(gl, pool, folder / "r", PoolRenderOptions(
+        size=(width, height), camera=camera, albedo=white, video=False))
+    picture = frame_picture(folder / "r", manifest).mean(-1)
+    hit, face = box_hits(camera, width, height)
+    sin_t = math.sin(math.radians(45.0)) / optics.WATER_IOR
+    edge = DEPTH * sin_t / math.sqrt(1 - sin_t**2)
+    column = width // 2
+    rows = np.flatnonzero(face[:, column] == 0)
+    floor_y, seen = hit[rows, column, 1], picture[rows, column]
+    dark, lit = np.median(seen[floor_y < edge - 0.1]), np.median(seen[floor_y > edge + 0.1])
+    assert lit > 3 * dark
+    # Rows run north (up the picture) as the floor's y grows: interpolate both edges.
+    order = np.argsort(floor_y)
+    expected = float(np.interp(edge, floor_y[order], rows[order]))
+    near = np.abs(rows - expected) < 6
+    halfway = (dark + lit) / 2
+    found = float(np.interp(halfway, seen[near][::-1], rows[near][::-1]))
+    assert found == pytest.approx(expected, abs=1.0)
+    north = np.median(picture[face == 1])
+    assert (face == 1).sum() > 50 and ((face == 2) | (face == 4)).sum() > 50
+    # The sun adds 0.43 (T sin e tan theta_t) to the 0.3 all walls get from the white
+    # floor's light (and the sky's): about 2.3 x.
+    assert north > 1.8 * np.median(picture[(face == 2) | (face == 4)])
+
+
+# --- Fresnel: a black pool shows only the sky it reflects ----------------------------
+
+
+@pytest.fixture(scope="module")
+def black_render(gl, flat_pool, tmp_path_factory) -> tuple[np.ndarray, Camera]:
+    folder = tmp_path_factory.mktemp("black")
+    black = folder / "black.png"
+    png.write_png(black, np.zeros((4, 4, 3), np.uint8))
+    width, height = 160, 90
+    manifest = render_pool(gl, flat_pool, folder / "r", PoolRenderOptions(
+        size=(width, height), albedo=black, video=False))  # the default view: deck and water
+    view = manifest["camera"]
+    return frame_picture(folder / "r", manifest), Camera(tuple(view["eye"]),
+                                                         tuple(view["target"]), view["fov_deg"])
+
+
+def _rays(camera: Camera, picture: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    height, width = picture.shape[:2]
+    y, x = np.mgrid[0:height, 0:width]
+    return camera.ray(x, y, width, height)
+
+
+def test_flat_water_reflects_fresnel_times_the_sky(black_render):
+    """Albedo 0: a water pixel's radiance is R(theta) x sky(mirrored ray), R the
+    unpolarised Fresnel reflectance (1 - optics.fresnel_transmittance) at the view
+    ray's angle and the sky glsl/sky.glsl's (copied here in numpy).  Tolerance
+    1e-3 relative: the water is flat to 1e-6 m, whose slopes (~4e-5) tilt the
+    mirrored rays enough to move the sky's radiance by up to 2.3e-4; Schlick's
+    approximation instead of the exact formula, or an ior off by 0.01, is off
+    by percents."""
+    picture, camera = black_render
+    eye, d = _rays(camera, picture)
+    surface = eye + d * (-eye[2] / d[..., 2:3])
+    margin = 0.1  # m: a pixel's 2 x 2 rays all land on the water, none on the deck
+    inside = ((surface[..., 0] > margin) & (surface[..., 0] < POOL_SIZE[0] - margin)
+              & (surface[..., 1] > margin) & (surface[..., 1] < POOL_SIZE[1] - margin))
+    assert inside.sum() > 1000
+    reflectance = 1.0 - optics.fresnel_transmittance(-d[..., 2], optics.WATER_IOR)
+    mirrored = d * np.array([1.0, 1.0, -1.0])
+    expected = reflectance[..., None] * sky_radiance(mirrored)
+    assert np.allclose(picture[inside], expected[inside], rtol=1e-3, atol=1e-7)
+    # Grazing rays reflect more: the check spans a range of angles.
+    assert np.ptp(reflectance[inside]) > 0.01
+
+
+def test_the_deck_is_lit_by_the_sun_and_the_sky(black_render):
+    """Deck pixels (z = 0 outside the pool, overhead sun): albedo / pi x (1 + the
+    sky's irradiance), that irradiance integrated here numerically from the numpy
+    sky (checks sky_irradiance()'s closed form); tolerance 1e-4 relative."""
+    picture, camera = black_render
+    eye, d = _rays(camera, picture)
+    ground = eye + d * (-eye[2] / np.minimum(d[..., 2:3], -1e-9))
+    x, y, margin = ground[..., 0], ground[..., 1], 0.1  # m: no ray of the pixel in the pool
+    deck = (d[..., 2] < 0) & ((x < -margin) | (x > POOL_SIZE[0] + margin) | (y < -margin)
+                              | (y > POOL_SIZE[1] + margin))
+    assert deck.sum() > 100
+    mu = (np.arange(100000) + 0.5) / 100000
+    dirs = np.stack([np.sqrt(1 - mu**2), 0 * mu, mu], -1)
+    irradiance = 2 * np.pi * (sky_radiance(dirs) * mu[:, None]).mean(0)
+    expected = np.array(DECK_ALBEDO) / np.pi * (1.0 + irradiance)
+    assert np.allclose(picture[deck], expected, rtol=1e-4)
+
+
+# --- golden picture and the loop -----------------------------------------------------
+
+
+def golden_plane(picture: np.ndarray) -> np.ndarray:
+    """The R, G and B planes side by side: tests.golden compares one plane."""
+    return np.hstack([picture[..., c] for c in range(3)])
+
+
+def test_render_matches_the_golden_picture(wavy_render):
+    """Frame 1 of the wavy pool, default (Figure 7) view, against the stored picture.
+    Tolerances: relative L1 1e-3 and any pixel 2 % of the peak: float rounding of
+    another GL (llvmpipe here) differs by ~1e-5, a change of the shading model or
+    the camera by far more."""
+    folder, manifest = wavy_render
+    compare(golden_plane(frame_picture(folder, manifest, GOLDEN_FRAME)), GOLDEN_PATH,
+            rel_l1=1e-3, rel_max=0.02)
+
+
+def test_video_loops_at_the_loop_rate(wavy_render):
+    """loop.mp4 decodes to every frame at loop frames / loop seconds (4 / 0.25 s), and
+    its last frame leads into its first as smoothly as frames lead into the next
+    (the wrap's difference at most 1.5 x the median step's)."""
+    folder, manifest = wavy_render
+    frames, fps = read_mp4(folder / manifest["video"]["mp4"])
+    assert frames.shape == (4, 54, 96, 3)
+    assert fps == pytest.approx(16.0, abs=0.01)
+    assert manifest["fps"] == pytest.approx(16.0)
+    video = frames.astype(float)
+    steps = [np.abs(video[k + 1] - video[k]).mean() for k in range(len(video) - 1)]
+    wrap = np.abs(video[0] - video[-1]).mean()
+    assert min(steps) > 0  # the water moves
+    assert wrap <= 1.5 * float(np.median(steps))
+
+
+def test_manifest_names_the_camera_pool_and_files(wavy_render):
+    folder, manifest = wavy_render
+    on_disk = json.loads((folder / "manifest.json").read_text())
+    assert on_disk["kind"] == "caustics-render" and on_disk["scene"] == "pool"
+    assert on_disk["camera"]["preset"] == "fig7" and on_disk["size"] == [96, 54]
+    assert on_disk["frames"] == [0, 1, 2, 3] and on_disk["absorption_source"] == "bake"
+    assert all((folder / f[k]).is_file() for f in on_disk["files"] for k in ("exr", "png"))
+
+
+def test_same_inputs_give_the_same_bytes(gl, wavy_render, tmp_path):
+    folder, manifest = wavy_render
+    again = render_pool(gl, manifest["pool"], tmp_path / "again",
+                        PoolRenderOptions(size=(96, 54), frames=[GOLDEN_FRAME], video=False))
+    name = again["files"][0]["png"]
+    assert (tmp_path / "again" / name).read_bytes() == (folder / name).read_bytes()
+
+
+# --- bad input: one line, exit status 2, nothing written -----------------------------
+
+
+@pytest.fixture(scope="module")
+def stunted_pools(gl, flat_pool, tmp_path_factory) -> dict[str, Path]:
+    folder = tmp_path_factory.mktemp("stunted")
+    made = {}
+    for option, values in (("--no-walls", {"walls": False}), ("--no-surface", {"surface": False})):
+        made[option] = folder / option.strip("-")
+        make_pool(gl, load_bake(flat_pool.parent / "bake"), made[option],
+                  PoolOptions(size=POOL_SIZE, preview=False, frames=[0], **values))
+    corrupt = folder / "corrupt"
+    corrupt.mkdir()
+    (corrupt / "manifest.json").write_text("{not json")
+    made["corrupt"] = corrupt
+    return made
+
+
+@pytest.mark.parametrize("case,args,words", [
+    ("no-walls", [], "--no-walls"),
+    ("no-surface", [], "--no-surface"),
+    ("missing", [], "no manifest.json"),
+    ("corrupt", [], "corrupt"),
+    ("flat", ["--size", "101x50"], "even"),
+    ("flat", ["--camera", "nan,0,1", "0,0,0", "45"], "finite"),
+    ("flat", ["--camera", "1,1,-5", "1,1,-6", "45"], "under the pool's floor"),
+    ("flat", ["--camera", "1,1,0.5", "1,1,0.5", "45"], "is the eye"),
+    ("flat", ["--frames", "7"], "out of range"),
+    ("flat", ["--albedo", "nowhere.png"], "cannot be read"),
+])
+def test_bad_input_is_one_line_and_exit_2(flat_pool, stunted_pools, tmp_path, capsys,
+                                          case, args, words):
+    pools = {"flat": flat_pool, "missing": tmp_path / "nothing",
+             "no-walls": stunted_pools["--no-walls"],
+             "no-surface": stunted_pools["--no-surface"], "corrupt": stunted_pools["corrupt"]}
+    out = tmp_path / "out"
+    status = cli.main(["render", "pool", "--quiet", "--pool", str(pools[case]),
+                       "--out", str(out), *args])
+    err = capsys.readouterr().err.strip()
+    assert status == 2
+    assert len(err.splitlines()) == 1 and words in err, err
+    assert not out.exists()
+
+
+def test_out_may_not_hold_the_pool(flat_pool, capsys):
+    assert cli.main(["render", "pool", "--pool", str(flat_pool), "--out",
+                     str(flat_pool.parent)]) == 2
+    assert "holds it" in capsys.readouterr().err
+
+
+def test_render_ocean_is_wired_to_the_ocean(tmp_path, capsys):
+    """``render ocean`` parses its options and hands them to caustics.ocean, whose
+    bad-input errors come back as one line with exit status 2."""
+    status = cli.main(["render", "ocean", "--quiet", "--bake", str(tmp_path / "none"),
+                       "--out", str(tmp_path / "out"), "--tiles", "4x4"])
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and len(err.splitlines()) == 1 and "bake" in err, err
+
+
+# --- the shared pieces: camera and albedo --------------------------------------------
+
+
+def test_camera_rays_go_through_the_pixels_the_matrices_project_to():
+    """A point along Camera.ray of pixel (x, y) projects (view, then projection) to
+    that pixel's centre, row 0 at the top (NDC y = +1): the GL and numpy cameras agree."""
+    camera = Camera((-1.0, -2.0, 3.0), (2.0, 1.5, -0.5), 50.0)
+    width, height = 64, 36
+    x, y = np.array([0, 63, 10, 40]), np.array([0, 35, 20, 5])
+    eye, d = camera.ray(x, y, width, height)
+    points = np.hstack([eye + 2.5 * d, np.ones((4, 1))])
+    clip = points @ camera.view() @ camera.projection(width / height, 0.1, 100.0)
+    ndc = clip[:, :2] / clip[:, 3:]
+    assert np.allclose(ndc[:, 0], 2 * (x + 0.5) / width - 1, atol=1e-5)
+    assert np.allclose(ndc[:, 1], 1 - 2 * (y + 0.5) / height, atol=1e-5)
+    down = Camera((0.0, 0.0, 5.0), (0.0, 0.0, 0.0), 30.0)  # straight down: north is up
+    assert down.ray(np.array([16]), np.array([0]), 32, 32)[1][0, 1] > 0
+
+
+def test_pool_tiles_cover_the_grout_fraction():
+    """Box-filtered grout: the mean tile share of a 2 x 1 m surface is exactly
+    (1 - GROUT_M / TILE_M)^2 (whole tiles), at a resolution that splits grout lines."""
+    albedo = pool_tiles(2.0, 1.0, 100)
+    share = (albedo[..., 0] - GROUT_ALBEDO[0]) / (TILE_ALBEDO[0] - GROUT_ALBEDO[0])
+    assert albedo.shape == (100, 200, 3)
+    assert share.mean() == pytest.approx((1 - GROUT_M / TILE_M) ** 2, rel=1e-5)
+
+
+def regenerate() -> None:
+    """Render the golden picture again and store it."""
+    gl = create_context()
+    with tempfile.TemporaryDirectory() as tmp:
+        pool = make_test_pool(gl, Path(tmp), 0.008, rgb=True, frames=4)
+        manifest = render_pool(gl, pool, Path(tmp) / "render", PoolRenderOptions(
+            size=(96, 54), frames=[GOLDEN_FRAME], video=False))
+        picture = frame_picture(Path(tmp) / "render", manifest)
+        exr.write_exr(GOLDEN_PATH, {"Y": golden_plane(picture)})
+    print(GOLDEN_PATH, math.fsum(picture.ravel()))
+
+
+if __name__ == "__main__":
+    regenerate()
