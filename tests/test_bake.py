@@ -237,7 +237,10 @@ def test_ctrl_c_on_the_cli_leaves_no_partial_file(tmp_path):
     out = tmp_path / "b"
     args = [sys.executable, "-m", "caustics", "bake", "--out", str(out), *SMALL_CLI,
             "--frames", "64"]
-    proc = subprocess.Popen(args, stderr=subprocess.PIPE, text=True)
+    # Ctrl-C reaches the child even when this run ignores it (a background job of a
+    # non-interactive shell starts with SIGINT ignored, and children inherit that).
+    proc = subprocess.Popen(args, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     maps = staging_path(out) / "maps"
     deadline = time.monotonic() + 60
     while len(list(maps.glob("*.exr"))) < 3 and time.monotonic() < deadline:

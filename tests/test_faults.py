@@ -49,7 +49,9 @@ def _leftovers(root: Path) -> list[str]:
 def _kill_after(args: list[str], delay: float, sig: int = signal.SIGKILL
                 ) -> subprocess.CompletedProcess | None:
     """Run ``args``, send ``sig`` after ``delay`` seconds; None if it finished first."""
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # SIGINT reaches the child even when this run ignores it (see test_bake's Ctrl-C test)
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         out, err = proc.communicate(timeout=delay)
         return subprocess.CompletedProcess(args, proc.returncode, out, err)
