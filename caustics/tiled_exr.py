@@ -24,14 +24,23 @@ import os
 import tempfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
-import OpenImageIO as oiio
 
 from .errors import RunFailure
 
 TILE = 64     # pixels: the EXR tiles' side (OpenEXR's and maketx's default)
 BLOCK = 1024  # pixels: the side of the square blocks coarser levels are made in
+
+
+def _oiio() -> ModuleType:
+    """OpenImageIO, imported when a floor is first written or read, not at every
+    command's start, so an early Ctrl-C exits with one native library fewer loaded
+    (one such exit crashed with SIGSEGV in a test run; the cause is not pinned down)."""
+    import OpenImageIO
+
+    return OpenImageIO
 
 
 def level_sizes(width: int, height: int) -> list[tuple[int, int]]:
@@ -89,15 +98,16 @@ class TiledExrWriter:
         self.path, self.names = Path(path), tuple(channels)
         self.sizes = level_sizes(width, height)
         self.attributes, self.next = dict(attributes), None
-        self.out = oiio.ImageOutput.create("openexr")  # the temporary name has no .exr
+        self.oiio = _oiio()
+        self.out = self.oiio.ImageOutput.create("openexr")  # the temporary name has no .exr
         if self.out is None:
-            raise RunFailure(f"OpenImageIO cannot write {self.path}: {oiio.geterror()}")
+            raise RunFailure(f"OpenImageIO cannot write {self.path}: {self.oiio.geterror()}")
         self._open(0, "Create")
         self.next: _Scratch | None = self._scratch(1)
 
-    def _spec(self, level: int) -> oiio.ImageSpec:
+    def _spec(self, level: int) -> object:
         width, height = self.sizes[level]
-        spec = oiio.ImageSpec(width, height, len(self.names), "float")
+        spec = self.oiio.ImageSpec(width, height, len(self.names), "float")
         spec.channelnames = self.names
         spec.tile_width = spec.tile_height = TILE
         spec.attribute("compression", "zip")
@@ -178,6 +188,7 @@ def read_level(path: Path, level: int, rows: tuple[int, int] | None = None) -> n
     """MIP level ``level`` of a tiled EXR (float32, (rows, cols, C)); ``rows`` = (first,
     end) reads a band of it only (first a multiple of :data:`TILE`, end too or the
     level's height)."""
+    oiio = _oiio()
     image = oiio.ImageInput.open(str(path))
     if image is None:
         raise RunFailure(f"OpenImageIO cannot read {path}: {oiio.geterror()}")

@@ -33,7 +33,6 @@ from fractions import Fraction
 from pathlib import Path
 from types import TracebackType
 
-import imageio_ffmpeg
 import numpy as np
 from PIL import Image
 
@@ -82,10 +81,18 @@ def write_gif(path: Path, frames: list[Image.Image], fps: float) -> Path:
     return path
 
 
+def _ffmpeg() -> str:
+    """imageio-ffmpeg's bundled ffmpeg, imported when a video is first made: not at
+    every command's start."""
+    import imageio_ffmpeg
+
+    return imageio_ffmpeg.get_ffmpeg_exe()
+
+
 def _ffmpeg_command(path: Path, fps: Fraction, size: tuple[int, int]) -> list[str]:
     width, height = size
     return [
-        imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-loglevel", "error", "-y",
+        _ffmpeg(), "-hide_banner", "-loglevel", "error", "-y",
         "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{width}x{height}", "-r", str(fps),
         "-i", "pipe:0", "-an",
         "-vf", "scale=out_color_matrix=bt709:out_range=tv,format=yuv420p",
@@ -191,6 +198,8 @@ def read_mp4(path: Path) -> tuple[np.ndarray, float]:
     frame rate (frames per second, as ffmpeg reports it: two decimals)."""
     if not Path(path).is_file():
         raise CausticsError(f"video {path} not found: check the path")
+    import imageio_ffmpeg  # only the tests read videos back
+
     reader = imageio_ffmpeg.read_frames(str(path))
     meta = next(reader)
     width, height = meta["size"]
