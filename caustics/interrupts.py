@@ -1,4 +1,5 @@
-"""Ctrl-C and SIGTERM held back while native libraries start (imports, GL contexts).
+"""Ctrl-C and SIGTERM held back while native libraries start (imports, GL contexts,
+shader programs).
 
 An interrupt that lands inside a C extension's initialisation can leave it half
 made, and the interpreter may then crash on exit instead of reporting it.

@@ -15,6 +15,7 @@ from pathlib import Path
 import moderngl
 
 from .errors import CausticsError
+from .interrupts import deferred
 
 _HERE = Path(__file__).resolve().parent
 # Installed: caustics/glsl; source checkout: <repo>/glsl next to caustics/.
@@ -56,9 +57,12 @@ def program(ctx: moderngl.Context, vert: str, frag: str | None, geom: str | None
     """
     stages = (("vertex_shader", vert), ("geometry_shader", geom), ("fragment_shader", frag))
     files = {stage: name for stage, name in stages if name}
+    sources = {stage: _defined(source(name), defines or {}) for stage, name in files.items()}
     try:
-        prog = ctx.program(**{stage: _defined(source(name), defines or {})
-                              for stage, name in files.items()}, **kwargs)
+        # moderngl builds the program's Python objects without checking for errors: a
+        # Ctrl-C landing in there crashed the interpreter (SIGSEGV), so it waits.
+        with deferred():
+            prog = ctx.program(**sources, **kwargs)
     except moderngl.Error as err:
         raise CausticsError(f"shader program {' + '.join(files.values())} failed to build: "
                             f"{_one_line(str(err), files)}") from err
