@@ -5,6 +5,7 @@ GPU machine) and falls back to OSMesa.  glcontext has no OSMesa backend, so that
 path creates a core-profile context with ``OSMesaCreateContextAttribs`` through
 ctypes and hands ``OSMesaGetProcAddress`` to moderngl as its function loader.
 The backend can also be chosen with the ``CAUSTICS_GL`` environment variable.
+:class:`GLObjects` releases what a GL stage made on its context, all together.
 """
 
 from __future__ import annotations
@@ -12,7 +13,9 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import os
+from contextlib import ExitStack
 from dataclasses import dataclass
+from typing import TypeVar
 
 import moderngl
 
@@ -31,6 +34,23 @@ _GL_UNSIGNED_BYTE = 0x1401
 
 # Keeps each OSMesa context and its 1x1 colour buffer alive as long as the process.
 _osmesa_keepalive: list[object] = []
+
+
+_Released = TypeVar("_Released")  # anything with .release(): a GL object or a holder
+
+
+class GLObjects(ExitStack):
+    """GL objects (and holders of them) released together, the last made first: by
+    :meth:`release`, or by the constructor that made them when it fails part-way."""
+
+    def keep(self, obj: _Released) -> _Released:
+        """``obj``, to be released with the others."""
+        self.callback(obj.release)
+        return obj
+
+    def release(self) -> None:
+        """Release everything kept (a second call releases nothing)."""
+        self.close()
 
 
 @dataclass

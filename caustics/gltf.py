@@ -94,11 +94,7 @@ def read_pool(folder: str | Path, frame: int) -> PoolFrame:
     if not folder.is_dir():
         raise CausticsError(f"pool folder {folder} not found: run caustics pool --out "
                             f"{folder} first, or point --pool at a pool folder")
-    doc = pool_format.read_pool_manifest(folder)
-    for key, option in (("walls", "--no-walls"), ("surface_vertices", "--no-surface")):
-        if doc.get(key) is None:
-            raise CausticsError(f"pool {folder} was made with {option}: make it again "
-                                f"without {option} to export it as glTF")
+    doc = pool_format.read_scene_pool(folder, "a glTF export")
     records = {r["frame"]: r for r in doc["files"]}
     if frame not in records:
         have = ", ".join(map(str, sorted(records)[:8])) + (", ..." if len(records) > 8 else "")

@@ -13,14 +13,13 @@ equal to the file.  :class:`TileLookup` runs it into an integer texture.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TypeVar
 
 import moderngl
 import numpy as np
 
 from . import shaders, tiling
 from .accumulate import Accumulator
-from .context import GL
+from .context import GL, GLObjects
 from .errors import CausticsError
 from .formats import tiles as tiles_format
 
@@ -119,7 +118,6 @@ class TileLookup:
         self.prog.release()
 
 
-_Owned = TypeVar("_Owned")  # a GL object (or holder of them) with .release()
 TABLE_WIDTH, TABLE_ROWS = 256, 20  # caustics_table's layout (glsl/caustics_mapping.glsl)
 MAX_REACH = 2                      # cells: CAUSTICS_MAX_REACH
 
@@ -243,36 +241,32 @@ class MappingPass:
 
     def __init__(self, gl: GL, lookup: np.ndarray, seed: int, size: tuple[int, int],
                  layers: int, loop_seconds: float, cached: bool = True) -> None:
-        self.ctx, self.cached = gl.ctx, cached
+        self.ctx = gl.ctx
         head = lookup[19, 0]
         self.variants, self.tile_px, self.channels = int(head[0]), int(head[1]), int(head[3])
-        self._objects: list = []
+        self._gl = GLObjects()
         try:
-            self.atlas = self._own(self.ctx.texture_array(
+            self.atlas = self._gl.keep(self.ctx.texture_array(
                 (*size, layers), 1 if self.channels == 1 else 3, dtype="f4"))
             self.atlas.filter = moderngl.NEAREST, moderngl.NEAREST
-            self.means = self._own(self.ctx.texture((self.variants, layers), 3, dtype="f4"))
-            self.table = self._own(self.ctx.texture((TABLE_WIDTH, TABLE_ROWS), 4, dtype="i4",
+            self.means = self._gl.keep(self.ctx.texture((self.variants, layers), 3, dtype="f4"))
+            self.table = self._gl.keep(self.ctx.texture((TABLE_WIDTH, TABLE_ROWS), 4, dtype="i4",
                                                     data=lookup.tobytes()))
             defines = {"CAUSTICS_VARIANT_CACHE": 1} if cached else {}
-            self.prog = self._own(shaders.program(self.ctx, "fullscreen.vert",
+            self.prog = self._gl.keep(shaders.program(self.ctx, "fullscreen.vert",
                                                   "mapping_floor.frag", defines=defines))
             shaders.set_uniforms(self.prog, {
                 "caustics_atlas": 0, "caustics_table": 1, "caustics_means": 2,
                 "caustics_frames": layers, "caustics_loop_seconds": float(loop_seconds),
                 # with the cache only the cache's pass descends the tiling
                 **({"caustics_variant_cache": 3} if cached else {"caustics_seed": seed})})
-            self.vao = self._own(self.ctx.vertex_array(self.prog, []))
-            self.cache = self._own(VariantCache(self.ctx, seed)) if cached else None
-            self._targets = self._own(Accumulator(self.ctx, "mapped floor",
+            self.vao = self._gl.keep(self.ctx.vertex_array(self.prog, []))
+            self.cache = self._gl.keep(VariantCache(self.ctx, seed)) if cached else None
+            self._targets = self._gl.keep(Accumulator(self.ctx, "mapped floor",
                                                   "draw a smaller window"))
         except BaseException:
             self.release()
             raise
-
-    def _own(self, obj: _Owned) -> _Owned:
-        self._objects.append(obj)
-        return obj
 
     def write_layer(self, layer: int, atlas: np.ndarray, means: np.ndarray) -> None:
         """Atlas frame ``layer`` (float32 (height, width[, 3])) and its variants' means
@@ -326,8 +320,7 @@ class MappingPass:
 
     def release(self) -> None:
         """Free the GL objects."""
-        while self._objects:
-            self._objects.pop().release()
+        self._gl.release()
 
 
 class FloorMapper(MappingPass):

@@ -32,7 +32,6 @@ import math
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TypeVar
 
 import moderngl
 import numpy as np
@@ -40,7 +39,7 @@ import numpy as np
 from . import formats, limits, optics, png, shaders, tiling
 from .bake_dir import Bake, check_frames
 from .camera import Camera
-from .context import GL
+from .context import GL, GLObjects
 from .errors import CausticsError
 from .export import water_spectra
 from .formats import render as render_format
@@ -57,7 +56,6 @@ LOOK_AHEAD = 15.0       # the default target on the water, in tile sides ahead (
 FOV_DEG = 40.0          # the default vertical field of view
 SKY_WHITE = 5.0        # the tone curve's white, in medians of the sky's radiance
 MIN_EYE_HEIGHT = 1e-3   # m: the camera must be above the still water
-_Released = TypeVar("_Released")  # a GL object with .release()
 
 
 @dataclass(frozen=True)
@@ -175,35 +173,30 @@ class OceanRenderer:
         self.ctx, self.size, self.cells = gl.ctx, size, np.asarray(cells, dtype=np.int32)
         self.tile_res, self.tile_size = tile_res, tile_size
         rows, columns = self.cells.shape
-        self._objects = ExitStack()
+        self._gl = GLObjects()
         try:
             self._build(variants, rows, columns)
         except BaseException:
-            self._objects.close()
+            self._gl.release()
             raise
-
-    def _keep(self, obj: _Released) -> _Released:
-        """``obj``, released with the renderer."""
-        self._objects.callback(obj.release)
-        return obj
 
     def _build(self, variants: int, rows: int, columns: int) -> None:
         n, ctx = self.tile_res, self.ctx
-        self.target = self._keep(SceneTarget(ctx, *self.size))
-        self.tiles = self._keep(shaders.program(ctx, "ocean.vert", "ocean.frag"))
-        self.far = self._keep(shaders.program(ctx, "fullscreen.vert", "ocean_far.frag"))
+        self.target = self._gl.keep(SceneTarget(ctx, *self.size))
+        self.tiles = self._gl.keep(shaders.program(ctx, "ocean.vert", "ocean.frag"))
+        self.far = self._gl.keep(shaders.program(ctx, "fullscreen.vert", "ocean_far.frag"))
         i, j = np.mgrid[0:n + 1, 0:n + 1]
-        self.vertices = self._keep(ctx.buffer(np.stack([j, i], -1).astype("i4").tobytes()))
-        self.indices = self._keep(ctx.buffer(grid_triangles(n, n).tobytes()))
-        self.water = self._keep(ctx.texture_array((n + 1, n + 1, variants), 4, dtype="f4"))
+        self.vertices = self._gl.keep(ctx.buffer(np.stack([j, i], -1).astype("i4").tobytes()))
+        self.indices = self._gl.keep(ctx.buffer(grid_triangles(n, n).tobytes()))
+        self.water = self._gl.keep(ctx.texture_array((n + 1, n + 1, variants), 4, dtype="f4"))
         self.water.filter = moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR
         self.water.repeat_x = self.water.repeat_y = False
-        self.cell_texture = self._keep(ctx.texture((columns, rows), 1, self.cells.tobytes(),
+        self.cell_texture = self._gl.keep(ctx.texture((columns, rows), 1, self.cells.tobytes(),
                                                    dtype="i4"))
         self.cell_texture.filter = moderngl.NEAREST, moderngl.NEAREST
-        self.tile_vao = self._keep(ctx.vertex_array(
+        self.tile_vao = self._gl.keep(ctx.vertex_array(
             self.tiles, [(self.vertices, "2i", "in_vertex")], self.indices))
-        self.far_vao = self._keep(ctx.vertex_array(self.far, []))
+        self.far_vao = self._gl.keep(ctx.vertex_array(self.far, []))
         size = self.tile_size
         shaders.set_uniforms(self.tiles, {
             "u_cells": 0, "u_water": 1, "u_tile_res": n, "u_tile_size": size,
@@ -251,7 +244,7 @@ class OceanRenderer:
 
     def release(self) -> None:
         """Free the GL objects."""
-        self._objects.close()
+        self._gl.release()
 
 
 def sea_uniforms(options: OceanOptions, ior: float) -> dict[str, object]:

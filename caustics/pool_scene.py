@@ -17,6 +17,7 @@ import moderngl
 import numpy as np
 
 from .camera import Camera
+from .context import GLObjects
 from .refraction import grid_triangles
 from .scene import SceneTarget
 from .shaders import program, set_uniforms
@@ -121,34 +122,30 @@ class PoolRenderer:
     def __init__(self, ctx: moderngl.Context, geometry: PoolGeometry, albedo: np.ndarray,
                  size: tuple[int, int]) -> None:
         self.ctx, self.geometry, self.size = ctx, geometry, size
-        self._objects: list = []
+        self._gl = GLObjects()
         try:
             self._build(albedo)
         except BaseException:
             self.release()
             raise
 
-    def _keep(self, obj: object) -> object:
-        self._objects.append(obj)
-        return obj
-
     def _build(self, albedo: np.ndarray) -> None:
         ctx, g = self.ctx, self.geometry
         width, height = self.size
-        self.target = self._keep(SceneTarget(ctx, width * SUPERSAMPLE, height * SUPERSAMPLE))
-        self.sky = self._keep(program(ctx, "fullscreen.vert", "sky_background.frag"))
-        self.dry = self._keep(program(ctx, "scene_dry.vert", "scene_dry.frag"))
-        self.water = self._keep(program(ctx, "pool_water.vert", "pool_water.frag"))
-        self.sky_vao = self._keep(ctx.vertex_array(self.sky, []))
-        dry = self._keep(ctx.buffer(dry_surfaces(g).tobytes()))
-        self.dry_vao = self._keep(ctx.vertex_array(
+        self.target = self._gl.keep(SceneTarget(ctx, width * SUPERSAMPLE, height * SUPERSAMPLE))
+        self.sky = self._gl.keep(program(ctx, "fullscreen.vert", "sky_background.frag"))
+        self.dry = self._gl.keep(program(ctx, "scene_dry.vert", "scene_dry.frag"))
+        self.water = self._gl.keep(program(ctx, "pool_water.vert", "pool_water.frag"))
+        self.sky_vao = self._gl.keep(ctx.vertex_array(self.sky, []))
+        dry = self._gl.keep(ctx.buffer(dry_surfaces(g).tobytes()))
+        self.dry_vao = self._gl.keep(ctx.vertex_array(
             self.dry, [(dry, "3f 3f 3f", "in_position", "in_normal", "in_albedo")]))
         self.mesh_step = mesh_step(g.vertices)
         columns, rows = ((n - 1) // self.mesh_step for n in g.vertices)   # mesh cells
-        indices = self._keep(ctx.buffer(grid_triangles(rows, columns).tobytes()))
-        self.water_vao = self._keep(ctx.vertex_array(self.water, [], index_buffer=indices,
+        indices = self._gl.keep(ctx.buffer(grid_triangles(rows, columns).tobytes()))
+        self.water_vao = self._gl.keep(ctx.vertex_array(self.water, [], index_buffer=indices,
                                                      index_element_size=4))
-        self.albedo = self._keep(ctx.texture(albedo.shape[1::-1], 3,
+        self.albedo = self._gl.keep(ctx.texture(albedo.shape[1::-1], 3,
                                              np.ascontiguousarray(albedo, "f4").tobytes(),
                                              dtype="f4"))
         self.albedo.build_mipmaps()
@@ -174,7 +171,7 @@ class PoolRenderer:
         data = np.ascontiguousarray(image, dtype="f4")
         components = 1 if data.ndim == 2 else data.shape[2]
         if name not in self._textures:
-            tex = self._keep(self.ctx.texture(data.shape[1::-1], components, dtype="f4"))
+            tex = self._gl.keep(self.ctx.texture(data.shape[1::-1], components, dtype="f4"))
             tex.filter = (moderngl.LINEAR, moderngl.LINEAR) if smooth else \
                 (moderngl.NEAREST, moderngl.NEAREST)
             tex.repeat_x = tex.repeat_y = False
@@ -220,6 +217,4 @@ class PoolRenderer:
 
     def release(self) -> None:
         """Free every GL object."""
-        for obj in reversed(self._objects):
-            obj.release()
-        self._objects.clear()
+        self._gl.release()

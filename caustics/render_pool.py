@@ -99,11 +99,7 @@ class Pool:
 def read_pool(pool_dir: str | Path) -> Pool:
     """The pool at ``pool_dir``, checked to have what a render needs (walls, surface)."""
     path = Path(pool_dir)
-    manifest = pool_format.read_pool_manifest(path)
-    for key, option in (("walls", "--no-walls"), ("surface_vertices", "--no-surface")):
-        if manifest.get(key) is None:
-            raise CausticsError(f"pool {path} was made with {option}, but a render needs "
-                                f"its {key.split('_')[0]}: make it again without {option}")
+    manifest = pool_format.read_scene_pool(path, "a render")
     try:
         params = BakeParams.from_dict(manifest["bake"]["params"])
         geometry = _geometry(manifest, params)

@@ -52,6 +52,12 @@ def level_sizes(width: int, height: int) -> list[tuple[int, int]]:
     return sizes
 
 
+def fitting_level(width: int, height: int, max_side: int) -> int:
+    """The first MIP level of a ``width`` x ``height`` image at most ``max_side`` a side."""
+    return next(k for k, size in enumerate(level_sizes(width, height))
+                if max(size) <= max_side)
+
+
 def downsample(image: np.ndarray) -> np.ndarray:
     """The next level of a block with even sides (or a side of 1): 2 x 2 means."""
     h, w = image.shape[:2]

@@ -175,6 +175,14 @@ void caustics_fill_block(ivec2 cell, int reach) {
                                                                      caustics_seed);
 }
 
+// What caustics_variant needs around ``cell``: the tiles within reach + 1, unless
+// the cache gives the variants.
+void caustics_begin(ivec2 cell, int reach) {
+#ifndef CAUSTICS_VARIANT_CACHE
+    caustics_fill_block(cell, reach);
+#endif
+}
+
 bool caustics_lit(ivec2 from) {
     return from.x >= caustics_cells.x && from.x < caustics_cells.z
         && from.y >= caustics_cells.y && from.y < caustics_cells.w;
@@ -188,9 +196,7 @@ bool caustics_lit(ivec2 from) {
 vec3 caustics_irradiance(ivec2 cell, vec2 frac, float time) {
     ivec4 head = texelFetch(caustics_table, ivec2(0, 19), 0);
     int tile_px = head.y, reach = head.z;
-#ifndef CAUSTICS_VARIANT_CACHE
-    caustics_fill_block(cell, reach);
-#endif
+    caustics_begin(cell, reach);
     float later;
     ivec3 frames = caustics_frames_at(time, later);
     ivec2 pixel = clamp(ivec2(floor(frac * float(tile_px))), ivec2(0), ivec2(tile_px - 1));
@@ -229,9 +235,7 @@ vec3 caustics_irradiance(ivec2 cell, vec2 frac, float time) {
 vec3 caustics_irradiance_filtered(ivec2 cell, vec2 frac, float time, vec2 dx, vec2 dy) {
     ivec4 head = texelFetch(caustics_table, ivec2(0, 19), 0);
     int tile_px = head.y, reach = head.z;
-#ifndef CAUSTICS_VARIANT_CACHE
-    caustics_fill_block(cell, reach);
-#endif
+    caustics_begin(cell, reach);
     float later;
     ivec3 frames = caustics_frames_at(time, later);
     float lod = log2(max(max(length(dx), length(dy)), 1e-6));

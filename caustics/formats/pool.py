@@ -31,6 +31,7 @@ from PIL import Image
 
 from .. import exr, png, tiled_exr, video
 from ..atomic import atomic_path
+from ..errors import CausticsError
 from . import POOL, read_manifest, surface, write_manifest
 
 PREVIEW = "floor_preview.gif"
@@ -106,8 +107,7 @@ _BAND_ROWS = 4 * tiled_exr.TILE
 
 def png_level(size: tuple[int, int]) -> int:
     """The MIP level of a floor of ``size`` (columns, rows) that its PNG shows."""
-    sizes = tiled_exr.level_sizes(*size)
-    return next(k for k, s in enumerate(sizes) if max(s) <= PNG_MAX_SIDE)
+    return tiled_exr.fitting_level(*size, PNG_MAX_SIDE)
 
 
 def read_bands(path: Path, level: int, height: int) -> Iterator[np.ndarray]:
@@ -177,8 +177,7 @@ def preview_frame(floor: np.ndarray, exposure: float) -> Image.Image:
 def preview_level(size: tuple[int, int]) -> int:
     """The MIP level of a floor of ``size`` (columns, rows) the preview is made from:
     the first at most twice PREVIEW_MAX_SIDE (read whole, then box-downscaled)."""
-    sizes = tiled_exr.level_sizes(*size)
-    return next(k for k, s in enumerate(sizes) if max(s) <= 2 * PREVIEW_MAX_SIDE)
+    return tiled_exr.fitting_level(*size, 2 * PREVIEW_MAX_SIDE)
 
 
 def write_preview(folder: Path, frames: list[Image.Image], fps: float) -> str:
@@ -202,6 +201,18 @@ def read_pool_manifest(folder: Path) -> dict:
     return read_manifest(folder, POOL, REDO_POOL)
 
 
+def read_scene_pool(folder: Path, use: str) -> dict:
+    """The manifest of a finished pool folder that has the walls and the water
+    surface a scene needs; ``use`` names the scene in the error ("a render")."""
+    manifest = read_pool_manifest(folder)
+    for key, option, what in (("walls", "--no-walls", "walls"),
+                              ("surface_vertices", "--no-surface", "water surface")):
+        if manifest.get(key) is None:
+            raise CausticsError(f"pool {folder} was made with {option}: make it again "
+                                f"without {option} ({use} needs its {what})")
+    return manifest
+
+
 def _read_planes(path: Path, channels: tuple[str, ...]) -> np.ndarray:
     """An EXR's ``channels`` stacked as float32 (rows, cols, len(channels))."""
     planes, _ = exr.read_exr(path, expect=channels)
@@ -216,8 +227,7 @@ def read_floor(folder: Path, record: dict, channels: tuple[str, ...],
     path = folder / record["floor_exr"]
     if max_side is not None:
         (width, height), _ = exr.read_header(path)
-        level = next(k for k, size in enumerate(tiled_exr.level_sizes(width, height))
-                     if max(size) <= max_side)
+        level = tiled_exr.fitting_level(width, height, max_side)
         if level > 0:
             return tiled_exr.read_level(path, level)
     return _read_planes(path, channels)
