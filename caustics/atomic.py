@@ -26,7 +26,7 @@ import json
 import os
 import shutil
 import stat
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
 
@@ -236,10 +236,19 @@ def _switch(staging: Path, folder: Path) -> None:
     _fsync(folder.parent)
 
 
-def _recover(folder: Path) -> None:
+def _check_owned(path: Path, owned: Callable[[Path], bool]) -> None:
+    """CausticsError unless ``path`` (a hidden folder beside the output, about to be
+    reused or removed) is missing or ``owned``: a user's folder is never removed."""
+    if path.exists() and not (path.is_dir() and owned(path)):
+        raise CausticsError(f"{path} is in the way and caustics did not write it: move it "
+                            "away, or choose another --out")
+
+
+def _recover(folder: Path, owned: Callable[[Path], bool]) -> None:
     """Undo what a run killed inside the two-rename fallback of :func:`_switch` left."""
     old = _old_path(folder)
     if old.is_dir():
+        _check_owned(old, owned)
         if folder.exists():
             shutil.rmtree(old)
         else:
@@ -255,13 +264,16 @@ def sweep_temporaries(folder: Path) -> None:
 
 
 @contextmanager
-def atomic_folder(folder: str | os.PathLike[str], resume: bool = False) -> Iterator[Path]:
+def atomic_folder(folder: str | os.PathLike[str], resume: bool = False,
+                  owned: Callable[[Path], bool] = lambda path: False) -> Iterator[Path]:
     """Yield a staging folder to fill; on success it replaces ``folder`` as a whole.
 
     ``resume`` keeps what an interrupted run left in the staging folder (and the
     staging folder itself if this run fails too), for work that can continue;
     otherwise the staging folder starts empty and is removed on failure.  A
-    symbolic link to a folder is followed.  OSErrors become CausticsError.
+    leftover staging or old folder is reused or removed only when ``owned`` says
+    this kind of run wrote it (by default never).  A symbolic link to a folder is
+    followed.  OSErrors become CausticsError.
     """
     target = _real_target(Path(folder))
     check_not_file(target)  # the switch would otherwise swap a file for the folder
@@ -269,7 +281,9 @@ def atomic_folder(folder: str | os.PathLike[str], resume: bool = False) -> Itera
     with folder_lock(target):
         staging = staging_path(target)
         try:
-            _recover(target)
+            _recover(target, owned)
+            _check_owned(target, owned)  # again under the lock: it may have changed
+            _check_owned(staging, owned)
             if staging.exists() and not resume:
                 shutil.rmtree(staging)
             ensure_dir(staging)

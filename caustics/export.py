@@ -190,10 +190,11 @@ def _write_frame(out: Path, bake: Bake, frame: int, plan: _Plan) -> dict:
 def _check_out(bake: Bake, out: str | Path) -> Path:
     """``out`` as a Path, unless it is the bake folder or holds it (the export replaces
     its folder whole), or a folder of another kind."""
-    if bake.path.resolve().is_relative_to(Path(out).resolve()):
+    out = formats.check_kind(out, formats.TILES)
+    if bake.path.resolve().is_relative_to(out.resolve()):
         raise CausticsError(f"--out {out} is the bake folder or holds it, and the export "
                             "replaces its folder whole: choose another --out")
-    return formats.check_kind(out, formats.TILES)
+    return out
 
 
 def export_tiles(bake: Bake, out: str | Path, frames: list[int] | None = None,

@@ -248,9 +248,9 @@ def export_gltf(pool_dir: str | Path, out: str | Path, frame: int = 0,
     whole, manifest last.  Returns the manifest."""
     pool = read_pool(pool_dir, frame)
     image = load_albedo(albedo) if albedo is not None else None
-    if Path(out).resolve() == pool.folder.resolve():
+    out = formats.check_kind(out, formats.GLTF)
+    if out.resolve() == pool.folder.resolve():
         raise CausticsError(f"--out {out} is the pool folder: choose another --out")
-    formats.check_kind(out, formats.GLTF)
     meshes = scene_meshes(pool, image)
     if progress:
         progress(1, 2, "export gltf")

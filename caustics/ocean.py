@@ -277,10 +277,10 @@ def render_ocean(gl: GL, bake: Bake, out: str | Path, options: OceanOptions = Oc
                           else list(options.frames), bake.frames)
     if options.video:
         render_format.check_video_size(*options.size)
-    if bake.path.resolve().is_relative_to(Path(out).resolve()):
+    out = formats.check_kind(out, formats.RENDER)
+    if bake.path.resolve().is_relative_to(out.resolve()):
         raise CausticsError(f"--out {out} is the bake folder or holds it, and a render "
                             "replaces its folder whole: choose another --out")
-    formats.check_kind(out, formats.RENDER)
     limits.check_memory(f"an ocean of {options.size[0]}x{options.size[1]} pixels",
                         memory_estimate(bake, options), "use a smaller --size, or a bake "
                         "with a lower --tile-res")

@@ -278,9 +278,9 @@ def make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions = PoolOp
                           else list(options.frames), bake.frames)
     if not options.direct:
         check_maps(bake, tuple(int(t) for t in np.unique(cells)), frames)
-    if Path(out).resolve() == bake.path.resolve():
+    out = formats.check_kind(out, formats.POOL)
+    if out.resolve() == bake.path.resolve():
         raise CausticsError(f"--out {out} is the bake folder: choose another --out")
-    formats.check_kind(out, formats.POOL)
     water = (TiledSurface(bake.params.rendered_surface, cells, progress)
              if options.needs_water() else None)
     outputs = _outputs(options, bake, water)

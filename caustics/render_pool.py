@@ -205,10 +205,10 @@ def render_pool(gl: GL, pool_dir: str | Path, out: str | Path,
     camera = options.camera or preset_camera(pool.geometry, options.preset)
     check_camera(pool.geometry, camera)
     frames = _frames(pool, options.frames)
-    if pool.path.resolve().is_relative_to(Path(out).resolve()):
+    out = formats.check_kind(out, formats.RENDER)
+    if pool.path.resolve().is_relative_to(out.resolve()):
         raise CausticsError(f"--out {out} is the pool folder or holds it, and a render "
                             "replaces its folder whole: choose another --out")
-    formats.check_kind(out, formats.RENDER)
     albedo = pool_albedo(options, pool.geometry.size)
     fps = pool.manifest["loop_frames"] / pool.params.surface.water.loop_seconds
     if progress:  # everything is checked: the progress line starts

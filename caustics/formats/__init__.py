@@ -20,7 +20,9 @@ Nothing outside this package builds a file name or parses a manifest.
 
 from __future__ import annotations
 
+import errno
 import json
+import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -78,19 +80,67 @@ def folder_kind(folder: Path) -> str | None:
     return "unknown"
 
 
-def check_kind(folder: str | Path, kind: FolderKind) -> Path:
-    """``folder`` as a Path; CausticsError if it exists as a folder of another kind."""
+def _first_entry(folder: Path) -> str | None:
+    """The name of one entry of ``folder`` (the first in sorted order), None if empty."""
+    return min((p.name for p in folder.iterdir()), default=None)
+
+
+def _resolved_out(folder: str | Path) -> Path:
+    """``folder`` with a symbolic link resolved once; a dangling or looping link, or a
+    name too long to look up, is a CausticsError (never followed and created)."""
     out = Path(folder)
     try:
-        found = folder_kind(out) if out.is_dir() else None
-    except OSError as exc:  # a name too long to look up
+        if out.is_symlink():
+            try:
+                out.stat()
+            except FileNotFoundError:
+                raise CausticsError(f"--out {out} is a broken symbolic link (to "
+                                    f"{os.readlink(out)}): remove it or choose another "
+                                    "--out") from None
+            except OSError as exc:
+                if exc.errno != errno.ELOOP:
+                    raise
+                raise CausticsError(f"--out {out} is a symbolic link that loops: remove it "
+                                    "or choose another --out") from None
+            return Path(os.path.realpath(out))
+        out.is_dir()  # raises for a name too long to look up
+    except OSError as exc:
         raise os_error(exc, out) from exc
+    return out
+
+
+def owned_by(folder: Path, kind: FolderKind) -> bool:
+    """Whether caustics may replace or reuse ``folder`` for ``kind``: it is missing or
+    empty, or it declares ``kind`` (a folder of any other kind is someone else's)."""
+    if not folder.is_dir():
+        return not folder.exists()
+    return folder_kind(folder) == kind.name or _first_entry(folder) is None
+
+
+def check_kind(folder: str | Path, kind: FolderKind) -> Path:
+    """``folder`` (a symbolic link resolved) as the ``--out`` of a ``kind`` command.
+
+    CausticsError unless caustics may replace it whole: it must be missing, empty or
+    a ``kind`` folder.  A non-empty folder without a caustics marker is a user's and
+    is refused whatever ``--force`` says, as is a folder of another kind, a file, and
+    a broken or looping link.
+    """
+    out = _resolved_out(folder)
+    check_not_file(out)
+    try:
+        found = folder_kind(out) if out.is_dir() else None
+        entry = _first_entry(out) if found is None and out.is_dir() else None
+    except OSError as exc:
+        raise os_error(exc, out) from exc
+    if entry is not None:
+        raise CausticsError(f"{out} is not empty (it holds {entry}) and caustics did not "
+                            f"write it; caustics {kind.command} replaces its --out whole, "
+                            "so choose a new or empty folder")
     if found not in (None, kind.name):
         what = ("a manifest.json of no caustics kind" if found == "unknown"
                 else f"a {found} folder")
         raise CausticsError(f"{out} holds {what}, not a {kind.name}: choose another --out "
                             f"for caustics {kind.command}")
-    check_not_file(out)
     return out
 
 
@@ -101,12 +151,11 @@ def building(folder: str | Path, kind: FolderKind, resume: bool = False) -> Iter
     Yields the staging folder (marked with ``kind``) to write into; it becomes
     ``folder`` when the body succeeds (see :func:`caustics.atomic.atomic_folder`:
     locked, switched atomically, ``resume`` keeps an interrupted run's files).
+    ``folder`` must pass :func:`check_kind`, and the hidden folders beside it that
+    the switch reuses or removes must be this kind's too (:func:`owned_by`).
     """
     out = check_kind(folder, kind)
-    with atomic_folder(out, resume=resume) as staging:
-        if folder_kind(staging) not in (None, kind.name):  # someone else's leftovers
-            raise CausticsError(f"{staging} holds a {folder_kind(staging)} folder: remove "
-                                "it or choose another --out")
+    with atomic_folder(out, resume=resume, owned=lambda p: owned_by(p, kind)) as staging:
         write_json_atomic(staging / MARKER, {"kind": kind.name, "version": kind.version})
         yield staging
 

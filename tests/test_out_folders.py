@@ -1,0 +1,142 @@
+"""Nothing a user owns is ever deleted: every command that writes a folder replaces
+only a folder caustics wrote itself.
+
+A non-empty folder without a caustics marker, a broken or looping symbolic link, a
+user's folder that happens to sit where the hidden staging folder goes: each is
+refused with one line and exit 2, and every file in it stays byte for byte.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+from pathlib import Path
+
+import pytest
+
+from caustics.cli import main
+
+# A bake of about a second on CPU GL (17 tiles x 2 frames of 8 px), and its small pool.
+BAKE = ["--tile-res", "8", "--frames", "2", "--min-wavelength", "0.3", "--loop-seconds",
+        "0.5", "--quiet"]
+SURFACE = ["--tile-res", "8", "--frames", "2", "--min-wavelength", "0.3", "--loop-seconds",
+           "0.5", "--amplitude", "0.002", "--quiet"]
+
+
+def _cli(*args: str) -> tuple[object, str]:
+    """Exit status and stderr of the CLI run in this process."""
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = main([str(a) for a in args])
+    return code, err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory) -> dict[str, Path]:
+    """One small bake and one small pool of it (with walls and surface)."""
+    root = tmp_path_factory.mktemp("inputs")
+    assert _cli("bake", *BAKE, "--out", root / "bake")[0] == 0
+    assert _cli("pool", "--bake", root / "bake", "--size", "2x2", "--frames", "0",
+                "--quiet", "--out", root / "pool")[0] == 0
+    return {"bake": root / "bake", "pool": root / "pool"}
+
+
+def commands(inputs: dict[str, Path]) -> dict[str, list]:
+    """Every command that writes a folder, without its --out."""
+    return {
+        "bake": ["bake", *BAKE],
+        "surface": ["surface", *SURFACE],
+        "pool": ["pool", "--bake", inputs["bake"], "--size", "2x2", "--frames", "0",
+                 "--quiet"],
+        "render pool": ["render", "pool", "--pool", inputs["pool"], "--size", "32x18",
+                        "--frames", "0", "--no-video", "--quiet"],
+        "render ocean": ["render", "ocean", "--bake", inputs["bake"], "--size", "32x18",
+                         "--tiles", "2x2", "--frames", "0", "--no-video", "--quiet"],
+        "export tiles": ["export", "tiles", "--bake", inputs["bake"], "--quiet"],
+        "export gltf": ["export", "gltf", "--pool", inputs["pool"], "--quiet"],
+    }
+
+
+COMMANDS = list(commands({"bake": Path(), "pool": Path()}))
+
+
+def _snapshot(folder: Path) -> dict[Path, bytes]:
+    return {p.relative_to(folder): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+def _refused(args: list, *words: str) -> str:
+    code, err = _cli(*args)
+    lines = err.strip().splitlines()
+    assert code == 2, err
+    assert len(lines) == 1 and "Traceback" not in err, err
+    for word in words:
+        assert word in lines[0], (word, lines[0])
+    return lines[0]
+
+
+@pytest.mark.parametrize("command,force", [(c, False) for c in COMMANDS] + [("bake", True)])
+def test_a_users_folder_is_never_replaced(inputs, tmp_path, command, force):
+    """The reported loss: ``mkdir d; echo precious > d/notes.txt; caustics surface
+    --out d`` exited 0 with notes.txt gone.  Refused now, whatever --force says."""
+    mine = tmp_path / "d"
+    (mine / "sub").mkdir(parents=True)
+    (mine / "notes.txt").write_text("precious")
+    (mine / "sub" / "more.txt").write_text("also mine")
+    before = _snapshot(mine)
+    _refused([*commands(inputs)[command], "--out", mine, *(["--force"] if force else [])],
+             str(mine), "notes.txt", "did not write it")
+    assert _snapshot(mine) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d"], "nothing beside it either"
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_a_broken_link_is_refused_not_created(inputs, tmp_path, command):
+    link = tmp_path / "out"
+    link.symlink_to(tmp_path / "nowhere" / "deep" / "target")
+    _refused([*commands(inputs)[command], "--out", link], "broken symbolic link")
+    assert not (tmp_path / "nowhere").exists(), "its target's parents are not made"
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_a_looping_link_is_refused(inputs, tmp_path, command):
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    _refused([*commands(inputs)[command], "--out", tmp_path / "a"], "loops")
+
+
+def test_a_link_to_a_users_folder_is_refused(inputs, tmp_path):
+    mine = tmp_path / "home"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("precious")
+    (tmp_path / "out").symlink_to(mine)
+    _refused([*commands(inputs)["surface"], "--out", tmp_path / "out"], "thesis.tex")
+    assert (mine / "thesis.tex").read_text() == "precious"
+
+
+def test_a_link_to_a_caustics_folder_is_replaced_through_the_link(inputs, tmp_path):
+    target = tmp_path / "real"
+    assert _cli(*commands(inputs)["surface"], "--out", target)[0] == 0
+    (tmp_path / "out").symlink_to(target)
+    assert _cli(*commands(inputs)["surface"], "--out", tmp_path / "out")[0] == 0
+    assert (tmp_path / "out").is_symlink() and (target / "manifest.json").is_file()
+
+
+@pytest.mark.parametrize("hidden", [".out.partial", ".out.old"])
+def test_a_users_folder_where_the_staging_goes_is_kept(inputs, tmp_path, hidden):
+    mine = tmp_path / hidden
+    mine.mkdir()
+    (mine / "notes.txt").write_text("precious")
+    _refused([*commands(inputs)["surface"], "--out", tmp_path / "out"], hidden, "in the way")
+    assert (mine / "notes.txt").read_text() == "precious"
+
+
+@pytest.mark.parametrize("command", ["surface", "bake"])
+def test_an_empty_folder_and_a_folder_caustics_wrote_are_replaced(inputs, tmp_path, command):
+    out = tmp_path / "out"
+    out.mkdir()
+    args = [*commands(inputs)[command], "--out", out]
+    assert _cli(*args)[0] == 0
+    assert (out / "manifest.json").is_file()
+    assert _cli(*args, *(["--force"] if command == "bake" else []))[0] == 0
+    assert [n for n in os.listdir(tmp_path) if not n.endswith(".lock")] == ["out"]
