@@ -528,7 +528,7 @@ def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
         from .cluster import check_scheduler  # imports Dask, an optional extra
 
         check_scheduler(scheduler)
-    out = formats.check_kind(out, formats.BAKE)
+    out = formats.check_out(out, formats.BAKE)
     tiles = params.tiles if tiles is None else tuple(tiles)
     variants = variant_set(params.surface.corners)
     digest = params.digest()

@@ -187,16 +187,6 @@ def _write_frame(out: Path, bake: Bake, frame: int, plan: _Plan) -> dict:
     return {"frame": frame, "time_s": frame * loop / bake.frames, **names}
 
 
-def _check_out(bake: Bake, out: str | Path) -> Path:
-    """``out`` as a Path, unless it is the bake folder or holds it (the export replaces
-    its folder whole), or a folder of another kind."""
-    out = formats.check_kind(out, formats.TILES)
-    if bake.path.resolve().is_relative_to(out.resolve()):
-        raise CausticsError(f"--out {out} is the bake folder or holds it, and the export "
-                            "replaces its folder whole: choose another --out")
-    return out
-
-
 def export_tiles(bake: Bake, out: str | Path, frames: list[int] | None = None,
                  png_bits: int = 16, progress: ProgressFn | None = None) -> dict:
     """Write the tiles folder of ``bake`` for ``frames`` (None = all) into ``out``.
@@ -210,7 +200,7 @@ def export_tiles(bake: Bake, out: str | Path, frames: list[int] | None = None,
                           bake.frames)
     if png_bits not in (8, 16) or isinstance(png_bits, bool):
         raise CausticsError(f"PNG bits {png_bits!r} must be 8 or 16")
-    out = _check_out(bake, out)
+    out = formats.check_out(out, formats.TILES, bake.path)
     check_maps(bake, bake.params.tiles, list(range(bake.frames)))
     records = placements(bake)
     n = bake.params.surface.tile_res
@@ -222,7 +212,7 @@ def export_tiles(bake: Bake, out: str | Path, frames: list[int] | None = None,
                         "bake with a lower --map-res or --tile-res")
     scale = loop_peak(bake, progress)
     plan = _Plan(caustic, water, _spectra(bake, progress), scale, png_bits)
-    with formats.building(out, formats.TILES) as staging:
+    with formats.building(out, formats.TILES, (bake.path,)) as staging:
         entries = []
         for k, frame in enumerate(frames):
             entries.append(_write_frame(staging, bake, frame, plan))

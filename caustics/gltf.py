@@ -248,14 +248,12 @@ def export_gltf(pool_dir: str | Path, out: str | Path, frame: int = 0,
     whole, manifest last.  Returns the manifest."""
     pool = read_pool(pool_dir, frame)
     image = load_albedo(albedo) if albedo is not None else None
-    out = formats.check_kind(out, formats.GLTF)
-    if out.resolve() == pool.folder.resolve():
-        raise CausticsError(f"--out {out} is the pool folder: choose another --out")
+    out = formats.check_out(out, formats.GLTF, pool.folder)
     meshes = scene_meshes(pool, image)
     if progress:
         progress(1, 2, "export gltf")
     doc = gltf_format.document(meshes, scene_extras(pool))
-    with formats.building(out, formats.GLTF) as staging:
+    with formats.building(out, formats.GLTF, (pool.folder,)) as staging:
         manifest = {"pool": str(pool.folder.resolve()), "frame": frame, "time_s": pool.time_s,
                     "files": {"glb": gltf_format.write_glb(staging, doc)}, "axes": AXES,
                     "nodes": {m.name: {"vertices": len(m.positions),

@@ -277,10 +277,7 @@ def render_ocean(gl: GL, bake: Bake, out: str | Path, options: OceanOptions = Oc
                           else list(options.frames), bake.frames)
     if options.video:
         render_format.check_video_size(*options.size)
-    out = formats.check_kind(out, formats.RENDER)
-    if bake.path.resolve().is_relative_to(out.resolve()):
-        raise CausticsError(f"--out {out} is the bake folder or holds it, and a render "
-                            "replaces its folder whole: choose another --out")
+    out = formats.check_out(out, formats.RENDER, bake.path)
     limits.check_memory(f"an ocean of {options.size[0]}x{options.size[1]} pixels",
                         memory_estimate(bake, options), "use a smaller --size, or a bake "
                         "with a lower --tile-res")
@@ -292,7 +289,7 @@ def render_ocean(gl: GL, bake: Bake, out: str | Path, options: OceanOptions = Oc
         sea = OceanRenderer(gl, cells, surface.tile_res, surface.tile_size,
                             len(bake.params.tiles), options.size)
         gl_objects.callback(sea.release)
-        with formats.building(out, formats.RENDER) as staging:
+        with formats.building(out, formats.RENDER, (bake.path,)) as staging:
             fps = bake.frames / surface.water.loop_seconds
             body = _frames(sea, spectra, frames, camera, options, bake, staging, fps, progress)
             body.update(_manifest(bake, options, camera, cells, sea), frames=frames)

@@ -278,9 +278,7 @@ def make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions = PoolOp
                           else list(options.frames), bake.frames)
     if not options.direct:
         check_maps(bake, tuple(int(t) for t in np.unique(cells)), frames)
-    out = formats.check_kind(out, formats.POOL)
-    if out.resolve() == bake.path.resolve():
-        raise CausticsError(f"--out {out} is the bake folder: choose another --out")
+    out = formats.check_out(out, formats.POOL, bake.path)
     water = (TiledSurface(bake.params.rendered_surface, cells, progress)
              if options.needs_water() else None)
     outputs = _outputs(options, bake, water)
@@ -295,7 +293,7 @@ def make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions = PoolOp
             gl_objects.callback(sides.release)
         # Built beside ``out`` and switched in whole: a failed or killed run keeps the
         # old pool.
-        with formats.building(out, formats.POOL) as staging:
+        with formats.building(out, formats.POOL, (bake.path,)) as staging:
             records, gif, exposure, first = _frames(bake, cells, frames, options, staging,
                                                     (floor, sides), outputs, progress)
             gl_objects.close()

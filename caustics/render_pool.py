@@ -205,10 +205,7 @@ def render_pool(gl: GL, pool_dir: str | Path, out: str | Path,
     camera = options.camera or preset_camera(pool.geometry, options.preset)
     check_camera(pool.geometry, camera)
     frames = _frames(pool, options.frames)
-    out = formats.check_kind(out, formats.RENDER)
-    if pool.path.resolve().is_relative_to(out.resolve()):
-        raise CausticsError(f"--out {out} is the pool folder or holds it, and a render "
-                            "replaces its folder whole: choose another --out")
+    out = formats.check_out(out, formats.RENDER, pool.path)
     albedo = pool_albedo(options, pool.geometry.size)
     fps = pool.manifest["loop_frames"] / pool.params.surface.water.loop_seconds
     if progress:  # everything is checked: the progress line starts
@@ -216,7 +213,7 @@ def render_pool(gl: GL, pool_dir: str | Path, out: str | Path,
     with ExitStack() as gl_objects:
         renderer = PoolRenderer(gl.ctx, pool.geometry, albedo, options.size)
         gl_objects.callback(renderer.release)
-        with formats.building(out, formats.RENDER) as staging:
+        with formats.building(out, formats.RENDER, (pool.path,)) as staging:
             with (render_format.LoopVideo(staging, fps, options.size) if options.video
                   else nullcontext()) as video:
                 records = [_frame(renderer, pool, camera, frame, staging, video)

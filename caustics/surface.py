@@ -336,7 +336,7 @@ def export_surface(params: SurfaceParams, out_dir: str | Path,
     stays at one tile's spectra and one frame.  The folder format is
     :mod:`caustics.formats.surface`'s.
     """
-    formats.check_kind(out_dir, formats.SURFACE)
+    formats.check_out(out_dir, formats.SURFACE)
     synth = SurfaceSynthesizer(params.focused(focus_gain))
     count, frames, n = synth.partition.n_tiles, params.frames, params.tile_res
     rect = [0.0, 0.0, float(params.tile_size), float(params.tile_size)]

@@ -226,8 +226,8 @@ def _damage(folder: Path) -> None:
 
 
 @pytest.mark.parametrize("case,message", [
-    ("missing", "not found"), ("out is the bake", "holds a caustics-bake folder"),
-    ("out holds the bake", "caustics did not write it"), ("frames", "the bake has 4 frames"),
+    ("missing", "not found"), ("out is the bake", "is the input folder"),
+    ("out holds the bake", "holds the input folder"), ("frames", "the bake has 4 frames"),
     ("damaged", "is damaged")])
 def test_bad_input_is_one_line_and_writes_nothing(baked, tmp_path, capsys, case, message):
     source = tmp_path / "work" / "bake"

@@ -53,7 +53,7 @@ def test_an_interrupted_folder_is_recognised_by_its_marker(tmp_path):
 def test_a_foreign_manifest_is_refused(tmp_path):
     (tmp_path / "manifest.json").write_text(json.dumps({"name": "someone else's"}))
     with pytest.raises(CausticsError, match="a manifest.json of no caustics kind"):
-        formats.check_kind(tmp_path, formats.POOL)
+        formats.check_out(tmp_path, formats.POOL)
     assert json.loads((tmp_path / "manifest.json").read_text()) == {"name": "someone else's"}
     assert not (tmp_path / formats.MARKER).exists()
 

@@ -326,7 +326,7 @@ def test_the_manifest_says_what_is_inside(pools, exported):
     ("no-walls", "made with --no-walls: make it again without --no-walls"),
     ("no-surface", "made with --no-surface: make it again without --no-surface"),
     ("frame", "--frame 5 is not in pool"), ("albedo", "albedo image"),
-    ("out is the pool", "holds a caustics-pool folder")])
+    ("out is the pool", "is the input folder")])
 def test_bad_input_is_one_line_and_keeps_the_export(pools, exported, tmp_path, capsys, case,
                                                     message):
     """Exit 2, one line naming the problem, and an earlier export in --out untouched."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -140,3 +141,29 @@ def test_an_empty_folder_and_a_folder_caustics_wrote_are_replaced(inputs, tmp_pa
     assert (out / "manifest.json").is_file()
     assert _cli(*args, *(["--force"] if command == "bake" else []))[0] == 0
     assert [n for n in os.listdir(tmp_path) if not n.endswith(".lock")] == ["out"]
+
+
+READERS = {"pool": "bake", "render pool": "pool", "render ocean": "bake",
+           "export tiles": "bake", "export gltf": "pool"}
+
+
+@pytest.mark.parametrize("command", list(READERS))
+@pytest.mark.parametrize("where,relation", [("input", "is"), ("parent", "holds"),
+                                            ("inside", "is inside")])
+def test_out_is_never_the_input_its_parent_or_inside_it(inputs, tmp_path, command, where,
+                                                         relation):
+    """The reported loss: ``caustics pool --bake out/bake --out out`` deleted the bake,
+    and ``export gltf --pool o/pool --out o`` the pool.  One check for every command."""
+    source = tmp_path / "work" / READERS[command]
+    shutil.copytree(inputs[READERS[command]], source)
+    before = _snapshot(source.parent)
+    out = {"input": source, "parent": source.parent, "inside": source / "sub"}[where]
+    args = commands({**inputs, READERS[command]: source})[command]
+    _refused([*args, "--out", out], f"--out {out} {relation} the input folder {source}")
+    assert _snapshot(source.parent) == before, "the input is byte-identical"
+
+
+def test_an_input_named_through_a_link_is_recognised(inputs, tmp_path):
+    (tmp_path / "link").symlink_to(inputs["bake"].parent)
+    _refused([*commands(inputs)["pool"], "--out", tmp_path / "link" / "bake"],
+             "is the input folder")

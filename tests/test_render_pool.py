@@ -331,7 +331,7 @@ def test_bad_input_is_one_line_and_exit_2(flat_pool, stunted_pools, tmp_path, ca
 def test_out_may_not_hold_the_pool(flat_pool, capsys):
     assert cli.main(["render", "pool", "--pool", str(flat_pool), "--out",
                      str(flat_pool.parent)]) == 2
-    assert "caustics did not write it" in capsys.readouterr().err
+    assert "holds the input folder" in capsys.readouterr().err
 
 
 def test_render_ocean_is_wired_to_the_ocean(tmp_path, capsys):

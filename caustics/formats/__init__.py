@@ -4,7 +4,8 @@ Each output folder declares its kind twice: a marker file :data:`MARKER`,
 written before anything else (so a half-made folder is recognised too), and
 the ``kind`` and ``version`` fields of its ``manifest.json``, written last
 (so a manifest means "complete").  A command refuses to write into a folder
-of another kind (:func:`check_kind`) and builds its new folder beside the old
+of another kind, a user's folder, or one that is, holds or sits inside its
+input (:func:`check_out`) and builds its new folder beside the old
 one, switching it in whole when complete (:func:`building`).  Every manifest
 is read through
 :func:`read_manifest`, which checks kind and version with one clear error.
@@ -117,15 +118,33 @@ def owned_by(folder: Path, kind: FolderKind) -> bool:
     return folder_kind(folder) == kind.name or _first_entry(folder) is None
 
 
-def check_kind(folder: str | Path, kind: FolderKind) -> Path:
-    """``folder`` (a symbolic link resolved) as the ``--out`` of a ``kind`` command.
+def _check_apart(out: Path, kind: FolderKind, inputs: tuple[Path, ...]) -> None:
+    """CausticsError if ``out`` is, holds or sits inside one of the folders it is made
+    from: replacing it whole would delete the input, writing into it would change it."""
+    real_out = Path(os.path.realpath(out))
+    for given in inputs:
+        real_in = Path(os.path.realpath(given))
+        relation = ("is" if real_out == real_in else
+                    "holds" if real_in.is_relative_to(real_out) else
+                    "is inside" if real_out.is_relative_to(real_in) else None)
+        if relation is not None:
+            raise CausticsError(f"--out {out} {relation} the input folder {given}, and "
+                                f"caustics {kind.command} replaces its --out whole: choose "
+                                "an --out outside the input")
 
-    CausticsError unless caustics may replace it whole: it must be missing, empty or
-    a ``kind`` folder.  A non-empty folder without a caustics marker is a user's and
-    is refused whatever ``--force`` says, as is a folder of another kind, a file, and
-    a broken or looping link.
+
+def check_out(folder: str | Path, kind: FolderKind, *inputs: str | Path) -> Path:
+    """``folder`` (a symbolic link resolved) as the ``--out`` of a ``kind`` command made
+    from the folders ``inputs``: the one check every command that writes a folder makes.
+
+    CausticsError unless caustics may replace it whole: it must not be, hold or sit
+    inside an input, and it must be missing, empty or a ``kind`` folder.  A
+    non-empty folder without a caustics marker is a user's and is refused whatever
+    ``--force`` says, as is a folder of another kind, a file, and a broken or
+    looping link.
     """
     out = _resolved_out(folder)
+    _check_apart(out, kind, tuple(Path(p) for p in inputs))
     check_not_file(out)
     try:
         found = folder_kind(out) if out.is_dir() else None
@@ -145,16 +164,18 @@ def check_kind(folder: str | Path, kind: FolderKind) -> Path:
 
 
 @contextmanager
-def building(folder: str | Path, kind: FolderKind, resume: bool = False) -> Iterator[Path]:
-    """Build a new ``kind`` folder at ``folder``, replacing what is there as a whole.
+def building(folder: str | Path, kind: FolderKind, inputs: tuple[str | Path, ...] = (),
+             resume: bool = False) -> Iterator[Path]:
+    """Build a new ``kind`` folder at ``folder`` from the folders ``inputs``, replacing
+    what is there as a whole.
 
     Yields the staging folder (marked with ``kind``) to write into; it becomes
     ``folder`` when the body succeeds (see :func:`caustics.atomic.atomic_folder`:
     locked, switched atomically, ``resume`` keeps an interrupted run's files).
-    ``folder`` must pass :func:`check_kind`, and the hidden folders beside it that
+    ``folder`` must pass :func:`check_out`, and the hidden folders beside it that
     the switch reuses or removes must be this kind's too (:func:`owned_by`).
     """
-    out = check_kind(folder, kind)
+    out = check_out(folder, kind, *inputs)
     with atomic_folder(out, resume=resume, owned=lambda p: owned_by(p, kind)) as staging:
         write_json_atomic(staging / MARKER, {"kind": kind.name, "version": kind.version})
         yield staging
