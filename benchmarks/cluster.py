@@ -3,7 +3,7 @@
     .venv/bin/python -m benchmarks.cluster [--runs N]
 
 1. Whole bakes with ``writers=0`` (each map encoded and fsynced before the next
-   one renders) and ``writers=1`` (:mod:`caustics.writer`).
+   one renders) and ``writers=1`` (:mod:`caustics.bake.writer`).
 2. Per-task overhead on a 2-worker LocalCluster (separate processes, one thread
    each, like ``dask worker --nthreads 1``): every task submitted alone and
    waited for, minus the same render in this process (warm, both); medians
@@ -25,10 +25,12 @@ from pathlib import Path
 
 import distributed
 
-from caustics.bake import BakeParams, MapMaker, bake
-from caustics.cluster import render_maps
-from caustics.context import GL, create_context
-from caustics.surface import SurfaceParams
+from caustics.bake.cluster import render_maps
+from caustics.bake.maps import MapMaker
+from caustics.bake.run import bake
+from caustics.gl.context import GL, create_context
+from caustics.model.params import BakeParams
+from caustics.water.surface import SurfaceParams
 
 from .run import median_time
 

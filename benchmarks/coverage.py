@@ -2,7 +2,7 @@
 
 * :class:`PulledRenderer`: the bake's map with the geometry shader replaced by
   vertex pulling: refract.vert's outputs captured by transform feedback, then
-  an instanced draw of 4-vertex strips (``glsl/refract_pull.vert``) whose
+  an instanced draw of 4-vertex strips (``benchmarks/glsl/refract_pull.vert``) whose
   corners fetch their triangle's three vertices, and the same refract.frag.
 * :func:`pixel_boxes`: the boxes of the coverage floor (``benchmarks.run.BoxFloor``),
   which draws them as plain quads with the raster floor's trivial shaders.
@@ -10,17 +10,23 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import moderngl
 import numpy as np
 
-from caustics import optics, shaders
-from caustics.bake import BakeParams
-from caustics.context import GL
-from caustics.refraction import CausticRenderer, MapGrid, Optics, grid_triangles
-from caustics.surface import vertex_xy
-from caustics.water import FieldSpectrum
+from caustics.gl import shaders
+from caustics.gl.context import GL
+from caustics.light import optics
+from caustics.light.optics import Optics
+from caustics.model.params import BakeParams
+from caustics.transport.refraction import CausticRenderer, MapGrid, grid_triangles
+from caustics.water.kernel import FieldSpectrum
+from caustics.water.surface import vertex_xy
 
 RAYS = ["v_base", "v_shift", "v_weight", "v_height"]  # 6 floats per vertex, captured
+
+GLSL = Path(__file__).resolve().parent / "glsl"  # the benchmarks' own shaders
 
 
 def _own(prog: moderngl.Program, uniforms: dict[str, object]) -> dict[str, object]:
@@ -34,7 +40,7 @@ class RayCapture:
 
     def __init__(self, renderer: CausticRenderer) -> None:
         ctx, rows, cols = renderer.ctx, renderer.rows, renderer.cols
-        self.prog = shaders.program(ctx, "refract.vert", None, varyings=RAYS)
+        self.prog = shaders.program(ctx, "transport/refract.vert", None, varyings=RAYS)
         self.vao = ctx.vertex_array(
             self.prog, [(renderer.cells, "2f", "in_cell"), (renderer.surface, "3f", "in_surface")])
         self.rays = ctx.buffer(reserve=(rows + 1) * (cols + 1) * 24)
@@ -65,7 +71,8 @@ class PulledRenderer(CausticRenderer):
         super().__init__(gl, rows, cols)
         self.instanced = instanced
         self.rays = RayCapture(self)
-        self.quad_prog = shaders.program(self.ctx, "refract_pull.vert", "refract.frag")
+        self.quad_prog = shaders.program(self.ctx, GLSL / "refract_pull.vert",
+                                         "transport/refract.frag")
         self.quad_index = self.ctx.buffer(quad_indices(2 * self.rows * self.cols).tobytes())
         self.quad_vao = (self.ctx.vertex_array(self.quad_prog, []) if instanced else
                          self.ctx.vertex_array(self.quad_prog, [], index_buffer=self.quad_index,

@@ -36,10 +36,10 @@ def run_child(command: list[str]) -> tuple[float, float]:
 
 def small_export(root: Path) -> Path:
     """tests.test_pool's small bake (73 star variants, 4 frames) exported under ``root``."""
-    from caustics.bake import bake
-    from caustics.bake_dir import load_bake
-    from caustics.context import create_context
-    from caustics.export import export_tiles
+    from caustics.bake.run import bake
+    from caustics.exports.tiles import export_tiles
+    from caustics.formats.bake import load_bake
+    from caustics.gl.context import create_context
     from tests.test_pool import small_params
 
     bake(create_context(), small_params(frames=4), root / "bake")

@@ -28,8 +28,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sides", default=",".join(map(str, SIDES)),
                         help="pool sides in tiles, comma-separated")
     sides = [int(s) for s in parser.parse_args(argv).sides.split(",")]
-    from caustics.bake import bake
-    from caustics.context import create_context
+    from caustics.bake.run import bake
+    from caustics.gl.context import create_context
     from tests.test_pool import small_params
 
     with tempfile.TemporaryDirectory() as tmp:

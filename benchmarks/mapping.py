@@ -5,9 +5,9 @@
 A small bake (32 px tiles, 73 variants, 4 frames) is exported, then one frame of
 a 64 x 40-tile floor (2048 x 1280 pixels, the default pool's pixel count) is
 made by the mapping library's ``caustics_irradiance``: as the pool does it
-(:class:`caustics.floor.MappedFloor`: the frame's maps read and packed into an
+(:class:`caustics.pool.floor.MappedFloor`: the frame's maps read and packed into an
 atlas, every cell's variant given by the host), and from the export
-(:class:`caustics.mapping.FloorMapper`) with the variant cache filled on the GPU,
+(:class:`caustics.mapping.lookup.FloorMapper`) with the variant cache filled on the GPU,
 without it (every pixel descends the tiling for the 49 cells around it), and
 filtered.  Also ``caustics_tile`` over 1000 x 1000 cells.  Medians of ``runs``.
 """
@@ -18,13 +18,13 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from caustics.bake import bake
-from caustics.bake_dir import load_bake
-from caustics.context import create_context
-from caustics.export import export_tiles
-from caustics.floor import MappedFloor
-from caustics.mapping import FloorMapper, TileLookup
-from caustics.pool import PoolOptions, lay_cells
+from caustics.bake.run import bake
+from caustics.exports.tiles import export_tiles
+from caustics.formats.bake import load_bake
+from caustics.gl.context import create_context
+from caustics.mapping.lookup import FloorMapper, TileLookup
+from caustics.pool.floor import MappedFloor
+from caustics.pool.make import PoolOptions, lay_cells
 from tests.test_pool import small_params
 
 from .run import median_time

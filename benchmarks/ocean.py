@@ -22,12 +22,13 @@ import time
 from pathlib import Path
 
 from benchmarks.peak import peak_rss_mib
-from caustics.bake import BakeParams, bake
-from caustics.bake_dir import load_bake
-from caustics.context import create_context
-from caustics.ocean import OceanOptions, render_ocean
-from caustics.surface import SurfaceParams
-from caustics.water import WaterParams
+from caustics.bake.run import bake
+from caustics.formats.bake import load_bake
+from caustics.gl.context import create_context
+from caustics.model.params import BakeParams
+from caustics.scenes.ocean import OceanOptions, render_ocean
+from caustics.water.surface import SurfaceParams
+from caustics.water.waves import WaterParams
 
 SIDES = (6, 30, 60)  # tiles a side: 36, 900 and 3600 tiles
 SMALL = BakeParams(surface=SurfaceParams(

@@ -1,7 +1,7 @@
 """Child process of the memory benchmark: bake some tiles, print peak memory as JSON.
 
 Run as ``python -m benchmarks.peak '{"surface": {...}, "map_res": 128, "tiles": [0]}'``
-(``tiles`` null = the whole bake through :func:`caustics.bake.bake`).  A fresh
+(``tiles`` null = the whole bake through :func:`caustics.bake.run.bake`).  A fresh
 process, so its high-water mark (VmHWM) belongs to this bake alone.
 """
 
@@ -13,8 +13,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from caustics.bake import BakeParams, bake
-from caustics.context import create_context
+from caustics.bake.run import bake
+from caustics.gl.context import create_context
+from caustics.model.params import BakeParams
 
 
 def peak_rss_mib() -> float:

@@ -16,22 +16,27 @@ import argparse
 import statistics
 import sys
 import time
+from pathlib import Path
 
 import moderngl
 import numpy as np
 
-from caustics import shaders
-from caustics.accumulate import Accumulator
-from caustics.bake import BakeParams, tile_grid
-from caustics.context import GL, create_context
-from caustics.refraction import CausticRenderer, MapGrid, Optics
-from caustics.surface import SurfaceParams, SurfaceSynthesizer
+from caustics.bake.maps import tile_grid
+from caustics.gl import shaders
+from caustics.gl.accumulate import Accumulator
+from caustics.gl.context import GL, create_context
+from caustics.light.optics import Optics
+from caustics.model.params import BakeParams
+from caustics.transport.refraction import CausticRenderer, MapGrid
+from caustics.water.surface import SurfaceParams, SurfaceSynthesizer
 
 from .coverage import RayCapture, _own
 
 BATCH = 1 << 20          # photons per draw call
 TARGET_ERROR = 0.02      # relative L1 of "equal error"
 PHOTONS = tuple(1 << k for k in range(14, 25))
+
+GLSL = Path(__file__).resolve().parent / "glsl"  # the benchmarks' own shaders
 
 
 class PhotonSplatter:
@@ -40,7 +45,7 @@ class PhotonSplatter:
     def __init__(self, gl: GL, renderer: CausticRenderer, seed: int = 1) -> None:
         self.ctx, self.renderer, self.seed = gl.ctx, renderer, seed
         self.rays = RayCapture(renderer)
-        self.prog = shaders.program(self.ctx, "photon.vert", "photon.frag")
+        self.prog = shaders.program(self.ctx, GLSL / "photon.vert", GLSL / "photon.frag")
         self.vao = self.ctx.vertex_array(self.prog, [])
         self.targets = Accumulator(self.ctx, "map", "lower --map-res")
 

@@ -26,17 +26,21 @@ from pathlib import Path
 import moderngl
 import numpy as np
 
-from caustics import glinfo, optics, shaders
-from caustics.accumulate import Accumulator
-from caustics.bake import BakeParams, bake, tile_grid
-from caustics.bake_dir import load_bake
-from caustics.context import GL, create_context
-from caustics.floor import DirectFloor, MappedFloor
-from caustics.pool import PoolOptions, lay_cells, reach
-from caustics.reference import reference_map
-from caustics.refraction import CausticRenderer, MapGrid, grid_triangles
-from caustics.surface import SurfaceParams, SurfaceSynthesizer, TiledSurface, vertex_xy
-from caustics.walls import WallRenderer
+from caustics.bake.maps import tile_grid
+from caustics.bake.run import bake
+from caustics.formats.bake import load_bake
+from caustics.gl import info as glinfo
+from caustics.gl import shaders
+from caustics.gl.accumulate import Accumulator
+from caustics.gl.context import GL, create_context
+from caustics.light import optics
+from caustics.model.params import BakeParams
+from caustics.model.reference import reference_map
+from caustics.pool.floor import DirectFloor, MappedFloor
+from caustics.pool.make import PoolOptions, lay_cells, reach
+from caustics.transport.refraction import CausticRenderer, MapGrid, grid_triangles
+from caustics.transport.walls import WallRenderer
+from caustics.water.surface import SurfaceParams, SurfaceSynthesizer, TiledSurface, vertex_xy
 
 from .coverage import PulledRenderer, boxes_of, quad_indices
 
@@ -47,6 +51,7 @@ SHARED = replace(DEFAULT, surface=replace(DEFAULT.surface, corners="shared"))
 FLOOR_TILES = (0, 5, 16)          # a sample of tiles for the raster floor
 POOL_SIZE = (8, 5)
 REPO = Path(__file__).resolve().parents[1]
+GLSL = REPO / "benchmarks" / "glsl"  # shaders of the benchmarks only, not shipped
 
 
 @dataclass(frozen=True)
@@ -107,7 +112,7 @@ class RasterFloor:
 
     def __init__(self, gl: GL, params: BakeParams) -> None:
         self.ctx, n = gl.ctx, params.surface.tile_res
-        self.prog = shaders.program(self.ctx, "floor.vert", "floor.frag")
+        self.prog = shaders.program(self.ctx, GLSL / "floor.vert", GLSL / "floor.frag")
         self.vbo = self.ctx.buffer(reserve=(n + 1) ** 2 * 8)
         self.ibo = self.ctx.buffer(grid_triangles(n, n).tobytes())
         self.vao = self.ctx.vertex_array(self.prog, [(self.vbo, "2f", "in_floor")],

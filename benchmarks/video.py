@@ -4,7 +4,7 @@
 
 ``F`` frames of the tests' smooth drifting pattern are streamed through
 :class:`caustics.formats.render.LoopVideo` (H.264 MP4 and GIF) at 640 x 360 and
-1280 x 720, x264 in ``T`` threads (default caustics.video.THREADS; the bytes
+1280 x 720, x264 in ``T`` threads (default caustics.io.video.THREADS; the bytes
 differ with the count).  ``gif`` is the GIF's share alone (downscaling, palette,
 writing), ``mp4`` the rest (ffmpeg runs beside Python, so the two overlap).
 Medians of ``runs``.
@@ -16,8 +16,8 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from caustics import video
 from caustics.formats import render
+from caustics.io import video
 from tests.test_video import loop_frames
 
 from .run import median_time

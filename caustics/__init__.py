@@ -1,17 +1,19 @@
 """caustics: seamless, looping caustic textures laid aperiodically (after Stam 1997).
 
-Data flows through one module per stage:
+Subpackages in layers that only point down (``tests/test_layers.py`` holds them):
 
-    tiling -> noise -> water -> surface -> refraction (GL) -> bake
-           -> bake_dir (reading a bake back) -> mapping (GL) -> floor -> pool
-           -> render_pool / ocean (GL scenes), export (tiles), gltf
+    core < tiling < light < water < model < io < formats < gl < transport < bake
+         < mapping < pool < scenes < exports < commands
 
-with ``optics`` (Snell, Fresnel, focusing in numpy), ``formats`` (every on-disk
-format: folder kinds, manifests, file names), ``exr`` / ``png`` / ``atomic``
-(encoders and atomic writes), ``context`` (the one place the GL platform is
-chosen), ``accumulate`` (the one additive float pass) and ``reference`` (the
-independent CPU model the tests compare against) beside them.  ARCHITECTURE.md
-maps them in a page.
+Data flows up that order: a seed's tiling (``tiling``) and the sea (``water``)
+make water tiles; ``transport`` refracts them onto the floor in GL; ``bake``
+writes a caustic map per tile variant and frame; ``mapping`` looks a floor's
+light up from those maps at render time; ``pool`` lays a pool and lights its
+walls; ``scenes`` draws pools and the open sea through a camera; ``exports``
+writes folders for other programs.  ``light`` is the numpy optics, ``model`` the
+bake's parameters and the CPU references, ``io`` the encoders and atomic writes,
+``formats`` every folder kind and manifest, ``gl`` the context and shader
+loader.  ARCHITECTURE.md maps them in a page.
 
 Conventions, stated once and used everywhere
 --------------------------------------------

@@ -8,9 +8,9 @@ import pkgutil
 import signal
 import sys
 
-from . import __version__, commands
-from .errors import CausticsError
-from .interrupts import deferred
+from caustics import __version__, commands
+from caustics.core.errors import CausticsError
+from caustics.core.interrupts import deferred
 
 
 class _Help(argparse.HelpFormatter):
@@ -39,7 +39,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _common_parents() -> list[argparse.ArgumentParser]:
-    from .context import BACKENDS  # imports moderngl: only once main() can handle Ctrl-C
+    from caustics.gl.context import BACKENDS
 
     quiet = argparse.ArgumentParser(add_help=False)
     quiet.add_argument("--quiet", "-q", action="store_true", help="no progress output")
@@ -74,12 +74,13 @@ def _terminate(signum: int, frame: object) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point: returns the exit status (0 ok, 1 runtime failure, 2 bad input,
     130 interrupted by Ctrl-C, 143 by SIGTERM)."""
-    signal.signal(signal.SIGTERM, _terminate)
     name = "caustics"
     try:
         # The parser imports every command (numpy, moderngl): an early Ctrl-C waits
-        # for the imports to finish, then is reported as one line like any other.
-        with deferred():
+        # for the imports to finish, then is reported as one line like any other;
+        # so does one held since the program's first line (caustics.__main__).
+        with deferred({signal.SIGINT: signal.default_int_handler,
+                       signal.SIGTERM: _terminate}):
             parser = build_parser()
         args = parser.parse_args(argv)
         # "caustics export tiles", "caustics render pool": the sub-subcommand too

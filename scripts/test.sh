@@ -1,6 +1,13 @@
 #!/usr/bin/env bash
-# Set up (idempotent), then lint and run the whole test suite.
+# Set up (idempotent), then lint and run the whole test suite (what CI runs).
+# --quick: the fast tier only, for while you work (no slow, subprocess, browser,
+# cluster, install or fuzz tests); any other arguments go to pytest.
 set -euo pipefail
+marks=()
+if [ "${1:-}" = "--quick" ]; then
+    shift
+    marks=(-m "not (slow or subprocess or browser or cluster or install or fuzz)")
+fi
 cd "$(dirname "$0")/.."
 scripts/setup.sh
 # tests/test_example.py opens the exported WebGL 2 page in headless Chromium
@@ -13,4 +20,4 @@ if ! command -v chromium >/dev/null 2>&1; then
     fi
 fi
 .venv/bin/ruff check caustics tests benchmarks
-.venv/bin/python -m pytest -q "$@"
+.venv/bin/python -m pytest -q "${marks[@]}" "$@"

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from caustics.context import create_context
+from caustics.gl.context import create_context
 
 REPO = Path(__file__).resolve().parents[1]
 

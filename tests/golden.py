@@ -13,13 +13,15 @@ from pathlib import Path
 
 import numpy as np
 
-from caustics import exr
-from caustics.bake import BakeParams, bake
-from caustics.context import create_context
+from caustics.bake.run import bake
 from caustics.formats.bake import read_map
-from caustics.png import to_png_array, tonemap, write_png
-from caustics.surface import SurfaceParams
-from caustics.water import WaterParams
+from caustics.gl.context import create_context
+from caustics.io import exr
+from caustics.io.png import write_png
+from caustics.io.tone import to_png_array, tonemap
+from caustics.model.params import BakeParams
+from caustics.water.surface import SurfaceParams
+from caustics.water.waves import WaterParams
 
 GOLDEN = Path(__file__).resolve().parents[1] / "assets" / "golden"
 # A small bake: every stage (noise, kernel, refraction, coverage) shapes its maps.

@@ -6,17 +6,20 @@ import moderngl
 import numpy as np
 import pytest
 
-from caustics import shaders
-from caustics.accumulate import Accumulator
-from caustics.errors import CausticsError
-from caustics.glinfo import PROBE_QUADS, PROBE_SIZE, quad_vertices
+from caustics.core.errors import CausticsError
+from caustics.gl import shaders
+from caustics.gl.accumulate import Accumulator
+from caustics.gl.info import PROBE_QUADS, PROBE_SIZE, quad_vertices
 
+from .conftest import REPO
 from .test_context import analytic_image
+
+FLOOR = REPO / "benchmarks" / "glsl"  # the benchmarks' cheapest raster floor
 
 
 @pytest.mark.parametrize("channels", [1, 3, 4])
 def test_overlapping_draws_sum_exactly(gl, channels):
-    prog = shaders.program(gl.ctx, "probe.vert", "probe.frag")
+    prog = shaders.program(gl.ctx, "probe/probe.vert", "probe/probe.frag")
     vbo = gl.ctx.buffer(quad_vertices(PROBE_QUADS, PROBE_SIZE).tobytes())
     vao = gl.ctx.vertex_array(prog, [(vbo, "2f 1f", "in_position", "in_weight")])
     targets = Accumulator(gl.ctx)
@@ -49,7 +52,7 @@ def test_oversized_target_is_refused_with_the_fix(gl):
 
 
 def test_unknown_uniform_names_it_and_the_program(gl):
-    prog = shaders.program(gl.ctx, "floor.vert", "floor.frag")
+    prog = shaders.program(gl.ctx, FLOOR / "floor.vert", FLOOR / "floor.frag")
     try:
         shaders.set_uniforms(prog, {"u_map_pixels": (4, 4)})
         with pytest.raises(CausticsError, match="uniform u_map_size .*floor.vert"):
@@ -58,10 +61,16 @@ def test_unknown_uniform_names_it_and_the_program(gl):
         prog.release()
 
 
-def test_shader_syntax_error_names_the_file(gl, monkeypatch):
-    real = shaders.source
-    broken = "#version 330\nout vec4 out_value;\nvoid main() { out_value = vec4(1.0) }\n"
-    monkeypatch.setattr(shaders, "source",
-                        lambda name: broken if name == "broken.frag" else real(name))
-    with pytest.raises(CausticsError, match=r"floor.vert \+ broken.frag failed.*broken.frag"):
-        shaders.program(gl.ctx, "floor.vert", "broken.frag")
+def test_shader_syntax_error_names_the_file_and_line(gl, tmp_path):
+    """A driver's error names the file and its own line, through an #include and the
+    #define lines a program adds (the #line directives the loader writes)."""
+    (tmp_path / "part.glsl").write_text("// a shared part\nfloat part() {\n    return 1.0\n}\n")
+    broken = tmp_path / "broken.frag"
+    broken.write_text('#version 330\nout vec4 out_value;\n#include "part.glsl"\n'
+                      "void main() { out_value = vec4(part()) }\n")
+    with pytest.raises(CausticsError) as info:
+        shaders.program(gl.ctx, FLOOR / "floor.vert", broken, defines={"A": 1, "B": 2})
+    message = str(info.value)
+    assert "floor.vert + " in message and "broken.frag failed" in message, message
+    assert "part.glsl:4(" in message, message    # the missing ';' before line 4's '}'
+    shaders.program(gl.ctx, FLOOR / "floor.vert", FLOOR / "floor.frag").release()

@@ -16,17 +16,21 @@ import numpy as np
 import OpenEXR
 import pytest
 
-from caustics import exr, formats
-from caustics.atomic import staging_path
-from caustics.bake import BakeParams, bake
+from caustics import formats
+from caustics.bake.run import bake
 from caustics.cli import main
-from caustics.errors import CausticsError
+from caustics.core.errors import CausticsError
 from caustics.formats.bake import read_map
-from caustics.reference import reference_map
-from caustics.surface import SurfaceSynthesizer
+from caustics.io import exr
+from caustics.io.atomic import staging_path
+from caustics.model.params import BakeParams
+from caustics.model.reference import reference_map
+from caustics.water.surface import SurfaceSynthesizer
 
 from .conftest import run_caustics
 from .golden import GOLDEN_MAPS, SMALL_BAKE, SMALL_SHARED, compare, golden_path
+
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")

@@ -13,14 +13,16 @@ from pathlib import Path
 import distributed
 import pytest
 
-from caustics import cluster
-from caustics.atomic import staging_path
-from caustics.bake import bake
-from caustics.errors import CausticsError
+from caustics.bake import cluster
+from caustics.bake.run import bake
+from caustics.core.errors import CausticsError
+from caustics.io.atomic import staging_path
 
 from .golden import SMALL_BAKE
 from .test_bake import SMALL_CLI, _cli
 from .test_faults import _leftovers, _snapshot
+
+pytestmark = pytest.mark.cluster
 
 
 @pytest.fixture(scope="module")
@@ -86,12 +88,12 @@ def _die_on_first_map(marker: str) -> None:
         Path(marker).write_text(str(os.getpid()))
         os._exit(1)
 
-    sys.modules["caustics.cluster"]._render = die
+    sys.modules["caustics.bake.cluster"]._render = die
 
 
 def _fail_first_map(marker: str) -> None:
     """Run on one worker: its next task raises, once (a flaky driver)."""
-    module = sys.modules["caustics.cluster"]
+    module = sys.modules["caustics.bake.cluster"]
     real = module._render
 
     def fail(*args: object) -> object:

@@ -13,16 +13,16 @@ import sys
 import numpy as np
 import pytest
 
-from caustics import context
-from caustics.errors import CausticsError
-from caustics.glinfo import PROBE_QUADS, PROBE_SIZE, draw_probe
+from caustics.core.errors import CausticsError
+from caustics.gl import context
+from caustics.gl.info import PROBE_QUADS, PROBE_SIZE, draw_probe
 
 from .conftest import run_caustics
 
 _DRAW = """
 import sys, numpy as np
-from caustics.context import create_context
-from caustics.glinfo import draw_probe
+from caustics.gl.context import create_context
+from caustics.gl.info import draw_probe
 gl = create_context(sys.argv[1])
 np.save(sys.argv[2], np.stack([draw_probe(gl, 4)[..., 0], draw_probe(gl, 1)[..., 0]]))
 print(gl.backend)

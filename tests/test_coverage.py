@@ -8,9 +8,9 @@ import pytest
 
 from benchmarks.coverage import PulledRenderer
 from benchmarks.photons import PhotonSplatter
-from caustics.bake import tile_grid
-from caustics.refraction import CausticRenderer
-from caustics.surface import SurfaceSynthesizer
+from caustics.bake.maps import tile_grid
+from caustics.transport.refraction import CausticRenderer
+from caustics.water.surface import SurfaceSynthesizer
 
 from .golden import SMALL_BAKE
 from .test_evaluate import OBLIQUE

@@ -1,4 +1,4 @@
-"""Surface frames summed on the GPU (caustics.evaluate) and the margins bounded from
+"""Surface frames summed on the GPU (caustics.transport.evaluate) and the margins bounded from
 the spectra: against the float64 numpy path, within the stated float32 bound."""
 
 from __future__ import annotations
@@ -9,13 +9,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from caustics import optics
-from caustics.bake import BakeParams, tile_grid
-from caustics.evaluate import SurfaceEvaluator, float32_error_bound
-from caustics.refraction import CausticRenderer
-from caustics.surface import SurfaceSynthesizer, vertex_xy
-from caustics.tiling import EAST, NORTH, SOUTH, WEST
-from caustics.water import FIRST_ORDER
+from caustics.bake.maps import tile_grid
+from caustics.light import optics
+from caustics.model.params import BakeParams
+from caustics.tiling.ammann import EAST, NORTH, SOUTH, WEST
+from caustics.transport.evaluate import SurfaceEvaluator, float32_error_bound
+from caustics.transport.refraction import CausticRenderer
+from caustics.water.surface import SurfaceSynthesizer, vertex_xy
+from caustics.water.waves import FIRST_ORDER
 
 from .golden import SMALL_BAKE
 

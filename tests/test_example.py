@@ -1,5 +1,5 @@
 """The examples beside a tiles export: the raw files they read, the moderngl script
-against caustics.mapping.FloorMapper, and the WebGL 2 page in headless Chromium
+against caustics.mapping.lookup.FloorMapper, and the WebGL 2 page in headless Chromium
 against the script."""
 
 from __future__ import annotations
@@ -14,14 +14,17 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from caustics import shaders
-from caustics.bake import bake
-from caustics.bake_dir import load_bake
-from caustics.export import EXAMPLES_DIR, _write_mapping, export_tiles
+from caustics.bake.run import bake
+from caustics.exports.tiles import EXAMPLES_DIR, _write_mapping, export_tiles
 from caustics.formats import tiles as tiles_format
-from caustics.mapping import LIBRARY, FloorMapper, table
+from caustics.formats.bake import load_bake
+from caustics.formats.tiles import LIBRARY_NAME
+from caustics.gl import shaders
+from caustics.mapping.lookup import LIBRARY, FloorMapper, table
 
 from .test_pool import small_params
+
+pytestmark = pytest.mark.slow
 
 EXPOSURE_PEAKS = 4.0   # the examples' tone mapping: exposure = 4 / the loop's peak
 # The page against the script, in 8-bit levels: both compute the same float sums of
@@ -63,7 +66,7 @@ def test_the_export_ships_raw_data_the_library_and_the_examples(exported):
         "table.i32", "caustics_mapping.glsl", "example_floor.py", "example_floor.frag",
         "index.html", "example.js"]
     np.testing.assert_array_equal(tiles_format.read_table(folder, manifest), table(manifest))
-    assert (folder / LIBRARY).read_bytes() == (shaders.glsl_dir() / LIBRARY).read_bytes()
+    assert (folder / LIBRARY_NAME).read_bytes() == (shaders.glsl_dir() / LIBRARY).read_bytes()
     for name in tiles_format.EXAMPLE_NAMES:
         assert (folder / name).read_bytes() == (EXAMPLES_DIR / name).read_bytes(), name
     names = tuple(manifest["channels"])
@@ -164,6 +167,7 @@ def _title(dom: str) -> str:
     return found.group(1) if found else ""
 
 
+@pytest.mark.browser
 def test_the_page_draws_the_scripts_floor_in_chromium(exported, tmp_path):
     """index.html?seed=3&row0=-7&col0=5&time=... in headless Chromium (WebGL 2 on
     SwiftShader) compiles the exported library, reports "ready", and its screenshot
@@ -187,10 +191,11 @@ def test_the_page_draws_the_scripts_floor_in_chromium(exported, tmp_path):
     assert script.std() > 20
 
 
+@pytest.mark.browser
 def test_the_page_reports_a_shader_that_does_not_compile(exported, tmp_path):
     folder = tmp_path / "tiles"
     shutil.copytree(exported / "tiles", folder)
-    library = folder / LIBRARY
+    library = folder / LIBRARY_NAME
     library.write_text(library.read_text().replace("int caustics_tile(", "int caustics_tile(("))
     dom = _chromium((folder / "index.html").as_uri(), "--dump-dom")
     assert _title(dom.stdout).startswith("error: caustics_mapping.glsl does not compile"), \

@@ -17,11 +17,12 @@ import OpenEXR
 import pytest
 from PIL import Image
 
-from caustics import atomic
-from caustics.atomic import atomic_path, ensure_dir, write_json_atomic
-from caustics.errors import CausticsError
-from caustics.exr import read_exr, write_exr
-from caustics.png import WHITE, encode_png, to_png_array, tonemap, write_png
+from caustics.core.errors import CausticsError
+from caustics.io import atomic
+from caustics.io.atomic import atomic_path, ensure_dir, write_json_atomic
+from caustics.io.exr import read_exr, write_exr
+from caustics.io.png import encode_png, write_png
+from caustics.io.tone import WHITE, to_png_array, tonemap
 
 from .conftest import run_caustics
 
@@ -109,7 +110,7 @@ def test_a_truncated_exr_is_one_line_even_from_the_native_library(tmp_path):
     see) for a truncated file: a fresh process must print only the one error."""
     path = write_exr(tmp_path / "m.exr", maps(4, shape=(200, 200)))
     path.write_bytes(path.read_bytes()[: path.stat().st_size // 3])
-    code = ("import sys; from caustics.exr import read_exr; from caustics.errors import "
+    code = ("import sys; from caustics.io.exr import read_exr; from caustics.core.errors import "
             f"CausticsError\ntry: read_exr({str(path)!r})\nexcept CausticsError as e: "
             "print(e, file=sys.stderr)")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
@@ -350,7 +351,7 @@ def test_png_holds_nothing_but_the_pixels_and_is_written_atomically(tmp_path):
     image = np.arange(60, dtype=np.uint16).reshape(4, 5, 3) * 1000
     data = encode_png(image, 16)
     assert [kind for kind, _ in png_chunks(data)] == [b"IHDR", b"IDAT", b"IEND"]
-    code = ("import sys, numpy as np; from caustics.png import encode_png; "
+    code = ("import sys, numpy as np; from caustics.io.png import encode_png; "
             "sys.stdout.buffer.write(encode_png(np.arange(60, dtype=np.uint16)"
             ".reshape(4, 5, 3) * 1000, 16))")
     other = subprocess.run([sys.executable, "-c", code], capture_output=True, check=True)

@@ -10,17 +10,18 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from caustics import cli, exr
-from caustics.bake import bake
-from caustics.bake_dir import load_bake
-from caustics.errors import CausticsError
-from caustics.export import MAX_SIDE, export_tiles, layout
+from caustics import cli
+from caustics.bake.run import bake
+from caustics.core.errors import CausticsError
+from caustics.exports.tiles import export_tiles
 from caustics.formats import pool as pool_format
 from caustics.formats import tiles as tiles_format
-from caustics.formats.bake import map_name
-from caustics.optics import normals
-from caustics.pool import PoolOptions, lay_cells, make_pool
-from caustics.surface import SurfaceSynthesizer
+from caustics.formats.bake import load_bake, map_name
+from caustics.io import exr
+from caustics.light.optics import normals
+from caustics.mapping.atlas import MAX_SIDE, layout
+from caustics.pool.make import PoolOptions, lay_cells, make_pool
+from caustics.water.surface import SurfaceSynthesizer
 
 from .test_pool import small_params
 

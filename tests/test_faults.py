@@ -20,9 +20,11 @@ import numpy as np
 import pytest
 
 from caustics import formats
-from caustics.atomic import staging_path
+from caustics.io.atomic import staging_path
 
 from .test_bake import SMALL_CLI
+
+pytestmark = pytest.mark.subprocess
 
 POOL_ARGS = ["--size", "4x3", "--quiet", "--preview", "gif"]
 KILLS = 5   # kill points per test: enough to land before, during and after the switch

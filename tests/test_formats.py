@@ -8,9 +8,9 @@ import json
 import pytest
 
 from caustics import formats
-from caustics.atomic import staging_path
 from caustics.cli import main
-from caustics.errors import CausticsError, RunFailure
+from caustics.core.errors import CausticsError, RunFailure
+from caustics.io.atomic import staging_path
 
 SURFACE_CLI = ["--quiet", "--tile-res", "8", "--kernel", "2", "--frames", "4",
                "--loop-seconds", "1", "--min-wavelength", "0.3", "--max-wavelength", "0.9",

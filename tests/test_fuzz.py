@@ -32,13 +32,16 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from caustics import cli, limits
+from caustics import cli
 from caustics.commands import bake as bake_command
 from caustics.commands import export as export_command
 from caustics.commands import info as info_command
 from caustics.commands import pool as pool_command
 from caustics.commands import surface as surface_command
 from caustics.commands import tiling as tiling_command
+from caustics.core import limits
+
+pytestmark = pytest.mark.fuzz
 
 ADDRESS_SPACE = 4 * 2**30
 TIMEOUT_S = 60

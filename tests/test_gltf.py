@@ -16,15 +16,16 @@ import trimesh
 from PIL import Image
 from pygltflib.validator import validate
 
-from caustics import cli, formats, gltf
-from caustics.albedo import pool_tiles
-from caustics.bake import bake
-from caustics.bake_dir import load_bake
-from caustics.errors import CausticsError
+from caustics import cli, formats
+from caustics.bake.run import bake
+from caustics.core.errors import CausticsError
+from caustics.exports import gltf
 from caustics.formats import gltf as gltf_format
 from caustics.formats import pool as pool_format
-from caustics.pool import PoolOptions, make_pool
-from caustics.walls import WALLS
+from caustics.formats.bake import load_bake
+from caustics.pool.make import PoolOptions, make_pool
+from caustics.scenes.albedo import pool_tiles
+from caustics.transport.walls import WALLS
 
 from .test_pool import small_params
 

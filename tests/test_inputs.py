@@ -18,15 +18,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from caustics import bake as bake_module
-from caustics import limits, tiling
-from caustics.bake import BakeParams, tile_grid
-from caustics.bake_dir import parse_frames
+from caustics.bake import maps as bake_maps
+from caustics.bake.maps import tile_grid
 from caustics.cli import main
-from caustics.errors import CausticsError
-from caustics.pool import PoolOptions
-from caustics.surface import SurfaceParams
-from caustics.water import WaterParams
+from caustics.core import limits
+from caustics.core.errors import CausticsError
+from caustics.core.frames import parse_frames
+from caustics.model.params import BakeParams
+from caustics.pool.make import PoolOptions
+from caustics.tiling import ammann as tiling
+from caustics.water.surface import SurfaceParams
+from caustics.water.waves import WaterParams
 
 # Small enough for a bake in about a second on CPU GL (17 tiles x 2 frames of 8 px).
 SMALL = ["--tile-res", "8", "--frames", "2", "--min-wavelength", "0.3", "--loop-seconds", "0.5",
@@ -233,7 +235,7 @@ def test_shallow_auto_depth_advises_a_depth_that_works(tmp_path, monkeypatch):
 def test_trough_advice_follows_the_amplitude_rule(monkeypatch):
     """tile_grid's "every ray would miss the floor": a fixed amplitude keeps its troughs,
     amplitude auto halves them when the depth doubles."""
-    monkeypatch.setattr(bake_module, "_lowest_and_reach", lambda *a: (-3.0, 0.1))
+    monkeypatch.setattr(bake_maps, "_lowest_and_reach", lambda *a: (-3.0, 0.1))
     water = WaterParams(min_wavelength=0.3, loop_seconds=0.5)
     auto = BakeParams(surface=SurfaceParams(tile_res=8, frames=2, depth=1.0, water=water),
                       map_res=8)
@@ -246,7 +248,7 @@ def test_trough_advice_follows_the_amplitude_rule(monkeypatch):
 
 
 def test_a_margin_beyond_gl_is_refused(monkeypatch):
-    monkeypatch.setattr(bake_module, "_lowest_and_reach", lambda *a: (-0.01, 100000.0))
+    monkeypatch.setattr(bake_maps, "_lowest_and_reach", lambda *a: (-0.01, 100000.0))
     params = BakeParams(surface=SurfaceParams(tile_res=8, frames=2, water=WaterParams(
         min_wavelength=0.3, loop_seconds=0.5)), map_res=8)
     with pytest.raises(CausticsError, match="exceeds the limit of 16384 pixels a side"):

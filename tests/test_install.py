@@ -7,10 +7,14 @@ import subprocess
 import sys
 import zipfile
 
+import pytest
+
 from .conftest import REPO
 
-_DRAW = ("from caustics.context import create_context; from caustics.glinfo import draw_probe;"
-         "import caustics.shaders as s; print(s.glsl_dir());"
+pytestmark = pytest.mark.install
+
+_DRAW = ("from caustics.gl.context import create_context; from caustics.gl.info import draw_probe;"
+         "import caustics.gl.shaders as s; print(s.glsl_dir());"
          "print(float(draw_probe(create_context(), 1).sum()))")
 
 
@@ -27,8 +31,12 @@ def test_wheel_installs_and_draws(tmp_path):
          "-w", dist, REPO, cwd=tmp_path)
     wheel = next(dist.glob("caustics-*.whl"))
     names = zipfile.ZipFile(wheel).namelist()
-    assert "caustics/glsl/probe.vert" in names and "caustics/ammann16.json" in names
-    assert {f"caustics/examples/{n}" for n in ("example_floor.py", "example_floor.frag",
+    assert "caustics/glsl/probe/probe.vert" in names
+    assert "caustics/glsl/library/caustics_mapping.glsl" in names
+    assert "caustics/tiling/ammann16.json" in names
+    benchmark_only = {p.name for p in (REPO / "benchmarks" / "glsl").iterdir()}
+    assert not [n for n in names if n.rsplit("/", 1)[-1] in benchmark_only]
+    assert {f"caustics/exports/examples/{n}" for n in ("example_floor.py", "example_floor.frag",
                                                "index.html", "example.js")} <= set(names)
     venv = tmp_path / "venv"
     _run(sys.executable, "-m", "venv", venv)

@@ -9,17 +9,28 @@ import subprocess
 import numpy as np
 import pytest
 
-from caustics import exr, shaders, tiling
-from caustics.bake import bake
-from caustics.bake_dir import load_bake
-from caustics.errors import CausticsError
-from caustics.export import export_tiles
+from caustics.bake.run import bake
+from caustics.core.errors import CausticsError
+from caustics.exports.tiles import export_tiles
+from caustics.formats.bake import load_bake
 from caustics.formats.tiles import read_tiles_manifest
-from caustics.mapping import LIBRARY, FloorMapper, TileLookup, glsl_tables, library_tables, table
-from caustics.pool import PoolOptions, make_pool
-from caustics.reference import overlap_add
+from caustics.gl import shaders
+from caustics.io import exr
+from caustics.mapping.lookup import (
+    LIBRARY,
+    FloorMapper,
+    TileLookup,
+    glsl_tables,
+    library_tables,
+    table,
+)
+from caustics.model.reference import overlap_add
+from caustics.pool.make import PoolOptions, make_pool
+from caustics.tiling import ammann as tiling
 
 from .test_pool import small_params
+
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
@@ -30,8 +41,8 @@ def lookup(gl):
 
 
 def test_the_shader_tables_are_the_tilings():
-    """The constants in glsl/caustics_mapping.glsl are derived from ammann16.json;
-    regenerate the block with caustics.mapping.glsl_tables() if this fails."""
+    """The constants in glsl/library/caustics_mapping.glsl are derived from ammann16.json;
+    regenerate the block with caustics.mapping.lookup.glsl_tables() if this fails."""
     assert library_tables((shaders.glsl_dir() / LIBRARY).read_text()) == glsl_tables()
 
 

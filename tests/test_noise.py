@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from caustics import tiling
-from caustics.errors import CausticsError
-from caustics.noise import NoisePartition, TileBuilder, assemble, build_tiles
-from caustics.tiling import EAST, NORTH, SOUTH, WEST
-from caustics.variants import variant_set
+from caustics.core.errors import CausticsError
+from caustics.tiling import ammann as tiling
+from caustics.tiling.ammann import EAST, NORTH, SOUTH, WEST
+from caustics.tiling.variants import variant_set
+from caustics.water.noise import NoisePartition, TileBuilder, assemble, build_tiles
 
 N, K, L = 12, 2, 3  # L noise layers
 

@@ -14,18 +14,25 @@ import moderngl
 import numpy as np
 import pytest
 
-from caustics import exr
-from caustics.bake import BakeParams, bake
-from caustics.bake_dir import load_bake
-from caustics.camera import Camera
-from caustics.context import create_context
-from caustics.errors import CausticsError
+from caustics.bake.run import bake
+from caustics.core.errors import CausticsError
 from caustics.formats import render as render_format
-from caustics.ocean import DRAW_CALLS, OceanOptions, OceanRenderer, render_ocean, sea_uniforms
-from caustics.optics import fresnel_transmittance
-from caustics.surface import SurfaceParams
-from caustics.video import read_mp4
-from caustics.water import WaterParams
+from caustics.formats.bake import load_bake
+from caustics.gl.context import create_context
+from caustics.io import exr
+from caustics.io.video import read_mp4
+from caustics.light.optics import fresnel_transmittance
+from caustics.model.params import BakeParams
+from caustics.scenes.camera import Camera
+from caustics.scenes.ocean import (
+    DRAW_CALLS,
+    OceanOptions,
+    OceanRenderer,
+    render_ocean,
+    sea_uniforms,
+)
+from caustics.water.surface import SurfaceParams
+from caustics.water.waves import WaterParams
 
 from .golden import GOLDEN, compare
 
@@ -142,7 +149,7 @@ def test_memory_and_draws_do_not_grow_with_tiles(gl, monkeypatch):
 def test_flat_water_reflects_the_sky_by_fresnel(gl):
     """Still water seen from a camera looking level: the sea at a pixel is
     R x (the sky the pixel mirrored in the horizon sees) + (1 - R) x deep water, R the
-    Fresnel reflectance (caustics.optics) at the pixel's view angle, over the tiles
+    Fresnel reflectance (caustics.light.optics) at the pixel's view angle, over the tiles
     and over the sea beyond them.  Tolerance 1e-4 relative: float32 shading."""
     width, height, variants, n = 64, 48, 17, 8
     deep = (0.001, 0.002, 0.003)

@@ -132,6 +132,7 @@ def test_a_users_folder_where_the_staging_goes_is_kept(inputs, tmp_path, hidden)
     assert (mine / "notes.txt").read_text() == "precious"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", ["surface", "bake"])
 def test_an_empty_folder_and_a_folder_caustics_wrote_are_replaced(inputs, tmp_path, command):
     out = tmp_path / "out"

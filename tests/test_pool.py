@@ -11,17 +11,22 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from caustics import cli, exr, formats, png, tiling
-from caustics.bake import BakeParams, bake
-from caustics.bake_dir import load_bake, parse_frames
-from caustics.errors import CausticsError
+from caustics import cli, formats
+from caustics.bake.run import bake
+from caustics.core.errors import CausticsError
+from caustics.core.frames import parse_frames
 from caustics.formats import pool as pool_format
-from caustics.formats.bake import map_name
-from caustics.pool import PoolOptions, lay_cells, lay_tiles, make_pool
-from caustics.reference import overlap_add
-from caustics.surface import SurfaceParams, SurfaceSynthesizer
-from caustics.variants import variant_set
-from caustics.water import WaterParams
+from caustics.formats.bake import load_bake, map_name
+from caustics.io import exr, tone
+from caustics.model.params import BakeParams
+from caustics.model.reference import overlap_add
+from caustics.pool.make import PoolOptions, lay_cells, lay_tiles, make_pool
+from caustics.tiling import ammann as tiling
+from caustics.tiling.variants import variant_set
+from caustics.water.surface import SurfaceParams, SurfaceSynthesizer
+from caustics.water.waves import WaterParams
+
+pytestmark = pytest.mark.slow
 
 TILE_PX = 32     # map_res: floor pixels per tile
 TILE_RES = 16    # surface lattice steps per tile
@@ -234,9 +239,9 @@ def test_cli_writes_floor_surface_preview_and_manifest(baked, tmp_path, capsys):
             assert (out / record[key]).is_file(), record[key]
     # One exposure for the whole sequence, frame 0's: any frame's PNG is that frame
     # tone-mapped with it.
-    assert manifest["exposure"] == pytest.approx(png.auto_exposure(floor(out, 0)), rel=1e-6)
+    assert manifest["exposure"] == pytest.approx(tone.auto_exposure(floor(out, 0)), rel=1e-6)
     last = manifest["files"][-1]
-    expected = png.to_png_array(png.tonemap(floor(out, last["frame"]), manifest["exposure"]), 16)
+    expected = tone.to_png_array(tone.tonemap(floor(out, last["frame"]), manifest["exposure"]), 16)
     with Image.open(out / last["floor_png"]) as image:
         assert image.size == (3 * TILE_PX, 2 * TILE_PX)
         np.testing.assert_array_equal(np.asarray(image).astype(np.uint16), expected)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from caustics.reference import (
+from caustics.model.reference import (
     deposit_triangles,
     fresnel_transmittance,
     reference_map,
@@ -181,6 +181,7 @@ def test_degenerate_triangle_deposits_at_centroid():
     assert lost == pytest.approx(0.4)
 
 
+@pytest.mark.slow
 def test_convex_bump_focuses_at_the_paraxial_focal_length():
     n, a, radius, centre = 64, 0.5, 0.25, (0.4, 0.6)
     x = np.linspace(0.0, 1.0, n + 1)

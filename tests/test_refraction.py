@@ -8,13 +8,14 @@ import sys
 import numpy as np
 import pytest
 
-from caustics import optics
-from caustics.bake import BakeParams
-from caustics.errors import CausticsError
-from caustics.reference import reference_map
-from caustics.refraction import CausticRenderer, MapGrid, Optics
-from caustics.surface import SurfaceParams
-from caustics.water import WaterParams
+from caustics.core.errors import CausticsError
+from caustics.light import optics
+from caustics.light.optics import Optics
+from caustics.model.params import BakeParams
+from caustics.model.reference import reference_map
+from caustics.transport.refraction import CausticRenderer, MapGrid
+from caustics.water.surface import SurfaceParams
+from caustics.water.waves import WaterParams
 
 T0 = 1.0 - ((1.333 - 1.0) / (1.333 + 1.0)) ** 2   # normal-incidence transmittance
 
@@ -139,9 +140,9 @@ def test_rgb_dispersion_separates_channels(gl):
 
 _BACKEND = """
 import sys, numpy as np
-from caustics.context import create_context
+from caustics.gl.context import create_context
 from tests.test_refraction import GRID, render, waves
-from caustics.refraction import Optics
+from caustics.transport.refraction import Optics
 h, gx, gy = waves(32, 0.004, seed=1)
 np.save(sys.argv[2], render(create_context(sys.argv[1]), h, gx, gy, GRID, Optics(depth=2.0)))
 """

@@ -15,23 +15,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from caustics import cli, exr, optics, png
-from caustics.albedo import GROUT_ALBEDO, GROUT_M, TILE_ALBEDO, TILE_M, pool_tiles
-from caustics.bake import bake
-from caustics.bake_dir import load_bake
-from caustics.camera import Camera
-from caustics.context import create_context
-from caustics.pool import PoolOptions, make_pool
-from caustics.pool_scene import DECK_ALBEDO
-from caustics.render_pool import PoolRenderOptions, render_pool
-from caustics.video import read_mp4
+from caustics import cli
+from caustics.bake.run import bake
+from caustics.formats.bake import load_bake
+from caustics.gl.context import create_context
+from caustics.io import exr, png
+from caustics.io.video import read_mp4
+from caustics.light import optics
+from caustics.pool.make import PoolOptions, make_pool
+from caustics.scenes.albedo import GROUT_ALBEDO, GROUT_M, TILE_ALBEDO, TILE_M, pool_tiles
+from caustics.scenes.camera import Camera
+from caustics.scenes.pool import DECK_ALBEDO, PoolRenderOptions, render_pool
 from tests.golden import GOLDEN, compare
 from tests.test_walls import DEPTH, params
 
 POOL_SIZE = (2, 2)   # tiles of 1 m
 GOLDEN_FRAME = 1
 GOLDEN_PATH = GOLDEN / f"render_pool_fig7.{GOLDEN_FRAME:04d}.exr"
-# numpy copy of glsl/sky.glsl's sky: the reference the GL sky is checked against.
+# numpy copy of glsl/scenes/sky.glsl's sky: the reference the GL sky is checked against.
 SKY_ZENITH = np.array([0.012, 0.024, 0.050])
 SKY_HORIZON = np.array([0.050, 0.055, 0.060])
 SKY_FALLOFF = 3.0
@@ -195,7 +196,7 @@ def _rays(camera: Camera, picture: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def test_flat_water_reflects_fresnel_times_the_sky(black_render):
     """Albedo 0: a water pixel's radiance is R(theta) x sky(mirrored ray), R the
     unpolarised Fresnel reflectance (1 - optics.fresnel_transmittance) at the view
-    ray's angle and the sky glsl/sky.glsl's (copied here in numpy).  Tolerance
+    ray's angle and the sky glsl/scenes/sky.glsl's (copied here in numpy).  Tolerance
     1e-3 relative: the water is flat to 1e-6 m, whose slopes (~4e-5) tilt the
     mirrored rays enough to move the sky's radiance by up to 2.3e-4; Schlick's
     approximation instead of the exact formula, or an ior off by 0.01, is off
@@ -335,7 +336,7 @@ def test_out_may_not_hold_the_pool(flat_pool, capsys):
 
 
 def test_render_ocean_is_wired_to_the_ocean(tmp_path, capsys):
-    """``render ocean`` parses its options and hands them to caustics.ocean, whose
+    """``render ocean`` parses its options and hands them to caustics.scenes.ocean, whose
     bad-input errors come back as one line with exit status 2."""
     status = cli.main(["render", "ocean", "--quiet", "--bake", str(tmp_path / "none"),
                        "--out", str(tmp_path / "out"), "--tiles", "4x4"])

@@ -6,25 +6,26 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from caustics import formats, tiling
-from caustics.bake import BakeParams
+from caustics import formats
 from caustics.cli import main
-from caustics.errors import CausticsError
-from caustics.exr import read_exr
+from caustics.core.errors import CausticsError
+from caustics.exports.surface import export_surface
 from caustics.formats.surface import map_name
-from caustics.noise import assemble
-from caustics.optics import first_focus, normals
-from caustics.surface import (
+from caustics.io.exr import read_exr
+from caustics.light.optics import first_focus, normals
+from caustics.model.params import BakeParams
+from caustics.tiling import ammann as tiling
+from caustics.tiling.ammann import EAST, NORTH, SOUTH, WEST
+from caustics.tiling.variants import SCHEMES, variant_set
+from caustics.water.noise import assemble
+from caustics.water.surface import (
     SurfaceParams,
     SurfaceSynthesizer,
     assemble_tiles,
-    export_surface,
     synthesize_global,
     synthesize_tiles,
 )
-from caustics.tiling import EAST, NORTH, SOUTH, WEST
-from caustics.variants import SCHEMES, variant_set
-from caustics.water import SPECTRA, WaterParams, harmonic_of
+from caustics.water.waves import SPECTRA, WaterParams, harmonic_of
 
 from .conftest import run_caustics
 
@@ -177,6 +178,7 @@ def stats():
     return stats_heights()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model", ["dispersive", "stam"])
 def test_frame_variance_is_stationary_and_equals_amplitude(model, stats):
     h = stats if model == "dispersive" else stats_heights(model)
@@ -195,6 +197,7 @@ def _periodogram(h, dx, size=128):
     return power.reshape(-1, size, size).mean(axis=0), f[None, :], -f[:, None]  # rows south
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("spectrum", list(SPECTRA))
 def test_power_spectrum_follows_the_target(spectrum, stats):
     # The band's Phillips and JONSWAP (peak at 0.17 m) centroids are 18 rad/m apart,
@@ -268,6 +271,7 @@ def measured_median_focus(params, seeds):
     return float(np.median(np.concatenate(focus)))
 
 
+@pytest.mark.slow
 def test_auto_amplitude_puts_the_median_focus_at_the_depth():
     depth = 1.2
     params = SurfaceParams(tile_res=64, kernel_half_width=16, frames=16, depth=depth,
@@ -292,6 +296,7 @@ def test_bad_surface_params(kwargs, match):
         SurfaceParams(**kwargs)
 
 
+@pytest.mark.slow
 def test_params_round_trip_through_json():
     doc = json.loads(json.dumps(SMALL.to_dict()))
     assert SurfaceParams.from_dict(doc) == SMALL
@@ -306,6 +311,7 @@ EXPORT = SurfaceParams(tile_res=8, kernel_half_width=2, frames=4,
                                          loop_seconds=1.0, amplitude=0.002))
 
 
+@pytest.mark.slow
 def test_export_writes_maps_and_manifest(tmp_path):
     export_surface(EXPORT, tmp_path)
     manifest = formats.read_manifest(tmp_path, formats.SURFACE, "")
@@ -324,6 +330,7 @@ def test_export_writes_maps_and_manifest(tmp_path):
     assert all((tmp_path / f["file"]).is_file() for f in manifest["files"])
 
 
+@pytest.mark.slow
 def test_cli_surface(tmp_path):
     args = ["surface", "--quiet", "--out", str(tmp_path), "--tile-res", "8", "--kernel", "2",
             "--frames", "4", "--min-wavelength", "0.3", "--max-wavelength", "0.9",
@@ -334,6 +341,7 @@ def test_cli_surface(tmp_path):
     assert manifest["params"]["amplitude_m"] > 0
 
 
+@pytest.mark.slow
 def test_cli_surface_jonswap(tmp_path):
     # A 0.5 s loop: 4 frames keep harmonics 1 and 2, waves down to 0.06 m.
     done = run_caustics("surface", "--quiet", "--spectrum", "jonswap", "--fetch", "30",
@@ -358,7 +366,7 @@ def test_cli_reports_bad_values(tmp_path, capsys, args, message):
 
 def test_band_note_warns_when_few_frames_cut_the_band():
     from caustics.commands.surface import band_note
-    from caustics.water import shortest_wave
+    from caustics.water.waves import shortest_wave
     few = SurfaceParams(tile_res=64, frames=8)
     shortest = shortest_wave(few.water, few.geometry)
     assert 0.25 < shortest < 0.35      # m <= 4 harmonics of a 2 s loop: omega <= 14 rad/s
@@ -366,6 +374,7 @@ def test_band_note_warns_when_few_frames_cut_the_band():
     assert band_note(SurfaceParams(tile_res=64, frames=32)) == ""
 
 
+@pytest.mark.slow
 def test_cli_surface_reproduces_the_water_of_an_oblique_sun_bake(tmp_path):
     """Amplitude auto depends on the sun; the bake records it and ``surface --sun``
     gives the very heights the bake refracts."""

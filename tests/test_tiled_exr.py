@@ -14,12 +14,14 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from caustics import exr, png, tiled_exr
-from caustics.bake_dir import load_bake
 from caustics.cli import main
 from caustics.formats import pool as pool_format
-from caustics.mapping import MAX_REACH
-from caustics.reference import overlap_add
+from caustics.formats.bake import load_bake
+from caustics.io import exr, tiled_exr, tone
+from caustics.mapping.lookup import MAX_REACH
+from caustics.model.reference import overlap_add
+
+pytestmark = pytest.mark.slow
 
 OIIOTOOL = Path(sys.executable).with_name("oiiotool")  # OpenImageIO's wheel ships it
 
@@ -90,7 +92,7 @@ def big_pool(tmp_path_factory):
              "--loop-seconds", "0.5", "--quiet", "--map-res", "8"]
     assert main(["bake", *small, "--out", str(root / "bake")]) == 0
     with pytest.MonkeyPatch.context() as patch:
-        patch.setattr("caustics.pool.CHUNK_PX", 400)
+        patch.setattr("caustics.pool.make.CHUNK_PX", 400)
         assert main(["pool", "--bake", str(root / "bake"), "--out", str(root / "pool"),
                      "--size", "200x200", "--seed", "5", "--frames", "0", "--no-walls",
                      "--no-surface", "--quiet"]) == 0
@@ -139,7 +141,7 @@ def test_the_png_is_the_first_level_that_fits(big_pool, monkeypatch, tmp_path):
     picture = np.asarray(Image.open(tmp_path / names["floor_png"]))
     level = tiled_exr.read_level(source, 2)[..., 0]
     assert picture.shape == (400, 400)
-    np.testing.assert_array_equal(picture, png.to_png_array(png.tonemap(level, 2.0)))
+    np.testing.assert_array_equal(picture, tone.to_png_array(tone.tonemap(level, 2.0)))
 
 
 def test_a_small_file_is_complete_when_close_returns(tmp_path):

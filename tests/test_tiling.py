@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from caustics import tiling
-from caustics.errors import CausticsError
+from caustics.core.errors import CausticsError
+from caustics.tiling import ammann as tiling
 
 from .conftest import run_caustics
 
@@ -173,6 +173,7 @@ def test_cli_writes_edge_valid_json(tmp_path):
     assert sorted(tmp_path.iterdir()) == sorted([out, png])  # no temporary files left
 
 
+@pytest.mark.slow
 def test_cli_origin_moves_the_window_in_the_seeds_tiling():
     done = run_caustics("tiling", "5x4", "--seed", "9", "--origin", "-3,1000000")
     assert done.returncode == 0, done.stderr
@@ -227,8 +228,8 @@ def test_tiling_image_shows_edge_colours():
 
 def test_cli_reports_each_cells_variant(tmp_path):
     """The tiling command's variants are the pool's: the same cells for the same seed."""
-    from caustics.pool import PoolOptions, lay_cells
-    from caustics.variants import variant_set
+    from caustics.pool.make import PoolOptions, lay_cells
+    from caustics.tiling.variants import variant_set
 
     out = tmp_path / "t.json"
     done = run_caustics("tiling", "7x5", "--seed", "3", "--variants", "star", "--json",

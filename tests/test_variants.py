@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from caustics import tiling, variants
-from caustics.errors import CausticsError
+from caustics.core.errors import CausticsError
+from caustics.tiling import ammann as tiling
+from caustics.tiling import variants
 
 NW, NE, SE, SW = range(4)
 W_, N_, E_, S_ = range(4)

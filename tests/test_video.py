@@ -1,4 +1,4 @@
-"""The render folder's frames and its looping MP4 and GIF (caustics.video, formats.render)."""
+"""The render folder's frames and its looping MP4 and GIF (caustics.io.video, formats.render)."""
 
 from __future__ import annotations
 
@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 from PIL import Image, ImageSequence
 
-from caustics import exr, formats, png, video
-from caustics.errors import CausticsError, RunFailure
+from caustics import formats
+from caustics.core.errors import CausticsError, RunFailure
 from caustics.formats import render
+from caustics.io import exr, tone, video
 
 FRAMES, WIDTH, HEIGHT = 24, 64, 48
 FPS = 30 / 8  # loop frames / loop seconds: 3.75, not a whole number
@@ -143,7 +144,7 @@ def test_write_frame_exr_and_png(tmp_path):
     channels, _ = exr.read_exr(tmp_path / names["exr"], expect=("R", "G", "B"))
     # Stored as float32, so exactly the input.
     np.testing.assert_array_equal(np.stack([channels[c] for c in "RGB"], -1), linear)
-    expected = png.to_png_array(png.tonemap(linear, 0.8), 8)
+    expected = tone.to_png_array(tone.tonemap(linear, 0.8), 8)
     np.testing.assert_array_equal(srgb, expected)
     with Image.open(tmp_path / names["png"]) as image:
         np.testing.assert_array_equal(np.asarray(image), expected)

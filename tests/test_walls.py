@@ -9,16 +9,22 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from caustics import cli, exr, formats, optics
-from caustics.bake import BakeParams, bake, map_flux
-from caustics.bake_dir import load_bake
+from caustics import cli, formats
+from caustics.bake.run import bake
 from caustics.formats import pool as pool_format
-from caustics.pool import PoolOptions, lay_cells, make_pool
-from caustics.reference_box import cast_walls
-from caustics.surface import SurfaceParams, TiledSurface
-from caustics.variants import variant_set
-from caustics.walls import WALLS, WallRenderer, pool_walls
-from caustics.water import WaterParams
+from caustics.formats.bake import load_bake
+from caustics.io import exr
+from caustics.light import optics
+from caustics.light.optics import map_flux
+from caustics.model.params import BakeParams
+from caustics.model.reference_box import cast_walls
+from caustics.pool.make import PoolOptions, lay_cells, make_pool
+from caustics.tiling.variants import variant_set
+from caustics.transport.walls import WALLS, WallRenderer, pool_walls
+from caustics.water.surface import SurfaceParams, TiledSurface
+from caustics.water.waves import WaterParams
+
+pytestmark = pytest.mark.slow
 
 TILE_RES, TILE_PX, DEPTH = 16, 32, 0.75
 QUICK = {"preview": False, "surface": False}

@@ -3,20 +3,16 @@
 import numpy as np
 import pytest
 
-from caustics.errors import CausticsError
-from caustics.water import (
-    GRAVITY,
-    SECOND_ORDER,
-    KernelGeometry,
+from caustics.core.errors import CausticsError
+from caustics.water.kernel import (
     KernelOperator,
-    WaterParams,
     build_kernel,
     expected_frame_variance,
     hessian_covariance,
-    jonswap,
     space_time_inner,
     window,
 )
+from caustics.water.waves import GRAVITY, SECOND_ORDER, KernelGeometry, WaterParams, jonswap
 
 BAND = WaterParams(min_wavelength=0.25, max_wavelength=0.5, amplitude=0.003, wind_dir=0.3)
 

@@ -6,11 +6,11 @@ import errno
 
 import pytest
 
-from caustics import atomic
-from caustics.atomic import staging_path
-from caustics.bake import bake
-from caustics.errors import RunFailure
-from caustics.writer import BackgroundWriter
+from caustics.bake.run import bake
+from caustics.bake.writer import BackgroundWriter
+from caustics.core.errors import RunFailure
+from caustics.io import atomic
+from caustics.io.atomic import staging_path
 
 from .golden import SMALL_BAKE
 from .test_faults import _leftovers, _snapshot

@@ -13,9 +13,9 @@ import os
 import re
 from pathlib import Path
 
-from ..bake import BakeParams
-from ..limits import MAX_SEED
-from ..tiling import MAX_TILING_SEED
+from caustics.core.limits import MAX_SEED
+from caustics.model.params import BakeParams
+from caustics.tiling.ammann import MAX_TILING_SEED
 
 # argparse reads an argument that starts with '-' as an option unless it looks like a
 # negative number ('-1', '-.5').  These also start values: '-3x2', '-1,1,1', '-1e5',

@@ -6,14 +6,21 @@ import argparse
 import math
 from pathlib import Path
 
-from ..bake import BakeParams, bake
-from ..context import create_context
-from ..errors import CausticsError
-from ..limits import GL_MAX_SIDE, check_memory
-from ..progress import Progress
-from ..water import rms_slope_per_metre
-from ._args import accept_negative_values, add_sun_arguments, floats, path, positive_int
-from .surface import add_surface_arguments, band_note, surface_params_from_args
+from caustics.bake.run import bake
+from caustics.commands._args import (
+    accept_negative_values,
+    add_sun_arguments,
+    floats,
+    path,
+    positive_int,
+)
+from caustics.commands.surface import add_surface_arguments, band_note, surface_params_from_args
+from caustics.core.errors import CausticsError
+from caustics.core.limits import GL_MAX_SIDE, check_memory
+from caustics.core.progress import Progress
+from caustics.gl.context import create_context
+from caustics.model.params import BakeParams
+from caustics.water.kernel import rms_slope_per_metre
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:

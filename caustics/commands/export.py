@@ -2,8 +2,8 @@
 
 ``export tiles --bake DIR``: the bake's tile set as per-frame atlases and
 ``tiles.json``, for a renderer that lays the tiles at render time
-(:mod:`caustics.export`); ``export gltf --pool DIR``: a pool frame as a glTF 2.0
-scene (:mod:`caustics.gltf`).  Each kind of export is one sub-subcommand here.
+(:mod:`caustics.exports.tiles`); ``export gltf --pool DIR``: a pool frame as a glTF 2.0
+scene (:mod:`caustics.exports.gltf`).  Each kind of export is one sub-subcommand here.
 """
 
 from __future__ import annotations
@@ -11,11 +11,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .. import formats
-from ..bake_dir import load_bake, parse_frames
-from ..export import export_tiles
-from ..progress import Progress
-from ._args import accept_negative_values, path, whole_number
+from caustics import formats
+from caustics.commands._args import accept_negative_values, path, whole_number
+from caustics.core.frames import parse_frames
+from caustics.core.progress import Progress
+from caustics.exports.tiles import export_tiles
+from caustics.formats.bake import load_bake
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
@@ -91,7 +92,7 @@ def _register_gltf(kinds: argparse._SubParsersAction,
 
 def run_gltf(args: argparse.Namespace) -> int:
     """Export the pool's frame as glTF, say where it is."""
-    from ..gltf import export_gltf  # pygltflib loads only for this command
+    from caustics.exports.gltf import export_gltf
 
     progress = Progress(quiet=args.quiet)
     manifest = export_gltf(args.pool, args.out, args.frame, args.albedo, progress)

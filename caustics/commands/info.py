@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from ..context import create_context
-from ..glinfo import describe
+from caustics.gl.context import create_context
+from caustics.gl.info import describe
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:

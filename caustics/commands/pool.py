@@ -6,11 +6,19 @@ import argparse
 from dataclasses import replace
 from pathlib import Path
 
-from ..bake_dir import load_bake, parse_frames
-from ..context import create_context
-from ..pool import PoolOptions, make_pool
-from ..progress import Progress
-from ._args import accept_negative_values, cell, finite_float, path, size, tiling_seed
+from caustics.commands._args import (
+    accept_negative_values,
+    cell,
+    finite_float,
+    path,
+    size,
+    tiling_seed,
+)
+from caustics.core.frames import parse_frames
+from caustics.core.progress import Progress
+from caustics.formats.bake import load_bake
+from caustics.gl.context import create_context
+from caustics.pool.make import PoolOptions, make_pool
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:

@@ -1,8 +1,8 @@
 """``caustics render SCENE``: a scene seen through a camera, every frame, and its loop.
 
 ``render pool --pool DIR``: a finished pool, as Figures 7 and 8 of Stam 1997
-(:mod:`caustics.render_pool`); ``render ocean --bake DIR``: the open sea of a
-bake's tiles, as Figure 9 (:mod:`caustics.ocean`, imported when used).  Both
+(:mod:`caustics.scenes.pool`); ``render ocean --bake DIR``: the open sea of a
+bake's tiles, as Figure 9 (:mod:`caustics.scenes.ocean`, imported when used).  Both
 write a render folder (:mod:`caustics.formats.render`).
 """
 
@@ -12,12 +12,13 @@ import argparse
 from collections.abc import Callable
 from pathlib import Path
 
-from ..bake_dir import load_bake, parse_frames
-from ..camera import parse_camera
-from ..context import GL, create_context
-from ..progress import Progress
-from ..render_pool import PoolRenderOptions, read_pool, render_pool
-from ._args import accept_negative_values, path, size, sun, tiling_seed
+from caustics.commands._args import accept_negative_values, path, size, sun, tiling_seed
+from caustics.core.frames import parse_frames
+from caustics.core.progress import Progress
+from caustics.formats.bake import load_bake
+from caustics.gl.context import GL, create_context
+from caustics.scenes.camera import parse_camera
+from caustics.scenes.pool import PoolRenderOptions, read_pool, render_pool
 
 CAMERA_HELP = ("the camera: eye x,y,z and target x,y,z in metres (x east, y north, z up) "
                "and the vertical field of view in degrees, e.g. -2,-3,4 5,4,-1 50")
@@ -114,7 +115,7 @@ def _register_ocean(scenes: argparse._SubParsersAction,
 
 def run_ocean(args: argparse.Namespace) -> int:
     """Check the options, render the sea, say where the frames are."""
-    from ..ocean import OceanOptions, render_ocean  # imported when used
+    from caustics.scenes.ocean import OceanOptions, render_ocean
 
     camera = parse_camera(*args.camera) if args.camera else None
     bake = load_bake(args.bake)

@@ -8,12 +8,7 @@ from __future__ import annotations
 
 import argparse
 
-from ..bake import BakeParams
-from ..progress import Progress
-from ..surface import SurfaceParams, export_surface
-from ..variants import SCHEMES
-from ..water import MODELS, SPECTRA, WaterParams, shortest_wave
-from ._args import (
+from caustics.commands._args import (
     accept_negative_values,
     add_sun_arguments,
     finite_float,
@@ -22,6 +17,12 @@ from ._args import (
     positive_int,
     seed,
 )
+from caustics.core.progress import Progress
+from caustics.exports.surface import export_surface
+from caustics.model.params import BakeParams
+from caustics.tiling.variants import SCHEMES
+from caustics.water.surface import SurfaceParams
+from caustics.water.waves import MODELS, SPECTRA, WaterParams, shortest_wave
 
 
 def amplitude(text: str) -> float | str:

@@ -4,14 +4,21 @@ from __future__ import annotations
 
 import argparse
 
-from .. import tiling
-from ..contact_sheet import label_cells
-from ..errors import CausticsError
-from ..formats import tiling as tiling_format
-from ..limits import check_memory
-from ..png import write_png
-from ..variants import SCHEMES, variant_set
-from ._args import accept_negative_values, cell, path, size, tiling_seed, whole_number
+from caustics.commands._args import (
+    accept_negative_values,
+    cell,
+    path,
+    size,
+    tiling_seed,
+    whole_number,
+)
+from caustics.core.errors import CausticsError
+from caustics.core.limits import check_memory
+from caustics.formats import tiling as tiling_format
+from caustics.io.contact_sheet import label_cells
+from caustics.io.png import write_png
+from caustics.tiling import ammann as tiling
+from caustics.tiling.variants import SCHEMES, variant_set
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:

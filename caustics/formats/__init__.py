@@ -17,6 +17,8 @@ tiles), :mod:`.pool` (a composited pool: floor, surface, preview) and
 :mod:`.render` (pictures and looping videos of the pool and ocean scenes) and
 :mod:`.gltf` (a pool frame as a glTF 2.0 scene).
 Nothing outside this package builds a file name or parses a manifest.
+
+May import: core, tiling, light, water, model, io. No GL.
 """
 
 from __future__ import annotations
@@ -29,8 +31,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..atomic import atomic_folder, check_not_file, os_error, write_json_atomic
-from ..errors import CausticsError
+from caustics.core.errors import CausticsError
+from caustics.io.atomic import atomic_folder, check_not_file, os_error, write_json_atomic
 
 MANIFEST = "manifest.json"
 MARKER = ".caustics-kind"
@@ -170,7 +172,7 @@ def building(folder: str | Path, kind: FolderKind, inputs: tuple[str | Path, ...
     what is there as a whole.
 
     Yields the staging folder (marked with ``kind``) to write into; it becomes
-    ``folder`` when the body succeeds (see :func:`caustics.atomic.atomic_folder`:
+    ``folder`` when the body succeeds (see :func:`caustics.io.atomic.atomic_folder`:
     locked, switched atomically, ``resume`` keeps an interrupted run's files).
     ``folder`` must pass :func:`check_out`, and the hidden folders beside it that
     the switch reuses or removes must be this kind's too (:func:`owned_by`).

@@ -12,7 +12,7 @@ docstring for the unit) whose header repeats its :class:`MapRecord` and the
 hash of the bake's parameters, so a map can be recognised on its own.  The
 manifest's ``variants`` table says, for every variant id, its Ammann tile and
 the corner ids at its (nw, ne, se, sw) corners, and ``corners`` the key of every
-corner id (see :mod:`caustics.variants`): what a renderer needs to pick the
+corner id (see :mod:`caustics.tiling.variants`): what a renderer needs to pick the
 variant of a cell.
 """
 
@@ -25,8 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import exr
-from ..errors import CausticsError
+from caustics import formats
+from caustics.core.errors import CausticsError
+from caustics.io import exr
+from caustics.model.params import BakeParams
+from caustics.tiling.variants import VariantSet, variant_set
 
 PARAMS_ATTR = "caustics:params"   # EXR header: hash of the bake's parameters
 RECORD_ATTR = "caustics:record"   # EXR header: the map's MapRecord as JSON
@@ -43,7 +46,7 @@ def map_name(variant: int, frame: int) -> str:
 class MapRecord:
     """One baked map: which tile variant and frame, its file and the floor it covers."""
 
-    variant: int                       # tile variant id (caustics.variants)
+    variant: int                       # tile variant id (caustics.tiling.variants)
     frame: int
     file: str                          # relative to the bake folder
     rect: tuple[float, float, float, float]  # x0, y0, x1, y1 (m), tile at (0,0,L,L)
@@ -201,3 +204,96 @@ def check_map(path: Path, record: MapRecord, params_hash: str, fix: str) -> None
     if stored != record:
         raise CausticsError(f"{path}: the manifest's record of this map differs from the "
                             f"one in the map itself (an edited manifest?): {fix}")
+
+
+@dataclass(frozen=True)
+class Bake:
+    """A validated bake folder: its manifest, parameters and map records."""
+
+    path: Path
+    params: BakeParams
+    manifest: BakeManifest
+    records: dict[tuple[int, int], MapRecord]   # (tile, frame) -> record
+
+    @property
+    def params_hash(self) -> str:
+        """The hash of the bake's parameters, in its manifest and every map."""
+        return self.manifest.params_hash
+
+    @property
+    def frames(self) -> int:
+        """Frames per loop."""
+        return self.params.surface.frames
+
+    @property
+    def variants(self) -> VariantSet:
+        """The tile variants of the bake's corner scheme (tile index = variant id)."""
+        return variant_set(self.params.surface.corners)
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        """EXR channel names of the maps ("Y" or "R", "G", "B")."""
+        return self.params.channel_names
+
+    def read(self, tile: int, frame: int) -> np.ndarray:
+        """One map, float32 (rows, cols) or (rows, cols, 3) irradiance."""
+        return read_map(self.path, self.records[tile, frame], self.channels)
+
+    def describe(self) -> dict[str, object]:
+        """Where a pool came from, for its manifest."""
+        return {"path": str(self.path.resolve()), "params_hash": self.params_hash,
+                "params": self.params.to_dict()}
+
+
+def load_bake(path: str | Path) -> Bake:
+    """Read and check ``path/manifest.json`` and that every map it lists exists.
+
+    Any problem (missing folder, no or corrupt manifest, another kind or
+    version, a partial bake) raises one CausticsError naming it and the fix.
+    """
+    path = Path(path)
+    redo = f"re-run caustics bake --out {path} with the same options"
+    if not path.is_dir():
+        raise CausticsError(f"bake directory {path} not found: run caustics bake --out {path} "
+                            "first, or point --bake at an existing bake")
+    doc = formats.read_manifest(path, formats.BAKE, f"{redo} to complete it")
+    try:
+        manifest = BakeManifest.from_json(doc)
+        params = BakeParams.from_dict(manifest.params)
+    except (ValueError, CausticsError) as exc:
+        raise CausticsError(f"{path / formats.MANIFEST} is corrupt ({exc}): {redo} "
+                            "and --force") from exc
+    if params.digest() != manifest.params_hash:
+        raise CausticsError(f"{path / formats.MANIFEST} is inconsistent: its params do not "
+                            f"give its params_hash {manifest.params_hash}; {redo} and --force")
+    variants = variant_set(params.surface.corners)
+    if (manifest.variants, manifest.corners) != (variants.variants, variants.corners):
+        raise CausticsError(f"{path / formats.MANIFEST} lists other tile variants than its "
+                            f"corner scheme {params.surface.corners!r} has: {redo} and --force")
+    index = {(r.variant, r.frame): r for r in manifest.maps}
+    _check_complete(path, params, index, redo)
+    return Bake(path, params, manifest, index)
+
+
+def _check_complete(path: Path, params: BakeParams, index: dict[tuple[int, int], MapRecord],
+                    redo: str) -> None:
+    for tile in params.tiles:
+        for frame in range(params.surface.frames):
+            record = index.get((tile, frame))
+            if record is None:
+                raise CausticsError(f"{path / formats.MANIFEST} has no map of tile variant "
+                                    f"{tile} frame {frame} (a partial bake): {redo} to "
+                                    "complete it")
+            if not (path / record.file).is_file():
+                raise CausticsError(f"bake {path} is partial: map {record.file} is missing; "
+                                    f"{redo} to complete it")
+
+
+def check_maps(bake: Bake, tiles: tuple[int, ...], frames: list[int]) -> None:
+    """Check the header of every map a pool will read against the manifest (its
+    parameter hash and pixel size), before anything is written."""
+    fix = f"bake it again with caustics bake --out {bake.path} --force"
+    for tile in tiles:
+        for frame in frames:
+            record = bake.records[tile, frame]
+            check_map(bake.path / record.file, record, bake.params_hash, fix)

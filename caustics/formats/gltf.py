@@ -7,7 +7,7 @@
     GLTFDIR/manifest.json       written last
 
 The scene arrives as plain data (:class:`Mesh`, :class:`Material`) already in
-glTF's frame (y up, metres; :mod:`caustics.gltf` converts from the world's z up)
+glTF's frame (y up, metres; :mod:`caustics.exports.gltf` converts from the world's z up)
 and is encoded here with pygltflib: one buffer, each buffer view 4-byte aligned,
 float32 positions (with their min/max) and normals, uint32 triangle indices, each
 distinct PNG stored once as an image.  The same scene gives the same bytes.
@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 import pygltflib as gltf2
 
-from .. import __version__
-from ..atomic import write_bytes_atomic
-from . import GLTF, write_manifest
+from caustics import __version__
+from caustics.formats import GLTF, write_manifest
+from caustics.io.atomic import write_bytes_atomic
 
 GLB = "pool.glb"
 _ALIGN = 4  # bytes: glTF requires every accessor's data to start on its component size
@@ -181,5 +181,5 @@ def write_glb(folder: Path, doc: gltf2.GLTF2) -> str:
 
 
 def write_gltf_manifest(folder: Path, body: dict) -> Path:
-    """The export folder's manifest (see :func:`caustics.gltf.export_gltf`)."""
+    """The export folder's manifest (see :func:`caustics.exports.gltf.export_gltf`)."""
     return write_manifest(folder, GLTF, body)

@@ -29,10 +29,10 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from .. import exr, png, tiled_exr, video
-from ..atomic import atomic_path
-from ..errors import CausticsError
-from . import POOL, read_manifest, surface, write_manifest
+from caustics.core.errors import CausticsError
+from caustics.formats import POOL, read_manifest, surface, write_manifest
+from caustics.io import exr, png, tiled_exr, tone, video
+from caustics.io.atomic import atomic_path
 
 PREVIEW = "floor_preview.gif"
 PREVIEW_MAX_SIDE = video.GIF_MAX_SIDE  # pixels; larger floors are box-downscaled
@@ -60,7 +60,7 @@ def surface_names(frame: int) -> dict[str, str]:
 
 class FloorWriter:
     """One frame's floor, given in chunks: ``floor.FFFF.exr``, tiled and mip-mapped
-    (:mod:`caustics.tiled_exr`; memory independent of the floor's area), and
+    (:mod:`caustics.io.tiled_exr`; memory independent of the floor's area), and
     ``floor.FFFF.png`` of its first MIP level at most :data:`PNG_MAX_SIDE` a side
     (level 0 for floors up to 64 tiles of 256 pixels), streamed in bands of rows.
     ``size`` is the floor's (columns, rows) of pixels."""
@@ -88,12 +88,12 @@ class FloorWriter:
         level = png_level(self.size)
         width, height = tiled_exr.level_sizes(*self.size)[level]
         png.write_png_bands(self.folder / self.names["floor_png"], width, height,
-                            (png.to_png_array(self._plane(band, exposure), bits) for band in
+                            (tone.to_png_array(self._plane(band, exposure), bits) for band in
                              read_bands(self.exr_path, level, height)), bits)
         return self.names
 
     def _plane(self, band: np.ndarray, exposure: float) -> np.ndarray:
-        return png.tonemap(band[..., 0] if self.mono else band, exposure)
+        return tone.tonemap(band[..., 0] if self.mono else band, exposure)
 
     def abort(self) -> None:
         """Drop the unfinished EXR."""
@@ -131,7 +131,7 @@ def write_walls(folder: Path, frame: int, images: dict[str, np.ndarray],
         exr_name, png_name = wall_name(wall, frame, "exr"), wall_name(wall, frame, "png")
         exr.write_exr(folder / exr_name, exr.named_planes(image, channels),
                       attributes={BAKE_ATTR: bake_hash, FRAME_ATTR: frame})
-        png.write_png(folder / png_name, png.to_png_array(tones[wall], bits), bits)
+        png.write_png(folder / png_name, tone.to_png_array(tones[wall], bits), bits)
         names.update({f"wall_{wall}_exr": exr_name, f"wall_{wall}_png": png_name})
     return names
 
@@ -139,7 +139,7 @@ def write_walls(folder: Path, frame: int, images: dict[str, np.ndarray],
 def write_box(folder: Path, floor_tone: np.ndarray, wall_tones: dict[str, np.ndarray],
               bits: int) -> str:
     """Tone-mapped floor and walls unfolded into one PNG (:func:`unfolded_box`)."""
-    png.write_png(folder / BOX, png.to_png_array(unfolded_box(floor_tone, wall_tones), bits),
+    png.write_png(folder / BOX, tone.to_png_array(unfolded_box(floor_tone, wall_tones), bits),
                   bits)
     return BOX
 
@@ -149,7 +149,8 @@ def unfolded_box(floor: np.ndarray, walls: dict[str, np.ndarray]) -> np.ndarray:
     hinged outwards at its floor edge (north above, east right, south below, west
     left), so light crossing a floor edge continues onto the wall beyond it.
     ``floor`` is (rows, cols[, c]), the walls as
-    :meth:`caustics.walls.WallRenderer.render` gives them; the corners outside the cross are 0."""
+    :meth:`caustics.transport.walls.WallRenderer.render` gives them; the corners
+    outside the cross are 0."""
     depth = walls["north"].shape[0]
     rows, cols = floor.shape[:2]
     box = np.zeros((rows + 2 * depth, cols + 2 * depth) + floor.shape[2:], floor.dtype)
@@ -170,8 +171,8 @@ def write_surface(folder: Path, frame: int, water: dict[str, np.ndarray]) -> dic
 
 def preview_frame(floor: np.ndarray, exposure: float) -> Image.Image:
     """One GIF frame of a floor's MIP level (linear), tone-mapped and box-downscaled
-    to at most PREVIEW_MAX_SIDE (:func:`caustics.video.gif_frame`)."""
-    return video.gif_frame(png.to_png_array(png.tonemap(floor, exposure), 8))
+    to at most PREVIEW_MAX_SIDE (:func:`caustics.io.video.gif_frame`)."""
+    return video.gif_frame(tone.to_png_array(tone.tonemap(floor, exposure), 8))
 
 
 def preview_level(size: tuple[int, int]) -> int:
@@ -181,17 +182,17 @@ def preview_level(size: tuple[int, int]) -> int:
 
 
 def write_preview(folder: Path, frames: list[Image.Image], fps: float) -> str:
-    """A GIF that loops forever at ``fps`` frames a second (:func:`caustics.video.write_gif`)."""
+    """A GIF that loops forever at ``fps`` frames a second (:func:`caustics.io.video.write_gif`)."""
     video.write_gif(folder / PREVIEW, frames, fps)
     return PREVIEW
 
 
 def write_pool_manifest(folder: Path, body: dict) -> Path:
-    """The pool folder's manifest (see :func:`caustics.pool.make_pool` for ``body``)."""
+    """The pool folder's manifest (see :func:`caustics.pool.make.make_pool` for ``body``)."""
     return write_manifest(folder, POOL, body)
 
 
-# --- Readers (a finished pool read back, e.g. by caustics.render_pool) ----------------
+# --- Readers (a finished pool read back, e.g. by caustics.scenes.pool) ----------------
 
 REDO_POOL = "make it again with caustics pool --out DIR"
 
@@ -223,7 +224,7 @@ def read_floor(folder: Path, record: dict, channels: tuple[str, ...],
                max_side: int | None = None) -> np.ndarray:
     """One frame's floor irradiance (rows, cols, channels), row 0 north; ``record``
     is the frame's entry in the manifest's ``files``.  With ``max_side`` (pixels), a
-    larger floor gives its first MIP level that fits (:mod:`caustics.tiled_exr`)."""
+    larger floor gives its first MIP level that fits (:mod:`caustics.io.tiled_exr`)."""
     path = folder / record["floor_exr"]
     if max_side is not None:
         (width, height), _ = exr.read_header(path)

@@ -5,13 +5,13 @@
     RENDERDIR/.caustics-kind      "caustics-render"
     RENDERDIR/frame.FFFF.exr      linear RGB radiance (R, G, B, float32) in the scene
                                   renders' units (relative to the sun's irradiance,
-                                  see glsl/sky.glsl), row 0 at the top of the picture
-    RENDERDIR/frame.FFFF.png      the same, 8-bit sRGB (caustics.png.tonemap at the
+                                  see glsl/scenes/sky.glsl), row 0 at the top of the picture
+    RENDERDIR/frame.FFFF.png      the same, 8-bit sRGB (caustics.io.tone.tonemap at the
                                   manifest's exposure)
     RENDERDIR/loop.mp4            the PNG frames as a looping H.264 yuv420p video at
-                                  loop frames / loop seconds (see caustics.video)
+                                  loop frames / loop seconds (see caustics.io.video)
     RENDERDIR/loop.gif            the same as a GIF that loops forever, box-downscaled
-                                  to caustics.video.GIF_MAX_SIDE (512) px a side
+                                  to caustics.io.video.GIF_MAX_SIDE (512) px a side
     RENDERDIR/manifest.json       written last
 
 The last frame of a whole loop leads into the first, so the video repeats
@@ -25,10 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import exr, png
-from ..video import LoopEncoder, check_video_size
-from . import RENDER, read_manifest, write_manifest
-from .pool import FRAME_ATTR
+from caustics.formats import RENDER, read_manifest, write_manifest
+from caustics.formats.pool import FRAME_ATTR
+from caustics.io import exr, png, tone
+from caustics.io.video import LoopEncoder, check_video_size
 
 __all__ = ["MP4", "GIF", "frame_names", "write_frame", "check_video_size", "LoopVideo",
            "write_render_manifest", "read_render_manifest"]
@@ -45,7 +45,7 @@ def frame_names(frame: int) -> dict[str, str]:
 def write_frame(folder: Path, frame: int, linear: np.ndarray, exposure: float
                 ) -> tuple[dict[str, str], np.ndarray]:
     """Write one rendered frame as EXR (``linear``) and PNG (tone-mapped at ``exposure``,
-    a linear multiplier on radiance; see :func:`caustics.png.tonemap`).
+    a linear multiplier on radiance; see :func:`caustics.io.tone.tonemap`).
 
     ``linear`` is float32 (rows, cols, 3) scene-linear radiance, row 0 at the top.
     Returns the file names and the PNG's uint8 (rows, cols, 3) pixels (for the video).
@@ -55,13 +55,13 @@ def write_frame(folder: Path, frame: int, linear: np.ndarray, exposure: float
     names = frame_names(frame)
     exr.write_exr(folder / names["exr"], exr.named_planes(linear, ("R", "G", "B")),
                   attributes={FRAME_ATTR: frame})
-    srgb = png.to_png_array(png.tonemap(linear, exposure), 8)
+    srgb = tone.to_png_array(tone.tonemap(linear, exposure), 8)
     png.write_png(folder / names["png"], srgb, 8)
     return names, srgb
 
 
 class LoopVideo(LoopEncoder):
-    """The folder's loop.mp4 and loop.gif (a :class:`caustics.video.LoopEncoder`):
+    """The folder's loop.mp4 and loop.gif (a :class:`caustics.io.video.LoopEncoder`):
     ``fps`` frames a second, frames of ``size`` = (width, height) pixels."""
 
     def __init__(self, folder: Path, fps: float, size: tuple[int, int]) -> None:

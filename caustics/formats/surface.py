@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import exr
-from ..optics import normals
-from ..variants import VariantSet
-from . import SURFACE, write_manifest
+from caustics.formats import SURFACE, write_manifest
+from caustics.io import exr
+from caustics.light.optics import normals
+from caustics.tiling.variants import VariantSet
 
 SAMPLES = "vertex grid: sample (i, j) at x = j*L/N, y = L - i*L/N"
 

@@ -13,9 +13,9 @@
                                    tiles.json), row 0 north, no header
     TILESDIR/height.FFFF.exr       every variant's water heights (channel "height", m)
     TILESDIR/normal.FFFF.exr       and unit normals (X, Y, Z), vertex grids (see .surface)
-    TILESDIR/table.i32             caustics_table (glsl/caustics_mapping.glsl), raw:
+    TILESDIR/table.i32             caustics_table (glsl/library/caustics_mapping.glsl), raw:
                                    little-endian int32, [row][texel][component], 20 x 256
-                                   x 4 (caustics.mapping.table of tiles.json)
+                                   x 4 (caustics.mapping.lookup.table of tiles.json)
     TILESDIR/caustics_mapping.glsl the render-time mapping library, byte for byte
     TILESDIR/example_floor.py      two small examples that draw a floor from this folder
     TILESDIR/index.html, example.js  (moderngl; WebGL 2 in a browser), see their headers,
@@ -29,7 +29,7 @@ mapping reads the bake (corner schemes star and shared, maps reaching at most
 An atlas is a grid of equal square slots, one per variant in variant order,
 each holding its image at the slot's top-left and zeros elsewhere; row 0 of
 every image is north.  :data:`CONVENTIONS` is the text ``tiles.json`` carries
-so that a renderer needs nothing else; :func:`caustics.export.export_tiles`
+so that a renderer needs nothing else; :func:`caustics.exports.tiles.export_tiles`
 writes the folder.
 """
 
@@ -39,10 +39,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import exr, png
-from ..atomic import write_bytes_atomic
-from . import TILES, read_manifest, surface, write_manifest
-from .pool import BAKE_ATTR, FRAME_ATTR
+from caustics.formats import TILES, read_manifest, surface, write_manifest
+from caustics.formats.pool import BAKE_ATTR, FRAME_ATTR
+from caustics.io import exr, png, tone
+from caustics.io.atomic import write_bytes_atomic
 
 # What tiles.json states about its numbers (one string each, for people writing renderers).
 CONVENTIONS = {
@@ -157,7 +157,7 @@ def write_atlas(folder: Path, frame: int, atlas: np.ndarray, channels: tuple[str
     exr.write_exr(folder / names["atlas_exr"], exr.named_planes(atlas, channels),
                   attributes={BAKE_ATTR: bake_hash, FRAME_ATTR: frame})
     linear = np.asarray(atlas, dtype=np.float64) / scale
-    png.write_png(folder / names["atlas_png"], png.to_png_array(linear, bits), bits)
+    png.write_png(folder / names["atlas_png"], tone.to_png_array(linear, bits), bits)
     write_bytes_atomic(folder / names["atlas_f16"],
                        np.ascontiguousarray(atlas, dtype="<f2").tobytes())
     return names
@@ -179,7 +179,7 @@ def write_water(folder: Path, frame: int, water: dict[str, np.ndarray]) -> dict[
 
 
 def write_tiles_manifest(folder: Path, body: dict) -> Path:
-    """``tiles.json`` (see :func:`caustics.export.export_tiles` for ``body``)."""
+    """``tiles.json`` (see :func:`caustics.exports.tiles.export_tiles` for ``body``)."""
     return write_manifest(folder, TILES, body)
 
 

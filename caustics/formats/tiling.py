@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic import write_json_atomic
+from caustics.io.atomic import write_json_atomic
 
 KIND = "caustics-tiling"
 VERSION = 3  # 2: variants; 3: one infinite tiling per seed, the window's origin

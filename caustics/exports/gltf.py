@@ -1,0 +1,266 @@
+"""``caustics export gltf``: one frame of a pool folder as a glTF 2.0 scene (pool.glb).
+
+The scene has six nodes, each with a mesh of the same name: ``floor`` and
+``wall_north``, ``wall_east``, ``wall_south``, ``wall_west`` (one textured quad
+each, exactly the pool's box: the floor at z = -depth, the walls from -depth
+to the still water line z = 0), and ``water``, the pool surface export's
+height field (a vertex per height-map sample, its normal from the normal map,
+two triangles per cell).  The box's faces point into the pool, so from outside
+a viewer that culls back faces looks in; the water's face points up.
+
+Axes: glTF is y up.  A world point (x, y, z) (z up, x east, y north, metres) is
+the glTF point (x, z, -y): +X east, +Y up, +Z south.  That is a rotation
+(handedness and winding kept) and the one Blender's importer undoes, so in
+Blender the pool lies in the world frame itself.  Texture coordinates have
+glTF's origin at the image's top-left, so image row 0 (north, or a wall's
+water line) is v = 0.
+
+Materials (metallic-roughness): floor and walls have the albedo as their base
+colour (:func:`caustics.scenes.albedo.pool_tiles`, or an ``--albedo`` image laid over the
+floor and repeated on the walls, as ``caustics render pool`` does)
+and the pool's tone-mapped caustic PNG, byte for byte, as ``emissiveTexture``
+with ``emissiveFactor`` 1.  Emission is what Blender (Principled BSDF
+emission, strength 1) and three.js (``MeshStandardMaterial.emissiveMap``) show
+without any set-up: the caustics appear as the pool's pictures show them, even
+with no lights, while lights still shade the albedo; baking albedo x caustics
+into the base colour instead would be lit a second time by the viewer's
+lights.  Each material's ``extras.caustics`` holds the exposure and tone curve
+that undo the PNG into linear irradiance.  The water is a clear dielectric:
+KHR_materials_transmission (factor 1) and KHR_materials_ior with the bake's
+index, which both viewers import: Cycles refracts through the real waves, and
+three.js, given KHR_materials_volume's thickness (the pool's depth, the water
+beneath the surface), bends the floor's image by the waves' normals; the
+volume's attenuation is the bake's absorption over that depth.  Alpha blending
+would show the floor unrefracted, through a flat film.
+
+Limit: a water surface of more than :data:`MAX_WATER_VERTICES` vertices is
+refused (indices are 32-bit, so this is about the file, ~50 bytes a vertex,
+and what a viewer draws smoothly), as is a pool made without walls or surface.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from caustics import formats
+from caustics.core.errors import CausticsError
+from caustics.core.progress import ProgressFn
+from caustics.formats import gltf as gltf_format
+from caustics.formats import pool as pool_format
+from caustics.formats.gltf import Material, Mesh
+from caustics.io import png, tone
+from caustics.model.params import BakeParams
+from caustics.scenes.albedo import load_albedo, pool_tiles
+from caustics.transport.refraction import grid_triangles
+from caustics.transport.walls import WALLS
+
+AXES = "glTF (x, y, z) = world (x, z, -y): +x east, +y up, +z south; metres"
+NODES = ("floor", *(f"wall_{w}" for w in WALLS), "water")
+MAX_WATER_VERTICES = 2**22     # a 16x16 m pool at 128 cells per metre is just over
+ALBEDO_MAX_SIDE = 4096         # pixels: base colour images most WebGL devices take
+TILE_ROUGHNESS = 0.4           # glazed pool tiles: a soft sheen
+WATER_TINT = (0.85, 0.97, 1.0, 1.0)  # linear: the slight blue-green of clear water
+WATER_ROUGHNESS = 0.02
+# Two counter-clockwise triangles of a quad given as (top-left, top-right,
+# bottom-right, bottom-left) seen from its front.
+_QUAD = np.array([[0, 3, 2], [0, 2, 1]], np.uint32)
+
+
+@dataclass(frozen=True)
+class PoolFrame:
+    """What the scene needs of one frame of a pool folder (lengths in metres)."""
+
+    folder: Path
+    frame: int
+    time_s: float
+    size: tuple[float, float]    # world (width east, length north)
+    depth: float
+    pixel_size: float            # of the floor and wall images
+    exposure: float              # the pool's tone-map exposure (tone.tonemap)
+    ior: float                   # the bake's refractive index (green, if RGB)
+    absorption: tuple[float, ...]  # the bake's Beer-Lambert coefficient per channel, 1/m
+    walls: dict[str, dict]       # the manifest's wall entries, by WALLS name
+    files: dict[str, str]        # the frame's manifest record: key -> file name
+    vertices: tuple[int, int]    # the water surface's (columns, rows)
+
+
+def read_pool(folder: str | Path, frame: int) -> PoolFrame:
+    """The pool folder's manifest entries for ``frame``; CausticsError (one line) if it
+    is not a pool, has no walls or surface, lacks the frame or has too big a surface."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise CausticsError(f"pool folder {folder} not found: run caustics pool --out "
+                            f"{folder} first, or point --pool at a pool folder")
+    doc = pool_format.read_scene_pool(folder, "a glTF export")
+    records = {r["frame"]: r for r in doc["files"]}
+    if frame not in records:
+        have = ", ".join(map(str, sorted(records)[:8])) + (", ..." if len(records) > 8 else "")
+        raise CausticsError(f"--frame {frame} is not in pool {folder} (its frames: {have}): "
+                            "choose one of them, or make the pool with that frame")
+    cols, rows = doc["surface_vertices"]
+    if cols * rows > MAX_WATER_VERTICES:
+        raise CausticsError(f"pool {folder}'s water surface has {cols}x{rows} vertices, more "
+                            f"than the {MAX_WATER_VERTICES} a glTF export takes: export a "
+                            "smaller pool (--size) or one baked with a lower --tile-res")
+    walls = doc["walls"]
+    light = BakeParams.from_dict(doc["bake"]["params"]).optics()
+    return PoolFrame(folder, frame, records[frame]["time_s"], tuple(doc["world_size"]),
+                     light.depth, doc["pixel_size"], doc["exposure"],
+                     light.ior[len(light.ior) // 2], light.absorption,
+                     {w: walls[w] for w in WALLS}, records[frame], (cols, rows))
+
+
+def to_gltf(points: np.ndarray) -> np.ndarray:
+    """World points or vectors (..., 3), z up, as float32 glTF ones, y up (:data:`AXES`)."""
+    p = np.asarray(points, np.float64)
+    return np.stack([p[..., 0], p[..., 2], -p[..., 1]], axis=-1).astype(np.float32)
+
+
+def quad(name: str, corners: np.ndarray, normal: tuple[float, float, float],
+         v_bottom: float, material: Material) -> Mesh:
+    """A textured quad from its world ``corners`` (top-left, top-right, bottom-right,
+    bottom-left seen from the front) with the image's bottom edge at ``v_bottom``."""
+    uvs = np.array([[0, 0], [1, 0], [1, v_bottom], [0, v_bottom]], np.float32)
+    return Mesh(name, to_gltf(corners), to_gltf(np.tile(normal, (4, 1))), _QUAD, material, uvs)
+
+
+def box_meshes(pool: PoolFrame, materials: dict[str, Material]) -> list[Mesh]:
+    """The floor and the four walls as quads (images: floor row 0 north, wall row 0 at
+    the water line, wall columns left to right as seen from inside)."""
+    width, length = pool.size
+    d = pool.depth
+    floor = np.array([[0, length, -d], [width, length, -d], [width, 0, -d], [0, 0, -d]])
+    meshes = [quad("floor", floor, (0, 0, 1), 1.0, materials["floor"])]
+    for wall, entry in pool.walls.items():
+        left, right = entry["left"][:2], entry["right"][:2]
+        corners = np.array([[*left, 0], [*right, 0], [*right, -d], [*left, -d]])
+        v_bottom = d / (entry["pixels"][1] * pool.pixel_size)  # its last row may be partial
+        meshes.append(quad(f"wall_{wall}", corners, tuple(entry["normal"]), v_bottom,
+                           materials[f"wall_{wall}"]))
+    return meshes
+
+
+def water_mesh(pool: PoolFrame, material: Material) -> Mesh:
+    """The frame's water surface: the pool's height and normal maps as a vertex grid
+    (sample [i, j] at x = j*W/(cols-1), y = L - i*L/(rows-1))."""
+    surface = pool_format.read_surface(pool.folder, pool.files)
+    height = surface["height"]
+    if height.shape[::-1] != pool.vertices:
+        raise CausticsError(f"{pool.folder / pool.files['surface_height']} is "
+                            f"{height.shape[1]}x{height.shape[0]}, not the manifest's "
+                            f"{pool.vertices[0]}x{pool.vertices[1]}: re-run caustics pool")
+    rows, cols = height.shape
+    width, length = pool.size
+    y, x = np.meshgrid(length - np.arange(rows) * length / (rows - 1),
+                       np.arange(cols) * width / (cols - 1), indexing="ij")
+    positions = to_gltf(np.stack([x, y, height], axis=-1).reshape(-1, 3))
+    normals = to_gltf(surface["normal"].reshape(-1, 3))
+    return Mesh("water", positions, normals, grid_triangles(rows - 1, cols - 1), material)
+
+
+def albedo_pngs(pool: PoolFrame, image: np.ndarray | None) -> dict[str, bytes]:
+    """Each box surface's base colour as an 8-bit sRGB PNG over the same rectangle as
+    its caustic image: pool tiles at the caustics' pixel density or less
+    (:data:`ALBEDO_MAX_SIDE`), or the linear ``image`` laid over the floor and
+    repeated at that scale on the walls, from their top-left."""
+    rects = {"floor": pool.size, **{f"wall_{w}": (e["length_m"], e["pixels"][1] * pool.pixel_size)
+                                    for w, e in pool.walls.items()}}
+    if image is not None:
+        return {name: _srgb_png(_repeated(image, rect, pool.size)) for name, rect in rects.items()}
+    longest = max(max(r) for r in rects.values())
+    density = max(1, min(round(1 / pool.pixel_size), math.floor(ALBEDO_MAX_SIDE / longest)))
+    return {name: _srgb_png(pool_tiles(*rect, density)) for name, rect in rects.items()}
+
+
+def _repeated(image: np.ndarray, rect: tuple[float, float], floor: tuple[float, float]
+              ) -> np.ndarray:
+    """``image``, which spans the ``floor`` (m), repeated pixel for pixel over ``rect``."""
+    rows, cols = image.shape[:2]
+    across = max(1, round(rect[0] * cols / floor[0]))
+    down = max(1, round(rect[1] * rows / floor[1]))
+    return image[np.arange(down)[:, None] % rows, np.arange(across)[None, :] % cols]
+
+
+def _srgb_png(linear: np.ndarray) -> bytes:
+    return png.encode_png(tone.to_png_array(tone.srgb_oetf(np.clip(linear, 0, 1)), 8), 8)
+
+
+def box_materials(pool: PoolFrame, albedo: dict[str, bytes]) -> dict[str, Material]:
+    """Floor and wall materials: base colour ``albedo[name]``, the pool's caustic PNG
+    emitted, and in ``extras`` how to undo its tone map."""
+    materials = {}
+    for name in NODES[:-1]:
+        caustic, linear = pool.files[f"{name}_png"], pool.files[f"{name}_exr"]
+        path = pool.folder / caustic
+        try:
+            emitted = path.read_bytes()
+        except OSError as exc:
+            raise CausticsError(f"cannot read {path} ({exc.strerror}): re-run caustics "
+                                "pool") from exc
+        materials[name] = Material(name, base_colour_png=albedo[name], emissive_png=emitted,
+                                   emissive_factor=(1.0, 1.0, 1.0), roughness=TILE_ROUGHNESS,
+                                   extras={"caustics": _tone_extras(pool, caustic, linear)})
+    return materials
+
+
+def _tone_extras(pool: PoolFrame, caustic: str, linear: str) -> dict:
+    return {"png": caustic, "exr": linear, "exposure": pool.exposure, "white": tone.WHITE,
+            "units": "irradiance in units of the sun's irradiance perpendicular to its rays",
+            "decode": "t = the emissive texel sRGB-decoded to [0, 1]; x = white^2/2 * "
+                      "((t - 1) + sqrt((1 - t)^2 + 4 t / white^2)); irradiance = x / "
+                      "exposure (t = 1: x >= white, clipped); the EXR named here holds it "
+                      "unrounded"}
+
+
+def water_material(pool: PoolFrame) -> Material:
+    """Clear water of the bake's refractive index over the pool's depth; one-sided
+    (facing up), as a volume beneath a surface must be."""
+    # The view ray's Beer-Lambert loss through the depth: the maps hold the light's own.
+    through = tuple(np.exp(-np.broadcast_to(pool.absorption, 3) * pool.depth).tolist())
+    return Material("water", base_colour=WATER_TINT, roughness=WATER_ROUGHNESS, ior=pool.ior,
+                    thickness=pool.depth, attenuation=through, extras={"caustics": {
+                        "ior": pool.ior, "height_exr": pool.files["surface_height"],
+                        "normal_exr": pool.files["surface_normal"]}})
+
+
+def scene_extras(pool: PoolFrame) -> dict:
+    """What the scene says about itself: axes, the pool's box, the frame."""
+    return {"caustics": {"axes": AXES, "world": "z up, x east, y north, water at z = 0",
+                         "size_m": list(pool.size), "depth_m": pool.depth,
+                         "frame": pool.frame, "time_s": pool.time_s}}
+
+
+def scene_meshes(pool: PoolFrame, albedo: np.ndarray | None) -> list[Mesh]:
+    """The six meshes of :data:`NODES` with their materials, base colour from the
+    linear ``albedo`` image (None: pool tiles)."""
+    materials = box_materials(pool, albedo_pngs(pool, albedo))
+    return [*box_meshes(pool, materials), water_mesh(pool, water_material(pool))]
+
+
+def export_gltf(pool_dir: str | Path, out: str | Path, frame: int = 0,
+                albedo: Path | None = None, progress: ProgressFn | None = None) -> dict:
+    """Export ``frame`` of the pool folder ``pool_dir`` as ``out``/pool.glb, the base
+    colour from ``albedo`` (an image file) or pool tiles.  Everything is read and
+    checked before ``out`` is touched; it is built beside ``out`` and switched in
+    whole, manifest last.  Returns the manifest."""
+    pool = read_pool(pool_dir, frame)
+    image = load_albedo(albedo) if albedo is not None else None
+    out = formats.check_out(out, formats.GLTF, pool.folder)
+    meshes = scene_meshes(pool, image)
+    if progress:
+        progress(1, 2, "export gltf")
+    doc = gltf_format.document(meshes, scene_extras(pool))
+    with formats.building(out, formats.GLTF, (pool.folder,)) as staging:
+        manifest = {"pool": str(pool.folder.resolve()), "frame": frame, "time_s": pool.time_s,
+                    "files": {"glb": gltf_format.write_glb(staging, doc)}, "axes": AXES,
+                    "nodes": {m.name: {"vertices": len(m.positions),
+                                       "triangles": len(m.indices)} for m in meshes},
+                    "albedo": str(albedo) if albedo is not None else "pool tiles"}
+        gltf_format.write_gltf_manifest(staging, manifest)
+    if progress:
+        progress(2, 2, "export gltf")
+    return {"kind": formats.GLTF.name, "version": formats.GLTF.version, **manifest}

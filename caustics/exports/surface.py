@@ -1,0 +1,47 @@
+"""``caustics surface``: the water-surface tiles as height and normal EXRs per
+variant and frame, with their manifest (the folder format is
+:mod:`caustics.formats.surface`').
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from caustics import formats
+from caustics.core.progress import ProgressFn
+from caustics.formats import surface as surface_format
+from caustics.water.surface import SurfaceParams, SurfaceSynthesizer
+
+
+def export_surface(params: SurfaceParams, out_dir: str | Path,
+                   progress: ProgressFn | None = None, focus_gain: float = 1.0) -> Path:
+    """Write per tile and frame a height EXR (channel "height", m) and a normal
+    EXR (channels X, Y, Z), plus ``manifest.json``; returns the manifest path.
+
+    Amplitude "auto" is resolved for ``focus_gain`` (a bake's, to get its water).
+    Tiles are synthesized one at a time and written frame by frame, so memory
+    stays at one tile's spectra and one frame.  The folder format is
+    :mod:`caustics.formats.surface`'s.
+    """
+    formats.check_out(out_dir, formats.SURFACE)
+    synth = SurfaceSynthesizer(params.focused(focus_gain))
+    count, frames, n = synth.partition.n_tiles, params.frames, params.tile_res
+    rect = [0.0, 0.0, float(params.tile_size), float(params.tile_size)]
+    files = []
+    with formats.building(out_dir, formats.SURFACE) as out:
+        for t in range(count):
+            spectrum = synth.spectrum(t)
+            for f in range(frames):
+                names = {q: surface_format.map_name(q, t, f) for q in ("height", "normal")}
+                surface_format.write_frame(out, names, spectrum.frame(f))
+                for quantity, name in names.items():
+                    files.append({"file": name, "quantity": quantity, "variant": t,
+                                  "tile": int(synth.variants.tile_table[t]), "frame": f,
+                                  "time_s": f * params.water.loop_seconds / frames,
+                                  "rect": rect, "resolution": [n + 1, n + 1]})
+                if progress:
+                    progress(t * frames + f + 1, count * frames, "surface maps")
+        doc = {**params.to_dict(), "focus_gain": focus_gain,
+               "amplitude_m": params.focused_amplitude(focus_gain)}
+        surface_format.write_surface_manifest(out, doc, synth.variants, frames, files)
+    return Path(out_dir) / formats.MANIFEST

@@ -1,0 +1,185 @@
+"""``caustics export tiles``: a bake's tile set as per-frame atlases for a renderer.
+
+A renderer that holds the atlases and ``tiles.json`` (the folder format is
+:mod:`caustics.formats.tiles`') looks up each floor cell's tile variant at
+render time and overlap-adds the maps of the cell and its neighbours, so the
+export depends on the bake alone (variants x frames), never on a floor's size.
+No GL is needed.
+
+Memory: frames are made one at a time, so a run holds one frame's caustic
+atlas (with its PNG encoding) and water atlases, plus every variant's surface
+spectra (variants x kept harmonics x (N+1)^2 x 48 bytes, independent of the
+frame count: about 0.5 GB for the default bake).  Every map is read twice:
+once for the PNG scale (the largest value of the whole loop, so that one scale
+serves every frame) and once for its frame's atlas.
+
+Beside the atlases it writes what a renderer needs to start: caustics_table
+(:func:`caustics.mapping.lookup.table`) raw, the GLSL library, and two examples from
+``caustics/exports/examples`` (a moderngl script and a WebGL 2 page) that draw a floor
+from the folder.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from caustics import formats
+from caustics.core import limits
+from caustics.core.errors import CausticsError
+from caustics.core.frames import check_frames
+from caustics.core.progress import ProgressFn
+from caustics.formats import tiles as tiles_format
+from caustics.formats.bake import Bake, MapRecord, check_maps
+from caustics.gl import shaders
+from caustics.mapping.atlas import (
+    GUTTER_PX,
+    SLOT_ALIGN,
+    Grid,
+    layout,
+    lookup_body,
+    placements,
+    slot_side,
+)
+from caustics.model.params import water_spectra
+from caustics.water.kernel import FieldSpectrum
+from caustics.water.waves import FIRST_ORDER, harmonics_bound
+
+EXAMPLES_DIR = Path(__file__).resolve().parent / "examples"
+
+
+def memory_estimate(bake: Bake, caustic: Grid, water: Grid) -> int:
+    """Peak bytes of one frame of the export: the caustic atlas with its PNG
+    quantisation and encoding (about 40 bytes a pixel and channel), the water
+    atlases and normals (about 150 bytes a sample), and every variant's spectra."""
+    surface = bake.params.rendered_surface
+    width, height = caustic.size
+    samples = water.size[0] * water.size[1]
+    spectra = (len(bake.params.tiles) * 48 * harmonics_bound(surface.water, surface.geometry)
+               * (surface.tile_res + 1) ** 2)
+    return (40 * width * height * bake.params.channels + 150 * samples + spectra
+            + surface.memory_estimate())
+
+
+def loop_peak(bake: Bake, progress: ProgressFn | None = None) -> float:
+    """The largest irradiance of any map of any frame of the bake (each map's
+    checksum verified on the way), or 1 for an all-black bake."""
+    peak, count = 0.0, len(bake.records)
+    for k, (variant, frame) in enumerate(sorted(bake.records)):
+        peak = max(peak, float(bake.read(variant, frame).max()))
+        if progress:
+            progress(k + 1, count, "tiles: loop peak")
+    return peak if peak > 0 else 1.0
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """What every frame of an export shares."""
+
+    caustic: Grid
+    water: Grid
+    spectra: list[FieldSpectrum]
+    scale: float
+    bits: int
+
+
+def _write_frame(out: Path, bake: Bake, frame: int, plan: _Plan) -> dict:
+    """One frame's caustic and water atlases; its tiles.json entry."""
+    maps = [bake.read(v, frame) for v in bake.params.tiles]
+    names = tiles_format.write_atlas(out, frame, plan.caustic.place(maps, np.float32),
+                                     bake.channels, bake.params_hash, plan.scale, plan.bits)
+    water = [s.frame(frame) for s in plan.spectra]
+    atlases = {q: plan.water.place([w[q] for w in water], np.float64) for q in FIRST_ORDER}
+    names.update(tiles_format.write_water(out, frame, atlases))
+    loop = bake.params.surface.water.loop_seconds
+    return {"frame": frame, "time_s": frame * loop / bake.frames, **names}
+
+
+def export_tiles(bake: Bake, out: str | Path, frames: list[int] | None = None,
+                 png_bits: int = 16, progress: ProgressFn | None = None) -> dict:
+    """Write the tiles folder of ``bake`` for ``frames`` (None = all) into ``out``.
+
+    Everything is checked before the first file is written (the selection, the
+    folder, every map's header and checksum, the atlas sizes, the memory); the
+    folder is built beside ``out`` and switched in whole, ``tiles.json`` last.
+    Returns the manifest (also written).
+    """
+    frames = check_frames(list(range(bake.frames)) if frames is None else list(frames),
+                          bake.frames)
+    if png_bits not in (8, 16) or isinstance(png_bits, bool):
+        raise CausticsError(f"PNG bits {png_bits!r} must be 8 or 16")
+    out = formats.check_out(out, formats.TILES, bake.path)
+    check_maps(bake, bake.params.tiles, list(range(bake.frames)))
+    records = placements(bake)
+    n = bake.params.surface.tile_res
+    caustic = layout(len(records), slot_side(records), "caustic",
+                     "bake with a lower --map-res, or fewer tile variants (--corners)")
+    water = layout(len(records), n + 1, "water", "bake with a lower --tile-res")
+    limits.check_memory(f"a tile export of {caustic.size[0]}x{caustic.size[1]} atlas pixels",
+                        memory_estimate(bake, caustic, water),
+                        "bake with a lower --map-res or --tile-res")
+    scale = loop_peak(bake, progress)
+    plan = _Plan(caustic, water, water_spectra(bake.params, progress), scale, png_bits)
+    with formats.building(out, formats.TILES, (bake.path,)) as staging:
+        entries = []
+        for k, frame in enumerate(frames):
+            entries.append(_write_frame(staging, bake, frame, plan))
+            if progress:
+                progress(k + 1, len(frames), "tiles: frames")
+        body = _manifest(bake, records, plan, entries)
+        body["mapping"] = _write_mapping(staging, body)
+        tiles_format.write_tiles_manifest(staging, body)
+    return {"kind": formats.TILES.name, "version": formats.TILES.version, **body}
+
+
+def _write_mapping(out: Path, body: dict) -> dict | None:
+    """caustics_table, the mapping library and the examples, if the render-time mapping
+    reads this tile set (else None: tiles.json's ``mapping`` is null)."""
+    from caustics.mapping.lookup import LIBRARY, table
+
+    try:
+        values = table(body)
+    except CausticsError:
+        return None
+    missing = [n for n in tiles_format.EXAMPLE_NAMES if not (EXAMPLES_DIR / n).is_file()]
+    if missing:
+        raise CausticsError(f"{', '.join(missing)} missing from {EXAMPLES_DIR}: reinstall caustics")
+    examples = {name: (EXAMPLES_DIR / name).read_bytes() for name in tiles_format.EXAMPLE_NAMES}
+    library = (shaders.glsl_dir() / LIBRARY).read_bytes()
+    return tiles_format.write_mapping(out, values, library, examples)
+
+
+def _lookup(bake: Bake, records: Sequence[MapRecord], plan: _Plan) -> dict:
+    """:func:`lookup_body` of every variant, each entry with its water slot, margin
+    and rectangle too."""
+    body = lookup_body(bake, records, plan.caustic, [r.variant for r in records])
+    body["variants"] = [{**entry, "water_slot_px": list(plan.water.origin(k)),
+                         "margin_px": r.margin_px, "rect": list(r.rect)}
+                        for k, (entry, r) in enumerate(zip(body["variants"], records,
+                                                           strict=True))]
+    return body
+
+
+def _manifest(bake: Bake, records: Sequence[MapRecord], plan: _Plan,
+              entries: list[dict]) -> dict:
+    """tiles.json's body: conventions, sizes, layouts, variants, frames, the bake."""
+    params = bake.params
+    levels = tiles_format.png_levels(plan.bits)
+    return {
+        "conventions": tiles_format.CONVENTIONS,
+        "tile_size": params.surface.tile_size, "pixel_size": params.pixel_size,
+        "tile_res": params.surface.tile_res,
+        "atlas": {**plan.caustic.to_json(), "gutter_px": GUTTER_PX, "align_px": SLOT_ALIGN,
+                  "why": tiles_format.SLOT_WHY, "exr": "float32 irradiance, the maps' values",
+                  "png": {"bits": plan.bits, "scale": plan.scale, "levels": levels,
+                          "decode": f"irradiance = value / {levels} * scale (linear, "
+                                    "scale = the largest irradiance of the whole loop)"}},
+        "water": {**plan.water.to_json(), "height": "channel height: metres above the still "
+                  "water", "normal": "channels X, Y, Z: the unit normal, world frame"},
+        **_lookup(bake, records, plan),
+        "loop_frames": bake.frames, "loop_seconds": params.surface.water.loop_seconds,
+        "frames": entries, "bake": bake.describe(),
+    }

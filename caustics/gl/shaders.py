@@ -1,0 +1,150 @@
+"""Tiny loader for the GLSL files in ``glsl/`` (shipped inside the package as caustics/glsl).
+
+A line ``#include "name.glsl"`` is replaced by that file's text, so passes that
+share a stage's code (the exact-coverage emission, the refraction of a ray) keep
+one copy of it.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from functools import cache
+from pathlib import Path
+
+import moderngl
+
+from caustics.core.errors import CausticsError
+from caustics.core.interrupts import deferred
+
+_PACKAGE = Path(__file__).resolve().parents[1]
+
+# Installed: caustics/glsl; source checkout: <repo>/glsl next to caustics/.
+_GLSL_DIRS = (_PACKAGE / "glsl", _PACKAGE.parent / "glsl")
+
+
+def glsl_dir() -> Path:
+    """The folder holding the shader sources."""
+    for folder in _GLSL_DIRS:
+        if folder.is_dir():
+            return folder
+    raise CausticsError(f"shader folder not found in {', '.join(map(str, _GLSL_DIRS))}: "
+                        "reinstall caustics")
+
+
+def _find(name: str, near: Path | None = None) -> Path:
+    """The file ``name`` (a path under ``glsl/``, e.g. ``transport/refract.vert``),
+    looked for first beside the file that includes it (``near``)."""
+    for folder in (near, glsl_dir()):
+        if folder is not None and (folder / name).is_file():
+            return folder / name
+    raise CausticsError(f"shader {name} missing from {glsl_dir()}: reinstall caustics")
+
+
+_NUMBERS: dict[Path, int] = {}  # each file's source-string number in #line directives
+
+
+def _number(path: Path) -> int:
+    return _NUMBERS.setdefault(path, len(_NUMBERS))
+
+
+def file_of(number: int) -> str:
+    """The shader file that ``#line`` directives call source string ``number``."""
+    for path, n in _NUMBERS.items():
+        if n == number:
+            return _shown(path)
+    return str(number)
+
+
+def _shown(path: Path) -> str:
+    try:
+        return f"glsl/{path.relative_to(glsl_dir()).as_posix()}"
+    except ValueError:  # a file outside glsl/ (the benchmarks' own shaders)
+        return path.name
+
+
+def source(name: str | Path) -> str:
+    """The text of one shader file, its ``#include "x"`` lines replaced by those files'
+    text, with ``#line`` directives so that a driver's error names the file and the
+    line (:func:`file_of`).  ``name`` is a path under ``glsl/``, e.g.
+    ``source("transport/refract.vert")``, or a Path to a file elsewhere."""
+    return _expanded(Path(name) if isinstance(name, Path) else _find(name))
+
+
+@cache
+def _expanded(path: Path) -> str:
+    number = _number(path)
+    lines = path.read_text().split("\n")
+    out = []
+    for row, line in enumerate(lines, 1):
+        included = _INCLUDE.match(line)
+        if included is None:
+            out.append(line)
+        else:  # the included file's lines, then this file's line numbers again
+            out += [_expanded(_find(included.group(1), path.parent)), f"#line {row + 1} {number}"]
+    if out and out[0].startswith("#version"):
+        return "\n".join([out[0], f"#line 2 {number}", *out[1:]])
+    return "\n".join([f"#line 1 {number}", *out])
+
+
+_INCLUDE = re.compile(r'^#include "([\w./]+)"$')
+
+
+def program(ctx: moderngl.Context, vert: str | Path, frag: str | Path | None,
+            geom: str | Path | None = None,
+            defines: Mapping[str, object] | None = None, **kwargs: object) -> moderngl.Program:
+    """Compile and link a program from shader files (paths under ``glsl/``, or Paths).
+
+    ``frag`` None makes a program that only captures its vertex outputs
+    (transform feedback, ``varyings=[...]`` in ``kwargs``).  ``defines`` become
+    ``#define NAME VALUE`` lines after each stage's ``#version`` line.
+
+    Raises :class:`CausticsError` naming the files, with the driver's log, when a
+    shader does not compile or the program does not link.  The program keeps its
+    file names in ``extra`` for :func:`set_uniforms`' errors.
+    """
+    stages = (("vertex_shader", vert), ("geometry_shader", geom), ("fragment_shader", frag))
+    files = {stage: name for stage, name in stages if name}
+    sources = {stage: _defined(source(name), defines or {}) for stage, name in files.items()}
+    try:
+        # moderngl builds the program's Python objects without checking for errors: a
+        # Ctrl-C landing in there crashed the interpreter (SIGSEGV), so it waits.
+        with deferred():
+            prog = ctx.program(**sources, **kwargs)
+    except moderngl.Error as err:
+        raise CausticsError(f"shader program {' + '.join(map(str, files.values()))} failed to "
+                            f"build: "
+                            f"{_one_line(str(err), files)}") from err
+    prog.extra = tuple(str(name) for name in files.values())
+    return prog
+
+
+def _defined(text: str, defines: Mapping[str, object]) -> str:
+    version, _, rest = text.partition("\n")
+    return "\n".join([version, *(f"#define {k} {v}" for k, v in defines.items()), rest])
+
+
+_LOCATION = re.compile(r"\b(\d+):(\d+)\((\d+)\)")  # Mesa's "string:line(column)"
+
+
+def _one_line(log: str, files: dict[str, str | Path]) -> str:
+    """moderngl's multi-line log on one line, its stage headers replaced by file names
+    and its source-string numbers by the files they stand for."""
+    for stage, name in files.items():
+        log = log.replace(stage, str(name))
+    log = _LOCATION.sub(lambda m: f"{file_of(int(m.group(1)))}:{m.group(2)}({m.group(3)})", log)
+    return "; ".join(line.strip() for line in log.splitlines() if line.strip(" ="))
+
+
+def set_uniforms(prog: moderngl.Program, values: Mapping[str, object]) -> None:
+    """Set each named uniform of a program made by :func:`program`.
+
+    A name the linked program lacks is an error, not a skip: a uniform renamed in
+    glsl/ would otherwise keep its default of 0 and the output would be silently
+    wrong, and one the linker dropped (no stage uses it) is code to remove.
+    """
+    for name, value in values.items():
+        if not isinstance(prog.get(name, None), moderngl.Uniform):
+            raise CausticsError(f"uniform {name} is not in shader program "
+                                f"{' + '.join(prog.extra)}: the code and glsl/ disagree")
+        prog[name].value = value

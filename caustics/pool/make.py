@@ -1,0 +1,431 @@
+"""The pool: lay baked tiles along a tiling, make every frame's floor, export it
+with the water surface of the same pool.
+
+A pool of W x H tiles of side L (m) covers x in [0, W*L], y in [0, H*L]; its
+floor images have ``map_res`` pixels per tile and follow the package
+conventions (row 0 north).  Frames are processed one at a time, and each
+frame's floor in chunks of cells (:func:`chunks`, about CHUNK_PX pixels a side)
+streamed into a tiled, mip-mapped EXR, so the floor's memory does not depend on
+its area and a floor may be any number of tiles wide.  What needs the whole
+floor at once bounds it to GL's image side: the walls, their shade and the box
+picture, and the ``direct`` reference.  The surface export and the walls hold
+the pool's whole surface (and the used tiles' surface spectra, independent of
+the number of frames).
+
+The floor comes from :mod:`caustics.pool.floor` (the render-time mapping's shader,
+or refracted directly as a reference), its measures from
+:mod:`caustics.pool.metrics` (on the first chunk: the whole floor up to CHUNK_PX
+pixels a side, the default pool's), and every file is written by
+:mod:`caustics.formats.pool`.  The exposure of the PNGs is the first frame's
+first chunk's.  The light that leaves the floor is
+reported per frame as ``lost`` = ``in`` - (floor total) - (walls' totals),
+where ``in`` = (flux of the used maps, one per tile placement) - (the light
+the walls above the water block, ``blocked``), fluxes in units of sun
+irradiance x m^2: zero for a pool with walls and clear water (the walls'
+rays are shorter than the maps', so with absorption it is slightly negative).
+
+The four side walls (:mod:`caustics.transport.walls`) receive the light that would land
+beyond the floor's edge; they are refracted from the pool's own surface, so a
+pool with walls holds the used tiles' surface spectra whatever the outputs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from contextlib import ExitStack
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from caustics import formats
+from caustics.core import limits
+from caustics.core.errors import CausticsError
+from caustics.core.frames import check_frames
+from caustics.core.progress import ProgressFn
+from caustics.formats import pool as pool_format
+from caustics.formats.bake import Bake, check_maps
+from caustics.gl.context import GL
+from caustics.io import tiled_exr, tone
+from caustics.light.optics import map_flux
+from caustics.model.params import BakeParams
+from caustics.pool.floor import DirectFloor, MappedFloor
+from caustics.pool.metrics import CORNERS, REPETITION, corner_figures, repetition
+from caustics.tiling import ammann as tiling
+from caustics.tiling.variants import VariantSet
+from caustics.transport.walls import WALLS, BlockedLight, Deck, WallRenderer, pool_walls, wall_rows
+from caustics.water.surface import TiledSurface
+from caustics.water.waves import harmonics_bound
+
+
+@dataclass
+class FrameImages:
+    """One frame's walls' irradiance (float32) and their tone-mapped versions in
+    [0, 1] (the floor's exposure); none with ``--no-walls``.  The floor itself is
+    streamed to its files a chunk at a time (:class:`caustics.formats.pool.FloorWriter`)."""
+
+    walls: dict[str, np.ndarray] = field(default_factory=dict)
+    wall_tones: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+MAX_FREEBOARD = 100.0  # m: walls above the water, a deep quarry's at most
+CHUNK_PX = 2048        # floor pixels: a frame is made in windows of at most this side
+
+# One per-frame output: (folder, frame, the frame's images) -> {key: file name}.
+Output = Callable[[Path, int, FrameImages], dict[str, str]]
+
+
+@dataclass(frozen=True)
+class PoolOptions:
+    """What to make: ``size`` (W, H) tiles, tiling ``seed`` and the pool's north-west
+    cell ``origin`` (row, col) in that infinite tiling, ``frames`` (None =
+    all), ``periodic`` comparison tiling, ``direct`` reference path, PNG bits,
+    a looping GIF ``preview``, the water ``surface`` export, the four side
+    ``walls``, and their height above the water, ``freeboard`` (m), whose shade
+    falls on the water near the sunward walls."""
+
+    size: tuple[int, int] = (8, 5)
+    seed: int = 0
+    origin: tuple[int, int] = (0, 0)
+    frames: list[int] | None = None
+    periodic: bool = False
+    direct: bool = False
+    png_bits: int = 8
+    preview: bool = True
+    surface: bool = True
+    walls: bool = True
+    freeboard: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.size, (tuple, list)) or len(self.size) != 2:
+            raise CausticsError(f"pool size {self.size!r} must be (width, height) in tiles, "
+                                "e.g. (8, 5)")
+        tiling.check_size(*self.size)
+        tiling.check_tiling_seed(self.seed)
+        if not isinstance(self.origin, (tuple, list)) or len(self.origin) != 2 or not all(
+                isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+                for v in self.origin):
+            raise CausticsError(f"pool origin {self.origin!r} must be a cell (row, col) of "
+                                "the tiling, e.g. (0, 1000000)")
+        if self.frames is not None and (isinstance(self.frames, (str, bytes)) or not all(
+                isinstance(f, (int, np.integer)) and not isinstance(f, bool) and f >= 0
+                for f in self.frames)):
+            raise CausticsError(f"frames {self.frames!r} must be a list of frame numbers "
+                                ">= 0, or None for all")
+        for name in ("periodic", "direct", "preview", "surface", "walls"):
+            if not isinstance(getattr(self, name), bool):
+                raise CausticsError(f"{name} {getattr(self, name)!r} must be True or False")
+        if isinstance(self.freeboard, bool) or not isinstance(self.freeboard, (int, float)) \
+                or not 0.0 <= self.freeboard <= MAX_FREEBOARD:
+            raise CausticsError(f"freeboard {self.freeboard!r} m is out of range: give the "
+                                f"walls' height above the water, 0 to {MAX_FREEBOARD:g} m")
+        if self.png_bits not in (8, 16) or isinstance(self.png_bits, bool):
+            raise CausticsError(f"PNG bits {self.png_bits!r} must be 8 or 16")
+
+    def floor_pixels(self, params: BakeParams) -> tuple[int, int]:
+        """The floor's (columns, rows) of pixels for a bake of ``params``."""
+        width, height = self.size
+        return width * params.map_res, height * params.map_res
+
+    def needs_water(self) -> bool:
+        """Whether the pool's whole surface is assembled (surface export, direct
+        floor, walls, their shade)."""
+        return self.surface or self.direct or self.walls or self.freeboard > 0
+
+    def whole_floor(self) -> bool:
+        """Whether a frame's whole floor is held at once (the walls, their shade and
+        the box picture, or the ``direct`` reference), so it must fit a GL image."""
+        return self.walls or self.direct or self.freeboard > 0
+
+    def memory_estimate(self, params: BakeParams) -> int:
+        """Peak bytes of making this pool from a bake of ``params``: a chunk of floor
+        (GL target, read-back, tone curve and encoders, about 70 bytes a pixel and
+        channel) and the frame's atlas of maps; with walls the walls and the whole
+        floor read back for the box picture; and for the surface, walls or
+        ``direct`` the assembled surface grids, the used tiles' spectra and the
+        direct renderer's vertex buffers."""
+        width, height = self.size
+        columns, rows = self.floor_pixels(params)
+        pixels = min(columns, CHUNK_PX) * min(rows, CHUNK_PX)
+        used = min(width * height, len(params.tiles))
+        atlas = used * (2 * params.map_res) ** 2  # maps reach half a tile each side, or less
+        if self.freeboard > 0:  # the blocked light's target: the floor and the light's reach
+            reach = 4 * params.map_res  # two tiles each side at most (mapping.MAX_REACH)
+            pixels += (columns + reach) * (rows + reach)
+        if self.walls:  # the four walls, the unfolded box picture, the first frame kept
+            walls = 4 * wall_rows(params.depth, params.pixel_size) * (columns + rows)
+            pixels += 2 * walls + columns * rows
+        if self.direct:
+            pixels += columns * rows
+        channels, target = params.channels, 4 if params.rgb else 1
+        need = pixels * (8 * target + 64 * channels) + atlas * 8 * channels
+        if self.needs_water():
+            n = params.surface.tile_res
+            vertices = (width * n + 1) * (height * n + 1)
+            harmonics = harmonics_bound(params.surface.water, params.surface.geometry)
+            need += (36 * vertices + used * 48 * harmonics * (n + 1) ** 2
+                     + (250 * vertices if self.direct else 0))
+        return need + params.surface.memory_estimate()
+
+    def check_floor(self, params: BakeParams) -> None:
+        """Refuse, before any tile is laid, a whole floor larger than GL allows or a
+        pool larger than the memory budget for a bake of ``params``."""
+        columns, rows = self.floor_pixels(params)
+        if self.whole_floor() and max(columns, rows) > limits.GL_MAX_SIDE:
+            raise CausticsError(f"pool floor of {columns}x{rows} pixels exceeds the limit of "
+                                f"{limits.GL_MAX_SIDE} pixels a side that its walls (and "
+                                "--freeboard, --direct) need: use a smaller --size, "
+                                "--no-walls, or bake with a lower --map-res")
+        limits.check_memory(f"a pool of {columns}x{rows} floor pixels"
+                            + (" and its water surface" if self.needs_water() else ""),
+                            self.memory_estimate(params),
+                            "use a smaller --size, --no-surface, --no-walls, or a bake "
+                            "with a lower --map-res or --tile-res")
+
+
+def chunks(shape: tuple[int, int], tile_px: int) -> list[tuple[int, int, int, int]]:
+    """(row, col, rows, cols) of the windows of cells a floor of ``shape`` (rows,
+    cols) cells is made in, row by row: about :data:`CHUNK_PX` pixels a side, and a
+    whole number of the floor EXR's tiles."""
+    unit = tiled_exr.TILE // math.gcd(tile_px, tiled_exr.TILE)  # cells
+    side = max(unit, CHUNK_PX // tile_px // unit * unit)
+    rows, cols = shape
+    return [(r, c, min(side, rows - r), min(side, cols - c))
+            for r in range(0, rows, side) for c in range(0, cols, side)]
+
+
+def lay_tiles(options: PoolOptions, margin: int = 0) -> np.ndarray:
+    """The pool's tiling ``tiles[row, col]`` (H x W, ``caustics tiling``'s for the
+    same size and seed), with ``margin`` more tiles around it on every side."""
+    width, height = options.size
+    if options.periodic:
+        return tiling.periodic(width, height, margin)
+    return tiling.aperiodic(width, height, options.seed, margin, at=options.origin)
+
+
+def lay_cells(options: PoolOptions, variants: VariantSet) -> tuple[np.ndarray, np.ndarray]:
+    """The pool's Ammann tiling and the tile variant of each of its cells, both H x W;
+    the tiles around the pool decide the corners on its border."""
+    around = lay_tiles(options, margin=1)
+    return around[1:-1, 1:-1], variants.assign(around)
+
+
+def _outputs(options: PoolOptions, bake: Bake, water: TiledSurface | None) -> list[Output]:
+    """The per-frame outputs besides the floor (see :mod:`caustics.formats.pool`)."""
+    def walls(out: Path, frame: int, images: FrameImages) -> dict[str, str]:
+        return pool_format.write_walls(out, frame, images.walls, images.wall_tones,
+                                       bake.channels, bake.params_hash, options.png_bits)
+
+    def surface(out: Path, frame: int, images: FrameImages) -> dict[str, str]:
+        return pool_format.write_surface(out, frame, water.frame(frame))
+
+    return ([walls] if options.walls else []) + ([surface] if options.surface else [])
+
+
+def reach(bake: Bake) -> float:
+    """How far (m) any baked map reaches beyond its tile: the light's widest sideways
+    path, which bounds the strip of surface that can light a wall."""
+    size = bake.params.surface.tile_size
+    return max(max(-r.rect[0], r.rect[2] - size, -r.rect[1], r.rect[3] - size, 0.0)
+               for r in bake.records.values())
+
+
+class _Sides:
+    """What the pool's walls do to each frame (see :mod:`caustics.transport.walls`): the light
+    they receive, and with a freeboard the light they keep off the water."""
+
+    def __init__(self, gl: GL, bake: Bake, cells: np.ndarray, water: TiledSurface,
+                 options: PoolOptions) -> None:
+        params = bake.params
+        n, res, size = params.surface.tile_res, params.map_res, params.surface.tile_size
+        rows, cols = cells.shape
+        self.water, self.optics = water, params.optics()
+        grid = ((rows * n, cols * n), size / n, res / n, reach(bake))
+        deck = (Deck(options.freeboard, (cols * size, rows * size))
+                if options.freeboard > 0 else None)
+        self.walls = WallRenderer(gl, *grid, deck) if options.walls else None
+        try:
+            self.blocked = (BlockedLight(gl, *grid, deck, self.optics.sun,
+                                         water.height_bound()) if deck is not None else None)
+        except BaseException:
+            if self.walls is not None:
+                self.walls.release()
+            raise
+
+    def frame(self, frame: int) -> tuple[dict, np.ndarray | None, float]:
+        """The walls' images of ``frame``, and with a freeboard the light they keep
+        off the floor (an image of the floor's shape, to subtract) and its flux."""
+        water = self.water.frame(frame)
+        walls = self.walls.render(water, self.optics) if self.walls is not None else {}
+        if self.blocked is None:
+            return walls, None, 0.0
+        shade, blocked = self.blocked.render(water, self.optics)
+        return walls, shade, blocked
+
+    def release(self) -> None:
+        for part in (self.walls, self.blocked):
+            if part is not None:
+                part.release()
+
+
+def make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions = PoolOptions(),
+              progress: ProgressFn | None = None) -> dict:
+    """Make and export the pool's floor (and surface) for the selected frames.
+
+    Everything that can be checked is checked before the first file is written;
+    the pool is built beside ``out`` and replaces it as a whole when complete,
+    ``manifest.json`` written last.  Returns the manifest (also written).
+    """
+    options.check_floor(bake.params)
+    tiles, cells = lay_cells(options, bake.variants)
+    frames = check_frames(list(range(bake.frames)) if options.frames is None
+                          else list(options.frames), bake.frames)
+    if not options.direct:
+        check_maps(bake, tuple(int(t) for t in np.unique(cells)), frames)
+    out = formats.check_out(out, formats.POOL, bake.path)
+    water = (TiledSurface(bake.params.rendered_surface, cells, progress)
+             if options.needs_water() else None)
+    outputs = _outputs(options, bake, water)
+    # GL objects are released however the run ends (a lock held, a shader, a full disk).
+    with ExitStack() as gl_objects:
+        floor = (DirectFloor(gl, bake, cells, water) if options.direct
+                 else MappedFloor(gl, bake, cells, options.origin))
+        gl_objects.callback(floor.release)
+        sides = None
+        if options.walls or options.freeboard > 0:
+            sides = _Sides(gl, bake, cells, water, options)
+            gl_objects.callback(sides.release)
+        # Built beside ``out`` and switched in whole: a failed or killed run keeps the
+        # old pool.
+        with formats.building(out, formats.POOL, (bake.path,)) as staging:
+            records, gif, exposure, first = _frames(bake, cells, frames, options, staging,
+                                                    (floor, sides), outputs, progress)
+            gl_objects.close()
+            fps = bake.frames / bake.params.surface.water.loop_seconds
+            preview = pool_format.write_preview(staging, gif, fps) if gif else None
+            box = (pool_format.write_box(staging, _box_floor(staging, frames[0], exposure),
+                                         first.wall_tones, options.png_bits)
+                   if first.walls else None)
+            manifest = _manifest(bake, tiles, cells, frames, options, records, exposure,
+                                 {"preview": preview, "box": box})
+            pool_format.write_pool_manifest(staging, manifest)
+    return {"kind": formats.POOL.name, "version": formats.POOL.version, **manifest}
+
+
+def _box_floor(folder: Path, frame: int, exposure: float) -> np.ndarray:
+    """The tone-mapped floor of ``frame`` read back whole (pools with walls fit GL)."""
+    return tone.tonemap(pool_format.floor_level(folder, frame, 0), exposure)
+
+
+@dataclass
+class _Measures:
+    """A frame's numbers, summed over its chunks (the figures of the first chunk)."""
+
+    total: float = 0.0
+    repetition: float | None = None
+    corners: dict = field(default_factory=dict)
+
+
+def _floor_frame(bake: Bake, cells: np.ndarray, frame: int, sources: tuple,
+                 writer: pool_format.FloorWriter, exposure: float | None
+                 ) -> tuple[_Measures, float, FrameImages, float]:
+    """Make one frame's floor a chunk at a time into ``writer``: its measures, the
+    exposure (from the first chunk of the first frame, unless given), its walls and
+    the flux they block."""
+    floor, sides = sources
+    res, measures = bake.params.map_res, _Measures()
+    walls, shade, blocked = sides.frame(frame) if sides is not None else ({}, None, 0.0)
+    floor.frame(frame)
+    for k, (row, col, rows, cols) in enumerate(chunks(cells.shape, res)):
+        image = floor.window(row, col, rows, cols)
+        if shade is not None:
+            image = np.maximum(image - shade[row * res:(row + rows) * res,
+                                             col * res:(col + cols) * res], 0.0)
+        if k == 0:  # one exposure for the sequence, so the animation does not flicker
+            exposure = tone.auto_exposure(image) if exposure is None else exposure
+            measures.repetition = repetition(image, res)
+            measures.corners = corner_figures(image, (rows, cols), res)
+        measures.total += map_flux(image, bake.params.pixel_size)
+        writer.add(col * res, row * res, image)
+    images = FrameImages(walls, {name: tone.tonemap(wall, exposure)
+                                 for name, wall in walls.items()})
+    return measures, exposure, images, blocked
+
+
+def _frames(bake: Bake, cells: np.ndarray, frames: list[int], options: PoolOptions,
+            out: Path, sources: tuple[MappedFloor | DirectFloor, _Sides | None],
+            outputs: list[Output], progress: ProgressFn | None
+            ) -> tuple[list[dict], list, float, FrameImages]:
+    """Make, measure and write every frame of the pool of tile variants ``cells``;
+    also returns the first frame's images (for the box picture)."""
+    records, gif, first, exposure = [], [], None, None
+    p, size = bake.params.pixel_size, options.floor_pixels(bake.params)
+    for k, frame in enumerate(frames):
+        writer = pool_format.FloorWriter(out, frame, size, bake.channels, bake.params_hash)
+        try:
+            measures, exposure, images, blocked = _floor_frame(bake, cells, frame, sources,
+                                                               writer, exposure)
+            record = {"frame": frame, **writer.close(exposure, options.png_bits)}
+        except BaseException:
+            writer.abort()
+            raise
+        first = first or images
+        for output in outputs:
+            record.update(output(out, frame, images))
+        incoming = sum(bake.records[int(v), frame].flux for v in cells.ravel()) - blocked
+        on_walls = {name: map_flux(wall, p) for name, wall in images.walls.items()}
+        record.update(flux_in=incoming, flux_blocked=blocked, flux_total=measures.total,
+                      flux_walls=on_walls or None,
+                      flux_lost=incoming - measures.total - sum(on_walls.values()),
+                      repetition=measures.repetition, corners=measures.corners,
+                      time_s=frame * bake.params.surface.water.loop_seconds / bake.frames)
+        records.append(record)
+        if options.preview:
+            level = pool_format.preview_level(size)
+            gif.append(pool_format.preview_frame(
+                pool_format.floor_level(out, frame, level), exposure))
+        if progress:
+            progress(k + 1, len(frames), "pool")
+    return records, gif, exposure, first
+
+
+def _manifest(bake: Bake, tiles: np.ndarray, cells: np.ndarray, frames: list[int],
+              options: PoolOptions, records: list[dict], exposure: float,
+              pictures: dict[str, str | None]) -> dict:
+    p, size, res = bake.params.pixel_size, bake.params.surface.tile_size, bake.params.map_res
+    height, width = tiles.shape
+    known = [r["repetition"] for r in records if r["repetition"] is not None]
+    corners = {}
+    for name in ("corners", "edges", "inside"):
+        values = [r["corners"][name] for r in records if r["corners"][name] is not None]
+        corners[name] = float(np.mean(values)) if values else None
+    return {"tiling": tiles.tolist(), "variants": cells.tolist(),
+            "corner_scheme": bake.params.surface.corners,
+            "size": [width, height], "seed": None if options.periodic else options.seed,
+            "origin": None if options.periodic else list(options.origin),
+            "periodic": options.periodic, "method": "direct" if options.direct else "composite",
+            "tile_size": size, "pixel_size": p, "tile_pixels": res,
+            "world_size": [width * size, height * size], "pixels": [width * res, height * res],
+            "floor_png_level": pool_format.png_level((width * res, height * res)),
+            "surface_vertices": ([width * bake.params.surface.tile_res + 1,
+                                  height * bake.params.surface.tile_res + 1]
+                                 if options.surface else None),
+            "walls": _walls_manifest(bake, width * res, height * res) if options.walls else None,
+            "freeboard": options.freeboard,
+            "channels": list(bake.channels), "frames": frames, "loop_frames": bake.frames,
+            "exposure": exposure, "png_bits": options.png_bits, **pictures,
+            "repetition": {"value": float(np.mean(known)) if known else None,
+                           "definition": REPETITION},
+            "corners": {"value": corners, "definition": CORNERS},
+            "files": records, "bake": bake.describe()}
+
+
+def _walls_manifest(bake: Bake, columns: int, rows: int) -> dict:
+    """Each wall's place in the world and its image size (see :mod:`caustics.transport.walls`)."""
+    p, depth = bake.params.pixel_size, bake.params.depth
+    height = wall_rows(depth, p)
+    return {"order": list(WALLS), "rows": "row 0 at the still water line, down to the floor",
+            "columns": "along the wall, left to right as seen from inside the pool",
+            **{w.name: {**w.world(p, (columns, rows), depth), "pixels": [w.length_px, height]}
+               for w in pool_walls((columns, rows))}}

@@ -1,0 +1,271 @@
+// caustics_mapping.glsl: aperiodic texture mapping at render time (GLSL 3.30 core
+// and GLSL ES 3.00: include it after your #version and precision lines).
+//
+// Two functions.  caustics_tile(cell, seed) needs nothing but this file.
+// caustics_irradiance(cell, frac, time) also reads an export of
+// `caustics export tiles`: the atlas frames as the layers of caustics_atlas, and
+// caustics_table, an integer texture the host builds from tiles.json
+// (caustics.mapping.lookup.table in Python; layout below).
+//
+// caustics_tile(cell, seed) is the Ammann tile (0..15) at a cell of the seed's
+// infinite aperiodic tiling, the same tiling `caustics tiling --seed S` and
+// `caustics pool --seed S` lay: cell.x is the column (east), cell.y the row
+// (south; row 0 is the north edge of a pool at its origin), both within +-2^24.
+// It descends the tiling's substitution hierarchy from its root, one level per
+// iteration (CAUSTICS_LEVELS of them), in 32-bit integers, so it is exact at any
+// cell of the domain: all blocks of a row share their height and all blocks of a
+// column their width, so the child row at each level follows from the row alone
+// (from the tiling's west column) and the child column from the column alone.
+
+// BEGIN TABLES (caustics.mapping.lookup.glsl_tables(); tests/test_mapping.py checks them)
+const int CAUSTICS_DOMAIN = 16777216;
+const int CAUSTICS_LEVELS = 38;
+const int CAUSTICS_ROOT = 2;
+const uint CAUSTICS_OFFSET_MASK = 16777215u;
+// children[t][i][j] at 4 t + 2 i + j (-1: none); block rows, columns of tile t
+const int CAUSTICS_CHILDREN[64] = int[64](
+    2, -1, -1, -1, 9, 3, 0, 12, 11, 3, 0, 14, 8, 1, 0, 13,
+    11, 3, 0, 12, 8, 7, 0, 12, 9, 3, 0, 14, 9, 5, 0, 13,
+    1, -1, 13, -1, 6, -1, 15, -1, 7, -1, 12, -1, 2, -1, 15, -1,
+    10, 4, -1, -1, 8, 1, -1, -1, 10, 2, -1, -1, 9, 5, -1, -1);
+// edge colours [west, north, east, south] of tile t at 4 t + side
+const int CAUSTICS_EDGES[64] = int[64](
+    0, 1, 1, 0, 3, 2, 2, 3, 2, 4, 4, 2, 5, 3, 3, 5,
+    2, 4, 2, 3, 5, 3, 2, 3, 3, 2, 4, 2, 3, 2, 3, 5,
+    4, 0, 3, 1, 2, 0, 5, 1, 4, 0, 2, 0, 3, 1, 5, 1,
+    1, 5, 0, 2, 1, 3, 0, 4, 1, 5, 1, 3, 0, 2, 0, 4);
+const int CAUSTICS_BLOCK_ROWS[16] = int[16](
+    1, 2, 2, 2, 2, 2, 2, 2, 2, 2, 2, 2, 1, 1, 1, 1);
+const int CAUSTICS_BLOCK_COLS[16] = int[16](
+    1, 2, 2, 2, 2, 2, 2, 2, 1, 1, 1, 1, 2, 2, 2, 2);
+// a row starting with tile t spans CAUSTICS_FIB[k + CAUSTICS_BLOCK_ROWS[t] - 1] rows
+// after k levels, and a column CAUSTICS_FIB[k + CAUSTICS_BLOCK_COLS[t] - 1] columns
+const int CAUSTICS_FIB[40] = int[40](
+    1, 1, 2, 3, 5, 8, 13, 21, 34, 55, 89, 144, 233, 377, 610, 987,
+    1597, 2584, 4181, 6765, 10946, 17711, 28657, 46368, 75025, 121393, 196418, 317811, 514229, 832040, 1346269, 2178309,
+    3524578, 5702887, 9227465, 14930352, 24157817, 39088169, 63245986, 102334155);
+// END TABLES
+
+uint caustics_mix32(uint x) {
+    x ^= x >> 16; x *= 0x7feb352du;
+    x ^= x >> 15; x *= 0x846ca68bu;
+    return x ^ (x >> 16);
+}
+
+int caustics_tile(ivec2 cell, uint seed) {
+    // Where cell (0, 0) of this seed's tiling lies in the one quarter-plane tiling.
+    int row = cell.y + CAUSTICS_DOMAIN + int(caustics_mix32(seed) & CAUSTICS_OFFSET_MASK);
+    int col = cell.x + CAUSTICS_DOMAIN
+            + int(caustics_mix32(seed ^ 0x9e3779b9u) & CAUSTICS_OFFSET_MASK);
+    int tile = CAUSTICS_ROOT, west = CAUSTICS_ROOT, north = CAUSTICS_ROOT;
+    for (int level = 0; level < CAUSTICS_LEVELS; ++level) {
+        int k = CAUSTICS_LEVELS - level - 1;
+        int first_row = CAUSTICS_CHILDREN[4 * west];
+        int tall = CAUSTICS_FIB[k + CAUSTICS_BLOCK_ROWS[first_row] - 1];
+        bool down = CAUSTICS_BLOCK_ROWS[west] == 2 && row >= tall;
+        row -= down ? tall : 0;
+        west = down ? CAUSTICS_CHILDREN[4 * west + 2] : first_row;
+        int first_col = CAUSTICS_CHILDREN[4 * north];
+        int wide = CAUSTICS_FIB[k + CAUSTICS_BLOCK_COLS[first_col] - 1];
+        bool right = CAUSTICS_BLOCK_COLS[north] == 2 && col >= wide;
+        col -= right ? wide : 0;
+        north = right ? CAUSTICS_CHILDREN[4 * north + 1] : first_col;
+        tile = CAUSTICS_CHILDREN[4 * tile + (down ? 2 : 0) + (right ? 1 : 0)];
+    }
+    return tile;
+}
+
+// --- the caustics of a floor of any size ------------------------------------------
+//
+// caustics_table, RGBA32I, CAUSTICS_TABLE_WIDTH texels wide:
+//   rows 0-15   texel code: the corner block id of the vertex whose star (the edge
+//               colours meeting there, clockwise from north) packs to code =
+//               512 north + 64 east + 8 south + west; -1 where none occurs
+//   row 16      texel i: (code, variant id) of the i-th variant, sorted by code =
+//               tile 64^4 + nw 64^3 + ne 64^2 + se 64 + sw (its corner block ids)
+//   row 17      texel v: variant v's slot in the atlas (x, y) and its map's offset
+//               from its cell's north-west pixel (x, y), in pixels
+//   row 18      texel v: variant v's map size (width, height) in pixels
+//   row 19      texel 0: (variants, pixels per tile, reach in cells, channels)
+//               texel 1: how far any map reaches beyond its cell's west, north,
+//               east and south edges, in pixels (so a pixel visits only the
+//               neighbours whose maps can cover it)
+
+const int CAUSTICS_TABLE_WIDTH = 256;
+const int CAUSTICS_MAX_REACH = 2;              // cells; tiles.json's reach_cells
+const int CAUSTICS_BLOCK = 2 * CAUSTICS_MAX_REACH + 3;
+
+uniform highp sampler2DArray caustics_atlas;   // layer f: atlas.FFFF of frame f
+uniform highp isampler2D caustics_table;
+uniform uint caustics_seed;                    // the tiling seed
+uniform int caustics_frames;                   // the loop's frames (atlas layers)
+uniform float caustics_loop_seconds;
+uniform ivec4 caustics_cells;                  // lit cells: columns [x, z), rows [y, w)
+uniform highp sampler2D caustics_means;        // texel (v, f): variant v's mean irradiance
+                                               // over its cell in frame f (filtered lookup)
+
+int caustics_block[CAUSTICS_BLOCK * CAUSTICS_BLOCK];  // tiles around the cell asked for
+
+#ifdef CAUSTICS_VARIANT_CACHE
+// Optional: every cell's variant precomputed once into an integer texture (texel =
+// cell - caustics_variant_origin; caustics.mapping.lookup.VariantCache fills it with
+// caustics_block_variant), so a pixel fetches 1 texel per neighbour instead of
+// descending the hierarchy for the 49 cells around it.  Define it before the
+// #include for floors drawn many times; the results are the same.
+uniform highp isampler2D caustics_variant_cache;
+uniform ivec2 caustics_variant_origin;
+#endif
+
+int caustics_block_tile(ivec2 local) {
+    return caustics_block[(local.y + CAUSTICS_MAX_REACH + 1) * CAUSTICS_BLOCK
+                          + local.x + CAUSTICS_MAX_REACH + 1];
+}
+
+// The corner block id of the vertex at the north-west corner of block cell ``local``.
+int caustics_corner(ivec2 local) {
+    int nw = caustics_block_tile(local + ivec2(-1, -1));
+    int ne = caustics_block_tile(local + ivec2(0, -1));
+    int se = caustics_block_tile(local);
+    int sw = caustics_block_tile(local + ivec2(-1, 0));
+    int code = 512 * CAUSTICS_EDGES[4 * nw + 2] + 64 * CAUSTICS_EDGES[4 * ne + 3]
+             + 8 * CAUSTICS_EDGES[4 * sw + 2] + CAUSTICS_EDGES[4 * nw + 3];
+    return texelFetch(caustics_table, ivec2(code % CAUSTICS_TABLE_WIDTH,
+                                            code / CAUSTICS_TABLE_WIDTH), 0).r;
+}
+
+// The variant id of block cell ``local``: its tile and its four corners' blocks.
+int caustics_block_variant(ivec2 local, int count) {
+    int code = caustics_block_tile(local) * 16777216 + caustics_corner(local) * 262144
+             + caustics_corner(local + ivec2(1, 0)) * 4096
+             + caustics_corner(local + ivec2(1, 1)) * 64 + caustics_corner(local + ivec2(0, 1));
+    int lo = 0, hi = count;                    // binary search of the sorted codes
+    for (int step = 0; step < 12 && hi - lo > 1; ++step) {
+        int mid = (lo + hi) / 2;
+        if (texelFetch(caustics_table, ivec2(mid, 16), 0).r <= code) lo = mid; else hi = mid;
+    }
+    return texelFetch(caustics_table, ivec2(lo, 16), 0).g;
+}
+
+// The variant id of the cell ``offset`` from ``cell`` (caustics_fill_block(cell, ...)
+// first, unless the cache is on).
+int caustics_variant(ivec2 cell, ivec2 offset, int count) {
+#ifdef CAUSTICS_VARIANT_CACHE
+    return texelFetch(caustics_variant_cache, cell + offset - caustics_variant_origin, 0).r;
+#else
+    return caustics_block_variant(offset, count);
+#endif
+}
+
+// The frames at ``time`` and the weight of the later one.
+ivec3 caustics_frames_at(float time, out float later) {
+    float phase = mod(time, caustics_loop_seconds) / caustics_loop_seconds
+                * float(caustics_frames);
+    int first = int(floor(phase));
+    later = phase - float(first);
+    first = first % caustics_frames;
+    return ivec3(first, (first + 1) % caustics_frames, 0);
+}
+
+// Fill caustics_block with the tiles within reach + 1 of ``cell``.
+void caustics_fill_block(ivec2 cell, int reach) {
+    for (int dy = -reach - 1; dy <= reach + 1; ++dy)
+        for (int dx = -reach - 1; dx <= reach + 1; ++dx)
+            caustics_block[(dy + CAUSTICS_MAX_REACH + 1) * CAUSTICS_BLOCK + dx
+                           + CAUSTICS_MAX_REACH + 1] = caustics_tile(cell + ivec2(dx, dy),
+                                                                     caustics_seed);
+}
+
+// What caustics_variant needs around ``cell``: the tiles within reach + 1, unless
+// the cache gives the variants.
+void caustics_begin(ivec2 cell, int reach) {
+#ifndef CAUSTICS_VARIANT_CACHE
+    caustics_fill_block(cell, reach);
+#endif
+}
+
+bool caustics_lit(ivec2 from) {
+    return from.x >= caustics_cells.x && from.x < caustics_cells.z
+        && from.y >= caustics_cells.y && from.y < caustics_cells.w;
+}
+
+// Floor irradiance (units of the sun's perpendicular irradiance; mono in all three
+// components) at ``frac`` in [0, 1)^2 of ``cell`` (x east, y south, from the cell's
+// north-west corner), at ``time`` seconds of the loop: the maps of the cell and of
+// its neighbours within reach added (overlap-add), frames interpolated linearly.
+// Texels are fetched by integer address, so the sum is exact at any cell.
+vec3 caustics_irradiance(ivec2 cell, vec2 frac, float time) {
+    ivec4 head = texelFetch(caustics_table, ivec2(0, 19), 0);
+    int tile_px = head.y, reach = head.z;
+    caustics_begin(cell, reach);
+    float later;
+    ivec3 frames = caustics_frames_at(time, later);
+    ivec2 pixel = clamp(ivec2(floor(frac * float(tile_px))), ivec2(0), ivec2(tile_px - 1));
+    // The neighbour d covers pixels [d T - west, d T + T + east) of this cell.
+    ivec4 extent = texelFetch(caustics_table, ivec2(1, 19), 0);
+    ivec2 lo = max(-((tile_px - 1 - pixel + extent.zw) / tile_px), ivec2(-reach));
+    ivec2 hi = min((pixel + extent.xy) / tile_px, ivec2(reach));
+    vec3 sum = vec3(0.0);
+    for (int dy = lo.y; dy <= hi.y; ++dy) {
+        for (int dx = lo.x; dx <= hi.x; ++dx) {
+            if (!caustics_lit(cell + ivec2(dx, dy))) continue;
+            int v = caustics_variant(cell, ivec2(dx, dy), head.x);
+            ivec4 place = texelFetch(caustics_table, ivec2(v, 17), 0);
+            ivec2 size = texelFetch(caustics_table, ivec2(v, 18), 0).xy;
+            ivec2 texel = pixel - ivec2(dx, dy) * tile_px - place.zw;
+            if (any(lessThan(texel, ivec2(0))) || any(greaterThanEqual(texel, size))) continue;
+            ivec2 at = place.xy + texel;
+            sum += (1.0 - later) * texelFetch(caustics_atlas, ivec3(at, frames.x), 0).rgb;
+            if (later > 0.0) sum += later * texelFetch(caustics_atlas, ivec3(at, frames.y), 0).rgb;
+        }
+    }
+    return head.w == 1 ? vec3(sum.r) : sum;
+}
+
+// caustics_irradiance for a pixel that covers a patch of floor: ``dx`` and ``dy``
+// are the derivatives of the floor position, in map pixels (east, south), along
+// the screen's x and y (from the continuous position, so cell borders do not
+// change them).  Below 4 map pixels a screen pixel (mip level 2) each
+// neighbour's map is sampled trilinearly with those gradients: the maps are
+// summed after filtering, which equals filtering the sum, and each slot's zero
+// gutter (8 pixels) keeps mip levels up to 3 from mixing slots.  From 4 to 8 map
+// pixels (levels 2 to 3) it blends linearly in the level into the far field,
+// each cell's mean irradiance (caustics_means), which is what a footprint of
+// many cells averages; from 8 on it is the far field alone.
+// Needs the atlas with mipmaps and LINEAR_MIPMAP_LINEAR.
+vec3 caustics_irradiance_filtered(ivec2 cell, vec2 frac, float time, vec2 dx, vec2 dy) {
+    ivec4 head = texelFetch(caustics_table, ivec2(0, 19), 0);
+    int tile_px = head.y, reach = head.z;
+    caustics_begin(cell, reach);
+    float later;
+    ivec3 frames = caustics_frames_at(time, later);
+    float lod = log2(max(max(length(dx), length(dy)), 1e-6));
+    float far = clamp(lod - 2.0, 0.0, 1.0);
+    vec3 sum = vec3(0.0);
+    if (far > 0.0 && caustics_lit(cell)) {
+        int v = caustics_variant(cell, ivec2(0), head.x);
+        sum += far * ((1.0 - later) * texelFetch(caustics_means, ivec2(v, frames.x), 0).rgb
+                      + later * texelFetch(caustics_means, ivec2(v, frames.y), 0).rgb);
+    }
+    if (far < 1.0) {
+        vec2 atlas = vec2(textureSize(caustics_atlas, 0).xy);
+        vec2 at_px = frac * float(tile_px);
+        for (int oy = -reach; oy <= reach; ++oy) {
+            for (int ox = -reach; ox <= reach; ++ox) {
+                if (!caustics_lit(cell + ivec2(ox, oy))) continue;
+                int v = caustics_variant(cell, ivec2(ox, oy), head.x);
+                ivec4 place = texelFetch(caustics_table, ivec2(v, 17), 0);
+                vec2 size = vec2(texelFetch(caustics_table, ivec2(v, 18), 0).xy);
+                vec2 texel = at_px - vec2(ivec2(ox, oy) * tile_px + place.zw);
+                if (any(lessThan(texel, vec2(-1.0))) || any(greaterThan(texel, size + 1.0)))
+                    continue;
+                vec2 uv = (vec2(place.xy) + texel) / atlas;
+                sum += (1.0 - far) * (
+                    (1.0 - later) * textureGrad(caustics_atlas, vec3(uv, float(frames.x)),
+                                                dx / atlas, dy / atlas).rgb
+                    + later * textureGrad(caustics_atlas, vec3(uv, float(frames.y)),
+                                          dx / atlas, dy / atlas).rgb);
+            }
+        }
+    }
+    return head.w == 1 ? vec3(sum.r) : sum;
+}
