@@ -5,7 +5,7 @@
 For one tile and frame of the default bake, P photons (2^14 to 2^24, jittered
 over the tile, in batches of 2^20 points) are refracted as the bake refracts
 its vertices and splatted as GL points with the same ONE, ONE float32 blending
-into a map of the same grid (``glsl/photon.*``).  Reported per P: relative L1
+into a map of the same grid (``benchmarks/glsl/photon.*``).  Reported per P: relative L1
 against the bake's exact map of that tile and frame, and the splatting time
 (median of R); then the fewest photons within 2 % and the exact map's time.
 """

@@ -16,7 +16,10 @@ tiles), :mod:`.pool` (a composited pool: floor, surface, preview) and
 :mod:`.tiles` (a bake's tiles as per-frame atlases for a renderer),
 :mod:`.render` (pictures and looping videos of the pool and ocean scenes) and
 :mod:`.gltf` (a pool frame as a glTF 2.0 scene).
-Nothing outside this package builds a file name or parses a manifest.
+Every manifest is read through :func:`read_manifest`; only the bake's has a
+typed reader so far (:mod:`.bake`), and the pool's and the tiles' fields are
+still interpreted by their readers (scenes, exports, mapping): see
+ARCHITECTURE.md's invariants.
 
 May import: core, tiling, light, water, model, io. No GL.
 """

@@ -1,10 +1,22 @@
-"""GL: a finished pool drawn through a camera (``caustics render pool``).
+"""The pool render (``caustics render pool``): a finished pool (``caustics pool``)
+seen through a camera, as in Figures 7 and 8 of Stam 1997, every frame into a
+render folder.
 
-Three passes into one :class:`caustics.gl.target.SceneTarget`: the sky behind
-everything (glsl/scenes/sky_background.frag), the dry surfaces (the deck around the
-pool at the walls' top and the walls' inner faces, glsl/scene_dry.*), and the
-water (glsl/pool_water.*): the pool's own height and normal maps displace a
-vertex grid, and each fragment reflects the sky and refracts into the box,
+The pool's folder holds everything but the camera: per frame the floor's and
+the walls' caustic irradiance and the water surface, and in its manifest the
+box (``world_size``, the walls' places) and the bake's light (depth, sun, ior,
+absorption, loop).  Light: the water's Beer-Lambert absorption is the bake's,
+or DEFAULT_ABSORPTION when the bake had none (then only the view ray and the
+sky light are tinted: the caustic maps keep their clear-water light).  Pictures
+are tone-mapped at one fixed EXPOSURE, so frames, renders and cameras compare;
+the files are written by :mod:`caustics.formats.render`.
+
+:class:`PoolRenderer` draws a frame (GL) in three passes into one
+:class:`caustics.gl.target.SceneTarget`: the sky behind everything
+(glsl/scenes/sky_background.frag), the dry surfaces (the deck around the pool at
+the walls' top and the walls' inner faces, glsl/scenes/scene_dry.*), and the
+water (glsl/scenes/pool_water.*): the pool's own height and normal maps displace
+a vertex grid, and each fragment reflects the sky and refracts into the box,
 whose floor or wall it meets analytically and lights from the pool's caustic
 images.  Plain numpy in (:class:`PoolFrame`), a float32 picture out.
 """

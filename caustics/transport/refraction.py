@@ -1,7 +1,7 @@
 """Caustic maps on the GPU: refract every surface triangle onto the floor and add
 its light into a float32 map with ONE, ONE blending (Stam's alpha-buffer pass).
 
-The shaders (glsl/refract.*) implement the piecewise-linear model: per vertex
+The shaders (glsl/transport/refract.*) implement the piecewise-linear model: per vertex
 Snell refraction, Fresnel transmittance and Beer-Lambert attenuation; per
 triangle its flux (area seen by the sun x mean weight) spread uniformly over its
 refracted image with exact per-pixel coverage.  Maps hold irradiance in units of
