@@ -35,12 +35,12 @@ SMALL = ["--tile-res", "8", "--frames", "2", "--min-wavelength", "0.3", "--loop-
          "--quiet"]
 
 
-def _cli(*args: str) -> tuple[object, str]:
+def _cli(*args: object) -> tuple[object, str]:
     """Exit status and stderr of the CLI run in this process."""
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
         try:
-            code: object = main(list(args))
+            code: object = main([str(a) for a in args])
         except SystemExit as exc:   # argparse reports bad usage this way
             code = exc.code
     return code, err.getvalue()

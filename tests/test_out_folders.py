@@ -8,29 +8,19 @@ refused with one line and exit 2, and every file in it stays byte for byte.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import os
 import shutil
 from pathlib import Path
 
 import pytest
 
-from caustics.cli import main
+from .test_inputs import _cli
 
 # A bake of about a second on CPU GL (17 tiles x 2 frames of 8 px), and its small pool.
 BAKE = ["--tile-res", "8", "--frames", "2", "--min-wavelength", "0.3", "--loop-seconds",
         "0.5", "--quiet"]
 SURFACE = ["--tile-res", "8", "--frames", "2", "--min-wavelength", "0.3", "--loop-seconds",
            "0.5", "--amplitude", "0.002", "--quiet"]
-
-
-def _cli(*args: str) -> tuple[object, str]:
-    """Exit status and stderr of the CLI run in this process."""
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        code = main([str(a) for a in args])
-    return code, err.getvalue()
 
 
 @pytest.fixture(scope="module")
