@@ -10,14 +10,17 @@ if [ "${1:-}" = "--quick" ]; then
 fi
 cd "$(dirname "$0")/.."
 scripts/setup.sh
-# tests/test_example.py opens the exported WebGL 2 page in headless Chromium
-# (the demo and the tool need no browser, so setup.sh does not install it).
-if ! command -v chromium >/dev/null 2>&1; then
-    if [ "$(id -u)" -eq 0 ]; then
-        apt-get update -qq && apt-get install -y -qq chromium
-    else
-        sudo apt-get update -qq && sudo apt-get install -y -qq chromium
-    fi
+# The tests' own tools, which the demo and the tool do not need (so setup.sh does
+# not install them): tests/test_example.py opens the exported WebGL 2 page in
+# headless Chromium, tests/test_video.py reads the videos' colour tags with ffprobe.
+test_pkgs=()
+command -v chromium >/dev/null 2>&1 || test_pkgs+=(chromium)
+command -v ffprobe >/dev/null 2>&1 || test_pkgs+=(ffmpeg)
+if [ ${#test_pkgs[@]} -gt 0 ]; then
+    sudo_cmd=""
+    [ "$(id -u)" -eq 0 ] || sudo_cmd=sudo
+    $sudo_cmd apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq "${test_pkgs[@]}" >/dev/null
 fi
 .venv/bin/ruff check caustics tests benchmarks
 .venv/bin/python -m pytest -q "${marks[@]}" "$@"

@@ -16,11 +16,10 @@ import numpy as np
 import OpenEXR
 import pytest
 
-from caustics import formats
 from caustics.bake.run import bake
 from caustics.cli import main
 from caustics.core.errors import CausticsError
-from caustics.formats.bake import read_map
+from caustics.formats.bake import load_bake, read_map
 from caustics.io import exr
 from caustics.io.atomic import staging_path
 from caustics.model.params import BakeParams
@@ -34,9 +33,9 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def small(gl, tmp_path_factory):
-    out = tmp_path_factory.mktemp("bake")
-    return out, bake(gl, SMALL_BAKE, out)
+def small(shared_bake):
+    out = shared_bake(SMALL_BAKE)
+    return out, load_bake(out).manifest
 
 
 def _record(manifest, tile, frame):
@@ -90,9 +89,9 @@ def test_gl_map_matches_cpu_reference(small):
 
 
 @pytest.fixture(scope="module")
-def small_shared(gl, tmp_path_factory):
-    out = tmp_path_factory.mktemp("shared")
-    return out, bake(gl, SMALL_SHARED, out)
+def small_shared(shared_bake):
+    out = shared_bake(SMALL_SHARED)
+    return out, load_bake(out).manifest
 
 
 @pytest.mark.parametrize("key", GOLDEN_MAPS, ids=lambda k: "-".join(map(str, k)))
@@ -196,9 +195,9 @@ def test_default_cli_options_and_manifest(tmp_path):
     done = run_caustics("bake", "--out", str(tmp_path), *SMALL_CLI)
     assert done.returncode == 0, done.stderr
     assert done.stderr == ""
-    manifest = formats.read_manifest(tmp_path, formats.BAKE, "")
-    assert BakeParams.from_dict(manifest["params"]) == SMALL_BAKE
-    assert manifest["params_hash"] == SMALL_BAKE.digest()
+    manifest = load_bake(tmp_path).manifest  # every map checked
+    assert BakeParams.from_dict(manifest.params) == SMALL_BAKE
+    assert manifest.params_hash == SMALL_BAKE.digest()
 
 
 @pytest.mark.parametrize("args,needle", [
@@ -259,8 +258,7 @@ def test_ctrl_c_on_the_cli_leaves_no_partial_file(tmp_path):
         exr.read_exr(path)  # every file left behind is complete
     done = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    manifest = formats.read_manifest(out, formats.BAKE, "")
-    assert len(manifest["maps"]) == len(SMALL_BAKE.tiles) * 64
+    assert len(load_bake(out).manifest.maps) == len(SMALL_BAKE.tiles) * 64
 
 
 @pytest.mark.parametrize("damage", ["header cut", "truncated", "bit flip"])
@@ -288,3 +286,126 @@ def test_a_damaged_map_is_refused_when_read(small, tmp_path):
     exr.write_exr(tmp_path / "b" / record.file, planes, attributes=attrs)
     with pytest.raises(CausticsError, match="is damaged: its pixels do not match"):
         read_map(tmp_path / "b", record, ("Y",))
+
+
+# --- --jobs auto: one process on hardware GL, one per core on a software rasteriser ---
+
+@pytest.mark.parametrize("renderer,software", [
+    ("llvmpipe (LLVM 15.0.6, 256 bits)", True),
+    ("softpipe", True),
+    ("Software Rasterizer", True),   # Mesa's classic swrast
+    ("Mesa Intel(R) UHD Graphics 620 (KBL GT2)", False),
+    ("NVIDIA GeForce RTX 4090/PCIe/SSE2", False),
+    ("Apple M1", False),
+])
+def test_software_rasteriser_rule(renderer, software):
+    from caustics.gl.info import software_rasteriser
+
+    assert software_rasteriser(renderer) is software
+
+
+def test_auto_jobs_are_capped_by_tiles_and_memory():
+    from caustics.bake.run import AUTO, choose_jobs
+    from caustics.core.limits import MEMORY_BUDGET
+
+    assert choose_jobs(AUTO, "llvmpipe", tasks=73, worker_bytes=1, cores=8)[0] == 8
+    count, why = choose_jobs(AUTO, "llvmpipe", tasks=3, worker_bytes=1, cores=8)
+    assert count == 3 and "3 tiles" in why, why
+    count, why = choose_jobs(AUTO, "llvmpipe", tasks=73, worker_bytes=MEMORY_BUDGET / 2.5,
+                             cores=8)
+    assert count == 2 and "memory" in why, why
+    assert choose_jobs(AUTO, "llvmpipe", 73, 2 * MEMORY_BUDGET, cores=8)[0] == 1
+    assert choose_jobs(AUTO, "NVIDIA GeForce RTX 4090/PCIe/SSE2", 73, 1, cores=8)[0] == 1
+    count, why = choose_jobs(AUTO, "llvmpipe", tasks=73, worker_bytes=1, cores=128)
+    assert count == 64 and "at most 64" in why, why
+    assert choose_jobs(5, "llvmpipe", 73, 1, cores=8) == (5, "--jobs 5")
+    count, why = choose_jobs(AUTO, "llvmpipe", 73, 1, cores=8, cells=999_999)
+    assert count == 1 and "a small bake" in why, why  # a second worker costs more to start
+    assert choose_jobs(AUTO, "llvmpipe", 73, 1, cores=8, cells=10**6)[0] == 8
+
+
+class _Reached(Exception):
+    """Raised by the stub of the bake's workers: the choice reached them."""
+
+
+class _FakeContext:
+    def __init__(self, renderer: str) -> None:
+        self.info = {"GL_RENDERER": renderer}
+
+
+def _fake_gl(renderer: str) -> object:
+    from caustics.gl.context import GL
+
+    return GL(_FakeContext(renderer), "egl")  # enough for choosing the workers; no GL
+
+
+@pytest.fixture
+def jobs_reaching_the_bake(monkeypatch):
+    """The ``jobs`` that reach the bake's workers (no map is made): a list filled by a
+    stub of ``caustics.bake.run._bake_records``."""
+    from caustics.bake import run as bake_run
+
+    seen: list[object] = []
+    monkeypatch.setattr(bake_run, "AUTO_MIN_CELLS", 0)  # these small bakes count as large
+
+    def stub(gl, params, sources, progress, jobs, *args, **kwargs):
+        seen.append(jobs)
+        raise _Reached
+
+    monkeypatch.setattr(bake_run, "_bake_records", stub)
+    return seen
+
+
+@pytest.mark.parametrize("renderer,cores,expected,words", [
+    ("llvmpipe (LLVM 15.0.6, 256 bits)", 1, 1,
+     "on 1 process (llvmpipe, a software rasteriser: one per core)"),
+    ("llvmpipe (LLVM 15.0.6, 256 bits)", 3, 3,
+     "on 3 processes (llvmpipe, a software rasteriser: one per core)"),
+    ("NVIDIA GeForce RTX 4090/PCIe/SSE2", 3, 1,
+     "on 1 process (NVIDIA GeForce RTX 4090/PCIe/SSE2, hardware GL: one process)"),
+])
+def test_cli_jobs_auto_follows_the_renderer_and_the_affinity(
+        tmp_path, monkeypatch, capsys, jobs_reaching_the_bake, renderer, cores, expected,
+        words):
+    from caustics.commands import bake as bake_command
+
+    monkeypatch.setattr(bake_command, "create_context", lambda backend=None: _fake_gl(renderer))
+    monkeypatch.setattr("os.sched_getaffinity", lambda pid: set(range(cores)))
+    loud = [a for a in SMALL_CLI if a != "--quiet"]
+    for extra in ([], ["--jobs", "auto"], ["--jobs", "AUTO", "--quiet"]):
+        with pytest.raises(_Reached):
+            main(["bake", "--out", str(tmp_path / "b"), *loud, *extra])
+        first = capsys.readouterr().err.strip()
+        if "--quiet" in extra:
+            assert first == ""
+        else:
+            assert first.startswith(f"bake: {tmp_path / 'b'}: 6 frames") and \
+                f"depth 1.0 m {words}; note:" in first and len(first.splitlines()) == 1, first
+    assert jobs_reaching_the_bake == [expected] * 3
+
+
+def test_cli_jobs_n_is_kept_and_the_library_takes_auto(tmp_path, monkeypatch, capsys,
+                                                      jobs_reaching_the_bake):
+    from caustics.commands import bake as bake_command
+
+    llvmpipe = _fake_gl("llvmpipe (LLVM 15.0.6, 256 bits)")
+    monkeypatch.setattr(bake_command, "create_context", lambda backend=None: llvmpipe)
+    monkeypatch.setattr("os.sched_getaffinity", lambda pid: {0, 2, 5})
+    with pytest.raises(_Reached):
+        main(["bake", "--out", str(tmp_path / "b"), *SMALL_CLI[:-1], "--jobs", "2"])
+    assert "depth 1.0 m on 2 processes (--jobs 2); note:" in capsys.readouterr().err
+    with pytest.raises(_Reached):
+        bake(llvmpipe, SMALL_BAKE, tmp_path / "c", jobs="auto")
+    assert jobs_reaching_the_bake == [2, 3]
+    for bad in (0, -1, "abc", 2.0):
+        with pytest.raises(CausticsError, match="must be 'auto' or 1 or more"):
+            bake(llvmpipe, SMALL_BAKE, tmp_path / "d", jobs=bad)
+    assert not (tmp_path / "d").exists()
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "abc", "", "65"])
+def test_bad_jobs_are_one_line(tmp_path, value):
+    code, err = _cli("bake", "--out", str(tmp_path / "o"), *SMALL_CLI, "--jobs", value)
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert "--jobs" in err and "auto or 1 to 64" in err, err
+    assert not (tmp_path / "o").exists()

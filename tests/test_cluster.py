@@ -1,13 +1,21 @@
 """`caustics bake --scheduler`: a bake on a Dask cluster equals a local one file for file.
 
 One 2-worker LocalCluster (separate processes, like machines: each makes its
-own GL context) serves every test of the module.
+own GL context) serves every test of the module but the one that loses all the
+workers of its own one-worker cluster.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
+import socket
+import subprocess
 import sys
+import threading
+import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import distributed
@@ -15,7 +23,7 @@ import pytest
 
 from caustics.bake import cluster
 from caustics.bake.run import bake
-from caustics.core.errors import CausticsError
+from caustics.core.errors import CausticsError, RunFailure
 from caustics.io.atomic import staging_path
 
 from .golden import SMALL_BAKE
@@ -33,10 +41,8 @@ def scheduler():
 
 
 @pytest.fixture(scope="module")
-def local_bake(gl, tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("local") / "bake"
-    bake(gl, SMALL_BAKE, out, jobs=1)
-    return out
+def local_bake(shared_bake) -> Path:
+    return shared_bake(SMALL_BAKE)  # in this process, as --jobs 1
 
 
 @pytest.fixture
@@ -125,6 +131,106 @@ def test_an_unreachable_scheduler_is_one_line_naming_it(tmp_path, monkeypatch):
     assert code == 1 and len(err.splitlines()) == 1, err
     assert "tcp://127.0.0.1:9" in err and "dask scheduler" in err, err
     assert list(tmp_path.iterdir()) == [], "nothing is written"
+
+
+@pytest.fixture
+def impostor(request) -> Iterator[str]:
+    """The tcp:// address of a listener that accepts and then sends ``request.param``
+    (None: nothing, the connection held open), like a service on the wrong port."""
+    server = socket.create_server(("127.0.0.1", 0))
+    held: list[socket.socket] = []
+
+    def serve() -> None:
+        with contextlib.suppress(OSError):  # the server closed: the test is over
+            while True:
+                conn, _ = server.accept()
+                held.append(conn)
+                if request.param is not None:
+                    conn.sendall(request.param)
+
+    threading.Thread(target=serve, daemon=True).start()
+    yield f"tcp://127.0.0.1:{server.getsockname()[1]}"
+    server.close()
+    for conn in held:
+        conn.close()
+
+
+@pytest.mark.parametrize("impostor", [None, b"HTTP/1.1 400 Bad Request\r\n\r\n",
+                                      (1).to_bytes(8, "little") + b"\xff" * 8],
+                         ids=["silent", "http", "huge frame"], indirect=True)
+def test_a_listener_that_is_no_dask_scheduler_is_one_line_in_time(tmp_path, monkeypatch,
+                                                                    impostor):
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", 1.0)
+    start = time.monotonic()
+    code, err = _cli("bake", "--out", str(tmp_path / "b"), *SMALL_CLI, "--scheduler", impostor)
+    assert time.monotonic() - start < 5, "the answer is waited for CONNECT_TIMEOUT only"
+    assert code == 1 and len(err.splitlines()) == 1, err
+    assert f"{impostor} did not answer as a Dask scheduler" in err, err
+    assert list(tmp_path.iterdir()) == [], "nothing is written"
+
+
+def test_a_worker_address_is_refused_naming_the_scheduler(scheduler):
+    with distributed.Client(scheduler, set_as_default=False) as client:
+        client.wait_for_workers(1, timeout=60)
+        worker = sorted(client.scheduler_info()["workers"])[0]
+    with pytest.raises(CausticsError, match="is a Dask Worker, not a scheduler") as caught:
+        cluster.check_scheduler(worker)
+    assert caught.value.exit_code == 2
+
+
+@pytest.mark.parametrize("address,needle", [
+    ("tls://127.0.0.1:1", "distributed.comm.tls.ca-file"),
+    ("ucx://127.0.0.1:1", "no working ucx:// transport"),
+])
+def test_a_transport_that_needs_what_caustics_lacks_is_one_line(tmp_path, address, needle):
+    code, err = _cli("bake", "--out", str(tmp_path / "b"), *SMALL_CLI, "--scheduler", address)
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert needle in err and "tcp://" in err, err
+    assert list(tmp_path.iterdir()) == [], "nothing is written"
+
+
+@pytest.fixture
+def lone_worker() -> Iterator[tuple[str, int]]:
+    """A scheduler with one worker process and no nanny (nothing restarts it: a
+    machine that goes away): the scheduler's address and the worker's process id."""
+    # A second scheduler's HTTP server on a free port: 8787 is the module cluster's.
+    with distributed.LocalCluster(n_workers=0, processes=True,
+                                  dashboard_address=":0") as local:
+        worker = subprocess.Popen(
+            [sys.executable, "-m", "distributed.cli.dask_worker", local.scheduler_address,
+             "--nthreads", "1", "--no-nanny", "--no-dashboard"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            with distributed.Client(local, set_as_default=False) as client:
+                client.wait_for_workers(1, timeout=60)
+            yield local.scheduler_address, worker.pid
+        finally:
+            worker.kill()
+            worker.wait()
+
+
+def test_a_bake_whose_workers_are_all_lost_fails_in_time_and_resumes(
+        gl, lone_worker, scheduler, local_bake, tmp_path, monkeypatch):
+    address, pid = lone_worker
+    monkeypatch.setattr(cluster, "WORKERS_TIMEOUT", 1.0)
+    monkeypatch.setattr(cluster, "WATCH_EVERY", 0.1)
+    frames = SMALL_BAKE.surface.frames
+
+    def lose_the_worker(done: int, total: int, label: str) -> None:
+        if done == frames:  # the first tile's maps received: the last worker dies
+            os.kill(pid, signal.SIGKILL)
+
+    out = tmp_path / "bake"
+    start = time.monotonic()
+    with pytest.raises(RunFailure, match="lost its last worker") as caught:
+        bake(gl, SMALL_BAKE, out, scheduler=address, progress=lose_the_worker)
+    assert time.monotonic() - start < 60, "the bake ends WORKERS_TIMEOUT after the loss"
+    message = str(caught.value)
+    assert "\n" not in message and address in message and "re-run" in message, message
+    kept = {p.name for p in (staging_path(out) / "maps").iterdir()}
+    assert len(kept) >= frames and not out.exists(), "the maps received are kept"
+    bake(gl, SMALL_BAKE, out, scheduler=scheduler)  # the same bake, on live workers
+    assert _snapshot(out) == _snapshot(local_bake) and _leftovers(tmp_path) == []
 
 
 @pytest.mark.parametrize("args,code,needle", [

@@ -4,21 +4,26 @@ against the script."""
 
 from __future__ import annotations
 
+import ast
+import json
 import re
 import shutil
 import subprocess
 import sys
+from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 from PIL import Image
 
-from caustics.bake.run import bake
+from caustics.core import shared
 from caustics.exports.tiles import EXAMPLES_DIR, _write_mapping, export_tiles
+from caustics.formats import TILES
 from caustics.formats import tiles as tiles_format
 from caustics.formats.bake import load_bake
-from caustics.formats.tiles import LIBRARY_NAME
+from caustics.formats.tiles import LIBRARY_NAME, TilesManifest
 from caustics.gl import shaders
 from caustics.mapping.lookup import LIBRARY, FloorMapper, table
 
@@ -35,10 +40,10 @@ PAGE_LEVELS = 2
 
 
 @pytest.fixture(scope="module")
-def exported(gl, tmp_path_factory) -> Path:
+def exported(shared_bake, tmp_path_factory) -> Path:
     """A small star-scheme bake (73 variants, 4 frames) and its tiles export."""
     root = tmp_path_factory.mktemp("example")
-    bake(gl, small_params(frames=4), root / "bake")
+    (root / "bake").symlink_to(shared_bake(small_params(frames=4)))
     export_tiles(load_bake(root / "bake"), root / "tiles")
     return root
 
@@ -48,9 +53,9 @@ def _example(folder: Path, *args: str) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=120)
 
 
-def _gray(irradiance: np.ndarray, manifest: dict) -> np.ndarray:
+def _gray(irradiance: np.ndarray, manifest: TilesManifest) -> np.ndarray:
     """The examples' tone mapping of float irradiance, as 8-bit levels."""
-    exposure = EXPOSURE_PEAKS / manifest["atlas"]["png"]["scale"]
+    exposure = EXPOSURE_PEAKS / manifest.atlas.png.scale
     return np.round(np.clip(irradiance * exposure, 0, 1) * 255).astype(np.int64)
 
 
@@ -62,16 +67,18 @@ def _png(path: Path) -> np.ndarray:
 def test_the_export_ships_raw_data_the_library_and_the_examples(exported):
     folder = exported / "tiles"
     manifest = tiles_format.read_tiles_manifest(folder)
-    assert tiles_format.mapping_files(manifest) == [
+    mapping = manifest.mapping
+    assert (mapping.table_i32, mapping.library, *mapping.examples) == (
         "table.i32", "caustics_mapping.glsl", "example_floor.py", "example_floor.frag",
-        "index.html", "example.js"]
-    np.testing.assert_array_equal(tiles_format.read_table(folder, manifest), table(manifest))
+        "index.html", "example.js")
+    np.testing.assert_array_equal(tiles_format.read_table(folder, manifest),
+                                  table(manifest.lookup()))
+    # The library as a host takes it: glsl/'s text, its generated blocks current.
     assert (folder / LIBRARY_NAME).read_bytes() == (shaders.glsl_dir() / LIBRARY).read_bytes()
     for name in tiles_format.EXAMPLE_NAMES:
         assert (folder / name).read_bytes() == (EXAMPLES_DIR / name).read_bytes(), name
-    names = tuple(manifest["channels"])
-    for entry in manifest["frames"]:
-        exact = tiles_format.read_atlas(folder, entry, names)
+    for entry in manifest.frames:
+        exact = tiles_format.read_atlas(folder, manifest, entry)
         half = tiles_format.read_atlas_f16(folder, manifest, entry)
         assert half.shape == exact.shape and exact.max() > 0
         np.testing.assert_array_equal(half, exact.astype(np.float16))  # rounded, no more
@@ -79,7 +86,7 @@ def test_the_export_ships_raw_data_the_library_and_the_examples(exported):
 
 def test_a_tile_set_the_mapping_cannot_read_gets_no_table(exported, tmp_path):
     manifest = tiles_format.read_tiles_manifest(exported / "tiles")
-    assert _write_mapping(tmp_path, {**manifest, "corner_scheme": "config"}) is None
+    assert _write_mapping(tmp_path, replace(manifest, corner_scheme="config")) is None
     assert list(tmp_path.iterdir()) == []
 
 
@@ -91,7 +98,7 @@ def test_the_script_draws_the_floor_mappers_view(gl, exported, tmp_path, seed, r
     the EXR's float32 (a relative 2^-11, under half a level at full scale)."""
     folder = exported / "tiles"
     manifest = tiles_format.read_tiles_manifest(folder)
-    time = frame * manifest["loop_seconds"] / manifest["loop_frames"]
+    time = frame * manifest.loop_seconds / manifest.loop_frames
     out = tmp_path / "floor.png"
     done = _example(folder, str(folder), "--seed", str(seed), "--row0", str(row0),
                     "--col0", str(col0), "--time", repr(time), "--out", str(out))
@@ -174,7 +181,7 @@ def test_the_page_draws_the_scripts_floor_in_chromium(exported, tmp_path):
     is the script's PNG to PAGE_LEVELS levels."""
     folder = exported / "tiles"
     manifest = tiles_format.read_tiles_manifest(folder)
-    time = 2.5 * manifest["loop_seconds"] / manifest["loop_frames"]
+    time = 2.5 * manifest.loop_seconds / manifest.loop_frames
     view = ["--seed", "3", "--row0", "-7", "--col0", "5", "--rows", "3", "--cols", "4",
             "--time", repr(time)]
     done = _example(folder, str(folder), *view, "--out", str(tmp_path / "script.png"))
@@ -201,3 +208,172 @@ def test_the_page_reports_a_shader_that_does_not_compile(exported, tmp_path):
     assert _title(dom.stdout).startswith("error: caustics_mapping.glsl does not compile"), \
         dom.stdout
     assert "ERROR" in dom.stdout  # the compiler's log, in the page's <pre>
+
+
+# --- the examples trust nothing in the folder (issue #21) ----------------------------
+
+
+def test_the_examples_read_the_version_and_table_caustics_writes():
+    """The version and table layout the examples check are written into them by hand
+    (they import nothing of caustics): they must be the package's."""
+    script = (EXAMPLES_DIR / "example_floor.py").read_text()
+    page = (EXAMPLES_DIR / "example.js").read_text()
+
+    def constant(text: str, pattern: str) -> object:
+        found = re.search(pattern, text, re.M)
+        assert found, pattern
+        return ast.literal_eval(found.group(1))
+
+    assert constant(script, r"^KIND = (\S+)") == constant(page, r"^const KIND = (\S+);") \
+        == TILES.name
+    assert constant(script, r"^VERSION = (\d+)") == constant(page, r"^const VERSION = (\d+);") \
+        == TILES.version
+    shape = (shared.TABLE_ROWS, shared.TABLE_WIDTH, 4)
+    assert constant(script, r"^TABLE_SHAPE = (\(.*?\))") == shape
+    assert tuple(constant(page, r"^const TABLE_SHAPE = (\[.*?\]);")) == shape
+    for name in ("ROW_SLOTS", "ROW_SIZES", "ROW_HEADER", "MAX_REACH"):
+        value = getattr(shared, name if name == "MAX_REACH" else f"TABLE_{name}")
+        assert constant(script, rf"^{name} = (\d+)") == value, name
+        assert constant(page, rf"^const {name} = (\d+);") == value, name
+
+
+_DROP = object()
+
+
+def _field(path: str, value: object = _DROP) -> Callable[[Path], list[str]]:
+    """A damage: tiles.json's field at ``path`` ("atlas.png.scale", "variants.3.id")
+    set to ``value``, or dropped."""
+    def damage(folder: Path) -> list[str]:
+        doc = json.loads((folder / "tiles.json").read_text())
+        *parents, last = path.split(".")
+        node = doc
+        for key in parents:
+            node = node[int(key) if isinstance(node, list) else key]
+        key = int(last) if isinstance(node, list) else last
+        if value is _DROP:
+            del node[key]
+        else:
+            node[key] = value
+        (folder / "tiles.json").write_text(json.dumps(doc))
+        return []
+    return damage
+
+
+def _table(row: int, texel: int, component: int, delta: int) -> Callable[[Path], list[str]]:
+    """A damage: one value of table.i32 moved by ``delta``."""
+    def damage(folder: Path) -> list[str]:
+        values = np.fromfile(folder / "table.i32", dtype="<i4").reshape(20, 256, 4)
+        values[row, texel, component] += delta
+        values.tofile(folder / "table.i32")
+        return []
+    return damage
+
+
+def _bytes(name: str, change: Callable[[bytes], bytes | None]) -> Callable[[Path], list[str]]:
+    """A damage: file ``name`` rewritten as ``change(its bytes)``, or removed (None)."""
+    def damage(folder: Path) -> list[str]:
+        data = change((folder / name).read_bytes())
+        (folder / name).unlink()
+        if data is not None:
+            (folder / name).write_bytes(data)
+        return []
+    return damage
+
+
+def _args(*args: str) -> Callable[[Path], list[str]]:
+    """Not a damage: the command line's arguments (OUT: a folder beside the tiles;
+    GONE: a file in a folder that does not exist)."""
+    def damage(folder: Path) -> list[str]:
+        (folder.parent / "outdir").mkdir()
+        return [{"OUT": str(folder.parent / "outdir"),
+                 "GONE": str(folder.parent / "gone" / "x.png")}.get(a, a) for a in args]
+    return damage
+
+
+def _link_outside(folder: Path) -> list[str]:
+    outside = folder.parent / "outside.f16"
+    (folder / "atlas.0001.f16").rename(outside)
+    (folder / "atlas.0001.f16").symlink_to(outside)
+    return []
+
+
+def _library_is_a_folder(folder: Path) -> list[str]:
+    (folder / "sub").mkdir()
+    return _field("mapping.library", "sub")(folder)
+
+
+def _nan(data: bytes) -> bytes:
+    values = np.frombuffer(data, dtype="<f2").copy()
+    values[values.size // 2] = np.nan
+    return values.tobytes()
+
+
+_DAMAGES = [
+    (_field("frames"), "frames is missing"),
+    (_field("atlas.png.scale", 0), "atlas.png.scale is 0, not a positive number"),
+    (_field("variants.3.map_px", [10**9, 40]), "variants[3]'s map (1000000000x40 at"),
+    (_field("channels", []), "channels is []"),
+    (_field("tile_pixels", 0), "tile_pixels is 0, not an integer from 1"),
+    (_field("version", 99), "is version 99, and this example_floor.py reads version 2"),
+    (_field("loop_frames", 0), "loop_frames is 0, not an integer from 1"),
+    (_field("loop_seconds", "fast"), "loop_seconds is \"fast\", not a positive number"),
+    (_field("kind", "caustics-pool"), "is not a tiles export"),
+    (_field("frames.3"), "lists 3 of the loop's 4 frames"),
+    (_field("frames.3.frame", 2), "frames[3] repeats frame 2"),
+    (_field("variants.5.id", 4), "variants' ids are not 0 to their count - 1"),
+    (_field("mapping.table_shape", [20, 128, 4]), "mapping.table_shape is [20, 128, 4]"),
+    (_field("frames.0.atlas_f16", "/etc/passwd"), "not a file name inside the folder"),
+    (_field("mapping.table_i32", "../tiles/table.i32"), "not a file name inside the folder"),
+    (_field("atlas.size_px", [504, 1008]), "atlas.0000.f16 is 508032 bytes, not the 1016064"),
+    (_link_outside, "atlas.0001.f16 leads outside"),
+    (_library_is_a_folder, "sub is not a regular file"),
+    (_bytes("tiles.json", lambda d: d[:100]), "has no readable tiles.json"),
+    (_bytes("table.i32", lambda d: d[:-4]), "table.i32 is 81916 bytes, not the 81920"),
+    (_bytes("table.i32", lambda d: d + d[:16]), "table.i32 is 81936 bytes, not the 81920"),
+    (_bytes("table.i32", lambda d: None), "table.i32 is missing"),
+    (_table(19, 0, 0, -1), "header (row 19, texel 0) is [72, 32, 1, 1]"),
+    (_table(19, 0, 1, 8), "header (row 19, texel 0) is [73, 40, 1, 1]"),
+    (_table(17, 5, 0, 8), "row 17, texel 5 is"),
+    (_table(18, 7, 1, -1), "row 18, texel 7 is"),
+    (_table(18, 200, 0, 8), "row 18, texel 200 is [8, 0, 0, 0]"),
+    (_bytes("atlas.0002.f16", lambda d: d[:-2]), "atlas.0002.f16 is 508030 bytes"),
+    (_bytes("atlas.0002.f16", _nan), "atlas.0002.f16 holds values that are not finite"),
+    (_bytes(LIBRARY_NAME, lambda d: None), f"{LIBRARY_NAME} is missing"),
+    (_bytes(LIBRARY_NAME, lambda d: bytes(range(256)) * 8), f"{LIBRARY_NAME} is not UTF-8"),
+    (_bytes(LIBRARY_NAME, lambda d: d.replace(b"caustics_irradiance", b"caustics_x")),
+     f"{LIBRARY_NAME} has no caustics_irradiance"),
+    (_bytes(LIBRARY_NAME, lambda d: d.replace(b"int caustics_tile(", b"int caustics_tile((")),
+     f"{LIBRARY_NAME} with example_floor.frag does not compile (0:"),
+    (_bytes("example_floor.frag", lambda d: None), "example_floor.frag is missing"),
+    (_args("--time", "nan"), "--time nan must be a finite number"),
+    (_args("--exposure", "inf"), "--exposure inf must be a positive finite number"),
+    (_args("--exposure", "0"), "--exposure 0.0 must be a positive finite number"),
+    (_args("--out", "OUT"), "outdir is a folder: name the image"),
+    (_args("--out", "GONE"), "gone does not exist"),
+]
+
+
+@pytest.mark.parametrize("damage, message", _DAMAGES, ids=[m for _, m in _DAMAGES])
+def test_the_script_refuses_a_damaged_folder_in_one_line(exported, tmp_path, damage, message):
+    """Every damage of the folder (or bad number, or --out) is refused before it is
+    drawn: exit 2, one line on stderr naming it, and no file written anywhere (no
+    image, no .NAME.partial)."""
+    folder = tmp_path / "tiles"
+    shutil.copytree(exported / "tiles", folder, symlinks=True)
+    args = damage(folder)
+    before = sorted(tmp_path.rglob("*"))
+    done = _example(folder, str(folder), "--out", str(tmp_path / "x.png"), *args)
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], done.stderr
+    assert sorted(tmp_path.rglob("*")) == before  # nothing written, nothing left behind
+
+
+@pytest.mark.browser
+def test_the_page_refuses_a_tiles_json_of_another_version(exported, tmp_path):
+    folder = tmp_path / "tiles"
+    shutil.copytree(exported / "tiles", folder)
+    _field("version", 99)(folder)
+    dom = _chromium((folder / "index.html").as_uri(), "--dump-dom")
+    assert _title(dom.stdout).startswith(
+        "error: tiles.json is version 99, and this page reads version 2"), dom.stdout

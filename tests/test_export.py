@@ -17,7 +17,7 @@ import OpenEXR
 import pytest
 from PIL import Image
 
-from caustics.core.errors import CausticsError
+from caustics.core.errors import CausticsError, RunFailure
 from caustics.io import atomic
 from caustics.io.atomic import atomic_path, ensure_dir, write_json_atomic
 from caustics.io.exr import read_exr, write_exr
@@ -95,6 +95,19 @@ def test_a_folder_that_cannot_take_the_temporary_is_one_clear_error(tmp_path, mo
     monkeypatch.setattr(atomic.Path, "unlink", refuse)
     with pytest.raises(CausticsError, match="read-only file system"):
         write_json_atomic(tmp_path / "t.json", {"a": 1})
+
+
+@pytest.mark.parametrize("read_only, reason", [(True, "read-only file system"),
+                                               (False, "permission denied")])
+def test_an_unwritable_out_names_its_cause(tmp_path, monkeypatch, read_only, reason):
+    """A folder on a read-only mount is reported as such, not as a permission to fix."""
+    class Stat:
+        f_flag = os.ST_RDONLY if read_only else 0
+
+    monkeypatch.setattr(atomic.os, "access", lambda *_args: False)
+    monkeypatch.setattr(atomic.os, "statvfs", lambda _path: Stat())
+    with pytest.raises(RunFailure, match=f"cannot write to .*: {reason}; choose a writable"):
+        atomic.ensure_dir(tmp_path)
 
 
 def test_a_path_through_a_file_is_one_clear_line(tmp_path):

@@ -11,15 +11,16 @@ import pytest
 from PIL import Image
 
 from caustics import cli
-from caustics.bake.run import bake
 from caustics.core.errors import CausticsError
 from caustics.exports.tiles import export_tiles
 from caustics.formats import pool as pool_format
 from caustics.formats import tiles as tiles_format
 from caustics.formats.bake import load_bake, map_name
+from caustics.formats.tiles import TilesManifest
 from caustics.io import exr
 from caustics.light.optics import normals
 from caustics.mapping.atlas import MAX_SIDE, layout
+from caustics.model.params import BakeParams
 from caustics.pool.make import PoolOptions, lay_cells, make_pool
 from caustics.water.surface import SurfaceSynthesizer
 
@@ -28,20 +29,19 @@ from .test_pool import small_params
 FRAMES = 4
 
 
-def bake_small(gl, out: Path, rgb: bool = False) -> Path:
-    """test_pool's small bake with 4 frames and the paper's 17 tiles (quick) into ``out``."""
+def small_shared(rgb: bool = False) -> BakeParams:
+    """test_pool's small bake with 4 frames and the paper's 17 tiles (quick)."""
     params = small_params(rgb=rgb, frames=FRAMES)
-    bake(gl, replace(params, surface=replace(params.surface, corners="shared")), out)
-    return out
+    return replace(params, surface=replace(params.surface, corners="shared"))
 
 
 @pytest.fixture(scope="module")
-def baked(gl, tmp_path_factory) -> Path:
-    return bake_small(gl, tmp_path_factory.mktemp("bake"))
+def baked(shared_bake) -> Path:
+    return shared_bake(small_shared())
 
 
 @pytest.fixture(scope="module")
-def exported(baked, tmp_path_factory) -> tuple[Path, dict]:
+def exported(baked, tmp_path_factory) -> tuple[Path, TilesManifest]:
     out = tmp_path_factory.mktemp("tiles") / "tiles"
     return out, export_tiles(load_bake(baked), out)
 
@@ -52,20 +52,20 @@ def planes(path: Path, channels: list[str]) -> np.ndarray:
     return image[..., 0] if len(channels) == 1 else image
 
 
-def atlas(folder: Path, doc: dict, frame: int) -> np.ndarray:
-    entry = next(e for e in doc["frames"] if e["frame"] == frame)
-    return planes(folder / entry["atlas_exr"], doc["channels"])
+def atlas(folder: Path, doc: TilesManifest, frame: int) -> np.ndarray:
+    entry = next(e for e in doc.frames if e.frame == frame)
+    return planes(folder / entry.atlas_exr, doc.channels)
 
 
-def check_slots(folder: Path, doc: dict, source) -> None:
+def check_slots(folder: Path, doc: TilesManifest, source) -> None:
     """Every slot of every frame's EXR atlas is its map exactly; all else is zero."""
-    for entry in doc["frames"]:
-        image = atlas(folder, doc, entry["frame"])
-        assert image.shape[1::-1] == tuple(doc["atlas"]["size_px"]) and image.dtype == np.float32
+    for entry in doc.frames:
+        image = atlas(folder, doc, entry.frame)
+        assert image.shape[1::-1] == doc.atlas.size_px and image.dtype == np.float32
         covered = np.zeros(image.shape[:2], bool)
-        for v in doc["variants"]:
-            (x, y), (w, h) = v["slot_px"], v["map_px"]
-            expected = source.read(v["id"], entry["frame"])
+        for v in doc.variants:
+            (x, y), (w, h) = v.slot_px, v.map_px
+            expected = source.read(v.id, entry.frame)
             np.testing.assert_array_equal(image[y: y + h, x: x + w], expected)
             covered[y: y + h, x: x + w] = True
         assert not image[~covered].any(), "gutters and empty slots hold zeros"
@@ -75,25 +75,25 @@ def test_every_slot_is_its_map_exactly_and_the_gutters_are_zero(exported, baked)
     folder, doc = exported
     source = load_bake(baked)
     check_slots(folder, doc, source)
-    grid, largest = doc["atlas"], max(max(v["map_px"]) for v in doc["variants"])
-    assert grid["slot_px"] % 8 == 0 and grid["slot_px"] - largest >= grid["gutter_px"] >= 8
-    assert [v["id"] for v in doc["variants"]] == list(source.params.tiles)
-    assert grid["columns"] * grid["rows"] >= len(doc["variants"]) > grid["columns"] * (
-        grid["rows"] - 1), "as many rows as needed, no more"
-    assert abs(grid["columns"] - grid["rows"]) <= 1, "near-square"
+    grid, largest = doc.atlas, max(max(v.map_px) for v in doc.variants)
+    assert grid.slot_px % 8 == 0 and grid.slot_px - largest >= grid.gutter_px >= 8
+    assert [v.id for v in doc.variants] == list(source.params.tiles)
+    assert grid.columns * grid.rows >= len(doc.variants) > grid.columns * (
+        grid.rows - 1), "as many rows as needed, no more"
+    assert abs(grid.columns - grid.rows) <= 1, "near-square"
 
 
 def test_png_decodes_to_irradiance_with_one_scale_for_the_loop(exported, baked):
     folder, doc = exported
     source = load_bake(baked)
-    scale = doc["atlas"]["png"]["scale"]
+    scale = doc.atlas.png.scale
     assert scale == max(float(source.read(*key).max()) for key in source.records)
     brightest = []
-    for entry in doc["frames"]:
-        with Image.open(folder / entry["atlas_png"]) as image:
+    for entry in doc.frames:
+        with Image.open(folder / entry.atlas_png) as image:
             assert image.mode == "I;16"
             values = np.asarray(image).astype(np.float64)
-        linear = atlas(folder, doc, entry["frame"])
+        linear = atlas(folder, doc, entry.frame)
         error = np.abs(values / 65535 * scale - linear).max()
         assert error <= scale / 65535 / 2 * (1 + 1e-9), entry
         brightest.append(values.max())
@@ -104,14 +104,14 @@ def test_water_atlases_are_the_synthesizers_frames(exported, baked):
     folder, doc = exported
     source = load_bake(baked)
     synth = SurfaceSynthesizer(source.params.rendered_surface)
-    side = doc["tile_res"] + 1
-    assert doc["water"]["slot_px"] == side
-    for v in doc["variants"]:
-        spectrum, (x, y) = synth.spectrum(v["id"]), v["water_slot_px"]
-        for entry in doc["frames"]:
-            water = spectrum.frame(entry["frame"])
-            height = planes(folder / entry["height"], ["height"])
-            normal = planes(folder / entry["normal"], ["X", "Y", "Z"])
+    side = doc.tile_res + 1
+    assert doc.water.slot_px == side
+    for v in doc.variants:
+        spectrum, (x, y) = synth.spectrum(v.id), v.water_slot_px
+        for entry in doc.frames:
+            water = spectrum.frame(entry.frame)
+            height = planes(folder / entry.height, ["height"])
+            normal = planes(folder / entry.normal, ["X", "Y", "Z"])
             np.testing.assert_array_equal(height[y: y + side, x: x + side],
                                           water["height"].astype(np.float32))
             np.testing.assert_array_equal(normal[y: y + side, x: x + side],
@@ -119,12 +119,12 @@ def test_water_atlases_are_the_synthesizers_frames(exported, baked):
                                           .astype(np.float32))
 
 
-def render_floor(folder: Path, doc: dict, cells: np.ndarray, frame: int,
+def render_floor(folder: Path, doc: TilesManifest, cells: np.ndarray, frame: int,
                  reach: int) -> np.ndarray:
     """A renderer's floor, from the atlas and tiles.json alone: each cell gathers the
     map pixels of the cells within ``reach`` that land on it (overlap-add)."""
-    image, res = atlas(folder, doc, frame).astype(np.float64), doc["tile_pixels"]
-    variants = {v["id"]: v for v in doc["variants"]}
+    image, res = atlas(folder, doc, frame).astype(np.float64), doc.tile_pixels
+    variants = {v.id: v for v in doc.variants}
     rows, cols = cells.shape
     floor = np.zeros((rows * res, cols * res))
     for r, c in np.ndindex(rows, cols):
@@ -133,7 +133,7 @@ def render_floor(folder: Path, doc: dict, cells: np.ndarray, frame: int,
             if not (0 <= nr < rows and 0 <= nc < cols):
                 continue  # beyond the floor: no cell, no light
             v = variants[int(cells[nr, nc])]
-            (ox, oy), (w, h), (sx, sy) = v["offset_px"], v["map_px"], v["slot_px"]
+            (ox, oy), (w, h), (sx, sy) = v.offset_px, v.map_px, v.slot_px
             top, left = nr * res + oy, nc * res + ox           # the map's floor pixel
             y0, y1 = max(top, r * res), min(top + h, (r + 1) * res)
             x0, x1 = max(left, c * res), min(left + w, (c + 1) * res)
@@ -149,8 +149,8 @@ def test_tiles_json_reproduces_the_composited_pool_floor(gl, exported, baked, tm
     options = PoolOptions(size=(3, 2), seed=2, walls=False, surface=False, preview=False)
     manifest = make_pool(gl, source, tmp_path / "pool", options)
     cells = lay_cells(options, source.variants)[1]
-    assert cells.tolist() == manifest["variants"]
-    reach = doc["reach_cells"]
+    assert tuple(map(tuple, cells.tolist())) == manifest.variants
+    reach = doc.reach_cells
     assert reach >= 1, "the test bake's maps must reach into their neighbours"
     for frame in range(FRAMES):
         expected = exr.read_exr(tmp_path / "pool" / pool_format.floor_name(frame, "exr"))[0]
@@ -170,26 +170,26 @@ def test_an_export_is_deterministic_and_sized_by_the_bake_alone(exported, baked,
     assert all((folder / f).read_bytes() == (again / f).read_bytes() for f in files)
     # Every image is one of the two atlases, whose sizes follow from the bake alone
     # (17 variants: 5 x 4 slots of the largest map side + the gutter, rounded up to 8).
-    slot = -(-(max(max(v["map_px"]) for v in doc["variants"]) + 8) // 8) * 8
-    assert doc["atlas"]["size_px"] == [5 * slot, 4 * slot]
-    assert doc["water"]["size_px"] == [5 * (doc["tile_res"] + 1), 4 * (doc["tile_res"] + 1)]
-    sizes = {tuple(doc["atlas"]["size_px"]), tuple(doc["water"]["size_px"])}
-    for entry in doc["frames"]:
-        for key in ("atlas_exr", "height", "normal"):
-            assert exr.read_header(folder / entry[key])[0] in sizes, key
-        with Image.open(folder / entry["atlas_png"]) as image:
-            assert image.size == tuple(doc["atlas"]["size_px"])
+    slot = -(-(max(max(v.map_px) for v in doc.variants) + 8) // 8) * 8
+    assert doc.atlas.size_px == (5 * slot, 4 * slot)
+    assert doc.water.size_px == (5 * (doc.tile_res + 1), 4 * (doc.tile_res + 1))
+    sizes = {doc.atlas.size_px, doc.water.size_px}
+    for entry in doc.frames:
+        for name in (entry.atlas_exr, entry.height, entry.normal):
+            assert exr.read_header(folder / name)[0] in sizes, name
+        with Image.open(folder / entry.atlas_png) as image:
+            assert image.size == doc.atlas.size_px
 
 
-def test_an_rgb_bake_exports_every_channel(gl, tmp_path):
-    source = load_bake(bake_small(gl, tmp_path / "bake", rgb=True))
+def test_an_rgb_bake_exports_every_channel(shared_bake, tmp_path):
+    source = load_bake(shared_bake(small_shared(rgb=True)))
     doc = export_tiles(source, tmp_path / "tiles", frames=[2], png_bits=8)
-    assert doc["channels"] == ["R", "G", "B"] and [e["frame"] for e in doc["frames"]] == [2]
+    assert doc.channels == ("R", "G", "B") and [e.frame for e in doc.frames] == [2]
     check_slots(tmp_path / "tiles", doc, source)
-    with Image.open(tmp_path / "tiles" / doc["frames"][0]["atlas_png"]) as image:
+    with Image.open(tmp_path / "tiles" / doc.frames[0].atlas_png) as image:
         assert image.mode == "RGB"
         values = np.asarray(image).astype(np.float64)
-    scale = doc["atlas"]["png"]["scale"]
+    scale = doc.atlas.png.scale
     error = np.abs(values / 255 * scale - atlas(tmp_path / "tiles", doc, 2)).max()
     assert error <= scale / 255 / 2 * (1 + 1e-9)
 
@@ -210,11 +210,10 @@ def test_cli_exports_the_selected_frames(exported, baked, tmp_path, capsys):
                      "--frames", "1,3", "--quiet"]) == 0
     assert capsys.readouterr().err == ""
     doc = tiles_format.read_tiles_manifest(out)
-    assert [e["frame"] for e in doc["frames"]] == [1, 3]
-    expected = {n for e in doc["frames"] for k, n in e.items() if k not in ("frame", "time_s")}
-    expected |= set(tiles_format.mapping_files(doc))  # the table, library and examples
+    assert [e.frame for e in doc.frames] == [1, 3]
+    expected = set(doc.names())  # the frames' atlases, the table, library and examples
     assert {p.name for p in out.iterdir()} == expected | {"tiles.json", ".caustics-kind"}
-    assert doc["frames"][1]["time_s"] == pytest.approx(3 * doc["loop_seconds"] / FRAMES)
+    assert doc.frames[1].time_s == pytest.approx(3 * doc.loop_seconds / FRAMES)
     for name in expected:  # a selection writes the same bytes: one scale for the loop
         assert (out / name).read_bytes() == (folder / name).read_bytes(), name
 

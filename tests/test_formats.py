@@ -4,12 +4,17 @@ of another kind, and every manifest problem is one clear line."""
 from __future__ import annotations
 
 import json
+import os
+from dataclasses import dataclass
+from typing import Literal
 
 import pytest
 
 from caustics import formats
 from caustics.cli import main
 from caustics.core.errors import CausticsError, RunFailure
+from caustics.formats import schema
+from caustics.formats.schema import FileName, Json
 from caustics.io.atomic import staging_path
 
 SURFACE_CLI = ["--quiet", "--tile-res", "8", "--kernel", "2", "--frames", "4",
@@ -104,3 +109,87 @@ def test_bad_manifests_are_one_clear_error(tmp_path, content, needle):
         formats.read_manifest(tmp_path, formats.POOL, "make it again")
     message = str(info.value)
     assert needle in message and "\n" not in message, message
+
+
+# --- typed manifests (caustics.formats.schema) ----------------------------------------
+
+
+@dataclass(frozen=True)
+class _Entry:
+    name: FileName
+    size: tuple[int, int]
+    note: str | None = None
+
+
+@dataclass(frozen=True)
+class _Doc:
+    mode: Literal["a", "b"]
+    scale: float
+    count: int
+    flag: bool
+    entries: tuple[_Entry, ...]
+    extra: dict[str, float]
+    raw: Json
+
+    def check(self) -> None:
+        if self.count < 0:
+            raise ValueError("count must not be negative")
+
+
+GOOD = {"mode": "a", "scale": 2, "count": 3, "flag": True, "raw": {"any": [1]},
+        "entries": [{"name": "maps/x.exr", "size": [4, 5], "note": None}], "extra": {"k": 1.5}}
+
+
+def test_a_typed_manifest_round_trips():
+    doc = schema.decode(_Doc, GOOD)
+    assert doc.scale == 2.0 and isinstance(doc.scale, float) and doc.entries[0].size == (4, 5)
+    assert schema.decode(_Doc, schema.encode(doc)) == doc
+    assert schema.encode(doc)["entries"][0] == {"name": "maps/x.exr", "size": [4, 5],
+                                                 "note": None}
+
+
+def test_an_optional_field_may_be_left_out():
+    """A field whose default is None was omitted by older writers: it reads as None."""
+    entry = {"name": "a.png", "size": [1, 1]}
+    assert schema.decode(_Doc, {**GOOD, "entries": [entry]}).entries[0].note is None
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"count": None}, r"manifest.count is None, not an integer"),
+    ({"count": True}, r"manifest.count is True, not an integer"),
+    ({"flag": 1}, r"manifest.flag is 1, not true or false"),
+    ({"scale": float("nan")}, r"manifest.scale is nan, not a finite number"),
+    ({"mode": "c"}, r"manifest.mode is 'c', not one of 'a', 'b'"),
+    ({"entries": {}}, r"manifest.entries is \{\}, not a list"),
+    ({"entries": [{"name": "../etc/passwd", "size": [1, 1]}]},
+     r"manifest.entries\[0\].name: '../etc/passwd' is not a file name inside the folder"),
+    ({"entries": [{"name": "/etc/passwd", "size": [1, 1]}]}, r"not a file name inside"),
+    ({"entries": [{"name": "a", "size": [1]}]}, r"manifest.entries\[0\].size has 1 values, not 2"),
+    ({"entries": [{"size": [1, 1]}]}, r"manifest.entries\[0\] has no field 'name'"),
+    ({"extra": {"k": "x"}}, r"manifest.extra.k is 'x', not a finite number"),
+    ({"count": -1}, r"manifest: count must not be negative"),
+    ({"unknown": 1}, r"manifest has an unknown field 'unknown'"),
+])
+def test_a_bad_field_is_named_by_its_path(change, message):
+    with pytest.raises(ValueError, match=message):
+        schema.decode(_Doc, {**GOOD, **change})
+
+
+def test_a_missing_required_field_is_named():
+    with pytest.raises(ValueError, match="manifest has no field 'scale'"):
+        schema.decode(_Doc, {k: v for k, v in GOOD.items() if k != "scale"})
+
+
+def test_a_file_a_manifest_names_must_be_its_own_regular_file(tmp_path):
+    (tmp_path / "inside.txt").write_text("x")
+    (tmp_path / "out.txt").write_text("x")
+    folder = tmp_path / "folder"
+    folder.mkdir()
+    (folder / "own.txt").write_text("x")
+    os.symlink(tmp_path / "out.txt", folder / "leads-out.txt")
+    os.mkfifo(folder / "pipe")
+    assert formats.member(folder, "own.txt", "redo") == folder / "own.txt"
+    for name, words in (("leads-out.txt", "leads outside"), ("pipe", "not a regular file"),
+                        ("gone.txt", "is missing")):
+        with pytest.raises(CausticsError, match=f"{words}.*redo"):
+            formats.member(folder, name, "redo")

@@ -37,6 +37,7 @@ from caustics.commands import bake as bake_command
 from caustics.commands import export as export_command
 from caustics.commands import info as info_command
 from caustics.commands import pool as pool_command
+from caustics.commands import render as render_command
 from caustics.commands import surface as surface_command
 from caustics.commands import tiling as tiling_command
 from caustics.core import limits
@@ -54,8 +55,9 @@ HOSTILE = ["0", "-0", "1", "-1", "2", "0.5", "-0.5", "1e-300", "-1e-300", "1e300
 FLAG = None  # an option without a value
 
 # Tokens replaced per example by a path inside its temporary folder.
-NEW, TMP, FILE, UNDER_FILE, LONG, NESTED, BAKE, MISSING = (
-    "<new>", "<tmp>", "<file>", "<under-file>", "<long>", "<nested>", "<bake>", "<missing>")
+NEW, TMP, FILE, UNDER_FILE, LONG, NESTED, BAKE, POOL, MISSING = (
+    "<new>", "<tmp>", "<file>", "<under-file>", "<long>", "<nested>", "<bake>", "<pool>",
+    "<missing>")
 OUT_PATHS = [NEW, NEW, TMP, FILE, UNDER_FILE, LONG, NESTED, "", " "]
 
 GL = {"--gl": ["auto", "egl", "osmesa", "vulkan", ""], "--quiet": [FLAG]}
@@ -103,9 +105,29 @@ OPTIONS = {
              "--preview": ["gif", "none", "mp4"], "--no-walls": [FLAG],
              "--freeboard": ["0", "0.3", "-0.1", "nan", "1e9"]},
 }
-OPTIONS["export"] = {"--bake": OPTIONS["pool"]["--bake"], "--frames": OPTIONS["pool"]["--frames"],
-                     "--out": OPTIONS["pool"]["--out"], "--png-bits": ["8", "16", "4"],
-                     "--quiet": [FLAG]}
+OPTIONS["export tiles"] = {"--bake": OPTIONS["pool"]["--bake"],
+                           "--frames": OPTIONS["pool"]["--frames"],
+                           "--out": OPTIONS["pool"]["--out"], "--png-bits": ["8", "16", "4"],
+                           "--quiet": [FLAG]}
+POOLS = [POOL, POOL, MISSING, TMP, FILE, BAKE, "", " "]
+PICTURE = ["32x18", "64x36", "2x2", "101x50", "0x0", "16386x2", "8192x8192", "-2x2"]
+# --camera takes three words: each value is split at "|".
+CAMERAS = ["-1,-1,2|1,1,-0.5|45", "1,1,0.5|1,1,0.5|45", "1e30,0,5|1,1,0|45",
+           "3000,0,5|1,1,0|45", "1,1,-5|1,1,-6|45", "nan,0,1|0,0,0|45", "1,1,2|0,0,0|180",
+           "1,1,2|0,0,0", "0,0,9|1,1,0|0"]
+OPTIONS["render pool"] = {**GL, "--pool": POOLS, "--size": PICTURE,
+                          "--frames": OPTIONS["pool"]["--frames"], "--camera": CAMERAS,
+                          "--no-video": [FLAG], "--preset": ["fig7", "fig8", "fig9"],
+                          "--albedo": [FILE, MISSING, TMP, BAKE], "--out": [*OUT_PATHS, POOL]}
+OPTIONS["render ocean"] = {**GL, "--bake": OPTIONS["pool"]["--bake"], "--size": PICTURE,
+                           "--frames": OPTIONS["pool"]["--frames"], "--camera": CAMERAS,
+                           "--no-video": [FLAG], "--tiles": ["2x2", "1x1", "0x2", "65x64",
+                                                             "1000x1000", "3x-1"],
+                           "--seed": OPTIONS["tiling"]["--seed"],
+                           "--sun": WATER["--sun"], "--out": [*OUT_PATHS, BAKE]}
+OPTIONS["export gltf"] = {"--pool": POOLS, "--frame": ["0", "1", "-1", "99999", "x"],
+                          "--albedo": [FILE, MISSING, TMP], "--out": [*OUT_PATHS, POOL],
+                          "--quiet": [FLAG]}
 SIZES = ["1x1", "8x5", "34x21", "100000x1", "1x100000", "100000x100000", "0x3", "-3x2",
          "3x-2", "abc", "", "2.5x2", "9" * 40 + "x1"]
 # Small valid runs: drawn options come after these, so they override them.
@@ -115,16 +137,22 @@ BASE = {"info": ["--quiet"], "tiling": [],
         "surface": [*SMALL, "--out", NEW],
         "bake": [*SMALL, "--map-res", "8", "--out", NEW],
         "pool": ["--bake", BAKE, "--size", "2x2", "--out", NEW, "--quiet"],
-        "export": ["tiles", "--bake", BAKE, "--out", NEW, "--quiet"]}
+        "export tiles": ["--bake", BAKE, "--out", NEW, "--quiet"],
+        "render pool": ["--pool", POOL, "--size", "32x18", "--frames", "0", "--no-video",
+                        "--out", NEW, "--quiet"],
+        "render ocean": ["--bake", BAKE, "--size", "32x18", "--tiles", "2x2", "--frames", "0",
+                         "--no-video", "--out", NEW, "--quiet"],
+        "export gltf": ["--pool", POOL, "--out", NEW, "--quiet"]}
 
 
 @st.composite
 def command_lines(draw: st.DrawFn) -> list[str | None]:
     """A command line with path tokens: subcommand, base options, drawn options."""
-    command = draw(st.sampled_from([*OPTIONS, "tiling", "bake", "pool", "none"]))
+    command = draw(st.sampled_from([*OPTIONS, "tiling", "bake", "pool", "render pool",
+                                    "none"]))
     if command == "none":  # no or an unknown subcommand, or a top-level option
         return draw(st.sampled_from([[], ["bogus"], ["--version"], ["--frobnicate"], [""]]))
-    args: list[str | None] = [command]
+    args: list[str | None] = command.split()  # "render pool": a subcommand's subcommand
     if command == "tiling":
         args.append(draw(st.sampled_from(SIZES)))
     args += BASE[command]
@@ -132,19 +160,20 @@ def command_lines(draw: st.DrawFn) -> list[str | None]:
     for option in draw(st.lists(st.sampled_from(sorted(table)), max_size=6, unique=True)):
         value = draw(st.one_of(st.sampled_from(table[option]), st.sampled_from(HOSTILE))
                      if table[option] != [FLAG] else st.just(FLAG))
-        args += [option] if value is FLAG else [option, value]
+        args += [option] if value is FLAG else [option, *value.split("|")]
     if draw(st.integers(0, 9)) == 0:  # now and then a stray word or an unknown option
         args.append(draw(st.sampled_from(["stray", "--frobnicate", "-x", "--"])))
     return args
 
 
-def resolve(args: list[str], tmp: Path, bake: Path) -> list[str]:
-    """Replace the path tokens by paths inside ``tmp`` (a new one for each <new>)."""
+def resolve(args: list[str], tmp: Path, inputs: tuple[Path, Path]) -> list[str]:
+    """Replace the path tokens by paths inside ``tmp`` (a new one for each <new>) and
+    by the small bake and pool ``inputs``."""
     (tmp / "file.txt").write_text("not a folder\n")
     new = iter(range(100))
     paths = {TMP: tmp, FILE: tmp / "file.txt", UNDER_FILE: tmp / "file.txt" / "x",
-             LONG: tmp / ("n" * 300), NESTED: tmp / "a" / "b" / "c", BAKE: bake,
-             MISSING: tmp / "missing"}
+             LONG: tmp / ("n" * 300), NESTED: tmp / "a" / "b" / "c", BAKE: inputs[0],
+             POOL: inputs[1], MISSING: tmp / "missing"}
     return [str(tmp / f"new{next(new)}") if a == NEW else str(paths.get(a, a)) for a in args]
 
 
@@ -159,11 +188,14 @@ def check_outcome(code: object, err: str) -> None:
 
 
 @pytest.fixture(scope="module")
-def small_bake(tmp_path_factory) -> Path:
-    """A bake the pool examples read (17 tiles x 2 frames of 8 px maps)."""
-    out = tmp_path_factory.mktemp("fuzz") / "bake"
-    assert cli.main(["bake", *SMALL, "--map-res", "8", "--out", str(out)]) == 0
-    return out
+def small_bake(tmp_path_factory) -> tuple[Path, Path]:
+    """A bake the pool, ocean and tiles examples read (17 tiles x 2 frames of 8 px
+    maps), and a 2x2 pool of it the render and glTF examples read."""
+    root = tmp_path_factory.mktemp("fuzz")
+    assert cli.main(["bake", *SMALL, "--map-res", "8", "--out", str(root / "bake")]) == 0
+    assert cli.main(["pool", "--bake", str(root / "bake"), "--size", "2x2", "--quiet",
+                     "--out", str(root / "pool")]) == 0
+    return root / "bake", root / "pool"
 
 
 # --- in-process: the validation paths ------------------------------------------------
@@ -202,6 +234,8 @@ def run_in_process(args: list[str]) -> tuple[object, str]:
              mock.patch.object(pool_command, "make_pool", _reached_pool),
              mock.patch.object(pool_command, "create_context", lambda *a: None),
              mock.patch.object(export_command, "export_tiles", _reached),
+             mock.patch("caustics.exports.gltf.export_gltf", _reached),
+             mock.patch.object(render_command, "_render", _reached),
              mock.patch.object(info_command, "create_context", _reached),
              mock.patch.object(tiling_command, "write_png", _reached),
              mock.patch.object(tiling_command.tiling, "image", _reached),

@@ -3,7 +3,6 @@ library than the pygltflib that wrote it)."""
 
 from __future__ import annotations
 
-import json
 import struct
 import warnings
 from dataclasses import replace
@@ -19,13 +18,14 @@ from pygltflib.validator import validate
 from caustics import cli, formats
 from caustics.bake.run import bake
 from caustics.core.errors import CausticsError
+from caustics.core.shared import WALLS
 from caustics.exports import gltf
 from caustics.formats import gltf as gltf_format
 from caustics.formats import pool as pool_format
 from caustics.formats.bake import load_bake
+from caustics.model.params import DEFAULT_ABSORPTION
 from caustics.pool.make import PoolOptions, make_pool
 from caustics.scenes.albedo import pool_tiles
-from caustics.transport.walls import WALLS
 
 from .test_pool import small_params
 
@@ -64,7 +64,7 @@ def exported(pools, tmp_path_factory) -> Path:
     return out
 
 
-def pool_manifest(pool: Path) -> dict:
+def pool_manifest(pool: Path) -> pool_format.PoolManifest:
     return pool_format.read_pool_manifest(pool)
 
 
@@ -80,12 +80,12 @@ def test_the_six_meshes_fill_the_pool_box(pools, exported):
     the pool's box (floor at -depth, walls from -depth to 0 on the four sides, water
     near 0) to FLOAT32 after undoing the axis change."""
     doc = pool_manifest(pools["full"])
-    cols, rows = doc["surface_vertices"]
+    cols, rows = doc.surface_vertices
     loaded = scene(exported)
     assert sorted(loaded.graph.nodes_geometry) == sorted(gltf.NODES)
     counts = {name: len(loaded.geometry[name].vertices) for name in gltf.NODES}
     assert counts == {**{name: 4 for name in gltf.NODES[:-1]}, "water": cols * rows}
-    w, length = doc["world_size"]
+    w, length = doc.world_size
     expected = {"floor": [[0, 0, -DEPTH], [w, length, -DEPTH]],
                 "wall_north": [[0, length, -DEPTH], [w, length, 0]],
                 "wall_east": [[w, 0, -DEPTH], [w, length, 0]],
@@ -124,18 +124,18 @@ def test_texture_coordinates_put_each_image_where_the_pool_put_it(pools, exporte
     last row (DEPTH of 24 rows of 1/32 m); u runs east on the floor and from the
     wall's left end as seen from inside (trimesh stores 1 - v)."""
     doc = pool_manifest(pools["full"])
-    w, length = doc["world_size"]
+    w, length = doc.world_size
     loaded = scene(exported)
     floor = loaded.geometry["floor"]
     points, uv = world(floor.vertices), floor.visual.uv
     np.testing.assert_allclose(uv[:, 0], points[:, 0] / w, atol=1e-6)
     np.testing.assert_allclose(1 - uv[:, 1], (length - points[:, 1]) / length, atol=1e-6)
     for name in WALLS:
-        wall, entry = loaded.geometry[f"wall_{name}"], doc["walls"][name]
+        wall, entry = loaded.geometry[f"wall_{name}"], doc.walls.entry(name)
         points, uv = world(wall.vertices), wall.visual.uv
-        along = np.linalg.norm(points[:, :2] - entry["left"][:2], axis=1)
-        np.testing.assert_allclose(uv[:, 0], along / entry["length_m"], atol=1e-6)
-        image_depth = entry["pixels"][1] * doc["pixel_size"]
+        along = np.linalg.norm(points[:, :2] - entry.left[:2], axis=1)
+        np.testing.assert_allclose(uv[:, 0], along / entry.length_m, atol=1e-6)
+        image_depth = entry.pixels[1] * doc.pixel_size
         assert image_depth > DEPTH
         np.testing.assert_allclose(1 - uv[:, 1], -points[:, 2] / image_depth, atol=1e-6)
 
@@ -143,8 +143,8 @@ def test_texture_coordinates_put_each_image_where_the_pool_put_it(pools, exporte
 def test_the_water_is_the_height_and_normal_maps(pools, exported):
     """Water vertex (i, j) sits at the pool's height map sample [i, j] of frame 0 and
     carries its normal, both equal in float32 (the export copies, never resamples)."""
-    record = pool_manifest(pools["full"])["files"][0]
-    surface = pool_format.read_surface(pools["full"], record)
+    doc = pool_manifest(pools["full"])
+    surface = pool_format.read_surface(pools["full"], doc, doc.files[0])
     height = surface["height"]
     water = scene(exported).geometry["water"]
     points = world(water.vertices).astype(np.float32)
@@ -157,16 +157,17 @@ def test_the_water_is_the_height_and_normal_maps(pools, exported):
 
 
 def test_another_frame_has_its_own_water_and_caustics(pools, tmp_path):
-    record = pool_manifest(pools["full"])["files"][1]
+    doc = pool_manifest(pools["full"])
+    record = doc.files[1]
     gltf.export_gltf(pools["full"], tmp_path / "g", frame=1)
     loaded = scene(tmp_path / "g")
-    height = pool_format.read_surface(pools["full"], record)["height"]
-    first = pool_format.read_surface(pools["full"], pool_manifest(pools["full"])["files"][0])
+    height = pool_format.read_surface(pools["full"], doc, record)["height"]
+    first = pool_format.read_surface(pools["full"], doc, doc.files[0])
     assert np.abs(height - first["height"]).max() > 1e-4  # the frames differ
     np.testing.assert_array_equal(loaded.geometry["water"].vertices[:, 1], height.ravel())
     emitted = np.asarray(loaded.geometry["floor"].visual.material.emissiveTexture)
     np.testing.assert_array_equal(emitted, np.asarray(Image.open(pools["full"]
-                                                                 / record["floor_png"])))
+                                                                 / record.floor_png)))
 
 
 # --- materials and images ------------------------------------------------------------
@@ -184,23 +185,23 @@ def test_the_images_are_the_pools_pictures_and_the_tiles(pools, exported):
     the buffer), and its base colour is the pool tiles over the same rectangle,
     encoded as sRGB by an independent formula: equal pixel for pixel."""
     doc = pool_manifest(pools["full"])
-    record, p = doc["files"][0], doc["pixel_size"]
+    record, p = doc.files[0], doc.pixel_size
     loaded = scene(exported)
     glb = pygltflib.GLTF2.load(exported / gltf_format.GLB)
     stored = {bytes(glb.binary_blob()[v.byteOffset:v.byteOffset + v.byteLength])
               for v in (glb.bufferViews[i.bufferView] for i in glb.images)}
     for name in gltf.NODES[:-1]:
         material = loaded.geometry[name].visual.material
-        source = pools["full"] / record[f"{name}_png"]
+        source = pools["full"] / pool_format.picture(doc, record, name)[0]
         assert source.read_bytes() in stored, name
         np.testing.assert_array_equal(np.asarray(material.emissiveTexture),
                                       np.asarray(Image.open(source)), err_msg=name)
         assert list(material.emissiveFactor) == [1, 1, 1] and material.metallicFactor == 0
         if name == "floor":
-            rect = doc["world_size"]
+            rect = doc.world_size
         else:
-            wall = doc["walls"][name.removeprefix("wall_")]
-            rect = (wall["length_m"], wall["pixels"][1] * p)
+            wall = doc.walls.entry(name.removeprefix("wall_"))
+            rect = (wall.length_m, wall.pixels[1] * p)
         reference = srgb8(pool_tiles(*rect, round(1 / p)))
         np.testing.assert_array_equal(np.asarray(material.baseColorTexture), reference,
                                       err_msg=name)
@@ -212,9 +213,10 @@ def test_the_tone_map_is_undone_by_the_extras(pools, exported):
     allows, for every unclipped pixel."""
     glb = pygltflib.GLTF2.load(exported / gltf_format.GLB)
     extras = next(m for m in glb.materials if m.name == "floor").extras["caustics"]
-    record = pool_manifest(pools["full"])["files"][0]
-    assert (extras["png"], extras["exr"]) == (record["floor_png"], record["floor_exr"])
-    linear = pool_format.read_floor(pools["full"], record, ("Y",))[..., 0].astype(np.float64)
+    doc = pool_manifest(pools["full"])
+    record = doc.files[0]
+    assert (extras["png"], extras["exr"]) == (record.floor_png, record.floor_exr)
+    linear = pool_format.read_floor(pools["full"], doc, record)[..., 0].astype(np.float64)
     level = np.asarray(Image.open(pools["full"] / extras["png"]), np.float64)
     white = extras["white"]
 
@@ -233,26 +235,28 @@ def test_the_tone_map_is_undone_by_the_extras(pools, exported):
 def test_the_water_is_clear_with_the_bakes_ior(pools, exported):
     glb = pygltflib.GLTF2.load(exported / gltf_format.GLB)
     water = next(m for m in glb.materials if m.name == "water")
-    ior = pool_manifest(pools["full"])["bake"]["params"]["ior"]
-    assert water.extensions == {"KHR_materials_transmission": {"transmissionFactor": 1.0},
-                                "KHR_materials_ior": {"ior": ior},
-                                "KHR_materials_volume": {"thicknessFactor": DEPTH}}
+    ior = pool_manifest(pools["full"]).bake.bake_params().viewing_ior
+    assert water.extensions["KHR_materials_transmission"] == {"transmissionFactor": 1.0}
+    assert water.extensions["KHR_materials_ior"] == {"ior": ior}
+    assert water.extensions["KHR_materials_volume"]["thicknessFactor"] == DEPTH
     assert sorted(glb.extensionsUsed) == sorted(water.extensions)
     assert not water.doubleSided  # the volume lies behind the front (upper) face
     assert not glb.extensionsRequired  # viewers without them still open the file
 
 
-def test_the_waters_volume_absorbs_as_the_bake_did(pools):
-    """A bake's Beer-Lambert absorption (1/m per channel) becomes the volume's
-    attenuation: exp(-absorption * depth) passes the pool's depth; none without."""
+def test_the_waters_volume_absorbs_as_the_render_does(pools):
+    """The view's Beer-Lambert absorption (1/m per channel, the one rule renders share:
+    the bake's, or the default clear-pool water when it had none) becomes the
+    volume's attenuation: exp(-absorption * depth) passes the pool's depth."""
     pool = gltf.read_pool(pools["full"], 0)
+    assert pool.absorption == DEFAULT_ABSORPTION  # this bake absorbs nothing
     absorbing = replace(pool, absorption=(0.5, 0.1, 0.0))
     volumes = [gltf_format.document([gltf.water_mesh(p, gltf.water_material(p))], {})
                .materials[0].extensions["KHR_materials_volume"] for p in (pool, absorbing)]
-    assert volumes[0] == {"thicknessFactor": DEPTH}
-    assert volumes[1]["attenuationDistance"] == DEPTH
-    np.testing.assert_allclose(volumes[1]["attenuationColor"],
-                               np.exp(-np.array([0.5, 0.1, 0.0]) * DEPTH), rtol=1e-12)
+    for volume, absorption in zip(volumes, (DEFAULT_ABSORPTION, (0.5, 0.1, 0.0)), strict=True):
+        assert volume["attenuationDistance"] == DEPTH
+        np.testing.assert_allclose(volume["attenuationColor"],
+                                   np.exp(-np.array(absorption) * DEPTH), rtol=1e-12)
 
 
 def test_an_albedo_image_is_laid_over_the_floor_and_repeated_on_the_walls(pools, tmp_path):
@@ -310,11 +314,10 @@ def test_the_file_is_well_formed_and_deterministic(pools, exported, tmp_path):
 
 
 def test_the_manifest_says_what_is_inside(pools, exported):
-    doc = formats.read_manifest(exported, formats.GLTF, "")
-    assert doc["frame"] == 0 and doc["files"] == {"glb": gltf_format.GLB}
-    cols, rows = pool_manifest(pools["full"])["surface_vertices"]
-    assert doc["nodes"]["water"] == {"vertices": cols * rows,
-                                     "triangles": 2 * (cols - 1) * (rows - 1)}
+    doc = gltf_format.read_gltf_manifest(exported)
+    assert doc.frame == 0 and doc.files.glb == gltf_format.GLB
+    cols, rows = pool_manifest(pools["full"]).surface_vertices
+    assert doc.nodes["water"] == gltf_format.NodeSize(cols * rows, 2 * (cols - 1) * (rows - 1))
     assert {p.name for p in exported.iterdir()} == {gltf_format.GLB, formats.MANIFEST,
                                                     formats.MARKER}
 
@@ -365,11 +368,11 @@ def test_a_failed_run_keeps_the_earlier_export(pools, exported, tmp_path, monkey
     with pytest.raises(OSError):
         gltf.export_gltf(pools["full"], out, frame=1)
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
-    assert sorted(p.name for p in tmp_path.iterdir()) == [".gltf.lock", "gltf"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["gltf"]  # nor its lock file
 
 
 def test_a_surface_beyond_the_vertex_limit_is_refused(pools, tmp_path, monkeypatch):
-    cols, rows = pool_manifest(pools["full"])["surface_vertices"]
+    cols, rows = pool_manifest(pools["full"]).surface_vertices
     monkeypatch.setattr(gltf, "MAX_WATER_VERTICES", cols * rows - 1)
     with pytest.raises(CausticsError, match=f"has {cols}x{rows} vertices, more than the "
                                             f"{cols * rows - 1} a glTF export takes"):
@@ -383,5 +386,5 @@ def test_the_command_writes_the_export(pools, tmp_path, capsys):
                      "--frame", "1"]) == 0
     err = capsys.readouterr().err
     assert f"wrote {out / gltf_format.GLB}" in err
-    assert json.loads((out / formats.MANIFEST).read_text())["frame"] == 1
+    assert gltf_format.read_gltf_manifest(out).frame == 1
     assert set(scene(out).geometry) == set(gltf.NODES)

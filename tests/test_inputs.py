@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import json
 import math
 import os
 import re
@@ -24,6 +23,7 @@ from caustics.cli import main
 from caustics.core import limits
 from caustics.core.errors import CausticsError
 from caustics.core.frames import parse_frames
+from caustics.formats import tiling as tiling_format
 from caustics.model.params import BakeParams
 from caustics.pool.make import PoolOptions
 from caustics.tiling import ammann as tiling
@@ -81,7 +81,7 @@ def test_long_strip_tiling_is_small(tmp_path):
                            "--json", str(out)], capture_output=True, text=True, timeout=120,
                           preexec_fn=_limited(2 * 2**30), env=env)
     assert done.returncode == 0, done.stderr
-    tiles = np.array(json.loads(out.read_text())["tiles"])
+    tiles = np.array(tiling_format.read(out).tiles)
     assert tiles.shape == (1, 100000) and tiling.mismatches(tiles) == []
 
 

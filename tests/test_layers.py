@@ -100,7 +100,8 @@ def test_there_is_no_import_cycle():
     graph = {m: {i for i in imports_of(p.read_text(), m) if i in modules and i != m}
              for m, p in modules.items()}
     for m in graph:  # `from caustics.bake import maps` imports the package first
-        graph[m] |= {".".join(i.split(".")[:-1]) + ".__init__" for i in graph[m]} & set(graph)
+        graph[m] |= ({".".join(i.split(".")[:-1]) + ".__init__" for i in graph[m]}
+                     & set(graph)) - {m}  # a package's __init__ may import its own modules
     state: dict[str, int] = {}
 
     def visit(node: str, path: list[str]) -> None:

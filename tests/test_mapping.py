@@ -5,25 +5,19 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+from dataclasses import replace
 
+import moderngl
 import numpy as np
 import pytest
 
-from caustics.bake.run import bake
 from caustics.core.errors import CausticsError
 from caustics.exports.tiles import export_tiles
 from caustics.formats.bake import load_bake
 from caustics.formats.tiles import read_tiles_manifest
 from caustics.gl import shaders
 from caustics.io import exr
-from caustics.mapping.lookup import (
-    LIBRARY,
-    FloorMapper,
-    TileLookup,
-    glsl_tables,
-    library_tables,
-    table,
-)
+from caustics.mapping.lookup import LIBRARY, FloorMapper, TileLookup, table
 from caustics.model.reference import overlap_add
 from caustics.pool.make import PoolOptions, make_pool
 from caustics.tiling import ammann as tiling
@@ -40,12 +34,6 @@ def lookup(gl):
     tiles.release()
 
 
-def test_the_shader_tables_are_the_tilings():
-    """The constants in glsl/library/caustics_mapping.glsl are derived from ammann16.json;
-    regenerate the block with caustics.mapping.lookup.glsl_tables() if this fails."""
-    assert library_tables((shaders.glsl_dir() / LIBRARY).read_text()) == glsl_tables()
-
-
 @pytest.mark.parametrize("seed, row, col", [
     (0, 0, 0), (1, -500, -500), (7, 10**6, -10**6), (123456789, -10**6, 10**6),
     (2**32 - 1, -2**24, 2**24 - 1000)])
@@ -56,15 +44,60 @@ def test_gpu_tiles_equal_the_python_tiling_cell_for_cell(lookup, seed, row, col)
     np.testing.assert_array_equal(gpu, tiling.window(row, col, 1000, 1000, seed))
 
 
+# caustics_origin of seeds u_first_seed + x, with caustics_tile at cell (0, 0) both ways.
+ORIGIN_PROBE = """#version 330
+#include "library/caustics_mapping.glsl"
+uniform uint u_first_seed;
+out ivec4 out_origin;
+void main() {
+    uint seed = u_first_seed + uint(gl_FragCoord.x);
+    ivec2 origin = caustics_origin(seed);
+    out_origin = ivec4(origin, caustics_tile(ivec2(0), seed), caustics_tile_at(ivec2(0), origin));
+}
+"""
+
+
+@pytest.mark.parametrize("first", [0, 123456789, 2**31 - 2048, 2**32 - 4096])
+def test_gpu_origins_equal_the_python_origins(gl, tmp_path, first):
+    """caustics_origin, in 32-bit integers, is tiling.origins for 4096 seeds in a row
+    (the last block ends at 2^32 - 1), and its tile at cell (0, 0) is square for even
+    seeds and oblong for odd ones, so neighbouring seeds differ there on the GPU too."""
+    probe = tmp_path / "origin_probe.frag"
+    probe.write_text(ORIGIN_PROBE)
+    prog = shaders.program(gl.ctx, "common/fullscreen.vert", probe)
+    vao = gl.ctx.vertex_array(prog, [])
+    texture = gl.ctx.texture((4096, 1), 4, dtype="i4")
+    fbo = gl.ctx.framebuffer(color_attachments=[texture])
+    try:
+        fbo.use()
+        gl.ctx.viewport = (0, 0, 4096, 1)
+        shaders.set_uniforms(prog, {"u_first_seed": first})
+        vao.render(moderngl.TRIANGLES, vertices=3)
+        got = np.frombuffer(fbo.read(components=4, dtype="i4"), dtype="i4").reshape(4096, 4)
+    finally:
+        for obj in (fbo, texture, vao, prog):
+            obj.release()
+    seeds = np.arange(first, first + 4096, dtype=np.uint64)
+    rows, cols = tiling.origins(seeds)
+    np.testing.assert_array_equal(got[:, 1], rows)
+    np.testing.assert_array_equal(got[:, 0], cols)
+    np.testing.assert_array_equal(got[:, 2], got[:, 3])
+    np.testing.assert_array_equal(tiling.square(got[:, 2]), seeds % 2 == 0)
+    for k in (0, 1, 4095):
+        assert tuple(got[k, 1::-1]) == tiling.origin(first + k)
+        assert got[k, 2] == tiling.aperiodic(1, 1, first + k)[0, 0]
+
+
 @pytest.mark.parametrize("version", ["300 es", "330"])
 def test_the_library_compiles_as_glsl_es_300_and_330(tmp_path, version):
-    """The reference compiler accepts the library in a WebGL 2 (GLSL ES 3.00) and a
-    GLSL 3.30 core fragment shader."""
+    """The reference compiler accepts the library as a host takes it (exported, its
+    generated blocks filled) in a WebGL 2 (GLSL ES 3.00) and a GLSL 3.30 core
+    fragment shader."""
     validator = shutil.which("glslangValidator")
     assert validator, "glslang-tools is missing: run ./scripts/setup.sh"
     precision = "precision highp float;\nprecision highp int;\n" if "es" in version else ""
     source = (f"#version {version}\n{precision}"
-              + shaders.source(LIBRARY)
+              + shaders.standalone(LIBRARY)
               + "\nuniform ivec2 u_first_cell;\nuniform uint u_seed;\nout vec4 colour;\n"
               "void main() {\n    int t = caustics_tile(u_first_cell + ivec2(gl_FragCoord.xy),"
               " u_seed);\n    colour = vec4(float(t) / 15.0);\n}\n")
@@ -78,10 +111,10 @@ def test_the_library_compiles_as_glsl_es_300_and_330(tmp_path, version):
 
 
 @pytest.fixture(scope="module")
-def exported(gl, tmp_path_factory):
+def exported(shared_bake, tmp_path_factory):
     """A small star-scheme bake (73 variants, 4 frames) and its tiles export."""
     root = tmp_path_factory.mktemp("mapping")
-    bake(gl, small_params(frames=4), root / "bake")
+    (root / "bake").symlink_to(shared_bake(small_params(frames=4)))
     export_tiles(load_bake(root / "bake"), root / "tiles")
     return root
 
@@ -101,13 +134,13 @@ def _composite(gl, exported, origin, frame, size=(8, 5)):
     options = PoolOptions(size=size, seed=3, origin=origin, frames=[frame], walls=False,
                           surface=False, preview=False)
     manifest = make_pool(gl, source, out, options)
-    cells = np.array(manifest["variants"])
+    cells = np.array(manifest.variants)
     used = [int(v) for v in np.unique(cells)]
     pad = 4 * source.params.map_res  # beyond any map's reach (MAX_REACH cells)
     expected = overlap_add(cells, {v: source.read(v, frame) for v in used},
                            {v: source.records[v, frame].offset_px for v in used},
                            source.params.map_res, pad)[pad:-pad, pad:-pad]
-    floor = exr.read_exr(out / manifest["files"][0]["floor_exr"])[0]["Y"]
+    floor = exr.read_exr(out / manifest.files[0].floor_exr)[0]["Y"]
     return floor, expected, source
 
 
@@ -166,15 +199,15 @@ def test_time_interpolates_frames_and_loops(gl, exported, mapper):
 
 
 def test_the_table_refuses_what_the_shader_cannot_read(exported):
-    manifest = read_tiles_manifest(exported / "tiles")
-    assert table(manifest).shape == (20, 256, 4)
+    lookup = read_tiles_manifest(exported / "tiles").lookup()
+    assert table(lookup).shape == (20, 256, 4)
     with pytest.raises(CausticsError, match="corner schemes star and shared"):
-        table({**manifest, "corner_scheme": "config"})
+        table(replace(lookup, corner_scheme="config"))
     with pytest.raises(CausticsError, match="reach 3 cells"):
-        table({**manifest, "reach_cells": 3})
-    far = [{**manifest["variants"][0], "id": 300}]
+        table(replace(lookup, reach_cells=3))
+    far = (replace(lookup.variants[0], id=300),)
     with pytest.raises(CausticsError, match="more than the 256 the lookup table holds"):
-        table({**manifest, "variants": far})
+        table(replace(lookup, variants=far))
 
 
 def test_the_mapper_refuses_an_export_missing_frames(gl, exported, mapper, tmp_path):

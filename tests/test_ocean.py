@@ -6,8 +6,12 @@ Regenerate the golden picture (only after a deliberate change of the shading):
 
 from __future__ import annotations
 
+import dataclasses
+import signal
+import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import moderngl
@@ -20,9 +24,11 @@ from caustics.formats import render as render_format
 from caustics.formats.bake import load_bake
 from caustics.gl.context import create_context
 from caustics.io import exr
+from caustics.io.atomic import staging_path
 from caustics.io.video import read_mp4
 from caustics.light.optics import fresnel_transmittance
 from caustics.model.params import BakeParams
+from caustics.scenes import ocean
 from caustics.scenes.camera import Camera
 from caustics.scenes.ocean import (
     DRAW_CALLS,
@@ -74,7 +80,7 @@ def test_golden_picture(gl, tiny_bake, tmp_path):
     times as much); no limit on single pixels, whose glints may flip between GL
     drivers."""
     manifest = render_ocean(gl, tiny_bake, tmp_path / "ocean", GOLDEN_OPTIONS)
-    planes, _ = exr.read_exr(tmp_path / "ocean" / manifest["files"][0]["exr"])
+    planes, _ = exr.read_exr(tmp_path / "ocean" / manifest.files[0].exr)
     picture = np.stack([planes[c] for c in "RGB"], axis=-1)
     compare(side_by_side(picture), GOLDEN_OCEAN, rel_l1=2e-3, rel_max=1.0)
 
@@ -196,7 +202,7 @@ def test_video_loops(gl, tiny_bake, tmp_path):
     last frame leads into the first no more abruptly than frames follow each other."""
     out = tmp_path / "ocean"
     manifest = render_ocean(gl, tiny_bake, out, OceanOptions(size=(64, 36), tiles=(8, 8)))
-    frames, fps = read_mp4(out / manifest["video"]["mp4"])
+    frames, fps = read_mp4(out / manifest.video.mp4)
     assert frames.shape == (FRAMES, 36, 64, 3)
     assert fps == pytest.approx(FRAMES / LOOP_SECONDS, abs=0.01)
     steps = [np.abs(frames[(k + 1) % FRAMES].astype(float) - frames[k]).mean()
@@ -204,9 +210,9 @@ def test_video_loops(gl, tiny_bake, tmp_path):
     assert steps[-1] <= 1.5 * np.median(steps[:-1])
     assert min(steps) > 0  # the water moves
     body = render_format.read_render_manifest(out)
-    assert (body["instances"], body["draw_calls"], body["tiles"]) == (64, DRAW_CALLS, [8, 8])
-    assert [f["frame"] for f in body["files"]] == list(range(FRAMES))
-    assert all((out / f[ext]).is_file() for f in body["files"] for ext in ("exr", "png"))
+    assert body == manifest and (body.ocean.instances, body.ocean.tiles) == (64, (8, 8))
+    assert body.ocean.draw_calls == DRAW_CALLS
+    assert [f.frame for f in body.files] == list(range(FRAMES))
 
 
 @pytest.mark.parametrize("change", [
@@ -228,6 +234,132 @@ def test_odd_video_size_is_refused_before_writing(gl, tiny_bake, tmp_path):
     assert not (tmp_path / "ocean").exists()
 
 
+# --- the work budget: --tiles by triangles a draw and a frame (issue #21) -------------
+
+
+def with_tile_res(baked, tile_res: int):
+    """``baked`` as if its tiles had ``tile_res`` N (the budget reads only parameters)."""
+    surface = dataclasses.replace(baked.params.surface, tile_res=tile_res,
+                                  kernel_half_width=None)   # the default N / 4
+    return dataclasses.replace(baked, params=dataclasses.replace(baked.params, surface=surface))
+
+
+@pytest.mark.parametrize("tile_res,tiles,words", [
+    (128, (1000, 1000), "e.g. --tiles 64x64"),   # the issue's sea on a default bake
+    (128, (65, 64), "at most 4096 tiles in all"),
+    (128, (200, 1), "at most 128 columns"),      # one row is one draw at least
+    (8, (1024, 1024), None),                     # the largest sea of N = 8: 2^27
+    (128, (64, 64), None),                       # the largest of a default bake
+    (128, (60, 60), None),                       # Figure 9's, the command's default
+])
+def test_tiles_are_bounded_by_the_triangles_of_a_draw_and_a_frame(tiny_bake, tile_res,
+                                                                  tiles, words):
+    options = OceanOptions(size=(64, 36), tiles=tiles, video=False)
+    if words is None:
+        ocean.check_budget(with_tile_res(tiny_bake, tile_res), options)
+        return
+    with pytest.raises(CausticsError) as err:
+        ocean.check_budget(with_tile_res(tiny_bake, tile_res), options)
+    message = str(err.value)
+    assert "\n" not in message and words in message and "--tile-res" in message, message
+
+
+def test_a_refused_sea_makes_no_gl_context(tiny_bake, tmp_path, monkeypatch, capsys):
+    """The command checks --tiles before it makes a context or reads any water: exit 2,
+    one line naming the limit, nothing written."""
+    from caustics import cli
+    from caustics.commands import render as render_command
+
+    def no_context(*args):
+        raise AssertionError("a GL context was made for a refused sea")
+    monkeypatch.setattr(render_command, "create_context", no_context)
+    monkeypatch.setattr(ocean, "MAX_FRAME_TRIANGLES", 2**20)   # 8192 tiles of N = 8
+    out = tmp_path / "ocean"
+    status = cli.main(["render", "ocean", "--quiet", "--bake", str(tiny_bake.path),
+                       "--out", str(out), "--tiles", "1000x1000", "--no-video"])
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and len(err.splitlines()) == 1, err
+    assert "triangles a frame" in err and str(2**20) in err and "--tiles" in err, err
+    assert not out.exists()
+
+
+def test_draw_bands_are_whole_rows_within_the_budget():
+    for tiles, n in [((60, 60), 128), ((1024, 1024), 8), ((7, 5), 8), ((128, 256), 128)]:
+        bands = ocean.draw_bands(tiles, n)
+        assert [b[0] for b in bands] == [0, *(b[1] for b in bands[:-1])]
+        assert bands[-1][1] == tiles[1]
+        assert all((end - first) * tiles[0] * 2 * n * n <= ocean.MAX_DRAW_TRIANGLES
+                   for first, end in bands)
+    assert ocean.draw_bands((60, 60), 128) == [(r, r + 2) for r in range(0, 60, 2)]
+    assert ocean.draw_bands((60, 60), 8) == [(0, 60)]
+
+
+def test_a_sea_drawn_in_bands_is_the_sea_drawn_at_once(gl, monkeypatch):
+    """Split into bands of two rows the sea is the same picture, bit for bit (the
+    vertices are computed the same way), in one draw a band."""
+    n, variants, side = 8, 17, 6
+    rng = np.random.default_rng(2)
+    cells = rng.integers(variants, size=(side, side))
+    layers = flat_layers(variants, n)
+    layers[..., 3] = rng.uniform(-0.05, 0.05, layers.shape[:-1])  # heights: waves occlude
+    layers[..., 0] = rng.uniform(-0.2, 0.2, layers.shape[:-1])
+    layers[..., :3] /= np.linalg.norm(layers[..., :3], axis=-1, keepdims=True)
+    camera = Camera((3.0, -1.0, 1.0), (3.0, 6.0, 0.0), 50.0)
+    look = sea_uniforms(OceanOptions(), 1.333)
+    pictures, draws = [], []
+    for budget in (ocean.MAX_DRAW_TRIANGLES, 2 * side * 2 * n * n):
+        with monkeypatch.context() as patch:
+            patch.setattr(ocean, "MAX_DRAW_TRIANGLES", budget)
+            recorder = Recorder(gl.ctx, patch)
+            sea = OceanRenderer(gl, cells, n, 1.0, variants, (96, 64))
+            pictures.append(sea.render(layers, camera, look))
+            draws.append((sorted(recorder.draws), sea.draw_calls))
+            sea.release()
+    assert draws == [([1, 36], DRAW_CALLS), ([1, 12, 12, 12], DRAW_CALLS + 2)]
+    assert pictures[0].std() > 0 and np.array_equal(pictures[0], pictures[1])
+
+
+@pytest.mark.slow
+def test_the_largest_sea_still_renders(gl, tiny_bake, monkeypatch):
+    """1024 x 1024 tiles of N = 8, 2^27 triangles, the most a frame may have, pass the
+    budget and are drawn whole, in 32 draws of 32 rows (about 12 s here)."""
+    assert tiny_bake.params.surface.tile_res == 8
+    ocean.check_budget(tiny_bake, OceanOptions(tiles=(1024, 1024)))
+    recorder, primitives = draw(gl, monkeypatch, 1024)
+    assert sorted(recorder.draws) == [1] + [32 * 1024] * 32
+    assert primitives == ocean.MAX_FRAME_TRIANGLES + 1   # and the background's one
+
+
+@pytest.mark.slow
+@pytest.mark.subprocess
+def test_sigterm_is_honoured_between_draws(tiny_bake, tmp_path):
+    """A SIGTERM while the largest sea draws (a frame of about 12 s here, bands of
+    about 0.6 s) ends the run within seconds, as Ctrl-C would: exit 143, one line, no
+    render folder left.  One draw of the whole frame held it until the frame was done."""
+    out = tmp_path / "ocean"
+    args = [sys.executable, "-m", "caustics", "render", "ocean", "--quiet", "--bake",
+            str(tiny_bake.path), "--out", str(out), "--tiles", "1024x1024", "--frames", "0",
+            "--size", "64x36", "--no-video"]
+    proc = subprocess.Popen(args, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not staging_path(out).exists() and proc.poll() is None \
+                and time.monotonic() < deadline:
+            time.sleep(0.05)   # the staging folder appears just before the first frame
+        time.sleep(1.0)        # into the frame's draws
+        assert proc.poll() is None, proc.stderr.read()
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+        waited = time.monotonic() - sent
+    finally:
+        proc.kill()
+    assert proc.returncode == 143, err
+    assert "terminated" in err and len(err.strip().splitlines()) == 1, err
+    assert waited < 6.0, f"SIGTERM took {waited:.1f} s to end the run"
+    assert not out.exists() and not staging_path(out).exists()
+
+
 def regenerate() -> None:
     """Store the golden picture of :data:`GOLDEN_OPTIONS`."""
     gl = create_context()
@@ -235,7 +367,7 @@ def regenerate() -> None:
         bake(gl, TINY, Path(tmp) / "bake")
         manifest = render_ocean(gl, load_bake(Path(tmp) / "bake"), Path(tmp) / "ocean",
                                 GOLDEN_OPTIONS)
-        planes, _ = exr.read_exr(Path(tmp) / "ocean" / manifest["files"][0]["exr"])
+        planes, _ = exr.read_exr(Path(tmp) / "ocean" / manifest.files[0].exr)
     picture = np.stack([planes[c] for c in "RGB"], axis=-1)
     print(exr.write_exr(GOLDEN_OCEAN, {"Y": side_by_side(picture)}))
 

@@ -158,3 +158,43 @@ def test_an_input_named_through_a_link_is_recognised(inputs, tmp_path):
     (tmp_path / "link").symlink_to(inputs["bake"].parent)
     _refused([*commands(inputs)["pool"], "--out", tmp_path / "link" / "bake"],
              "is the input folder")
+
+
+# --- readers and writers of one folder at once ----------------------------------------
+
+
+def test_no_lock_file_stays_beside_a_folder_or_its_input(inputs, tmp_path):
+    """The last holder of a folder's lock removes the lock file: a finished run leaves
+    nothing beside its --out or its input."""
+    out = tmp_path / "render"
+    code, err = _cli(*commands(inputs)["render pool"], "--out", out)
+    assert code == 0, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["render"]
+    assert not list(inputs["pool"].parent.glob(".*.lock"))
+
+
+def test_a_folder_being_read_is_not_rebuilt(inputs, tmp_path):
+    """A pool being rendered is not replaced under the render (it would give frames of
+    both): the rebuild is refused at once, exit 1, the pool byte-identical; a second
+    reader at the same time is welcome."""
+    from caustics import formats
+
+    before = _snapshot(inputs["pool"])
+    with formats.reading(inputs["pool"]):
+        with formats.reading(inputs["pool"]):  # two readers at once
+            code, err = _cli("pool", "--bake", inputs["bake"], "--size", "2x2", "--frames",
+                             "0", "--quiet", "--out", inputs["pool"])
+    assert code == 1 and "writing or reading" in err and len(err.strip().splitlines()) == 1
+    assert _snapshot(inputs["pool"]) == before
+    assert not list(inputs["pool"].parent.glob(".*.lock"))
+
+
+def test_a_folder_being_written_is_not_read(inputs, tmp_path):
+    """A pool being rebuilt is not read half old, half new: the render is refused at
+    once, exit 1, and writes nothing."""
+    from caustics.io.atomic import folder_lock
+
+    with folder_lock(inputs["pool"].resolve()):
+        code, err = _cli(*commands(inputs)["render pool"], "--out", tmp_path / "render")
+    assert code == 1 and "is writing" in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "render").exists()

@@ -2,8 +2,16 @@
 
 from __future__ import annotations
 
+import errno
 import json
 import shutil
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+import zlib
 from dataclasses import replace
 from pathlib import Path
 
@@ -13,14 +21,17 @@ from PIL import Image
 
 from caustics import cli, formats
 from caustics.bake.run import bake
-from caustics.core.errors import CausticsError
+from caustics.core.errors import CausticsError, RunFailure
 from caustics.core.frames import parse_frames
 from caustics.formats import pool as pool_format
 from caustics.formats.bake import load_bake, map_name
-from caustics.io import exr, tone
+from caustics.io import atomic, exr, tone
+from caustics.io.atomic import staging_path
 from caustics.model.params import BakeParams
 from caustics.model.reference import overlap_add
-from caustics.pool.make import PoolOptions, lay_cells, lay_tiles, make_pool
+from caustics.pool.floor import MappedFloor
+from caustics.pool.make import PoolOptions, chunks, lay_cells, lay_tiles, make_pool
+from caustics.pool.pipeline import Lanes, Prefetch
 from caustics.tiling import ammann as tiling
 from caustics.tiling.variants import variant_set
 from caustics.water.surface import SurfaceParams, SurfaceSynthesizer
@@ -45,10 +56,8 @@ def small_params(rgb: bool = False, frames: int = FRAMES) -> BakeParams:
 
 
 @pytest.fixture(scope="module")
-def baked(gl, tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("bake")
-    bake(gl, small_params(), out)
-    return out
+def baked(shared_bake) -> Path:
+    return shared_bake(small_params())
 
 
 @pytest.fixture(scope="module")
@@ -117,27 +126,27 @@ def test_composite_sums_the_placed_maps_and_accounts_for_lost_light(pools, baked
     """The GL sum equals an independent numpy placement of the maps, and the floor's
     light = light of the used maps - light outside the floor (the recorded loss)."""
     folder, manifest = pools["composite"]
-    source, tiles = load_bake(baked), np.array(manifest["variants"])
+    source, tiles = load_bake(baked), np.array(manifest.variants)
     p2 = source.params.pixel_size ** 2
-    for record in manifest["files"]:
-        frame = record["frame"]
+    for record in manifest.files:
+        frame = record.frame
         expected, outside = cpu_composite(source, tiles, frame)
         actual = floor(folder, frame)
         np.testing.assert_allclose(actual, expected, rtol=1e-5, atol=1e-6 * expected.max())
         used = sum(source.records[int(t), frame].flux for t in tiles.ravel())
-        assert record["flux_in"] == pytest.approx(used, rel=1e-12)
+        assert record.flux_in == pytest.approx(used, rel=1e-12)
         assert outside > 1e-3 * used, "the test pool must lose light over its edge"
-        assert record["flux_lost"] == pytest.approx(outside, rel=1e-4)
-        assert actual.sum() * p2 == pytest.approx(used - record["flux_lost"], rel=1e-5)
-        assert record["flux_total"] == pytest.approx(actual.sum() * p2, rel=1e-6)
+        assert record.flux_lost == pytest.approx(outside, rel=1e-4)
+        assert actual.sum() * p2 == pytest.approx(used - record.flux_lost, rel=1e-5)
+        assert record.flux_total == pytest.approx(actual.sum() * p2, rel=1e-6)
 
 
 def test_direct_loses_the_same_light(pools):
     """The direct render also crops at the floor's edge: same totals per frame."""
-    comp, direct = pools["composite"][1]["files"], pools["direct"][1]["files"]
+    comp, direct = pools["composite"][1].files, pools["direct"][1].files
     for a, b in zip(comp, direct, strict=True):
-        assert b["flux_total"] == pytest.approx(a["flux_total"], rel=1e-5)
-        assert b["flux_lost"] == pytest.approx(a["flux_lost"], rel=1e-3)
+        assert b.flux_total == pytest.approx(a.flux_total, rel=1e-5)
+        assert b.flux_lost == pytest.approx(a.flux_lost, rel=1e-3)
 
 
 def border_statistics(folder: Path) -> tuple[list[float], list[float]]:
@@ -178,8 +187,8 @@ def test_tile_borders_are_seamless(pools):
 
 
 def test_aperiodic_pool_repeats_far_less_than_periodic(pools, capsys):
-    aperiodic = pools["aperiodic"][1]["repetition"]["value"]
-    periodic = pools["periodic"][1]["repetition"]["value"]
+    aperiodic = pools["aperiodic"][1].repetition.value
+    periodic = pools["periodic"][1].repetition.value
     assert periodic > 0.95, periodic          # one tile repeated: the floor repeats
     assert aperiodic < 0.5 * periodic, (aperiodic, periodic)
 
@@ -202,7 +211,7 @@ def test_rgb_bake_composites_every_channel(gl, tmp_path):
                                                                     preview=False))
     planes = exr.read_exr(tmp_path / "pool" / pool_format.floor_name(1, "exr"),
                           expect=("R", "G", "B"))[0]
-    tiles = np.array(manifest["variants"])
+    tiles = np.array(manifest.variants)
     for k, name in enumerate("RGB"):
         pad = 4 * TILE_PX
         canvas = np.zeros((2 * TILE_PX + 2 * pad, 3 * TILE_PX + 2 * pad))
@@ -224,25 +233,22 @@ def test_cli_writes_floor_surface_preview_and_manifest(baked, tmp_path, capsys):
                      "--png-bits", "16", "--quiet"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert any(line.startswith("repetition ") for line in lines), lines
-    manifest = formats.read_manifest(out, formats.POOL, "")
-    assert manifest["frames"] == list(range(FRAMES)) and manifest["world_size"] == [3.0, 2.0]
-    assert np.array(manifest["tiling"]).shape == (2, 3)
-    assert tiling.mismatches(np.array(manifest["tiling"])) == []
+    manifest = pool_format.read_pool_manifest(out)  # every file it names checked
+    assert manifest.frames == tuple(range(FRAMES)) and manifest.world_size == (3.0, 2.0)
+    assert np.array(manifest.tiling).shape == (2, 3)
+    assert tiling.mismatches(np.array(manifest.tiling)) == []
     variants = load_bake(baked).variants
-    assert [[int(variants.tile_table[v]) for v in row] for row in manifest["variants"]] \
-        == manifest["tiling"], "each cell's variant is a variant of its Ammann tile"
-    assert manifest["bake"]["params_hash"] == BakeParams.from_dict(
-        manifest["bake"]["params"]).digest()
-    for record in manifest["files"]:
-        for key in ("floor_exr", "floor_png", "surface_height", "surface_normal",
-                    "wall_north_exr", "wall_west_png"):
-            assert (out / record[key]).is_file(), record[key]
+    assert tuple(tuple(int(variants.tile_table[v]) for v in row) for row in manifest.variants) \
+        == manifest.tiling, "each cell's variant is a variant of its Ammann tile"
+    assert manifest.bake.params_hash == BakeParams.from_dict(manifest.bake.params).digest()
+    for record in manifest.files:
+        assert record.surface_height and record.wall("north", "exr") and record.wall("west", "png")
     # One exposure for the whole sequence, frame 0's: any frame's PNG is that frame
     # tone-mapped with it.
-    assert manifest["exposure"] == pytest.approx(tone.auto_exposure(floor(out, 0)), rel=1e-6)
-    last = manifest["files"][-1]
-    expected = tone.to_png_array(tone.tonemap(floor(out, last["frame"]), manifest["exposure"]), 16)
-    with Image.open(out / last["floor_png"]) as image:
+    assert manifest.exposure == pytest.approx(tone.auto_exposure(floor(out, 0)), rel=1e-6)
+    last = manifest.files[-1]
+    expected = tone.to_png_array(tone.tonemap(floor(out, last.frame), manifest.exposure), 16)
+    with Image.open(out / last.floor_png) as image:
         assert image.size == (3 * TILE_PX, 2 * TILE_PX)
         np.testing.assert_array_equal(np.asarray(image).astype(np.uint16), expected)
     with Image.open(out / "floor_preview.gif") as gif:
@@ -253,7 +259,7 @@ def test_surface_export_is_the_pool_of_surface_tiles(gl, baked, tmp_path):
     source = load_bake(baked)
     manifest = make_pool(gl, source, tmp_path, PoolOptions(size=(3, 2), seed=4, frames=[2, 5],
                                                             preview=False))
-    tiles, n = np.array(manifest["variants"]), TILE_RES
+    tiles, n = np.array(manifest.variants), TILE_RES
     synth = SurfaceSynthesizer(source.params.rendered_surface)
     for frame in (2, 5):
         names = pool_format.surface_names(frame)
@@ -283,8 +289,8 @@ def test_same_seed_gives_identical_bytes(gl, baked, tmp_path):
         runs[name] = make_pool(gl, source, tmp_path / name, options)
     same = [(tmp_path / name / pool_format.floor_name(0, "exr")).read_bytes() for name in "abc"]
     assert same[0] == same[1]
-    assert runs["a"]["tiling"] == runs["b"]["tiling"]
-    assert runs["a"]["tiling"] != runs["c"]["tiling"] and same[0] != same[2]
+    assert runs["a"].tiling == runs["b"].tiling
+    assert runs["a"].tiling != runs["c"].tiling and same[0] != same[2]
 
 
 @pytest.mark.parametrize("text,frames", [("0", [0]), ("0-3", [0, 1, 2, 3]),
@@ -396,11 +402,9 @@ def test_frames_out_of_range_through_the_cli(baked, tmp_path, capsys):
 
 
 @pytest.fixture(scope="module")
-def baked_shared(gl, tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("shared")
+def baked_shared(shared_bake) -> Path:
     params = small_params()
-    bake(gl, replace(params, surface=replace(params.surface, corners="shared")), out)
-    return out
+    return shared_bake(replace(params, surface=replace(params.surface, corners="shared")))
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -414,7 +418,7 @@ def test_tile_variants_end_the_corner_lattice(gl, baked, baked_shared, tmp_path,
     figures = {}
     for name, folder in (("star", baked), ("shared", baked_shared)):
         manifest = make_pool(gl, load_bake(folder), tmp_path / name, options)
-        figures[name] = (manifest["corners"]["value"], manifest["repetition"]["value"])
+        figures[name] = (manifest.corners.value, manifest.repetition.value)
     (star, star_rep), (shared, shared_rep) = figures["star"], figures["shared"]
     assert star["corners"] <= 1.5 * star["inside"], figures
     assert star["edges"] <= 1.5 * star["inside"], figures
@@ -432,3 +436,221 @@ def test_pools_of_one_seed_agree_where_they_overlap():
                                   tiling.window(10**6 - 1, -10**6 - 1, 4, 5, 4))
     with pytest.raises(CausticsError, match="domain"):
         lay_tiles(PoolOptions(size=(3, 2), origin=(2**24, 0)))
+
+
+# --- the pipeline: frames encoded on background threads while the next are drawn ------
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
+
+
+def _pipeline_threads() -> list[str]:
+    return [t.name for t in threading.enumerate() if t.name.startswith("caustics-pool")]
+
+
+def _leftovers(root: Path) -> list[str]:
+    return [str(p) for p in root.rglob("*") if ".tmp-" in p.name or ".partial" in p.name]
+
+
+def test_the_pipeline_writes_the_files_made_in_turn(gl, baked, tmp_path):
+    """A floor of two chunks a frame (66 cells of 32 px; chunks are 64 cells), walls,
+    surface, GIF and box: the pipeline's files and manifest are those of the same
+    pool made in turn, and progress counts the frames in order."""
+    assert len(chunks((2, 66), TILE_PX)) == 2
+    source, options = load_bake(baked), PoolOptions(size=(66, 2), seed=3, frames=[5, 0, 6])
+    made = {}
+    for background in (True, False):
+        steps: list[tuple] = []
+        manifest = make_pool(gl, source, tmp_path / str(background), options,
+                             lambda *step, seen=steps: seen.append(step),
+                             background=background)
+        made[background] = (manifest, _files(tmp_path / str(background)),
+                            [step for step in steps if step[2] == "pool"])
+    assert made[True][0].files == made[False][0].files
+    assert made[True][1] == made[False][1]
+    assert made[True][2] == made[False][2] == [(k, 3, "pool") for k in (1, 2, 3)]
+    assert {"box.png", "floor_preview.gif", "wall_east.0006.png",
+            "surface_normal.0005.exr"} <= set(made[True][1])
+    assert _pipeline_threads() == []
+
+
+def test_a_full_disk_in_a_background_write_is_one_line_and_keeps_the_old_pool(
+        baked, tmp_path, monkeypatch, capsys):
+    """ENOSPC while the sides lane writes a wall of frame 2 (frames 0 to 3): exit 1, the
+    one line of a full disk naming that file, the old pool byte for byte, no staging
+    folder or temporary file, no thread left."""
+    out = tmp_path / "pool"
+    pool = ["pool", "--bake", str(baked), "--size", "3x2", "--frames", "0-3", "--out",
+            str(out), "--quiet"]
+    assert cli.main(pool) == 0
+    before = _files(out)
+    capsys.readouterr()
+    real_fsync = atomic._fsync
+
+    def full(path: Path) -> None:
+        if "wall_east.0002" in path.name:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real_fsync(path)
+
+    monkeypatch.setattr(atomic, "_fsync", full)
+    assert cli.main([*pool, "--seed", "9"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith("caustics pool: error: disk full writing ") and \
+        "wall_east.0002.exr" in err and err.endswith("free space or choose another --out")
+    assert _files(out) == before and _leftovers(tmp_path) == []
+    assert _pipeline_threads() == []
+
+
+def test_ctrl_c_while_frames_are_written_stops_every_thread_and_keeps_the_old_pool(
+        gl, baked, tmp_path, monkeypatch):
+    """A KeyboardInterrupt on the drawing thread while earlier frames are still being
+    written (each wall slowed down): it reaches the caller at once, the running writes
+    stop at their next step and the queued ones are dropped, no thread is left, and
+    the old pool is as it was."""
+    source, out = load_bake(baked), tmp_path / "pool"
+    options = PoolOptions(size=(3, 2), frames=[0, 1, 2, 3])
+    make_pool(gl, source, out, options)
+    before = _files(out)
+    real_walls, real_window, windows = pool_format.write_walls, MappedFloor.window, []
+
+    def slow_walls(*args, **kwargs):
+        time.sleep(0.5)
+        return real_walls(*args, **kwargs)
+
+    def window(self, *args):
+        windows.append(args)
+        if len(windows) == 3:  # frame 2, while frames 0 and 1 wait for their walls
+            raise KeyboardInterrupt
+        return real_window(self, *args)
+
+    monkeypatch.setattr(pool_format, "write_walls", slow_walls)
+    monkeypatch.setattr(MappedFloor, "window", window)
+    start = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        make_pool(gl, source, out, replace(options, seed=5))
+    assert time.monotonic() - start < 10
+    assert _files(out) == before and _leftovers(tmp_path) == []
+    assert _pipeline_threads() == []
+
+
+def test_ctrl_c_on_the_cli_stops_the_pipeline_promptly(baked, tmp_path):
+    """A real SIGINT while ``caustics pool`` writes its frames: exit 130 within seconds,
+    one line, no pool and no temporary file."""
+    out = tmp_path / "pool"
+    args = [sys.executable, "-m", "caustics", "pool", "--bake", str(baked), "--size", "6x4",
+            "--out", str(out), "--quiet"]
+    proc = subprocess.Popen(args, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    staging, deadline = staging_path(out), time.monotonic() + 120
+    while not (staging / pool_format.floor_name(2, "png")).exists() and \
+            proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert proc.poll() is None, "the pool finished before it could be interrupted"
+    proc.send_signal(signal.SIGINT)
+    sent = time.monotonic()
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, f"expected an interrupted pool, got {proc.returncode}: {err}"
+    assert time.monotonic() - sent < 5, "Ctrl-C waited for the queued frames"
+    assert "interrupted" in err and len(err.strip().splitlines()) == 1, err
+    assert not out.exists() and _leftovers(tmp_path) == []
+
+
+def test_lanes_run_each_lane_in_order_beside_the_others():
+    ran = []
+    with Lanes({"a": 1, "b": 2}) as lanes:
+        for k in range(6):
+            for lane in "ab":
+                lanes.put(lane, lambda lane=lane, k=k: ran.append(
+                    (lane, k, threading.current_thread().name)))
+    for lane in "ab":
+        assert [k for name, k, _ in ran if name == lane] == list(range(6))
+    assert len({thread for _, _, thread in ran}) == 2
+    assert _pipeline_threads() == []
+
+
+def test_a_failed_job_is_raised_again_with_its_type_and_nothing_after_it_runs():
+    ran = []
+
+    def fail() -> None:
+        raise RunFailure("disk full writing x.exr: free space or choose another --out")
+
+    with pytest.raises(RunFailure, match=r"^disk full writing x\.exr: free space"):
+        with Lanes({"a": 2, "b": 1}) as lanes:
+            lanes.put("a", fail)
+            for k in range(5):
+                lanes.put("a", lambda k=k: ran.append(k))
+            lanes.close()
+    assert ran == [] and _pipeline_threads() == []
+
+
+def test_an_abort_stops_a_running_job_at_its_next_check_and_drops_the_queued():
+    steps, started = [], threading.Event()
+    lanes = Lanes({"a": 1})
+
+    def job() -> None:
+        started.set()
+        for k in range(1000):
+            lanes.check()
+            steps.append(k)
+            time.sleep(0.01)
+
+    lanes.put("a", job)
+    lanes.put("a", lambda: steps.append("queued"))
+    assert started.wait(10)
+    start = time.monotonic()
+    lanes.abort()
+    assert time.monotonic() - start < 1
+    assert "queued" not in steps and len(steps) < 1000 and _pipeline_threads() == []
+
+
+def test_a_job_waits_while_the_caller_goes_first():
+    lanes, order = Lanes({"a": 1}), []
+    with lanes.first():
+        lanes.put("a", lambda: (lanes.check(), order.append("job")))
+        time.sleep(0.2)
+        order.append("caller")
+    lanes.close()
+    assert order == ["caller", "job"]
+
+
+def test_prefetch_makes_each_frame_once_on_one_thread_ahead_of_its_use():
+    calls, ahead = [], threading.Event()
+
+    class Source:
+        def frame(self, frame: int) -> int:
+            calls.append((frame, threading.current_thread().name))
+            if frame == 2:
+                ahead.set()
+            if frame == 7:
+                raise CausticsError("frame 7 is broken")
+            return 10 * frame
+
+    with Prefetch(Source(), [3, 1, 2, 7]) as frames:
+        assert [frames.frame(3), frames.frame(3), frames.frame(1)] == [30, 30, 10]
+        assert ahead.wait(10), "frame 2 is made while frame 1 is used"
+        assert frames.frame(2) == 20
+        with pytest.raises(CausticsError, match="frame 7 is broken"):
+            frames.frame(7)
+    assert [frame for frame, _ in calls] == [3, 1, 2, 7]
+    assert len({thread for _, thread in calls}) == 1
+    assert calls[0][1] != threading.current_thread().name and _pipeline_threads() == []
+    with Prefetch(Source(), [3, 1], background=False) as frames:
+        assert frames.frame(1) == 10 and calls[-1][1] == threading.current_thread().name
+
+
+def test_the_pool_pngs_use_the_chosen_zlib_level(gl, baked, tmp_path):
+    """Floor, wall and box PNGs are deflated at PNG_LEVEL (the pixels do not depend on
+    it): each file's IDAT data is what zlib gives at that level."""
+    make_pool(gl, load_bake(baked), tmp_path, PoolOptions(size=(3, 2), frames=[1],
+                                                           preview=False, surface=False))
+    for name in ("floor.0001.png", "wall_north.0001.png", "box.png"):
+        data = (tmp_path / name).read_bytes()
+        idat, at = b"", 8
+        while at < len(data):
+            length, kind = struct.unpack(">I4s", data[at:at + 8])
+            idat += data[at + 8:at + 8 + length] if kind == b"IDAT" else b""
+            at += 12 + length
+        raw = zlib.decompress(idat)
+        assert zlib.compress(raw, pool_format.PNG_LEVEL) == idat, name

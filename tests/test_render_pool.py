@@ -7,17 +7,21 @@ and say why):  .venv/bin/python -m tests.test_render_pool
 
 from __future__ import annotations
 
-import json
 import math
 import tempfile
 from pathlib import Path
 
+import moderngl
 import numpy as np
 import pytest
 
 from caustics import cli
 from caustics.bake.run import bake
+from caustics.core import limits
+from caustics.core.errors import CausticsError, RunFailure
+from caustics.formats import render as render_format
 from caustics.formats.bake import load_bake
+from caustics.gl import target
 from caustics.gl.context import create_context
 from caustics.io import exr, png
 from caustics.io.video import read_mp4
@@ -25,7 +29,7 @@ from caustics.light import optics
 from caustics.pool.make import PoolOptions, make_pool
 from caustics.scenes.albedo import GROUT_ALBEDO, GROUT_M, TILE_ALBEDO, TILE_M, pool_tiles
 from caustics.scenes.camera import Camera
-from caustics.scenes.pool import DECK_ALBEDO, PoolRenderOptions, render_pool
+from caustics.scenes.pool import DECK_ALBEDO, SUPERSAMPLE, PoolRenderOptions, render_pool
 from tests.golden import GOLDEN, compare
 from tests.test_walls import DEPTH, params
 
@@ -69,7 +73,7 @@ def wavy_render(gl, tmp_path_factory) -> tuple[Path, dict]:
 
 
 def frame_picture(folder: Path, manifest: dict, index: int = 0) -> np.ndarray:
-    planes, _ = exr.read_exr(folder / manifest["files"][index]["exr"])
+    planes, _ = exr.read_exr(folder / manifest.files[index].exr)
     return np.stack([planes[c] for c in "RGB"], axis=-1)
 
 
@@ -182,9 +186,8 @@ def black_render(gl, flat_pool, tmp_path_factory) -> tuple[np.ndarray, Camera]:
     width, height = 160, 90
     manifest = render_pool(gl, flat_pool, folder / "r", PoolRenderOptions(
         size=(width, height), albedo=black, video=False))  # the default view: deck and water
-    view = manifest["camera"]
-    return frame_picture(folder / "r", manifest), Camera(tuple(view["eye"]),
-                                                         tuple(view["target"]), view["fov_deg"])
+    view = manifest.camera
+    return frame_picture(folder / "r", manifest), Camera(view.eye, view.target, view.fov_deg)
 
 
 def _rays(camera: Camera, picture: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -257,10 +260,11 @@ def test_video_loops_at_the_loop_rate(wavy_render):
     its last frame leads into its first as smoothly as frames lead into the next
     (the wrap's difference at most 1.5 x the median step's)."""
     folder, manifest = wavy_render
-    frames, fps = read_mp4(folder / manifest["video"]["mp4"])
+    frames, fps = read_mp4(folder / manifest.video.mp4)
+    assert manifest.video.mp4 == "loop.mp4"
     assert frames.shape == (4, 54, 96, 3)
     assert fps == pytest.approx(16.0, abs=0.01)
-    assert manifest["fps"] == pytest.approx(16.0)
+    assert manifest.fps == pytest.approx(16.0)
     video = frames.astype(float)
     steps = [np.abs(video[k + 1] - video[k]).mean() for k in range(len(video) - 1)]
     wrap = np.abs(video[0] - video[-1]).mean()
@@ -270,18 +274,17 @@ def test_video_loops_at_the_loop_rate(wavy_render):
 
 def test_manifest_names_the_camera_pool_and_files(wavy_render):
     folder, manifest = wavy_render
-    on_disk = json.loads((folder / "manifest.json").read_text())
-    assert on_disk["kind"] == "caustics-render" and on_disk["scene"] == "pool"
-    assert on_disk["camera"]["preset"] == "fig7" and on_disk["size"] == [96, 54]
-    assert on_disk["frames"] == [0, 1, 2, 3] and on_disk["absorption_source"] == "bake"
-    assert all((folder / f[k]).is_file() for f in on_disk["files"] for k in ("exr", "png"))
+    on_disk = render_format.read_render_manifest(folder)  # every file it names checked
+    assert on_disk == manifest and on_disk.scene == "pool" and on_disk.ocean is None
+    assert on_disk.camera.preset == "fig7" and on_disk.size == (96, 54)
+    assert on_disk.frames == (0, 1, 2, 3) and on_disk.pool.absorption_source == "bake"
 
 
 def test_same_inputs_give_the_same_bytes(gl, wavy_render, tmp_path):
     folder, manifest = wavy_render
-    again = render_pool(gl, manifest["pool"], tmp_path / "again",
+    again = render_pool(gl, manifest.pool.pool, tmp_path / "again",
                         PoolRenderOptions(size=(96, 54), frames=[GOLDEN_FRAME], video=False))
-    name = again["files"][0]["png"]
+    name = again.files[0].png
     assert (tmp_path / "again" / name).read_bytes() == (folder / name).read_bytes()
 
 
@@ -312,6 +315,8 @@ def stunted_pools(gl, flat_pool, tmp_path_factory) -> dict[str, Path]:
     ("flat", ["--camera", "nan,0,1", "0,0,0", "45"], "finite"),
     ("flat", ["--camera", "1,1,-5", "1,1,-6", "45"], "under the pool's floor"),
     ("flat", ["--camera", "1,1,0.5", "1,1,0.5", "45"], "is the eye"),
+    ("flat", ["--camera", "1e30,0,5", "1,1,0", "45"], "where float32 no longer keeps"),
+    ("flat", ["--camera", "3000,0,5", "1,1,0", "45"], "beyond the 1000 m the render draws"),
     ("flat", ["--frames", "7"], "out of range"),
     ("flat", ["--albedo", "nowhere.png"], "cannot be read"),
 ])
@@ -370,6 +375,77 @@ def test_pool_tiles_cover_the_grout_fraction():
     share = (albedo[..., 0] - GROUT_ALBEDO[0]) / (TILE_ALBEDO[0] - GROUT_ALBEDO[0])
     assert albedo.shape == (100, 200, 3)
     assert share.mean() == pytest.approx((1 - GROUT_M / TILE_M) ** 2, rel=1e-5)
+
+
+# --- the GL target's limits (issue #21) --------------------------------------------
+
+
+def test_a_picture_beyond_the_gl_target_is_refused_in_one_line(gl):
+    """A picture whose supersampled target exceeds the context's limits (its reported
+    sides, GL_MAX_IMAGE_BYTES of colour) is refused before anything is allocated,
+    naming the size asked, the largest this GL allows at that supersampling and the
+    fix; the largest allowed passes.  On llvmpipe 8192x8192 at 2x2 is a 16384x16384
+    target: within every reported side, but 4 GiB of colour, which it cannot make."""
+    side, pixels = target.largest_picture(gl.ctx, SUPERSAMPLE)
+    info = gl.ctx.info
+    assert side == min(info["GL_MAX_TEXTURE_SIZE"], info["GL_MAX_RENDERBUFFER_SIZE"],
+                       *info["GL_MAX_VIEWPORT_DIMS"]) // SUPERSAMPLE
+    assert pixels == limits.GL_MAX_IMAGE_BYTES // target.COLOUR_BYTES // SUPERSAMPLE**2
+    target.check_picture(gl.ctx, (side, pixels // side), SUPERSAMPLE)
+    for size in [(8192, 8192), (side + 1, 2), (side, pixels // side + 1)]:
+        with pytest.raises(CausticsError) as err:
+            target.check_picture(gl.ctx, size, SUPERSAMPLE)
+        message = str(err.value)
+        assert "\n" not in message and f"{size[0]}x{size[1]} pixels at 2x2" in message
+        assert f"{side} pixels a side and {pixels} pixels in all" in message
+        assert message.endswith("use a smaller --size"), message
+
+
+def test_render_pool_beyond_the_gl_target_is_exit_2(flat_pool, tmp_path, capsys):
+    """The issue's case: ``render pool --size 8192x8192`` is one line and exit 2 (not a
+    traceback of an incomplete framebuffer), and nothing is written."""
+    out = tmp_path / "render"
+    status = cli.main(["render", "pool", "--quiet", "--pool", str(flat_pool), "--out",
+                       str(out), "--size", "8192x8192", "--no-video"])
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and len(err.splitlines()) == 1, err
+    assert "more than this GL allows" in err and "--size" in err, err
+    assert not out.exists()
+
+
+class _Incomplete:
+    """A context whose framebuffers are never complete, as a driver's that reports a
+    size it then cannot make; it counts what it made and released."""
+
+    def __init__(self, ctx: moderngl.Context) -> None:
+        self.info, self.made, self.released = ctx.info, 0, 0
+
+    def _part(self, *args, **kwargs):
+        self.made += 1
+        owner = self
+
+        class Part:
+            def release(self) -> None:
+                owner.released += 1
+        return Part()
+
+    renderbuffer = depth_renderbuffer = _part
+
+    def framebuffer(self, **kwargs):
+        raise moderngl.Error("the framebuffer is not complete (INCOMPLETE_ATTACHMENT)")
+
+
+def test_an_incomplete_target_is_a_run_failure(gl):
+    """A target within every limit that the driver still cannot complete is a
+    RunFailure (one line, exit 1) naming the target and the driver's reason, and
+    what was made is released."""
+    ctx = _Incomplete(gl.ctx)
+    with pytest.raises(RunFailure) as err:
+        target.SceneTarget(ctx, 64, 36)  # type: ignore[arg-type]
+    message = str(err.value)
+    assert err.value.exit_code == 1 and "\n" not in message
+    assert "64x36" in message and "INCOMPLETE_ATTACHMENT" in message and "--size" in message
+    assert ctx.made == ctx.released == 2
 
 
 def regenerate() -> None:

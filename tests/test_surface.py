@@ -6,10 +6,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from caustics import formats
 from caustics.cli import main
 from caustics.core.errors import CausticsError
 from caustics.exports.surface import export_surface
+from caustics.formats import surface as surface_format
 from caustics.formats.surface import map_name
 from caustics.io.exr import read_exr
 from caustics.light.optics import first_focus, normals
@@ -314,20 +314,19 @@ EXPORT = SurfaceParams(tile_res=8, kernel_half_width=2, frames=4,
 @pytest.mark.slow
 def test_export_writes_maps_and_manifest(tmp_path):
     export_surface(EXPORT, tmp_path)
-    manifest = formats.read_manifest(tmp_path, formats.SURFACE, "")
-    assert len(manifest["files"]) == len(variant_set("star").variants) * 4 * 2
-    assert SurfaceParams.from_dict(manifest["params"]) == EXPORT
+    manifest = surface_format.read_surface_manifest(tmp_path)  # every file checked
+    assert len(manifest.files) == len(variant_set("star").variants) * 4 * 2
+    assert SurfaceParams.from_dict(manifest.params) == EXPORT
     tiles = synthesize_tiles(EXPORT)
-    entry = next(f for f in manifest["files"]
-                 if f["variant"] == 3 and f["frame"] == 2 and f["quantity"] == "height")
-    assert entry["file"] == map_name("height", 3, 2) and entry["rect"] == [0, 0, 1, 1]
-    height, _ = read_exr(tmp_path / entry["file"], expect=["height"])
+    entry = next(f for f in manifest.files
+                 if f.variant == 3 and f.frame == 2 and f.quantity == "height")
+    assert entry.file == map_name("height", 3, 2) and entry.rect == (0, 0, 1, 1)
+    height, _ = read_exr(tmp_path / entry.file, expect=["height"])
     assert np.array_equal(height["height"], tiles.height[3, 2])
     normal, _ = read_exr(tmp_path / map_name("normal", 3, 2), expect=["X", "Y", "Z"])
     expect = normals(tiles.grad_x[3, 2], tiles.grad_y[3, 2])
     for i, axis in enumerate("XYZ"):
         np.testing.assert_allclose(normal[axis], expect[..., i], rtol=1e-6)
-    assert all((tmp_path / f["file"]).is_file() for f in manifest["files"])
 
 
 @pytest.mark.slow
@@ -336,9 +335,9 @@ def test_cli_surface(tmp_path):
             "--frames", "4", "--min-wavelength", "0.3", "--max-wavelength", "0.9",
             "--loop-seconds", "1", "--amplitude", "auto", "--depth", "1.0"]
     assert main(args) == 0
-    manifest = formats.read_manifest(tmp_path, formats.SURFACE, "")
-    assert manifest["params"]["water"]["amplitude"] == "auto"
-    assert manifest["params"]["amplitude_m"] > 0
+    manifest = surface_format.read_surface_manifest(tmp_path)  # every file checked
+    assert SurfaceParams.from_dict(manifest.params).water.amplitude == "auto"
+    assert manifest.amplitude_m > 0
 
 
 @pytest.mark.slow
@@ -348,11 +347,10 @@ def test_cli_surface_jonswap(tmp_path):
                         "--out", str(tmp_path), "--tile-res", "16", "--frames", "4",
                         "--loop-seconds", "0.5", "--min-wavelength", "0.15")
     assert done.returncode == 0, done.stderr
-    manifest = formats.read_manifest(tmp_path, formats.SURFACE, "")
-    water = manifest["params"]["water"]
-    assert (water["spectrum"], water["fetch"], water["peak_enhancement"]) == ("jonswap", 30, 3.3)
-    assert len(manifest["files"]) == len(variant_set("star").variants) * 4 * 2
-    assert all((tmp_path / f["file"]).is_file() for f in manifest["files"])
+    manifest = surface_format.read_surface_manifest(tmp_path)  # every file checked
+    water = SurfaceParams.from_dict(manifest.params).water
+    assert (water.spectrum, water.fetch, water.peak_enhancement) == ("jonswap", 30, 3.3)
+    assert len(manifest.files) == len(variant_set("star").variants) * 4 * 2
 
 
 @pytest.mark.parametrize("args, message", [
@@ -393,5 +391,5 @@ def test_cli_surface_reproduces_the_water_of_an_oblique_sun_bake(tmp_path):
     np.testing.assert_array_equal(low["height"], expected.astype(np.float32))
     ratio = np.abs(low["height"]).sum() / np.abs(high["height"]).sum()
     assert ratio == pytest.approx(1 / baked.focus_gain, rel=1e-5)
-    manifest = formats.read_manifest(tmp_path / "low", formats.SURFACE, "")
-    assert manifest["params"]["focus_gain"] == baked.focus_gain
+    manifest = surface_format.read_surface_manifest(tmp_path / "low")
+    assert manifest.focus_gain == baked.focus_gain

@@ -3,8 +3,8 @@ of 200 x 200 tiles made in chunks (the 64-tile limit gone)."""
 
 from __future__ import annotations
 
+import errno
 import hashlib
-import json
 import random
 import subprocess
 import sys
@@ -15,10 +15,11 @@ import pytest
 from PIL import Image
 
 from caustics.cli import main
+from caustics.core.errors import RunFailure
+from caustics.core.shared import MAX_REACH
 from caustics.formats import pool as pool_format
 from caustics.formats.bake import load_bake
 from caustics.io import exr, tiled_exr, tone
-from caustics.mapping.lookup import MAX_REACH
 from caustics.model.reference import overlap_add
 
 pytestmark = pytest.mark.slow
@@ -81,6 +82,80 @@ def test_oiiotool_reads_the_levels_and_tiles(tmp_path):
     assert "DateTime" not in info  # no time stamp: deterministic files
 
 
+# --- a full disk ---------------------------------------------------------------------
+
+
+@pytest.fixture
+def full_scratch(monkeypatch):
+    """Scratch files whose writes fail as a full disk does (ENOSPC) from the
+    ``writable``-th file made on (0: all of them); yields every scratch file made."""
+    made, state = [], {"writable": 0}
+    real_init = tiled_exr._Scratch.__init__
+
+    def init(self, *args):
+        real_init(self, *args)
+        made.append(self)
+
+    def write(self, x, y, block):
+        if made.index(self) >= state["writable"]:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real_write(self, x, y, block)
+
+    real_write = tiled_exr._Scratch.write
+    monkeypatch.setattr(tiled_exr._Scratch, "__init__", init)
+    monkeypatch.setattr(tiled_exr._Scratch, "write", write)
+    return made, state
+
+
+@pytest.mark.parametrize("writable,when", [(0, "add"), (1, "close")])
+def test_a_full_disk_in_a_scratch_file_is_one_line_and_frees_it(tmp_path, full_scratch,
+                                                                writable, when):
+    """ENOSPC while level 0 is filtered into level 1's scratch file (in add), or level 1
+    into level 2's (in close): one RunFailure line (exit 1) naming the file being
+    written, and every scratch file closed, so its space is free at once (they are
+    unlinked: closing one removes it)."""
+    made, state = full_scratch
+    state["writable"] = writable
+    writer = tiled_exr.TiledExrWriter(tmp_path / "f.exr", 256, 256, ("Y",), {})
+    with pytest.raises(RunFailure) as error:
+        writer.add(0, 0, np.ones((256, 256), np.float32))
+        writer.close()
+    message = str(error.value)
+    assert error.value.exit_code == 1 and "\n" not in message
+    assert message == f"disk full writing {tmp_path / 'f.exr'}: free space or choose another --out"
+    assert len(made) == 1 + writable and all(scratch.file.closed for scratch in made)
+    writer.abort()  # what the caller does next: harmless again
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.exr"]  # the caller removes it
+
+
+def test_pool_on_a_full_disk_is_one_line_and_keeps_the_old_pool(tmp_path, full_scratch,
+                                                                capsys):
+    """``caustics pool`` whose floor's scratch file meets a full disk: exit 1, one line,
+    the earlier pool byte for byte, and no staging folder or temporary file left."""
+    made, state = full_scratch
+    state["writable"] = 10**6
+    small = ["--tile-res", "8", "--frames", "2", "--min-wavelength", "0.3",
+             "--loop-seconds", "0.5", "--quiet", "--map-res", "8"]
+    assert main(["bake", *small, "--out", str(tmp_path / "bake")]) == 0
+    pool = ["pool", "--bake", str(tmp_path / "bake"), "--out", str(tmp_path / "pool"),
+            "--size", "4x4", "--frames", "0", "--quiet"]
+    assert main(pool) == 0
+    before = {p.relative_to(tmp_path): p.read_bytes()
+              for p in (tmp_path / "pool").rglob("*") if p.is_file()}
+    capsys.readouterr()
+    state["writable"], made[:] = 0, []
+    assert main(pool) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith("caustics pool: error: disk full writing ") and "free space" in err
+    assert made and all(scratch.file.closed for scratch in made)
+    after = {p.relative_to(tmp_path): p.read_bytes()
+             for p in (tmp_path / "pool").rglob("*") if p.is_file()}
+    assert after == before
+    left = [p.name for p in tmp_path.rglob("*") if ".partial" in p.name or ".tmp-" in p.name]
+    assert not left, left
+
+
 # --- a pool of 200 x 200 tiles ------------------------------------------------------
 
 @pytest.fixture(scope="module")
@@ -112,8 +187,8 @@ def test_the_chunked_floor_is_the_overlap_add(big_pool):
     their seams cross the windows) equal numpy's overlap-add of the same maps at the
     manifest's variants to 1e-5 of the mean (float32 order of additions)."""
     pool, bake = big_pool / "pool", load_bake(big_pool / "bake")
-    manifest = json.loads((pool / "manifest.json").read_text())
-    cells, res = np.array(manifest["variants"]), bake.params.map_res
+    manifest = pool_format.read_pool_manifest(pool)
+    cells, res = np.array(manifest.variants), bake.params.map_res
     floor = exr.read_exr(pool / pool_format.floor_name(0, "exr"))[0]["Y"]
     used = [int(v) for v in np.unique(cells)]
     maps = {v: bake.read(v, 0) for v in used}

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 
 from caustics.core.errors import CausticsError
+from caustics.formats import tiling as tiling_format
 from caustics.tiling import ammann as tiling
 
 from .conftest import run_caustics
@@ -164,9 +163,9 @@ def test_cli_writes_edge_valid_json(tmp_path):
     png = tmp_path / "t.png"
     done = run_caustics("tiling", "34x21", "--seed", "5", "--json", str(out), "--png", str(png))
     assert done.returncode == 0, done.stderr
-    doc = json.loads(out.read_text())
-    tiles = np.array(doc["tiles"])
-    assert (doc["width"], doc["height"]) == (34, 21) and tiles.shape == (21, 34)
+    doc = tiling_format.read(out)
+    tiles = np.array(doc.tiles)
+    assert (doc.width, doc.height) == (34, 21) and tiles.shape == (21, 34)
     assert tiling.mismatches(tiles) == []
     np.testing.assert_array_equal(tiles, tiling.aperiodic(34, 21, 5))
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -177,9 +176,9 @@ def test_cli_writes_edge_valid_json(tmp_path):
 def test_cli_origin_moves_the_window_in_the_seeds_tiling():
     done = run_caustics("tiling", "5x4", "--seed", "9", "--origin", "-3,1000000")
     assert done.returncode == 0, done.stderr
-    doc = json.loads(done.stdout)
-    assert doc["origin"] == [-3, 1000000] and doc["seed"] == 9
-    np.testing.assert_array_equal(np.array(doc["tiles"]),
+    doc = tiling_format.loads(done.stdout)
+    assert doc.origin == (-3, 1000000) and doc.seed == 9
+    np.testing.assert_array_equal(np.array(doc.tiles),
                                   tiling.window(-3, 10**6, 4, 5, seed=9))
     edge = run_caustics("tiling", "2x2", "--origin", "-16777215,16777213")
     assert edge.returncode == 0, edge.stderr
@@ -194,7 +193,7 @@ def test_cli_origin_moves_the_window_in_the_seeds_tiling():
 def test_cli_prints_json_without_files():
     done = run_caustics("tiling", "3x2", "--seed", "1")
     assert done.returncode == 0
-    assert np.array(json.loads(done.stdout)["tiles"]).shape == (2, 3)
+    assert np.array(tiling_format.loads(done.stdout).tiles).shape == (2, 3)
 
 
 @pytest.mark.parametrize("arg,needle", [("0x3", "out of range"), ("3x-2", "out of range"),
@@ -235,9 +234,63 @@ def test_cli_reports_each_cells_variant(tmp_path):
     done = run_caustics("tiling", "7x5", "--seed", "3", "--variants", "star", "--json",
                         str(out), "--png", str(tmp_path / "t.png"), "--tile-pixels", "32")
     assert done.returncode == 0, done.stderr
-    doc = json.loads(out.read_text())
+    doc = tiling_format.read(out)
     tiles, cells = lay_cells(PoolOptions(size=(7, 5), seed=3), variant_set("star"))
-    assert doc["tiles"] == tiles.tolist() and doc["variants"] == cells.tolist()
-    assert doc["corner_scheme"] == "star"
-    assert [[int(variant_set("star").tile_table[v]) for v in row] for row in doc["variants"]] \
-        == doc["tiles"]
+    assert np.array_equal(doc.tiles, tiles) and np.array_equal(doc.variants, cells)
+    assert doc.corner_scheme == "star"
+    assert [[int(variant_set("star").tile_table[v]) for v in row] for row in doc.variants] \
+        == np.array(doc.tiles).tolist()
+
+
+# --- what a seed promises (issue #21) ----------------------------------------------
+
+
+def test_neighbouring_seeds_differ_at_4x4_and_every_larger_size():
+    """Seeds s and s + 1 differ at cell (0, 0): even seeds have a square tile there
+    (block 1x1 or 2x2), odd seeds an oblong one.  Every window at the same origin
+    holds that cell (a larger window's top-left 4x4 is the 4x4 window, with or
+    without the margin), so they differ at every size."""
+    tiles = [tiling.aperiodic(4, 4, s) for s in range(1002)]
+    assert [bool(tiling.square(t[0, 0])) for t in tiles] == [s % 2 == 0 for s in range(1002)]
+    assert all(not np.array_equal(a, b) for a, b in zip(tiles, tiles[1:], strict=False))
+    for s in (0, 1, 2, 999, 1000):
+        np.testing.assert_array_equal(tiling.aperiodic(34, 21, s)[:4, :4], tiles[s])
+        np.testing.assert_array_equal(tiling.aperiodic(5, 4, s, margin=1)[1:5, 1:5], tiles[s])
+
+
+def test_the_default_seed_keeps_its_tiling():
+    """Seed 0's hashed place already has a square tile, so its origin did not move:
+    the default pool is the one it was before neighbouring seeds had to differ."""
+    assert tiling.origin(0) == (tiling.DOMAIN + (tiling._mix32(0) & 0xFFFFFF),
+                                tiling.DOMAIN + (tiling._mix32(0x9E3779B9) & 0xFFFFFF))
+    np.testing.assert_array_equal(tiling.aperiodic(8, 5, 0), [
+        [0, 13, 15, 0, 13, 0, 12, 15], [10, 4, 2, 10, 2, 8, 1, 2], [9, 3, 6, 8, 7, 11, 3, 1],
+        [0, 12, 15, 0, 12, 0, 14, 13], [8, 1, 2, 8, 1, 9, 5, 2]])
+
+
+def test_an_origin_moves_at_most_two_columns():
+    """The origin's column search never runs out, for every seed: a 2-wide tile's
+    children are 1 then 2 wide and a 1-wide tile's child is 2 wide, so no two 1-wide
+    columns and no three 2-wide ones lie side by side in Q's north row (checked on
+    10^6 columns here; on all 2^24 + 3 a seed's hashed column can reach when this
+    was written).  Seeds 0 to 10^5 move 0 to 2 columns and get their class."""
+    ts = tiling.ammann()
+    width = ts.shape[:, 1]
+    wide = width == 2
+    assert np.all(width[ts.children[wide, 0, 0]] == 1)
+    assert np.all(width[ts.children[wide, 0, 1]] == 2)
+    assert np.all(width[ts.children[~wide, 0, 0]] == 2)
+    columns = width[tiling._paths(np.arange(tiling.DOMAIN, tiling.DOMAIN + 10**6), 1)[1]]
+    assert not np.any((columns[:-1] == 1) & (columns[1:] == 1))
+    assert not np.any((columns[:-2] == 2) & (columns[1:-1] == 2) & (columns[2:] == 2))
+    seeds = np.arange(10**5 + 1, dtype=np.uint64)
+    rows, cols = tiling.origins(seeds)
+    hashed = tiling.DOMAIN + (tiling._mix32(seeds ^ 0x9E3779B9) & 0xFFFFFF).astype(np.int64)
+    steps = cols - hashed
+    assert steps.min() == 0 and steps.max() == tiling.ORIGIN_STEPS
+    assert np.bincount(steps).min() > 10**3   # every step count occurs
+    down, across = tiling._paths(rows, 0)[0], tiling._paths(cols, 1)[0]
+    tile = np.full(len(seeds), tiling.ROOT)   # each origin's tile, descended in full
+    for level in range(down.shape[1]):
+        tile = ts.children[tile, down[:, level], across[:, level]]
+    np.testing.assert_array_equal(tiling.square(tile), seeds % 2 == 0)

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from caustics import cli, formats
+from caustics import cli
 from caustics.bake.run import bake
+from caustics.core.shared import WALLS
 from caustics.formats import pool as pool_format
 from caustics.formats.bake import load_bake
 from caustics.io import exr
@@ -20,7 +21,7 @@ from caustics.model.params import BakeParams
 from caustics.model.reference_box import cast_walls
 from caustics.pool.make import PoolOptions, lay_cells, make_pool
 from caustics.tiling.variants import variant_set
-from caustics.transport.walls import WALLS, WallRenderer, pool_walls
+from caustics.transport.walls import WallRenderer, pool_walls
 from caustics.water.surface import SurfaceParams, TiledSurface
 from caustics.water.waves import WaterParams
 
@@ -69,15 +70,15 @@ def test_floor_and_walls_keep_all_the_light(gl, tmp_path, sun, rgb):
     bake(gl, params(sun, rgb), tmp_path / "bake")
     manifest = make_pool(gl, load_bake(tmp_path / "bake"), tmp_path / "pool",
                          PoolOptions(size=(3, 2), seed=2, **QUICK))
-    for record in manifest["files"]:
-        walls = sum(record["flux_walls"].values())
-        assert walls > 5e-3 * record["flux_in"], record
-        assert record["flux_total"] + walls == pytest.approx(record["flux_in"], rel=1e-4)
-        assert abs(record["flux_lost"]) <= 1e-4 * record["flux_in"], record
+    for record in manifest.files:
+        walls = sum(record.flux_walls.values())
+        assert walls > 5e-3 * record.flux_in, record
+        assert record.flux_total + walls == pytest.approx(record.flux_in, rel=1e-4)
+        assert abs(record.flux_lost) <= 1e-4 * record.flux_in, record
         for wall in WALLS:
-            image = exr.read_exr(tmp_path / "pool" / record[f"wall_{wall}_exr"])[0]
+            image = exr.read_exr(tmp_path / "pool" / record.wall(wall, "exr"))[0]
             planes = np.stack(list(image.values()), -1)
-            assert map_flux(planes, 1 / TILE_PX) == pytest.approx(record["flux_walls"][wall],
+            assert map_flux(planes, 1 / TILE_PX) == pytest.approx(record.flux_walls[wall],
                                                                   rel=1e-5, abs=1e-9)
 
 
@@ -152,13 +153,13 @@ def test_flat_water_lights_the_far_wall_and_shades_the_near_floor(gl, tmp_path):
     tan_t = sin_t / math.sqrt(1 - sin_t**2)
     transmitted = float(optics.fresnel_transmittance(np.array(math.sin(e)), optics.WATER_IOR))
     floor_lit = transmitted * math.sin(e)
-    record = manifest["files"][0]
-    floor = exr.read_exr(tmp_path / "pool" / record["floor_exr"])[0]["Y"]
+    record = manifest.files[0]
+    floor = exr.read_exr(tmp_path / "pool" / record.floor_exr)[0]["Y"]
     columns = floor.mean(0)
     assert columns[-1] == pytest.approx(floor_lit, rel=2e-3)
     shade = float(np.sum(1 - columns / floor_lit)) / TILE_PX
     assert shade == pytest.approx(DEPTH * tan_t, abs=1e-3)
-    walls = {w: exr.read_exr(tmp_path / "pool" / record[f"wall_{w}_exr"])[0]["Y"]
+    walls = {w: exr.read_exr(tmp_path / "pool" / record.wall(w, "exr"))[0]["Y"]
              for w in WALLS}
     east = walls["east"]
     assert np.allclose(east[:-1], floor_lit * tan_t, rtol=2e-3)  # the last row is partial
@@ -255,24 +256,24 @@ def test_cli_walls_and_no_walls(gl, tmp_path):
     out = tmp_path / "pool"
     assert cli.main(["pool", "--bake", str(tmp_path / "bake"), "--size", "3x2", "--out",
                      str(out), "--frames", "0-1", "--quiet"]) == 0
-    manifest = formats.read_manifest(out, formats.POOL, "")
-    assert manifest["walls"]["order"] == list(WALLS) and manifest["box"] == "box.png"
+    manifest = pool_format.read_pool_manifest(out)
+    assert manifest.walls.order == WALLS and manifest.box == "box.png"
     with Image.open(out / "box.png") as box:
         side = math.ceil(DEPTH * TILE_PX)
         assert box.size == (3 * TILE_PX + 2 * side, 2 * TILE_PX + 2 * side)
-    assert manifest["walls"]["east"]["pixels"] == [2 * TILE_PX, math.ceil(DEPTH * TILE_PX)]
-    for record in manifest["files"]:
+    assert manifest.walls.east.pixels == (2 * TILE_PX, math.ceil(DEPTH * TILE_PX))
+    for record in manifest.files:
         for w in WALLS:
-            assert (out / record[f"wall_{w}_exr"]).is_file()
-            assert (out / record[f"wall_{w}_png"]).is_file()
+            assert (out / record.wall(w, "exr")).is_file()
+            assert (out / record.wall(w, "png")).is_file()
     bare = tmp_path / "bare"
     assert cli.main(["pool", "--bake", str(tmp_path / "bake"), "--size", "3x2", "--out",
                      str(bare), "--frames", "0", "--no-walls", "--quiet"]) == 0
-    manifest = formats.read_manifest(bare, formats.POOL, "")
-    assert manifest["walls"] is None and manifest["box"] is None
+    manifest = pool_format.read_pool_manifest(bare)
+    assert manifest.walls is None and manifest.box is None
     assert not list(bare.glob("wall_*")) and not (bare / "box.png").exists()
-    record = manifest["files"][0]
-    assert record["flux_walls"] is None and record["flux_lost"] > 0
+    record = manifest.files[0]
+    assert record.flux_walls is None and record.flux_lost > 0
 
 
 def test_options_refuse_a_non_boolean_walls():
@@ -297,14 +298,14 @@ def test_freeboard_shades_the_water_by_its_height(gl, tmp_path):
     for f in (0.0, freeboard):
         manifest = make_pool(gl, source, tmp_path / f"pool{f}",
                              PoolOptions(size=(3, 2), frames=[0], freeboard=f, **QUICK))
-        record = manifest["files"][0]
-        floor = exr.read_exr(tmp_path / f"pool{f}" / record["floor_exr"])[0]["Y"]
+        record = manifest.files[0]
+        floor = exr.read_exr(tmp_path / f"pool{f}" / record.floor_exr)[0]["Y"]
         columns = floor.mean(0)
         widths[f] = float(np.sum(1 - columns / columns[-1])) / TILE_PX
-        walls = sum(record["flux_walls"].values())
-        assert record["flux_total"] + walls == pytest.approx(record["flux_in"], rel=1e-4)
-        assert (record["flux_blocked"] > 0) == (f > 0)
-        east = exr.read_exr(tmp_path / f"pool{f}" / record["wall_east_exr"])[0]["Y"]
+        walls = sum(record.flux_walls.values())
+        assert record.flux_total + walls == pytest.approx(record.flux_in, rel=1e-4)
+        assert (record.flux_blocked > 0) == (f > 0)
+        east = exr.read_exr(tmp_path / f"pool{f}" / record.wall("east", "exr"))[0]["Y"]
         assert east[:-1].mean() == pytest.approx(
             columns[-1] * strip / DEPTH, rel=2e-3)
     assert widths[0.0] == pytest.approx(strip, abs=1e-3)
@@ -320,9 +321,9 @@ def test_an_overhead_sun_clears_any_freeboard(gl, tmp_path):
     for f in (0.0, 0.2):
         manifest = make_pool(gl, source, tmp_path / f"pool{f}",
                              PoolOptions(size=(3, 2), frames=[1], freeboard=f, **QUICK))
-        records[f] = manifest["files"][0]
-    assert records[0.2]["flux_blocked"] == 0.0
-    assert records[0.2]["flux_total"] == pytest.approx(records[0.0]["flux_total"], rel=1e-7)
+        records[f] = manifest.files[0]
+    assert records[0.2].flux_blocked == 0.0
+    assert records[0.2].flux_total == pytest.approx(records[0.0].flux_total, rel=1e-7)
     for wall in WALLS:
-        assert records[0.2]["flux_walls"][wall] == pytest.approx(
-            records[0.0]["flux_walls"][wall], rel=1e-6)
+        assert records[0.2].flux_walls[wall] == pytest.approx(
+            records[0.0].flux_walls[wall], rel=1e-6)

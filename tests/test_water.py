@@ -197,6 +197,9 @@ def test_unsampled_wavelength_is_an_error():
     ({"fetch": 0.0}, r"fetch 0.0 must be finite and > 0: give metres"),
     ({"fetch": -50.0}, r"fetch -50.0 must be finite and > 0"),
     ({"fetch": "far"}, r"fetch 'far' is not a number"),
+    ({"spectrum": "phillips", "fetch": 30.0}, r"fetch 30 shapes the JONSWAP spectrum, which "
+     r"--spectrum phillips does not use"),
+    ({"spectrum": "phillips", "peak_enhancement": 2.0}, r"drop --peak-enhancement"),
     ({"peak_enhancement": 0.5}, r"peak_enhancement 0.5 must be >= 1: 1 is Pierson-Moskowitz"),
     ({"peak_enhancement": float("nan")}, "peak_enhancement nan must be finite"),
 ])

@@ -11,6 +11,11 @@ one thread (a GL context belongs to the thread that made it): :func:`render_maps
 A task that raises is retried (:data:`RETRIES`); one lost with its worker is
 rescheduled by Dask itself (its ``distributed.scheduler.allowed-failures``).
 
+Nothing here waits without a bound: the scheduler must answer as one within
+:data:`CONNECT_TIMEOUT` (:func:`check_scheduler`), and a cluster without workers,
+at the start or after its last one was lost mid-bake, is waited for
+:data:`WORKERS_TIMEOUT` (:class:`_Watch`).
+
 Dask is an optional extra, ``pip install caustics[cluster]``, imported here
 alone and only when a cluster is used.
 """
@@ -22,6 +27,8 @@ import contextlib
 import ctypes
 import os
 import threading
+import time
+import warnings
 from collections.abc import Callable, Iterator
 from concurrent.futures import CancelledError, ThreadPoolExecutor
 from pathlib import Path
@@ -36,8 +43,9 @@ from caustics.formats.bake import MapRecord
 from caustics.gl.context import GL, create_context
 from caustics.model.params import BakeParams
 
-CONNECT_TIMEOUT = 10.0   # s an unreachable scheduler is tried before the bake gives up
-WORKERS_TIMEOUT = 60.0   # s a scheduler without workers is waited for
+CONNECT_TIMEOUT = 10.0   # s a scheduler is tried, and must answer as one, before the bake gives up
+WORKERS_TIMEOUT = 60.0   # s a scheduler without workers is waited for, at start and mid-bake
+WATCH_EVERY = 1.0        # s between looks at the cluster's workers during a bake
 RETRIES = 2              # extra tries of a task that raised (a flaky driver, a full /tmp)
 INSTALL = "pip install caustics[cluster]"
 
@@ -80,8 +88,9 @@ def _rendered(address: str, params: BakeParams, records: dict[int, list[MapRecor
         # fetched, and closing the client cancels the rest (an interrupt, a failure).
         futures = (client.submit(render_maps, params, tile, frames, retries=RETRIES,
                                  pure=False) for tile, frames in todo)
-        for future in distributed.as_completed(futures, loop=client.loop):
-            yield from _result(distributed, future, address)
+        with _Watch(client, address) as watch:
+            for future in distributed.as_completed(futures, loop=client.loop):
+                yield from _result(distributed, future, address, watch)
 
 
 def tasks(records: dict[int, list[MapRecord | None]], size: int
@@ -103,24 +112,99 @@ def _distributed() -> ModuleType:
 
 
 def check_scheduler(address: str) -> None:
-    """One clear line if Dask is missing or the scheduler at ``address`` cannot be
-    reached within CONNECT_TIMEOUT (a failed Client would print clean-up errors too)."""
+    """One clear line unless a Dask scheduler answers at ``address`` within
+    CONNECT_TIMEOUT s: Dask missing, or an address or transport this Dask cannot use
+    (CausticsError); nothing there, or something that is no Dask scheduler (RunFailure).
+    A Client is no such check: it waits forever on a listener that says nothing, and
+    prints clean-up errors when it fails."""
     _distributed()
-    from distributed.comm import connect
+    connector, location, args = _connector(address)
+    asyncio.run(_knock(connector, location, args, address))
 
-    async def knock() -> None:
-        comm = await connect(address, timeout=CONNECT_TIMEOUT)
-        await comm.close()
+
+def _connector(address: str) -> tuple[object, str, dict]:
+    """The Dask connector, location and connection arguments (the TLS of Dask's own
+    configuration, as a Client takes it) for ``address``; CausticsError if unusable."""
+    from distributed.comm import parse_address
+    from distributed.comm.registry import get_backend
+    from distributed.security import Security
 
     try:
-        asyncio.run(knock())
+        scheme, location = parse_address(address)
+        backend = get_backend(scheme)
     except ValueError as exc:
         raise CausticsError(f"--scheduler {address!r} is not a Dask address ({exc}): give "
                             "one like tcp://host:8786") from None
-    except OSError:
-        raise RunFailure(f"cannot reach a Dask scheduler at {address} within "
-                         f"{CONNECT_TIMEOUT:g} s: start one there (dask scheduler) or fix "
-                         "--scheduler") from None
+    try:
+        with warnings.catch_warnings():  # a stub transport warns as well as fails
+            warnings.simplefilter("ignore")
+            connector = backend.get_connector()
+    except Exception as exc:  # ucx: a stub since UCX left Distributed (a TypeError)
+        raise CausticsError(f"--scheduler {address}: this Dask has no working {scheme}:// "
+                            f"transport ({type(exc).__name__}; ucx is in the package "
+                            "distributed-ucxx now): give the scheduler's tcp:// address, "
+                            "like tcp://host:8786") from None
+    args = Security().get_connection_args("client")
+    if scheme == "tls" and args.get("ssl_context") is None:
+        raise CausticsError(f"--scheduler {address}: tls:// needs a CA file and a client "
+                            "certificate, and Dask's configuration names none: set "
+                            "distributed.comm.tls.ca-file, .client.cert and .client.key "
+                            "(e.g. DASK_DISTRIBUTED__COMM__TLS__CA_FILE), or give the "
+                            "scheduler's tcp:// address")
+    return connector, location, args
+
+
+async def _knock(connector: object, location: str, args: dict, address: str) -> None:
+    """Connect to ``address`` (retried while refused, as Dask does) and ask who
+    answers, all within CONNECT_TIMEOUT s."""
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + CONNECT_TIMEOUT
+    unreachable = RunFailure(f"cannot reach a Dask scheduler at {address} within "
+                             f"{CONNECT_TIMEOUT:g} s: start one there (dask scheduler) or "
+                             "fix --scheduler")
+    pause = 0.01  # s, doubled up to 1 s: a scheduler still starting is caught soon
+    while True:
+        left = deadline - loop.time()
+        if left <= 0:
+            raise unreachable
+        try:
+            comm = await asyncio.wait_for(connector.connect(location, **args), left)
+            break
+        except ValueError as exc:  # a malformed host or port
+            raise CausticsError(f"--scheduler {address!r} is not a Dask address ({exc}): "
+                                "give one like tcp://host:8786") from None
+        except RuntimeError as exc:  # Dask's configuration requires encryption
+            raise CausticsError(f"--scheduler {address}: {exc}: give the scheduler's "
+                                "tls:// address, or change that configuration") from None
+        except (OSError, asyncio.TimeoutError):  # refused, unknown host, timed out
+            await asyncio.sleep(min(pause, max(deadline - loop.time(), 0)))
+            pause = min(2 * pause, 1.0)
+    fix = ("check that --scheduler is the address the scheduler prints (tcp://host:8786 "
+           "by default), not another service's")
+    try:
+        kind = await asyncio.wait_for(_identity(comm), max(deadline - loop.time(), 0.1))
+    except asyncio.TimeoutError:
+        raise RunFailure(f"{address} did not answer as a Dask scheduler: it accepted the "
+                         f"connection but said nothing within {CONNECT_TIMEOUT:g} s; {fix}"
+                         ) from None
+    except Exception:  # garbage decodes as anything: a huge frame, a wrong type, ...
+        raise RunFailure(f"{address} did not answer as a Dask scheduler: it closed the "
+                         f"connection or sent something else; {fix}") from None
+    finally:
+        comm.abort()
+    if kind != "Scheduler":
+        raise CausticsError(f"{address} is a Dask {kind}, not a scheduler: give the "
+                            "scheduler's address (the one its workers were started with)")
+
+
+async def _identity(comm: object) -> object:
+    """What answers at the other end of ``comm``: Dask's handshake (as
+    :func:`distributed.comm.connect` makes it), then the server's identity op."""
+    await comm.write(comm.handshake_info())
+    remote = await comm.read()
+    comm.handshake_options = comm.handshake_configuration(comm.handshake_info(), remote)
+    await comm.write({"op": "identity", "reply": True})
+    return (await comm.read())["type"]
 
 
 def _wait_for_workers(client: object, address: str) -> None:
@@ -132,11 +216,73 @@ def _wait_for_workers(client: object, address: str) -> None:
                          "--nthreads 1) on machines with caustics installed") from None
 
 
-def _result(distributed: ModuleType, future: object, address: str) -> Rendered:
+class _Watch:
+    """Watches the cluster's workers on a thread while a bake runs.
+
+    Tasks without workers wait on the scheduler forever, and so does a result whose
+    worker died before it was fetched.  Once the scheduler has had no workers for
+    WORKERS_TIMEOUT s (looked at every WATCH_EVERY s), the watch closes the client,
+    which cancels every wait, and :attr:`failure` says why.  A scheduler that stops
+    answering is left to the client, which cancels the futures itself.
+    """
+
+    def __init__(self, client: object, address: str) -> None:
+        self.client, self.address = client, address
+        self.failure: RunFailure | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="caustics-watch",
+                                        daemon=True)
+
+    def __enter__(self) -> _Watch:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        # Bounded: a look at a scheduler that stopped answering may hang for Dask's
+        # connect timeout, and the thread ends by itself once it returns.
+        self._thread.join(timeout=WATCH_EVERY)
+
+    def _run(self) -> None:
+        alone_since: float | None = None  # monotonic s the workers were last missed from
+        while not self._stop.wait(WATCH_EVERY):
+            try:
+                workers = len(self.client.nthreads())
+            except Exception:  # the client's own failure (scheduler lost) reports it
+                continue
+            now = time.monotonic()
+            if workers:
+                alone_since = None
+            elif alone_since is None:
+                alone_since = now
+            elif now - alone_since >= WORKERS_TIMEOUT and not self._stop.is_set():
+                self.failure = RunFailure(
+                    f"the Dask scheduler at {self.address} lost its last worker and has "
+                    f"had none for {WORKERS_TIMEOUT:g} s: start some (dask worker "
+                    f"{self.address} --nthreads 1), then re-run the same command to "
+                    "resume; finished maps are kept")
+                with contextlib.suppress(Exception):  # no traceback from this thread
+                    self.client.close()
+                return
+
+    def fetch(self, future: object) -> object:
+        """``future``'s result; :attr:`failure` if the watch ended the wait for it."""
+        try:
+            return future.result()
+        except Exception:
+            if self.failure is not None:  # cancelled, or the client's loop gone: say why
+                raise self.failure from None
+            raise
+
+
+def _result(distributed: ModuleType, future: object, address: str, watch: _Watch
+            ) -> Rendered:
     """A task's maps; its CausticsError (bad input, found on the worker) raised here."""
     fix = "re-run the same command to resume; finished maps are kept"
     try:
-        result = future.result()
+        result = watch.fetch(future)
+    except CausticsError:  # the watch's
+        raise
     except distributed.KilledWorker as exc:
         raise RunFailure(f"Dask workers died running a task ({exc.task}): killed, out of "
                          f"memory, or a crashed GL driver; see the workers' logs, then {fix}"

@@ -9,8 +9,9 @@ lists every map with the floor rectangle it covers.  An interrupted bake is
 completed by re-running it: finished maps of the same parameters are kept.
 
 Maps are encoded and written on a background thread while the next ones render
-(:mod:`caustics.bake.writer`); tiles go to ``--jobs`` worker processes here, or to
-the workers of a Dask cluster (``--scheduler``, :mod:`caustics.bake.cluster`).
+(:mod:`caustics.bake.writer`); tiles go to ``--jobs`` worker processes here (``auto``:
+one per core on a software rasteriser, :func:`choose_jobs`), or to the workers of
+a Dask cluster (``--scheduler``, :mod:`caustics.bake.cluster`).
 """
 
 from __future__ import annotations
@@ -18,6 +19,9 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+import threading
+import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
@@ -28,15 +32,19 @@ from caustics import formats
 from caustics.bake.maps import MapMaker, existing_maps
 from caustics.bake.writer import BackgroundWriter
 from caustics.core.errors import CausticsError, RunFailure
+from caustics.core.limits import MEMORY_BUDGET, gib
 from caustics.core.progress import ProgressFn
 from caustics.formats.bake import (
     BakeManifest,
     MapRecord,
+    read_bake_manifest,
     read_map,
+    write_bake_manifest,
     write_map,
 )
 from caustics.gl.context import GL, create_context
-from caustics.io.atomic import ensure_dir
+from caustics.gl.info import software_rasteriser
+from caustics.io.atomic import ensure_dir, sweep_temporaries
 from caustics.io.contact_sheet import write_contact_sheet
 from caustics.model.params import BakeParams
 from caustics.tiling.ammann import PERIODIC_TILE
@@ -49,7 +57,7 @@ def _check_previous(out: Path, digest: str, force: bool) -> Path | None:
     if force or not (out / formats.MANIFEST).is_file():
         return None
     try:
-        old = formats.read_manifest(out, formats.BAKE, "").get("params_hash")
+        old = read_bake_manifest(out, "").params_hash
     except CausticsError as exc:
         raise CausticsError(f"{out} holds a bake whose manifest.json is damaged or of "
                             "another version: pass --force to replace it, or choose "
@@ -98,13 +106,26 @@ _worker: _Baker | None = None  # the bake of one worker process
 _parent: int | None = None     # a worker's parent process
 
 
+ORPHAN_POLL_S = 0.5  # seconds between a worker's looks at whether its parent is alive
+
+
 def _start_worker(backend: str, params: BakeParams, sources: tuple[Path, ...],
-                  writers: int) -> None:
+                  writers: int, parent: int) -> None:
     global _worker, _parent
     # The parent alone answers Ctrl-C and SIGTERM: it stops the workers and reports.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _parent = os.getppid()
+    _parent = parent
+    threading.Thread(target=_exit_if_orphaned, daemon=True, name="orphan-watch").start()
     _worker = _Baker(create_context(backend), params, sources, None, writers)
+
+
+def _exit_if_orphaned() -> None:
+    # A worker waiting for its next tile never hears of a parent killed outright (each
+    # worker holds the task queue's write end too), and would wait for ever; the
+    # temporary file of a write it cuts short is swept when the bake is run again.
+    while os.getppid() == _parent:
+        time.sleep(ORPHAN_POLL_S)
+    os._exit(1)
 
 
 def _stop_if_orphaned() -> None:
@@ -143,7 +164,7 @@ def _bake_records(gl: GL, params: BakeParams, sources: tuple[Path, ...],
     records = []
     pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"),
                                initializer=_start_worker,
-                               initargs=(gl.backend, params, sources, writers))
+                               initargs=(gl.backend, params, sources, writers, os.getpid()))
     try:
         try:
             for tile_records in pool.map(_worker_tile, tiles):
@@ -155,6 +176,9 @@ def _bake_records(gl: GL, params: BakeParams, sources: tuple[Path, ...],
                              "the same command to resume; finished maps are kept") from exc
     except BaseException:
         _stop_workers(pool)
+        # A worker stopped mid-write leaves its temporary file; none is alive now, and
+        # this run holds the folder's lock, so none of them is anyone's.
+        sweep_temporaries(sources[0])
         raise
     pool.shutdown()
     return records
@@ -170,10 +194,59 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
         process.join()
 
 
-def _check_workers(jobs: int, scheduler: str | None, task_frames: int | None,
+AUTO = "auto"  # jobs: one process on hardware GL, one per core on a software rasteriser
+MAX_JOBS = 64  # each worker holds a GL context and a synthesiser (--jobs, and auto's cap)
+# Lattice cells (tiles x frames x tile_res^2) below which --jobs auto keeps one process:
+# a worker takes about 2-3 s to start (an interpreter and a GL context), and the
+# default 8-frame bake (9.6 M cells) takes about 80 s here, so a bake of under 1 M
+# cells (about 8 s) gains less than a second worker costs.
+AUTO_MIN_CELLS = 1_000_000
+
+
+def usable_cores() -> int:
+    """The CPU cores this process may run on (its affinity mask, which a container, a
+    batch scheduler or ``taskset`` may narrow), not the machine's count."""
+    affinity = getattr(os, "sched_getaffinity", None)  # Linux only
+    return len(affinity(0)) if affinity else os.cpu_count() or 1
+
+
+def choose_jobs(jobs: int | str, renderer: str, tasks: int, worker_bytes: float,
+                cores: int | None = None, cells: int | None = None) -> tuple[int, str]:
+    """The worker processes of a bake and why, in words for its first line.
+
+    ``jobs`` is a count, kept as given, or :data:`AUTO`: one process when
+    ``renderer`` (GL_RENDERER) is hardware GL, or when the bake refracts fewer than
+    :data:`AUTO_MIN_CELLS` lattice cells in all (``cells``: tiles x frames x
+    tile_res^2; None = many); else one per core (``cores``, default
+    :func:`usable_cores`), at most ``tasks`` (the tiles to bake) and at most as many
+    as :data:`~caustics.core.limits.MEMORY_BUDGET` holds at ``worker_bytes`` bytes
+    each (at least one), and at most :data:`MAX_JOBS`.
+    """
+    if jobs != AUTO:
+        return int(jobs), f"--jobs {jobs}"
+    name = renderer.split(" (")[0].strip() or "an unnamed renderer"
+    if not software_rasteriser(renderer):
+        return 1, f"{name}, hardware GL: one process"
+    if cells is not None and cells < AUTO_MIN_CELLS:
+        return 1, f"{name}, a small bake: one process (another would cost more to start)"
+    cores = usable_cores() if cores is None else cores
+    by_memory = int(MEMORY_BUDGET // max(worker_bytes, 1))
+    count = max(1, min(cores, tasks, by_memory, MAX_JOBS))
+    why = f"{name}, a software rasteriser: one per core"
+    if count < cores:  # say what held it below the core count
+        limit = (f"{tasks} tiles to bake" if tasks <= count else
+                 f"{gib(MEMORY_BUDGET)} of memory at {gib(worker_bytes)} each"
+                 if by_memory <= count else f"at most {MAX_JOBS}")
+        why += f", {count} of {cores}: {limit}"
+    return count, why
+
+
+def _check_workers(jobs: int | str, scheduler: str | None, task_frames: int | None,
                    writers: int) -> None:
     """CausticsError for a combination of workers that cannot be."""
-    if scheduler is not None and jobs != 1:
+    if jobs != AUTO and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+        raise CausticsError(f"jobs {jobs!r} must be {AUTO!r} or 1 or more worker processes")
+    if scheduler is not None and jobs not in (1, AUTO):
         raise CausticsError("--scheduler and --jobs cannot be combined: a cluster's workers "
                             "are its processes; give one of the two")
     if task_frames is not None and (scheduler is None or task_frames < 1):
@@ -184,15 +257,22 @@ def _check_workers(jobs: int, scheduler: str | None, task_frames: int | None,
 
 
 def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
-         progress: ProgressFn | None = None, jobs: int = 1,
+         progress: ProgressFn | None = None, jobs: int | str = 1,
          tiles: tuple[int, ...] | None = None, writers: int = 1,
-         scheduler: str | None = None, task_frames: int | None = None) -> BakeManifest:
+         scheduler: str | None = None, task_frames: int | None = None,
+         worker_bytes: float | None = None,
+         report: Callable[[str], None] | None = None) -> BakeManifest:
     """Bake every tile and frame into ``out``; returns the manifest (also written).
 
-    ``jobs`` > 1 bakes tiles in that many worker processes (identical results).
+    ``jobs`` > 1 bakes tiles in that many worker processes (identical results);
+    ``"auto"`` chooses the count from ``gl``'s renderer (:func:`choose_jobs`), with
+    ``worker_bytes`` the bytes of one worker (default:
+    :meth:`BakeParams.memory_estimate`, maps without their margin).
     ``scheduler`` (a Dask address, ``tcp://host:8786``) bakes them on that cluster's
-    workers instead, ``task_frames`` frames of a tile per task (default: all;
-    :mod:`caustics.bake.cluster`), the maps written here.  ``writers`` threads encode
+    workers instead (``jobs`` 1 or "auto"), ``task_frames`` frames of a tile per task
+    (default: all; :mod:`caustics.bake.cluster`), the maps written here.  ``report``
+    is told where the maps will be made ("on 2 processes (llvmpipe, ...)", "on the
+    Dask cluster at ...") before anything is written.  ``writers`` threads encode
     and write the maps while the next ones render (0: in turn, as the tests
     compare; :mod:`caustics.bake.writer`).
     ``tiles`` bakes only those variant ids (for measurements; a pool needs
@@ -209,6 +289,16 @@ def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
         check_scheduler(scheduler)
     out = formats.check_out(out, formats.BAKE)
     tiles = params.tiles if tiles is None else tuple(tiles)
+    if scheduler is not None:
+        jobs, where = 1, f"on the Dask cluster at {scheduler}"  # this process only writes
+    else:
+        cells = len(tiles) * params.surface.frames * params.surface.tile_res ** 2
+        jobs, why = choose_jobs(jobs, gl.ctx.info["GL_RENDERER"] if jobs == AUTO else "",
+                                len(tiles), worker_bytes or params.memory_estimate(),
+                                cells=cells)
+        where = f"on {jobs} process{'' if jobs == 1 else 'es'} ({why})"
+    if report:
+        report(where)
     variants = variant_set(params.surface.corners)
     digest = params.digest()
     previous = _check_previous(out, digest, force)
@@ -232,7 +322,7 @@ def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
         write_contact_sheet(staging / formats.bake.CONTACT_SHEET,
                             [read_map(staging, first[t], params.channel_names)
                              for t in sorted(first)], [f"tile {t}" for t in sorted(first)])
-        formats.write_manifest(staging, formats.BAKE, manifest.to_json())
+        write_bake_manifest(staging, manifest)
     return manifest
 
 

@@ -6,15 +6,19 @@ rendered.  :class:`BackgroundWriter` takes ``write(*item)`` calls from one
 producer thread and runs them on ``threads`` threads; ``threads=0`` writes in
 the caller, as before (tests and benchmarks compare the two).
 
-Memory stays bounded: :meth:`BackgroundWriter.put` blocks while ``QUEUED``
-items wait, so at most ``threads + QUEUED`` items (maps) are in flight besides
-the one the producer is making.  Errors keep their type and one-line message:
-the first exception of a write (a full disk is :class:`caustics.core.errors.RunFailure`,
-a KeyboardInterrupt or SystemExit too) is raised again in the producer, by the
-next :meth:`put` or by :meth:`drain`/:meth:`close`, and no later item is written.
+Memory stays bounded: :meth:`BackgroundWriter.put` blocks while ``queued``
+items wait (:data:`QUEUED` for the bake), so at most ``threads + queued`` items
+(maps) are in flight besides the one the producer is making.  Errors keep their
+type and one-line message: the first exception of a write (a full disk is
+:class:`caustics.core.errors.RunFailure`, a KeyboardInterrupt or SystemExit too)
+is raised again in the producer, by the next :meth:`put` or by
+:meth:`drain`/:meth:`close`, and no later item is written.
 Every write itself is atomic (:mod:`caustics.io.atomic`), so an interrupted run
 leaves each queued file complete or absent; :meth:`abort` drops what is queued
 and waits only for the writes in progress.
+
+``write`` may be any job, not only a file's: the pool queues each frame's
+encoding this way, one writer a lane (:mod:`caustics.pool.pipeline`).
 """
 
 from __future__ import annotations
@@ -30,15 +34,19 @@ _STOP = object()  # tells a thread to end
 
 class BackgroundWriter:
     """``write(*item)`` for every :meth:`put` item, on ``threads`` background threads
-    (0: in the caller).  Use as a context manager: a clean exit waits for every
-    write (:meth:`close`), an exception drops the queued ones (:meth:`abort`)."""
+    (0: in the caller), at most ``queued`` items waiting.  Use as a context manager:
+    a clean exit waits for every write (:meth:`close`), an exception drops the
+    queued ones (:meth:`abort`)."""
 
-    def __init__(self, write: Callable[..., None], threads: int = 1) -> None:
+    def __init__(self, write: Callable[..., None], threads: int = 1,
+                 queued: int = QUEUED, name: str = "caustics-writer") -> None:
+        if queued < 1:  # a Queue of maxsize 0 would be unbounded
+            raise ValueError(f"a background writer needs room for 1 queued item, not {queued}")
         self._write = write
-        self._queue: queue.Queue = queue.Queue(maxsize=QUEUED)
+        self._queue: queue.Queue = queue.Queue(maxsize=queued)
         self._error: BaseException | None = None
         self._abort = False
-        self._threads = [threading.Thread(target=self._run, name=f"caustics-writer-{i}",
+        self._threads = [threading.Thread(target=self._run, name=f"{name}-{i}",
                                           daemon=True) for i in range(threads)]
         for thread in self._threads:
             thread.start()

@@ -6,7 +6,7 @@ import argparse
 import math
 from pathlib import Path
 
-from caustics.bake.run import bake
+from caustics.bake.run import AUTO, MAX_JOBS, bake
 from caustics.commands._args import (
     accept_negative_values,
     add_sun_arguments,
@@ -45,9 +45,10 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
                        help="ignore the Fresnel reflection loss at the surface")
     p.add_argument("--half", action="store_true", help="store half-float EXRs")
     workers = p.add_mutually_exclusive_group()
-    workers.add_argument("--jobs", type=jobs, default=1,
+    workers.add_argument("--jobs", type=jobs, default=AUTO,
                          help=f"worker processes, each with its own GL context (same "
-                         f"results), 1 to {MAX_JOBS}")
+                         f"results), 1 to {MAX_JOBS}, or auto: one per core on a software "
+                         "rasteriser (llvmpipe), one on hardware GL (default: auto)")
     workers.add_argument("--scheduler", metavar="ADDRESS", default=None,
                          help="bake on the workers of this Dask cluster, e.g. "
                          "tcp://host:8786 (same results; needs caustics[cluster])")
@@ -60,22 +61,28 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
     p.set_defaults(func=run)
 
 
-MAX_JOBS = 64  # each worker holds a GL context and a synthesiser
-
-
-def jobs(text: str) -> int:
-    """``--jobs``: 1 to MAX_JOBS worker processes."""
-    value = positive_int(text)
+def jobs(text: str) -> int | str:
+    """``--jobs``: 1 to MAX_JOBS worker processes, or auto
+    (:func:`caustics.bake.run.choose_jobs`)."""
+    if text.strip().lower() == AUTO:
+        return AUTO  # the default object itself: argparse then sees no --jobs beside --scheduler
+    try:
+        value = positive_int(text)
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f"{exc}: use auto or 1 to {MAX_JOBS} worker "
+                                         "processes") from None
     if value > MAX_JOBS:
-        raise argparse.ArgumentTypeError(f"{value} is out of range: use 1 to {MAX_JOBS} "
-                                         "workers (more only add GL contexts and memory)")
+        raise argparse.ArgumentTypeError(f"{value} is out of range: use auto or 1 to "
+                                         f"{MAX_JOBS} workers (more only add GL contexts "
+                                         "and memory)")
     return value
 
 
-def check(params: BakeParams, jobs: int) -> None:
+def check(params: BakeParams, jobs: int | str) -> int:
     """What the parameters imply, before anything is written: the water's amplitude and
     steepness (resolving amplitude auto), troughs that would certainly reach the floor,
-    and the memory of ``jobs`` workers."""
+    and the memory of ``jobs`` workers (auto is capped by memory instead).  Returns the
+    bytes one worker needs at least (maps with the lower bound of their margin)."""
     params.digest()  # resolves the amplitude, with its checks
     amplitude = params.rendered_surface.amplitude
     # Over a bake's millions of samples the surface certainly dips 3 RMS heights.
@@ -98,9 +105,12 @@ def check(params: BakeParams, jobs: int) -> None:
     if side > GL_MAX_SIDE:
         raise CausticsError(f"a map of {side}x{side} pixels exceeds the limit of "
                             f"{GL_MAX_SIDE} pixels a side: {fix}")
-    check_memory(f"a map of {side}x{side} pixels", params.memory_estimate(side), fix)
-    check_memory(f"{jobs} bake workers", jobs * params.memory_estimate(side),
-                 "use fewer --jobs, or a lower --map-res or --tile-res")
+    worker = params.memory_estimate(side)
+    check_memory(f"a map of {side}x{side} pixels", worker, fix)
+    if jobs != AUTO:
+        check_memory(f"{jobs} bake workers", jobs * worker,
+                     "use fewer --jobs, or a lower --map-res or --tile-res")
+    return worker
 
 
 def run(args: argparse.Namespace) -> int:
@@ -109,13 +119,15 @@ def run(args: argparse.Namespace) -> int:
                         rgb=args.rgb, ior=args.ior, absorption=args.absorption,
                         sun_elevation=args.sun[0], sun_azimuth=args.sun[1],
                         fresnel=args.fresnel, half=args.half)
-    check(params, args.jobs)
+    worker_bytes = check(params, args.jobs)
     progress = Progress(quiet=args.quiet)
-    progress.message(f"bake: {args.out}: {params.surface.frames} frames, RMS height "
-                     f"{params.rendered_surface.amplitude * 1000:.3g} mm, depth {params.depth} m"
-                     + band_note(params.surface))
+    first = (f"bake: {args.out}: {params.surface.frames} frames, RMS height "
+             f"{params.rendered_surface.amplitude * 1000:.3g} mm, depth {params.depth} m")
+    note = band_note(params.surface)
+    # The bake chooses its processes (--jobs auto) from the context's renderer.
     manifest = bake(create_context(args.gl), params, args.out, force=args.force,
                     progress=progress, jobs=args.jobs, scheduler=args.scheduler,
-                    task_frames=args.task_frames)
+                    task_frames=args.task_frames, worker_bytes=worker_bytes,
+                    report=lambda where: progress.message(f"{first} {where}{note}"))
     progress.message(f"bake: wrote {len(manifest.maps)} maps and their manifest into {args.out}")
     return 0

@@ -62,7 +62,7 @@ def run_tiles(args: argparse.Namespace) -> int:
     progress.message(f"export tiles: {len(bake.params.tiles)} tile variants x {count} frames "
                      f"from {args.bake}")
     manifest = export_tiles(bake, args.out, frames, args.png_bits, progress)
-    width, height = manifest["atlas"]["size_px"]
+    width, height = manifest.atlas.size_px
     progress.message(f"export tiles: {width}x{height}-pixel atlases, wrote "
                      f"{args.out / formats.TILES.manifest}")
     return 0
@@ -96,7 +96,7 @@ def run_gltf(args: argparse.Namespace) -> int:
 
     progress = Progress(quiet=args.quiet)
     manifest = export_gltf(args.pool, args.out, args.frame, args.albedo, progress)
-    water = manifest["nodes"]["water"]["vertices"]
+    water = manifest.nodes["water"].vertices
     progress.message(f"export gltf: frame {args.frame} of {args.pool}, {water} water "
-                     f"vertices, wrote {args.out / manifest['files']['glb']}")
+                     f"vertices, wrote {args.out / manifest.files.glb}")
     return 0

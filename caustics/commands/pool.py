@@ -81,15 +81,15 @@ def run(args: argparse.Namespace) -> int:
     progress.message(f"pool: {width}x{height} {'periodic' if args.periodic else 'aperiodic'} "
                      f"tiles from {args.bake}, {len(frames or range(bake.frames))} frames")
     manifest = make_pool(create_context(args.gl), bake, args.out, options, progress)
-    value = manifest["repetition"]["value"]
+    value = manifest.repetition.value
     # A result, not progress: printed even with --quiet.
     print(f"repetition {'n/a' if value is None else f'{value:.4f}'} (lag-one-tile "
           "autocorrelation of the floor: 1 = repeats every tile, 0 = none)")
-    figures = manifest["corners"]["value"]
+    figures = manifest.corners.value
     shown = ", ".join(f"{name} {'n/a' if v is None else f'{v:.3f}'}"
                       for name, v in figures.items())
     print(f"corners: {shown} (mean correlation of floor patches at tile corners, edge "
           "midpoints and, as the baseline, inside tiles: corners far above it repeat)")
-    progress.message(f"pool: wrote {len(manifest['files'])} frames and "
+    progress.message(f"pool: wrote {len(manifest.files)} frames and "
                      f"{args.out / 'manifest.json'}")
     return 0

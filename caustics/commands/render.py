@@ -75,7 +75,7 @@ def run_pool(args: argparse.Namespace) -> int:
     """Check the options and the pool, render it, say where the frames are."""
     camera = parse_camera(*args.camera) if args.camera else None
     pool = read_pool(args.pool)
-    frames = (parse_frames(args.frames, pool.manifest["loop_frames"])
+    frames = (parse_frames(args.frames, pool.manifest.loop_frames)
               if args.frames is not None else None)
     options = PoolRenderOptions(size=args.size, frames=frames, camera=camera,
                                 preset=args.preset, albedo=args.albedo, video=args.video)
@@ -88,7 +88,7 @@ def _render(args: argparse.Namespace, render: Callable[[GL, Progress], dict]) ->
     what it wrote."""
     progress = Progress(quiet=args.quiet)
     manifest = render(create_context(args.gl), progress)
-    progress.message(f"render {args.what}: wrote {len(manifest['files'])} frames and "
+    progress.message(f"render {args.what}: wrote {len(manifest.files)} frames and "
                      f"{args.out / 'manifest.json'}")
     return 0
 
@@ -115,7 +115,7 @@ def _register_ocean(scenes: argparse._SubParsersAction,
 
 def run_ocean(args: argparse.Namespace) -> int:
     """Check the options, render the sea, say where the frames are."""
-    from caustics.scenes.ocean import OceanOptions, render_ocean
+    from caustics.scenes.ocean import OceanOptions, check_budget, render_ocean
 
     camera = parse_camera(*args.camera) if args.camera else None
     bake = load_bake(args.bake)
@@ -123,5 +123,6 @@ def run_ocean(args: argparse.Namespace) -> int:
     extra = {"sun": args.sun} if args.sun is not None else {}
     options = OceanOptions(size=args.size, tiles=args.tiles, seed=args.seed, frames=frames,
                            camera=camera, video=args.video, **extra)
+    check_budget(bake, options)  # --tiles and --size, before a GL context is made
     return _render(args, lambda gl, progress: render_ocean(gl, bake, args.out, options,
                                                            progress))

@@ -52,6 +52,9 @@ def check(args: argparse.Namespace) -> tuple[int, int]:
     width, height = tiling.check_size(*args.size)
     if args.json and args.png and args.json.resolve() == args.png.resolve():
         raise CausticsError(f"--json and --png both name {args.json}: give two files")
+    for target in (args.json, args.png):
+        if target is not None:
+            tiling_format.check_target(target)
     p = args.tile_pixels
     if not tiling.MIN_TILE_PIXELS <= p <= tiling.MAX_TILE_PIXELS:
         raise CausticsError(f"--tile-pixels {p} is out of range: use {tiling.MIN_TILE_PIXELS}"

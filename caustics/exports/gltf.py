@@ -49,14 +49,14 @@ import numpy as np
 from caustics import formats
 from caustics.core.errors import CausticsError
 from caustics.core.progress import ProgressFn
+from caustics.core.shared import WALLS
 from caustics.formats import gltf as gltf_format
 from caustics.formats import pool as pool_format
 from caustics.formats.gltf import Material, Mesh
+from caustics.formats.pool import PoolFiles, PoolManifest, WallEntry
 from caustics.io import png, tone
-from caustics.model.params import BakeParams
 from caustics.scenes.albedo import load_albedo, pool_tiles
 from caustics.transport.refraction import grid_triangles
-from caustics.transport.walls import WALLS
 
 AXES = "glTF (x, y, z) = world (x, z, -y): +x east, +y up, +z south; metres"
 NODES = ("floor", *(f"wall_{w}" for w in WALLS), "water")
@@ -75,17 +75,26 @@ class PoolFrame:
     """What the scene needs of one frame of a pool folder (lengths in metres)."""
 
     folder: Path
-    frame: int
-    time_s: float
-    size: tuple[float, float]    # world (width east, length north)
+    manifest: PoolManifest       # the pool's, with walls and a surface
+    files: PoolFiles             # the frame's entry in it
     depth: float
-    pixel_size: float            # of the floor and wall images
-    exposure: float              # the pool's tone-map exposure (tone.tonemap)
-    ior: float                   # the bake's refractive index (green, if RGB)
-    absorption: tuple[float, ...]  # the bake's Beer-Lambert coefficient per channel, 1/m
-    walls: dict[str, dict]       # the manifest's wall entries, by WALLS name
-    files: dict[str, str]        # the frame's manifest record: key -> file name
-    vertices: tuple[int, int]    # the water surface's (columns, rows)
+    ior: float                   # the viewing index (BakeParams.viewing_ior)
+    absorption: tuple[float, float, float]  # the viewing Beer-Lambert coefficients, 1/m
+
+    @property
+    def size(self) -> tuple[float, float]:
+        """The pool's (width east, length north)."""
+        return self.manifest.world_size
+
+    @property
+    def pixel_size(self) -> float:
+        """Of the floor and wall images."""
+        return self.manifest.pixel_size
+
+    @property
+    def walls(self) -> dict[str, WallEntry]:
+        """The manifest's wall entries, by name in WALLS order."""
+        return {w: self.manifest.walls.entry(w) for w in WALLS}
 
 
 def read_pool(folder: str | Path, frame: int) -> PoolFrame:
@@ -95,23 +104,24 @@ def read_pool(folder: str | Path, frame: int) -> PoolFrame:
     if not folder.is_dir():
         raise CausticsError(f"pool folder {folder} not found: run caustics pool --out "
                             f"{folder} first, or point --pool at a pool folder")
-    doc = pool_format.read_scene_pool(folder, "a glTF export")
-    records = {r["frame"]: r for r in doc["files"]}
-    if frame not in records:
-        have = ", ".join(map(str, sorted(records)[:8])) + (", ..." if len(records) > 8 else "")
-        raise CausticsError(f"--frame {frame} is not in pool {folder} (its frames: {have}): "
+    manifest, params = pool_format.read_scene_pool(folder, "a glTF export")
+    if frame not in manifest.frames:
+        have = sorted(manifest.frames)
+        listed = ", ".join(map(str, have[:8])) + (", ..." if len(have) > 8 else "")
+        raise CausticsError(f"--frame {frame} is not in pool {folder} (its frames: {listed}): "
                             "choose one of them, or make the pool with that frame")
-    cols, rows = doc["surface_vertices"]
+    cols, rows = manifest.surface_vertices
     if cols * rows > MAX_WATER_VERTICES:
         raise CausticsError(f"pool {folder}'s water surface has {cols}x{rows} vertices, more "
                             f"than the {MAX_WATER_VERTICES} a glTF export takes: export a "
                             "smaller pool (--size) or one baked with a lower --tile-res")
-    walls = doc["walls"]
-    light = BakeParams.from_dict(doc["bake"]["params"]).optics()
-    return PoolFrame(folder, frame, records[frame]["time_s"], tuple(doc["world_size"]),
-                     light.depth, doc["pixel_size"], doc["exposure"],
-                     light.ior[len(light.ior) // 2], light.absorption,
-                     {w: walls[w] for w in WALLS}, records[frame], (cols, rows))
+    entry = manifest.frame(frame)
+    # The scene names the frame's EXRs for hosts that want the unrounded light: each
+    # is read whole once, so a damaged or foreign one is refused here, not shipped.
+    pool_format.read_floor(folder, manifest, entry)
+    pool_format.read_walls(folder, manifest, entry)
+    return PoolFrame(folder, manifest, entry, params.depth, params.viewing_ior,
+                     params.viewing_absorption)
 
 
 def to_gltf(points: np.ndarray) -> np.ndarray:
@@ -136,10 +146,10 @@ def box_meshes(pool: PoolFrame, materials: dict[str, Material]) -> list[Mesh]:
     floor = np.array([[0, length, -d], [width, length, -d], [width, 0, -d], [0, 0, -d]])
     meshes = [quad("floor", floor, (0, 0, 1), 1.0, materials["floor"])]
     for wall, entry in pool.walls.items():
-        left, right = entry["left"][:2], entry["right"][:2]
+        left, right = entry.left[:2], entry.right[:2]
         corners = np.array([[*left, 0], [*right, 0], [*right, -d], [*left, -d]])
-        v_bottom = d / (entry["pixels"][1] * pool.pixel_size)  # its last row may be partial
-        meshes.append(quad(f"wall_{wall}", corners, tuple(entry["normal"]), v_bottom,
+        v_bottom = d / (entry.pixels[1] * pool.pixel_size)  # its last row may be partial
+        meshes.append(quad(f"wall_{wall}", corners, entry.normal, v_bottom,
                            materials[f"wall_{wall}"]))
     return meshes
 
@@ -147,12 +157,8 @@ def box_meshes(pool: PoolFrame, materials: dict[str, Material]) -> list[Mesh]:
 def water_mesh(pool: PoolFrame, material: Material) -> Mesh:
     """The frame's water surface: the pool's height and normal maps as a vertex grid
     (sample [i, j] at x = j*W/(cols-1), y = L - i*L/(rows-1))."""
-    surface = pool_format.read_surface(pool.folder, pool.files)
+    surface = pool_format.read_surface(pool.folder, pool.manifest, pool.files)
     height = surface["height"]
-    if height.shape[::-1] != pool.vertices:
-        raise CausticsError(f"{pool.folder / pool.files['surface_height']} is "
-                            f"{height.shape[1]}x{height.shape[0]}, not the manifest's "
-                            f"{pool.vertices[0]}x{pool.vertices[1]}: re-run caustics pool")
     rows, cols = height.shape
     width, length = pool.size
     y, x = np.meshgrid(length - np.arange(rows) * length / (rows - 1),
@@ -167,7 +173,7 @@ def albedo_pngs(pool: PoolFrame, image: np.ndarray | None) -> dict[str, bytes]:
     its caustic image: pool tiles at the caustics' pixel density or less
     (:data:`ALBEDO_MAX_SIDE`), or the linear ``image`` laid over the floor and
     repeated at that scale on the walls, from their top-left."""
-    rects = {"floor": pool.size, **{f"wall_{w}": (e["length_m"], e["pixels"][1] * pool.pixel_size)
+    rects = {"floor": pool.size, **{f"wall_{w}": (e.length_m, e.pixels[1] * pool.pixel_size)
                                     for w, e in pool.walls.items()}}
     if image is not None:
         return {name: _srgb_png(_repeated(image, rect, pool.size)) for name, rect in rects.items()}
@@ -194,13 +200,8 @@ def box_materials(pool: PoolFrame, albedo: dict[str, bytes]) -> dict[str, Materi
     emitted, and in ``extras`` how to undo its tone map."""
     materials = {}
     for name in NODES[:-1]:
-        caustic, linear = pool.files[f"{name}_png"], pool.files[f"{name}_exr"]
-        path = pool.folder / caustic
-        try:
-            emitted = path.read_bytes()
-        except OSError as exc:
-            raise CausticsError(f"cannot read {path} ({exc.strerror}): re-run caustics "
-                                "pool") from exc
+        caustic, linear = pool_format.picture(pool.manifest, pool.files, name)
+        emitted = pool_format.read_picture(pool.folder, pool.manifest, pool.files, name)
         materials[name] = Material(name, base_colour_png=albedo[name], emissive_png=emitted,
                                    emissive_factor=(1.0, 1.0, 1.0), roughness=TILE_ROUGHNESS,
                                    extras={"caustics": _tone_extras(pool, caustic, linear)})
@@ -208,7 +209,8 @@ def box_materials(pool: PoolFrame, albedo: dict[str, bytes]) -> dict[str, Materi
 
 
 def _tone_extras(pool: PoolFrame, caustic: str, linear: str) -> dict:
-    return {"png": caustic, "exr": linear, "exposure": pool.exposure, "white": tone.WHITE,
+    return {"png": caustic, "exr": linear, "exposure": pool.manifest.exposure,
+            "white": tone.WHITE,
             "units": "irradiance in units of the sun's irradiance perpendicular to its rays",
             "decode": "t = the emissive texel sRGB-decoded to [0, 1]; x = white^2/2 * "
                       "((t - 1) + sqrt((1 - t)^2 + 4 t / white^2)); irradiance = x / "
@@ -223,15 +225,15 @@ def water_material(pool: PoolFrame) -> Material:
     through = tuple(np.exp(-np.broadcast_to(pool.absorption, 3) * pool.depth).tolist())
     return Material("water", base_colour=WATER_TINT, roughness=WATER_ROUGHNESS, ior=pool.ior,
                     thickness=pool.depth, attenuation=through, extras={"caustics": {
-                        "ior": pool.ior, "height_exr": pool.files["surface_height"],
-                        "normal_exr": pool.files["surface_normal"]}})
+                        "ior": pool.ior, "height_exr": pool.files.surface_height,
+                        "normal_exr": pool.files.surface_normal}})
 
 
 def scene_extras(pool: PoolFrame) -> dict:
     """What the scene says about itself: axes, the pool's box, the frame."""
     return {"caustics": {"axes": AXES, "world": "z up, x east, y north, water at z = 0",
                          "size_m": list(pool.size), "depth_m": pool.depth,
-                         "frame": pool.frame, "time_s": pool.time_s}}
+                         "frame": pool.files.frame, "time_s": pool.files.time_s}}
 
 
 def scene_meshes(pool: PoolFrame, albedo: np.ndarray | None) -> list[Mesh]:
@@ -242,11 +244,19 @@ def scene_meshes(pool: PoolFrame, albedo: np.ndarray | None) -> list[Mesh]:
 
 
 def export_gltf(pool_dir: str | Path, out: str | Path, frame: int = 0,
-                albedo: Path | None = None, progress: ProgressFn | None = None) -> dict:
+                albedo: Path | None = None, progress: ProgressFn | None = None
+                ) -> gltf_format.GltfManifest:
     """Export ``frame`` of the pool folder ``pool_dir`` as ``out``/pool.glb, the base
     colour from ``albedo`` (an image file) or pool tiles.  Everything is read and
     checked before ``out`` is touched; it is built beside ``out`` and switched in
     whole, manifest last.  Returns the manifest."""
+    with formats.reading(pool_dir):  # an input rebuilt meanwhile is refused
+        return _export_gltf(pool_dir, out, frame, albedo, progress)
+
+
+def _export_gltf(pool_dir: str | Path, out: str | Path, frame: int,
+                 albedo: Path | None, progress: ProgressFn | None
+                 ) -> gltf_format.GltfManifest:
     pool = read_pool(pool_dir, frame)
     image = load_albedo(albedo) if albedo is not None else None
     out = formats.check_out(out, formats.GLTF, pool.folder)
@@ -255,12 +265,13 @@ def export_gltf(pool_dir: str | Path, out: str | Path, frame: int = 0,
         progress(1, 2, "export gltf")
     doc = gltf_format.document(meshes, scene_extras(pool))
     with formats.building(out, formats.GLTF, (pool.folder,)) as staging:
-        manifest = {"pool": str(pool.folder.resolve()), "frame": frame, "time_s": pool.time_s,
-                    "files": {"glb": gltf_format.write_glb(staging, doc)}, "axes": AXES,
-                    "nodes": {m.name: {"vertices": len(m.positions),
-                                       "triangles": len(m.indices)} for m in meshes},
-                    "albedo": str(albedo) if albedo is not None else "pool tiles"}
+        manifest = gltf_format.GltfManifest(
+            pool=str(pool.folder.resolve()), frame=frame, time_s=pool.files.time_s,
+            files=gltf_format.GltfFiles(gltf_format.write_glb(staging, doc)), axes=AXES,
+            nodes={m.name: gltf_format.NodeSize(len(m.positions), len(m.indices))
+                   for m in meshes},
+            albedo=str(albedo) if albedo is not None else "pool tiles")
         gltf_format.write_gltf_manifest(staging, manifest)
     if progress:
         progress(2, 2, "export gltf")
-    return {"kind": formats.GLTF.name, "version": formats.GLTF.version, **manifest}
+    return manifest

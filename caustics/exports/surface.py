@@ -26,7 +26,7 @@ def export_surface(params: SurfaceParams, out_dir: str | Path,
     formats.check_out(out_dir, formats.SURFACE)
     synth = SurfaceSynthesizer(params.focused(focus_gain))
     count, frames, n = synth.partition.n_tiles, params.frames, params.tile_res
-    rect = [0.0, 0.0, float(params.tile_size), float(params.tile_size)]
+    rect = (0.0, 0.0, float(params.tile_size), float(params.tile_size))
     files = []
     with formats.building(out_dir, formats.SURFACE) as out:
         for t in range(count):
@@ -35,13 +35,14 @@ def export_surface(params: SurfaceParams, out_dir: str | Path,
                 names = {q: surface_format.map_name(q, t, f) for q in ("height", "normal")}
                 surface_format.write_frame(out, names, spectrum.frame(f))
                 for quantity, name in names.items():
-                    files.append({"file": name, "quantity": quantity, "variant": t,
-                                  "tile": int(synth.variants.tile_table[t]), "frame": f,
-                                  "time_s": f * params.water.loop_seconds / frames,
-                                  "rect": rect, "resolution": [n + 1, n + 1]})
+                    files.append(surface_format.SurfaceFile(
+                        file=name, quantity=quantity, variant=t,
+                        tile=int(synth.variants.tile_table[t]), frame=f,
+                        time_s=f * params.water.loop_seconds / frames, rect=rect,
+                        resolution=(n + 1, n + 1)))
                 if progress:
                     progress(t * frames + f + 1, count * frames, "surface maps")
-        doc = {**params.to_dict(), "focus_gain": focus_gain,
-               "amplitude_m": params.focused_amplitude(focus_gain)}
-        surface_format.write_surface_manifest(out, doc, synth.variants, frames, files)
+        surface_format.write_surface_manifest(
+            out, params.to_dict(), (focus_gain, params.focused_amplitude(focus_gain)),
+            synth.variants, frames, files)
     return Path(out_dir) / formats.MANIFEST

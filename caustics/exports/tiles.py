@@ -22,7 +22,7 @@ from the folder.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +34,15 @@ from caustics.core.frames import check_frames
 from caustics.core.progress import ProgressFn
 from caustics.formats import tiles as tiles_format
 from caustics.formats.bake import Bake, MapRecord, check_maps
+from caustics.formats.tiles import (
+    CausticAtlas,
+    MappingFiles,
+    PngScale,
+    TilesFrame,
+    TilesManifest,
+    TilesVariant,
+    WaterAtlas,
+)
 from caustics.gl import shaders
 from caustics.mapping.atlas import (
     GUTTER_PX,
@@ -41,6 +50,7 @@ from caustics.mapping.atlas import (
     Grid,
     layout,
     lookup_body,
+    lookup_variant,
     placements,
     slot_side,
 )
@@ -86,7 +96,7 @@ class _Plan:
     bits: int
 
 
-def _write_frame(out: Path, bake: Bake, frame: int, plan: _Plan) -> dict:
+def _write_frame(out: Path, bake: Bake, frame: int, plan: _Plan) -> TilesFrame:
     """One frame's caustic and water atlases; its tiles.json entry."""
     maps = [bake.read(v, frame) for v in bake.params.tiles]
     names = tiles_format.write_atlas(out, frame, plan.caustic.place(maps, np.float32),
@@ -95,11 +105,11 @@ def _write_frame(out: Path, bake: Bake, frame: int, plan: _Plan) -> dict:
     atlases = {q: plan.water.place([w[q] for w in water], np.float64) for q in FIRST_ORDER}
     names.update(tiles_format.write_water(out, frame, atlases))
     loop = bake.params.surface.water.loop_seconds
-    return {"frame": frame, "time_s": frame * loop / bake.frames, **names}
+    return TilesFrame(frame=frame, time_s=frame * loop / bake.frames, **names)
 
 
 def export_tiles(bake: Bake, out: str | Path, frames: list[int] | None = None,
-                 png_bits: int = 16, progress: ProgressFn | None = None) -> dict:
+                 png_bits: int = 16, progress: ProgressFn | None = None) -> TilesManifest:
     """Write the tiles folder of ``bake`` for ``frames`` (None = all) into ``out``.
 
     Everything is checked before the first file is written (the selection, the
@@ -107,6 +117,12 @@ def export_tiles(bake: Bake, out: str | Path, frames: list[int] | None = None,
     folder is built beside ``out`` and switched in whole, ``tiles.json`` last.
     Returns the manifest (also written).
     """
+    with formats.reading(bake.path):  # an input rebuilt meanwhile is refused
+        return _export_tiles(bake, out, frames, png_bits, progress)
+
+
+def _export_tiles(bake: Bake, out: str | Path, frames: list[int] | None,
+                  png_bits: int, progress: ProgressFn | None) -> TilesManifest:
     frames = check_frames(list(range(bake.frames)) if frames is None else list(frames),
                           bake.frames)
     if png_bits not in (8, 16) or isinstance(png_bits, bool):
@@ -129,57 +145,56 @@ def export_tiles(bake: Bake, out: str | Path, frames: list[int] | None = None,
             entries.append(_write_frame(staging, bake, frame, plan))
             if progress:
                 progress(k + 1, len(frames), "tiles: frames")
-        body = _manifest(bake, records, plan, entries)
-        body["mapping"] = _write_mapping(staging, body)
-        tiles_format.write_tiles_manifest(staging, body)
-    return {"kind": formats.TILES.name, "version": formats.TILES.version, **body}
+        manifest = _manifest(bake, records, plan, entries)
+        manifest = replace(manifest, mapping=_write_mapping(staging, manifest))
+        tiles_format.write_tiles_manifest(staging, manifest)
+    return manifest
 
 
-def _write_mapping(out: Path, body: dict) -> dict | None:
+def _write_mapping(out: Path, manifest: TilesManifest) -> MappingFiles | None:
     """caustics_table, the mapping library and the examples, if the render-time mapping
     reads this tile set (else None: tiles.json's ``mapping`` is null)."""
     from caustics.mapping.lookup import LIBRARY, table
 
     try:
-        values = table(body)
+        values = table(manifest.lookup())
     except CausticsError:
         return None
     missing = [n for n in tiles_format.EXAMPLE_NAMES if not (EXAMPLES_DIR / n).is_file()]
     if missing:
         raise CausticsError(f"{', '.join(missing)} missing from {EXAMPLES_DIR}: reinstall caustics")
     examples = {name: (EXAMPLES_DIR / name).read_bytes() for name in tiles_format.EXAMPLE_NAMES}
-    library = (shaders.glsl_dir() / LIBRARY).read_bytes()
+    library = shaders.standalone(LIBRARY).encode()
     return tiles_format.write_mapping(out, values, library, examples)
 
 
-def _lookup(bake: Bake, records: Sequence[MapRecord], plan: _Plan) -> dict:
-    """:func:`lookup_body` of every variant, each entry with its water slot, margin
-    and rectangle too."""
-    body = lookup_body(bake, records, plan.caustic, [r.variant for r in records])
-    body["variants"] = [{**entry, "water_slot_px": list(plan.water.origin(k)),
-                         "margin_px": r.margin_px, "rect": list(r.rect)}
-                        for k, (entry, r) in enumerate(zip(body["variants"], records,
-                                                           strict=True))]
-    return body
-
-
 def _manifest(bake: Bake, records: Sequence[MapRecord], plan: _Plan,
-              entries: list[dict]) -> dict:
-    """tiles.json's body: conventions, sizes, layouts, variants, frames, the bake."""
+              entries: list[TilesFrame]) -> TilesManifest:
+    """tiles.json's body: conventions, sizes, layouts, variants, frames, the bake (the
+    mapping's files are added once written)."""
     params = bake.params
     levels = tiles_format.png_levels(plan.bits)
-    return {
-        "conventions": tiles_format.CONVENTIONS,
-        "tile_size": params.surface.tile_size, "pixel_size": params.pixel_size,
-        "tile_res": params.surface.tile_res,
-        "atlas": {**plan.caustic.to_json(), "gutter_px": GUTTER_PX, "align_px": SLOT_ALIGN,
-                  "why": tiles_format.SLOT_WHY, "exr": "float32 irradiance, the maps' values",
-                  "png": {"bits": plan.bits, "scale": plan.scale, "levels": levels,
-                          "decode": f"irradiance = value / {levels} * scale (linear, "
-                                    "scale = the largest irradiance of the whole loop)"}},
-        "water": {**plan.water.to_json(), "height": "channel height: metres above the still "
-                  "water", "normal": "channels X, Y, Z: the unit normal, world frame"},
-        **_lookup(bake, records, plan),
-        "loop_frames": bake.frames, "loop_seconds": params.surface.water.loop_seconds,
-        "frames": entries, "bake": bake.describe(),
-    }
+    caustic, water = plan.caustic, plan.water
+    lookup = lookup_body(bake, records, caustic, [r.variant for r in records])
+    variants = tuple(lookup_variant(bake, r, caustic, [x.variant for x in records],
+                                    TilesVariant, water_slot_px=water.origin(k),
+                                    margin_px=r.margin_px, rect=r.rect)
+                     for k, r in enumerate(records))
+    return TilesManifest(
+        conventions=tiles_format.CONVENTIONS,
+        tile_size=params.surface.tile_size, pixel_size=params.pixel_size,
+        tile_res=params.surface.tile_res,
+        atlas=CausticAtlas(caustic.slot, caustic.columns, caustic.rows, caustic.size,
+                           GUTTER_PX, SLOT_ALIGN, tiles_format.SLOT_WHY,
+                           "float32 irradiance, the maps' values",
+                           PngScale(plan.bits, plan.scale, levels,
+                                    f"irradiance = value / {levels} * scale (linear, scale = "
+                                    "the largest irradiance of the whole loop)")),
+        water=WaterAtlas(water.slot, water.columns, water.rows, water.size,
+                         "channel height: metres above the still water",
+                         "channels X, Y, Z: the unit normal, world frame"),
+        tile_pixels=lookup.tile_pixels, channels=lookup.channels,
+        reach_cells=lookup.reach_cells, corner_scheme=lookup.corner_scheme,
+        corner_keys=lookup.corner_keys, variants=variants,
+        loop_frames=bake.frames, loop_seconds=params.surface.water.loop_seconds,
+        frames=tuple(entries), bake=bake.describe(), mapping=None)

@@ -6,9 +6,8 @@ the ``kind`` and ``version`` fields of its ``manifest.json``, written last
 (so a manifest means "complete").  A command refuses to write into a folder
 of another kind, a user's folder, or one that is, holds or sits inside its
 input (:func:`check_out`) and builds its new folder beside the old
-one, switching it in whole when complete (:func:`building`).  Every manifest
-is read through
-:func:`read_manifest`, which checks kind and version with one clear error.
+one, switching it in whole when complete (:func:`building`); a run reading a
+folder holds it shared (:func:`reading`), so it is not rebuilt meanwhile.
 
 The formats themselves, file names included, live in one submodule each:
 :mod:`.bake` (caustic maps of the tiles), :mod:`.surface` (water-surface
@@ -16,10 +15,11 @@ tiles), :mod:`.pool` (a composited pool: floor, surface, preview) and
 :mod:`.tiles` (a bake's tiles as per-frame atlases for a renderer),
 :mod:`.render` (pictures and looping videos of the pool and ocean scenes) and
 :mod:`.gltf` (a pool frame as a glTF 2.0 scene).
-Every manifest is read through :func:`read_manifest`; only the bake's has a
-typed reader so far (:mod:`.bake`), and the pool's and the tiles' fields are
-still interpreted by their readers (scenes, exports, mapping): see
-ARCHITECTURE.md's invariants.
+Each kind's manifest is one dataclass (:mod:`.schema` types its fields) with
+one writer and one reader in its module; the readers go through
+:func:`read_typed` (kind and version by :func:`read_manifest`, then every field,
+the class's own rules, and every file it names, :func:`member`), so a dict from
+JSON never leaves this package.
 
 May import: core, tiling, light, water, model, io. No GL.
 """
@@ -29,13 +29,22 @@ from __future__ import annotations
 import errno
 import json
 import os
+import stat
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 from caustics.core.errors import CausticsError
-from caustics.io.atomic import atomic_folder, check_not_file, os_error, write_json_atomic
+from caustics.formats.schema import decode
+from caustics.io.atomic import (
+    atomic_folder,
+    check_not_file,
+    folder_lock,
+    os_error,
+    write_json_atomic,
+)
 
 MANIFEST = "manifest.json"
 MARKER = ".caustics-kind"
@@ -53,15 +62,21 @@ class FolderKind:
 
 BAKE = FolderKind("caustics-bake", 4, "bake")  # 3: kind, focus gain, checksums, variants;
 # 4: frames summed on the GPU in float32, margins from a bound (maps differ from 3's)
-SURFACE = FolderKind("caustics-surface", 2, "surface")
+SURFACE = FolderKind("caustics-surface", 3, "surface")  # 3: focus_gain, amplitude_m apart
 POOL = FolderKind("caustics-pool", 2, "pool")
 TILES = FolderKind("caustics-tiles", 2, "export tiles", "tiles.json")
 GLTF = FolderKind("caustics-gltf", 1, "export gltf")  # a pool's scene as one glTF binary
-RENDER = FolderKind("caustics-render", 1, "render")  # a pool or ocean rendered through a camera
+# A pool or ocean rendered through a camera; 2: the scene's own fields under pool or
+# ocean, each frame's time, frames.* videos for a selection.
+RENDER = FolderKind("caustics-render", 2, "render")
 
 
 def _json(path: Path) -> object:
+    """The JSON value in ``path``; None if it is not a readable regular file of JSON (a
+    named pipe would block forever)."""
     try:
+        if not path.is_file():
+            return None
         return json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, ValueError):
         return None
@@ -186,6 +201,19 @@ def building(folder: str | Path, kind: FolderKind, inputs: tuple[str | Path, ...
         yield staging
 
 
+@contextmanager
+def reading(*folders: str | Path) -> Iterator[None]:
+    """Hold a shared lock on each input folder while a run reads it: a run rebuilding
+    one meanwhile is refused, and one rebuilding it now refuses this run
+    (:class:`caustics.core.errors.RunFailure`), so a run never reads two versions."""
+    with ExitStack() as locks:
+        for folder in folders:
+            real = Path(os.path.realpath(folder))
+            if real.is_dir():
+                locks.enter_context(folder_lock(real, shared=True))
+        yield
+
+
 def write_manifest(folder: Path, kind: FolderKind, body: dict) -> Path:
     """Write the ``kind``'s manifest (``folder/manifest.json`` unless the kind names
     another file): ``kind`` and ``version`` first, then ``body``."""
@@ -215,3 +243,41 @@ def read_manifest(folder: Path, kind: FolderKind, redo: str) -> dict:
                             f"but this caustics reads version {kind.version} only: make it "
                             f"again with this version (caustics {kind.command} ... --force)")
     return doc
+
+
+M = TypeVar("M")
+
+
+def read_typed(folder: Path, kind: FolderKind, cls: type[M], redo: str) -> M:
+    """The manifest of a ``kind`` folder as ``cls`` (a :mod:`.schema` dataclass), every
+    field checked, and every file it names (``cls.names()``) a regular file inside
+    ``folder`` (:func:`member`).  Every problem is one CausticsError ending in ``redo``."""
+    doc = read_manifest(folder, kind, redo)
+    body = {k: v for k, v in doc.items() if k not in ("kind", "version")}
+    try:
+        manifest = decode(cls, body)
+    except ValueError as exc:
+        raise CausticsError(f"{folder / kind.manifest} is corrupt ({exc}): {redo}") from None
+    for name in getattr(manifest, "names", tuple)():
+        member(folder, name, redo)
+    return manifest
+
+
+def member(folder: Path, name: str, redo: str) -> Path:
+    """``folder/name``, a regular file that (links resolved) lies inside ``folder``;
+    CausticsError otherwise: a manifest names only its own folder's files."""
+    path = folder / name
+    try:
+        real, inside = path.resolve(strict=True), folder.resolve(strict=True)
+        regular = stat.S_ISREG(real.stat().st_mode)
+    except FileNotFoundError:
+        raise CausticsError(f"{path} is missing, though its manifest lists it: "
+                            f"{redo}") from None
+    except (OSError, RuntimeError) as exc:
+        raise CausticsError(f"{path} cannot be read ({exc}): {redo}") from None
+    if not real.is_relative_to(inside):
+        raise CausticsError(f"{path} leads outside {folder} (to {real}): a folder's files "
+                            f"must be its own; {redo}")
+    if not regular:
+        raise CausticsError(f"{path} is not a regular file: {redo}")
+    return path

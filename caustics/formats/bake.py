@@ -20,13 +20,14 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from caustics import formats
 from caustics.core.errors import CausticsError
+from caustics.formats.schema import FileName, Json, decode, encode
 from caustics.io import exr
 from caustics.model.params import BakeParams
 from caustics.tiling.variants import VariantSet, variant_set
@@ -48,7 +49,7 @@ class MapRecord:
 
     variant: int                       # tile variant id (caustics.tiling.variants)
     frame: int
-    file: str                          # relative to the bake folder
+    file: FileName                     # relative to the bake folder
     rect: tuple[float, float, float, float]  # x0, y0, x1, y1 (m), tile at (0,0,L,L)
     pixels: tuple[int, int]            # cols, rows
     margin_px: int                     # pixels beyond the tile on each side
@@ -56,33 +57,12 @@ class MapRecord:
     flux: float                        # total light in the map (sun irradiance x m^2)
     checksum: str                      # of the stored pixels (:func:`checksum`)
 
-    def to_json(self) -> dict:
-        """JSON-ready fields (tuples become lists)."""
-        return asdict(self)
-
-    @classmethod
-    def from_json(cls, doc: object) -> MapRecord:
-        """Inverse of :meth:`to_json`; ValueError if any field is missing or of the wrong type."""
-        if not isinstance(doc, dict) or set(doc) != set(cls.__dataclass_fields__):
-            raise ValueError(f"map record {doc!r} lacks or adds fields")
-        try:
-            rect = tuple(float(v) for v in doc["rect"])
-            pixels, offset = (tuple(int(v) for v in doc[k]) for k in ("pixels", "offset_px"))
-            record = cls(int(doc["variant"]), int(doc["frame"]), str(doc["file"]), rect, pixels,
-                         int(doc["margin_px"]), offset, float(doc["flux"]),
-                         str(doc["checksum"]))
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"map record {doc!r}: {exc}") from exc
-        if len(rect) != 4 or len(pixels) != 2 or len(offset) != 2:
-            raise ValueError(f"map record {doc!r} has a malformed rect, pixels or offset")
-        return record
-
 
 @dataclass(frozen=True)
 class BakeManifest:
     """What ``manifest.json`` of a bake holds (besides kind and version)."""
 
-    params: dict                 # BakeParams.to_dict(): enough to reproduce the bake
+    params: Json                 # BakeParams.to_dict(): enough to reproduce the bake
     params_hash: str             # BakeParams.digest(), also in every map's header
     tile_size: float             # m
     pixel_size: float            # m
@@ -93,30 +73,28 @@ class BakeManifest:
     corners: tuple[tuple[int, ...], ...]                  # corner id -> its key
     maps: tuple[MapRecord, ...]
 
-    def to_json(self) -> dict:
-        """The manifest body, JSON-ready."""
-        return {"params": self.params, "params_hash": self.params_hash,
-                "tile_size": self.tile_size, "pixel_size": self.pixel_size,
-                "frames": self.frames, "channels": list(self.channels),
-                "tiles": list(self.tiles), "variants": [list(v) for v in self.variants],
-                "corners": [list(c) for c in self.corners],
-                "maps": [r.to_json() for r in self.maps]}
 
-    @classmethod
-    def from_json(cls, doc: dict) -> BakeManifest:
-        """Inverse of :meth:`to_json`; ValueError naming the first bad field."""
+@dataclass(frozen=True)
+class BakeSource:
+    """The bake a folder was made from: its folder, parameter hash and parameters
+    (:meth:`caustics.model.params.BakeParams.to_dict`, read by
+    :meth:`caustics.model.params.BakeParams.from_dict`)."""
+
+    path: str
+    params_hash: str
+    params: Json
+
+    def bake_params(self) -> BakeParams:
+        """The parameters; ValueError if they do not make a BakeParams or its hash."""
+        if not isinstance(self.params, dict):
+            raise ValueError("bake.params is not an object")
         try:
-            return cls(params=dict(doc["params"]), params_hash=str(doc["params_hash"]),
-                       tile_size=float(doc["tile_size"]), pixel_size=float(doc["pixel_size"]),
-                       frames=int(doc["frames"]), channels=tuple(map(str, doc["channels"])),
-                       tiles=tuple(int(t) for t in doc["tiles"]),
-                       variants=tuple(tuple(int(x) for x in v) for v in doc["variants"]),
-                       corners=tuple(tuple(int(x) for x in c) for c in doc["corners"]),
-                       maps=tuple(MapRecord.from_json(r) for r in doc["maps"]))
-        except KeyError as exc:
-            raise ValueError(f"no field {exc}") from exc
-        except TypeError as exc:
-            raise ValueError(str(exc)) from exc
+            params = BakeParams.from_dict(self.params)
+        except (CausticsError, KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"bake.params: {exc}") from None
+        if params.digest() != self.params_hash:
+            raise ValueError("bake.params do not match bake.params_hash")
+        return params
 
 
 def stored_pixels(image: np.ndarray, half: bool) -> np.ndarray:
@@ -138,7 +116,7 @@ def write_map(folder: Path, record: MapRecord, pixels: np.ndarray, channels: tup
     atomically, its record and the bake's parameter hash in the header."""
     exr.write_exr(folder / record.file, exr.named_planes(pixels, channels), half=half,
                   attributes={PARAMS_ATTR: params_hash,
-                              RECORD_ATTR: json.dumps(record.to_json())})
+                              RECORD_ATTR: json.dumps(encode(record))})
 
 
 def read_map(folder: Path, record: MapRecord, channels: tuple[str, ...]) -> np.ndarray:
@@ -175,7 +153,7 @@ def _checked_pixels(folder: Path, record: MapRecord, planes: dict[str, np.ndarra
 def _header_fields(attrs: dict[str, object]) -> tuple[str | None, MapRecord | None]:
     """The parameter hash and record of a map's header attributes (None if absent)."""
     try:
-        record = MapRecord.from_json(json.loads(attrs[RECORD_ATTR]))
+        record = decode(MapRecord, json.loads(attrs[RECORD_ATTR]), "map record")
     except (KeyError, TypeError, ValueError):
         record = None
     digest = attrs.get(PARAMS_ATTR)
@@ -239,10 +217,26 @@ class Bake:
         """One map, float32 (rows, cols) or (rows, cols, 3) irradiance."""
         return read_map(self.path, self.records[tile, frame], self.channels)
 
-    def describe(self) -> dict[str, object]:
-        """Where a pool came from, for its manifest."""
-        return {"path": str(self.path.resolve()), "params_hash": self.params_hash,
-                "params": self.params.to_dict()}
+    def describe(self) -> BakeSource:
+        """This bake, for the manifests of what is made from it."""
+        return BakeSource(str(self.path.resolve()), self.params_hash, self.params.to_dict())
+
+
+def write_bake_manifest(folder: Path, manifest: BakeManifest) -> Path:
+    """The bake folder's manifest, written last (see :func:`caustics.bake.run.bake`)."""
+    return formats.write_manifest(folder, formats.BAKE, encode(manifest))
+
+
+def read_bake_manifest(path: Path, redo: str) -> BakeManifest:
+    """A bake folder's manifest, every field checked (not yet its maps: see
+    :func:`load_bake`); CausticsError ending in ``redo`` if it is not one."""
+    doc = formats.read_manifest(path, formats.BAKE, f"{redo} to complete it")
+    try:
+        return decode(BakeManifest, {k: v for k, v in doc.items()
+                                     if k not in ("kind", "version")})
+    except ValueError as exc:
+        raise CausticsError(f"{path / formats.MANIFEST} is corrupt ({exc}): {redo} "
+                            "and --force") from None
 
 
 def load_bake(path: str | Path) -> Bake:
@@ -256,11 +250,10 @@ def load_bake(path: str | Path) -> Bake:
     if not path.is_dir():
         raise CausticsError(f"bake directory {path} not found: run caustics bake --out {path} "
                             "first, or point --bake at an existing bake")
-    doc = formats.read_manifest(path, formats.BAKE, f"{redo} to complete it")
+    manifest = read_bake_manifest(path, redo)
     try:
-        manifest = BakeManifest.from_json(doc)
         params = BakeParams.from_dict(manifest.params)
-    except (ValueError, CausticsError) as exc:
+    except (ValueError, TypeError, KeyError, CausticsError) as exc:
         raise CausticsError(f"{path / formats.MANIFEST} is corrupt ({exc}): {redo} "
                             "and --force") from exc
     if params.digest() != manifest.params_hash:
@@ -284,9 +277,10 @@ def _check_complete(path: Path, params: BakeParams, index: dict[tuple[int, int],
                 raise CausticsError(f"{path / formats.MANIFEST} has no map of tile variant "
                                     f"{tile} frame {frame} (a partial bake): {redo} to "
                                     "complete it")
-            if not (path / record.file).is_file():
+            if not (path / record.file).exists():
                 raise CausticsError(f"bake {path} is partial: map {record.file} is missing; "
                                     f"{redo} to complete it")
+            formats.member(path, record.file, redo)
 
 
 def check_maps(bake: Bake, tiles: tuple[int, ...], frames: list[int]) -> None:

@@ -22,7 +22,8 @@ import numpy as np
 import pygltflib as gltf2
 
 from caustics import __version__
-from caustics.formats import GLTF, write_manifest
+from caustics.formats import GLTF, read_typed, write_manifest
+from caustics.formats.schema import FileName, encode
 from caustics.io.atomic import write_bytes_atomic
 
 GLB = "pool.glb"
@@ -180,6 +181,44 @@ def write_glb(folder: Path, doc: gltf2.GLTF2) -> str:
     return GLB
 
 
-def write_gltf_manifest(folder: Path, body: dict) -> Path:
+@dataclass(frozen=True)
+class GltfFiles:
+    """The export's files."""
+
+    glb: FileName
+
+
+@dataclass(frozen=True)
+class NodeSize:
+    """One node's mesh size."""
+
+    vertices: int
+    triangles: int
+
+
+@dataclass(frozen=True)
+class GltfManifest:
+    """``manifest.json`` of a glTF export (besides kind and version)."""
+
+    pool: str                        # the pool folder exported
+    frame: int
+    time_s: float
+    files: GltfFiles
+    axes: str                        # glTF's axes in the world's (exports.gltf.AXES)
+    nodes: dict[str, NodeSize]       # by node name
+    albedo: str                      # the albedo image, or "pool tiles"
+
+    def names(self) -> tuple[FileName, ...]:
+        """Every file the manifest names."""
+        return (self.files.glb,)
+
+
+def write_gltf_manifest(folder: Path, manifest: GltfManifest) -> Path:
     """The export folder's manifest (see :func:`caustics.exports.gltf.export_gltf`)."""
-    return write_manifest(folder, GLTF, body)
+    return write_manifest(folder, GLTF, encode(manifest))
+
+
+def read_gltf_manifest(folder: Path) -> GltfManifest:
+    """The manifest of a finished glTF export, every field and file checked."""
+    return read_typed(Path(folder), GLTF, GltfManifest,
+                      f"re-run caustics export gltf --out {folder}")

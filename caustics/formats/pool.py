@@ -22,22 +22,30 @@ atlases, video) is one more such function here, chosen in :mod:`caustics.pool`.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import io
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import ExitStack
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal, TypeVar
 
 import numpy as np
 from PIL import Image
 
 from caustics.core.errors import CausticsError
-from caustics.formats import POOL, read_manifest, surface, write_manifest
+from caustics.core.shared import WALLS
+from caustics.formats import POOL, read_typed, surface, write_manifest
+from caustics.formats.bake import BakeSource
+from caustics.formats.schema import FileName, encode
 from caustics.io import exr, png, tiled_exr, tone, video
 from caustics.io.atomic import atomic_path
+from caustics.model.params import BakeParams
 
 PREVIEW = "floor_preview.gif"
 PREVIEW_MAX_SIDE = video.GIF_MAX_SIDE  # pixels; larger floors are box-downscaled
 BAKE_ATTR = "caustics:bake"    # EXR header of a floor: the bake's parameter hash
 FRAME_ATTR = "caustics:frame"  # EXR header of a floor: its frame
+T = TypeVar("T")
 
 
 def floor_name(frame: int, ext: str) -> str:
@@ -81,15 +89,19 @@ class FloorWriter:
         """Floor pixels from column ``x``, row ``y`` (float32 (rows, cols[, 3]))."""
         self.exr.add(x, y, image)
 
-    def close(self, exposure: float, bits: int) -> dict[str, str]:
-        """Finish the EXR, then write the PNG from it; the two files' names."""
+    def close(self, exposure: float, bits: int,
+              check: Callable[[], None] | None = None) -> dict[str, str]:
+        """Finish the EXR, then write the PNG from it; the two files' names.
+        ``check`` is called between the steps (the EXR, each band of the PNG) and may
+        raise to stop (:meth:`caustics.pool.pipeline.Lanes.check`)."""
         with self._files:
             self.exr.close()
         level = png_level(self.size)
         width, height = tiled_exr.level_sizes(*self.size)[level]
+        bands = read_bands(self.exr_path, level, height, band_rows(width))
         png.write_png_bands(self.folder / self.names["floor_png"], width, height,
-                            (tone.to_png_array(self._plane(band, exposure), bits) for band in
-                             read_bands(self.exr_path, level, height)), bits)
+                            (tone.to_png_array(self._plane(band, exposure), bits)
+                             for band in _checked(bands, check)), bits, PNG_LEVEL)
         return self.names
 
     def _plane(self, band: np.ndarray, exposure: float) -> np.ndarray:
@@ -102,7 +114,21 @@ class FloorWriter:
 
 
 PNG_MAX_SIDE = 16384  # pixels: floor PNGs are the first MIP level at most this wide
-_BAND_ROWS = 4 * tiled_exr.TILE
+# Pixels of a band of the floor PNG at most (a 2048 px chunk's): few bands, because each
+# numpy or zlib call of a background thread waits for the GIL, which GL calls hold
+# (moderngl never lets it go), and whole tile rows (4 at least) so memory stays bounded.
+BAND_PIXELS = 2048 * 2048
+# zlib level of the pool's PNGs (floor, walls, box): chosen by time against size, see
+# BENCHMARKS.md ("Pool frames as a pipeline"); the pixels do not depend on it.
+PNG_LEVEL = 4
+
+
+def _checked(items: Iterable[T], check: Callable[[], None] | None) -> Iterator[T]:
+    """``items``, calling ``check`` before each."""
+    for item in items:
+        if check is not None:
+            check()
+        yield item
 
 
 def png_level(size: tuple[int, int]) -> int:
@@ -110,10 +136,17 @@ def png_level(size: tuple[int, int]) -> int:
     return tiled_exr.fitting_level(*size, PNG_MAX_SIDE)
 
 
-def read_bands(path: Path, level: int, height: int) -> Iterator[np.ndarray]:
-    """A floor EXR's MIP level ``level`` (``height`` rows) in bands of rows, top first."""
-    for first in range(0, height, _BAND_ROWS):
-        yield tiled_exr.read_level(path, level, (first, min(first + _BAND_ROWS, height)))
+def band_rows(width: int) -> int:
+    """Rows of the bands a floor PNG ``width`` pixels wide is made in: whole tiles,
+    about :data:`BAND_PIXELS` pixels, at least 4 tile rows."""
+    return max(4, BAND_PIXELS // width // tiled_exr.TILE) * tiled_exr.TILE
+
+
+def read_bands(path: Path, level: int, height: int, rows: int) -> Iterator[np.ndarray]:
+    """A floor EXR's MIP level ``level`` (``height`` rows) in bands of ``rows`` rows (a
+    multiple of the tile), top first."""
+    for first in range(0, height, rows):
+        yield tiled_exr.read_level(path, level, (first, min(first + rows, height)))
 
 
 def floor_level(folder: Path, frame: int, level: int) -> np.ndarray:
@@ -124,14 +157,15 @@ def floor_level(folder: Path, frame: int, level: int) -> np.ndarray:
 
 def write_walls(folder: Path, frame: int, images: dict[str, np.ndarray],
                 tones: dict[str, np.ndarray], channels: tuple[str, ...], bake_hash: str,
-                bits: int) -> dict[str, str]:
-    """Each wall of one frame as EXR and PNG (as :func:`write_floor`)."""
+                bits: int, check: Callable[[], None] | None = None) -> dict[str, str]:
+    """Each wall of one frame as EXR and PNG (as the floor's :class:`FloorWriter`);
+    ``check`` is called before each wall (see :meth:`FloorWriter.close`)."""
     names = {}
-    for wall, image in images.items():
+    for wall, image in _checked(images.items(), check):
         exr_name, png_name = wall_name(wall, frame, "exr"), wall_name(wall, frame, "png")
         exr.write_exr(folder / exr_name, exr.named_planes(image, channels),
                       attributes={BAKE_ATTR: bake_hash, FRAME_ATTR: frame})
-        png.write_png(folder / png_name, tone.to_png_array(tones[wall], bits), bits)
+        png.write_png(folder / png_name, tone.to_png_array(tones[wall], bits), bits, PNG_LEVEL)
         names.update({f"wall_{wall}_exr": exr_name, f"wall_{wall}_png": png_name})
     return names
 
@@ -140,7 +174,7 @@ def write_box(folder: Path, floor_tone: np.ndarray, wall_tones: dict[str, np.nda
               bits: int) -> str:
     """Tone-mapped floor and walls unfolded into one PNG (:func:`unfolded_box`)."""
     png.write_png(folder / BOX, tone.to_png_array(unfolded_box(floor_tone, wall_tones), bits),
-                  bits)
+                  bits, PNG_LEVEL)
     return BOX
 
 
@@ -187,9 +221,184 @@ def write_preview(folder: Path, frames: list[Image.Image], fps: float) -> str:
     return PREVIEW
 
 
-def write_pool_manifest(folder: Path, body: dict) -> Path:
-    """The pool folder's manifest (see :func:`caustics.pool.make.make_pool` for ``body``)."""
-    return write_manifest(folder, POOL, body)
+# --- The manifest -----------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class WallEntry:
+    """Where one side wall's image lies in the world (m, z up; see
+    :meth:`caustics.transport.walls.Wall.world`)."""
+
+    left: tuple[float, float, float]    # its left end at the water line, seen from inside
+    right: tuple[float, float, float]
+    u: tuple[float, float, float]       # unit vector of its columns
+    v: tuple[float, float, float]       # of its rows (down)
+    normal: tuple[float, float, float]  # inward
+    z: tuple[float, float]              # from the floor to the still water line
+    length_m: float
+    pixels: tuple[int, int]             # its image's (columns, rows)
+
+
+@dataclass(frozen=True)
+class PoolWalls:
+    """The manifest's ``walls``: each side wall's place, by name, in :data:`WALLS` order."""
+
+    order: tuple[str, ...]
+    rows: str
+    columns: str
+    north: WallEntry
+    east: WallEntry
+    south: WallEntry
+    west: WallEntry
+
+    def check(self) -> None:
+        if self.order != WALLS:
+            raise ValueError(f"walls.order is {list(self.order)}, not {list(WALLS)}")
+        if any(self.entry(w).pixels[0] < 1 or self.entry(w).pixels[1] < 1 for w in WALLS):
+            raise ValueError("a wall image has no pixels")
+
+    def entry(self, wall: str) -> WallEntry:
+        """The wall named ``wall`` (one of :data:`WALLS`)."""
+        return getattr(self, wall)
+
+
+@dataclass(frozen=True)
+class PoolFiles:
+    """One frame's entry in ``files``: its files (None for outputs the pool was made
+    without) and its light budget (sun irradiance x m^2)."""
+
+    frame: int
+    time_s: float
+    floor_exr: FileName
+    floor_png: FileName
+    flux_in: float                 # refracted into the water over the pool
+    flux_blocked: float            # kept off the water by the walls above it
+    flux_total: float              # on the floor
+    flux_walls: dict[str, float] | None  # on each wall (None: no walls)
+    flux_lost: float               # in minus floor and walls
+    repetition: float | None       # this frame's metrics (see PoolManifest)
+    corners: dict[str, float | None]
+    wall_north_exr: FileName | None = None
+    wall_north_png: FileName | None = None
+    wall_east_exr: FileName | None = None
+    wall_east_png: FileName | None = None
+    wall_south_exr: FileName | None = None
+    wall_south_png: FileName | None = None
+    wall_west_exr: FileName | None = None
+    wall_west_png: FileName | None = None
+    surface_height: FileName | None = None
+    surface_normal: FileName | None = None
+
+    def wall(self, wall: str, ext: str) -> FileName | None:
+        """The file of wall ``wall`` as ``ext`` ("exr" or "png"), None if none."""
+        return getattr(self, f"wall_{wall}_{ext}")
+
+    def names(self) -> tuple[FileName, ...]:
+        """Every file of the frame."""
+        return tuple(n for n in (self.floor_exr, self.floor_png,
+                                 *(self.wall(w, e) for w in WALLS for e in ("exr", "png")),
+                                 self.surface_height, self.surface_normal) if n is not None)
+
+
+@dataclass(frozen=True)
+class Figure:
+    """A measured number and the definition it is measured by."""
+
+    value: float | None
+    definition: str
+
+
+@dataclass(frozen=True)
+class Figures:
+    """Several measured numbers under one definition."""
+
+    value: dict[str, float | None]
+    definition: str
+
+
+@dataclass(frozen=True)
+class PoolManifest:
+    """``manifest.json`` of a pool (besides kind and version): lengths in m, images
+    [row, col] with row 0 north, sizes (columns, rows)."""
+
+    tiling: tuple[tuple[int, ...], ...]    # Ammann tile of each cell, [row][col]
+    variants: tuple[tuple[int, ...], ...]  # tile variant of each cell
+    corner_scheme: str
+    size: tuple[int, int]                  # cells (columns, rows)
+    seed: int | None                       # None when periodic
+    origin: tuple[int, int] | None         # the window's (row, col) in the seed's tiling
+    periodic: bool
+    method: Literal["direct", "composite"]
+    tile_size: float
+    pixel_size: float
+    tile_pixels: int
+    world_size: tuple[float, float]
+    pixels: tuple[int, int]                # the floor's
+    floor_png_level: int                   # the MIP level its PNGs show
+    surface_vertices: tuple[int, int] | None  # None: made with --no-surface
+    walls: PoolWalls | None                # None: made with --no-walls
+    freeboard: float
+    channels: tuple[str, ...]
+    frames: tuple[int, ...]
+    loop_frames: int
+    exposure: float                        # the PNGs' tone map (caustics.io.tone)
+    png_bits: int
+    preview: FileName | None
+    box: FileName | None
+    repetition: Figure
+    corners: Figures
+    files: tuple[PoolFiles, ...]           # one per frame, in frame order
+    bake: BakeSource
+
+    def check(self) -> None:
+        columns, rows = self.size
+        if (columns < 1 or rows < 1 or len(self.tiling) != rows or len(self.variants) != rows
+                or any(len(r) != columns for r in (*self.tiling, *self.variants))):
+            raise ValueError(f"tiling or variants is not {rows} rows of {columns} cells")
+        if self.tile_pixels < 1 or self.pixels != (columns * self.tile_pixels,
+                                                   rows * self.tile_pixels):
+            raise ValueError(f"pixels {list(self.pixels)} are not size x tile_pixels")
+        if min(self.tile_size, self.pixel_size) <= 0 or self.exposure <= 0:
+            raise ValueError("tile_size, pixel_size and exposure must be positive")
+        if self.channels not in (("Y",), ("R", "G", "B")):
+            raise ValueError(f"channels {list(self.channels)} are not [Y] or [R, G, B]")
+        if self.png_bits not in (8, 16):
+            raise ValueError(f"png_bits {self.png_bits} is not 8 or 16")
+        if self.surface_vertices is not None and min(self.surface_vertices) < 2:
+            raise ValueError(f"surface_vertices {list(self.surface_vertices)} are fewer "
+                             "than 2 a side")
+        if (not self.frames or self.loop_frames < 1 or len(set(self.frames)) != len(self.frames)
+                or not all(0 <= f < self.loop_frames for f in self.frames)
+                or [f.frame for f in self.files] != list(self.frames)):
+            raise ValueError("frames and files do not list the same frames of the loop")
+        for entry in self.files:
+            self._check_files(entry)
+
+    def _check_files(self, entry: PoolFiles) -> None:
+        walls = [entry.wall(w, e) for w in WALLS for e in ("exr", "png")]
+        if any((name is None) != (self.walls is None) for name in walls):
+            raise ValueError(f"frame {entry.frame}'s wall files do not match walls")
+        surface = (entry.surface_height, entry.surface_normal)
+        if any((name is None) != (self.surface_vertices is None) for name in surface):
+            raise ValueError(f"frame {entry.frame}'s surface files do not match "
+                             "surface_vertices")
+
+    def frame(self, frame: int) -> PoolFiles:
+        """The entry of ``frame``; KeyError if the pool lacks it."""
+        for entry in self.files:
+            if entry.frame == frame:
+                return entry
+        raise KeyError(frame)
+
+    def names(self) -> tuple[FileName, ...]:
+        """Every file the manifest names."""
+        return (*(n for n in (self.preview, self.box) if n is not None),
+                *(n for entry in self.files for n in entry.names()))
+
+
+def write_pool_manifest(folder: Path, manifest: PoolManifest) -> Path:
+    """The pool folder's manifest (see :func:`caustics.pool.make.make_pool`)."""
+    return write_manifest(folder, POOL, encode(manifest))
 
 
 # --- Readers (a finished pool read back, e.g. by caustics.scenes.pool) ----------------
@@ -197,54 +406,142 @@ def write_pool_manifest(folder: Path, body: dict) -> Path:
 REDO_POOL = "make it again with caustics pool --out DIR"
 
 
-def read_pool_manifest(folder: Path) -> dict:
-    """The manifest of a finished pool folder; CausticsError if it is not one."""
-    return read_manifest(folder, POOL, REDO_POOL)
-
-
-def read_scene_pool(folder: Path, use: str) -> dict:
-    """The manifest of a finished pool folder that has the walls and the water
-    surface a scene needs; ``use`` names the scene in the error ("a render")."""
-    manifest = read_pool_manifest(folder)
-    for key, option, what in (("walls", "--no-walls", "walls"),
-                              ("surface_vertices", "--no-surface", "water surface")):
-        if manifest.get(key) is None:
-            raise CausticsError(f"pool {folder} was made with {option}: make it again "
-                                f"without {option} ({use} needs its {what})")
+def read_pool_manifest(folder: Path) -> PoolManifest:
+    """The manifest of a finished pool folder, every field and every file it names
+    checked (:func:`caustics.formats.read_typed`), and its sizes against its bake's
+    parameters; CausticsError if it is not one."""
+    manifest = read_typed(folder, POOL, PoolManifest, REDO_POOL)
+    try:
+        check_made_by(manifest, manifest.bake.bake_params())
+    except ValueError as exc:
+        raise CausticsError(f"{folder / POOL.manifest} is corrupt ({exc}): {REDO_POOL}") \
+            from None
     return manifest
 
 
-def _read_planes(path: Path, channels: tuple[str, ...]) -> np.ndarray:
-    """An EXR's ``channels`` stacked as float32 (rows, cols, len(channels))."""
-    planes, _ = exr.read_exr(path, expect=channels)
-    return np.stack([planes[c] for c in channels], axis=-1)
+def check_made_by(manifest: PoolManifest, params: BakeParams) -> None:
+    """ValueError unless ``manifest``'s sizes are the ones its bake's ``params`` give."""
+    surface = params.surface
+    columns, rows = manifest.size
+    want = {"tile_size": surface.tile_size, "pixel_size": params.pixel_size,
+            "tile_pixels": params.map_res, "channels": params.channel_names,
+            "loop_frames": surface.frames, "corner_scheme": surface.corners,
+            "world_size": (columns * surface.tile_size, rows * surface.tile_size)}
+    if manifest.surface_vertices is not None:
+        want["surface_vertices"] = (columns * surface.tile_res + 1, rows * surface.tile_res + 1)
+    for name, value in want.items():
+        if getattr(manifest, name) != value:
+            raise ValueError(f"{name} {getattr(manifest, name)!r} is not the {value!r} its "
+                             "bake's parameters give")
 
 
-def read_floor(folder: Path, record: dict, channels: tuple[str, ...],
+def read_scene_pool(folder: Path, use: str) -> tuple[PoolManifest, BakeParams]:
+    """The manifest of a finished pool folder that has the walls and the water
+    surface a scene needs, and its bake's parameters; ``use`` names the scene in
+    the error ("a render")."""
+    manifest = read_pool_manifest(folder)
+    for value, option, what in ((manifest.walls, "--no-walls", "walls"),
+                                (manifest.surface_vertices, "--no-surface", "water surface")):
+        if value is None:
+            raise CausticsError(f"pool {folder} was made with {option}: make it again "
+                                f"without {option} ({use} needs its {what})")
+    return manifest, manifest.bake.bake_params()
+
+
+def _read_planes(folder: Path, name: str, channels: tuple[str, ...], size: tuple[int, int],
+                 header: dict[str, object]) -> np.ndarray:
+    """The EXR ``folder/name``'s ``channels`` stacked as float32 (rows, cols,
+    len(channels)); CausticsError unless it is ``size`` (columns, rows) and its
+    header holds ``header`` (a file of another frame, bake or pool size)."""
+    path = folder / name
+    planes, found = exr.read_exr(path, expect=channels)
+    image = np.stack([planes[c] for c in channels], axis=-1)
+    _check_file(path, image.shape[1::-1], found, size, header)
+    return image
+
+
+def _check_file(path: Path, got: tuple[int, int], found: dict[str, object],
+                size: tuple[int, int], header: dict[str, object]) -> None:
+    if tuple(got) != tuple(size):
+        raise CausticsError(f"{path} is {got[0]}x{got[1]} pixels, not the {size[0]}x{size[1]} "
+                            f"its pool's manifest says: {REDO_POOL}")
+    for key, value in header.items():
+        if found.get(key) != value:
+            raise CausticsError(f"{path} has {key} {found.get(key)!r}, not the {value!r} its "
+                                f"pool's manifest says (a file of another pool or frame): "
+                                f"{REDO_POOL}")
+
+
+def _stamp(manifest: PoolManifest, entry: PoolFiles) -> dict[str, object]:
+    """What the header of every caustic EXR of ``entry`` repeats."""
+    return {BAKE_ATTR: manifest.bake.params_hash, FRAME_ATTR: entry.frame}
+
+
+def read_floor(folder: Path, manifest: PoolManifest, entry: PoolFiles,
                max_side: int | None = None) -> np.ndarray:
-    """One frame's floor irradiance (rows, cols, channels), row 0 north; ``record``
-    is the frame's entry in the manifest's ``files``.  With ``max_side`` (pixels), a
-    larger floor gives its first MIP level that fits (:mod:`caustics.io.tiled_exr`)."""
-    path = folder / record["floor_exr"]
+    """One frame's floor irradiance (rows, cols, channels), row 0 north, checked
+    against ``manifest``.  With ``max_side`` (pixels), a larger floor gives its
+    first MIP level that fits (:mod:`caustics.io.tiled_exr`)."""
+    path = folder / entry.floor_exr
     if max_side is not None:
-        (width, height), _ = exr.read_header(path)
-        level = tiled_exr.fitting_level(width, height, max_side)
+        size, found = exr.read_header(path)
+        _check_file(path, size, found, manifest.pixels, _stamp(manifest, entry))
+        level = tiled_exr.fitting_level(*size, max_side)
         if level > 0:
             return tiled_exr.read_level(path, level)
-    return _read_planes(path, channels)
+    return _read_planes(folder, entry.floor_exr, manifest.channels, manifest.pixels,
+                        _stamp(manifest, entry))
 
 
-def read_walls(folder: Path, record: dict, channels: tuple[str, ...],
-               walls: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """One frame's images (rows, cols, channels) of the ``walls`` named (the
-    manifest's ``walls.order``), by name."""
-    return {wall: _read_planes(folder / record[f"wall_{wall}_exr"], channels)
-            for wall in walls}
+def read_walls(folder: Path, manifest: PoolManifest, entry: PoolFiles
+               ) -> dict[str, np.ndarray]:
+    """One frame's wall images (rows, cols, channels) by name, in :data:`WALLS`
+    order, checked against ``manifest`` (which must have walls)."""
+    if manifest.walls is None:
+        raise ValueError("the pool has no walls")
+    return {wall: _read_planes(folder, entry.wall(wall, "exr"), manifest.channels,
+                               manifest.walls.entry(wall).pixels, _stamp(manifest, entry))
+            for wall in WALLS}
 
 
-def read_surface(folder: Path, record: dict) -> dict[str, np.ndarray]:
+def read_surface(folder: Path, manifest: PoolManifest, entry: PoolFiles
+                 ) -> dict[str, np.ndarray]:
     """One frame's water surface: "height" (rows, cols) in m and "normal"
-    (rows, cols, 3) unit world normals, on the pool's vertex grid."""
-    height = _read_planes(folder / record["surface_height"], ("height",))[..., 0]
-    return {"height": height, "normal": _read_planes(folder / record["surface_normal"],
-                                                      ("X", "Y", "Z"))}
+    (rows, cols, 3) unit world normals, on the pool's vertex grid (the manifest's
+    ``surface_vertices``, which it must have)."""
+    if manifest.surface_vertices is None:
+        raise ValueError("the pool has no surface")
+    grid = manifest.surface_vertices
+    return {"height": _read_planes(folder, entry.surface_height, ("height",), grid, {})[..., 0],
+            "normal": _read_planes(folder, entry.surface_normal, ("X", "Y", "Z"), grid, {})}
+
+
+def picture(manifest: PoolManifest, entry: PoolFiles, surface: str) -> tuple[str, str]:
+    """The PNG and EXR names of ``surface`` ("floor" or "wall_NAME") in ``entry``."""
+    if surface == "floor":
+        return entry.floor_png, entry.floor_exr
+    wall = surface.removeprefix("wall_")
+    return entry.wall(wall, "png"), entry.wall(wall, "exr")
+
+
+def read_picture(folder: Path, manifest: PoolManifest, entry: PoolFiles, surface: str) -> bytes:
+    """The PNG bytes of ``surface`` ("floor" or "wall_NAME") in ``entry``, checked to be
+    a whole PNG of the size the manifest gives it (the floor's at its
+    ``floor_png_level``); CausticsError otherwise."""
+    name = picture(manifest, entry, surface)[0]
+    if surface == "floor":
+        size = tiled_exr.level_sizes(*manifest.pixels)[manifest.floor_png_level]
+    else:
+        size = manifest.walls.entry(surface.removeprefix("wall_")).pixels
+    path = folder / name
+    try:
+        data = path.read_bytes()
+        with Image.open(io.BytesIO(data), formats=["PNG"]) as image:
+            found = image.size
+            image.load()  # decodes every row: a truncated or corrupt file fails here
+    except (OSError, Image.DecompressionBombError) as exc:
+        raise CausticsError(f"{path} is not a whole PNG ({exc}): {REDO_POOL}") from None
+    if found != tuple(size):
+        raise CausticsError(f"{path} is {found[0]}x{found[1]} pixels, not the "
+                            f"{size[0]}x{size[1]} its pool's manifest says: {REDO_POOL}")
+    return data

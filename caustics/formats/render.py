@@ -12,29 +12,53 @@
                                   loop frames / loop seconds (see caustics.io.video)
     RENDERDIR/loop.gif            the same as a GIF that loops forever, box-downscaled
                                   to caustics.io.video.GIF_MAX_SIDE (512) px a side
+    RENDERDIR/frames.mp4, .gif    instead of loop.*, when --frames chose less than the
+                                  whole loop (the video jumps where it repeats)
     RENDERDIR/manifest.json       written last
 
-The last frame of a whole loop leads into the first, so the video repeats
-without a jump.  The renderers choose the manifest's body; the folder is built
-through :func:`caustics.formats.building` with :data:`caustics.formats.RENDER`.
+The last frame of a whole loop leads into the first, so its video repeats
+without a jump; a selection's video is named frames.* to say it does not.  The
+manifest is :class:`RenderManifest`; the folder is built through
+:func:`caustics.formats.building` with :data:`caustics.formats.RENDER`.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
-from caustics.formats import RENDER, read_manifest, write_manifest
+from caustics.formats import RENDER, read_typed, write_manifest
+from caustics.formats.bake import BakeSource
 from caustics.formats.pool import FRAME_ATTR
+from caustics.formats.schema import FileName, encode
 from caustics.io import exr, png, tone
 from caustics.io.video import LoopEncoder, check_video_size
 
-__all__ = ["MP4", "GIF", "frame_names", "write_frame", "check_video_size", "LoopVideo",
-           "write_render_manifest", "read_render_manifest"]
+__all__ = ["VIDEO_NAMES", "whole_loop", "frame_names", "write_frame", "check_video_size",
+           "LoopVideo", "write_render_manifest", "read_render_manifest", "RenderManifest",
+           "RenderFrame", "RenderCamera", "RenderVideo", "PoolView", "OceanView", "Sun",
+           "RADIANCE"]
 
-MP4 = "loop.mp4"
-GIF = "loop.gif"
+@dataclass(frozen=True)
+class RenderVideo:
+    """The loop's video files."""
+
+    mp4: FileName
+    gif: FileName
+
+
+# The video of a whole loop repeats without a jump; a selection's would jump back,
+# so its files say so in their names.
+VIDEO_NAMES = {True: RenderVideo("loop.mp4", "loop.gif"),
+               False: RenderVideo("frames.mp4", "frames.gif")}
+
+
+def whole_loop(frames: list[int], loop_frames: int) -> bool:
+    """Whether ``frames`` are every frame of the loop in order (their video loops)."""
+    return list(frames) == list(range(loop_frames))
 
 
 def frame_names(frame: int) -> dict[str, str]:
@@ -61,23 +85,129 @@ def write_frame(folder: Path, frame: int, linear: np.ndarray, exposure: float
 
 
 class LoopVideo(LoopEncoder):
-    """The folder's loop.mp4 and loop.gif (a :class:`caustics.io.video.LoopEncoder`):
-    ``fps`` frames a second, frames of ``size`` = (width, height) pixels."""
+    """The folder's videos (a :class:`caustics.io.video.LoopEncoder`): ``fps`` frames
+    a second, frames of ``size`` = (width, height) pixels, named loop.* when they
+    are the whole loop (``looping``), frames.* otherwise."""
 
-    def __init__(self, folder: Path, fps: float, size: tuple[int, int]) -> None:
-        super().__init__(folder / MP4, folder / GIF, fps, size)
+    def __init__(self, folder: Path, fps: float, size: tuple[int, int],
+                 looping: bool) -> None:
+        self.names = VIDEO_NAMES[looping]
+        super().__init__(folder / self.names.mp4, folder / self.names.gif, fps, size)
 
-    def close(self) -> dict[str, str]:
+    def close(self) -> RenderVideo:
         """Write both files; their names, for the manifest."""
         super().close()
-        return {"mp4": MP4, "gif": GIF}
+        return self.names
 
 
-def write_render_manifest(folder: Path, body: dict) -> Path:
-    """The render folder's manifest (kind and version, then ``body``)."""
-    return write_manifest(folder, RENDER, body)
+# --- The manifest -----------------------------------------------------------------
 
 
-def read_render_manifest(folder: Path) -> dict:
-    """The manifest of a finished render folder; CausticsError if it is not one."""
-    return read_manifest(folder, RENDER, f"re-run caustics render with --out {folder}")
+@dataclass(frozen=True)
+class RenderFrame:
+    """One rendered frame's files."""
+
+    frame: int
+    time_s: float
+    exr: FileName
+    png: FileName
+
+
+@dataclass(frozen=True)
+class RenderCamera:
+    """The camera (m, world, z up): where it is, what it looks at, its vertical field
+    of view (degrees) and the preset it came from (None: given)."""
+
+    eye: tuple[float, float, float]
+    target: tuple[float, float, float]
+    fov_deg: float
+    preset: str | None
+
+
+@dataclass(frozen=True)
+class PoolView:
+    """What a pool render was made from, and the water it saw through."""
+
+    pool: str                        # the pool folder
+    pool_bake_hash: str
+    albedo: str                      # the albedo image, or "pool tiles"
+    absorption: tuple[float, float, float]  # 1/m, R G B (BakeParams.viewing_absorption)
+    absorption_source: Literal["bake", "default"]
+
+
+@dataclass(frozen=True)
+class Sun:
+    """Where the sun is (degrees; azimuth clockwise from north)."""
+
+    elevation_deg: float
+    azimuth_deg: float
+
+
+@dataclass(frozen=True)
+class OceanView:
+    """What an ocean render was made from: the tiles laid, the light and the bake."""
+
+    tiles: tuple[int, int]           # cells (columns, rows)
+    seed: int
+    variants: tuple[tuple[int, ...], ...]  # tile variant of each cell, [row][col]
+    tile_size: float
+    world_size: tuple[float, float]
+    loop_seconds: float
+    instances: int
+    draw_calls: int
+    gpu_bytes: dict[str, int]
+    sun: Sun
+    haze_m: float
+    deep_water: tuple[float, float, float]  # linear RGB
+    horizon: str
+    bake: BakeSource
+
+
+@dataclass(frozen=True)
+class RenderManifest:
+    """``manifest.json`` of a render (besides kind and version): the scene, the camera,
+    the frames and the loop; exactly one of ``pool`` and ``ocean``, as ``scene`` says."""
+
+    scene: Literal["pool", "ocean"]
+    camera: RenderCamera
+    size: tuple[int, int]            # pixels (width, height)
+    frames: tuple[int, ...]
+    loop_frames: int
+    fps: float
+    exposure: float                  # the PNGs' linear multiplier (caustics.io.tone)
+    radiance: str
+    ior: float                       # the view ray's (BakeParams.viewing_ior)
+    video: RenderVideo | None        # None: --no-video
+    files: tuple[RenderFrame, ...]
+    pool: PoolView | None
+    ocean: OceanView | None
+
+    def check(self) -> None:
+        if (self.pool is None) == (self.ocean is None) or \
+                (self.pool is None) != (self.scene == "ocean"):
+            raise ValueError(f"a {self.scene} render must have {self.scene} and only that")
+        if [f.frame for f in self.files] != list(self.frames) or not all(
+                0 <= f < self.loop_frames for f in self.frames):
+            raise ValueError("frames and files do not list the same frames of the loop")
+        if min(self.size) < 1 or self.fps <= 0 or self.exposure <= 0:
+            raise ValueError("size, fps and exposure must be positive")
+
+    def names(self) -> tuple[FileName, ...]:
+        """Every file the manifest names."""
+        videos = () if self.video is None else (self.video.mp4, self.video.gif)
+        return (*(n for f in self.files for n in (f.exr, f.png)), *videos)
+
+
+RADIANCE = "relative to the sun's irradiance, per sr"
+
+
+def write_render_manifest(folder: Path, manifest: RenderManifest) -> Path:
+    """The render folder's manifest."""
+    return write_manifest(folder, RENDER, encode(manifest))
+
+
+def read_render_manifest(folder: Path) -> RenderManifest:
+    """The manifest of a finished render folder, every field and file checked;
+    CausticsError if it is not one."""
+    return read_typed(Path(folder), RENDER, RenderManifest,
+                      f"re-run caustics render with --out {folder}")

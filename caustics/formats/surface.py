@@ -12,11 +12,14 @@ Maps are vertex grids: sample (i, j) of a tile at x = j*L/N, y = L - i*L/N.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
-from caustics.formats import SURFACE, write_manifest
+from caustics.formats import SURFACE, read_typed, write_manifest
+from caustics.formats.schema import FileName, Json, encode
 from caustics.io import exr
 from caustics.light.optics import normals
 from caustics.tiling.variants import VariantSet
@@ -39,12 +42,60 @@ def write_frame(folder: Path, names: dict[str, str], water: dict[str, np.ndarray
     exr.write_exr(folder / names["normal"], {axis: normal[..., i] for i, axis in enumerate("XYZ")})
 
 
-def write_surface_manifest(folder: Path, params: dict, variants: VariantSet, frames: int,
-                           files: list[dict]) -> Path:
-    """The surface folder's manifest: parameters, the tile variants (each one's Ammann
-    tile and (nw, ne, se, sw) corner ids, and every corner id's key, as in a bake),
-    and one entry per file."""
-    return write_manifest(folder, SURFACE, {
-        "params": params, "tiles": len(variants.variants), "frames": frames,
-        "variants": [list(v) for v in variants.variants],
-        "corners": [list(c) for c in variants.corners], "samples": SAMPLES, "files": files})
+@dataclass(frozen=True)
+class SurfaceFile:
+    """One map of the surface folder."""
+
+    file: FileName
+    quantity: Literal["height", "normal"]
+    variant: int
+    tile: int                        # the variant's Ammann tile
+    frame: int
+    time_s: float
+    rect: tuple[float, float, float, float]  # m: the tile at (0, 0, L, L)
+    resolution: tuple[int, int]      # vertices (columns, rows)
+
+
+@dataclass(frozen=True)
+class SurfaceManifest:
+    """``manifest.json`` of a surface folder (besides kind and version)."""
+
+    params: Json                     # SurfaceParams.to_dict() (SurfaceParams.from_dict)
+    focus_gain: float                # the bake's whose water this is (1: none)
+    amplitude_m: float               # the RMS height "auto" became for that gain
+    tiles: int                       # variants
+    frames: int                      # per loop
+    variants: tuple[tuple[int, int, int, int, int], ...]  # id -> (tile, nw, ne, se, sw)
+    corners: tuple[tuple[int, ...], ...]                  # corner id -> its key
+    samples: str
+    files: tuple[SurfaceFile, ...]
+
+    def check(self) -> None:
+        if len(self.variants) != self.tiles or self.frames < 1:
+            raise ValueError("tiles is not the number of variants, or frames < 1")
+        if len(self.files) != 2 * self.tiles * self.frames or not all(
+                0 <= f.variant < self.tiles and 0 <= f.frame < self.frames for f in self.files):
+            raise ValueError("files do not list a height and a normal map of every variant "
+                             "and frame")
+
+    def names(self) -> tuple[FileName, ...]:
+        """Every file the manifest names."""
+        return tuple(f.file for f in self.files)
+
+
+def write_surface_manifest(folder: Path, params: dict, gain: tuple[float, float],
+                           variants: VariantSet, frames: int, files: list[SurfaceFile]) -> Path:
+    """The surface folder's manifest: parameters, the focus gain and the amplitude it
+    gave, the tile variants (each one's Ammann tile and (nw, ne, se, sw) corner ids,
+    and every corner id's key, as in a bake), and one entry per file."""
+    return write_manifest(folder, SURFACE, encode(SurfaceManifest(
+        params=params, focus_gain=gain[0], amplitude_m=gain[1],
+        tiles=len(variants.variants), frames=frames,
+        variants=tuple(map(tuple, variants.variants)),
+        corners=tuple(map(tuple, variants.corners)), samples=SAMPLES, files=tuple(files))))
+
+
+def read_surface_manifest(folder: Path) -> SurfaceManifest:
+    """The manifest of a finished surface folder, every field and file checked."""
+    return read_typed(Path(folder), SURFACE, SurfaceManifest,
+                      f"re-run caustics surface --out {folder}")

@@ -35,12 +35,27 @@ writes the folder.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from caustics.formats import TILES, read_manifest, surface, write_manifest
+from caustics.core.errors import CausticsError
+from caustics.core.shared import (
+    MAX_REACH,
+    STAR_BASE,
+    TABLE_ROW_CODES,
+    TABLE_ROW_HEADER,
+    TABLE_ROW_SIZES,
+    TABLE_ROW_SLOTS,
+    TABLE_ROWS,
+    TABLE_WIDTH,
+    VARIANT_BASE,
+)
+from caustics.formats import TILES, read_typed, surface, write_manifest
+from caustics.formats.bake import BakeSource
 from caustics.formats.pool import BAKE_ATTR, FRAME_ATTR
+from caustics.formats.schema import FileName, encode
 from caustics.io import exr, png, tone
 from caustics.io.atomic import write_bytes_atomic
 
@@ -101,21 +116,257 @@ LIBRARY_NAME = "caustics_mapping.glsl"  # the glsl/ library keeps its name in an
 EXAMPLE_NAMES = ("example_floor.py", "example_floor.frag", "index.html", "example.js")
 
 
-def mapping_entry(table_shape: tuple[int, ...]) -> dict:
+# --- The manifest ------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LookupVariant:
+    """Where one tile variant's map lies in an atlas (pixels, (x, y) = (column, row);
+    a variant without a map has map_px (0, 0))."""
+
+    id: int
+    tile: int                        # its Ammann tile
+    corners: tuple[int, int, int, int]  # corner ids at (nw, ne, se, sw)
+    slot_px: tuple[int, int]         # its slot's top-left in the atlas
+    map_px: tuple[int, int]          # its map's (width, height)
+    offset_px: tuple[int, int]       # its map's top-left minus its cell's
+
+
+@dataclass(frozen=True)
+class Lookup:
+    """What the render-time mapping's table is made from
+    (:func:`caustics.mapping.lookup.table`): a tiles.json's fields, or a pool's
+    own atlas."""
+
+    tile_pixels: int                 # a cell's side in map pixels
+    channels: tuple[str, ...]
+    reach_cells: int                 # cells beyond its own any map reaches
+    corner_scheme: str
+    corner_keys: tuple[tuple[int, ...], ...]  # corner id -> its key
+    variants: tuple[LookupVariant, ...]
+
+    def check(self) -> None:
+        if self.tile_pixels < 1 or self.reach_cells < 0:
+            raise ValueError("tile_pixels must be positive and reach_cells not negative")
+        if self.channels not in (("Y",), ("R", "G", "B")):
+            raise ValueError(f"channels {list(self.channels)} are not [Y] or [R, G, B]")
+        ids = [v.id for v in self.variants]
+        if not ids or sorted(ids) != list(range(len(ids))):
+            raise ValueError("variants' ids are not 0 to their count - 1")
+        if any(not 0 <= c < len(self.corner_keys) for v in self.variants for c in v.corners) \
+                or any(not 0 <= v.tile < VARIANT_BASE for v in self.variants):
+            raise ValueError("a variant names a tile or corner id that does not exist")
+        if any(min(v.slot_px) < 0 or min(v.map_px) < 0 for v in self.variants):
+            raise ValueError("a variant's slot or map size is negative")
+
+
+@dataclass(frozen=True)
+class TilesVariant(LookupVariant):
+    """A variant's entry in tiles.json: its place in the caustic atlas, and in the water
+    atlases, its map's margin (pixels) and the floor it covers (m, its cell at (0, 0, L, L))."""
+
+    water_slot_px: tuple[int, int] = (0, 0)
+    margin_px: int = 0
+    rect: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class PngScale:
+    """How the caustic PNGs' values map to irradiance."""
+
+    bits: int
+    scale: float                     # the largest irradiance of the loop
+    levels: int                      # the value that stands for ``scale``
+    decode: str
+
+    def check(self) -> None:
+        if self.bits not in (8, 16) or self.levels != png_levels(self.bits) or self.scale <= 0:
+            raise ValueError(f"png bits {self.bits}, levels {self.levels} and scale "
+                             f"{self.scale} do not make a PNG scale")
+
+
+@dataclass(frozen=True)
+class CausticAtlas:
+    """The caustic atlas's layout: square slots of ``slot_px``, columns x rows of them."""
+
+    slot_px: int
+    columns: int
+    rows: int
+    size_px: tuple[int, int]         # (width, height)
+    gutter_px: int
+    align_px: int
+    why: str
+    exr: str
+    png: PngScale
+
+    def check(self) -> None:
+        if min(self.slot_px, self.columns, self.rows) < 1 or self.size_px != (
+                self.columns * self.slot_px, self.rows * self.slot_px):
+            raise ValueError(f"atlas size_px {list(self.size_px)} is not its slots'")
+
+
+@dataclass(frozen=True)
+class WaterAtlas:
+    """The height and normal atlases' layout (vertex grids of tile_res + 1 a side)."""
+
+    slot_px: int
+    columns: int
+    rows: int
+    size_px: tuple[int, int]
+    height: str
+    normal: str
+
+
+@dataclass(frozen=True)
+class TilesFrame:
+    """One frame's files in tiles.json."""
+
+    frame: int
+    time_s: float
+    atlas_exr: FileName
+    atlas_png: FileName
+    atlas_f16: FileName
+    height: FileName
+    normal: FileName
+
+
+@dataclass(frozen=True)
+class MappingFiles:
+    """The render-time mapping's files (tiles.json's ``mapping``)."""
+
+    table_i32: FileName
+    table_shape: tuple[int, int, int]
+    library: FileName
+    examples: tuple[FileName, ...]
+
+    def check(self) -> None:
+        if self.table_shape != (TABLE_ROWS, TABLE_WIDTH, 4):
+            raise ValueError(f"mapping.table_shape {list(self.table_shape)} is not "
+                             f"{[TABLE_ROWS, TABLE_WIDTH, 4]}")
+
+
+@dataclass(frozen=True)
+class TilesManifest:
+    """``tiles.json`` (besides kind and version): lengths in m, times in s, pixels
+    (x, y) = (column, row) with row 0 north; :data:`CONVENTIONS` says the rest."""
+
+    conventions: dict[str, str]
+    tile_size: float
+    pixel_size: float
+    tile_res: int
+    atlas: CausticAtlas
+    water: WaterAtlas
+    tile_pixels: int
+    channels: tuple[str, ...]
+    reach_cells: int
+    corner_scheme: str
+    corner_keys: tuple[tuple[int, ...], ...]
+    variants: tuple[TilesVariant, ...]
+    loop_frames: int
+    loop_seconds: float
+    frames: tuple[TilesFrame, ...]
+    bake: BakeSource
+    mapping: MappingFiles | None
+
+    def check(self) -> None:
+        self.lookup().check()
+        if min(self.tile_size, self.pixel_size, self.loop_seconds) <= 0 or self.tile_res < 1:
+            raise ValueError("tile_size, pixel_size, loop_seconds and tile_res must be positive")
+        if len(self.variants) > self.atlas.columns * self.atlas.rows:
+            raise ValueError("the atlas has fewer slots than variants")
+        for k, v in enumerate(self.variants):  # slot k holds the k-th variant's map
+            if v.slot_px != _slot(k, self.atlas.columns, self.atlas.slot_px) \
+                    or v.water_slot_px != _slot(k, self.water.columns, self.water.slot_px) \
+                    or max(v.map_px) > self.atlas.slot_px:
+                raise ValueError(f"variant {v.id}'s map is not in slot {k} of the atlases")
+        frames = [f.frame for f in self.frames]
+        if (not frames or len(set(frames)) != len(frames) or self.loop_frames < 1
+                or not all(0 <= f < self.loop_frames for f in frames)):
+            raise ValueError("frames do not list distinct frames of the loop")
+
+    def lookup(self) -> Lookup:
+        """The fields the render-time mapping's table is made from."""
+        return Lookup(self.tile_pixels, self.channels, self.reach_cells, self.corner_scheme,
+                      self.corner_keys, self.variants)
+
+    def names(self) -> tuple[FileName, ...]:
+        """Every file tiles.json names."""
+        files = [n for f in self.frames for n in (f.atlas_exr, f.atlas_png, f.atlas_f16,
+                                                    f.height, f.normal)]
+        if self.mapping is not None:
+            files += [self.mapping.table_i32, self.mapping.library, *self.mapping.examples]
+        return tuple(files)
+
+
+def _slot(k: int, columns: int, side: int) -> tuple[int, int]:
+    """The top-left pixel (x, y) of slot ``k`` of an atlas of ``columns`` slots of
+    ``side`` pixels (caustics.mapping.atlas.Grid's packing: row by row)."""
+    return (k % columns) * side, (k // columns) * side
+
+
+def table(lookup: Lookup, corners: bool = True) -> np.ndarray:
+    """caustics_table, ``(TABLE_ROWS, TABLE_WIDTH, 4)`` int32, from a tiles.json's
+    fields (:meth:`caustics.formats.tiles.TilesManifest.lookup`) or a pool's atlas:
+    corner ids by star code, the sorted variant codes, each variant's slot, offset
+    and map size, the maps' reach beyond their cells (the layout is
+    :mod:`caustics.core.shared`'s).  Without ``corners`` the corner and code rows
+    stay 0: for a host that gives every cell's variant in the variant cache, so
+    any corner scheme (and a periodic tiling) is drawn."""
+    scheme, variants = lookup.corner_scheme, lookup.variants
+    if scheme not in ("star", "shared") and corners:
+        raise CausticsError(f"render-time mapping reads corner schemes star and shared, not "
+                            f"{scheme!r}: bake with --corners star")
+    if lookup.reach_cells > MAX_REACH:
+        raise CausticsError(f"this bake's maps reach {lookup.reach_cells} cells "
+                            f"(at most {MAX_REACH} are looked up): bake with a lower --depth")
+    if len(variants) > TABLE_WIDTH or max(v.id for v in variants) >= TABLE_WIDTH:
+        raise CausticsError(f"this bake has {len(variants)} tile variants, more than the "
+                            f"{TABLE_WIDTH} the lookup table holds: bake with --corners star")
+    out = np.zeros((TABLE_ROWS, TABLE_WIDTH, 4), dtype=np.int32)
+    if corners:
+        _corner_rows(out, lookup)
+    for v in variants:
+        out[TABLE_ROW_SLOTS, v.id] = [*v.slot_px, *v.offset_px]
+        out[TABLE_ROW_SIZES, v.id, :2] = v.map_px
+    px = lookup.tile_pixels
+    out[TABLE_ROW_HEADER, 0] = [len(variants), px, lookup.reach_cells, len(lookup.channels)]
+    out[TABLE_ROW_HEADER, 1] = np.max([(-ox, -oy, ox + w - px, oy + h - px) for v in variants
+                                       if v.map_px[0] > 0
+                                       for (ox, oy), (w, h) in [(v.offset_px, v.map_px)]]
+                                      + [(0, 0, 0, 0)], axis=0).clip(0)
+    return out
+
+
+def _code(digits: tuple[int, ...], base: int) -> int:
+    """``digits`` (most significant first) as a number in ``base``."""
+    code = 0
+    for digit in digits:
+        code = code * base + digit
+    return code
+
+
+def _corner_rows(out: np.ndarray, lookup: Lookup) -> None:
+    """The corner and code rows of caustics_table: corner ids by star code, sorted
+    variant codes."""
+    scheme, variants = lookup.corner_scheme, lookup.variants
+    corners = out[:TABLE_ROW_CODES].reshape(-1, 4)
+    corners[:, 0] = -1 if scheme == "star" else 0
+    for index, key in enumerate(lookup.corner_keys):
+        # the periodic tile's key is never looked up
+        if scheme == "star" and max(key) < STAR_BASE:
+            corners[_code(key, STAR_BASE), 0] = index
+    codes = sorted((_code((v.tile, *v.corners), VARIANT_BASE), v.id) for v in variants)
+    out[TABLE_ROW_CODES, :len(codes), :2] = codes
+
+
+def mapping_entry(table_shape: tuple[int, ...]) -> MappingFiles:
     """tiles.json's ``mapping``: the names of the render-time mapping's files and the
     table's shape."""
-    return {"table_i32": TABLE_NAME, "table_shape": list(table_shape),
-            "library": LIBRARY_NAME, "examples": list(EXAMPLE_NAMES)}
-
-
-def mapping_files(manifest: dict) -> list[str]:
-    """Every file of tiles.json's ``mapping`` (none if it is null)."""
-    entry = manifest.get("mapping")
-    return [] if entry is None else [entry["table_i32"], entry["library"], *entry["examples"]]
+    return MappingFiles(TABLE_NAME, tuple(table_shape), LIBRARY_NAME, EXAMPLE_NAMES)
 
 
 def write_mapping(folder: Path, table: np.ndarray, library: bytes,
-                  examples: dict[str, bytes]) -> dict:
+                  examples: dict[str, bytes]) -> MappingFiles:
     """``table.i32`` (``table``, int32), the library's bytes and the examples' (by
     name, :data:`EXAMPLE_NAMES`); returns tiles.json's ``mapping``."""
     if set(examples) != set(EXAMPLE_NAMES):
@@ -127,19 +378,32 @@ def write_mapping(folder: Path, table: np.ndarray, library: bytes,
     return mapping_entry(np.shape(table))
 
 
-def read_table(folder: Path, manifest: dict) -> np.ndarray:
-    """``table.i32`` of a tiles folder as int32 of tiles.json's ``table_shape``."""
-    entry = manifest["mapping"]
-    data = np.fromfile(Path(folder) / entry["table_i32"], dtype="<i4")
-    return data.reshape(entry["table_shape"]).astype(np.int32)
+def read_table(folder: Path, manifest: TilesManifest) -> np.ndarray:
+    """``table.i32`` of a tiles folder as int32 of tiles.json's ``table_shape``;
+    CausticsError if its size is not that shape's."""
+    if manifest.mapping is None:
+        raise CausticsError(f"{folder / TILES.manifest} has no mapping: this tile set is not "
+                            "read by the render-time mapping")
+    return _raw(folder / manifest.mapping.table_i32, "<i4", manifest.mapping.table_shape
+                ).astype(np.int32)
 
 
-def read_atlas_f16(folder: Path, manifest: dict, entry: dict) -> np.ndarray:
+def read_atlas_f16(folder: Path, manifest: TilesManifest, entry: TilesFrame) -> np.ndarray:
     """The half-float caustic atlas of one of tiles.json's ``frames`` entries:
-    (rows, cols, channels) float16."""
-    width, height = manifest["atlas"]["size_px"]
-    data = np.fromfile(Path(folder) / entry["atlas_f16"], dtype="<f2")
-    return data.reshape(height, width, len(manifest["channels"])).astype(np.float16)
+    (rows, cols, channels) float16; CausticsError if its size is not the atlas's."""
+    width, height = manifest.atlas.size_px
+    return _raw(folder / entry.atlas_f16, "<f2", (height, width, len(manifest.channels))
+                ).astype(np.float16)
+
+
+def _raw(path: Path, dtype: str, shape: tuple[int, ...]) -> np.ndarray:
+    expected = int(np.prod(shape)) * np.dtype(dtype).itemsize
+    size = path.stat().st_size
+    if size != expected:
+        raise CausticsError(f"{path} is {size} bytes, not the {expected} of its "
+                            f"{'x'.join(map(str, shape))} {np.dtype(dtype).name} values: "
+                            f"{REDO_TILES}")
+    return np.fromfile(path, dtype=dtype).reshape(shape)
 
 
 def png_levels(bits: int) -> int:
@@ -163,11 +427,20 @@ def write_atlas(folder: Path, frame: int, atlas: np.ndarray, channels: tuple[str
     return names
 
 
-def read_atlas(folder: Path, entry: dict, channels: tuple[str, ...]) -> np.ndarray:
+def read_atlas(folder: Path, manifest: TilesManifest, entry: TilesFrame) -> np.ndarray:
     """The float32 caustic atlas of one of tiles.json's ``frames`` entries:
-    (rows, cols, channels), whatever the channel count."""
-    planes = exr.read_exr(Path(folder) / entry["atlas_exr"], expect=tuple(channels))[0]
-    return np.stack([planes[c] for c in channels], -1).astype(np.float32)
+    (rows, cols, channels), whatever the channel count; CausticsError if it is not
+    the atlas's size or its header names another bake or frame."""
+    path = Path(folder) / entry.atlas_exr
+    planes, found = exr.read_exr(path, expect=manifest.channels)
+    atlas = np.stack([planes[c] for c in manifest.channels], -1).astype(np.float32)
+    width, height = manifest.atlas.size_px
+    if atlas.shape[:2] != (height, width) or found.get(BAKE_ATTR) != manifest.bake.params_hash \
+            or found.get(FRAME_ATTR) != entry.frame:
+        raise CausticsError(f"{path} is not the {width}x{height} atlas of frame {entry.frame} "
+                            f"of bake {manifest.bake.params_hash} its tiles.json says: "
+                            f"{REDO_TILES}")
+    return atlas
 
 
 def write_water(folder: Path, frame: int, water: dict[str, np.ndarray]) -> dict[str, str]:
@@ -178,11 +451,36 @@ def write_water(folder: Path, frame: int, water: dict[str, np.ndarray]) -> dict[
     return names
 
 
-def write_tiles_manifest(folder: Path, body: dict) -> Path:
-    """``tiles.json`` (see :func:`caustics.exports.tiles.export_tiles` for ``body``)."""
-    return write_manifest(folder, TILES, body)
+def write_tiles_manifest(folder: Path, manifest: TilesManifest) -> Path:
+    """``tiles.json`` (see :func:`caustics.exports.tiles.export_tiles`)."""
+    return write_manifest(folder, TILES, encode(manifest))
 
 
-def read_tiles_manifest(folder: Path) -> dict:
-    """``tiles.json`` of a tiles folder, checked for kind and version."""
-    return read_manifest(folder, TILES, f"re-run caustics export tiles --out {folder}")
+REDO_TILES = "re-run caustics export tiles --out DIR"
+
+
+def read_tiles_manifest(folder: Path) -> TilesManifest:
+    """``tiles.json`` of a tiles folder, every field and every file it names checked,
+    and its sizes against its bake's parameters."""
+    folder = Path(folder)
+    manifest = read_typed(folder, TILES, TilesManifest, REDO_TILES)
+    if manifest.mapping is not None and not np.array_equal(read_table(folder, manifest),
+                                                           table(manifest.lookup())):
+        raise CausticsError(f"{folder / manifest.mapping.table_i32} disagrees with "
+                            f"{folder / TILES.manifest} (one of them was edited): "
+                            f"{REDO_TILES}")
+    try:
+        params = manifest.bake.bake_params()
+        surface = params.surface
+        want = {"tile_size": surface.tile_size, "pixel_size": params.pixel_size,
+                "tile_res": surface.tile_res, "tile_pixels": params.map_res,
+                "channels": params.channel_names, "corner_scheme": surface.corners,
+                "loop_frames": surface.frames, "loop_seconds": surface.water.loop_seconds}
+        for name, value in want.items():
+            if getattr(manifest, name) != value:
+                raise ValueError(f"{name} {getattr(manifest, name)!r} is not the {value!r} "
+                                 "its bake's parameters give")
+    except ValueError as exc:
+        raise CausticsError(f"{folder / TILES.manifest} is corrupt ({exc}): {REDO_TILES}") \
+            from None
+    return manifest

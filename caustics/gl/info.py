@@ -86,3 +86,17 @@ def describe(gl: GL) -> dict[str, object]:
         "max_texture_size": int(info["GL_MAX_TEXTURE_SIZE"]),
         "float32_additive_blending": additive_float_works(gl),
     }
+
+
+# Mesa's CPU drivers name themselves in GL_RENDERER: "llvmpipe (LLVM 15.0.6, 256 bits)",
+# "softpipe", and "swrast" or "Software Rasterizer" for the classic one.
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software rasterizer")
+
+
+def software_rasteriser(renderer: str) -> bool:
+    """True when ``renderer`` (a context's GL_RENDERER string) names a software
+    rasteriser: the GPU is the CPU, so a bake gains from one process per core (each
+    process's Python, synthesis and EXR writes run beside another's rasterising),
+    where on hardware GL one process already keeps the GPU busy."""
+    name = renderer.lower()
+    return any(word in name for word in SOFTWARE_RENDERERS)

@@ -2,7 +2,9 @@
 
 A line ``#include "name.glsl"`` is replaced by that file's text, so passes that
 share a stage's code (the exact-coverage emission, the refraction of a ray) keep
-one copy of it.
+one copy of it, and a generated block (:mod:`caustics.gl.generated`: the numbers
+Python and GLSL share) by Python's text of it.  ``#line`` directives keep every
+line's file and number, so a driver's error names them (:func:`file_of`).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import moderngl
 
 from caustics.core.errors import CausticsError
 from caustics.core.interrupts import deferred
+from caustics.gl import generated
 
 _PACKAGE = Path(__file__).resolve().parents[1]
 
@@ -41,19 +44,29 @@ def _find(name: str, near: Path | None = None) -> Path:
     raise CausticsError(f"shader {name} missing from {glsl_dir()}: reinstall caustics")
 
 
-_NUMBERS: dict[Path, int] = {}  # each file's source-string number in #line directives
+# Each file's number, from 1.  Mesa reports every error at source string 0 whatever
+# a #line directive says, but keeps its line numbers: so file n's line k is given
+# the line number n * LINES + k, which names both in any driver's log.
+_NUMBERS: dict[Path, int] = {}
+LINES = 100_000  # more lines than any shader file has
 
 
 def _number(path: Path) -> int:
-    return _NUMBERS.setdefault(path, len(_NUMBERS))
+    return _NUMBERS.setdefault(path, len(_NUMBERS) + 1)
 
 
-def file_of(number: int) -> str:
-    """The shader file that ``#line`` directives call source string ``number``."""
+def _line(row: int, number: int) -> str:
+    """The directive that makes the next line ``row`` of file ``number``."""
+    return f"#line {number * LINES + row} {number}"
+
+
+def file_of(line: int) -> str:
+    """``file:line`` of a line number in a log of :func:`source`'s text."""
+    number, row = divmod(line, LINES)
     for path, n in _NUMBERS.items():
         if n == number:
-            return _shown(path)
-    return str(number)
+            return f"{_shown(path)}:{row}"
+    return str(line)
 
 
 def _shown(path: Path) -> str:
@@ -75,16 +88,36 @@ def source(name: str | Path) -> str:
 def _expanded(path: Path) -> str:
     number = _number(path)
     lines = path.read_text().split("\n")
-    out = []
+    try:
+        spans = {begin: (end, name) for begin, end, name in generated.blocks(lines)}
+    except ValueError as exc:
+        raise CausticsError(f"shader {_shown(path)}: {exc}") from None
+    out, skip = [], 0
     for row, line in enumerate(lines, 1):
+        if row <= skip:
+            continue
         included = _INCLUDE.match(line)
-        if included is None:
+        if row - 1 in spans:  # the block's text as Python has it now, then the file's rows
+            end, name = spans[row - 1]
+            out += [line, generated.BLOCKS[name](), _line(end + 1, number), lines[end]]
+            skip = end + 1
+        elif included is None:
             out.append(line)
         else:  # the included file's lines, then this file's line numbers again
-            out += [_expanded(_find(included.group(1), path.parent)), f"#line {row + 1} {number}"]
+            out += [_expanded(_find(included.group(1), path.parent)), _line(row + 1, number)]
     if out and out[0].startswith("#version"):
-        return "\n".join([out[0], f"#line 2 {number}", *out[1:]])
-    return "\n".join([f"#line 1 {number}", *out])
+        return "\n".join([out[0], _line(2, number), *out[1:]])
+    return "\n".join([_line(1, number), *out])
+
+
+def standalone(name: str) -> str:
+    """The text of one shader file under ``glsl/`` as a host takes it (the exported
+    mapping library): its generated blocks current, no ``#line`` directives."""
+    path = _find(name)
+    try:
+        return generated.filled(path.read_text())
+    except ValueError as exc:
+        raise CausticsError(f"shader {_shown(path)}: {exc}") from None
 
 
 _INCLUDE = re.compile(r'^#include "([\w./]+)"$')
@@ -124,7 +157,7 @@ def _defined(text: str, defines: Mapping[str, object]) -> str:
     return "\n".join([version, *(f"#define {k} {v}" for k, v in defines.items()), rest])
 
 
-_LOCATION = re.compile(r"\b(\d+):(\d+)\((\d+)\)")  # Mesa's "string:line(column)"
+_LOCATION = re.compile(r"\b\d+:(\d+)\((\d+)\)")  # Mesa's "string:line(column)"
 
 
 def _one_line(log: str, files: dict[str, str | Path]) -> str:
@@ -132,7 +165,7 @@ def _one_line(log: str, files: dict[str, str | Path]) -> str:
     and its source-string numbers by the files they stand for."""
     for stage, name in files.items():
         log = log.replace(stage, str(name))
-    log = _LOCATION.sub(lambda m: f"{file_of(int(m.group(1)))}:{m.group(2)}({m.group(3)})", log)
+    log = _LOCATION.sub(lambda m: f"{file_of(int(m.group(1)))}({m.group(2)})", log)
     return "; ".join(line.strip() for line in log.splitlines() if line.strip(" ="))
 
 

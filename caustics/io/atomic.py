@@ -170,7 +170,10 @@ def ensure_dir(path: str | os.PathLike[str]) -> Path:
     except OSError as exc:
         raise os_error(exc, out) from exc
     if not os.access(out, os.W_OK | os.X_OK):
-        raise RunFailure(f"cannot write to {out}: permission denied; choose a writable --out")
+        # access() says no for a read-only mount too: name the cause the user can fix.
+        read_only = bool(os.statvfs(out).f_flag & os.ST_RDONLY)
+        reason = "read-only file system" if read_only else "permission denied"
+        raise RunFailure(f"cannot write to {out}: {reason}; choose a writable --out")
     return out
 
 # --- folders -----------------------------------------------------------------------
@@ -190,21 +193,53 @@ def _old_path(folder: Path) -> Path:
 
 
 @contextmanager
-def folder_lock(folder: Path) -> Iterator[None]:
-    """Hold the lock of ``folder`` (beside it, so it outlives the switch); a second
-    run into the same folder gets a :class:`RunFailure` instead of waiting."""
+def folder_lock(folder: Path, shared: bool = False) -> Iterator[None]:
+    """Hold the lock of ``folder``, in a file beside it (so it outlives the switch):
+    exclusive for a run that writes the folder, ``shared`` for runs that read it.
+    Nobody waits: a writer meeting any other holder, or a reader meeting a writer,
+    gets a :class:`RunFailure` at once.  The last holder removes the lock file."""
     lock = _lock_path(folder)
-    try:
-        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
-    except OSError as exc:
-        raise os_error(exc, lock) from exc
-    try:
+    while True:
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise os_error(exc, lock) from exc
+        try:
+            fcntl.flock(fd, (fcntl.LOCK_SH if shared else fcntl.LOCK_EX) | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise RunFailure(f"another caustics run is writing {folder} now: wait for it "
-                             "to finish, or choose another --out") from None
+            os.close(fd)
+            raise RunFailure(
+                f"another caustics run is writing {folder} now: wait for it to finish, "
+                "then run this again" if shared else
+                f"another caustics run is writing or reading {folder} now: wait for it "
+                "to finish, or choose another --out") from None
+        if _still_named(fd, lock):
+            break
+        os.close(fd)  # the last holder removed this file as we opened it: lock anew
+    try:
         yield
+    finally:
+        _release(fd, lock)
+
+
+def _still_named(fd: int, path: Path) -> bool:
+    """Whether ``path`` still names the open file ``fd``."""
+    try:
+        here, there = os.fstat(fd), os.stat(path)
+    except FileNotFoundError:
+        return False
+    return (here.st_dev, here.st_ino) == (there.st_dev, there.st_ino)
+
+
+def _release(fd: int, lock: Path) -> None:
+    """Drop the lock, removing its file when no one else holds it (a reader asks for
+    the exclusive lock first: granted, it is the last)."""
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with suppress(OSError):
+            lock.unlink()
+    except BlockingIOError:
+        pass  # another reader still holds it; the last one removes the file
     finally:
         os.close(fd)  # the kernel drops the lock with the descriptor, or with the process
 

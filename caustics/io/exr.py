@@ -147,6 +147,9 @@ def read_header(path: str | os.PathLike[str]) -> tuple[tuple[int, int], dict[str
 
 
 def _read_bytes(path: Path) -> bytes:
+    if path.exists() and not path.is_file() and not path.is_dir():
+        raise CausticsError(f"{path} is not a regular file (a named pipe or a device, whose "
+                            "reading never ends): name an EXR file")
     try:
         data = path.read_bytes()
     except FileNotFoundError as exc:

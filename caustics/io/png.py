@@ -2,8 +2,10 @@
 
 The encoder is written with zlib and struct (rather than Pillow) so that 16-bit
 RGB works and the bytes are deterministic: no time or text chunks, one fixed
-row filter, one fixed zlib level.  Images are ``[row, col]`` with row 0 at the
-top (north), which is also PNG's first scanline.
+row filter, and a zlib level that each output states (:data:`ZLIB_LEVEL` unless
+its writer chooses another, as the pool does); the same pixels at the same level
+give the same bytes, and any level gives the same pixels.  Images are
+``[row, col]`` with row 0 at the top (north), which is also PNG's first scanline.
 """
 
 from __future__ import annotations
@@ -22,31 +24,35 @@ from caustics.io.atomic import atomic_path, write_bytes_atomic
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _COLOUR_TYPE = {2: 0, 3: 2}  # image ndim -> PNG colour type (0 grey, 2 RGB)
 _FILTER_UP = 2  # each row minus the row above: good for smooth caustic images
-_ZLIB_LEVEL = 9
+ZLIB_LEVEL = 9  # the default: the smallest files, and the slowest (see BENCHMARKS.md)
 IDAT_BYTES = 1 << 20  # compressed bytes per IDAT chunk: streamed images need not fit one
 
 
-def write_png(path: str | os.PathLike[str], image: np.ndarray, bits: int = 8) -> Path:
+def write_png(path: str | os.PathLike[str], image: np.ndarray, bits: int = 8,
+              level: int = ZLIB_LEVEL) -> Path:
     """Write an already quantised grey (H, W) or RGB (H, W, 3) image as PNG, atomically.
 
-    ``bits`` is 8 (``image`` must be uint8) or 16 (uint16).  Returns the path.
+    ``bits`` is 8 (``image`` must be uint8) or 16 (uint16); ``level`` is zlib's
+    compression level, 1 (fastest) to 9 (smallest).  Returns the path.
     """
-    return write_bytes_atomic(path, encode_png(image, bits))
+    return write_bytes_atomic(path, encode_png(image, bits, level))
 
 
-def encode_png(image: np.ndarray, bits: int = 8) -> bytes:
+def encode_png(image: np.ndarray, bits: int = 8, level: int = ZLIB_LEVEL) -> bytes:
     """The PNG file bytes for ``image`` (see :func:`write_png`)."""
     pixels = _check_image(image, bits)
-    return b"".join(_stream(pixels.shape[1], pixels.shape[0], pixels.ndim, bits, [pixels]))
+    return b"".join(_stream(pixels.shape[1], pixels.shape[0], pixels.ndim, bits, [pixels],
+                            level))
 
 
 def write_png_bands(path: str | os.PathLike[str], width: int, height: int,
-                    bands: Iterable[np.ndarray], bits: int = 8) -> Path:
+                    bands: Iterable[np.ndarray], bits: int = 8,
+                    level: int = ZLIB_LEVEL) -> Path:
     """Write a PNG from bands of rows (top first, quantised as for :func:`write_png`),
     holding one band at a time; the same bytes as :func:`write_png` of the whole."""
     first = iter(bands)
     head = next(first)
-    parts = _stream(width, height, head.ndim, bits, itertools.chain([head], first))
+    parts = _stream(width, height, head.ndim, bits, itertools.chain([head], first), level)
     with atomic_path(path) as tmp, open(tmp, "wb") as out:
         for part in parts:
             out.write(part)
@@ -54,11 +60,13 @@ def write_png_bands(path: str | os.PathLike[str], width: int, height: int,
 
 
 def _stream(width: int, height: int, ndim: int, bits: int,
-            bands: Iterable[np.ndarray]) -> Iterator[bytes]:
+            bands: Iterable[np.ndarray], level: int) -> Iterator[bytes]:
     """PNG signature, header, IDAT chunks of at most IDAT_BYTES, end."""
+    if isinstance(level, bool) or level not in range(1, 10):
+        raise ValueError(f"PNG zlib level must be 1 to 9, got {level!r}")
     header = struct.pack(">IIBBBBB", width, height, bits, _COLOUR_TYPE[ndim], 0, 0, 0)
     yield PNG_SIGNATURE + _chunk(b"IHDR", header)
-    deflate, pending, above, rows = zlib.compressobj(_ZLIB_LEVEL), b"", None, 0
+    deflate, pending, above, rows = zlib.compressobj(level), b"", None, 0
     for band in bands:
         pixels = _check_image(band, bits)
         if pixels.shape[1] != width or pixels.ndim != ndim:

@@ -13,9 +13,14 @@ output (raw float32, a quarter of the image).  When level 0 is complete, each
 coarser level is read back from its scratch file in square blocks, written, and
 filtered into the next scratch file.  Pixels are float32 ("FLOAT"), so a floor
 reads back bit for bit; images are ``[row, col]``, row 0 the top (EXR y = 0).
+A scratch file that cannot be written (a full disk) is a one-line error through
+:func:`caustics.io.atomic.os_error`, and the writer drops its scratch files at once.
 
 Output is deterministic (no time stamp) and atomic: written to a temporary
 sibling, renamed by the caller's :func:`caustics.io.atomic.atomic_path`.
+
+:func:`read_spec` reads any OpenEXR's size and channels from its header alone, so
+that a reader can refuse an input before decoding it.
 """
 
 from __future__ import annotations
@@ -23,13 +28,15 @@ from __future__ import annotations
 import os
 import tempfile
 from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from types import ModuleType
 
 import numpy as np
 
-from caustics.core.errors import RunFailure
+from caustics.core.errors import CausticsError, RunFailure
 from caustics.core.interrupts import deferred
+from caustics.io.atomic import os_error
 
 TILE = 64     # pixels: the EXR tiles' side (OpenEXR's and maketx's default)
 BLOCK = 1024  # pixels: the side of the square blocks coarser levels are made in
@@ -99,20 +106,24 @@ class TiledExrWriter:
 
     Give level 0 in blocks with :meth:`add`: any order, each block's corner at
     even coordinates, together covering the image once.  ``attributes`` are
-    header entries (str, int or float).
+    header entries (str, int or float).  A write that fails raises a one-line
+    :class:`~caustics.core.errors.CausticsError` (a full disk: RunFailure, exit 1);
+    after one, call only :meth:`abort`.
     """
 
     def __init__(self, path: Path, width: int, height: int, channels: tuple[str, ...],
                  attributes: Mapping[str, object]) -> None:
         self.path, self.names = Path(path), tuple(channels)
         self.sizes = level_sizes(width, height)
-        self.attributes, self.next = dict(attributes), None
+        self.attributes = dict(attributes)
+        self.next: _Scratch | None = None  # the scratch file of the next level down
         self.oiio = _oiio()
         self.out = self.oiio.ImageOutput.create("openexr")  # the temporary name has no .exr
         if self.out is None:
             raise RunFailure(f"OpenImageIO cannot write {self.path}: {self.oiio.geterror()}")
         self._open(0, "Create")
-        self.next: _Scratch | None = self._scratch(1)
+        with self._scratch_errors():
+            self.next = self._scratch(1)
 
     def _spec(self, level: int) -> object:
         width, height = self.sizes[level]
@@ -135,6 +146,17 @@ class TiledExrWriter:
     def _failure(self, what: str) -> RunFailure:
         return RunFailure(f"writing {self.path} failed ({what}): {self.out.geterror()}: "
                           "check the free disk space")
+
+    @contextmanager
+    def _scratch_errors(self) -> Iterator[None]:
+        """An OSError of a scratch file (ENOSPC: the disk is full) as the one-line error
+        of :func:`caustics.io.atomic.os_error`, the writer aborted: its scratch files
+        closed, so their space is freed at once (they have no name to remove)."""
+        try:
+            yield
+        except OSError as exc:
+            self.abort()
+            raise os_error(exc, self.path) from exc
 
     def _scratch(self, level: int) -> _Scratch | None:
         if level >= len(self.sizes):
@@ -159,17 +181,24 @@ class TiledExrWriter:
             below = below[: max(0, min(below.shape[0], nh - y // 2)),
                           : max(0, min(below.shape[1], nw - x // 2))]
             if below.size:
-                self.next.write(x // 2, y // 2, below)
+                with self._scratch_errors():
+                    self.next.write(x // 2, y // 2, below)
 
     def close(self) -> None:
         """Write every coarser level from the one before, then close the file."""
         try:
             for level in range(1, len(self.sizes)):
-                source, self.next = self.next, self._scratch(level + 1)
-                self._open(level, "AppendMIPLevel")
-                for x, y, w, h in blocks(*self.sizes[level]):
-                    self._write(level, x, y, source.read(x, y, w, h))
-                source.close()
+                source = self.next
+                try:  # source is closed however this level ends (abort() has self.next)
+                    with self._scratch_errors():
+                        self.next = self._scratch(level + 1)
+                    self._open(level, "AppendMIPLevel")
+                    for x, y, w, h in blocks(*self.sizes[level]):
+                        with self._scratch_errors():
+                            pixels = source.read(x, y, w, h)
+                        self._write(level, x, y, pixels)
+                finally:
+                    source.close()
             if not self.out.close():
                 raise self._failure("close")
         finally:
@@ -177,7 +206,7 @@ class TiledExrWriter:
 
     def abort(self) -> None:
         """Drop the scratch files and the writer (the caller removes the temporary
-        output)."""
+        output); again is harmless."""
         if self.next is not None:
             self.next.close()
             self.next = None
@@ -191,6 +220,29 @@ def blocks(width: int, height: int, side: int = BLOCK) -> Iterator[tuple[int, in
     for y in range(0, height, side):
         for x in range(0, width, side):
             yield x, y, min(side, width - x), min(side, height - y)
+
+
+def read_spec(path: Path, what: str = "image") -> tuple[int, int, tuple[str, ...]]:
+    """(width, height, channel names) of an OpenEXR file's first image, from its
+    header alone: no pixel is decoded, so a reader can refuse a huge image or the
+    wrong channels before it allocates.  A file OpenImageIO cannot open, or one that
+    is no OpenEXR, is a one-line :class:`CausticsError` naming ``what`` and ``path``."""
+    oiio = _oiio()
+    image = oiio.ImageInput.open(str(path))
+    if image is None:
+        # Its message can run over lines; the first names the problem.
+        reason = (oiio.geterror().strip().splitlines() or ["unreadable header"])[0]
+        raise CausticsError(f"{what} {path} cannot be read as OpenEXR ({reason}): give a "
+                            "whole, uncorrupted .exr file")
+    try:
+        if image.format_name() != "openexr":  # OpenImageIO opens a PNG named .exr too
+            raise CausticsError(f"{what} {path} is not an OpenEXR file (it holds "
+                                f"{image.format_name()}): give an .exr file, or name it "
+                                "for what it is")
+        spec = image.spec()
+        return spec.width, spec.height, tuple(spec.channelnames)
+    finally:
+        image.close()
 
 
 def read_level(path: Path, level: int, rows: tuple[int, int] | None = None) -> np.ndarray:

@@ -2,7 +2,9 @@
 
 The MP4 is encoded by the ffmpeg that imageio-ffmpeg bundles (no system ffmpeg):
 8-bit sRGB frames go to its stdin as raw RGB and come out H.264 (libx264), yuv420p,
-BT.709 limited range, tagged with the sRGB transfer, fast-start MP4.  The process
+converted with the BT.709 matrix to limited range and tagged as such, with BT.709
+primaries and the sRGB transfer (:data:`PRIMARIES`, :data:`TRANSFER`, :data:`MATRIX`,
+:data:`RANGE`), in the H.264 stream and the MP4's ``colr`` box, fast-start MP4.  The process
 is driven here rather than through ``imageio_ffmpeg.write_frames`` because that
 neither checks ffmpeg's exit status nor keeps its error output, and a failed or
 out-of-space encode must be one clear line, not a silently truncated file.
@@ -12,6 +14,9 @@ ffmpeg: x264 writes its version and settings into the stream).  x264 is
 repeatable for a given thread count, and the count is one of those settings, so
 it is fixed (:data:`THREADS`) rather than taken from the machine; ``bitexact``
 keeps ffmpeg's own version out of the container, and no time stamp is written.
+
+The GIF's delays are whole centiseconds, so each frame's is 1/fps rounded up or
+down such that the loop's length comes out exact (:func:`gif_delays`).
 
 Memory: MP4 frames are streamed to ffmpeg, never held.  The GIF needs all its
 frames at the end, so each is kept as a palette image (one byte a pixel)
@@ -30,6 +35,7 @@ import subprocess
 import tempfile
 from contextlib import ExitStack, suppress
 from fractions import Fraction
+from itertools import pairwise
 from pathlib import Path
 from types import TracebackType
 
@@ -45,6 +51,20 @@ CRF = 18             # x264 constant quality (0 lossless, 23 its default): near 
 PRESET = "medium"    # x264 speed/size trade-off
 THREADS = 2          # fixed, so the bytes do not depend on the machine's core count
 _DISK_FULL_TEXT = "No space left on device"
+
+# The MP4's colour tags: what its pixels are, so that players need not guess.
+# The frames are the very sRGB bytes of the render's PNGs (caustics.io.tone), so
+# the primaries are sRGB's, which are BT.709's, and the transfer is sRGB's own
+# curve (IEC 61966-2-1, H.264 transfer 13), not BT.709's (1): a player that
+# manages colour then decodes the MP4 as it shows the PNGs, where "bt709" would
+# have it apply BT.1886's gamma 2.4 and darken the shadows against them.  A
+# player that does not know transfer 13 falls back to its default for untagged
+# video, as before.  The matrix and range are those of the RGB -> YCbCr
+# conversion itself (see _ffmpeg_command): BT.709, limited ("tv", 16-235).
+PRIMARIES = "bt709"
+TRANSFER = "iec61966-2-1"
+MATRIX = "bt709"
+RANGE = "tv"
 
 
 def check_video_size(width: int, height: int) -> None:
@@ -71,13 +91,30 @@ def gif_frame(pixels: np.ndarray) -> Image.Image:
     return frame.quantize(method=Image.Quantize.FASTOCTREE) if frame.mode == "RGB" else frame
 
 
+def gif_delays(count: int, fps: float) -> list[int]:
+    """The delays of ``count`` GIF frames at ``fps`` frames a second, in centiseconds.
+
+    GIF delays are whole centiseconds, and one delay rounded for every frame drifts
+    (16 fps: 6.25 cs written as 6, a loop 4 % short).  Frame k instead ends at
+    round(k * 100 / fps) cs, so the delays mix the two neighbours of 100 / fps (6
+    and 7) and every partial sum, the loop's length included, is the exact time
+    rounded to the centisecond.  Each delay is at least 1 cs: a zero would be shown
+    as a viewer's default, and above 100 fps the loop is then longer than exact.
+    (Browsers also show delays under 2 cs as 10 cs, so above 50 fps a GIF plays slow.)
+    """
+    ends = [round(k * 100 / fps) for k in range(count + 1)]  # frame k's end, cs
+    return [max(end - start, 1) for start, end in pairwise(ends)]
+
+
 def write_gif(path: Path, frames: list[Image.Image], fps: float) -> Path:
-    """A GIF that loops forever at ``fps`` frames a second, written atomically.
-    GIF delays are whole centiseconds, so each frame's is 1/fps rounded to one."""
-    delay_ms = 10 * max(round(100 / fps), 1)
+    """A GIF that loops forever at ``fps`` frames a second, written atomically, with
+    the frame delays of :func:`gif_delays` (whole centiseconds, adding up to the loop)."""
+    # Pillow takes milliseconds and stores int(ms / 10) centiseconds, truncating:
+    # whole multiples of 10 ms pass through exactly.
+    durations_ms = [10 * delay for delay in gif_delays(len(frames), fps)]
     with atomic_path(path) as tmp:
         frames[0].save(tmp, format="GIF", save_all=True, append_images=frames[1:], loop=0,
-                       duration=delay_ms)
+                       duration=durations_ms)
     return path
 
 
@@ -90,15 +127,25 @@ def _ffmpeg() -> str:
 
 
 def _ffmpeg_command(path: Path, fps: Fraction, size: tuple[int, int]) -> list[str]:
+    """ffmpeg's arguments: raw ``size`` = (width, height) px RGB frames at ``fps``
+    frames a second from stdin to the tagged H.264 MP4 at ``path``."""
     width, height = size
+    # scale converts RGB to YCbCr with the matrix and range that are tagged (its
+    # default would be BT.601), and setparams labels the frames with all four
+    # tags: the bundled ffmpeg (9.0) hands the encoder the frames' own colour
+    # properties over -color_primaries and -color_trc, which alone left the
+    # stream's primaries and transfer "unknown".  The output options stay for
+    # ffmpegs that read them instead.
+    convert = (f"scale=out_color_matrix={MATRIX}:out_range={RANGE},format=yuv420p,"
+               f"setparams=color_primaries={PRIMARIES}:color_trc={TRANSFER}:"
+               f"colorspace={MATRIX}:range={RANGE}")
     return [
         _ffmpeg(), "-hide_banner", "-loglevel", "error", "-y",
         "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{width}x{height}", "-r", str(fps),
-        "-i", "pipe:0", "-an",
-        "-vf", "scale=out_color_matrix=bt709:out_range=tv,format=yuv420p",
+        "-i", "pipe:0", "-an", "-vf", convert,
         "-c:v", "libx264", "-preset", PRESET, "-crf", str(CRF), "-threads", str(THREADS),
-        "-colorspace", "bt709", "-color_primaries", "bt709", "-color_trc", "iec61966-2-1",
-        "-color_range", "tv", "-map_metadata", "-1", "-flags", "+bitexact",
+        "-colorspace", MATRIX, "-color_primaries", PRIMARIES, "-color_trc", TRANSFER,
+        "-color_range", RANGE, "-map_metadata", "-1", "-flags", "+bitexact",
         "-fflags", "+bitexact", "-movflags", "+faststart", "-f", "mp4", str(path),
     ]  # fmt: skip
 

@@ -16,6 +16,7 @@ import numpy as np
 from caustics.core import limits
 from caustics.core.errors import CausticsError
 from caustics.formats.bake import Bake, MapRecord
+from caustics.formats.tiles import Lookup, LookupVariant
 
 SLOT_ALIGN = 8               # pixels: slot sides are multiples of this (see SLOT_WHY)
 GUTTER_PX = 8                # zero pixels at least right of and below every map
@@ -109,25 +110,28 @@ def reach_cells(records: Sequence[MapRecord], tile_px: int) -> int:
 
 
 def lookup_body(bake: Bake, records: Sequence[MapRecord], caustic: Grid,
-                packed: Sequence[int]) -> dict:
-    """The part of tiles.json that :func:`caustics.mapping.lookup.table` reads, for an atlas
-    of the ``packed`` variants (slot k holds ``packed[k]``'s map; every other
-    variant of ``records`` has no map, size 0)."""
-    table, slot = bake.variants.variants, {v: k for k, v in enumerate(packed)}
-    return {
-        "tile_pixels": bake.params.map_res, "channels": list(bake.channels),
-        "reach_cells": reach_cells(records, bake.params.map_res),
-        "corner_scheme": bake.params.surface.corners,
-        "corner_keys": [list(c) for c in bake.manifest.corners],
-        "variants": [{"id": r.variant, "tile": table[r.variant][0],
-                      "corners": list(table[r.variant][1:]),
-                      "slot_px": list(caustic.origin(slot[r.variant]))
-                      if r.variant in slot else [0, 0],
-                      "map_px": list(r.pixels) if r.variant in slot else [0, 0],
-                      "offset_px": list(r.offset_px)} for r in records]}
+                packed: Sequence[int]) -> Lookup:
+    """What :func:`caustics.mapping.lookup.table` reads, for an atlas of the
+    ``packed`` variants (slot k holds ``packed[k]``'s map; every other variant of
+    ``records`` has no map, size 0)."""
+    return Lookup(bake.params.map_res, tuple(bake.channels),
+                  reach_cells(records, bake.params.map_res), bake.params.surface.corners,
+                  bake.manifest.corners, tuple(lookup_variant(bake, r, caustic, packed)
+                                               for r in records))
 
 
-def packed_tiles(bake: Bake, used: Sequence[int]) -> tuple[Grid, list[int], dict]:
+def lookup_variant(bake: Bake, record: MapRecord, caustic: Grid, packed: Sequence[int],
+                   cls: type[LookupVariant] = LookupVariant, **more: object) -> LookupVariant:
+    """The ``cls`` entry of ``record``'s variant in an atlas of the ``packed`` ones
+    (``more``: the fields ``cls`` adds)."""
+    v = record.variant
+    tile, *corners = bake.variants.variants[v]
+    placed = v in packed
+    return cls(v, tile, tuple(corners), caustic.origin(packed.index(v)) if placed else (0, 0),
+               record.pixels if placed else (0, 0), record.offset_px, **more)
+
+
+def packed_tiles(bake: Bake, used: Sequence[int]) -> tuple[Grid, list[int], Lookup]:
     """The atlas layout of the ``used`` variants' maps alone, the variant of each
     slot, and the atlas's :func:`lookup_body` (the pool's per-frame atlas)."""
     records = placements(bake)

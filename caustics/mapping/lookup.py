@@ -6,8 +6,10 @@ included by GLSL 3.30 core and GLSL ES 3.00 shaders alike) whose
 seed's tiling by the same descent as :func:`caustics.tiling.ammann.window`, in 32-bit
 integers: cells within +-2^24 of the origin, cell.x the column (east) and cell.y
 the row (south, row 0 north).  Its tables (the substitution, block shapes, and
-each tile's expansion per level) are :func:`glsl_tables`, which a test keeps
-equal to the file.  :class:`TileLookup` runs it into an integer texture.
+each tile's expansion per level) and the numbers it shares with this module
+(the table's layout, the reach) are generated from Python when it is loaded or
+exported (:mod:`caustics.gl.generated`).  :class:`TileLookup` runs it into an
+integer texture, :class:`FloorMapper` draws a floor from a tiles export.
 """
 
 from __future__ import annotations
@@ -18,70 +20,20 @@ import moderngl
 import numpy as np
 
 from caustics.core.errors import CausticsError
+from caustics.core.shared import (
+    MAX_REACH,
+    TABLE_ROW_HEADER,
+    TABLE_ROWS,
+    TABLE_WIDTH,
+)
 from caustics.formats import tiles as tiles_format
+from caustics.formats.tiles import Lookup, table
 from caustics.gl import shaders
 from caustics.gl.accumulate import Accumulator
 from caustics.gl.context import GL, GLObjects
 from caustics.tiling import ammann as tiling
 
 LIBRARY = f"library/{tiles_format.LIBRARY_NAME}"  # under glsl/; an export keeps its name
-BEGIN, END = "// BEGIN TABLES", "// END TABLES"
-
-
-def _array(name: str, values: np.ndarray) -> str:
-    flat = [str(int(v)) for v in np.asarray(values).ravel()]
-    lines = [", ".join(flat[i:i + 16]) for i in range(0, len(flat), 16)]
-    return (f"const int {name}[{len(flat)}] = int[{len(flat)}](\n    "
-            + ",\n    ".join(lines) + ");")
-
-
-def fibonacci(count: int) -> np.ndarray:
-    """1, 1, 2, 3, 5, ...: ``count`` Fibonacci numbers (int64)."""
-    out = [1, 1]
-    while len(out) < count:
-        out.append(out[-1] + out[-2])
-    return np.array(out[:count], dtype=np.int64)
-
-
-def glsl_tables() -> str:
-    """The library's table block: constants and arrays derived from ammann16.json.
-
-    A row whose first tile t has a block b rows tall spans Fibonacci(k + b)
-    finest rows after k levels (columns likewise), so one Fibonacci table and the
-    block shapes stand for :func:`caustics.tiling.ammann.expansion`; checked here.
-    """
-    ts = tiling.ammann()
-    rows, cols = tiling.expansion()
-    levels = rows.shape[1] - 1
-    fib = fibonacci(levels + 2)
-    for axis, table in enumerate((rows, cols)):
-        shift = ts.shape[:, axis, None] - 1 + np.arange(levels + 1)[None, :]
-        if not np.array_equal(table, fib[shift]):
-            raise RuntimeError("the tile set's expansions are not Fibonacci numbers")
-    return "\n".join([
-        BEGIN + " (caustics.mapping.lookup.glsl_tables(); tests/test_mapping.py checks them)",
-        f"const int CAUSTICS_DOMAIN = {tiling.DOMAIN};",
-        f"const int CAUSTICS_LEVELS = {levels};",
-        f"const int CAUSTICS_ROOT = {tiling._ROOT};",
-        f"const uint CAUSTICS_OFFSET_MASK = {(1 << tiling._OFFSET_BITS) - 1}u;",
-        "// children[t][i][j] at 4 t + 2 i + j (-1: none); block rows, columns of tile t",
-        _array("CAUSTICS_CHILDREN", ts.children),
-        "// edge colours [west, north, east, south] of tile t at 4 t + side",
-        _array("CAUSTICS_EDGES", ts.edges[:ts.count]),
-        _array("CAUSTICS_BLOCK_ROWS", ts.shape[:, 0]),
-        _array("CAUSTICS_BLOCK_COLS", ts.shape[:, 1]),
-        "// a row starting with tile t spans CAUSTICS_FIB[k + CAUSTICS_BLOCK_ROWS[t] - 1] rows",
-        "// after k levels, and a column CAUSTICS_FIB[k + CAUSTICS_BLOCK_COLS[t] - 1] columns",
-        _array("CAUSTICS_FIB", fib),
-        END])
-
-
-def library_tables(text: str) -> str:
-    """The table block of a library text (for the test that keeps it current)."""
-    start, stop = text.index(BEGIN), text.index(END) + len(END)
-    return text[start:stop]
-
-
 class TileLookup:
     """``caustics_tile`` of every cell of a window, drawn into an R32I texture."""
 
@@ -119,67 +71,19 @@ class TileLookup:
         self.prog.release()
 
 
-TABLE_WIDTH, TABLE_ROWS = 256, 20  # caustics_table's layout (glsl/library/caustics_mapping.glsl)
-MAX_REACH = 2                      # cells: CAUSTICS_MAX_REACH
 
 
-def table(manifest: dict, corners: bool = True) -> np.ndarray:
-    """caustics_table, ``(TABLE_ROWS, TABLE_WIDTH, 4)`` int32, from a tiles.json
-    (:func:`caustics.formats.tiles.read_tiles_manifest`): corner ids by star code,
-    the sorted variant codes, each variant's slot, offset and map size, the maps'
-    reach beyond their cells.  Without
-    ``corners`` rows 0-16 stay 0: for a host that gives every cell's variant in
-    the variant cache, so any corner scheme (and a periodic tiling) is drawn."""
-    scheme, variants = manifest["corner_scheme"], manifest["variants"]
-    if scheme not in ("star", "shared") and corners:
-        raise CausticsError(f"render-time mapping reads corner schemes star and shared, not "
-                            f"{scheme!r}: bake with --corners star")
-    if manifest["reach_cells"] > MAX_REACH:
-        raise CausticsError(f"this bake's maps reach {manifest['reach_cells']} cells "
-                            f"(at most {MAX_REACH} are looked up): bake with a lower --depth")
-    if len(variants) > TABLE_WIDTH or max(v["id"] for v in variants) >= TABLE_WIDTH:
-        raise CausticsError(f"this bake has {len(variants)} tile variants, more than the "
-                            f"{TABLE_WIDTH} the lookup table holds: bake with --corners star")
-    out = np.zeros((TABLE_ROWS, TABLE_WIDTH, 4), dtype=np.int32)
-    if corners:
-        _corner_rows(out, manifest)
-    for v in variants:
-        out[17, v["id"]] = [*v["slot_px"], *v["offset_px"]]
-        out[18, v["id"], :2] = v["map_px"]
-    px = manifest["tile_pixels"]
-    out[19, 0] = [len(variants), px, manifest["reach_cells"], len(manifest["channels"])]
-    out[19, 1] = np.max([(-ox, -oy, ox + w - px, oy + h - px) for v in variants
-                         if v["map_px"][0] > 0
-                         for (ox, oy), (w, h) in [(v["offset_px"], v["map_px"])]]
-                        + [(0, 0, 0, 0)], axis=0).clip(0)
-    return out
-
-
-def _corner_rows(out: np.ndarray, manifest: dict) -> None:
-    """Rows 0-16 of caustics_table: corner ids by star code, sorted variant codes."""
-    scheme, variants = manifest["corner_scheme"], manifest["variants"]
-    corners = out[:16].reshape(-1, 4)
-    corners[:, 0] = -1 if scheme == "star" else 0
-    for index, key in enumerate(manifest["corner_keys"]):
-        if scheme == "star" and max(key) < 8:  # the periodic tile's key is never looked up
-            north, east, south, west = key
-            corners[512 * north + 64 * east + 8 * south + west, 0] = index
-    codes = sorted(((v["tile"] * 64 + v["corners"][0]) * 64**3 + v["corners"][1] * 64**2
-                    + v["corners"][2] * 64 + v["corners"][3], v["id"]) for v in variants)
-    out[16, :len(codes), :2] = codes
-
-
-def means(manifest: dict, layers: list[np.ndarray]) -> np.ndarray:
+def means(lookup: Lookup, layers: list[np.ndarray]) -> np.ndarray:
     """caustics_means, ``(frames, variants, 3)`` float32: each variant's map's light
     spread over its own cell (the sum of its pixels / pixels per cell), per frame
     (mono in the first component)."""
-    px = manifest["tile_pixels"]
-    out = np.zeros((len(layers), len(manifest["variants"]), 3), dtype=np.float32)
+    px = lookup.tile_pixels
+    out = np.zeros((len(layers), len(lookup.variants), 3), dtype=np.float32)
     for f, atlas in enumerate(layers):
-        for v in manifest["variants"]:
-            (x, y), (w, h) = v["slot_px"], v["map_px"]
+        for v in lookup.variants:
+            (x, y), (w, h) = v.slot_px, v.map_px
             total = atlas[y:y + h, x:x + w].reshape(h * w, -1).sum(0, dtype=np.float64)
-            out[f, v["id"], :total.size] = total / px**2
+            out[f, v.id, :total.size] = total / px**2
     return out
 
 
@@ -243,7 +147,7 @@ class MappingPass:
     def __init__(self, gl: GL, lookup: np.ndarray, seed: int, size: tuple[int, int],
                  layers: int, loop_seconds: float, cached: bool = True) -> None:
         self.ctx = gl.ctx
-        head = lookup[19, 0]
+        head = lookup[TABLE_ROW_HEADER, 0]
         self.variants, self.tile_px, self.channels = int(head[0]), int(head[1]), int(head[3])
         self._gl = GLObjects()
         try:
@@ -331,19 +235,17 @@ class FloorMapper(MappingPass):
 
     def __init__(self, gl: GL, tiles_dir: str | Path, seed: int, cached: bool = True) -> None:
         folder = Path(tiles_dir)
-        self.manifest = tiles_format.read_tiles_manifest(folder)
-        frames = sorted(self.manifest["frames"], key=lambda entry: entry["frame"])
-        if [f["frame"] for f in frames] != list(range(self.manifest["loop_frames"])):
-            raise CausticsError(f"{folder} holds frames {[f['frame'] for f in frames]} of "
-                                f"the loop's {self.manifest['loop_frames']}: export them all")
+        self.manifest = manifest = tiles_format.read_tiles_manifest(folder)
+        frames = sorted(manifest.frames, key=lambda entry: entry.frame)
+        if [f.frame for f in frames] != list(range(manifest.loop_frames)):
+            raise CausticsError(f"{folder} holds frames {[f.frame for f in frames]} of "
+                                f"the loop's {manifest.loop_frames}: export them all")
         # Everything that can refuse is checked before a GL object exists.
-        seed, lookup = tiling.check_tiling_seed(seed), table(self.manifest)
-        names = tuple(self.manifest["channels"])
-        layers = [tiles_format.read_atlas(folder, f, names) for f in frames]
-        height, width = layers[0].shape[:2]
-        super().__init__(gl, lookup, seed, (width, height), len(layers),
-                         self.manifest["loop_seconds"], cached)
-        for f, (layer, mean) in enumerate(zip(layers, means(self.manifest, layers),
+        seed, lookup = tiling.check_tiling_seed(seed), table(manifest.lookup())
+        layers = [tiles_format.read_atlas(folder, manifest, f) for f in frames]
+        super().__init__(gl, lookup, seed, manifest.atlas.size_px, len(layers),
+                         manifest.loop_seconds, cached)
+        for f, (layer, mean) in enumerate(zip(layers, means(manifest.lookup(), layers),
                                               strict=True)):
             self.write_layer(f, layer, mean)
         self.build_mipmaps()

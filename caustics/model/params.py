@@ -13,6 +13,8 @@ import json
 import math
 from dataclasses import asdict, dataclass, field
 
+import numpy as np
+
 from caustics.core import limits
 from caustics.core.errors import CausticsError
 from caustics.core.progress import ProgressFn
@@ -24,6 +26,9 @@ from caustics.water.kernel import FieldSpectrum
 from caustics.water.surface import SurfaceSynthesizer
 
 MAX_MAP_RES = 8192
+# 1/m (R, G, B): clear pool water, where the bake's absorption is zero (pure water
+# absorbs about 0.35, 0.06, 0.01 /m at 650, 550, 450 nm).
+DEFAULT_ABSORPTION = (0.35, 0.06, 0.015)
 
 
 @dataclass(frozen=True)
@@ -135,6 +140,27 @@ class BakeParams:
                       sun=optics.sun_direction(self.sun_elevation, self.sun_azimuth),
                       fresnel=self.fresnel)
 
+    @property
+    def viewing_ior(self) -> float:
+        """The index a view ray refracts with in a render or an export: the bake's,
+        the green one of an RGB bake."""
+        iors = self.optics().ior
+        return iors[len(iors) // 2]
+
+    @property
+    def viewing_absorption(self) -> tuple[float, float, float]:
+        """The water's Beer-Lambert coefficients (1/m, R G B) a view ray is absorbed
+        by in a render or an export: the bake's, or :data:`DEFAULT_ABSORPTION` when
+        the bake had none (:attr:`absorption_source` says which)."""
+        if self.absorption_source == "default":
+            return DEFAULT_ABSORPTION
+        return tuple(float(a) for a in np.broadcast_to(self.optics().absorption, 3))
+
+    @property
+    def absorption_source(self) -> str:
+        """Whose absorption renders and exports use: "bake" or "default"."""
+        return "bake" if max(self.absorption) > 0 else "default"
+
     def to_dict(self) -> dict:
         """JSON-ready parameters, enough to reproduce the bake."""
         d = asdict(self)
@@ -146,12 +172,17 @@ class BakeParams:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> BakeParams:
-        """Inverse of :meth:`to_dict`."""
-        d = {k: v for k, v in d.items() if k not in ("focus_gain", "amplitude_m")}
-        d["surface"] = surface.SurfaceParams.from_dict(d["surface"])
-        d["absorption"] = tuple(d["absorption"])
-        return cls(**d)
+    def from_dict(cls, d: object) -> BakeParams:
+        """Inverse of :meth:`to_dict`; CausticsError for anything it did not write."""
+        if not isinstance(d, dict):
+            raise CausticsError(f"bake parameters {d!r:.40} are not an object")
+        try:
+            d = {k: v for k, v in d.items() if k not in ("focus_gain", "amplitude_m")}
+            d["surface"] = surface.SurfaceParams.from_dict(d["surface"])
+            d["absorption"] = tuple(d["absorption"])
+            return cls(**d)
+        except (AttributeError, KeyError, TypeError, ValueError) as exc:
+            raise CausticsError(f"bad bake parameters ({type(exc).__name__}: {exc})") from None
 
     def digest(self) -> str:
         """A short hash of the parameters, stored in every map to recognise it."""

@@ -20,11 +20,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from caustics.core.shared import WALLS
 from caustics.light.optics import fresnel_transmittance, refract
 from caustics.light.optics import normals as surface_normals
 from caustics.model.reference import projected_area, triangles, unit_sun
-
-WALL_ORDER = ("north", "east", "south", "west")
 
 
 def _sub_centroids(m: int) -> np.ndarray:
@@ -84,7 +83,7 @@ def _deposit(start: np.ndarray, ray: np.ndarray, flux: np.ndarray, size: tuple[f
     along = {"north": hit[:, 0], "east": length - hit[:, 1], "south": width - hit[:, 0],
              "west": hit[:, 1]}
     out = {}
-    for k, name in enumerate(WALL_ORDER, start=1):
+    for k, name in enumerate(WALLS, start=1):
         cols = round((width if name in ("north", "south") else length) / p)
         on = face == k
         u = np.clip((along[name][on] / p).astype(int), 0, cols - 1)

@@ -27,6 +27,10 @@ rays are shorter than the maps', so with absorption it is slightly negative).
 The four side walls (:mod:`caustics.transport.walls`) receive the light that would land
 beyond the floor's edge; they are refracted from the pool's own surface, so a
 pool with walls holds the used tiles' surface spectra whatever the outputs.
+
+Frames run as a pipeline (:mod:`caustics.pool.pipeline`): this thread draws and
+reads the bake's maps, the ``floor`` and ``sides`` lanes encode and write; the
+records, the preview, the manifest and the folder's switch come once every job is done.
 """
 
 from __future__ import annotations
@@ -35,42 +39,54 @@ import math
 from collections.abc import Callable
 from contextlib import ExitStack
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
 
 from caustics import formats
 from caustics.core import limits
 from caustics.core.errors import CausticsError
 from caustics.core.frames import check_frames
 from caustics.core.progress import ProgressFn
+from caustics.core.shared import WALLS
 from caustics.formats import pool as pool_format
 from caustics.formats.bake import Bake, check_maps
+from caustics.formats.pool import Figure, Figures, PoolFiles, PoolManifest, PoolWalls, WallEntry
 from caustics.gl.context import GL
 from caustics.io import tiled_exr, tone
 from caustics.light.optics import map_flux
 from caustics.model.params import BakeParams
 from caustics.pool.floor import DirectFloor, MappedFloor
 from caustics.pool.metrics import CORNERS, REPETITION, corner_figures, repetition
+from caustics.pool.pipeline import Lanes, Prefetch
 from caustics.tiling import ammann as tiling
 from caustics.tiling.variants import VariantSet
-from caustics.transport.walls import WALLS, BlockedLight, Deck, WallRenderer, pool_walls, wall_rows
+from caustics.transport.walls import BlockedLight, Deck, WallRenderer, pool_walls, wall_rows
 from caustics.water.surface import TiledSurface
 from caustics.water.waves import harmonics_bound
 
 
 @dataclass
 class FrameImages:
-    """One frame's walls' irradiance (float32) and their tone-mapped versions in
-    [0, 1] (the floor's exposure); none with ``--no-walls``.  The floor itself is
-    streamed to its files a chunk at a time (:class:`caustics.formats.pool.FloorWriter`)."""
+    """One frame's images besides the floor (which goes a chunk at a time to a
+    :class:`caustics.formats.pool.FloorWriter`): the PNGs' ``exposure``, the walls'
+    irradiance (float32; none with ``--no-walls``), the water ``surface`` (None
+    without), and the walls' tone-mapped versions once the walls output made them."""
 
+    exposure: float
     walls: dict[str, np.ndarray] = field(default_factory=dict)
+    surface: dict[str, np.ndarray] | None = None
     wall_tones: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 MAX_FREEBOARD = 100.0  # m: walls above the water, a deep quarry's at most
 CHUNK_PX = 2048        # floor pixels: a frame is made in windows of at most this side
+# Jobs that may wait in each lane beyond the one running: the floor's are chunks (2 keep
+# it fed while the next is drawn), the sides' whole frames of walls and surface.
+QUEUED = {"floor": 2, "sides": 1}
+SURFACES_HELD = 4  # pool surface frames alive at once: made ahead, drawn, queued, written
 
 # One per-frame output: (folder, frame, the frame's images) -> {key: file name}.
 Output = Callable[[Path, int, FrameImages], dict[str, str]]
@@ -144,27 +160,38 @@ class PoolOptions:
         channel) and the frame's atlas of maps; with walls the walls and the whole
         floor read back for the box picture; and for the surface, walls or
         ``direct`` the assembled surface grids, the used tiles' spectra and the
-        direct renderer's vertex buffers."""
+        direct renderer's vertex buffers; and what the pipeline's lanes hold meanwhile
+        (:data:`QUEUED`): float32 chunks, frames of walls, :data:`SURFACES_HELD` surfaces."""
         width, height = self.size
         columns, rows = self.floor_pixels(params)
-        pixels = min(columns, CHUNK_PX) * min(rows, CHUNK_PX)
+        chunk = min(columns, CHUNK_PX) * min(rows, CHUNK_PX)
+        pixels = chunk
         used = min(width * height, len(params.tiles))
         atlas = used * (2 * params.map_res) ** 2  # maps reach half a tile each side, or less
         if self.freeboard > 0:  # the blocked light's target: the floor and the light's reach
             reach = 4 * params.map_res  # two tiles each side at most (mapping.MAX_REACH)
             pixels += (columns + reach) * (rows + reach)
+        walls = 4 * wall_rows(params.depth, params.pixel_size) * (columns + rows)
         if self.walls:  # the four walls, the unfolded box picture, the first frame kept
-            walls = 4 * wall_rows(params.depth, params.pixel_size) * (columns + rows)
             pixels += 2 * walls + columns * rows
         if self.direct:
             pixels += columns * rows
         channels, target = params.channels, 4 if params.rgb else 1
         need = pixels * (8 * target + 64 * channels) + atlas * 8 * channels
+        # The pipeline's lanes: float32 chunks queued and in the drawing thread (a
+        # direct floor's chunks are views of its whole frame), and the walls of the
+        # frames queued and written.
+        held = columns * rows if self.direct else chunk
+        need += 4 * channels * (held * (QUEUED["floor"] + 2)
+                                + (walls * (QUEUED["sides"] + 1) if self.walls else 0))
         if self.needs_water():
             n = params.surface.tile_res
             vertices = (width * n + 1) * (height * n + 1)
             harmonics = harmonics_bound(params.surface.water, params.surface.geometry)
-            need += (36 * vertices + used * 48 * harmonics * (n + 1) ** 2
+            # 12 bytes a vertex a surface frame (three float32 grids), and the normals'
+            # float64 temporaries while one is written
+            need += ((12 * SURFACES_HELD + 36) * vertices
+                     + used * 48 * harmonics * (n + 1) ** 2
                      + (250 * vertices if self.direct else 0))
         return need + params.surface.memory_estimate()
 
@@ -211,16 +238,33 @@ def lay_cells(options: PoolOptions, variants: VariantSet) -> tuple[np.ndarray, n
     return around[1:-1, 1:-1], variants.assign(around)
 
 
-def _outputs(options: PoolOptions, bake: Bake, water: TiledSurface | None) -> list[Output]:
-    """The per-frame outputs besides the floor (see :mod:`caustics.formats.pool`)."""
+def _outputs(options: PoolOptions, bake: Bake, check: Callable[[], None]) -> list[Output]:
+    """The per-frame outputs besides the floor (see :mod:`caustics.formats.pool`), run on
+    the pipeline's ``sides`` lane; ``check`` is its :meth:`~caustics.pool.pipeline.Lanes.check`."""
     def walls(out: Path, frame: int, images: FrameImages) -> dict[str, str]:
+        images.wall_tones = _tonemapped(images.walls, images.exposure)
         return pool_format.write_walls(out, frame, images.walls, images.wall_tones,
-                                       bake.channels, bake.params_hash, options.png_bits)
+                                       bake.channels, bake.params_hash, options.png_bits,
+                                       check)
 
     def surface(out: Path, frame: int, images: FrameImages) -> dict[str, str]:
-        return pool_format.write_surface(out, frame, water.frame(frame))
+        check()
+        return pool_format.write_surface(out, frame, images.surface)
 
     return ([walls] if options.walls else []) + ([surface] if options.surface else [])
+
+
+def _tonemapped(images: dict[str, np.ndarray], exposure: float) -> dict[str, np.ndarray]:
+    """:func:`caustics.io.tone.tonemap` of each image, in one call: the curve is per
+    pixel, and a background thread waits for the GIL at every numpy call (GL calls
+    hold it), so four walls cost a quarter of the waits."""
+    flat = tone.tonemap(np.concatenate([image.ravel() for image in images.values()]),
+                        exposure)
+    tones, start = {}, 0
+    for name, image in images.items():
+        tones[name] = flat[start:start + image.size].reshape(image.shape)
+        start += image.size
+    return tones
 
 
 def reach(bake: Bake) -> float:
@@ -240,7 +284,7 @@ class _Sides:
         params = bake.params
         n, res, size = params.surface.tile_res, params.map_res, params.surface.tile_size
         rows, cols = cells.shape
-        self.water, self.optics = water, params.optics()
+        self.optics = params.optics()
         grid = ((rows * n, cols * n), size / n, res / n, reach(bake))
         deck = (Deck(options.freeboard, (cols * size, rows * size))
                 if options.freeboard > 0 else None)
@@ -253,10 +297,10 @@ class _Sides:
                 self.walls.release()
             raise
 
-    def frame(self, frame: int) -> tuple[dict, np.ndarray | None, float]:
-        """The walls' images of ``frame``, and with a freeboard the light they keep
-        off the floor (an image of the floor's shape, to subtract) and its flux."""
-        water = self.water.frame(frame)
+    def frame(self, water: dict[str, np.ndarray]) -> tuple[dict, np.ndarray | None, float]:
+        """The walls' images of the frame whose surface is ``water``, and with a
+        freeboard the light they keep off the floor (an image of the floor's shape,
+        to subtract) and its flux."""
         walls = self.walls.render(water, self.optics) if self.walls is not None else {}
         if self.blocked is None:
             return walls, None, 0.0
@@ -270,13 +314,22 @@ class _Sides:
 
 
 def make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions = PoolOptions(),
-              progress: ProgressFn | None = None) -> dict:
+              progress: ProgressFn | None = None, *, background: bool = True) -> PoolManifest:
     """Make and export the pool's floor (and surface) for the selected frames.
 
     Everything that can be checked is checked before the first file is written;
     the pool is built beside ``out`` and replaces it as a whole when complete,
     ``manifest.json`` written last.  Returns the manifest (also written).
+    ``background`` encodes and writes frames on threads while the next ones are
+    drawn (:mod:`caustics.pool.pipeline`); False does it all in turn on this
+    thread, with the same files.
     """
+    with formats.reading(bake.path):  # an input rebuilt meanwhile is refused
+        return _make_pool(gl, bake, out, options, progress, background)
+
+
+def _make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions,
+               progress: ProgressFn | None, background: bool) -> PoolManifest:
     options.check_floor(bake.params)
     tiles, cells = lay_cells(options, bake.variants)
     frames = check_frames(list(range(bake.frames)) if options.frames is None
@@ -286,10 +339,12 @@ def make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions = PoolOp
     out = formats.check_out(out, formats.POOL, bake.path)
     water = (TiledSurface(bake.params.rendered_surface, cells, progress)
              if options.needs_water() else None)
-    outputs = _outputs(options, bake, water)
-    # GL objects are released however the run ends (a lock held, a shader, a full disk).
+    # GL objects are released however the run ends (a lock held, a shader, a full disk),
+    # and the surface thread is ended.
     with ExitStack() as gl_objects:
-        floor = (DirectFloor(gl, bake, cells, water) if options.direct
+        surfaces = (gl_objects.enter_context(Prefetch(water, frames, background))
+                    if water is not None else None)
+        floor = (DirectFloor(gl, bake, cells, surfaces) if options.direct
                  else MappedFloor(gl, bake, cells, options.origin))
         gl_objects.callback(floor.release)
         sides = None
@@ -299,23 +354,15 @@ def make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions = PoolOp
         # Built beside ``out`` and switched in whole: a failed or killed run keeps the
         # old pool.
         with formats.building(out, formats.POOL, (bake.path,)) as staging:
-            records, gif, exposure, first = _frames(bake, cells, frames, options, staging,
-                                                    (floor, sides), outputs, progress)
+            run = _Run(bake, cells, options, staging, progress)
+            records, gif, box = run.frames(frames, (floor, sides), surfaces, background)
             gl_objects.close()
             fps = bake.frames / bake.params.surface.water.loop_seconds
             preview = pool_format.write_preview(staging, gif, fps) if gif else None
-            box = (pool_format.write_box(staging, _box_floor(staging, frames[0], exposure),
-                                         first.wall_tones, options.png_bits)
-                   if first.walls else None)
-            manifest = _manifest(bake, tiles, cells, frames, options, records, exposure,
-                                 {"preview": preview, "box": box})
+            manifest = _manifest(bake, tiles, cells, frames, options, records, run.exposure,
+                                 (preview, box))
             pool_format.write_pool_manifest(staging, manifest)
-    return {"kind": formats.POOL.name, "version": formats.POOL.version, **manifest}
-
-
-def _box_floor(folder: Path, frame: int, exposure: float) -> np.ndarray:
-    """The tone-mapped floor of ``frame`` read back whole (pools with walls fit GL)."""
-    return tone.tonemap(pool_format.floor_level(folder, frame, 0), exposure)
+    return manifest
 
 
 @dataclass
@@ -327,105 +374,205 @@ class _Measures:
     corners: dict = field(default_factory=dict)
 
 
-def _floor_frame(bake: Bake, cells: np.ndarray, frame: int, sources: tuple,
-                 writer: pool_format.FloorWriter, exposure: float | None
-                 ) -> tuple[_Measures, float, FrameImages, float]:
-    """Make one frame's floor a chunk at a time into ``writer``: its measures, the
-    exposure (from the first chunk of the first frame, unless given), its walls and
-    the flux they block."""
-    floor, sides = sources
-    res, measures = bake.params.map_res, _Measures()
-    walls, shade, blocked = sides.frame(frame) if sides is not None else ({}, None, 0.0)
-    floor.frame(frame)
-    for k, (row, col, rows, cols) in enumerate(chunks(cells.shape, res)):
-        image = floor.window(row, col, rows, cols)
-        if shade is not None:
-            image = np.maximum(image - shade[row * res:(row + rows) * res,
-                                             col * res:(col + cols) * res], 0.0)
-        if k == 0:  # one exposure for the sequence, so the animation does not flicker
-            exposure = tone.auto_exposure(image) if exposure is None else exposure
+@dataclass
+class _Frame:
+    """One frame in the pipeline: what this thread made and what its jobs give back,
+    each field written by one lane, read here once both lanes are done with it."""
+
+    frame: int
+    writer: pool_format.FloorWriter
+    blocked: float
+    images: FrameImages | None = None
+    measures: _Measures = field(default_factory=_Measures)
+    floor_files: dict[str, str] = field(default_factory=dict)
+    side_files: dict[str, str] = field(default_factory=dict)
+    on_walls: dict[str, float] = field(default_factory=dict)
+    gif: Image.Image | None = None
+    floor_done: bool = False
+    sides_done: bool = False
+
+    def done(self) -> bool:
+        return self.floor_done and self.sides_done
+
+
+class _Run:
+    """Every frame of the pool of tile variants ``cells``, drawn here and written by
+    the pipeline's lanes into folder ``out``."""
+
+    def __init__(self, bake: Bake, cells: np.ndarray, options: PoolOptions, out: Path,
+                 progress: ProgressFn | None) -> None:
+        self.bake, self.cells, self.options, self.out = bake, cells, options, out
+        self.progress, self.size = progress, options.floor_pixels(bake.params)
+        self.exposure: float | None = None  # the first frame's first chunk's
+        self.made: list[_Frame] = []
+        self.box: str | None = None
+        self._box_queued, self._reported, self._count = False, 0, 0
+
+    def frames(self, frames: list[int], sources: tuple[MappedFloor | DirectFloor,
+                                                        _Sides | None],
+               surfaces: Prefetch | None, background: bool
+               ) -> tuple[list[PoolFiles], list[Image.Image], str | None]:
+        """Make, measure and write ``frames``: their records, the GIF's frames and the
+        box picture's name.  Returns once every job is done; on any error, once the
+        lanes are stopped and every unfinished floor file dropped."""
+        floor, sides = sources
+        self._count = len(frames)
+        try:
+            with Lanes(QUEUED, background) as lanes:
+                outputs = _outputs(self.options, self.bake, lanes.check)
+                for frame in frames:
+                    water = surfaces.frame(frame) if surfaces is not None else None
+                    walls, shade, blocked = (sides.frame(water) if sides is not None
+                                             else ({}, None, 0.0))
+                    state = _Frame(frame, pool_format.FloorWriter(
+                        self.out, frame, self.size, self.bake.channels, self.bake.params_hash),
+                        blocked)
+                    self.made.append(state)
+                    self._floor(floor, state, shade, lanes)
+                    state.images = FrameImages(self.exposure, walls, water)
+                    if outputs:
+                        lanes.put("sides", partial(self._sides, state, outputs))
+                    else:
+                        state.sides_done = True
+                    self._follow(lanes)
+                lanes.close("floor")
+                self._follow(lanes)
+                if self.options.walls and not self._box_queued:
+                    self._queue_box(lanes)
+                lanes.close()
+        except BaseException:
+            for state in self.made:  # the lanes are stopped: no job holds a writer now
+                state.writer.abort()
+            raise
+        self._follow(None)
+        return ([self._record(state) for state in self.made],
+                [state.gif for state in self.made if state.gif is not None], self.box)
+
+    def _floor(self, floor: MappedFloor | DirectFloor, state: _Frame,
+               shade: np.ndarray | None, lanes: Lanes) -> None:
+        """Draw one frame's floor a chunk at a time, each chunk queued to its writer,
+        then its close (exposure: from the first chunk of the first frame)."""
+        res = self.bake.params.map_res
+        with lanes.first():  # the bake's maps read (OpenEXR's lock) before the lanes go on
+            floor.frame(state.frame)
+        for k, (row, col, rows, cols) in enumerate(chunks(self.cells.shape, res)):
+            image = floor.window(row, col, rows, cols)
+            if shade is not None:
+                image = np.maximum(image - shade[row * res:(row + rows) * res,
+                                                 col * res:(col + cols) * res], 0.0)
+            if self.exposure is None:  # one exposure for the sequence: no flicker
+                self.exposure = tone.auto_exposure(image)
+            lanes.put("floor", partial(self._add, state, k == 0, (row, col, rows, cols),
+                                       image))
+        lanes.put("floor", partial(self._close, state, self.exposure, lanes.check))
+
+    def _add(self, state: _Frame, first: bool, window: tuple[int, int, int, int],
+             image: np.ndarray) -> None:
+        """(floor lane) One chunk into the frame's floor files, and its measures."""
+        row, col, rows, cols = window
+        res, measures = self.bake.params.map_res, state.measures
+        if first:
             measures.repetition = repetition(image, res)
             measures.corners = corner_figures(image, (rows, cols), res)
-        measures.total += map_flux(image, bake.params.pixel_size)
-        writer.add(col * res, row * res, image)
-    images = FrameImages(walls, {name: tone.tonemap(wall, exposure)
-                                 for name, wall in walls.items()})
-    return measures, exposure, images, blocked
+        measures.total += map_flux(image, self.bake.params.pixel_size)
+        state.writer.add(col * res, row * res, image)
 
+    def _close(self, state: _Frame, exposure: float, check: Callable[[], None]) -> None:
+        """(floor lane) The frame's floor EXR finished, its PNG and preview frame."""
+        state.floor_files = state.writer.close(exposure, self.options.png_bits, check)
+        if self.options.preview:
+            level = pool_format.preview_level(self.size)
+            state.gif = pool_format.preview_frame(
+                pool_format.floor_level(self.out, state.frame, level), exposure)
+        state.floor_done = True
 
-def _frames(bake: Bake, cells: np.ndarray, frames: list[int], options: PoolOptions,
-            out: Path, sources: tuple[MappedFloor | DirectFloor, _Sides | None],
-            outputs: list[Output], progress: ProgressFn | None
-            ) -> tuple[list[dict], list, float, FrameImages]:
-    """Make, measure and write every frame of the pool of tile variants ``cells``;
-    also returns the first frame's images (for the box picture)."""
-    records, gif, first, exposure = [], [], None, None
-    p, size = bake.params.pixel_size, options.floor_pixels(bake.params)
-    for k, frame in enumerate(frames):
-        writer = pool_format.FloorWriter(out, frame, size, bake.channels, bake.params_hash)
-        try:
-            measures, exposure, images, blocked = _floor_frame(bake, cells, frame, sources,
-                                                               writer, exposure)
-            record = {"frame": frame, **writer.close(exposure, options.png_bits)}
-        except BaseException:
-            writer.abort()
-            raise
-        first = first or images
+    def _sides(self, state: _Frame, outputs: list[Output]) -> None:
+        """(sides lane) The frame's walls and surface files and the walls' light; then
+        its images are let go, but for the first frame's wall tones (the box)."""
+        images, files = state.images, {}
         for output in outputs:
-            record.update(output(out, frame, images))
-        incoming = sum(bake.records[int(v), frame].flux for v in cells.ravel()) - blocked
-        on_walls = {name: map_flux(wall, p) for name, wall in images.walls.items()}
-        record.update(flux_in=incoming, flux_blocked=blocked, flux_total=measures.total,
-                      flux_walls=on_walls or None,
-                      flux_lost=incoming - measures.total - sum(on_walls.values()),
-                      repetition=measures.repetition, corners=measures.corners,
-                      time_s=frame * bake.params.surface.water.loop_seconds / bake.frames)
-        records.append(record)
-        if options.preview:
-            level = pool_format.preview_level(size)
-            gif.append(pool_format.preview_frame(
-                pool_format.floor_level(out, frame, level), exposure))
-        if progress:
-            progress(k + 1, len(frames), "pool")
-    return records, gif, exposure, first
+            files.update(output(self.out, state.frame, images))
+        p = self.bake.params.pixel_size
+        state.on_walls = {name: map_flux(wall, p) for name, wall in images.walls.items()}
+        state.side_files = files
+        images.walls, images.surface = {}, None
+        if state is not self.made[0]:
+            images.wall_tones = {}
+        state.sides_done = True
+
+    def _queue_box(self, lanes: Lanes) -> None:
+        """The first frame's floor and walls unfolded into one picture (sides lane)."""
+        def box(state: _Frame = self.made[0]) -> None:
+            floor = tone.tonemap(pool_format.floor_level(self.out, state.frame, 0),
+                                 self.exposure)
+            self.box = pool_format.write_box(self.out, floor, state.images.wall_tones,
+                                             self.options.png_bits)
+            state.images.wall_tones = {}
+
+        lanes.put("sides", box)
+        self._box_queued = True
+
+    def _follow(self, lanes: Lanes | None) -> None:
+        """Report the frames done so far, in order; queue the box picture once the
+        first frame is written (its floor read back, its walls' tones)."""
+        while self._reported < len(self.made) and self.made[self._reported].done():
+            self._reported += 1
+            if self.progress:
+                self.progress(self._reported, self._count, "pool")
+        if (lanes is not None and self.options.walls and not self._box_queued
+                and self.made[0].done()):
+            self._queue_box(lanes)
+
+    def _record(self, state: _Frame) -> PoolFiles:
+        """The frame's manifest entry: its files and light budget."""
+        bake, measures, frame = self.bake, state.measures, state.frame
+        incoming = sum(bake.records[int(v), frame].flux for v in self.cells.ravel()) \
+            - state.blocked
+        return PoolFiles(
+            frame=frame, **state.floor_files, **state.side_files,
+            flux_in=incoming, flux_blocked=state.blocked, flux_total=measures.total,
+            flux_walls=state.on_walls or None,
+            flux_lost=incoming - measures.total - sum(state.on_walls.values()),
+            repetition=measures.repetition, corners=measures.corners,
+            time_s=frame * bake.params.surface.water.loop_seconds / bake.frames)
 
 
 def _manifest(bake: Bake, tiles: np.ndarray, cells: np.ndarray, frames: list[int],
-              options: PoolOptions, records: list[dict], exposure: float,
-              pictures: dict[str, str | None]) -> dict:
+              options: PoolOptions, records: list[PoolFiles], exposure: float,
+              pictures: tuple[str | None, str | None]) -> PoolManifest:
     p, size, res = bake.params.pixel_size, bake.params.surface.tile_size, bake.params.map_res
     height, width = tiles.shape
-    known = [r["repetition"] for r in records if r["repetition"] is not None]
+    known = [r.repetition for r in records if r.repetition is not None]
     corners = {}
     for name in ("corners", "edges", "inside"):
-        values = [r["corners"][name] for r in records if r["corners"][name] is not None]
+        values = [r.corners[name] for r in records if r.corners[name] is not None]
         corners[name] = float(np.mean(values)) if values else None
-    return {"tiling": tiles.tolist(), "variants": cells.tolist(),
-            "corner_scheme": bake.params.surface.corners,
-            "size": [width, height], "seed": None if options.periodic else options.seed,
-            "origin": None if options.periodic else list(options.origin),
-            "periodic": options.periodic, "method": "direct" if options.direct else "composite",
-            "tile_size": size, "pixel_size": p, "tile_pixels": res,
-            "world_size": [width * size, height * size], "pixels": [width * res, height * res],
-            "floor_png_level": pool_format.png_level((width * res, height * res)),
-            "surface_vertices": ([width * bake.params.surface.tile_res + 1,
-                                  height * bake.params.surface.tile_res + 1]
-                                 if options.surface else None),
-            "walls": _walls_manifest(bake, width * res, height * res) if options.walls else None,
-            "freeboard": options.freeboard,
-            "channels": list(bake.channels), "frames": frames, "loop_frames": bake.frames,
-            "exposure": exposure, "png_bits": options.png_bits, **pictures,
-            "repetition": {"value": float(np.mean(known)) if known else None,
-                           "definition": REPETITION},
-            "corners": {"value": corners, "definition": CORNERS},
-            "files": records, "bake": bake.describe()}
+    n = bake.params.surface.tile_res
+    return PoolManifest(
+        tiling=tuple(map(tuple, tiles.tolist())), variants=tuple(map(tuple, cells.tolist())),
+        corner_scheme=bake.params.surface.corners, size=(width, height),
+        seed=None if options.periodic else options.seed,
+        origin=None if options.periodic else tuple(options.origin),
+        periodic=options.periodic, method="direct" if options.direct else "composite",
+        tile_size=size, pixel_size=p, tile_pixels=res,
+        world_size=(width * size, height * size), pixels=(width * res, height * res),
+        floor_png_level=pool_format.png_level((width * res, height * res)),
+        surface_vertices=(width * n + 1, height * n + 1) if options.surface else None,
+        walls=_walls_manifest(bake, width * res, height * res) if options.walls else None,
+        freeboard=options.freeboard, channels=tuple(bake.channels), frames=tuple(frames),
+        loop_frames=bake.frames, exposure=exposure, png_bits=options.png_bits,
+        preview=pictures[0], box=pictures[1],
+        repetition=Figure(float(np.mean(known)) if known else None, REPETITION),
+        corners=Figures(corners, CORNERS), files=tuple(records),
+        bake=bake.describe())
 
 
-def _walls_manifest(bake: Bake, columns: int, rows: int) -> dict:
+def _walls_manifest(bake: Bake, columns: int, rows: int) -> PoolWalls:
     """Each wall's place in the world and its image size (see :mod:`caustics.transport.walls`)."""
     p, depth = bake.params.pixel_size, bake.params.depth
     height = wall_rows(depth, p)
-    return {"order": list(WALLS), "rows": "row 0 at the still water line, down to the floor",
-            "columns": "along the wall, left to right as seen from inside the pool",
-            **{w.name: {**w.world(p, (columns, rows), depth), "pixels": [w.length_px, height]}
-               for w in pool_walls((columns, rows))}}
+    return PoolWalls(order=WALLS, rows="row 0 at the still water line, down to the floor",
+                     columns="along the wall, left to right as seen from inside the pool",
+                     **{w.name: WallEntry(**w.world(p, (columns, rows), depth),
+                                          pixels=(w.length_px, height))
+                        for w in pool_walls((columns, rows))})

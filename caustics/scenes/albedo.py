@@ -5,22 +5,46 @@ Images follow the package conventions (row 0 north for a floor, the top for a
 wall).  Each pixel holds the mean albedo over its square (exact box filtering
 of the grout lines), so a picture of the tiles does not alias however it is
 sampled.
+
+An image of one's own (``--albedo``) is checked from its header before its
+pixels are decoded (:func:`load_albedo`): a regular file, at most
+:data:`caustics.core.limits.IMAGE_MAX_SIDE` a side and within the memory
+budget, grey or RGB.
 """
 
 from __future__ import annotations
 
+import functools
+import math
+import warnings
 from pathlib import Path
 
 import numpy as np
-from PIL import Image, UnidentifiedImageError
+from PIL import Image
 
 from caustics.core.errors import CausticsError
+from caustics.core.limits import IMAGE_MAX_SIDE, MEMORY_BUDGET, check_memory, regular_file
 from caustics.io.exr import read_exr
+from caustics.io.tiled_exr import read_spec
 
 TILE_M = 0.25        # m, side of one square pool tile (mosaic), centre to centre
 GROUT_M = 0.012      # m, grout line width
 TILE_ALBEDO = (0.30, 0.55, 0.65)    # linear RGB of a pale blue glazed tile
 GROUT_ALBEDO = (0.10, 0.11, 0.11)   # linear RGB of dark grout
+
+WHAT = "albedo image"   # what messages call an --albedo file
+# Bytes per pixel an albedo image holds at its peak, in the render: the float32 RGB
+# image (12), the copy uploaded to GL (12) and the mip-mapped texture (16).  Decoding
+# a picture holds less (Pillow's image and a copy, 4 + 4, beside the image's 12); an
+# EXR's decoding is counted apart (_load_exr).
+BYTES_PER_PIXEL = 40
+# The largest square image the budget takes, for the messages' fix (10362 pixels).
+MAX_SQUARE_SIDE = min(IMAGE_MAX_SIDE, math.isqrt(MEMORY_BUDGET // BYTES_PER_PIXEL))
+# Pillow modes taken, by how they are decoded; alpha (LA, RGBA, PA) is ignored.
+_GREY8 = frozenset({"1", "L", "LA"})
+_GREY16 = frozenset({"I;16", "I;16L", "I;16B", "I;16N"})
+_RGB = frozenset({"RGB", "RGBA", "RGBX"})
+_TO_RGB = frozenset({"P", "PA", "CMYK", "YCbCr"})   # converted to RGB by Pillow
 
 
 def grout_coverage(start_m: np.ndarray, pixel_m: float) -> np.ndarray:
@@ -55,22 +79,119 @@ def srgb_to_linear(v: np.ndarray) -> np.ndarray:
     return np.where(v <= 0.04045, v / 12.92, ((v + 0.055) / 1.055) ** 2.4)
 
 
+@functools.cache
+def _srgb_table(levels: int) -> np.ndarray:
+    """float32 linear albedo of each of the ``levels`` codes of an sRGB image (256 for
+    8 bits): decoding by table lookup holds 4 bytes a channel, not float64's 8 twice."""
+    return srgb_to_linear(np.arange(levels) / (levels - 1)).astype(np.float32)
+
+
 def load_albedo(path: Path) -> np.ndarray:
-    """An image file as linear float32 (rows, cols, 3) albedo in [0, 1]: PNG, JPEG
-    and the like are sRGB-decoded (8 bits), an EXR's R, G, B (or Y) are taken as linear."""
-    path = Path(path)
+    """An image file as linear float32 (rows, cols, 3) albedo in [0, 1].
+
+    An EXR (by its ``.exr`` suffix) is taken as linear: its R, G, B channels, or
+    its one grey channel (Y, or a single channel of any name, copied to R, G and
+    B); an A beside them is ignored and any other set of channels refused.  Its
+    values are clamped to [0, 1] (an albedo is a fraction of the light: resampling
+    filters overshoot a little, and renderers clamp alike); NaN or infinity is
+    refused.  Any other file is decoded by Pillow as sRGB (PNG, JPEG and the like):
+    8-bit grey, RGB or palette, or 16-bit grey; alpha is ignored (the pool's
+    surfaces are opaque), and other modes (float, 32-bit) are refused.
+
+    Before a pixel is decoded the file is checked, each problem one
+    :class:`CausticsError` line (exit 2) naming the file and the fix: it must be a
+    regular file (:func:`caustics.core.limits.regular_file`: a FIFO would block
+    forever), at most :data:`caustics.core.limits.IMAGE_MAX_SIDE` pixels a side,
+    and within :data:`caustics.core.limits.MEMORY_BUDGET` at
+    :data:`BYTES_PER_PIXEL` (about :data:`MAX_SQUARE_SIDE` pixels square), whatever
+    its header claims.
+    """
+    path = regular_file(path, WHAT)
     if path.suffix.lower() == ".exr":
-        planes, _ = read_exr(path)
-        keys = [k for k in ("R", "G", "B") if k in planes] or ["Y"]
-        if any(k not in planes for k in keys):
-            raise CausticsError(f"albedo image {path} has no R, G, B or Y channel: give an "
-                                "RGB image")
-        image = np.stack([planes[k] for k in keys], axis=-1)
-        return np.clip(np.broadcast_to(image, image.shape[:2] + (3,)), 0, 1).astype(np.float32)
+        return _load_exr(path)
+    return _load_picture(path)
+
+
+def _check_size(path: Path, width: int, height: int, decoding: float = 0.0) -> None:
+    """Refuse a ``width`` x ``height`` image too large a side or for the memory
+    budget (``decoding``: bytes its decoding holds at once, if more than the render)."""
+    fix = f"scale it down to at most {MAX_SQUARE_SIDE} x {MAX_SQUARE_SIDE} pixels"
+    if min(width, height) < 1:
+        raise CausticsError(f"{WHAT} {path} is {width} x {height} pixels, an empty image: "
+                            "give an image of at least 1 x 1 pixel")
+    if max(width, height) > IMAGE_MAX_SIDE:
+        raise CausticsError(f"{WHAT} {path} is {width} x {height} pixels, more than the "
+                            f"{IMAGE_MAX_SIDE} a side a texture may have: {fix}")
+    check_memory(f"{WHAT} {path} ({width} x {height} pixels)",
+                 max(decoding, width * height * BYTES_PER_PIXEL), fix)
+
+
+def _exr_colour(path: Path, names: tuple[str, ...]) -> tuple[str, ...]:
+    """The channels that hold an EXR's albedo: R, G, B or one grey channel."""
+    have = set(names) - {"A"}
+    if have == {"R", "G", "B"}:
+        return ("R", "G", "B")
+    if len(have) == 1 and (len(names) == 1 or have == {"Y"}):
+        return tuple(have)
+    raise CausticsError(f"{WHAT} {path} has channels {', '.join(sorted(names)) or 'none'}: give "
+                        "an EXR with R, G and B, or one grey channel (Y); A is ignored")
+
+
+def _load_exr(path: Path) -> np.ndarray:
+    width, height, names = read_spec(path, WHAT)   # the header only: nothing decoded
+    keys = _exr_colour(path, names)
+    # read_exr holds the file's bytes and every channel as float32 (a half channel
+    # also as itself: 6 bytes a pixel) while the RGB image (12) is filled.
+    _check_size(path, width, height,
+                path.stat().st_size + width * height * (6 * len(names) + 12))
+    planes, _ = read_exr(path)
+    image = np.empty((height, width, 3), np.float32)
+    for k, key in enumerate(keys * (3 // len(keys))):
+        plane = planes[key]
+        if plane.shape != (height, width):  # a subsampled (chroma) channel
+            raise CausticsError(f"{WHAT} {path} channel {key} is {plane.shape[1]} x "
+                                f"{plane.shape[0]} pixels, not the image's {width} x "
+                                f"{height}: give full-resolution R, G, B or Y channels")
+        bad = ~np.isfinite(plane)
+        if bad.any():
+            row, col = divmod(int(bad.argmax()), width)
+            raise CausticsError(f"{WHAT} {path} channel {key} has {int(bad.sum())} NaN or "
+                                f"infinite pixels (the first at row {row}, column {col}): "
+                                "give an albedo of finite values 0 to 1")
+        image[..., k] = plane
+    del planes
+    return np.clip(image, 0.0, 1.0, out=image)
+
+
+def _load_picture(path: Path) -> np.ndarray:
+    fix = "give a PNG, JPEG or EXR file"
     try:
-        with Image.open(path) as img:
-            pixels = np.asarray(img.convert("RGB"), dtype=np.float64) / 255.0
-    except (OSError, UnidentifiedImageError, ValueError) as exc:
-        raise CausticsError(f"albedo image {path} cannot be read ({exc}): give a PNG, JPEG "
-                            "or EXR file") from exc
-    return srgb_to_linear(pixels).astype(np.float32)
+        with warnings.catch_warnings():
+            # Pillow warns of a "decompression bomb" above 89 M pixels: the size is
+            # checked below, against this package's limits, before anything is decoded.
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(path) as img:   # reads the header only
+                _check_size(path, *img.size)
+                return _decode(path, img)
+    except Image.DecompressionBombError:  # above 179 M pixels Pillow refuses to open it
+        raise CausticsError(f"{WHAT} {path} claims more than {2 * Image.MAX_IMAGE_PIXELS} "
+                            f"pixels in its header, more than a texture may have: scale it "
+                            f"down to at most {MAX_SQUARE_SIDE} x {MAX_SQUARE_SIDE} "
+                            "pixels") from None
+    except (OSError, ValueError, EOFError, SyntaxError) as exc:  # not an image, truncated
+        raise CausticsError(f"{WHAT} {path} cannot be read ({exc}): {fix}") from exc
+
+
+def _decode(path: Path, img: Image.Image) -> np.ndarray:
+    """The pixels of an opened image as float32 (rows, cols, 3) linear albedo."""
+    if img.mode in _GREY8 or img.mode in _GREY16:
+        grey = np.asarray(img if img.mode in _GREY16 or img.mode == "L" else img.convert("L"))
+        table = _srgb_table(65536 if img.mode in _GREY16 else 256)
+        return table[np.repeat(grey[..., None], 3, axis=2)]
+    if img.mode in _RGB:
+        return _srgb_table(256)[np.asarray(img)[..., :3]]
+    if img.mode in _TO_RGB:
+        return _srgb_table(256)[np.asarray(img.convert("RGB"))]
+    raise CausticsError(f"{WHAT} {path} is a Pillow {img.mode!r} image, which is not "
+                        "grey or colour at 8 bits (or grey at 16): save it as an 8-bit "
+                        "RGB PNG, or as an EXR")

@@ -21,6 +21,9 @@ from caustics.core.errors import CausticsError
 WORLD_UP = (0.0, 0.0, 1.0)
 NORTH = (0.0, 1.0, 0.0)   # the picture's up when looking straight down
 MAX_FOV = 170.0           # degrees: wider than this is no longer a pinhole picture
+# m: the GL path draws in float32, which keeps centimetres only within about 100 km
+# of the origin; no scene caustics draws is seen from farther.
+MAX_COORDINATE = 1e5
 
 
 @dataclass(frozen=True)
@@ -38,6 +41,10 @@ class Camera:
                 or not all(math.isfinite(v) for v in values):
             raise CausticsError(f"camera eye {self.eye}, target {self.target}, fov "
                                 f"{self.fov_deg} must be finite 3-vectors (m) and degrees")
+        if max(abs(v) for v in (*self.eye, *self.target)) > MAX_COORDINATE:
+            raise CausticsError(f"camera eye {self.eye} or target {self.target} lies more than "
+                                f"{MAX_COORDINATE:g} m from the origin, where float32 no longer "
+                                "keeps centimetres: put the camera near the scene")
         if not 0.0 < self.fov_deg <= MAX_FOV:
             raise CausticsError(f"camera field of view {self.fov_deg:g} deg is out of range: "
                                 f"use more than 0 and at most {MAX_FOV:g} degrees")

@@ -9,7 +9,16 @@ variant, of every vertex's unit normal and height), and each instance reads its
 cell's variant from a small integer texture by ``gl_InstanceID``.  So the GPU
 holds the same buffers for 36 tiles as for 3600, apart from that cells texture
 (4 bytes a cell), and draws one pass of full-screen background and one
-instanced draw per frame (:data:`DRAW_CALLS`).
+instanced draw per frame (:data:`DRAW_CALLS`), up to :data:`MAX_DRAW_TRIANGLES`.
+
+The work is bounded (:func:`check_budget`, before anything is made): a frame's
+water triangles by :data:`MAX_FRAME_TRIANGLES`, and a sea of more than
+:data:`MAX_DRAW_TRIANGLES` is drawn in bands of whole rows, one instanced draw
+each (:func:`draw_bands`), finished one at a time: a GL draw cannot be
+interrupted, and Ctrl-C or SIGTERM is honoured between two.  A band starting at
+row r0 reads its own cells texture, the window's rows r0 to the last: the shader
+then places its instances (from ``gl_InstanceID`` and that texture's size) at
+their own cells, with the same vertex arithmetic as one draw of the whole sea.
 
 Shading (glsl/scenes/ocean_sea.glsl): the sky and the sun (glsl/scenes/sky.glsl) reflected
 through the water's normals, Fresnel-weighted, the deep water's colour
@@ -43,9 +52,17 @@ from caustics.core.frames import check_frames
 from caustics.core.progress import ProgressFn
 from caustics.formats import render as render_format
 from caustics.formats.bake import Bake
+from caustics.formats.render import (
+    OceanView,
+    RenderCamera,
+    RenderFrame,
+    RenderManifest,
+    RenderVideo,
+    Sun,
+)
 from caustics.gl import shaders
 from caustics.gl.context import GL, GLObjects
-from caustics.gl.target import SceneTarget
+from caustics.gl.target import SceneTarget, check_picture
 from caustics.io import tone
 from caustics.light import optics
 from caustics.model.params import water_spectra
@@ -55,9 +72,20 @@ from caustics.transport.refraction import grid_triangles
 from caustics.water.kernel import FieldSpectrum
 from caustics.water.waves import harmonics_bound
 
-DRAW_CALLS = 2          # per frame: the background (sky and the sea beyond) + the tiles
+DRAW_CALLS = 2          # per frame: the background (sky and the sea beyond) + the tiles,
+                        # for a sea of one band (draw_bands); one more for each further band
 FADE_TILES = 3.0        # tiles: the patch's border strip that fades into the sea beyond
 MAX_TILES = 1024        # tiles a side: 10^6 instances, a texture side GPUs take
+# Water triangles (2 N^2 a tile) of one draw and of one frame.  Measured here (Mesa
+# llvmpipe, LLVM 15, 2 cores that other work shared; the default camera, each draw
+# finished): Figure 9's default, 60x60 tiles of a default bake's N = 128 (118 M
+# triangles), took 29-33 s a frame at 640x360 in 30 draws of at most 2.0 s each (2.4 s
+# at 7680x4320, 11 s there while another render ran); 64x64 tiles of N = 128 (2^27)
+# took 46 s, and 1024x1024 of N = 8 (2^27) 12 s in draws of at most 0.6 s.  So a signal
+# waits about 2 s, and a frame of MAX_FRAME_TRIANGLES, which holds the default with 14 %
+# to spare, takes under a minute.
+MAX_DRAW_TRIANGLES = 2**22
+MAX_FRAME_TRIANGLES = 2**27
 EYE_HEIGHT = 1.5        # the default eye, in tile sides above the still water
 LOOK_AHEAD = 15.0       # the default target on the water, in tile sides ahead (north)
 FOV_DEG = 40.0          # the default vertical field of view
@@ -159,21 +187,67 @@ def water_layers(spectra: list[FieldSpectrum], frame: int) -> np.ndarray:
     return np.stack(layers).astype(np.float32)
 
 
+def draw_bands(tiles: tuple[int, int], tile_res: int) -> list[tuple[int, int]]:
+    """The (first, end) rows of each instanced draw of a sea of ``tiles`` (columns,
+    rows) tiles of ``tile_res`` N: as many whole rows a draw as keep it within
+    :data:`MAX_DRAW_TRIANGLES` (2 N^2 a tile), at least one."""
+    columns, rows = tiles
+    step = max(1, MAX_DRAW_TRIANGLES // (columns * 2 * tile_res**2))
+    return [(first, min(first + step, rows)) for first in range(0, rows, step)]
+
+
 def memory_estimate(bake: Bake, options: OceanOptions) -> int:
     """Peak bytes: every variant's spectra, a frame's water layers (numpy and GL with
     mipmaps, about 100 bytes a vertex), the picture (target, read-back and the
-    encoders, about 80 bytes a pixel) and the cells."""
+    encoders, about 80 bytes a pixel) and the cells (the tiling's arrays and the
+    manifest's list, about 40 bytes a cell, and 4 bytes a cell in each band's cells
+    texture, which holds the rows from the band's first on)."""
     surface = bake.params.rendered_surface
     vertices = len(bake.params.tiles) * (surface.tile_res + 1) ** 2
     spectra = vertices * 48 * harmonics_bound(surface.water, surface.geometry)
     width, height = options.size
-    return spectra + 100 * vertices + 80 * width * height + 8 * math.prod(options.tiles)
+    columns, rows = options.tiles
+    textures = 4 * columns * sum(rows - first for first, _ in
+                                 draw_bands(options.tiles, surface.tile_res))
+    return (spectra + 100 * vertices + 80 * width * height + 40 * columns * rows
+            + textures)
+
+
+def check_budget(bake: Bake, options: OceanOptions) -> None:
+    """CausticsError (one line: the limit and the fix) unless the sea of ``options``
+    on ``bake``'s tiles fits :data:`caustics.core.limits.MEMORY_BUDGET` and the work
+    budget: a frame within :data:`MAX_FRAME_TRIANGLES` and a row of tiles within
+    :data:`MAX_DRAW_TRIANGLES` (a draw is whole rows).  Makes nothing: the command
+    calls it before a GL context exists."""
+    (columns, rows), (width, height) = options.tiles, options.size
+    n = bake.params.rendered_surface.tile_res
+    limits.check_memory(f"an ocean of {width}x{height} pixels and {columns}x{rows} tiles",
+                        memory_estimate(bake, options), "use a smaller --size or fewer "
+                        "--tiles, or a bake with a lower --tile-res")
+    per_tile = 2 * n * n
+    most_columns = MAX_DRAW_TRIANGLES // per_tile
+    if columns * rows * per_tile > MAX_FRAME_TRIANGLES:
+        side = min(math.isqrt(MAX_FRAME_TRIANGLES // per_tile), most_columns, MAX_TILES)
+        raise CausticsError(
+            f"ocean tiles {columns}x{rows} of {n}x{n} cells are {columns * rows * per_tile} "
+            f"triangles a frame, more than the {MAX_FRAME_TRIANGLES} a frame may have "
+            "(up to a minute a frame on Mesa llvmpipe): use at most "
+            f"{MAX_FRAME_TRIANGLES // per_tile} tiles in all, e.g. --tiles {side}x{side}, "
+            "or a bake with a lower --tile-res")
+    if columns > most_columns:
+        fewer = f"use at most {most_columns} columns of --tiles, or" if most_columns else "use"
+        raise CausticsError(
+            f"ocean tiles {columns}x{rows}: a row of {columns} tiles of {n}x{n} cells is "
+            f"{columns * per_tile} triangles, more than the {MAX_DRAW_TRIANGLES} one draw "
+            f"may have (a draw is whole rows, and Ctrl-C waits for it): {fewer} a bake "
+            "with a lower --tile-res")
 
 
 class OceanRenderer:
     """GL: the sea of tile variants ``cells`` ((rows, columns) variant ids), each
     tile an N x N grid of side ``tile_size`` m, ``variants`` layers of water, into
-    ``size`` (width, height) pictures.  Call :meth:`release`."""
+    ``size`` (width, height) pictures, in the :func:`draw_bands` of the sea.  Call
+    :meth:`release`."""
 
     def __init__(self, gl: GL, cells: np.ndarray, tile_res: int, tile_size: float,
                  variants: int, size: tuple[int, int]) -> None:
@@ -199,9 +273,13 @@ class OceanRenderer:
         self.water = self._gl.keep(ctx.texture_array((n + 1, n + 1, variants), 4, dtype="f4"))
         self.water.filter = moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR
         self.water.repeat_x = self.water.repeat_y = False
-        self.cell_texture = self._gl.keep(ctx.texture((columns, rows), 1, self.cells.tobytes(),
-                                                   dtype="i4"))
-        self.cell_texture.filter = moderngl.NEAREST, moderngl.NEAREST
+        self.bands = draw_bands((columns, rows), n)
+        self.cell_textures = []  # a band's: the window's rows from its first on
+        for first, _ in self.bands:
+            texture = self._gl.keep(ctx.texture((columns, rows - first), 1,
+                                                self.cells[first:].tobytes(), dtype="i4"))
+            texture.filter = moderngl.NEAREST, moderngl.NEAREST
+            self.cell_textures.append(texture)
         self.tile_vao = self._gl.keep(ctx.vertex_array(
             self.tiles, [(self.vertices, "2i", "in_vertex")], self.indices))
         self.far_vao = self._gl.keep(ctx.vertex_array(self.far, []))
@@ -218,9 +296,14 @@ class OceanRenderer:
         (cols, rows, layers), width, height = self.water.size, *self.size
         levels = sum((cols >> k or 1) * (rows >> k or 1)
                      for k in range(max(cols, rows).bit_length()))
+        cells = sum(4 * texture.width * texture.height for texture in self.cell_textures)
         return {"grid vertices": self.vertices.size, "grid indices": self.indices.size,
-                "water": 16 * levels * layers, "cells": 4 * self.cells.size,
-                "target": 20 * width * height}
+                "water": 16 * levels * layers, "cells": cells, "target": 20 * width * height}
+
+    @property
+    def draw_calls(self) -> int:
+        """Draws a frame takes: the background and one per band of rows."""
+        return 1 + len(self.bands)
 
     def render(self, layers: np.ndarray, camera: Camera, look: dict[str, object]
                ) -> np.ndarray:
@@ -242,12 +325,17 @@ class OceanRenderer:
         shaders.set_uniforms(self.tiles, {**frame, "u_view": tuple(view.ravel()),
                                           "u_projection": tuple(projection.ravel())})
         self.target.use()
-        self.cell_texture.use(location=0)
         self.water.use(location=1)
         self.ctx.disable(moderngl.DEPTH_TEST)  # the background is behind everything
         self.far_vao.render(moderngl.TRIANGLES, vertices=3)
         self.ctx.enable(moderngl.DEPTH_TEST)
-        self.tile_vao.render(moderngl.TRIANGLES, instances=self.cells.size)
+        columns = self.cells.shape[1]
+        for (first, end), cells in zip(self.bands, self.cell_textures, strict=True):
+            cells.use(location=0)
+            self.tile_vao.render(moderngl.TRIANGLES, instances=(end - first) * columns)
+            # The driver queues draws: waiting for each here bounds the time spent in one
+            # GL call, after which Python delivers a pending Ctrl-C or SIGTERM.
+            self.ctx.finish()
         return self.target.read()
 
     def release(self) -> None:
@@ -276,19 +364,24 @@ def exposure(picture: np.ndarray, camera: Camera) -> float:
 
 
 def render_ocean(gl: GL, bake: Bake, out: str | Path, options: OceanOptions = OceanOptions(),
-                 progress: ProgressFn | None = None) -> dict:
+                 progress: ProgressFn | None = None) -> RenderManifest:
     """Render the open sea of ``bake``'s water tiles into the render folder ``out``:
     per frame a linear EXR and an sRGB PNG, the looping MP4 and GIF (``video``) at
     the loop's frame rate, and the manifest, written last.  Everything is checked
     before the first file is written.  Returns the manifest."""
+    with formats.reading(bake.path):  # an input rebuilt meanwhile is refused
+        return _render_ocean(gl, bake, out, options, progress)
+
+
+def _render_ocean(gl: GL, bake: Bake, out: str | Path, options: OceanOptions,
+                  progress: ProgressFn | None) -> RenderManifest:
     frames = check_frames(list(range(bake.frames)) if options.frames is None
                           else list(options.frames), bake.frames)
     if options.video:
         render_format.check_video_size(*options.size)
     out = formats.check_out(out, formats.RENDER, bake.path)
-    limits.check_memory(f"an ocean of {options.size[0]}x{options.size[1]} pixels",
-                        memory_estimate(bake, options), "use a smaller --size, or a bake "
-                        "with a lower --tile-res")
+    check_budget(bake, options)
+    check_picture(gl.ctx, options.size)
     surface = bake.params.rendered_surface
     camera = options.camera or default_camera(options.tiles, surface.tile_size)
     cells = lay_cells(options.tiles, options.seed, bake)
@@ -299,19 +392,31 @@ def render_ocean(gl: GL, bake: Bake, out: str | Path, options: OceanOptions = Oc
         gl_objects.callback(sea.release)
         with formats.building(out, formats.RENDER, (bake.path,)) as staging:
             fps = bake.frames / surface.water.loop_seconds
-            body = _frames(sea, spectra, frames, camera, options, bake, staging, fps, progress)
-            body.update(_manifest(bake, options, camera, cells, sea), frames=frames)
-            render_format.write_render_manifest(staging, body)
-    return {"kind": formats.RENDER.name, "version": formats.RENDER.version, **body}
+            files, videos, level = _frames(sea, spectra, frames, camera, options, bake,
+                                           staging, fps, progress)
+            manifest = RenderManifest(
+                scene="ocean", camera=RenderCamera(camera.eye, camera.target, camera.fov_deg,
+                                                   None),
+                size=options.size, frames=tuple(frames), loop_frames=bake.frames, fps=fps,
+                exposure=level, radiance=render_format.RADIANCE, ior=bake.params.viewing_ior,
+                video=videos, files=files, pool=None,
+                ocean=_view(bake, options, cells, sea))
+            render_format.write_render_manifest(staging, manifest)
+    return manifest
 
 
 def _frames(sea: OceanRenderer, spectra: list[FieldSpectrum], frames: list[int],
             camera: Camera, options: OceanOptions, bake: Bake, out: Path, fps: float,
-            progress: ProgressFn | None) -> dict:
-    """Render and write every frame (and the video); the manifest's files part."""
-    look, loop = sea_uniforms(options, bake.params.ior), bake.params.surface.water.loop_seconds
+            progress: ProgressFn | None
+            ) -> tuple[tuple[RenderFrame, ...], RenderVideo | None, float]:
+    """Render and write every frame (and the video); the frames' files, the videos'
+    and the loop's exposure."""
+    look = sea_uniforms(options, bake.params.viewing_ior)
+    loop = bake.params.surface.water.loop_seconds
     records, level = [], None
-    video = render_format.LoopVideo(out, fps, options.size) if options.video else None
+    video = (render_format.LoopVideo(out, fps, options.size,
+                                     render_format.whole_loop(frames, bake.frames))
+             if options.video else None)
     try:
         for k, frame in enumerate(frames):
             picture = sea.render(water_layers(spectra, frame), camera, look)
@@ -319,7 +424,7 @@ def _frames(sea: OceanRenderer, spectra: list[FieldSpectrum], frames: list[int],
             names, srgb = render_format.write_frame(out, frame, picture, level)
             if video is not None:
                 video.add(srgb)
-            records.append({"frame": frame, "time_s": frame * loop / bake.frames, **names})
+            records.append(RenderFrame(frame=frame, time_s=frame * loop / bake.frames, **names))
             if progress:
                 progress(k + 1, len(frames), "ocean")
     except BaseException as exc:  # the video's temporary files go with the run
@@ -327,26 +432,21 @@ def _frames(sea: OceanRenderer, spectra: list[FieldSpectrum], frames: list[int],
             video.discard(exc)
         raise
     videos = video.close() if video is not None else None
-    return {"files": records, "video": videos, "fps": fps, "exposure": level}
+    return tuple(records), videos, level
 
 
-def _manifest(bake: Bake, options: OceanOptions, camera: Camera, cells: np.ndarray,
-              sea: OceanRenderer) -> dict:
+def _view(bake: Bake, options: OceanOptions, cells: np.ndarray, sea: OceanRenderer
+          ) -> OceanView:
     surface = bake.params.rendered_surface
     columns, rows = options.tiles
-    return {"scene": "ocean", "tiles": [columns, rows], "seed": options.seed,
-            "variants": cells.tolist(), "tile_size": surface.tile_size,
-            "world_size": [columns * surface.tile_size, rows * surface.tile_size],
-            "camera": {"eye": list(camera.eye), "target": list(camera.target),
-                       "fov_deg": camera.fov_deg},
-            "size": list(options.size), "loop_frames": bake.frames,
-            "loop_seconds": surface.water.loop_seconds,
-            "instances": columns * rows, "draw_calls": DRAW_CALLS,
-            "gpu_bytes": sea.gpu_bytes(),
-            "sun": {"elevation_deg": options.sun[0], "azimuth_deg": options.sun[1]},
-            "haze_m": options.haze_m, "deep_water": list(options.deep_water),
-            "ior": bake.params.ior,
-            "horizon": "beyond the tiles the still plane z = 0, shaded with the tiles' mean "
-                       "normal, the tiles' border fading into it, hazed to the sky's "
-                       "horizon colour at infinity",
-            "bake": bake.describe()}
+    return OceanView(
+        tiles=(columns, rows), seed=options.seed, variants=tuple(map(tuple, cells.tolist())),
+        tile_size=surface.tile_size,
+        world_size=(columns * surface.tile_size, rows * surface.tile_size),
+        loop_seconds=surface.water.loop_seconds, instances=columns * rows,
+        draw_calls=sea.draw_calls, gpu_bytes=sea.gpu_bytes(),
+        sun=Sun(*options.sun), haze_m=options.haze_m, deep_water=tuple(options.deep_water),
+        horizon="beyond the tiles the still plane z = 0, shaded with the tiles' mean normal, "
+                "the tiles' border fading into it, hazed to the sky's horizon colour at "
+                "infinity",
+        bake=bake.describe())

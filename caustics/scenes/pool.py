@@ -5,9 +5,11 @@ render folder.
 The pool's folder holds everything but the camera: per frame the floor's and
 the walls' caustic irradiance and the water surface, and in its manifest the
 box (``world_size``, the walls' places) and the bake's light (depth, sun, ior,
-absorption, loop).  Light: the water's Beer-Lambert absorption is the bake's,
-or DEFAULT_ABSORPTION when the bake had none (then only the view ray and the
-sky light are tinted: the caustic maps keep their clear-water light).  Pictures
+absorption, loop).  Light: the water's index and Beer-Lambert absorption are
+the bake's viewing ones (:attr:`caustics.model.params.BakeParams.viewing_ior`,
+``viewing_absorption``: a default clear-pool tint when the bake had none, and
+then only the view ray and the sky light are tinted: the caustic maps keep
+their clear-water light).  Pictures
 are tone-mapped at one fixed EXPOSURE, so frames, renders and cameras compare;
 the files are written by :mod:`caustics.formats.render`.
 
@@ -36,11 +38,14 @@ from caustics import formats
 from caustics.core.errors import CausticsError
 from caustics.core.frames import check_frames
 from caustics.core.progress import ProgressFn
+from caustics.core.shared import WALLS
 from caustics.formats import pool as pool_format
 from caustics.formats import render as render_format
+from caustics.formats.pool import PoolManifest
+from caustics.formats.render import PoolView, RenderCamera, RenderFrame, RenderManifest, RenderVideo
 from caustics.gl.context import GL, GLObjects
 from caustics.gl.shaders import program, set_uniforms
-from caustics.gl.target import SceneTarget
+from caustics.gl.target import SceneTarget, check_picture
 from caustics.light import optics
 from caustics.model.params import BakeParams
 from caustics.scenes.albedo import load_albedo, pool_tiles
@@ -53,7 +58,6 @@ NEAR, FAR = 0.05, 1000.0            # m: clip distances
 SUPERSAMPLE = 2      # rays per pixel side: each pixel is the mean of 2 x 2 rays
 GLINT_SCALE = 4.0    # the sun's disc in reflections, x its solid angle (see sky.glsl)
 MESH_CELLS = 256     # the water mesh's cells along the pool's longer side, at least
-WALL_ORDER = ("north", "east", "south", "west")   # glsl/scenes/pool_water.frag's wall numbers
 
 
 @dataclass(frozen=True)
@@ -185,9 +189,9 @@ class PoolRenderer:
             "u_mesh_step": self.mesh_step,
             "u_ior": g.ior, "u_absorption": g.absorption, "u_glint_scale": GLINT_SCALE,
             "u_wall_image_depth": g.wall_image_depth, "u_to_sun": g.to_sun,
-            "u_wall_left": [g.walls[w].left for w in WALL_ORDER],
-            "u_wall_along": [g.walls[w].along for w in WALL_ORDER],
-            "u_wall_length": [g.walls[w].length for w in WALL_ORDER]})
+            "u_wall_left": [g.walls[w].left for w in WALLS],
+            "u_wall_along": [g.walls[w].along for w in WALLS],
+            "u_wall_length": [g.walls[w].length for w in WALLS]})
         set_uniforms(self.dry, {"u_to_sun": g.to_sun})
         set_uniforms(self.sky, {"u_to_sun": g.to_sun, "u_viewport": self.target.size})
 
@@ -212,7 +216,7 @@ class PoolRenderer:
                     "u_height": self._texture("height", frame.height, False),
                     "u_normal": self._texture("normal", frame.normal, True),
                     **{f"u_wall_light_{w}": self._texture(w, frame.walls[w], True)
-                       for w in WALL_ORDER}}
+                       for w in WALLS}}
         self.albedo.use(0)
         units = {"u_albedo": 0}
         for unit, (uniform, name) in enumerate(samplers.items(), start=1):
@@ -247,9 +251,6 @@ class PoolRenderer:
 
 
 PRESETS = ("fig7", "fig8")
-# 1/m (R, G, B): clear pool water, where the bake's absorption is zero (pure water
-# absorbs about 0.35, 0.06, 0.01 /m at 650, 550, 450 nm).
-DEFAULT_ABSORPTION = (0.35, 0.06, 0.015)
 # Linear multiplier on radiance before tone.tonemap: a white diffuse surface under
 # an overhead sun (radiance 1/pi) is exposed to 1, a light grey.
 EXPOSURE = math.pi
@@ -298,51 +299,30 @@ class Pool:
     box the renderer draws."""
 
     path: Path
-    manifest: dict
+    manifest: PoolManifest
     params: BakeParams
     geometry: PoolGeometry
-
-    @property
-    def absorption_source(self) -> str:
-        """Whose absorption the water has: "bake" or "default" (DEFAULT_ABSORPTION)."""
-        return "bake" if max(self.params.absorption) > 0 else "default"
 
 
 def read_pool(pool_dir: str | Path) -> Pool:
     """The pool at ``pool_dir``, checked to have what a render needs (walls, surface)."""
     path = Path(pool_dir)
-    manifest = pool_format.read_scene_pool(path, "a render")
-    try:
-        params = BakeParams.from_dict(manifest["bake"]["params"])
-        geometry = _geometry(manifest, params)
-        files = {int(r["frame"]): r for r in manifest["files"]}
-        needed = ["floor_exr", "surface_height", "surface_normal",
-                  *(f"wall_{w}_exr" for w in geometry.walls)]
-        missing = [key for record in files.values() for key in needed if key not in record]
-        if missing:
-            raise KeyError(missing[0])
-    except (KeyError, TypeError, ValueError, IndexError) as exc:
-        raise CausticsError(f"{path / formats.MANIFEST} is corrupt ({exc!r} missing or "
-                            f"malformed): {pool_format.REDO_POOL}") from exc
-    return Pool(path, {**manifest, "files": files}, params, geometry)
+    manifest, params = pool_format.read_scene_pool(path, "a render")
+    return Pool(path, manifest, params, _geometry(manifest, params))
 
 
-def _geometry(manifest: dict, params: BakeParams) -> PoolGeometry:
-    """The box and its light from a pool's manifest and its bake's parameters; the
-    view ray refracts with the bake's index (the yellow one of an RGB bake)."""
-    walls = {name: WallPlace(tuple(w["left"]), tuple(w["u"]), tuple(w["normal"]),
-                             float(w["length_m"]))
-             for name, w in ((n, manifest["walls"][n]) for n in manifest["walls"]["order"])}
-    absorption = params.optics().absorption if max(params.absorption) > 0 \
-        else DEFAULT_ABSORPTION
+def _geometry(manifest: PoolManifest, params: BakeParams) -> PoolGeometry:
+    """The box and its light from a pool's manifest (which has walls and a surface)
+    and its bake's parameters."""
+    walls = {name: WallPlace(w.left, w.u, w.normal, w.length_m)
+             for name, w in ((n, manifest.walls.entry(n)) for n in WALLS)}
     sun = optics.sun_direction(params.sun_elevation, params.sun_azimuth)
     return PoolGeometry(
-        size=tuple(float(v) for v in manifest["world_size"]), depth=params.depth,
-        freeboard=float(manifest.get("freeboard", 0.0)),
-        vertices=tuple(int(v) for v in manifest["surface_vertices"]), walls=walls,
-        wall_image_depth=manifest["walls"]["north"]["pixels"][1] * params.pixel_size,
-        to_sun=tuple(-c for c in sun), ior=optics.WATER_IOR if params.rgb else params.ior,
-        absorption=tuple(np.broadcast_to(absorption, 3).tolist()))
+        size=manifest.world_size, depth=params.depth, freeboard=manifest.freeboard,
+        vertices=manifest.surface_vertices, walls=walls,
+        wall_image_depth=manifest.walls.north.pixels[1] * params.pixel_size,
+        to_sun=tuple(-c for c in sun), ior=params.viewing_ior,
+        absorption=params.viewing_absorption)
 
 
 def preset_camera(geometry: PoolGeometry, preset: str) -> Camera:
@@ -363,6 +343,13 @@ def check_camera(geometry: PoolGeometry, camera: Camera) -> None:
     looks into the pool from the air)."""
     x, y, z = camera.eye
     w, length = geometry.size
+    # The farthest point of the box must lie within the far clip, or the pool is cut.
+    reach = math.dist(camera.eye, (w / 2, length / 2, -geometry.depth / 2)) \
+        + math.hypot(w, length, geometry.depth) / 2
+    if reach > FAR:
+        raise CausticsError(f"camera eye {camera.eye} is {reach:.4g} m from the pool's far "
+                            f"side, beyond the {FAR:g} m the render draws: move the camera "
+                            "closer")
     inside = 0.0 <= x <= w and 0.0 <= y <= length
     if z < -geometry.depth:
         raise CausticsError(f"camera eye {camera.eye} is under the pool's floor "
@@ -383,9 +370,9 @@ def pool_albedo(options: PoolRenderOptions, size: tuple[float, float]) -> np.nda
 
 
 def _frames(pool: Pool, wanted: list[int] | None) -> list[int]:
-    have = sorted(pool.manifest["files"])
-    frames = check_frames(have if wanted is None else list(wanted), pool.manifest["loop_frames"])
-    missing = [f for f in frames if f not in pool.manifest["files"]]
+    have = sorted(pool.manifest.frames)
+    frames = check_frames(have if wanted is None else list(wanted), pool.manifest.loop_frames)
+    missing = [f for f in frames if f not in have]
     if missing:
         raise CausticsError(f"frame {missing[0]} is not in pool {pool.path} (it has frames "
                             f"{have[0]}-{have[-1]} of {len(have)}): choose --frames among "
@@ -395,14 +382,15 @@ def _frames(pool: Pool, wanted: list[int] | None) -> list[int]:
 
 def _frame_inputs(pool: Pool, frame: int) -> PoolFrame:
     """The pool's files of ``frame`` as the renderer's RGB inputs."""
-    record, channels = pool.manifest["files"][frame], tuple(pool.manifest["channels"])
+    manifest = pool.manifest
+    entry = manifest.frame(frame)
 
     def rgb(image: np.ndarray) -> np.ndarray:
         return np.broadcast_to(image, image.shape[:2] + (3,))
 
-    walls = pool_format.read_walls(pool.path, record, channels, tuple(pool.geometry.walls))
-    water = pool_format.read_surface(pool.path, record)
-    floor = pool_format.read_floor(pool.path, record, channels, MAX_FLOOR_SIDE)
+    walls = pool_format.read_walls(pool.path, manifest, entry)
+    water = pool_format.read_surface(pool.path, manifest, entry)
+    floor = pool_format.read_floor(pool.path, manifest, entry, MAX_FLOOR_SIDE)
     return PoolFrame(rgb(floor),
                      {name: rgb(image) for name, image in walls.items()},
                      water["height"], water["normal"])
@@ -410,30 +398,39 @@ def _frame_inputs(pool: Pool, frame: int) -> PoolFrame:
 
 def render_pool(gl: GL, pool_dir: str | Path, out: str | Path,
                 options: PoolRenderOptions = PoolRenderOptions(),
-                progress: ProgressFn | None = None) -> dict:
+                progress: ProgressFn | None = None) -> RenderManifest:
     """Render the pool at ``pool_dir`` for the selected frames into the render folder
     ``out``; everything is checked before a file is written.  Returns the manifest."""
+    with formats.reading(pool_dir):  # an input rebuilt meanwhile is refused
+        return _render_pool(gl, pool_dir, out, options, progress)
+
+
+def _render_pool(gl: GL, pool_dir: str | Path, out: str | Path,
+                 options: PoolRenderOptions,
+                 progress: ProgressFn | None) -> RenderManifest:
     pool = read_pool(pool_dir)
     camera = options.camera or preset_camera(pool.geometry, options.preset)
     check_camera(pool.geometry, camera)
+    check_picture(gl.ctx, options.size, SUPERSAMPLE)
     frames = _frames(pool, options.frames)
     out = formats.check_out(out, formats.RENDER, pool.path)
     albedo = pool_albedo(options, pool.geometry.size)
-    fps = pool.manifest["loop_frames"] / pool.params.surface.water.loop_seconds
+    fps = pool.manifest.loop_frames / pool.params.surface.water.loop_seconds
     if progress:  # everything is checked: the progress line starts
         progress(0, len(frames), "render pool")
     with ExitStack() as gl_objects:
         renderer = PoolRenderer(gl.ctx, pool.geometry, albedo, options.size)
         gl_objects.callback(renderer.release)
         with formats.building(out, formats.RENDER, (pool.path,)) as staging:
-            with (render_format.LoopVideo(staging, fps, options.size) if options.video
-                  else nullcontext()) as video:
+            looping = render_format.whole_loop(frames, pool.manifest.loop_frames)
+            with (render_format.LoopVideo(staging, fps, options.size, looping)
+                  if options.video else nullcontext()) as video:
                 records = [_frame(renderer, pool, camera, frame, staging, video)
                            for frame in _counted(frames, progress)]
                 videos = video.close() if video is not None else None
             manifest = _manifest(pool, camera, options, frames, fps, records, videos)
             render_format.write_render_manifest(staging, manifest)
-    return {"kind": formats.RENDER.name, "version": formats.RENDER.version, **manifest}
+    return manifest
 
 
 def _counted(frames: list[int], progress: ProgressFn | None) -> Iterator[int]:
@@ -445,26 +442,26 @@ def _counted(frames: list[int], progress: ProgressFn | None) -> Iterator[int]:
 
 
 def _frame(renderer: PoolRenderer, pool: Pool, camera: Camera, frame: int, out: Path,
-           video: render_format.LoopVideo | None) -> dict:
+           video: render_format.LoopVideo | None) -> RenderFrame:
     """Render, write and (to ``video``) add one frame; its manifest entry."""
     picture = renderer.render(camera, _frame_inputs(pool, frame))
     names, srgb = render_format.write_frame(out, frame, picture, EXPOSURE)
     if video is not None:
         video.add(srgb)
-    return {"frame": frame, **names}
+    time_s = frame * pool.params.surface.water.loop_seconds / pool.manifest.loop_frames
+    return RenderFrame(frame=frame, time_s=time_s, **names)
 
 
 def _manifest(pool: Pool, camera: Camera, options: PoolRenderOptions, frames: list[int],
-              fps: float, records: list[dict], videos: dict | None) -> dict:
+              fps: float, records: list[RenderFrame], videos: RenderVideo | None
+              ) -> RenderManifest:
     g = pool.geometry
-    return {"scene": "pool", "pool": str(pool.path.resolve()),
-            "pool_bake_hash": pool.manifest["bake"]["params_hash"],
-            "camera": {"eye": list(camera.eye), "target": list(camera.target),
-                       "fov_deg": camera.fov_deg,
-                       "preset": None if options.camera else options.preset},
-            "size": list(options.size), "frames": frames,
-            "loop_frames": pool.manifest["loop_frames"], "fps": fps,
-            "exposure": EXPOSURE, "radiance": "relative to the sun's irradiance, per sr",
-            "albedo": str(options.albedo) if options.albedo else "pool tiles",
-            "absorption": list(g.absorption), "absorption_source": pool.absorption_source,
-            "ior": g.ior, "video": videos, "files": records}
+    view = PoolView(str(pool.path.resolve()), pool.manifest.bake.params_hash,
+                    str(options.albedo) if options.albedo else "pool tiles", g.absorption,
+                    pool.params.absorption_source)
+    return RenderManifest(
+        scene="pool", camera=RenderCamera(camera.eye, camera.target, camera.fov_deg,
+                                          None if options.camera else options.preset),
+        size=options.size, frames=tuple(frames), loop_frames=pool.manifest.loop_frames,
+        fps=fps, exposure=EXPOSURE, radiance=render_format.RADIANCE, ior=g.ior,
+        video=videos, files=tuple(records), pool=view, ocean=None)

@@ -144,10 +144,13 @@ def check_size(width: object, height: object) -> tuple[int, int]:
 # --- one infinite tiling per seed, by random access ------------------------------
 #
 # A seed's tiling covers the cells (row, col) with -DOMAIN <= row, col < DOMAIN.  It
-# is a window of one fixed quarter-plane Ammann tiling Q, grown from tile _ROOT: two
-# substitutions put _ROOT back at the north-west corner of its block, so the patches
+# is a window of one fixed quarter-plane Ammann tiling Q, grown from tile ROOT: two
+# substitutions put ROOT back at the north-west corner of its block, so the patches
 # of an even number of steps nest and define Q.  The seed picks where the window
-# starts (:func:`origin`).  The tile of a cell is found by descending Q's
+# starts (:func:`origin`): a hashed place, moved at most two columns east so that
+# cell (0, 0) holds a square tile (block 1x1 or 2x2) for an even seed and an oblong
+# one (2x1 or 1x2) for an odd seed, and seeds s and s + 1 always differ there.  The
+# tile of a cell is found by descending Q's
 # substitution hierarchy from the root, O(levels) per cell and no stored index:
 # all blocks of a row share their height and all blocks of a column their width,
 # so which child row a cell falls in at each level depends on its row alone (the
@@ -157,9 +160,10 @@ def check_size(width: object, height: object) -> tuple[int, int]:
 
 DOMAIN = 1 << 24      # cells each way from the origin (rows and columns in [-DOMAIN, DOMAIN))
 MAX_TILING_SEED = 2**32 - 1  # a shader's uint
-_ROOT = 2
-_OFFSET_BITS = 24     # a seed's window starts up to 2^24 rows and columns into Q
-_EXTENT = (1 << _OFFSET_BITS) + 2 * DOMAIN  # rows and columns of Q the windows use
+ROOT = 2
+OFFSET_BITS = 24     # a seed's window starts up to 2^24 rows and columns into Q
+ORIGIN_STEPS = 2     # columns an origin moves east at most for its class (origin)
+_EXTENT = (1 << OFFSET_BITS) + ORIGIN_STEPS + 2 * DOMAIN  # rows and columns the windows use
 
 
 @lru_cache(maxsize=1)
@@ -170,7 +174,7 @@ def expansion() -> tuple[np.ndarray, np.ndarray]:
     ts = ammann()
     rows = [np.ones(ts.count, dtype=np.int64)]
     cols = [np.ones(ts.count, dtype=np.int64)]
-    while len(rows) % 2 == 0 or min(rows[-1][_ROOT], cols[-1][_ROOT]) < _EXTENT:
+    while len(rows) % 2 == 0 or min(rows[-1][ROOT], cols[-1][ROOT]) < _EXTENT:
         rows.append(np.array([rows[-1][ts.children[t, :ts.shape[t, 0], 0]].sum()
                               for t in range(ts.count)]))
         cols.append(np.array([cols[-1][ts.children[t, 0, :ts.shape[t, 1]]].sum()
@@ -183,8 +187,9 @@ def _levels() -> int:
     return expansion()[0].shape[1] - 1
 
 
-def _mix32(x: int) -> int:
-    """A 32-bit integer hash (xor-shift-multiply), as in glsl/library/caustics_mapping.glsl."""
+def _mix32(x: np.ndarray) -> np.ndarray:
+    """A 32-bit integer hash (xor-shift-multiply), as in glsl/library/caustics_mapping.glsl,
+    of uint64 values below 2^32 (uint64 products wrap, so the mask keeps them exact)."""
     for shift, key in ((16, 0x7FEB352D), (15, 0x846CA68B)):
         x = ((x ^ (x >> shift)) * key) & 0xFFFFFFFF
     return x ^ (x >> 16)
@@ -199,21 +204,64 @@ def check_tiling_seed(seed: object) -> int:
     return seed
 
 
+def square(tiles: np.ndarray | int) -> np.ndarray:
+    """Whether each tile's substitution block is square (1x1 or 2x2: tiles 0 to 7)
+    rather than oblong (2x1 or 1x2: tiles 8 to 15): the two classes a seed's parity
+    picks at cell (0, 0), 53 % and 47 % of an Ammann tiling's tiles."""
+    shape = ammann().shape[np.asarray(tiles)]
+    return shape[..., 0] == shape[..., 1]
+
+
 def origin(seed: int) -> tuple[int, int]:
     """Where cell (0, 0) of the seed's tiling lies in Q, (row, col), beyond DOMAIN."""
-    seed = check_tiling_seed(seed)
-    mask = (1 << _OFFSET_BITS) - 1
-    return (DOMAIN + (_mix32(seed) & mask), DOMAIN + (_mix32(seed ^ 0x9E3779B9) & mask))
+    return _origin(check_tiling_seed(seed))
 
 
-def _paths(coords: np.ndarray, axis: int) -> np.ndarray:
+@lru_cache(maxsize=4096)  # three descents of 38 levels in numpy: ~3 ms, once a seed
+def _origin(seed: int) -> tuple[int, int]:
+    rows, cols = origins(np.array([seed]))
+    return int(rows[0]), int(cols[0])
+
+
+def origins(seeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`origin` of many seeds at once (whole numbers 0 to MAX_TILING_SEED,
+    unchecked): their Q rows and columns, int64.
+
+    Row and column are hashed from the seed (each within 2^OFFSET_BITS); then the
+    column moves east, one at a time and at most :data:`ORIGIN_STEPS` times, until
+    the tile at cell (0, 0) is square for an even seed and oblong for an odd one.
+    So neighbouring seeds differ at cell (0, 0), and in every window holding it.
+    A tile's block height is its row's and its width its column's (Q is a
+    substitution patch), so the class needs only the row's tile in Q's west column
+    and the column's in Q's north row, not the tile.  Two steps always suffice: a
+    2-wide tile's children are 1 wide then 2 wide and a 1-wide tile's child is 2
+    wide, so below the root a 1-wide column is always followed by a 2-wide one, and
+    three 2-wide columns side by side would need two 1-wide parents side by side;
+    any 3 neighbouring columns hold both widths (tests/test_tiling.py checks the
+    children).  The mapping shader's caustics_origin does the same in 32-bit
+    integers.
+    """
+    seeds = np.asarray(seeds, dtype=np.uint64)
+    mask = (1 << OFFSET_BITS) - 1
+    rows = DOMAIN + (_mix32(seeds) & mask).astype(np.int64)
+    cols = DOMAIN + (_mix32(seeds ^ 0x9E3779B9) & mask).astype(np.int64)
+    shape = ammann().shape
+    tall = shape[_paths(rows, 0)[1], 0] == 2
+    wide = tall == (seeds % 2 == 0)  # the width that makes the tile's class the seed's
+    for _ in range(ORIGIN_STEPS):
+        cols += (shape[_paths(cols, 1)[1], 1] == 2) != wide
+    return rows, cols
+
+
+def _paths(coords: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
     """Which child row (axis 0) or column (axis 1), 0 or 1, each coordinate of Q
-    descends through at every level: ``(len(coords), levels)`` uint8."""
+    descends through at every level, ``(len(coords), levels)`` uint8, and the tile
+    each ends at in Q's west column (axis 0) or north row (axis 1)."""
     ts, size = ammann(), expansion()[axis]
     levels = size.shape[1] - 1
     first = ts.children[:, 0, 0]
     second = ts.children[:, 1, 0] if axis == 0 else ts.children[:, 0, 1]
-    line = np.full(len(coords), _ROOT)      # Q's west-column (north-row) tile
+    line = np.full(len(coords), ROOT)      # Q's west-column (north-row) tile
     rest = np.asarray(coords, dtype=np.int64).copy()
     out = np.zeros((len(coords), levels), dtype=np.uint8)
     for level in range(levels):
@@ -222,7 +270,7 @@ def _paths(coords: np.ndarray, axis: int) -> np.ndarray:
         rest -= np.where(down, head, 0)
         out[:, level] = down
         line = np.where(down, second[line], first[line])
-    return out
+    return out, line
 
 
 def window(row: int, col: int, height: int, width: int, seed: int = 0) -> np.ndarray:
@@ -247,9 +295,9 @@ def _check_domain(row: int, col: int, height: int, width: int, inset: int = 0) -
 
 def _q_window(row: int, col: int, height: int, width: int) -> np.ndarray:
     """Rows row..row+height-1 and columns col..col+width-1 of Q, by descent."""
-    across = _paths(np.arange(col, col + width), 1)
-    down = _paths(np.arange(row, row + height), 0)
-    children, tile = ammann().children, _ROOT
+    across = _paths(np.arange(col, col + width), 1)[0]
+    down = _paths(np.arange(row, row + height), 0)[0]
+    children, tile = ammann().children, ROOT
     # Levels where every cell of the window shares its ancestor: one tile.
     differs = np.any(across != across[:1], 0) | np.any(down != down[:1], 0)
     common = int(np.argmax(differs)) if differs.any() else across.shape[1]
@@ -269,9 +317,12 @@ def aperiodic(width: int, height: int, seed: int = 0, margin: int = 0,
     tile variants on its border (:mod:`caustics.tiling.variants`).
 
     One seed is one tiling: pools of any size with the same seed agree where
-    they overlap (:func:`window` gives any other part of it).  Seeds pick the
-    tiling through a hash, so two seeds may share a small window (an Ammann tiling
-    has only 438 different 8x5 windows) but not, in practice, a large one.
+    they overlap (:func:`window` gives any other part of it).  Seeds s and s + 1
+    always differ at cell (0, 0) (:func:`origins`), so in any window holding it.
+    Otherwise seeds pick the tiling through a hash, so two seeds that are not
+    neighbours may share a small window (an Ammann tiling has only 438 different
+    8x5 windows) but not, in practice, a large one, and neither may two windows
+    away from cell (0, 0).
     """
     width, height = check_size(width, height)
     seed = check_tiling_seed(seed)

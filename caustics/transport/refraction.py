@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
+from caustics.core.shared import SHADE_NONE
 from caustics.gl import shaders
 from caustics.gl.accumulate import Accumulator
 from caustics.gl.context import GL
@@ -58,8 +59,9 @@ def refraction_uniforms(optics: Optics, pixel_size: float, cell_size: float,
                         map_pixels: tuple[int, int]) -> dict[str, object]:
     """refract.vert's and the geometry shaders' uniforms shared by every channel's
     pass: the light, the map's pixel size (m), the lattice spacing (m and map
-    pixels), vertex (0, 0)'s map pixel and the map's (width, height) in pixels."""
-    return {"u_sun_dir": tuple(optics.sun), "u_depth": optics.depth,
+    pixels), vertex (0, 0)'s map pixel and the map's (width, height) in pixels; no
+    walls shade the rays (a pass with walls sets ``u_shade`` after these)."""
+    return {"u_shade": SHADE_NONE, "u_sun_dir": tuple(optics.sun), "u_depth": optics.depth,
             "u_fresnel": optics.fresnel, "u_pixel_size": pixel_size,
             "u_grid_pixels": grid_pixels, "u_cell_pixels": float(cell_pixels),
             "u_cell_size": cell_size, "u_map_pixels": map_pixels}

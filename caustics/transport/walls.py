@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
+from caustics.core.shared import SHADE_BLOCKED, SHADE_LIT
 from caustics.gl import shaders
 from caustics.gl.accumulate import Accumulator
 from caustics.gl.context import GL
@@ -39,8 +40,6 @@ from caustics.transport.refraction import (
     grid_triangles,
     refraction_uniforms,
 )
-
-WALLS = ("north", "east", "south", "west")  # clockwise seen from above: each meets the next
 
 
 @dataclass(frozen=True)
@@ -79,7 +78,8 @@ class Wall:
 
 
 def pool_walls(floor_px: tuple[int, int]) -> tuple[Wall, ...]:
-    """The four walls of a floor of (columns, rows) pixels, in :data:`WALLS` order."""
+    """The four walls of a floor of (columns, rows) pixels, in
+    :data:`caustics.core.shared.WALLS` order."""
     cols, rows = floor_px
     return (Wall("north", (1, 0), (0, 1), (0, 0), cols),
             Wall("east", (0, 1), (-1, 0), (0, cols), rows),
@@ -105,8 +105,9 @@ class Deck:
         """refract.vert's shading uniforms: ``keep`` "lit" (the light that clears
         the walls) or "blocked" (only the light they stop); ``map_origin`` is the
         world (x, y) of the target's north-west corner."""
-        return {"u_shade": 1 if keep == "lit" else 2, "u_freeboard": self.freeboard,
-                "u_pool_size": self.size, "u_map_origin": map_origin}
+        return {"u_shade": SHADE_LIT if keep == "lit" else SHADE_BLOCKED,
+                "u_freeboard": self.freeboard, "u_pool_size": self.size,
+                "u_map_origin": map_origin}
 
     def bands(self, sun: tuple[float, float, float], height: float) -> tuple[float, float]:
         """Widths (m) of the surface bands the walls can shade, along the sunward

@@ -199,7 +199,7 @@ class SurfaceParams:
             water = WaterParams(**doc.get("water", {}))  # type: ignore[arg-type]
             names = {f.name for f in fields(cls)} - {"water"}
             return cls(water=water, **{k: v for k, v in doc.items() if k in names})
-        except TypeError as exc:
+        except (AttributeError, TypeError, ValueError) as exc:
             raise CausticsError(f"bad surface parameters ({exc}): re-export the manifest"
                                 ) from exc
 

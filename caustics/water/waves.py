@@ -63,6 +63,15 @@ class WaterParams:
                                 "1 is Pierson-Moskowitz, 3.3 the JONSWAP mean")
         for name, (low, high, why) in LIMITS.items():
             _check_range(name, getattr(self, name), low, high, why)
+        if self.spectrum != "jonswap":
+            # Ignored, they would still change the parameters' hash: a rerun with the
+            # same water would be refused as another bake.
+            for name in ("fetch", "peak_enhancement"):
+                if getattr(self, name) != getattr(WaterParams, name):
+                    raise CausticsError(
+                        f"{name} {getattr(self, name):g} shapes the JONSWAP spectrum, which "
+                        f"--spectrum {self.spectrum} does not use: drop --{name.replace('_', '-')}"
+                        ", or add --spectrum jonswap")
         if not isinstance(self.wind_dir, (int, float)) or isinstance(self.wind_dir, bool) \
                 or not math.isfinite(self.wind_dir):
             raise CausticsError(f"wind_dir {self.wind_dir!r} is not a finite number: give "

@@ -16,12 +16,41 @@
 // cell of the domain: all blocks of a row share their height and all blocks of a
 // column their width, so the child row at each level follows from the row alone
 // (from the tiling's west column) and the child column from the column alone.
+// A seed's tiling is a window of one quarter-plane tiling starting at
+// caustics_origin(seed) (caustics.tiling.ammann.origin): to draw many cells of one
+// seed, find the origin once and call caustics_tile_at(cell, origin).
 
-// BEGIN TABLES (caustics.mapping.lookup.glsl_tables(); tests/test_mapping.py checks them)
+// The numbers shared with caustics (caustics.core.shared) and the tiling's tables
+// (caustics.tiling.ammann), generated: caustics fills these blocks when it loads or
+// exports this file (caustics.gl.generated).
+// BEGIN GENERATED constants
+#ifndef CAUSTICS_SHARED
+#define CAUSTICS_SHARED
+#define CAUSTICS_WALL_NORTH 0
+#define CAUSTICS_WALL_EAST 1
+#define CAUSTICS_WALL_SOUTH 2
+#define CAUSTICS_WALL_WEST 3
+#define CAUSTICS_WALLS 4
+#define CAUSTICS_SHADE_NONE 0
+#define CAUSTICS_SHADE_LIT 1
+#define CAUSTICS_SHADE_BLOCKED 2
+#define CAUSTICS_TABLE_WIDTH 256
+#define CAUSTICS_TABLE_ROWS 20
+#define CAUSTICS_ROW_CODES 16
+#define CAUSTICS_ROW_SLOTS 17
+#define CAUSTICS_ROW_SIZES 18
+#define CAUSTICS_ROW_HEADER 19
+#define CAUSTICS_MAX_REACH 2
+#define CAUSTICS_STAR_BASE 8
+#define CAUSTICS_VARIANT_BASE 64
+#endif
+// END GENERATED constants
+// BEGIN GENERATED tables
 const int CAUSTICS_DOMAIN = 16777216;
 const int CAUSTICS_LEVELS = 38;
 const int CAUSTICS_ROOT = 2;
 const uint CAUSTICS_OFFSET_MASK = 16777215u;
+const int CAUSTICS_ORIGIN_STEPS = 2;
 // children[t][i][j] at 4 t + 2 i + j (-1: none); block rows, columns of tile t
 const int CAUSTICS_CHILDREN[64] = int[64](
     2, -1, -1, -1, 9, 3, 0, 12, 11, 3, 0, 14, 8, 1, 0, 13,
@@ -44,7 +73,7 @@ const int CAUSTICS_FIB[40] = int[40](
     1, 1, 2, 3, 5, 8, 13, 21, 34, 55, 89, 144, 233, 377, 610, 987,
     1597, 2584, 4181, 6765, 10946, 17711, 28657, 46368, 75025, 121393, 196418, 317811, 514229, 832040, 1346269, 2178309,
     3524578, 5702887, 9227465, 14930352, 24157817, 39088169, 63245986, 102334155);
-// END TABLES
+// END GENERATED tables
 
 uint caustics_mix32(uint x) {
     x ^= x >> 16; x *= 0x7feb352du;
@@ -52,11 +81,44 @@ uint caustics_mix32(uint x) {
     return x ^ (x >> 16);
 }
 
-int caustics_tile(ivec2 cell, uint seed) {
-    // Where cell (0, 0) of this seed's tiling lies in the one quarter-plane tiling.
-    int row = cell.y + CAUSTICS_DOMAIN + int(caustics_mix32(seed) & CAUSTICS_OFFSET_MASK);
-    int col = cell.x + CAUSTICS_DOMAIN
-            + int(caustics_mix32(seed ^ 0x9e3779b9u) & CAUSTICS_OFFSET_MASK);
+// The tile of the quarter-plane tiling's west column at row ``at`` (across false), or
+// of its north row at column ``at`` (across true): the row's block height or the
+// column's block width is that tile's.
+int caustics_line(int at, bool across) {
+    int line = CAUSTICS_ROOT;
+    for (int level = 0; level < CAUSTICS_LEVELS; ++level) {
+        int k = CAUSTICS_LEVELS - level - 1;
+        int first = CAUSTICS_CHILDREN[4 * line];
+        int span = CAUSTICS_FIB[k + (across ? CAUSTICS_BLOCK_COLS[first]
+                                            : CAUSTICS_BLOCK_ROWS[first]) - 1];
+        bool next = (across ? CAUSTICS_BLOCK_COLS[line] : CAUSTICS_BLOCK_ROWS[line]) == 2
+                 && at >= span;
+        at -= next ? span : 0;
+        line = next ? CAUSTICS_CHILDREN[4 * line + (across ? 1 : 2)] : first;
+    }
+    return line;
+}
+
+// Where cell (0, 0) of the seed's tiling lies in the quarter-plane tiling, (column,
+// row): a hashed place, moved at most CAUSTICS_ORIGIN_STEPS columns east until its
+// tile is square (block 1x1 or 2x2) for an even seed and oblong (2x1 or 1x2) for an
+// odd one, so seeds s and s + 1 differ at cell (0, 0).  Costs up to 3 one-axis
+// descents: call it once per seed, not per cell.
+ivec2 caustics_origin(uint seed) {
+    int row = CAUSTICS_DOMAIN + int(caustics_mix32(seed) & CAUSTICS_OFFSET_MASK);
+    int col = CAUSTICS_DOMAIN + int(caustics_mix32(seed ^ 0x9e3779b9u) & CAUSTICS_OFFSET_MASK);
+    bool tall = CAUSTICS_BLOCK_ROWS[caustics_line(row, false)] == 2;
+    bool wide = tall == ((seed & 1u) == 0u);   // the width that gives the seed's class
+    for (int step = 0; step < CAUSTICS_ORIGIN_STEPS
+         && (CAUSTICS_BLOCK_COLS[caustics_line(col, true)] == 2) != wide; ++step)
+        ++col;
+    return ivec2(col, row);
+}
+
+// The tile at ``cell`` of the tiling whose cell (0, 0) lies at ``origin``
+// (caustics_origin(seed)).
+int caustics_tile_at(ivec2 cell, ivec2 origin) {
+    int row = cell.y + origin.y, col = cell.x + origin.x;
     int tile = CAUSTICS_ROOT, west = CAUSTICS_ROOT, north = CAUSTICS_ROOT;
     for (int level = 0; level < CAUSTICS_LEVELS; ++level) {
         int k = CAUSTICS_LEVELS - level - 1;
@@ -75,6 +137,10 @@ int caustics_tile(ivec2 cell, uint seed) {
     return tile;
 }
 
+int caustics_tile(ivec2 cell, uint seed) {
+    return caustics_tile_at(cell, caustics_origin(seed));
+}
+
 // --- the caustics of a floor of any size ------------------------------------------
 //
 // caustics_table, RGBA32I, CAUSTICS_TABLE_WIDTH texels wide:
@@ -91,8 +157,6 @@ int caustics_tile(ivec2 cell, uint seed) {
 //               east and south edges, in pixels (so a pixel visits only the
 //               neighbours whose maps can cover it)
 
-const int CAUSTICS_TABLE_WIDTH = 256;
-const int CAUSTICS_MAX_REACH = 2;              // cells; tiles.json's reach_cells
 const int CAUSTICS_BLOCK = 2 * CAUSTICS_MAX_REACH + 3;
 
 uniform highp sampler2DArray caustics_atlas;   // layer f: atlas.FFFF of frame f
@@ -127,23 +191,26 @@ int caustics_corner(ivec2 local) {
     int ne = caustics_block_tile(local + ivec2(0, -1));
     int se = caustics_block_tile(local);
     int sw = caustics_block_tile(local + ivec2(-1, 0));
-    int code = 512 * CAUSTICS_EDGES[4 * nw + 2] + 64 * CAUSTICS_EDGES[4 * ne + 3]
-             + 8 * CAUSTICS_EDGES[4 * sw + 2] + CAUSTICS_EDGES[4 * nw + 3];
+    int b = CAUSTICS_STAR_BASE;  // the star's colours clockwise from north, in base b
+    int code = ((CAUSTICS_EDGES[4 * nw + 2] * b + CAUSTICS_EDGES[4 * ne + 3]) * b
+                + CAUSTICS_EDGES[4 * sw + 2]) * b + CAUSTICS_EDGES[4 * nw + 3];
     return texelFetch(caustics_table, ivec2(code % CAUSTICS_TABLE_WIDTH,
                                             code / CAUSTICS_TABLE_WIDTH), 0).r;
 }
 
 // The variant id of block cell ``local``: its tile and its four corners' blocks.
 int caustics_block_variant(ivec2 local, int count) {
-    int code = caustics_block_tile(local) * 16777216 + caustics_corner(local) * 262144
-             + caustics_corner(local + ivec2(1, 0)) * 4096
-             + caustics_corner(local + ivec2(1, 1)) * 64 + caustics_corner(local + ivec2(0, 1));
+    int b = CAUSTICS_VARIANT_BASE;  // tile, nw, ne, se, sw in base b
+    int code = (((caustics_block_tile(local) * b + caustics_corner(local)) * b
+                 + caustics_corner(local + ivec2(1, 0))) * b
+                + caustics_corner(local + ivec2(1, 1))) * b + caustics_corner(local + ivec2(0, 1));
     int lo = 0, hi = count;                    // binary search of the sorted codes
     for (int step = 0; step < 12 && hi - lo > 1; ++step) {
         int mid = (lo + hi) / 2;
-        if (texelFetch(caustics_table, ivec2(mid, 16), 0).r <= code) lo = mid; else hi = mid;
+        int found = texelFetch(caustics_table, ivec2(mid, CAUSTICS_ROW_CODES), 0).r;
+        if (found <= code) lo = mid; else hi = mid;
     }
-    return texelFetch(caustics_table, ivec2(lo, 16), 0).g;
+    return texelFetch(caustics_table, ivec2(lo, CAUSTICS_ROW_CODES), 0).g;
 }
 
 // The variant id of the cell ``offset`` from ``cell`` (caustics_fill_block(cell, ...)
@@ -168,11 +235,12 @@ ivec3 caustics_frames_at(float time, out float later) {
 
 // Fill caustics_block with the tiles within reach + 1 of ``cell``.
 void caustics_fill_block(ivec2 cell, int reach) {
+    ivec2 origin = caustics_origin(caustics_seed);  // once, not once a cell
     for (int dy = -reach - 1; dy <= reach + 1; ++dy)
         for (int dx = -reach - 1; dx <= reach + 1; ++dx)
             caustics_block[(dy + CAUSTICS_MAX_REACH + 1) * CAUSTICS_BLOCK + dx
-                           + CAUSTICS_MAX_REACH + 1] = caustics_tile(cell + ivec2(dx, dy),
-                                                                     caustics_seed);
+                           + CAUSTICS_MAX_REACH + 1] = caustics_tile_at(cell + ivec2(dx, dy),
+                                                                        origin);
 }
 
 // What caustics_variant needs around ``cell``: the tiles within reach + 1, unless
@@ -194,14 +262,14 @@ bool caustics_lit(ivec2 from) {
 // its neighbours within reach added (overlap-add), frames interpolated linearly.
 // Texels are fetched by integer address, so the sum is exact at any cell.
 vec3 caustics_irradiance(ivec2 cell, vec2 frac, float time) {
-    ivec4 head = texelFetch(caustics_table, ivec2(0, 19), 0);
+    ivec4 head = texelFetch(caustics_table, ivec2(0, CAUSTICS_ROW_HEADER), 0);
     int tile_px = head.y, reach = head.z;
     caustics_begin(cell, reach);
     float later;
     ivec3 frames = caustics_frames_at(time, later);
     ivec2 pixel = clamp(ivec2(floor(frac * float(tile_px))), ivec2(0), ivec2(tile_px - 1));
     // The neighbour d covers pixels [d T - west, d T + T + east) of this cell.
-    ivec4 extent = texelFetch(caustics_table, ivec2(1, 19), 0);
+    ivec4 extent = texelFetch(caustics_table, ivec2(1, CAUSTICS_ROW_HEADER), 0);
     ivec2 lo = max(-((tile_px - 1 - pixel + extent.zw) / tile_px), ivec2(-reach));
     ivec2 hi = min((pixel + extent.xy) / tile_px, ivec2(reach));
     vec3 sum = vec3(0.0);
@@ -209,8 +277,8 @@ vec3 caustics_irradiance(ivec2 cell, vec2 frac, float time) {
         for (int dx = lo.x; dx <= hi.x; ++dx) {
             if (!caustics_lit(cell + ivec2(dx, dy))) continue;
             int v = caustics_variant(cell, ivec2(dx, dy), head.x);
-            ivec4 place = texelFetch(caustics_table, ivec2(v, 17), 0);
-            ivec2 size = texelFetch(caustics_table, ivec2(v, 18), 0).xy;
+            ivec4 place = texelFetch(caustics_table, ivec2(v, CAUSTICS_ROW_SLOTS), 0);
+            ivec2 size = texelFetch(caustics_table, ivec2(v, CAUSTICS_ROW_SIZES), 0).xy;
             ivec2 texel = pixel - ivec2(dx, dy) * tile_px - place.zw;
             if (any(lessThan(texel, ivec2(0))) || any(greaterThanEqual(texel, size))) continue;
             ivec2 at = place.xy + texel;
@@ -233,7 +301,7 @@ vec3 caustics_irradiance(ivec2 cell, vec2 frac, float time) {
 // many cells averages; from 8 on it is the far field alone.
 // Needs the atlas with mipmaps and LINEAR_MIPMAP_LINEAR.
 vec3 caustics_irradiance_filtered(ivec2 cell, vec2 frac, float time, vec2 dx, vec2 dy) {
-    ivec4 head = texelFetch(caustics_table, ivec2(0, 19), 0);
+    ivec4 head = texelFetch(caustics_table, ivec2(0, CAUSTICS_ROW_HEADER), 0);
     int tile_px = head.y, reach = head.z;
     caustics_begin(cell, reach);
     float later;
@@ -253,8 +321,8 @@ vec3 caustics_irradiance_filtered(ivec2 cell, vec2 frac, float time, vec2 dx, ve
             for (int ox = -reach; ox <= reach; ++ox) {
                 if (!caustics_lit(cell + ivec2(ox, oy))) continue;
                 int v = caustics_variant(cell, ivec2(ox, oy), head.x);
-                ivec4 place = texelFetch(caustics_table, ivec2(v, 17), 0);
-                vec2 size = vec2(texelFetch(caustics_table, ivec2(v, 18), 0).xy);
+                ivec4 place = texelFetch(caustics_table, ivec2(v, CAUSTICS_ROW_SLOTS), 0);
+                vec2 size = vec2(texelFetch(caustics_table, ivec2(v, CAUSTICS_ROW_SIZES), 0).xy);
                 vec2 texel = at_px - vec2(ivec2(ox, oy) * tile_px + place.zw);
                 if (any(lessThan(texel, vec2(-1.0))) || any(greaterThan(texel, size + 1.0)))
                     continue;

@@ -16,7 +16,7 @@ uniform bool u_filtered;
 out vec4 out_value;
 
 void main() {
-    float tile_px = float(texelFetch(caustics_table, ivec2(0, 19), 0).y);
+    float tile_px = float(texelFetch(caustics_table, ivec2(0, CAUSTICS_ROW_HEADER), 0).y);
     vec2 local = (floor(gl_FragCoord.xy) + 0.5) * u_scale / tile_px;   // cells
     ivec2 cell = u_first_cell + ivec2(floor(local));
     vec2 frac = local - floor(local);

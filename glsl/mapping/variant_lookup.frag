@@ -11,5 +11,6 @@ out int out_variant;
 
 void main() {
     caustics_fill_block(u_first_cell + ivec2(gl_FragCoord.xy), 0);  // the cell's 3x3
-    out_variant = caustics_block_variant(ivec2(0), texelFetch(caustics_table, ivec2(0, 19), 0).x);
+    int variants = texelFetch(caustics_table, ivec2(0, CAUSTICS_ROW_HEADER), 0).x;
+    out_variant = caustics_block_variant(ivec2(0), variants);
 }

@@ -26,9 +26,32 @@ uniform sampler2D u_albedo;        // covers the floor (row 0 north), repeated o
 uniform vec3 u_floor_exitance;     // the floor's mean diffuse exitance / sun irradiance
 // Each wall's left end at the water line (m), its unit "along" vector and its
 // length (m), in the order north, east, south, west, as the pool's manifest has them.
-uniform vec3 u_wall_left[4];
-uniform vec3 u_wall_along[4];
-uniform float u_wall_length[4];
+// BEGIN GENERATED constants
+#ifndef CAUSTICS_SHARED
+#define CAUSTICS_SHARED
+#define CAUSTICS_WALL_NORTH 0
+#define CAUSTICS_WALL_EAST 1
+#define CAUSTICS_WALL_SOUTH 2
+#define CAUSTICS_WALL_WEST 3
+#define CAUSTICS_WALLS 4
+#define CAUSTICS_SHADE_NONE 0
+#define CAUSTICS_SHADE_LIT 1
+#define CAUSTICS_SHADE_BLOCKED 2
+#define CAUSTICS_TABLE_WIDTH 256
+#define CAUSTICS_TABLE_ROWS 20
+#define CAUSTICS_ROW_CODES 16
+#define CAUSTICS_ROW_SLOTS 17
+#define CAUSTICS_ROW_SIZES 18
+#define CAUSTICS_ROW_HEADER 19
+#define CAUSTICS_MAX_REACH 2
+#define CAUSTICS_STAR_BASE 8
+#define CAUSTICS_VARIANT_BASE 64
+#endif
+// END GENERATED constants
+// Wall k (CAUSTICS_WALL_NORTH, _EAST, _SOUTH, _WEST) of caustics.core.shared.WALLS:
+uniform vec3 u_wall_left[CAUSTICS_WALLS];
+uniform vec3 u_wall_along[CAUSTICS_WALLS];
+uniform float u_wall_length[CAUSTICS_WALLS];
 
 in vec3 v_world;
 out vec4 f_radiance;
@@ -47,10 +70,10 @@ vec3 exit_distances(vec3 p, vec3 d) {
     return vec3(side, d.z < 0.0 ? (-u_depth - p.z) / d.z : 1e30);
 }
 
-// The wall (0 north, 1 east, 2 south, 3 west) a ray leaving through a side meets.
+// The wall a ray leaving through a side meets.
 int wall_of(vec3 t, vec3 d) {
-    if (t.x < t.y) return d.x > 0.0 ? 1 : 3;
-    return d.y > 0.0 ? 0 : 2;
+    if (t.x < t.y) return d.x > 0.0 ? CAUSTICS_WALL_EAST : CAUSTICS_WALL_WEST;
+    return d.y > 0.0 ? CAUSTICS_WALL_NORTH : CAUSTICS_WALL_SOUTH;
 }
 
 vec3 wall_light(int wall, vec2 uv) {
@@ -59,7 +82,8 @@ vec3 wall_light(int wall, vec2 uv) {
     vec3 east = texture(u_wall_light_east, uv).rgb;
     vec3 south = texture(u_wall_light_south, uv).rgb;
     vec3 west = texture(u_wall_light_west, uv).rgb;
-    return wall == 0 ? north : wall == 1 ? east : wall == 2 ? south : west;
+    return wall == CAUSTICS_WALL_NORTH ? north : wall == CAUSTICS_WALL_EAST ? east
+         : wall == CAUSTICS_WALL_SOUTH ? south : west;
 }
 
 // Radiance leaving the floor or wall point a refracted ray d from p reaches,

@@ -16,8 +16,30 @@ uniform float u_pixel_size;    // map pixel side (m)
 uniform vec2 u_grid_pixels;    // map pixel position of vertex (row 0, col 0): whole pixels
 uniform float u_cell_pixels;   // lattice spacing in map pixels
 // Pool walls standing above the water (caustics.transport.walls.Deck) shade the surface
-// near the sunward walls.  u_shade: 0 no walls (a bake's tile), 1 keep the light
-// that clears them, 2 keep only the light they block.
+// near the sunward walls.  u_shade: CAUSTICS_SHADE_NONE no walls (a bake's tile),
+// _LIT keep the light that clears them, _BLOCKED keep only the light they block.
+// BEGIN GENERATED constants
+#ifndef CAUSTICS_SHARED
+#define CAUSTICS_SHARED
+#define CAUSTICS_WALL_NORTH 0
+#define CAUSTICS_WALL_EAST 1
+#define CAUSTICS_WALL_SOUTH 2
+#define CAUSTICS_WALL_WEST 3
+#define CAUSTICS_WALLS 4
+#define CAUSTICS_SHADE_NONE 0
+#define CAUSTICS_SHADE_LIT 1
+#define CAUSTICS_SHADE_BLOCKED 2
+#define CAUSTICS_TABLE_WIDTH 256
+#define CAUSTICS_TABLE_ROWS 20
+#define CAUSTICS_ROW_CODES 16
+#define CAUSTICS_ROW_SLOTS 17
+#define CAUSTICS_ROW_SIZES 18
+#define CAUSTICS_ROW_HEADER 19
+#define CAUSTICS_MAX_REACH 2
+#define CAUSTICS_STAR_BASE 8
+#define CAUSTICS_VARIANT_BASE 64
+#endif
+// END GENERATED constants
 uniform int u_shade;
 uniform float u_freeboard;     // wall height above the still water line (m)
 uniform vec2 u_pool_size;      // pool extent east, north (m); its south-west corner is 0
@@ -73,9 +95,9 @@ void main() {
 
     float weight = u_fresnel ? fresnel_transmittance(cos_i, cos_t, u_ior) : 1.0;
     v_base = u_grid_pixels + in_cell * u_cell_pixels;
-    if (u_shade != 0) {
+    if (u_shade != CAUSTICS_SHADE_NONE) {
         float lit = clears_walls(v_base, h);
-        weight *= u_shade == 1 ? lit : 1.0 - lit;
+        weight *= u_shade == CAUSTICS_SHADE_LIT ? lit : 1.0 - lit;
     }
     v_weight = weight * exp(-u_absorption * path);
     v_transmittance = weight;

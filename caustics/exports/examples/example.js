@@ -9,11 +9,25 @@
 // [col0, col0 + cols) of the tiling `seed`, one canvas pixel per map pixel, every
 // cell lit, at `time` seconds, by caustics_irradiance; gray = clamp(irradiance *
 // exposure, 0, 1) with exposure = 4 / tiles.json's atlas.png.scale.
+// It checks them all before drawing (checkManifest, checkFiles), as example_floor.py
+// does, and refuses a folder it cannot draw right.
 // When done, document.title is "ready" (or "error: ..." with the log in <pre>).
 "use strict";
 
+const KIND = "caustics-tiles";
+const VERSION = 2;  // the tiles.json version this page reads, and no other
 const EXPOSURE_PEAKS = 4.0;
 const DOMAIN = 16777216;
+const INT_MAX = 2147483647;
+const MAX_SIDE = 16384;
+const MAX_REACH = 2;     // cells a map may reach beyond its own
+// caustics_table: 20 rows of 256 RGBA32I texels; the rows checked against tiles.json
+// (texel v of a variant row is variant v's).
+const TABLE_SHAPE = [20, 256, 4];
+const ROW_SLOTS = 17;    // (slot x, slot y, offset x, offset y)
+const ROW_SIZES = 18;    // (map width, map height, 0, 0)
+const ROW_HEADER = 19;   // texel 0: (variants, pixels per tile, reach, channels)
+const REDO = "export the tiles again (caustics export tiles --out DIR)";
 
 const VERTEX = `#version 300 es
 void main() {
@@ -30,6 +44,143 @@ function fail(message) {
   document.getElementById("log").textContent = message;
   document.title = "error: " + message.split("\n")[0];
   throw new Error(message);
+}
+
+// --- The folder, checked before any WebGL work ------------------------------------
+// Nothing in it is trusted: tiles.json's kind and version must be this page's, every
+// field it reads of its type and range, every raw file of the size tiles.json's
+// shapes give, and the table's header and variant rows must say what tiles.json says.
+
+function show(value) {
+  const text = JSON.stringify(value);
+  return text === undefined ? String(value) : text.length <= 40 ? text : text.slice(0, 37) + "...";
+}
+
+function corrupt(where, value, what) {
+  fail(`tiles.json is corrupt: ${where} is ${show(value)}, not ${what}; ${REDO}`);
+}
+
+// object[key] of tiles.json, `where` its path there; fail() if it is missing.
+function field(object, key, where) {
+  if (object === null || typeof object !== "object" || Array.isArray(object) || !(key in object))
+    fail(`tiles.json is corrupt: ${where} is missing; ${REDO}`);
+  return object[key];
+}
+
+function integer(value, where, low, high = INT_MAX) {
+  if (!Number.isInteger(value) || value < low || value > high)
+    corrupt(where, value, `an integer from ${low} to ${high}`);
+  return value;
+}
+
+function integers(value, where, count, low = -INT_MAX) {
+  if (!Array.isArray(value) || value.length !== count)
+    corrupt(where, value, `a list of ${count} integers`);
+  return value.map((v, i) => integer(v, `${where}[${i}]`, low));
+}
+
+function positive(value, where) {
+  if (typeof value !== "number" || !(value > 0 && value <= 3.4028234663852886e38))
+    corrupt(where, value, "a positive number");
+  return value;
+}
+
+// A file of this folder: relative, no "." or ".." part, nothing a URL reads as more.
+function fileName(value, where) {
+  if (typeof value !== "string" || value === "" || value.startsWith("/")
+      || /[\\?#:%\0]/.test(value) || value.split("/").some(p => ["", ".", ".."].includes(p)))
+    corrupt(where, value, "a file name inside the folder");
+  return value;
+}
+
+// tiles.json's fields the page reads, checked (the rules example_floor.py checks):
+// {width, height, channels, px, reach, loopSeconds, peak, variants (by id), atlases
+// (atlas_f16 by frame), table, library}.
+function checkManifest(m) {
+  if (m === null || typeof m !== "object" || m.kind !== KIND)
+    fail("tiles.json is not a tiles export");
+  if (m.version !== VERSION)
+    fail(`tiles.json is version ${show(m.version)}, and this page reads version ${VERSION}: ` +
+         `open the index.html exported with it, or ${REDO}`);
+  if (!m.mapping) fail("this export has no mapping table: bake with --corners star");
+  const atlas = field(m, "atlas", "atlas"), mapping = field(m, "mapping", "mapping");
+  const channels = field(m, "channels", "channels");
+  if (!["[\"Y\"]", "[\"R\",\"G\",\"B\"]"].includes(JSON.stringify(channels)))
+    corrupt("channels", channels, "[\"Y\"] or [\"R\", \"G\", \"B\"]");
+  const shape = field(mapping, "table_shape", "mapping.table_shape");
+  if (JSON.stringify(shape) !== JSON.stringify(TABLE_SHAPE))
+    corrupt("mapping.table_shape", shape, JSON.stringify(TABLE_SHAPE));
+  const [width, height] = integers(field(atlas, "size_px", "atlas.size_px"), "atlas.size_px",
+                                   2, 1);
+  const entries = field(m, "variants", "variants");
+  if (!Array.isArray(entries) || entries.length < 1 || entries.length > TABLE_SHAPE[1])
+    corrupt("variants", entries, `a list of 1 to ${TABLE_SHAPE[1]} variants`);
+  const variants = [];
+  entries.forEach((v, i) => {
+    const where = `variants[${i}]`;
+    const id = integer(field(v, "id", `${where}.id`), `${where}.id`, 0, entries.length - 1);
+    const [x, y] = integers(field(v, "slot_px", `${where}.slot_px`), `${where}.slot_px`, 2, 0);
+    const [w, h] = integers(field(v, "map_px", `${where}.map_px`), `${where}.map_px`, 2, 0);
+    const offset = integers(field(v, "offset_px", `${where}.offset_px`), `${where}.offset_px`, 2);
+    if (x + w > width || y + h > height)
+      fail(`tiles.json is corrupt: ${where}'s map does not fit the atlas; ${REDO}`);
+    if (variants[id]) fail(`tiles.json is corrupt: ${where} repeats variant ${id}; ${REDO}`);
+    variants[id] = {slot: [x, y], offset, size: [w, h]};
+  });
+  const loopFrames = integer(field(m, "loop_frames", "loop_frames"), "loop_frames", 1);
+  const frames = field(m, "frames", "frames");
+  if (!Array.isArray(frames)) corrupt("frames", frames, "a list");
+  const atlases = [];
+  frames.forEach((f, i) => {
+    const where = `frames[${i}]`;
+    const frame = integer(field(f, "frame", `${where}.frame`), `${where}.frame`, 0, loopFrames - 1);
+    if (atlases[frame] !== undefined)
+      fail(`tiles.json is corrupt: ${where} repeats frame ${frame}; ${REDO}`);
+    atlases[frame] = fileName(field(f, "atlas_f16", `${where}.atlas_f16`), `${where}.atlas_f16`);
+  });
+  if (frames.length !== loopFrames)
+    fail(`tiles.json lists ${frames.length} of the loop's ${loopFrames} frames: export them all`);
+  return {
+    width, height, channels: channels.length, variants, atlases,
+    px: integer(field(m, "tile_pixels", "tile_pixels"), "tile_pixels", 1, MAX_SIDE),
+    reach: integer(field(m, "reach_cells", "reach_cells"), "reach_cells", 0, MAX_REACH),
+    loopSeconds: positive(field(m, "loop_seconds", "loop_seconds"), "loop_seconds"),
+    peak: positive(field(field(atlas, "png", "atlas.png"), "scale", "atlas.png.scale"),
+                   "atlas.png.scale"),
+    table: fileName(field(mapping, "table_i32", "mapping.table_i32"), "mapping.table_i32"),
+    library: fileName(field(mapping, "library", "mapping.library"), "mapping.library"),
+  };
+}
+
+// The files against tiles.json: each raw file's byte length, the table's header texel
+// and variant rows, the library's text.
+function checkFiles(tiles, library, table, layers) {
+  const bytes = (name, data, expected, what) => {
+    if (data.byteLength !== expected)
+      fail(`${name} is ${data.byteLength} bytes, not the ${expected} of ${what}: ${REDO}`);
+  };
+  layers.forEach((data, f) => bytes(tiles.atlases[f], data, tiles.width * tiles.height *
+    tiles.channels * 2, `a ${tiles.width}x${tiles.height} atlas of ${tiles.channels} half floats`));
+  bytes(tiles.table, table, TABLE_SHAPE[0] * TABLE_SHAPE[1] * 16, "20 x 256 RGBA32I texels");
+  const values = new Int32Array(table);
+  const texel = (row, i) => Array.from(values.subarray((row * TABLE_SHAPE[1] + i) * 4,
+                                                       (row * TABLE_SHAPE[1] + i + 1) * 4));
+  const header = [tiles.variants.length, tiles.px, tiles.reach, tiles.channels];
+  if (String(texel(ROW_HEADER, 0)) !== String(header))
+    fail(`${tiles.table}'s header (row ${ROW_HEADER}, texel 0) is [${texel(ROW_HEADER, 0)}], ` +
+         `not tiles.json's (variants, tile_pixels, reach_cells, channels) [${header}]: ${REDO}`);
+  for (let k = 0; k < TABLE_SHAPE[1]; k++) {
+    const v = tiles.variants[k];
+    const want = {[ROW_SLOTS]: v ? [...v.slot, ...v.offset] : [0, 0, 0, 0],
+                  [ROW_SIZES]: v ? [...v.size, 0, 0] : [0, 0, 0, 0]};
+    for (const row of [ROW_SLOTS, ROW_SIZES])
+      if (String(texel(row, k)) !== String(want[row]))
+        fail(`${tiles.table}'s row ${row}, texel ${k} is [${texel(row, k)}], not variant ` +
+             `${k}'s [${want[row]}] in tiles.json: ${REDO}`);
+  }
+  if (!library.includes("caustics_irradiance"))
+    fail(`${tiles.library} has no caustics_irradiance: it is not the file this page ` +
+         `needs; ${REDO}`);
 }
 
 // A file beside this page (XMLHttpRequest: file:// needs --allow-file-access-from-files).
@@ -76,14 +227,12 @@ async function main() {
   if (view.row0 < -DOMAIN || view.row0 + view.rows > DOMAIN || view.col0 < -DOMAIN
       || view.col0 + view.cols > DOMAIN) fail("the view leaves the tiling's +-2^24 cells");
 
-  const manifest = await load("tiles.json", "json");
-  if (!manifest || manifest.kind !== "caustics-tiles") fail("tiles.json is not a tiles export");
-  if (!manifest.mapping) fail("this export has no mapping table: bake with --corners star");
-  const frames = manifest.frames.slice().sort((a, b) => a.frame - b.frame);
-  if (frames.length !== manifest.loop_frames) fail("export every frame of the loop");
-  const [width, height] = manifest.atlas.size_px;
-  const channels = manifest.channels.length;
-  const px = manifest.tile_pixels;
+  const tiles = checkManifest(await load("tiles.json", "json"));
+  const [library, fragment, table, ...layers] = await Promise.all([
+    load(tiles.library, "text"), load(FRAGMENT, "text"), load(tiles.table, "arraybuffer"),
+    ...tiles.atlases.map(name => load(name, "arraybuffer"))]);
+  checkFiles(tiles, library, table, layers);
+  const {width, height, channels, px} = tiles;
 
   const canvas = document.getElementById("floor");
   canvas.width = view.cols * px;
@@ -93,20 +242,14 @@ async function main() {
   if (Math.max(canvas.width, canvas.height) > gl.getParameter(gl.MAX_VIEWPORT_DIMS)[0])
     fail("the view is larger than the browser draws: fewer rows or cols");
 
-  const [library, fragment, table, ...layers] = await Promise.all([
-    load(manifest.mapping.library, "text"), load(FRAGMENT, "text"),
-    load(manifest.mapping.table_i32, "arraybuffer"),
-    ...frames.map(f => load(f.atlas_f16, "arraybuffer"))]);
-
   // The atlas: one layer per frame, half floats uploaded as they are (R16F or RGB16F).
   const atlas = gl.createTexture();
   gl.activeTexture(gl.TEXTURE0);
   gl.bindTexture(gl.TEXTURE_2D_ARRAY, atlas);
   const [internal, format] = channels === 1 ? [gl.R16F, gl.RED] : [gl.RGB16F, gl.RGB];
   gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
-  gl.texStorage3D(gl.TEXTURE_2D_ARRAY, 1, internal, width, height, frames.length);
+  gl.texStorage3D(gl.TEXTURE_2D_ARRAY, 1, internal, width, height, layers.length);
   layers.forEach((data, f) => {
-    if (data.byteLength !== width * height * channels * 2) fail(`${frames[f].atlas_f16}: size`);
     gl.texSubImage3D(gl.TEXTURE_2D_ARRAY, 0, 0, 0, f, width, height, 1, format, gl.HALF_FLOAT,
                      new Uint16Array(data));
   });
@@ -114,8 +257,7 @@ async function main() {
     gl.texParameteri(gl.TEXTURE_2D_ARRAY, p, gl.NEAREST);
 
   // caustics_table: RGBA32I, 256 x 20, row 0 first, as table.i32 holds it.
-  const [rows, texels] = manifest.mapping.table_shape;
-  if (table.byteLength !== rows * texels * 16) fail(`${manifest.mapping.table_i32}: size`);
+  const [rows, texels] = TABLE_SHAPE;
   gl.activeTexture(gl.TEXTURE1);
   gl.bindTexture(gl.TEXTURE_2D, gl.createTexture());
   gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGBA32I, texels, rows, 0, gl.RGBA_INTEGER, gl.INT,
@@ -126,7 +268,7 @@ async function main() {
   const program = gl.createProgram();
   gl.attachShader(program, compile(gl, gl.VERTEX_SHADER, VERTEX, "the vertex shader"));
   gl.attachShader(program, compile(gl, gl.FRAGMENT_SHADER, HEADER + library + fragment,
-                                   manifest.mapping.library));
+                                   tiles.library));
   gl.linkProgram(program);
   if (!gl.getProgramParameter(program, gl.LINK_STATUS))
     fail(`the program does not link:\n${gl.getProgramInfoLog(program)}`);
@@ -138,13 +280,13 @@ async function main() {
   uniform("caustics_atlas", "uniform1i", 0);
   uniform("caustics_table", "uniform1i", 1);
   uniform("caustics_seed", "uniform1ui", view.seed);
-  uniform("caustics_frames", "uniform1i", frames.length);
-  uniform("caustics_loop_seconds", "uniform1f", manifest.loop_seconds);
+  uniform("caustics_frames", "uniform1i", layers.length);
+  uniform("caustics_loop_seconds", "uniform1f", tiles.loopSeconds);
   uniform("caustics_cells", "uniform4i", -DOMAIN, -DOMAIN, DOMAIN, DOMAIN);
   uniform("u_first_cell", "uniform2i", view.col0, view.row0);
   uniform("u_height", "uniform1i", canvas.height);
   uniform("u_time", "uniform1f", view.time);
-  uniform("u_exposure", "uniform1f", EXPOSURE_PEAKS / manifest.atlas.png.scale);
+  uniform("u_exposure", "uniform1f", EXPOSURE_PEAKS / tiles.peak);
   uniform("u_scale", "uniform1f", 1.0);
   uniform("u_floor", "uniform2i", view.cols, view.rows);
 

@@ -13,7 +13,7 @@ uniform ivec2 u_floor;         // (cols, rows) drawn; beyond them black
 out vec4 colour;
 
 void main() {
-    float tile_px = float(texelFetch(caustics_table, ivec2(0, 19), 0).y);
+    float tile_px = float(texelFetch(caustics_table, ivec2(0, CAUSTICS_ROW_HEADER), 0).y);
     vec2 pixel = vec2(floor(gl_FragCoord.x), float(u_height - 1) - floor(gl_FragCoord.y));
     vec2 local = (pixel + 0.5) * u_scale / tile_px;     // cells from u_first_cell
     ivec2 cell = ivec2(floor(local));

@@ -6,7 +6,9 @@ PNG if it is installed, else a PGM/PPM), and nothing of the ``caustics``
 package.  It reads only this folder: ``tiles.json``, the atlases as raw half
 floats (``atlas.FFFF.f16``), the mapping table (``table.i32``), the shader
 library ``caustics_mapping.glsl`` and the view's shader ``example_floor.frag``,
-compiled in that order after a ``#version 330`` line.
+compiled in that order after a ``#version 330`` line.  It checks all of them
+first (:func:`load_export`) and refuses a folder it cannot draw right in one
+line (exit 2; 1 when the GL driver fails).
 
 Two views, both from above, tone mapped as gray = clamp(irradiance * exposure,
 0, 1), exposure = 4 / tiles.json's atlas.png.scale (the loop's peak), 8 bits:
@@ -26,18 +28,36 @@ Run it here: ``python example_floor.py --out floor.png`` or
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import math
 import os
+import stat
 import sys
-from pathlib import Path
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
 
 import moderngl
 import numpy as np
 
 KIND = "caustics-tiles"
+VERSION = 2             # the tiles.json version this script reads, and no other
+MANIFEST = "tiles.json"
 DOMAIN = 2**24          # cells within +-DOMAIN of the origin (the library's domain)
 MAX_SIDE = 16384        # pixels: the largest framebuffer side asked for
 EXPOSURE_PEAKS = 4.0    # exposure = EXPOSURE_PEAKS / the loop's peak irradiance
+FLOAT_MAX = float(np.finfo(np.float32).max)  # a float uniform's largest value
+INT_MAX = 2**31 - 1                          # an int uniform's
+CHANNELS = (["Y"], ["R", "G", "B"])
+# caustics_table (caustics_mapping.glsl): 20 rows of 256 RGBA32I texels; the rows
+# this script checks against tiles.json (texel v of a variant row is variant v's).
+TABLE_SHAPE = (20, 256, 4)
+ROW_SLOTS = 17          # (slot x, slot y, offset x, offset y)
+ROW_SIZES = 18          # (map width, map height, 0, 0)
+ROW_HEADER = 19         # texel 0: (variants, pixels per tile, reach, channels)
+MAX_REACH = 2           # cells a map may reach beyond its own
+LIBRARY_NEEDS = "caustics_irradiance"  # what the view calls in the library
+REDO = "export the tiles again (caustics export tiles --out DIR)"
 
 VERTEX = """#version 330
 void main() {
@@ -50,7 +70,11 @@ FRAGMENT = "example_floor.frag"  # the view's shader main, beside this script
 
 
 class ExampleError(Exception):
-    """Bad input: one line for the user."""
+    """Bad input: one line for the user, exit 2."""
+
+
+class RunError(Exception):
+    """A failed run (the GL driver, a write): one line for the user, exit 1."""
 
 
 def _size(text: str, what: str) -> tuple[int, int]:
@@ -64,86 +88,319 @@ def _size(text: str, what: str) -> tuple[int, int]:
     return width, height
 
 
-def load_manifest(folder: Path) -> dict:
-    """tiles.json of ``folder``, checked to be a tiles export with the mapping files and
-    every frame of the loop."""
-    path = folder / "tiles.json"
+# --- The folder, checked before any GL work ----------------------------------------
+#
+# Nothing in the folder is trusted.  tiles.json must be this script's kind and
+# version, and every field the script reads of its type and range (the rules of
+# the caustics package's TilesManifest.check that it relies on); every file it
+# reads must lie in the folder, be a regular file and have the size tiles.json's
+# shapes give; the table must say what tiles.json says.  Each refusal is one
+# ExampleError naming the problem and its fix.
+
+
+@dataclass(frozen=True)
+class Variant:
+    """Where one tile variant's map lies in the atlas (pixels, (x, y))."""
+
+    slot: tuple[int, int]      # its slot's top-left
+    offset: tuple[int, int]    # its map's top-left minus its cell's
+    size: tuple[int, int]      # its map's (width, height); (0, 0) without a map
+
+
+@dataclass(frozen=True)
+class Manifest:
+    """The fields of tiles.json the script reads, checked (:func:`check_fields`)."""
+
+    tile_pixels: int           # a cell's side in map pixels
+    channels: int              # 1 (Y) or 3 (R, G, B)
+    reach: int                 # cells beyond its own any map reaches
+    loop_seconds: float
+    atlas_size: tuple[int, int]   # (width, height) pixels
+    peak: float                # atlas.png.scale: the loop's largest irradiance
+    variants: tuple[Variant, ...]  # by id
+    atlases: tuple[str, ...]   # each frame's atlas_f16, by frame
+    table: str                 # mapping.table_i32
+    library: str               # mapping.library
+
+
+@dataclass(frozen=True)
+class Files:
+    """The folder's files the script reads, checked (:func:`check_files`)."""
+
+    atlases: tuple[Path, ...]  # by frame
+    table: np.ndarray          # TABLE_SHAPE int32
+    library: Path
+    source: str                # the library's text, then example_floor.frag's
+
+
+class _Corrupt(Exception):
+    """A field of tiles.json missing or out of range (the text names it)."""
+
+
+def _show(value: object) -> str:
+    text = json.dumps(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _integer(value: object, where: str, low: int, high: int = INT_MAX) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise _Corrupt(f"{where} is {_show(value)}, not an integer from {low} to {high}")
+    return value
+
+
+class _Fields:
+    """A JSON object of tiles.json and its place there (``atlas.png``), read a field
+    at a time, each field's type and range checked (else _Corrupt)."""
+
+    def __init__(self, value: object, where: str) -> None:
+        if not isinstance(value, dict):
+            raise _Corrupt(f"{where or MANIFEST} is {_show(value)}, not an object")
+        self.value, self.where = value, where
+
+    def get(self, key: str) -> tuple[object, str]:
+        where = f"{self.where}.{key}" if self.where else key
+        if key not in self.value:
+            raise _Corrupt(f"{where} is missing")
+        return self.value[key], where
+
+    def child(self, key: str) -> _Fields:
+        return _Fields(*self.get(key))
+
+    def children(self, key: str) -> list[_Fields]:
+        items, where = self.get(key)
+        if not isinstance(items, list):
+            raise _Corrupt(f"{where} is {_show(items)}, not a list")
+        return [_Fields(item, f"{where}[{i}]") for i, item in enumerate(items)]
+
+    def integer(self, key: str, low: int, high: int = INT_MAX) -> int:
+        return _integer(*self.get(key), low, high)
+
+    def integers(self, key: str, count: int, low: int = -INT_MAX) -> tuple[int, ...]:
+        value, where = self.get(key)
+        if not isinstance(value, list) or len(value) != count:
+            raise _Corrupt(f"{where} is {_show(value)}, not a list of {count} integers")
+        return tuple(_integer(v, f"{where}[{i}]", low) for i, v in enumerate(value))
+
+    def positive(self, key: str) -> float:
+        value, where = self.get(key)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not 0 < value <= FLOAT_MAX:
+            raise _Corrupt(f"{where} is {_show(value)}, not a positive number")
+        return float(value)
+
+    def name(self, key: str) -> str:
+        """A file of the folder: relative, no ``..``, ``.`` or backslash."""
+        value, where = self.get(key)
+        parts = PurePosixPath(value).parts if isinstance(value, str) else ()
+        if not parts or value.startswith("/") or "\\" in value or "\x00" in value \
+                or any(p in (".", "..") for p in parts):
+            raise _Corrupt(f"{where} is {_show(value)}, not a file name inside the folder")
+        return value
+
+
+def read_manifest(folder: Path) -> dict:
+    """tiles.json of ``folder`` as JSON, checked to be this script's kind and version
+    of a tiles export with the mapping files."""
+    path = folder / MANIFEST
     if not folder.is_dir():
         raise ExampleError(f"{folder} is not a folder: pass a caustics export tiles folder")
     try:
-        manifest = json.loads(path.read_text())
-    except (OSError, ValueError):
-        raise ExampleError(f"{folder} has no readable tiles.json: pass a caustics export "
-                           "tiles folder") from None
-    if not isinstance(manifest, dict) or manifest.get("kind") != KIND:
+        doc = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else None
+    except (OSError, ValueError):  # UnicodeDecodeError is a ValueError
+        doc = None
+    if doc is None:
+        raise ExampleError(f"{folder} has no readable {MANIFEST}: pass a caustics export "
+                           "tiles folder")
+    if not isinstance(doc, dict) or doc.get("kind") != KIND:
         raise ExampleError(f"{path} is not a tiles export (kind {KIND!r}): pass a caustics "
                            "export tiles folder")
-    if not manifest.get("mapping"):
+    version = doc.get("version")
+    if isinstance(version, bool) or not isinstance(version, int) or version != VERSION:
+        raise ExampleError(f"{path} is version {_show(version)}, and this example_floor.py "
+                           f"reads version {VERSION}: run the example_floor.py exported with "
+                           f"it, or {REDO}")
+    if not doc.get("mapping"):
         raise ExampleError(f"{folder} has no mapping table (its corner scheme or reach is "
                            "not read at render time): bake with --corners star")
-    frames = manifest["frames"]
-    if sorted(f["frame"] for f in frames) != list(range(manifest["loop_frames"])):
-        raise ExampleError(f"{folder} holds {len(frames)} of the loop's "
-                           f"{manifest['loop_frames']} frames: export them all")
-    return manifest
+    return doc
 
 
-def _read(path: Path, dtype: str, shape: tuple[int, ...]) -> np.ndarray:
-    """A raw little-endian array of ``shape``; ExampleError if missing or of another size."""
+def check_fields(doc: _Fields) -> Manifest:
+    """The fields the script reads, each of its type and range, and the rules between
+    them (variant ids 0 to n - 1, maps inside the atlas, every frame of the loop once);
+    _Corrupt otherwise."""
+    atlas, mapping = doc.child("atlas"), doc.child("mapping")
+    channels, where = doc.get("channels")
+    if channels not in CHANNELS:
+        raise _Corrupt(f"{where} is {_show(channels)}, not [\"Y\"] or [\"R\", \"G\", \"B\"]")
+    table_shape, where = mapping.get("table_shape")
+    if table_shape != list(TABLE_SHAPE):
+        raise _Corrupt(f"{where} is {_show(table_shape)}, not {list(TABLE_SHAPE)}")
+    width, height = atlas.integers("size_px", 2, low=1)
+    entries, variants = doc.children("variants"), {}
+    for entry in entries:
+        (x, y), (w, h) = entry.integers("slot_px", 2, low=0), entry.integers("map_px", 2, low=0)
+        if x + w > width or y + h > height:
+            raise _Corrupt(f"{entry.where}'s map ({w}x{h} at {x}, {y}) does not fit the "
+                           f"{width}x{height} atlas")
+        variants[entry.integer("id", 0)] = Variant((x, y), entry.integers("offset_px", 2), (w, h))
+    if not 1 <= len(entries) <= TABLE_SHAPE[1] or sorted(variants) != list(range(len(entries))):
+        raise _Corrupt(f"variants' ids are not 0 to their count - 1 (at most {TABLE_SHAPE[1]})")
+    loop_frames = doc.integer("loop_frames", 1)
+    atlases = {}
+    for entry in doc.children("frames"):
+        frame = entry.integer("frame", 0, loop_frames - 1)
+        if frame in atlases:
+            raise _Corrupt(f"{entry.where} repeats frame {frame}")
+        atlases[frame] = entry.name("atlas_f16")
+    if len(atlases) != loop_frames:
+        raise ExampleError(f"{MANIFEST} lists {len(atlases)} of the loop's {loop_frames} "
+                           "frames: export them all")
+    return Manifest(
+        tile_pixels=doc.integer("tile_pixels", 1, MAX_SIDE), channels=len(channels),
+        reach=doc.integer("reach_cells", 0, MAX_REACH),
+        loop_seconds=doc.positive("loop_seconds"), atlas_size=(width, height),
+        peak=atlas.child("png").positive("scale"),
+        variants=tuple(v for _, v in sorted(variants.items())),
+        atlases=tuple(atlases[f] for f in range(loop_frames)),
+        table=mapping.name("table_i32"), library=mapping.name("library"))
+
+
+def member(folder: Path, name: str, size: int | None = None) -> Path:
+    """``folder/name``, a regular file that (links resolved) lies inside ``folder``,
+    of ``size`` bytes if given; ExampleError otherwise."""
+    path = folder / name
     try:
-        data = np.fromfile(path, dtype=dtype)
-    except OSError:
-        raise ExampleError(f"{path} is missing: export the tiles again") from None
-    if data.size != int(np.prod(shape)):
-        raise ExampleError(f"{path} holds {data.size} values, not {shape}: export again")
-    return data.reshape(shape)
+        real = path.resolve(strict=True)
+        inside, found = folder.resolve(strict=True), real.stat()
+    except FileNotFoundError:
+        raise ExampleError(f"{path} is missing: {REDO}") from None
+    except (OSError, RuntimeError) as exc:  # RuntimeError: a loop of links
+        raise ExampleError(f"{path} cannot be read ({exc}): {REDO}") from None
+    if inside != real and inside not in real.parents:
+        raise ExampleError(f"{path} leads outside {folder} (to {real}): the folder's files "
+                           f"must be its own; {REDO}")
+    if not stat.S_ISREG(found.st_mode):
+        raise ExampleError(f"{path} is not a regular file: {REDO}")
+    if size is not None and found.st_size != size:
+        raise ExampleError(f"{path} is {found.st_size} bytes, not the {size} its shape in "
+                           f"{MANIFEST} gives: {REDO}")
+    return path
+
+
+def _text(path: Path, needs: str) -> str:
+    """The UTF-8 text of ``path``, which must contain ``needs``."""
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise ExampleError(f"{path} cannot be read ({exc.strerror}): {REDO}") from None
+    except UnicodeDecodeError:
+        raise ExampleError(f"{path} is not UTF-8 text: {REDO}") from None
+    if "\x00" in text or needs not in text:
+        raise ExampleError(f"{path} has no {needs}: it is not the file this script needs; "
+                           f"{REDO}")
+    return text
+
+
+def check_table(path: Path, table: np.ndarray, manifest: Manifest) -> None:
+    """The table's header texel and its slot and size rows against tiles.json: a
+    table of another export, or a damaged one, would draw a wrong floor."""
+    header = [len(manifest.variants), manifest.tile_pixels, manifest.reach, manifest.channels]
+    if table[ROW_HEADER, 0].tolist() != header:
+        raise ExampleError(f"{path}'s header (row {ROW_HEADER}, texel 0) is "
+                           f"{table[ROW_HEADER, 0].tolist()}, not {MANIFEST}'s (variants, "
+                           f"tile_pixels, reach_cells, channels) {header}: {REDO}")
+    want = np.zeros(TABLE_SHAPE, dtype=np.int32)
+    for k, v in enumerate(manifest.variants):
+        want[ROW_SLOTS, k] = [*v.slot, *v.offset]
+        want[ROW_SIZES, k, :2] = v.size
+    for row, what in ((ROW_SLOTS, "slot_px and offset_px"), (ROW_SIZES, "map_px")):
+        wrong = np.flatnonzero((table[row] != want[row]).any(axis=1))
+        if wrong.size:
+            raise ExampleError(f"{path}'s row {row}, texel {wrong[0]} is "
+                               f"{table[row, wrong[0]].tolist()}, not variant {wrong[0]}'s "
+                               f"{what} in {MANIFEST} ({want[row, wrong[0]].tolist()}): {REDO}")
+
+
+def check_files(folder: Path, manifest: Manifest) -> Files:
+    """Every file the script reads: in the folder, of its size, the table agreeing with
+    tiles.json, the library and the view's shader readable text."""
+    width, height = manifest.atlas_size
+    atlases = tuple(member(folder, name, height * width * manifest.channels * 2)
+                    for name in manifest.atlases)
+    path = member(folder, manifest.table, int(np.prod(TABLE_SHAPE)) * 4)
+    table = np.fromfile(path, dtype="<i4").astype(np.int32).reshape(TABLE_SHAPE)
+    check_table(path, table, manifest)
+    library = member(folder, manifest.library)
+    source = _text(library, LIBRARY_NEEDS) + _text(member(folder, FRAGMENT), "void main")
+    return Files(atlases, table, library, source)
+
+
+def load_export(folder: Path) -> tuple[Manifest, Files]:
+    """The export in ``folder``, every part the script reads checked (see above)."""
+    doc = read_manifest(folder)
+    try:
+        manifest = check_fields(_Fields(doc, ""))
+    except _Corrupt as exc:
+        raise ExampleError(f"{folder / MANIFEST} is corrupt: {exc}; {REDO}") from None
+    return manifest, check_files(folder, manifest)
+
+
+def check_out(path: Path) -> None:
+    """``--out``: an image file name in a folder that exists."""
+    if path.is_dir():
+        raise ExampleError(f"--out {path} is a folder: name the image, e.g. "
+                           f"--out {path / 'floor.png'}")
+    if not path.parent.is_dir():
+        raise ExampleError(f"--out {path}: its folder {path.parent} does not exist; create "
+                           "it first")
+
+
+# --- Drawing -------------------------------------------------------------------------
 
 
 class Floor:
     """The export on the GPU: the atlas frames as layers (half floats, mipmapped),
     the table, each variant's mean per frame, and the two programs."""
 
-    def __init__(self, ctx: moderngl.Context, folder: Path, seed: int,
-                 exposure: float | None = None) -> None:
-        self.ctx, self.folder = ctx, folder
-        manifest = self.manifest = load_manifest(folder)
-        mapping = manifest["mapping"]
-        width, height = manifest["atlas"]["size_px"]
-        channels, frames = len(manifest["channels"]), manifest["loop_frames"]
-        self.tile_px = manifest["tile_pixels"]
-        self.exposure = (EXPOSURE_PEAKS / manifest["atlas"]["png"]["scale"]
-                         if exposure is None else exposure)
+    def __init__(self, ctx: moderngl.Context, manifest: Manifest, files: Files, seed: int,
+                 exposure: float) -> None:
+        self.ctx, self.manifest = ctx, manifest
+        width, height = manifest.atlas_size
+        channels, frames = manifest.channels, len(files.atlases)
+        px = manifest.tile_pixels
         self.atlas = ctx.texture_array((width, height, frames), channels, dtype="f2")
-        means = np.zeros((frames, len(manifest["variants"]), 3), dtype=np.float32)
-        for entry in sorted(manifest["frames"], key=lambda e: e["frame"]):
-            layer = _read(folder / entry["atlas_f16"], "<f2", (height, width, channels))
-            self.atlas.write(layer.tobytes(), viewport=(0, 0, entry["frame"], width, height, 1))
-            for v in manifest["variants"]:  # each map's light spread over its own cell
-                (x, y), (w, h) = v["slot_px"], v["map_px"]
+        means = np.zeros((frames, len(manifest.variants), 3), dtype=np.float32)
+        for frame, path in enumerate(files.atlases):
+            layer = np.fromfile(path, dtype="<f2").reshape(height, width, channels)
+            if not np.isfinite(layer).all():
+                raise ExampleError(f"{path} holds values that are not finite: {REDO}")
+            self.atlas.write(layer.tobytes(), viewport=(0, 0, frame, width, height, 1))
+            for k, v in enumerate(manifest.variants):  # each map's light over its own cell
+                (x, y), (w, h) = v.slot, v.size
                 total = layer[y:y + h, x:x + w].reshape(h * w, channels).sum(0, dtype="f8")
-                means[entry["frame"], v["id"], :channels] = total / self.tile_px**2
+                means[frame, k, :channels] = total / px**2
             del layer
         self.atlas.build_mipmaps()
         self.atlas.filter = moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR
-        table = _read(folder / mapping["table_i32"], "<i4", tuple(mapping["table_shape"]))
+        table = files.table
         self.table = ctx.texture((table.shape[1], table.shape[0]), 4, table.tobytes(),
                                  dtype="i4")
         self.means = ctx.texture((means.shape[1], frames), 3, means.tobytes(), dtype="f4")
-        library = (folder / mapping["library"]).read_text()
-        try:
-            fragment = (folder / FRAGMENT).read_text()
-        except OSError:
-            raise ExampleError(f"{folder / FRAGMENT} is missing: export the tiles again") from None
         self.programs = {}
         for filtered in (False, True):
             defines = "#define FILTERED\n" if filtered else ""
-            prog = ctx.program(vertex_shader=VERTEX, fragment_shader="#version 330\n"
-                               + defines + library + fragment)
+            try:
+                prog = ctx.program(vertex_shader=VERTEX, fragment_shader="#version 330\n"
+                                   + defines + files.source)
+            except moderngl.Error as exc:
+                raise ExampleError(f"{files.library} with {FRAGMENT} does not compile "
+                                   f"({_first_error(exc)}): {REDO}") from None
             for name, value in {"caustics_atlas": 0, "caustics_table": 1,
                                 "caustics_means": 2, "caustics_seed": seed,
                                 "caustics_frames": frames,
-                                "caustics_loop_seconds": float(manifest["loop_seconds"]),
-                                "u_exposure": self.exposure}.items():
+                                "caustics_loop_seconds": manifest.loop_seconds,
+                                "u_exposure": exposure}.items():
                 if name in prog:
                     prog[name].value = value
             self.programs[filtered] = prog
@@ -161,7 +418,6 @@ class Floor:
                             "caustics_cells": lit}.items():
             if name in prog:
                 prog[name].value = value
-        channels = len(self.manifest["channels"])
         target = self.ctx.renderbuffer((width, height), 4)
         fbo = self.ctx.framebuffer(color_attachments=[target])
         fbo.use()
@@ -174,7 +430,15 @@ class Floor:
         for obj in (vao, fbo, target):
             obj.release()
         image = pixels.reshape(height, width, 4)[::-1]       # GL's row 0 is the bottom
-        return np.ascontiguousarray(image[..., :1] if channels == 1 else image[..., :3])
+        return np.ascontiguousarray(image[..., :1] if self.manifest.channels == 1
+                                    else image[..., :3])
+
+
+def _first_error(exc: Exception) -> str:
+    """The first line of a GL error's log that names an error (else its first line)."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    errors = [line for line in lines if "error" in line.lower() and "failed" not in line.lower()]
+    return (errors or lines or ["no log"])[0]
 
 
 def create_context() -> moderngl.Context:
@@ -182,27 +446,49 @@ def create_context() -> moderngl.Context:
     try:
         return moderngl.create_standalone_context(backend="egl", require=330)
     except Exception:  # noqa: BLE001 - any failure: try the platform's default
-        return moderngl.create_standalone_context(require=330)
+        try:
+            return moderngl.create_standalone_context(require=330)
+        except Exception as exc:  # noqa: BLE001 - whatever the platform raises
+            raise RunError(f"no OpenGL 3.3 context ({_first_error(exc)}): install an EGL "
+                           "or OSMesa driver, or run with a display") from None
 
 
 def write_image(path: Path, image: np.ndarray) -> None:
     """``image`` (uint8, (h, w, 1 or 3)) as PNG (Pillow), or PGM/PPM without it;
-    written under a temporary name and renamed, so a failed run leaves no half file."""
+    written under a temporary name and renamed, so a failed run leaves no file."""
     partial = path.with_name(f".{path.name}.partial")
     try:
-        from PIL import Image
-    except ImportError:
-        height, width, channels = image.shape
-        magic = b"P5" if channels == 1 else b"P6"
-        partial.write_bytes(magic + f"\n{width} {height}\n255\n".encode() + image.tobytes())
-    else:
-        Image.fromarray(image[..., 0] if image.shape[2] == 1 else image).save(
-            partial, format="PNG")
-    os.replace(partial, path)
+        try:
+            from PIL import Image
+        except ImportError:
+            height, width, channels = image.shape
+            magic = b"P5" if channels == 1 else b"P6"
+            partial.write_bytes(magic + f"\n{width} {height}\n255\n".encode() + image.tobytes())
+        else:
+            Image.fromarray(image[..., 0] if image.shape[2] == 1 else image).save(
+                partial, format="PNG")
+        os.replace(partial, path)
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
+            partial.unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            raise RunError(f"cannot write {path} ({exc.strerror or exc}): check --out and "
+                           "the disk") from None
+        raise
+
+
+def _number(value: float, what: str, positive: bool = False) -> float:
+    """--time or --exposure: a finite number a float uniform holds (and > 0 if
+    ``positive``)."""
+    if not (math.isfinite(value) and abs(value) <= FLOAT_MAX and (value > 0 or not positive)):
+        raise ExampleError(f"{what} {value} must be a {'positive ' if positive else ''}"
+                           "finite number")
+    return value
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Parse the command line, draw, write the image; 2 and one line on bad input."""
+    """Parse the command line, check the folder, draw, write the image; one line and
+    exit 2 on bad input, 1 on a failed run."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("folder", nargs="?", default=str(Path(__file__).resolve().parent),
                         help="the tiles export (default: this script's folder)")
@@ -221,9 +507,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if not 0 <= args.seed < 2**32:
             raise ExampleError(f"--seed {args.seed} must be within 0 to 2^32-1")
+        _number(args.time, "--time")
+        if args.exposure is not None:
+            _number(args.exposure, "--exposure", positive=True)
+        out = Path(args.out)
+        check_out(out)
         folder = Path(args.folder)
-        manifest = load_manifest(folder)
-        px = manifest["tile_pixels"]
+        manifest, files = load_export(folder)
+        px = manifest.tile_pixels
         if args.floor is None:
             cols, rows = args.cols, args.rows
             if min(cols, rows) < 1 or max(cols, rows) * px > MAX_SIDE:
@@ -242,16 +533,23 @@ def main(argv: list[str] | None = None) -> int:
             if start < -DOMAIN or start + count > DOMAIN:
                 raise ExampleError(f"{what} {start} with {count} cells leaves the tiling's "
                                    f"domain of +-2^24 cells")
-        if args.exposure is not None and not args.exposure > 0:
-            raise ExampleError(f"--exposure {args.exposure} must be a positive number")
-        ctx = create_context()
-        floor = Floor(ctx, folder, args.seed, args.exposure)
-        image = floor.draw((args.col0, args.row0), screen, scale, (cols, rows), lit,
-                           args.time, filtered=args.floor is not None)
-        write_image(Path(args.out), image)
+        exposure = _number(EXPOSURE_PEAKS / manifest.peak if args.exposure is None
+                           else args.exposure, "--exposure (default 4 / atlas.png.scale)",
+                           positive=True)
+        try:
+            floor = Floor(create_context(), manifest, files, args.seed, exposure)
+            image = floor.draw((args.col0, args.row0), screen, scale, (cols, rows), lit,
+                               args.time, filtered=args.floor is not None)
+        except moderngl.Error as exc:
+            raise RunError(f"the GL driver failed ({_first_error(exc)}): try a smaller "
+                           "view or another driver") from None
+        write_image(out, image)
     except ExampleError as exc:
         print(f"example_floor.py: {exc}", file=sys.stderr)
         return 2
+    except RunError as exc:
+        print(f"example_floor.py: {exc}", file=sys.stderr)
+        return 1
     print(f"{args.out}: {screen[0]}x{screen[1]} pixels, {cols}x{rows} cells, "
           f"{scale:g} map pixels a pixel")
     return 0
