@@ -5,9 +5,18 @@ line's imports (numpy, moderngl) start: one landing there is reported by
 :func:`caustics.cli.main` as one line, like any other.
 """
 
-from caustics.core.interrupts import hold_from_start
+# The first statements: signal is built into the interpreter, so nothing can land
+# between its import and the handlers (importing even threading takes a while on a
+# loaded machine); caustics.core.interrupts then takes the held signals over.
+import signal
 
-hold_from_start()
+_held: list[int] = []
+for _signal in (signal.SIGINT, signal.SIGTERM):
+    signal.signal(_signal, lambda number, _frame: _held.append(number))
+
+from caustics.core.interrupts import hold_from_start  # noqa: E402 (after the hold)
+
+hold_from_start(_held)
 
 
 def run() -> int:

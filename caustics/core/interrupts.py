@@ -18,12 +18,15 @@ _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _early: list[int] = []  # signals held since the program's first line, not yet delivered
 
 
-def hold_from_start() -> None:
+def hold_from_start(held: list[int] | None = None) -> None:
     """Hold SIGINT and SIGTERM from now on until the first :func:`deferred` block
     ends and delivers them: the first thing the program does, so that no import
-    before the command line's own handlers can be interrupted half way."""
+    before the command line's own handlers can be interrupted half way.  ``held``
+    are the signals the program's very first lines caught before this module was
+    imported (:mod:`caustics.__main__`)."""
     for sig in _SIGNALS:
         signal.signal(sig, lambda sig, _frame: _early.append(sig))
+    _early.extend(held or ())
 
 
 @contextmanager
