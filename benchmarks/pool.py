@@ -1,6 +1,7 @@
 """``caustics pool`` as a pipeline (issue #22): this tree against an older one, side by side.
 
-    .venv/bin/python -m benchmarks.pool [--runs N] [--bake DIR] [--old DIR] [--keep DIR]
+    .venv/bin/python -m benchmarks.pool [--runs N] [--bake DIR] [--old DIR | --old-rev REV]
+                                        [--keep DIR] [--parts 1,2,3]
 
 The 8x5 pool (``--size 8x5 --frames 0-7``, every output: walls, surface, GIF and
 box picture) of an 8-frame default bake (``caustics bake --frames 8``, made in a
@@ -8,8 +9,9 @@ temporary folder unless ``--bake`` names one; about 2 minutes here).
 
 1. **Whole runs**: ``caustics pool`` as a child process from the old tree
    (``--old``: a folder holding an older ``caustics`` package, such as one made
-   by ``git archive HEAD | tar -x -C DIR``; by default made so from this
-   checkout's HEAD) and from this tree, interleaved, ``runs`` times each: wall
+   by ``git archive REV | tar -x -C DIR``; by default made so from ``--old-rev``,
+   :data:`OLD_REV`, the last commit before the pipeline) and from this tree,
+   interleaved, ``runs`` times each: wall
    seconds, CPU seconds (user + system) and peak RSS of the child, medians.  The
    last two pools are then compared file by file: byte for byte, and PNGs that
    differ by their pixels.
@@ -49,6 +51,7 @@ from caustics.pool import floor as pool_floor
 from caustics.pool import make
 
 REPO = Path(__file__).resolve().parents[1]
+OLD_REV = "7e7cb47"  # the pool before issue #22: PNGs at zlib 9, every frame in turn
 FRAMES = 8
 POOL_ARGS = ["--size", "8x5", "--frames", f"0-{FRAMES - 1}", "--quiet"]
 PNG_LEVELS = (1, 2, 3, 4, 6, 9)
@@ -153,21 +156,24 @@ def stage_times(gl: object, bake: Path, root: Path, background: bool
 
 
 def per_frame(bake: Path, root: Path, runs: int) -> dict[str, object]:
-    """Part 2: medians over ``runs`` of the stages' seconds a frame, both ways."""
+    """Part 2: medians over ``runs`` of the stages' seconds a frame, both ways, the
+    runs interleaved."""
     from caustics.gl.context import create_context
 
-    gl, result = create_context(), {}
-    for background in (True, False):
-        walls, stages = [], collections.defaultdict(list)
-        for _ in range(runs):
+    gl = create_context()
+    walls: dict[bool, list[float]] = {True: [], False: []}
+    stages: dict[bool, dict] = {True: collections.defaultdict(list),
+                                False: collections.defaultdict(list)}
+    for _ in range(runs):
+        for background in (True, False):
             wall, spent = stage_times(gl, bake, root, background)
-            walls.append(wall / FRAMES)
+            walls[background].append(wall / FRAMES)
             for key, seconds in spent.items():
-                stages[key].append(seconds / FRAMES)
-        result["pipeline" if background else "in turn"] = {
-            "wall": statistics.median(walls),
-            "stages": {key: statistics.median(v) for key, v in stages.items()}}
-    return result
+                stages[background][key].append(seconds / FRAMES)
+    return {"pipeline" if background else "in turn": {
+        "wall": statistics.median(walls[background]),
+        "stages": {key: statistics.median(v) for key, v in stages[background].items()}}
+        for background in (True, False)}
 
 
 def median_ms(fn: Callable[[], object], runs: int) -> float:
@@ -255,20 +261,27 @@ def make_bake(root: Path) -> Path:
     return out
 
 
-def old_tree(root: Path) -> Path:
-    """This checkout's HEAD as a plain folder (``git archive``, which changes nothing)."""
-    out = root / "old"
-    out.mkdir()
-    archive = subprocess.run(["git", "-C", str(REPO), "archive", "HEAD"], check=True,
+def old_tree(root: Path, rev: str) -> Path:
+    """Commit ``rev`` of this checkout as a plain folder (``git archive``, which changes
+    nothing in the checkout)."""
+    out = root / "old-tree"
+    out.mkdir(exist_ok=True)
+    archive = subprocess.run(["git", "-C", str(REPO), "archive", rev], check=True,
                              capture_output=True).stdout
     subprocess.run(["tar", "-x", "-C", str(out)], input=archive, check=True)
     return out
 
 
+def load() -> str:
+    """The machine's load averages (1, 5, 15 minutes): others' work moves every time."""
+    return "load average " + ", ".join(f"{v:.2f}" for v in os.getloadavg())
+
+
 def print_runs(runs: dict, files: dict, count: int) -> None:
     """Part 1's table."""
     old, new = runs["old"], runs["new"]
-    print(f"\n1. caustics pool {' '.join(POOL_ARGS[:-1])}, medians of {count} interleaved runs")
+    print(f"\n1. caustics pool {' '.join(POOL_ARGS[:-1])}, medians of {count} interleaved runs"
+          f" ({load()} at the end)")
     print(f"  {'':<22}{'old':>9}{'new':>9}{'new/old':>9}")
     for key, name in (("wall", "wall s"), ("cpu", "CPU s (user+sys)"), ("rss", "peak RSS MiB")):
         print(f"  {name:<22}{old[key]:9.1f}{new[key]:9.1f}{new[key] / old[key]:9.2f}")
@@ -282,7 +295,7 @@ def print_frames(frames: dict, count: int) -> None:
     """Part 2's table."""
     pipe, serial = frames["pipeline"], frames["in turn"]
     print(f"\n2. seconds a frame (medians of {count}), this tree: wall {pipe['wall']:.2f} "
-          f"with the pipeline, {serial['wall']:.2f} in turn")
+          f"with the pipeline, {serial['wall']:.2f} in turn ({load()} at the end)")
     order = [label for _, _, label in STAGES]
     labels = sorted({stage for _, stage in (*pipe["stages"], *serial["stages"])},
                     key=order.index)
@@ -311,6 +324,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--bake", type=Path, help="an 8-frame default bake to reuse")
     parser.add_argument("--old", type=Path, help="a folder holding the old caustics package")
+    parser.add_argument("--old-rev", default=OLD_REV,
+                        help=f"the commit to compare with, without --old (default {OLD_REV})")
     parser.add_argument("--keep", type=Path, help="keep the pools in this folder")
     parser.add_argument("--parts", default="1,2,3",
                         help="which parts to measure (3 needs a new pool of part 1 kept)")
@@ -320,8 +335,9 @@ def main(argv: list[str] | None = None) -> int:
         root = args.keep or Path(tmp)
         root.mkdir(parents=True, exist_ok=True)
         bake = args.bake or make_bake(root)
+        print(f"{os.cpu_count()} cores, {load()}", flush=True)
         if 1 in parts:
-            runs = whole_runs(bake, args.old or old_tree(root), root, args.runs)
+            runs = whole_runs(bake, args.old or old_tree(root, args.old_rev), root, args.runs)
             print_runs(runs, compare(root / "old", root / "new"), args.runs)
         if 2 in parts:
             print_frames(per_frame(bake, root, args.runs), args.runs)

@@ -477,7 +477,7 @@ def test_the_pipeline_writes_the_files_made_in_turn(gl, baked, tmp_path):
 
 def test_a_full_disk_in_a_background_write_is_one_line_and_keeps_the_old_pool(
         baked, tmp_path, monkeypatch, capsys):
-    """ENOSPC while the sides lane writes a wall of frame 2 (frames 0 to 3): exit 1, the
+    """ENOSPC while the walls lane writes a wall of frame 2 (frames 0 to 3): exit 1, the
     one line of a full disk naming that file, the old pool byte for byte, no staging
     folder or temporary file, no thread left."""
     out = tmp_path / "pool"

@@ -92,16 +92,16 @@ class FloorWriter:
     def close(self, exposure: float, bits: int,
               check: Callable[[], None] | None = None) -> dict[str, str]:
         """Finish the EXR, then write the PNG from it; the two files' names.
-        ``check`` is called between the steps (the EXR, each band of the PNG) and may
-        raise to stop (:meth:`caustics.pool.pipeline.Lanes.check`)."""
+        ``check`` is called before each band of the PNG and may raise to stop
+        (:meth:`caustics.pool.pipeline.Lanes.check`)."""
         with self._files:
             self.exr.close()
         level = png_level(self.size)
         width, height = tiled_exr.level_sizes(*self.size)[level]
-        bands = read_bands(self.exr_path, level, height, band_rows(width))
         png.write_png_bands(self.folder / self.names["floor_png"], width, height,
-                            (tone.to_png_array(self._plane(band, exposure), bits)
-                             for band in _checked(bands, check)), bits, PNG_LEVEL)
+                            (tone.to_png_array(self._plane(band, exposure), bits) for band in
+                             _checked(read_bands(self.exr_path, level, height), check)),
+                            bits, PNG_LEVEL)
         return self.names
 
     def _plane(self, band: np.ndarray, exposure: float) -> np.ndarray:
@@ -114,10 +114,7 @@ class FloorWriter:
 
 
 PNG_MAX_SIDE = 16384  # pixels: floor PNGs are the first MIP level at most this wide
-# Pixels of a band of the floor PNG at most (a 2048 px chunk's): few bands, because each
-# numpy or zlib call of a background thread waits for the GIL, which GL calls hold
-# (moderngl never lets it go), and whole tile rows (4 at least) so memory stays bounded.
-BAND_PIXELS = 2048 * 2048
+_BAND_ROWS = 4 * tiled_exr.TILE
 # zlib level of the pool's PNGs (floor, walls, box): chosen by time against size, see
 # BENCHMARKS.md ("Pool frames as a pipeline"); the pixels do not depend on it.
 PNG_LEVEL = 4
@@ -136,17 +133,10 @@ def png_level(size: tuple[int, int]) -> int:
     return tiled_exr.fitting_level(*size, PNG_MAX_SIDE)
 
 
-def band_rows(width: int) -> int:
-    """Rows of the bands a floor PNG ``width`` pixels wide is made in: whole tiles,
-    about :data:`BAND_PIXELS` pixels, at least 4 tile rows."""
-    return max(4, BAND_PIXELS // width // tiled_exr.TILE) * tiled_exr.TILE
-
-
-def read_bands(path: Path, level: int, height: int, rows: int) -> Iterator[np.ndarray]:
-    """A floor EXR's MIP level ``level`` (``height`` rows) in bands of ``rows`` rows (a
-    multiple of the tile), top first."""
-    for first in range(0, height, rows):
-        yield tiled_exr.read_level(path, level, (first, min(first + rows, height)))
+def read_bands(path: Path, level: int, height: int) -> Iterator[np.ndarray]:
+    """A floor EXR's MIP level ``level`` (``height`` rows) in bands of rows, top first."""
+    for first in range(0, height, _BAND_ROWS):
+        yield tiled_exr.read_level(path, level, (first, min(first + _BAND_ROWS, height)))
 
 
 def floor_level(folder: Path, frame: int, level: int) -> np.ndarray:

@@ -29,7 +29,7 @@ beyond the floor's edge; they are refracted from the pool's own surface, so a
 pool with walls holds the used tiles' surface spectra whatever the outputs.
 
 Frames run as a pipeline (:mod:`caustics.pool.pipeline`): this thread draws and
-reads the bake's maps, the ``floor`` and ``sides`` lanes encode and write; the
+reads the bake's maps, the ``floor`` and ``walls`` lanes encode and write; the
 records, the preview, the manifest and the folder's switch come once every job is done.
 """
 
@@ -83,9 +83,9 @@ class FrameImages:
 
 MAX_FREEBOARD = 100.0  # m: walls above the water, a deep quarry's at most
 CHUNK_PX = 2048        # floor pixels: a frame is made in windows of at most this side
-# Jobs that may wait in each lane beyond the one running: the floor's are chunks (2 keep
-# it fed while the next is drawn), the sides' whole frames of walls and surface.
-QUEUED = {"floor": 2, "sides": 1}
+# Jobs that may wait in each lane beyond the one running: the floor lane's are chunks (2
+# keep it fed while the next is drawn) and a frame's surface, the walls lane's frames.
+QUEUED = {"floor": 2, "walls": 1}
 SURFACES_HELD = 4  # pool surface frames alive at once: made ahead, drawn, queued, written
 
 # One per-frame output: (folder, frame, the frame's images) -> {key: file name}.
@@ -183,7 +183,7 @@ class PoolOptions:
         # frames queued and written.
         held = columns * rows if self.direct else chunk
         need += 4 * channels * (held * (QUEUED["floor"] + 2)
-                                + (walls * (QUEUED["sides"] + 1) if self.walls else 0))
+                                + (walls * (QUEUED["walls"] + 1) if self.walls else 0))
         if self.needs_water():
             n = params.surface.tile_res
             vertices = (width * n + 1) * (height * n + 1)
@@ -238,11 +238,15 @@ def lay_cells(options: PoolOptions, variants: VariantSet) -> tuple[np.ndarray, n
     return around[1:-1, 1:-1], variants.assign(around)
 
 
-def _outputs(options: PoolOptions, bake: Bake, check: Callable[[], None]) -> list[Output]:
-    """The per-frame outputs besides the floor (see :mod:`caustics.formats.pool`), run on
-    the pipeline's ``sides`` lane; ``check`` is its :meth:`~caustics.pool.pipeline.Lanes.check`."""
+def _outputs(options: PoolOptions, bake: Bake, check: Callable[[], None]
+             ) -> list[tuple[str, Output]]:
+    """The per-frame outputs besides the floor (see :mod:`caustics.formats.pool`), each
+    with the pipeline's lane it runs on (the surface's is the floor's, the lighter
+    one) and named by its function in the frame's jobs; ``check`` is the lanes'
+    :meth:`~caustics.pool.pipeline.Lanes.check`."""
     def walls(out: Path, frame: int, images: FrameImages) -> dict[str, str]:
-        images.wall_tones = _tonemapped(images.walls, images.exposure)
+        images.wall_tones = {name: tone.tonemap(wall, images.exposure)
+                             for name, wall in images.walls.items()}
         return pool_format.write_walls(out, frame, images.walls, images.wall_tones,
                                        bake.channels, bake.params_hash, options.png_bits,
                                        check)
@@ -251,20 +255,8 @@ def _outputs(options: PoolOptions, bake: Bake, check: Callable[[], None]) -> lis
         check()
         return pool_format.write_surface(out, frame, images.surface)
 
-    return ([walls] if options.walls else []) + ([surface] if options.surface else [])
-
-
-def _tonemapped(images: dict[str, np.ndarray], exposure: float) -> dict[str, np.ndarray]:
-    """:func:`caustics.io.tone.tonemap` of each image, in one call: the curve is per
-    pixel, and a background thread waits for the GIL at every numpy call (GL calls
-    hold it), so four walls cost a quarter of the waits."""
-    flat = tone.tonemap(np.concatenate([image.ravel() for image in images.values()]),
-                        exposure)
-    tones, start = {}, 0
-    for name, image in images.items():
-        tones[name] = flat[start:start + image.size].reshape(image.shape)
-        start += image.size
-    return tones
+    return ([("walls", walls)] if options.walls else []) + \
+        ([("floor", surface)] if options.surface else [])
 
 
 def reach(bake: Bake) -> float:
@@ -377,22 +369,22 @@ class _Measures:
 @dataclass
 class _Frame:
     """One frame in the pipeline: what this thread made and what its jobs give back,
-    each field written by one lane, read here once both lanes are done with it."""
+    each field written by one job, read here once every job of ``jobs`` is in
+    ``finished`` (a set: adding to it from two threads is safe)."""
 
     frame: int
     writer: pool_format.FloorWriter
     blocked: float
+    jobs: set[str]
     images: FrameImages | None = None
     measures: _Measures = field(default_factory=_Measures)
-    floor_files: dict[str, str] = field(default_factory=dict)
-    side_files: dict[str, str] = field(default_factory=dict)
+    files: dict[str, dict[str, str]] = field(default_factory=dict)  # job -> its files
     on_walls: dict[str, float] = field(default_factory=dict)
     gif: Image.Image | None = None
-    floor_done: bool = False
-    sides_done: bool = False
+    finished: set[str] = field(default_factory=set)
 
     def done(self) -> bool:
-        return self.floor_done and self.sides_done
+        return self.finished >= self.jobs
 
 
 class _Run:
@@ -426,14 +418,12 @@ class _Run:
                                              else ({}, None, 0.0))
                     state = _Frame(frame, pool_format.FloorWriter(
                         self.out, frame, self.size, self.bake.channels, self.bake.params_hash),
-                        blocked)
+                        blocked, {"floor", *(output.__name__ for _, output in outputs)})
                     self.made.append(state)
                     self._floor(floor, state, shade, lanes)
                     state.images = FrameImages(self.exposure, walls, water)
-                    if outputs:
-                        lanes.put("sides", partial(self._sides, state, outputs))
-                    else:
-                        state.sides_done = True
+                    for lane, output in outputs:
+                        lanes.put(lane, partial(self._output, state, output))
                     self._follow(lanes)
                 lanes.close("floor")
                 self._follow(lanes)
@@ -479,29 +469,30 @@ class _Run:
 
     def _close(self, state: _Frame, exposure: float, check: Callable[[], None]) -> None:
         """(floor lane) The frame's floor EXR finished, its PNG and preview frame."""
-        state.floor_files = state.writer.close(exposure, self.options.png_bits, check)
+        state.files["floor"] = state.writer.close(exposure, self.options.png_bits, check)
         if self.options.preview:
             level = pool_format.preview_level(self.size)
             state.gif = pool_format.preview_frame(
                 pool_format.floor_level(self.out, state.frame, level), exposure)
-        state.floor_done = True
+        state.finished.add("floor")
 
-    def _sides(self, state: _Frame, outputs: list[Output]) -> None:
-        """(sides lane) The frame's walls and surface files and the walls' light; then
-        its images are let go, but for the first frame's wall tones (the box)."""
-        images, files = state.images, {}
-        for output in outputs:
-            files.update(output(self.out, state.frame, images))
-        p = self.bake.params.pixel_size
-        state.on_walls = {name: map_flux(wall, p) for name, wall in images.walls.items()}
-        state.side_files = files
-        images.walls, images.surface = {}, None
-        if state is not self.made[0]:
-            images.wall_tones = {}
-        state.sides_done = True
+    def _output(self, state: _Frame, output: Output) -> None:
+        """(its lane) One of the frame's outputs; then its images are let go (but the
+        first frame's wall tones, for the box), and for the walls their light kept."""
+        images, job = state.images, output.__name__
+        state.files[job] = output(self.out, state.frame, images)
+        if job == "walls":
+            p = self.bake.params.pixel_size
+            state.on_walls = {name: map_flux(wall, p) for name, wall in images.walls.items()}
+            images.walls = {}
+            if state is not self.made[0]:
+                images.wall_tones = {}
+        else:
+            images.surface = None
+        state.finished.add(job)
 
     def _queue_box(self, lanes: Lanes) -> None:
-        """The first frame's floor and walls unfolded into one picture (sides lane)."""
+        """The first frame's floor and walls unfolded into one picture (walls lane)."""
         def box(state: _Frame = self.made[0]) -> None:
             floor = tone.tonemap(pool_format.floor_level(self.out, state.frame, 0),
                                  self.exposure)
@@ -509,7 +500,7 @@ class _Run:
                                              self.options.png_bits)
             state.images.wall_tones = {}
 
-        lanes.put("sides", box)
+        lanes.put("walls", box)
         self._box_queued = True
 
     def _follow(self, lanes: Lanes | None) -> None:
@@ -529,7 +520,8 @@ class _Run:
         incoming = sum(bake.records[int(v), frame].flux for v in self.cells.ravel()) \
             - state.blocked
         return PoolFiles(
-            frame=frame, **state.floor_files, **state.side_files,
+            frame=frame, **{key: name for files in state.files.values()
+                            for key, name in files.items()},
             flux_in=incoming, flux_blocked=state.blocked, flux_total=measures.total,
             flux_walls=state.on_walls or None,
             flux_lost=incoming - measures.total - sum(state.on_walls.values()),
