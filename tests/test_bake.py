@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
-import io
 import shutil
 import signal
 import subprocess
@@ -26,7 +24,7 @@ from caustics.model.params import BakeParams
 from caustics.model.reference import reference_map
 from caustics.water.surface import SurfaceSynthesizer
 
-from .conftest import run_caustics
+from .conftest import cli, run_caustics
 from .golden import GOLDEN_MAPS, SMALL_BAKE, SMALL_SHARED, compare, golden_path
 
 pytestmark = pytest.mark.slow
@@ -180,17 +178,7 @@ SMALL_CLI = ["--depth", "1.0", "--tile-res", "24", "--kernel", "6", "--frames", 
              "0.1", "--max-wavelength", "0.45", "--loop-seconds", "1.0", "--quiet"]
 
 
-def _cli(*args: str) -> tuple[int, str]:
-    """Exit code and stderr lines of the CLI run in this process."""
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err):
-        try:
-            code = main(list(args))
-        except SystemExit as exc:   # argparse rejects bad usage this way
-            code = exc.code
-    return code, err.getvalue().strip()
-
-
+@pytest.mark.subprocess
 def test_default_cli_options_and_manifest(tmp_path):
     done = run_caustics("bake", "--out", str(tmp_path), *SMALL_CLI)
     assert done.returncode == 0, done.stderr
@@ -212,7 +200,7 @@ def test_default_cli_options_and_manifest(tmp_path):
     (["--frobnicate"], "unrecognized arguments"),
 ])
 def test_bad_input_is_one_clear_line(tmp_path, args, needle):
-    code, err = _cli("bake", "--out", str(tmp_path / "o"), *SMALL_CLI, *args)
+    code, err = cli("bake", "--out", str(tmp_path / "o"), *SMALL_CLI, *args)
     assert code == 2
     assert needle in err and len(err.splitlines()) == 1, err
     assert not (tmp_path / "o" / "manifest.json").exists()
@@ -221,7 +209,7 @@ def test_bad_input_is_one_clear_line(tmp_path, args, needle):
 def test_unwritable_out_is_a_clear_error(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
-    code, err = _cli("bake", "--out", str(blocker / "sub"), *SMALL_CLI)
+    code, err = cli("bake", "--out", str(blocker / "sub"), *SMALL_CLI)
     assert code == 2
     assert str(blocker) in err and "--out" in err and len(err.splitlines()) == 1, err
     assert blocker.read_text() == "not a folder"
@@ -405,7 +393,7 @@ def test_cli_jobs_n_is_kept_and_the_library_takes_auto(tmp_path, monkeypatch, ca
 
 @pytest.mark.parametrize("value", ["0", "-1", "abc", "", "65"])
 def test_bad_jobs_are_one_line(tmp_path, value):
-    code, err = _cli("bake", "--out", str(tmp_path / "o"), *SMALL_CLI, "--jobs", value)
+    code, err = cli("bake", "--out", str(tmp_path / "o"), *SMALL_CLI, "--jobs", value)
     assert code == 2 and len(err.splitlines()) == 1, err
     assert "--jobs" in err and "auto or 1 to 64" in err, err
     assert not (tmp_path / "o").exists()

@@ -26,8 +26,9 @@ from caustics.bake.run import bake
 from caustics.core.errors import CausticsError, RunFailure
 from caustics.io.atomic import staging_path
 
+from .conftest import cli
 from .golden import SMALL_BAKE
-from .test_bake import SMALL_CLI, _cli
+from .test_bake import SMALL_CLI
 from .test_faults import _leftovers, _snapshot
 
 pytestmark = pytest.mark.cluster
@@ -126,7 +127,7 @@ def test_a_lost_worker_or_failed_task_costs_only_its_tasks(gl, scheduler, local_
 
 def test_an_unreachable_scheduler_is_one_line_naming_it(tmp_path, monkeypatch):
     monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", 0.5)
-    code, err = _cli("bake", "--out", str(tmp_path / "b"), *SMALL_CLI,
+    code, err = cli("bake", "--out", str(tmp_path / "b"), *SMALL_CLI,
                      "--scheduler", "tcp://127.0.0.1:9")
     assert code == 1 and len(err.splitlines()) == 1, err
     assert "tcp://127.0.0.1:9" in err and "dask scheduler" in err, err
@@ -162,7 +163,7 @@ def test_a_listener_that_is_no_dask_scheduler_is_one_line_in_time(tmp_path, monk
                                                                     impostor):
     monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", 1.0)
     start = time.monotonic()
-    code, err = _cli("bake", "--out", str(tmp_path / "b"), *SMALL_CLI, "--scheduler", impostor)
+    code, err = cli("bake", "--out", str(tmp_path / "b"), *SMALL_CLI, "--scheduler", impostor)
     assert time.monotonic() - start < 5, "the answer is waited for CONNECT_TIMEOUT only"
     assert code == 1 and len(err.splitlines()) == 1, err
     assert f"{impostor} did not answer as a Dask scheduler" in err, err
@@ -183,7 +184,7 @@ def test_a_worker_address_is_refused_naming_the_scheduler(scheduler):
     ("ucx://127.0.0.1:1", "no working ucx:// transport"),
 ])
 def test_a_transport_that_needs_what_caustics_lacks_is_one_line(tmp_path, address, needle):
-    code, err = _cli("bake", "--out", str(tmp_path / "b"), *SMALL_CLI, "--scheduler", address)
+    code, err = cli("bake", "--out", str(tmp_path / "b"), *SMALL_CLI, "--scheduler", address)
     assert code == 2 and len(err.splitlines()) == 1, err
     assert needle in err and "tcp://" in err, err
     assert list(tmp_path.iterdir()) == [], "nothing is written"
@@ -239,13 +240,13 @@ def test_a_bake_whose_workers_are_all_lost_fails_in_time_and_resumes(
     (["--task-frames", "2"], 2, "needs --scheduler"),
 ])
 def test_bad_cluster_options_are_one_line(tmp_path, args, code, needle):
-    got, err = _cli("bake", "--out", str(tmp_path / "b"), *SMALL_CLI, *args)
+    got, err = cli("bake", "--out", str(tmp_path / "b"), *SMALL_CLI, *args)
     assert got == code and needle in err and len(err.splitlines()) == 1, err
 
 
 def test_without_dask_the_fix_is_named(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)  # import fails as if absent
-    code, err = _cli("bake", "--out", str(tmp_path / "b"), *SMALL_CLI,
+    code, err = cli("bake", "--out", str(tmp_path / "b"), *SMALL_CLI,
                      "--scheduler", "tcp://127.0.0.1:9")
     assert code == 1 and "pip install caustics[cluster]" in err, err
     assert len(err.splitlines()) == 1

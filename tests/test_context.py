@@ -91,6 +91,7 @@ def test_no_driver_names_the_package_to_install(monkeypatch):
     assert "cannot open shared object" in message
 
 
+@pytest.mark.subprocess
 def test_missing_egl_driver_cli_is_one_line_without_traceback():
     env = dict(os.environ, __EGL_VENDOR_LIBRARY_FILENAMES="/nonexistent/vendor.json")
     done = run_caustics("info", "--gl", "egl", env=env)
@@ -100,6 +101,7 @@ def test_missing_egl_driver_cli_is_one_line_without_traceback():
     assert "Traceback" not in done.stderr and "apt-get install" in lines[0]
 
 
+@pytest.mark.subprocess
 def test_auto_falls_back_to_osmesa_when_egl_is_missing():
     env = dict(os.environ, __EGL_VENDOR_LIBRARY_FILENAMES="/nonexistent/vendor.json")
     done = run_caustics("info", env=env)
@@ -108,6 +110,7 @@ def test_auto_falls_back_to_osmesa_when_egl_is_missing():
     assert "float32_additive_blending: True" in done.stdout
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("backend", ["egl", "osmesa"])
 def test_info_reports_facts(backend):
     done = run_caustics("info", "--gl", backend)

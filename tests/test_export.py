@@ -24,7 +24,7 @@ from caustics.io.exr import read_exr, write_exr
 from caustics.io.png import encode_png, write_png
 from caustics.io.tone import WHITE, to_png_array, tonemap
 
-from .conftest import run_caustics
+from .conftest import cli
 
 
 def maps(seed=0, shape=(17, 23)):
@@ -112,9 +112,9 @@ def test_an_unwritable_out_names_its_cause(tmp_path, monkeypatch, read_only, rea
 
 def test_a_path_through_a_file_is_one_clear_line(tmp_path):
     (tmp_path / "file").write_text("x")
-    done = run_caustics("tiling", "3x3", "--png", str(tmp_path / "file" / "x.png"))
-    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
-    assert len(done.stderr.strip().splitlines()) == 1 and "--out" in done.stderr
+    code, err = cli("tiling", "3x3", "--png", str(tmp_path / "file" / "x.png"))
+    assert code == 2 and "Traceback" not in err, err
+    assert len(err.strip().splitlines()) == 1 and "--out" in err
     assert (tmp_path / "file").read_text() == "x"
 
 

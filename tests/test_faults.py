@@ -48,12 +48,16 @@ def _leftovers(root: Path) -> list[str]:
                   if ".tmp-" in p.name or p.name.endswith((".partial", ".old")))
 
 
-def _kill_after(args: list[str], delay: float, sig: int = signal.SIGKILL
-                ) -> subprocess.CompletedProcess | None:
-    """Run ``args``, send ``sig`` after ``delay`` seconds; None if it finished first."""
+def _kill_after(args: list[str], delay: float, sig: int = signal.SIGKILL,
+                after_hold: bool = False) -> subprocess.CompletedProcess | None:
+    """Run ``args``, send ``sig`` after ``delay`` seconds (counted from the moment
+    ``caustics/__main__.py`` holds the signals, if ``after_hold``); None if it
+    finished first."""
     # SIGINT reaches the child even when this run ignores it (see test_bake's Ctrl-C test)
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    if after_hold:
+        _wait_for_hold(proc)
     try:
         out, err = proc.communicate(timeout=delay)
         return subprocess.CompletedProcess(args, proc.returncode, out, err)
@@ -62,6 +66,20 @@ def _kill_after(args: list[str], delay: float, sig: int = signal.SIGKILL
         out, err = proc.communicate(timeout=120)
         return subprocess.CompletedProcess(args, proc.returncode, out, err) \
             if sig != signal.SIGKILL else None
+
+
+def _wait_for_hold(proc: subprocess.Popen, limit: float = 120) -> None:
+    """Wait until ``proc`` catches SIGTERM: the first statements of
+    ``caustics/__main__.py`` do, and nothing of the interpreter's own start-up does
+    (the kernel's SigCgt mask in /proc, bit 14 for signal 15)."""
+    status, start = Path(f"/proc/{proc.pid}/status"), time.monotonic()
+    while time.monotonic() - start < limit and proc.poll() is None:
+        caught = next((line.split()[1] for line in status.read_text().splitlines()
+                       if line.startswith("SigCgt:")), "0")
+        if int(caught, 16) >> (signal.SIGTERM - 1) & 1:
+            return
+        time.sleep(0.002)
+    raise AssertionError(f"{proc.args} never held SIGTERM")
 
 
 def _delays(duration: float, seed: int) -> list[float]:
@@ -188,12 +206,13 @@ def test_a_dead_worker_is_one_line_and_the_bake_resumes(baked, tmp_path):
     assert _snapshot(out) == _snapshot(baked)
 
 
-# From 0.1 s on: the interpreter's own start-up (its site module, ~40 ms here) runs
-# before any caustics code and prints its own traceback for a Ctrl-C.
-@pytest.mark.parametrize("delay", [0.1, 0.15, 0.2, 0.3, 0.5])
+# Counted from the program's first statement: before it, the interpreter's own
+# start-up (its site module: 40 ms here, over 0.5 s under load) prints its own traceback
+# for a Ctrl-C, which no program can prevent.
+@pytest.mark.parametrize("delay", [0.0, 0.02, 0.05, 0.1, 0.2, 0.4])
 def test_an_early_ctrl_c_is_never_a_traceback(tmp_path, delay):
     done = _kill_after(_caustics("bake", "--out", str(tmp_path / "b"), *SMALL_CLI), delay,
-                       signal.SIGINT)
+                       signal.SIGINT, after_hold=True)
     assert "Traceback" not in done.stderr, done.stderr
     assert len(done.stderr.strip().splitlines()) <= 1, done.stderr
     if done.returncode == -signal.SIGINT:

@@ -4,8 +4,6 @@ value and the fix, with exit status 2 (and never a traceback or silent garbage).
 
 from __future__ import annotations
 
-import contextlib
-import io
 import math
 import os
 import re
@@ -30,25 +28,16 @@ from caustics.tiling import ammann as tiling
 from caustics.water.surface import SurfaceParams
 from caustics.water.waves import WaterParams
 
+from .conftest import cli
+
 # Small enough for a bake in about a second on CPU GL (17 tiles x 2 frames of 8 px).
 SMALL = ["--tile-res", "8", "--frames", "2", "--min-wavelength", "0.3", "--loop-seconds", "0.5",
          "--quiet"]
 
 
-def _cli(*args: object) -> tuple[object, str]:
-    """Exit status and stderr of the CLI run in this process."""
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        try:
-            code: object = main([str(a) for a in args])
-        except SystemExit as exc:   # argparse reports bad usage this way
-            code = exc.code
-    return code, err.getvalue()
-
-
 def _refused(tmp_path: Path, args: list[str], *words: str) -> str:
     """Run ``args`` in an empty ``tmp_path``: exit 2, one line with all ``words``, no file."""
-    code, err = _cli(*args)
+    code, err = cli(*args)
     assert code == 2, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("caustics"), err
@@ -72,6 +61,7 @@ def _limited(limit: int):
     return lambda: resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
 
 
+@pytest.mark.subprocess
 def test_long_strip_tiling_is_small(tmp_path):
     """``tiling 100000x1`` is inside the stated range: it must not grow a square patch
     to twice the longer side (12.6 GB before), so it runs in 2 GiB of address space."""

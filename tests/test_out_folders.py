@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from .test_inputs import _cli
+from .conftest import cli
 
 # A bake of about a second on CPU GL (17 tiles x 2 frames of 8 px), and its small pool.
 BAKE = ["--tile-res", "8", "--frames", "2", "--min-wavelength", "0.3", "--loop-seconds",
@@ -27,8 +27,8 @@ SURFACE = ["--tile-res", "8", "--frames", "2", "--min-wavelength", "0.3", "--loo
 def inputs(tmp_path_factory) -> dict[str, Path]:
     """One small bake and one small pool of it (with walls and surface)."""
     root = tmp_path_factory.mktemp("inputs")
-    assert _cli("bake", *BAKE, "--out", root / "bake")[0] == 0
-    assert _cli("pool", "--bake", root / "bake", "--size", "2x2", "--frames", "0",
+    assert cli("bake", *BAKE, "--out", root / "bake")[0] == 0
+    assert cli("pool", "--bake", root / "bake", "--size", "2x2", "--frames", "0",
                 "--quiet", "--out", root / "pool")[0] == 0
     return {"bake": root / "bake", "pool": root / "pool"}
 
@@ -57,7 +57,7 @@ def _snapshot(folder: Path) -> dict[Path, bytes]:
 
 
 def _refused(args: list, *words: str) -> str:
-    code, err = _cli(*args)
+    code, err = cli(*args)
     lines = err.strip().splitlines()
     assert code == 2, err
     assert len(lines) == 1 and "Traceback" not in err, err
@@ -107,9 +107,9 @@ def test_a_link_to_a_users_folder_is_refused(inputs, tmp_path):
 
 def test_a_link_to_a_caustics_folder_is_replaced_through_the_link(inputs, tmp_path):
     target = tmp_path / "real"
-    assert _cli(*commands(inputs)["surface"], "--out", target)[0] == 0
+    assert cli(*commands(inputs)["surface"], "--out", target)[0] == 0
     (tmp_path / "out").symlink_to(target)
-    assert _cli(*commands(inputs)["surface"], "--out", tmp_path / "out")[0] == 0
+    assert cli(*commands(inputs)["surface"], "--out", tmp_path / "out")[0] == 0
     assert (tmp_path / "out").is_symlink() and (target / "manifest.json").is_file()
 
 
@@ -128,9 +128,9 @@ def test_an_empty_folder_and_a_folder_caustics_wrote_are_replaced(inputs, tmp_pa
     out = tmp_path / "out"
     out.mkdir()
     args = [*commands(inputs)[command], "--out", out]
-    assert _cli(*args)[0] == 0
+    assert cli(*args)[0] == 0
     assert (out / "manifest.json").is_file()
-    assert _cli(*args, *(["--force"] if command == "bake" else []))[0] == 0
+    assert cli(*args, *(["--force"] if command == "bake" else []))[0] == 0
     assert [n for n in os.listdir(tmp_path) if not n.endswith(".lock")] == ["out"]
 
 
@@ -167,7 +167,7 @@ def test_no_lock_file_stays_beside_a_folder_or_its_input(inputs, tmp_path):
     """The last holder of a folder's lock removes the lock file: a finished run leaves
     nothing beside its --out or its input."""
     out = tmp_path / "render"
-    code, err = _cli(*commands(inputs)["render pool"], "--out", out)
+    code, err = cli(*commands(inputs)["render pool"], "--out", out)
     assert code == 0, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["render"]
     assert not list(inputs["pool"].parent.glob(".*.lock"))
@@ -182,7 +182,7 @@ def test_a_folder_being_read_is_not_rebuilt(inputs, tmp_path):
     before = _snapshot(inputs["pool"])
     with formats.reading(inputs["pool"]):
         with formats.reading(inputs["pool"]):  # two readers at once
-            code, err = _cli("pool", "--bake", inputs["bake"], "--size", "2x2", "--frames",
+            code, err = cli("pool", "--bake", inputs["bake"], "--size", "2x2", "--frames",
                              "0", "--quiet", "--out", inputs["pool"])
     assert code == 1 and "writing or reading" in err and len(err.strip().splitlines()) == 1
     assert _snapshot(inputs["pool"]) == before
@@ -195,6 +195,6 @@ def test_a_folder_being_written_is_not_read(inputs, tmp_path):
     from caustics.io.atomic import folder_lock
 
     with folder_lock(inputs["pool"].resolve()):
-        code, err = _cli(*commands(inputs)["render pool"], "--out", tmp_path / "render")
+        code, err = cli(*commands(inputs)["render pool"], "--out", tmp_path / "render")
     assert code == 1 and "is writing" in err and len(err.strip().splitlines()) == 1, err
     assert not (tmp_path / "render").exists()

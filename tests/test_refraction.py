@@ -148,6 +148,7 @@ np.save(sys.argv[2], render(create_context(sys.argv[1]), h, gx, gy, GRID, Optics
 """
 
 
+@pytest.mark.subprocess
 def test_egl_and_osmesa_agree(tmp_path):
     images = []
     for backend in ("egl", "osmesa"):

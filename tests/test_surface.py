@@ -341,6 +341,7 @@ def test_cli_surface(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.subprocess
 def test_cli_surface_jonswap(tmp_path):
     # A 0.5 s loop: 4 frames keep harmonics 1 and 2, waves down to 0.06 m.
     done = run_caustics("surface", "--quiet", "--spectrum", "jonswap", "--fetch", "30",

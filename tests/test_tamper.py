@@ -31,7 +31,7 @@ from caustics.formats import tiles as tiles_format
 from caustics.formats.bake import load_bake
 from caustics.mapping.lookup import FloorMapper
 
-from .test_inputs import _cli
+from .conftest import cli
 from .test_out_folders import BAKE, SURFACE
 
 pytestmark = pytest.mark.fuzz
@@ -58,7 +58,7 @@ def folders(tmp_path_factory) -> dict[str, Path]:
              ("gltf", ["gltf", "--pool", root / "pool", "--quiet"])]
     commands = {"render": "render", "tiles": "export", "gltf": "export"}
     for kind, args in steps:
-        code, err = _cli(commands.get(kind, kind), *args, "--out", root / kind)
+        code, err = cli(commands.get(kind, kind), *args, "--out", root / kind)
         assert code == 0, err
     return {kind: root / kind for kind, _ in steps}
 
@@ -134,7 +134,7 @@ def test_a_name_leading_outside_the_folder_is_refused(folders, tmp_path):
         doc = json.loads((pool / "manifest.json").read_text())
         doc["files"][0]["floor_png"] = trick
         (pool / "manifest.json").write_text(json.dumps(doc))
-        code, err = _cli("export", "gltf", "--pool", pool, "--out", tmp_path / "g", "--quiet")
+        code, err = cli("export", "gltf", "--pool", pool, "--out", tmp_path / "g", "--quiet")
         lines = err.strip().splitlines()
         assert code == 2 and len(lines) == 1, (trick, err)
         assert "outside" in err or "not a file name inside" in err, err
@@ -171,7 +171,7 @@ def test_a_damaged_file_is_one_line(folders, tmp_path, gl, damage, reader):
         return
     args = (["render", "pool", "--pool", folder, "--size", "32x18", "--frames", "0",
              "--no-video"] if reader == "render pool" else ["export", "gltf", "--pool", folder])
-    code, err = _cli(*args, "--out", out, "--quiet")
+    code, err = cli(*args, "--out", out, "--quiet")
     assert code in (1, 2) and len(err.strip().splitlines()) == 1, err
     assert not out.exists()
 

@@ -9,7 +9,7 @@ from caustics.core.errors import CausticsError
 from caustics.formats import tiling as tiling_format
 from caustics.tiling import ammann as tiling
 
-from .conftest import run_caustics
+from .conftest import cli, run_caustics
 
 
 def test_tileset_matches_shared_facts():
@@ -158,6 +158,7 @@ def test_invalid_sizes_are_clear_errors(w, h):
         tiling.aperiodic(w, h)
 
 
+@pytest.mark.subprocess
 def test_cli_writes_edge_valid_json(tmp_path):
     out = tmp_path / "t.json"
     png = tmp_path / "t.png"
@@ -173,6 +174,7 @@ def test_cli_writes_edge_valid_json(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.subprocess
 def test_cli_origin_moves_the_window_in_the_seeds_tiling():
     done = run_caustics("tiling", "5x4", "--seed", "9", "--origin", "-3,1000000")
     assert done.returncode == 0, done.stderr
@@ -190,6 +192,7 @@ def test_cli_origin_moves_the_window_in_the_seeds_tiling():
     assert done.returncode == 2 and "0 to 4294967295" in done.stderr
 
 
+@pytest.mark.subprocess
 def test_cli_prints_json_without_files():
     done = run_caustics("tiling", "3x2", "--seed", "1")
     assert done.returncode == 0
@@ -203,16 +206,16 @@ def test_cli_prints_json_without_files():
                                         ("9" * 5000 + "x2", "out of range"),
                                         ("100000x100000", "GiB")])
 def test_cli_bad_sizes(arg, needle):
-    done = run_caustics("tiling", arg)
-    assert done.returncode == 2
-    assert needle in done.stderr and len(done.stderr.strip().splitlines()) == 1
+    code, err = cli("tiling", arg)
+    assert code == 2
+    assert needle in err and len(err.strip().splitlines()) == 1, err
 
 
 def test_cli_unknown_flag():
-    done = run_caustics("tiling", "3x3", "--colour", "red")
-    assert done.returncode == 2
-    assert "unrecognized arguments: --colour" in done.stderr
-    assert len(done.stderr.strip().splitlines()) == 1
+    code, err = cli("tiling", "3x3", "--colour", "red")
+    assert code == 2
+    assert "unrecognized arguments: --colour" in err
+    assert len(err.strip().splitlines()) == 1
 
 
 def test_tiling_image_shows_edge_colours():
@@ -225,6 +228,7 @@ def test_tiling_image_shows_edge_colours():
     assert tuple(img[17, 10]) == tuple(tiling.PALETTE[south])
 
 
+@pytest.mark.subprocess
 def test_cli_reports_each_cells_variant(tmp_path):
     """The tiling command's variants are the pool's: the same cells for the same seed."""
     from caustics.pool.make import PoolOptions, lay_cells
@@ -245,6 +249,7 @@ def test_cli_reports_each_cells_variant(tmp_path):
 # --- what a seed promises (issue #21) ----------------------------------------------
 
 
+@pytest.mark.slow
 def test_neighbouring_seeds_differ_at_4x4_and_every_larger_size():
     """Seeds s and s + 1 differ at cell (0, 0): even seeds have a square tile there
     (block 1x1 or 2x2), odd seeds an oblong one.  Every window at the same origin
@@ -268,6 +273,7 @@ def test_the_default_seed_keeps_its_tiling():
         [0, 12, 15, 0, 12, 0, 14, 13], [8, 1, 2, 8, 1, 9, 5, 2]])
 
 
+@pytest.mark.slow
 def test_an_origin_moves_at_most_two_columns():
     """The origin's column search never runs out, for every seed: a 2-wide tile's
     children are 1 then 2 wide and a 1-wide tile's child is 2 wide, so no two 1-wide
