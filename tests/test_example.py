@@ -5,11 +5,14 @@ against the script."""
 from __future__ import annotations
 
 import ast
+import io
 import json
 import re
 import shutil
+import struct
 import subprocess
 import sys
+import zlib
 from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
@@ -32,19 +35,22 @@ from .test_pool import small_params
 pytestmark = pytest.mark.slow
 
 EXPOSURE_PEAKS = 4.0   # the examples' tone mapping: exposure = 4 / the loop's peak
-# The page against the script, in 8-bit levels: both compute the same float sums of
-# the same half floats, so they differ only by a rasteriser's rounding (measured:
-# equal).  A wrong tile, variant, offset or frame moves whole map regions by tens of
+# The page against the script, in 8-bit levels: both sum the same 16-bit samples times
+# the same scales, the page's rounded to half floats (2^-11 relative, under 0.2 of a
+# level), so they differ only by that and a rasteriser's rounding (measured: equal).
+# A wrong tile, variant, offset or frame moves whole map regions by tens of
 # levels (the floor's mean is ~90 of 255, its caustic lines 255).
 PAGE_LEVELS = 2
 
 
 @pytest.fixture(scope="module")
 def exported(shared_bake, tmp_path_factory) -> Path:
-    """A small star-scheme bake (73 variants, 4 frames) and its tiles export."""
+    """A small star-scheme bake (73 variants, 4 frames), its tiles export (unorm16, the
+    default) and its float export."""
     root = tmp_path_factory.mktemp("example")
     (root / "bake").symlink_to(shared_bake(small_params(frames=4)))
     export_tiles(load_bake(root / "bake"), root / "tiles")
+    export_tiles(load_bake(root / "bake"), root / "float", encoding="float")
     return root
 
 
@@ -55,7 +61,7 @@ def _example(folder: Path, *args: str) -> subprocess.CompletedProcess:
 
 def _gray(irradiance: np.ndarray, manifest: TilesManifest) -> np.ndarray:
     """The examples' tone mapping of float irradiance, as 8-bit levels."""
-    exposure = EXPOSURE_PEAKS / manifest.atlas.png.scale
+    exposure = EXPOSURE_PEAKS / manifest.atlas.peak
     return np.round(np.clip(irradiance * exposure, 0, 1) * 255).astype(np.int64)
 
 
@@ -77,11 +83,16 @@ def test_the_export_ships_raw_data_the_library_and_the_examples(exported):
     assert (folder / LIBRARY_NAME).read_bytes() == (shaders.glsl_dir() / LIBRARY).read_bytes()
     for name in tiles_format.EXAMPLE_NAMES:
         assert (folder / name).read_bytes() == (EXAMPLES_DIR / name).read_bytes(), name
-    for entry in manifest.frames:
-        exact = tiles_format.read_atlas(folder, manifest, entry)
-        half = tiles_format.read_atlas_f16(folder, manifest, entry)
+    assert manifest.atlas.encoding == "unorm16"
+    floats = tiles_format.read_tiles_manifest(exported / "float")
+    for entry, other in zip(manifest.frames, floats.frames, strict=True):
+        assert entry.atlas == f"atlas.{entry.frame:04d}.png"
+        exact = tiles_format.read_atlas(exported / "float", floats, other)
+        half = tiles_format.read_atlas_f16(exported / "float", floats, other)
         assert half.shape == exact.shape and exact.max() > 0
         np.testing.assert_array_equal(half, exact.astype(np.float16))  # rounded, no more
+        samples = tiles_format.read_atlas_unorm16(folder, manifest, entry)
+        assert samples.shape == exact.shape and samples.max() == 65535
 
 
 def test_a_tile_set_the_mapping_cannot_read_gets_no_table(exported, tmp_path):
@@ -90,13 +101,15 @@ def test_a_tile_set_the_mapping_cannot_read_gets_no_table(exported, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("seed, row0, col0, frame", [(0, 0, 0, 0.0), (3, -7, 10**6, 1.5)])
+@pytest.mark.parametrize("seed, row0, col0, frame, form", [
+    (0, 0, 0, 0.0, "tiles"), (3, -7, 10**6, 1.5, "tiles"), (3, -7, 10**6, 1.5, "float")])
 def test_the_script_draws_the_floor_mappers_view(gl, exported, tmp_path, seed, row0, col0,
-                                                  frame):
+                                                  frame, form):
     """The exact view (3 x 4 cells, one pixel a map pixel) equals FloorMapper's floor
-    tone mapped the same way to 1 level: the script reads half floats, FloorMapper
-    the EXR's float32 (a relative 2^-11, under half a level at full scale)."""
-    folder = exported / "tiles"
+    tone mapped the same way to 1 level: of a unorm16 export both upload the same
+    16-bit samples and scales; of a float export the script reads the half floats,
+    FloorMapper the EXR's float32 (a relative 2^-11, under half a level)."""
+    folder = exported / form
     manifest = tiles_format.read_tiles_manifest(folder)
     time = frame * manifest.loop_seconds / manifest.loop_frames
     out = tmp_path / "floor.png"
@@ -241,7 +254,7 @@ _DROP = object()
 
 
 def _field(path: str, value: object = _DROP) -> Callable[[Path], list[str]]:
-    """A damage: tiles.json's field at ``path`` ("atlas.png.scale", "variants.3.id")
+    """A damage: tiles.json's field at ``path`` ("atlas.peak", "variants.3.id")
     set to ``value``, or dropped."""
     def damage(folder: Path) -> list[str]:
         doc = json.loads((folder / "tiles.json").read_text())
@@ -291,9 +304,9 @@ def _args(*args: str) -> Callable[[Path], list[str]]:
 
 
 def _link_outside(folder: Path) -> list[str]:
-    outside = folder.parent / "outside.f16"
-    (folder / "atlas.0001.f16").rename(outside)
-    (folder / "atlas.0001.f16").symlink_to(outside)
+    outside = folder.parent / "outside.png"
+    (folder / "atlas.0001.png").rename(outside)
+    (folder / "atlas.0001.png").symlink_to(outside)
     return []
 
 
@@ -302,19 +315,43 @@ def _library_is_a_folder(folder: Path) -> list[str]:
     return _field("mapping.library", "sub")(folder)
 
 
-def _nan(data: bytes) -> bytes:
-    values = np.frombuffer(data, dtype="<f2").copy()
-    values[values.size // 2] = np.nan
-    return values.tobytes()
+def _flip(data: bytes) -> bytes:
+    """One bit of the middle of the PNG changed (its chunk's CRC no longer holds)."""
+    middle = len(data) // 2
+    return data[:middle] + bytes([data[middle] ^ 1]) + data[middle + 1:]
+
+
+def _unfiltered(data: bytes) -> bytes:
+    """The PNG of the same samples with every row's filter Sub (1), CRCs right."""
+    (width, height), rows = struct.unpack(">II", data[16:24]), []
+    samples = _png16(data, width, height)
+    raw = samples.astype(">u2").view(np.uint8).reshape(height, -1)
+    sub = np.hstack([raw[:, :2], raw[:, 2:] - raw[:, :-2]])  # uint8 wraps, as Sub requires
+    rows = np.hstack([np.ones((height, 1), np.uint8), sub]).tobytes()
+    ihdr = data[8:33]
+    return data[:8] + ihdr + _chunk(b"IDAT", zlib.compress(rows)) + _chunk(b"IEND", b"")
+
+
+def _chunk(kind: bytes, body: bytes) -> bytes:
+    return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+
+
+def _png16(data: bytes, width: int, height: int) -> np.ndarray:
+    with Image.open(io.BytesIO(data)) as image:
+        assert image.mode == "I;16" and image.size == (width, height)
+        return np.asarray(image).astype(np.uint16)
 
 
 _DAMAGES = [
     (_field("frames"), "frames is missing"),
-    (_field("atlas.png.scale", 0), "atlas.png.scale is 0, not a positive number"),
+    (_field("atlas.peak", 0), "atlas.peak is 0, not a positive number"),
+    (_field("atlas.encoding", "bc7"), "atlas.encoding is \"bc7\", not one of"),
+    (_field("frames.1.scales.2", -1.0), "frames[1].scales[2] is -1.0, not a positive number"),
+    (_field("frames.1.scales", [1.0]), "frames[1].scales is [1.0], not a list of 73 numbers"),
     (_field("variants.3.map_px", [10**9, 40]), "variants[3]'s map (1000000000x40 at"),
     (_field("channels", []), "channels is []"),
     (_field("tile_pixels", 0), "tile_pixels is 0, not an integer from 1"),
-    (_field("version", 99), "is version 99, and this example_floor.py reads version 2"),
+    (_field("version", 99), "is version 99, and this example_floor.py reads version 3"),
     (_field("loop_frames", 0), "loop_frames is 0, not an integer from 1"),
     (_field("loop_seconds", "fast"), "loop_seconds is \"fast\", not a positive number"),
     (_field("kind", "caustics-pool"), "is not a tiles export"),
@@ -322,10 +359,10 @@ _DAMAGES = [
     (_field("frames.3.frame", 2), "frames[3] repeats frame 2"),
     (_field("variants.5.id", 4), "variants' ids are not 0 to their count - 1"),
     (_field("mapping.table_shape", [20, 128, 4]), "mapping.table_shape is [20, 128, 4]"),
-    (_field("frames.0.atlas_f16", "/etc/passwd"), "not a file name inside the folder"),
+    (_field("frames.0.atlas", "/etc/passwd"), "not a file name inside the folder"),
     (_field("mapping.table_i32", "../tiles/table.i32"), "not a file name inside the folder"),
-    (_field("atlas.size_px", [504, 1008]), "atlas.0000.f16 is 508032 bytes, not the 1016064"),
-    (_link_outside, "atlas.0001.f16 leads outside"),
+    (_field("atlas.size_px", [504, 1008]), "atlas.0000.png is not a 504x1008 16-bit PNG"),
+    (_link_outside, "atlas.0001.png leads outside"),
     (_library_is_a_folder, "sub is not a regular file"),
     (_bytes("tiles.json", lambda d: d[:100]), "has no readable tiles.json"),
     (_bytes("table.i32", lambda d: d[:-4]), "table.i32 is 81916 bytes, not the 81920"),
@@ -336,8 +373,9 @@ _DAMAGES = [
     (_table(17, 5, 0, 8), "row 17, texel 5 is"),
     (_table(18, 7, 1, -1), "row 18, texel 7 is"),
     (_table(18, 200, 0, 8), "row 18, texel 200 is [8, 0, 0, 0]"),
-    (_bytes("atlas.0002.f16", lambda d: d[:-2]), "atlas.0002.f16 is 508030 bytes"),
-    (_bytes("atlas.0002.f16", _nan), "atlas.0002.f16 holds values that are not finite"),
+    (_bytes("atlas.0002.png", lambda d: d[:-20]), "atlas.0002.png is cut short or damaged"),
+    (_bytes("atlas.0002.png", _flip), "atlas.0002.png is cut short or damaged"),
+    (_bytes("atlas.0002.png", _unfiltered), "atlas.0002.png has rows filtered other than Up"),
     (_bytes(LIBRARY_NAME, lambda d: None), f"{LIBRARY_NAME} is missing"),
     (_bytes(LIBRARY_NAME, lambda d: bytes(range(256)) * 8), f"{LIBRARY_NAME} is not UTF-8"),
     (_bytes(LIBRARY_NAME, lambda d: d.replace(b"caustics_irradiance", b"caustics_x")),
@@ -376,4 +414,4 @@ def test_the_page_refuses_a_tiles_json_of_another_version(exported, tmp_path):
     _field("version", 99)(folder)
     dom = _chromium((folder / "index.html").as_uri(), "--dump-dom")
     assert _title(dom.stdout).startswith(
-        "error: tiles.json is version 99, and this page reads version 2"), dom.stdout
+        "error: tiles.json is version 99, and this page reads version 3"), dom.stdout

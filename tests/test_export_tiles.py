@@ -42,8 +42,26 @@ def baked(shared_bake) -> Path:
 
 @pytest.fixture(scope="module")
 def exported(baked, tmp_path_factory) -> tuple[Path, TilesManifest]:
+    """The float export: the bake's values exactly."""
+    out = tmp_path_factory.mktemp("tiles") / "tiles"
+    return out, export_tiles(load_bake(baked), out, encoding="float")
+
+
+@pytest.fixture(scope="module")
+def encoded(baked, tmp_path_factory) -> tuple[Path, TilesManifest]:
+    """The default export (unorm16)."""
     out = tmp_path_factory.mktemp("tiles") / "tiles"
     return out, export_tiles(load_bake(baked), out)
+
+
+def folder_bytes(folder: Path) -> dict[str, int]:
+    """Bytes per kind of file: atlas.*.png, height.*.exr, ..., the rest by name."""
+    sizes: dict[str, int] = {}
+    for path in folder.iterdir():
+        parts = path.name.split(".")
+        kind = f"{parts[0]}.*.{parts[-1]}" if len(parts) == 3 else path.name
+        sizes[kind] = sizes.get(kind, 0) + path.stat().st_size
+    return sizes
 
 
 def planes(path: Path, channels: list[str]) -> np.ndarray:
@@ -161,10 +179,71 @@ def test_tiles_json_reproduces_the_composited_pool_floor(gl, exported, baked, tm
             "the neighbours' light matters"
 
 
+def test_the_default_atlas_is_the_maps_to_half_a_level_of_each_slots_scale(encoded, baked):
+    """Each slot's map decodes (samples / 65535 x its frame's scale, the map's
+    largest value) to within half a 16-bit level of that scale, and the whole
+    atlas to 0.5 % relative L1 (the issue's bound; measured 0.003 % here, 0.012 %
+    on the default bake): a scale of another slot or frame, or a map stored in
+    another slot, is off by tens of %."""
+    folder, doc = encoded
+    source = load_bake(baked)
+    assert doc.atlas.encoding == "unorm16" and doc.atlas.png is None
+    assert doc.atlas.peak == max(float(source.read(*key).max()) for key in source.records)
+    for entry in doc.frames:
+        decoded = tiles_format.read_atlas(folder, doc, entry)[..., 0]
+        total = error = 0.0
+        for v in doc.variants:
+            (x, y), (w, h) = v.slot_px, v.map_px
+            expected = source.read(v.id, entry.frame).astype(np.float64)
+            scale = entry.scales[v.id]
+            assert scale == expected.max(initial=0) or (scale == 1 and not expected.any())
+            diff = np.abs(decoded[y: y + h, x: x + w] - expected)
+            # half a level, and float32 rounding of the decoded value
+            assert diff.max() <= scale * (1 / 65535 / 2 + 2**-22), (v.id, entry.frame)
+            total, error = total + expected.sum(), error + diff.sum()
+        assert error / total <= 5e-3
+        assert error > 0, "quantised, not a copy"
+
+
+def test_the_default_export_is_under_a_third_of_the_float_exports_bytes(encoded, exported):
+    """The issue's bound, on the small bake, for the files that hold the bake (the
+    shader, its ports, the examples and the table, 0.3 MB whatever the bake, weigh
+    more than a small bake's maps; the default bake's numbers are
+    benchmarks/export_tiles.py's)."""
+    fixed = {*tiles_format.EXAMPLE_NAMES, *tiles_format.PORT_NAMES.values(),
+             tiles_format.LIBRARY_NAME, tiles_format.TABLE_NAME}
+    new, old = ({name: size for name, size in folder_bytes(folder).items() if name not in fixed}
+                for folder in (encoded[0], exported[0]))
+    assert sum(new.values()) <= sum(old.values()) / 3
+    assert set(old) - set(new) == {"atlas.*.exr", "atlas.*.f16"}
+
+
+def test_the_default_water_is_the_float_exports_in_half_floats(encoded, exported):
+    """Heights (m) to 2^-11 relative (4 um on the default bake's waves of +-1 cm) and
+    normals to 2.4e-4: far below a texel of refraction's effect."""
+    (folder, doc), (floats, _) = encoded, exported
+    assert doc.water.pixels == "half"
+    for entry in doc.frames:
+        for name, channels in ((entry.height, ["height"]), (entry.normal, ["X", "Y", "Z"])):
+            half = planes(folder / name, channels)
+            np.testing.assert_array_equal(half, half.astype(np.float16))  # half floats
+            np.testing.assert_allclose(half, planes(floats / name, channels), rtol=2**-11,
+                                       atol=2**-24)
+
+
+def test_a_swapped_atlas_is_refused(encoded, tmp_path):
+    folder = tmp_path / "tiles"
+    shutil.copytree(encoded[0], folder)
+    shutil.copyfile(folder / "atlas.0001.png", folder / "atlas.0000.png")
+    doc = tiles_format.read_tiles_manifest(folder)
+    with pytest.raises(CausticsError, match="atlas.0000.png is not the atlas of frame 0"):
+        tiles_format.read_atlas(folder, doc, doc.frames[0])
+
+
 def test_an_export_is_deterministic_and_sized_by_the_bake_alone(exported, baked, tmp_path):
     folder, doc = exported
     again = tmp_path / "again"
-    export_tiles(load_bake(baked), again)
+    export_tiles(load_bake(baked), again, encoding="float")
     files = sorted(p.name for p in folder.iterdir())
     assert files == sorted(p.name for p in again.iterdir())
     assert all((folder / f).read_bytes() == (again / f).read_bytes() for f in files)
@@ -183,9 +262,13 @@ def test_an_export_is_deterministic_and_sized_by_the_bake_alone(exported, baked,
 
 def test_an_rgb_bake_exports_every_channel(shared_bake, tmp_path):
     source = load_bake(shared_bake(small_shared(rgb=True)))
-    doc = export_tiles(source, tmp_path / "tiles", frames=[2], png_bits=8)
+    doc = export_tiles(source, tmp_path / "tiles", frames=[2], png_bits=8, encoding="float")
     assert doc.channels == ("R", "G", "B") and [e.frame for e in doc.frames] == [2]
     check_slots(tmp_path / "tiles", doc, source)
+    rgb = export_tiles(source, tmp_path / "rgb", frames=[2])
+    decoded = tiles_format.read_atlas(tmp_path / "rgb", rgb, rgb.frames[0])
+    exact = atlas(tmp_path / "tiles", doc, 2)
+    assert np.abs(decoded - exact).max() <= max(rgb.frames[0].scales) * (1 / 65535 / 2 + 2**-22)
     with Image.open(tmp_path / "tiles" / doc.frames[0].atlas_png) as image:
         assert image.mode == "RGB"
         values = np.asarray(image).astype(np.float64)
@@ -203,8 +286,8 @@ def test_an_atlas_larger_than_a_gpu_takes_is_refused():
 # --- the command -------------------------------------------------------------------
 
 
-def test_cli_exports_the_selected_frames(exported, baked, tmp_path, capsys):
-    folder, full = exported
+def test_cli_exports_the_selected_frames(encoded, baked, tmp_path, capsys):
+    folder, full = encoded
     out = tmp_path / "tiles"
     assert cli.main(["export", "tiles", "--bake", str(baked), "--out", str(out),
                      "--frames", "1,3", "--quiet"]) == 0
@@ -228,7 +311,7 @@ def _damage(folder: Path) -> None:
 @pytest.mark.parametrize("case,message", [
     ("missing", "not found"), ("out is the bake", "is the input folder"),
     ("out holds the bake", "holds the input folder"), ("frames", "the bake has 4 frames"),
-    ("damaged", "is damaged")])
+    ("damaged", "is damaged"), ("png bits", "add --encoding float")])
 def test_bad_input_is_one_line_and_writes_nothing(baked, tmp_path, capsys, case, message):
     source = tmp_path / "work" / "bake"
     shutil.copytree(baked, source)
@@ -239,7 +322,8 @@ def test_bad_input_is_one_line_and_writes_nothing(baked, tmp_path, capsys, case,
         case, tmp_path / "tiles")
     args = ["export", "tiles", "--bake", str(tmp_path / "nowhere" if case == "missing"
                                              else source), "--out", str(out), "--quiet"]
-    assert cli.main(args + (["--frames", "2-4"] if case == "frames" else [])) == 2
+    extra = {"frames": ["--frames", "2-4"], "png bits": ["--png-bits", "8"]}.get(case, [])
+    assert cli.main(args + extra) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("caustics export tiles: error: ") and "\n" not in err, err
     assert message in err, err

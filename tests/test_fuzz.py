@@ -121,7 +121,8 @@ OPTIONS["render pool"] = {**GL, "--pool": POOLS, "--size": PICTURE,
                           "--albedo": [FILE, MISSING, TMP, BAKE], "--out": [*OUT_PATHS, POOL]}
 OPTIONS["render ocean"] = {**GL, "--bake": OPTIONS["pool"]["--bake"], "--size": PICTURE,
                            "--frames": OPTIONS["pool"]["--frames"], "--camera": CAMERAS,
-                           "--no-video": [FLAG], "--tiles": ["2x2", "1x1", "0x2", "65x64",
+                           "--no-video": [FLAG], "--lod": ["on", "off", "auto", ""],
+                           "--tiles": ["2x2", "1x1", "0x2", "65x64",
                                                              "1000x1000", "3x-1"],
                            "--seed": OPTIONS["tiling"]["--seed"],
                            "--sun": WATER["--sun"], "--out": [*OUT_PATHS, BAKE]}

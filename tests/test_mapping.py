@@ -112,10 +112,12 @@ def test_the_library_compiles_as_glsl_es_300_and_330(tmp_path, version):
 
 @pytest.fixture(scope="module")
 def exported(shared_bake, tmp_path_factory):
-    """A small star-scheme bake (73 variants, 4 frames) and its tiles export."""
+    """A small star-scheme bake (73 variants, 4 frames), its float tiles export (the
+    bake's values exactly) and its default (unorm16) one."""
     root = tmp_path_factory.mktemp("mapping")
     (root / "bake").symlink_to(shared_bake(small_params(frames=4)))
-    export_tiles(load_bake(root / "bake"), root / "tiles")
+    export_tiles(load_bake(root / "bake"), root / "tiles", encoding="float")
+    export_tiles(load_bake(root / "bake"), root / "unorm16")
     return root
 
 
@@ -242,3 +244,25 @@ def test_the_filtered_lookup_is_the_exact_one_at_one_map_pixel_a_pixel(mapper):
     assert np.abs(filtered - exact).max() <= 1e-3 * exact.mean()  # measured 9e-5
     with pytest.raises(CausticsError, match="scale 3"):
         mapper.render(0, 0, 3, 4, 0.0, scale=3, filtered=True)
+
+
+@pytest.mark.parametrize("filtered, scale", [(False, 1), (True, 2), (True, 4)])
+def test_the_default_export_draws_the_float_exports_floor(gl, exported, mapper, filtered,
+                                                          scale):
+    """The unorm16 export (R16 samples times each slot's scale, filtered and
+    mipmapped as stored) draws the float export's floor, exact and filtered, to
+    1e-3 relative L1 and 2e-3 of the mean at any pixel (measured <= 2.7e-5 and
+    1.9e-4: half a 16-bit level of a slot's scale per map, a few maps added); a
+    scale of another slot or frame, or light lost to filtering encoded values,
+    is off by whole per cent."""
+    encoded = FloorMapper(gl, exported / "unorm16", seed=3)
+    try:
+        assert encoded.atlas.dtype == "nu2"
+        for time in (0.0, 0.7):
+            ours = encoded.render(-2, 10**6, 4, 4, time, scale=scale, filtered=filtered)
+            floats = mapper.render(-2, 10**6, 4, 4, time, scale=scale, filtered=filtered)
+            assert np.abs(ours - floats).sum() <= 1e-3 * floats.sum()
+            assert np.abs(ours - floats).max() <= 2e-3 * floats.mean()
+            assert floats.std() > 0.1 * floats.mean()
+    finally:
+        encoded.release()

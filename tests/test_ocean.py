@@ -23,7 +23,7 @@ from caustics.core.errors import CausticsError
 from caustics.formats import render as render_format
 from caustics.formats.bake import load_bake
 from caustics.gl.context import create_context
-from caustics.io import exr
+from caustics.io import exr, tone
 from caustics.io.atomic import staging_path
 from caustics.io.video import read_mp4
 from caustics.light.optics import fresnel_transmittance
@@ -40,6 +40,7 @@ from caustics.scenes.ocean import (
 from caustics.water.surface import SurfaceParams
 from caustics.water.waves import WaterParams
 
+from .conftest import cli
 from .golden import GOLDEN, compare
 
 FRAMES = 8
@@ -52,9 +53,10 @@ TINY = BakeParams(
                                             max_wavelength=0.9, loop_seconds=LOOP_SECONDS)),
     map_res=8)
 GOLDEN_OCEAN = GOLDEN / "ocean_small.0003.exr"
-# The haze is as thick for these 12 m as the default's 80 m are for 60 tiles.
+# The haze is as thick for these 12 m as the default's 80 m are for 60 tiles.  The
+# picture is the full mesh's (--lod off), stored before level of detail existed.
 GOLDEN_OPTIONS = OceanOptions(size=(96, 54), tiles=(12, 12), seed=3, frames=[3], video=False,
-                              haze_m=16.0)
+                              haze_m=16.0, lod=False)
 # Glints are thousands of sky radiances: clipped at 5 skies (0.05 each) the comparison
 # weighs the sky, the sea and the haze, and a glint counts by its pixels.
 GLINT_CLIP = 0.25
@@ -74,12 +76,14 @@ def side_by_side(picture: np.ndarray) -> np.ndarray:
 
 
 def test_golden_picture(gl, tiny_bake, tmp_path):
-    """A small ocean (frame 3, 12x12 tiles, the default camera and light) against the
-    stored picture.  Tolerance: relative L1 0.2 % of the picture's light (llvmpipe
-    repeats it exactly, a GPU's rounding moves less, and 10 % more or less haze six
-    times as much); no limit on single pixels, whose glints may flip between GL
-    drivers."""
+    """A small ocean (frame 3, 12x12 tiles, the default camera and light) with every
+    tile the full mesh (--lod off) against the picture the code stored before level
+    of detail existed (which --lod off still draws bit for bit on llvmpipe).
+    Tolerance: relative L1 0.2 % of the picture's light (llvmpipe repeats it exactly,
+    a GPU's rounding moves less, and 10 % more or less haze six times as much); no
+    limit on single pixels, whose glints may flip between GL drivers."""
     manifest = render_ocean(gl, tiny_bake, tmp_path / "ocean", GOLDEN_OPTIONS)
+    assert manifest.ocean.lod == render_format.OceanLod("off", None, (1,), (12 * 12 * 2 * 8**2,))
     planes, _ = exr.read_exr(tmp_path / "ocean" / manifest.files[0].exr)
     picture = np.stack([planes[c] for c in "RGB"], axis=-1)
     compare(side_by_side(picture), GOLDEN_OCEAN, rel_l1=2e-3, rel_max=1.0)
@@ -123,27 +127,34 @@ def flat_layers(variants: int, n: int) -> np.ndarray:
     return layers
 
 
-def draw(gl, monkeypatch, tiles: int, n: int = 8, variants: int = 17):
-    """One frame of a tiles x tiles sea: what it allocated, drew and rasterised."""
+def draw(gl, monkeypatch, tiles: int, n: int = 8, variants: int = 17, lod: bool = False,
+         layers: np.ndarray | None = None):
+    """One frame of a tiles x tiles sea (still water unless ``layers``) seen from the
+    middle of its south edge: what it allocated, drew and rasterised."""
     with monkeypatch.context() as patch:
         recorder = Recorder(gl.ctx, patch)
         cells = np.arange(tiles * tiles).reshape(tiles, tiles) % variants
-        sea = OceanRenderer(gl, cells, n, 1.0, variants, (64, 36))
+        sea = OceanRenderer(gl, cells, n, 1.0, variants, (64, 36), lod)
         camera = Camera((tiles / 2, -1.0, 1.5), (tiles / 2, tiles, 0.0), 40.0)
         query = gl.ctx.query(primitives=True)
         with query:
-            sea.render(flat_layers(variants, n), camera, sea_uniforms(OceanOptions(), 1.333))
+            sea.render(flat_layers(variants, n) if layers is None else layers, camera,
+                       sea_uniforms(OceanOptions(), 1.333))
         sea.release()
     return recorder, query.primitives
 
 
 def test_memory_and_draws_do_not_grow_with_tiles(gl, monkeypatch):
-    """3600 tiles hold the same GL buffers and textures as 36, but for the cells
-    texture (4 bytes a cell), and draw the same calls: every tile is an instance."""
+    """3600 tiles hold the same GL buffers and textures as 36, but for the cells'
+    textures (variant and grid step, 4 bytes a cell each, and the draw order, 4 bytes
+    a cell in rows of ORDER_WIDTH), and with the full mesh draw the same calls:
+    every tile is an instance."""
     small, small_primitives = draw(gl, monkeypatch, 6)
     large, large_primitives = draw(gl, monkeypatch, 60)
-    small.made.remove(("texture", 4 * 6 * 6))  # the cells: one int32 a tile
-    large.made.remove(("texture", 4 * 60 * 60))
+    for recorder, cells in ((small, 36), (large, 3600)):
+        for _ in range(2):
+            recorder.made.remove(("texture", 4 * cells))
+        recorder.made.remove(("texture", 4 * ocean.ORDER_WIDTH * -(-cells // ocean.ORDER_WIDTH)))
     assert sorted(small.made) == sorted(large.made)
     assert len(small.draws) == len(large.draws) == DRAW_CALLS
     assert sorted(small.draws) == [1, 36] and sorted(large.draws) == [1, 3600]
@@ -163,6 +174,7 @@ def test_flat_water_reflects_the_sky_by_fresnel(gl):
     camera = Camera((3.0, 0.5, 1.0), (3.0, 10.0, 1.0), 40.0)
     sea = OceanRenderer(gl, np.zeros((6, 6), int), n, 1.0, variants, (width, height))
     picture = sea.render(flat_layers(variants, n), camera, sea_uniforms(options, 1.333))
+    assert 0 < sea.drawn[1] <= 2 * 36  # level of detail: still water, 2 triangles a tile
     sea.release()
     y, x = np.mgrid[height // 2:height, 0:width]
     _, rays = camera.ray(x, y, width, height)
@@ -211,7 +223,10 @@ def test_video_loops(gl, tiny_bake, tmp_path):
     assert min(steps) > 0  # the water moves
     body = render_format.read_render_manifest(out)
     assert body == manifest and (body.ocean.instances, body.ocean.tiles) == (64, (8, 8))
-    assert body.ocean.draw_calls == DRAW_CALLS
+    lod = body.ocean.lod
+    assert (lod.mode, lod.error_px, lod.steps) == ("on", ocean.LOD_ERROR_PX, (1, 2, 4, 8))
+    assert len(lod.triangles) == FRAMES and 0 < max(lod.triangles) < 64 * 2 * 8 * 8
+    assert body.ocean.draw_calls >= DRAW_CALLS
     assert [f.frame for f in body.files] == list(range(FRAMES))
 
 
@@ -220,7 +235,7 @@ def test_video_loops(gl, tiny_bake, tmp_path):
     {"seed": -1}, {"frames": [-1]}, {"frames": "0"}, {"video": 1},
     {"camera": Camera((0.0, 0.0, -1.0), (0.0, 1.0, -1.0), 40.0)}, {"camera": "0,0,1"},
     {"sun": (0.0, 0.0)}, {"sun": (12.0,)}, {"haze_m": 0.0}, {"haze_m": float("nan")},
-    {"deep_water": (0.1, 0.1)}, {"deep_water": (-0.1, 0.0, 0.0)},
+    {"deep_water": (0.1, 0.1)}, {"deep_water": (-0.1, 0.0, 0.0)}, {"lod": "off"},
 ])
 def test_bad_options_are_one_line(change):
     with pytest.raises(CausticsError) as err:
@@ -247,7 +262,7 @@ def with_tile_res(baked, tile_res: int):
 @pytest.mark.parametrize("tile_res,tiles,words", [
     (128, (1000, 1000), "e.g. --tiles 64x64"),   # the issue's sea on a default bake
     (128, (65, 64), "at most 4096 tiles in all"),
-    (128, (200, 1), "at most 128 columns"),      # one row is one draw at least
+    (128, (200, 1), None),                       # a row may be more than one draw
     (8, (1024, 1024), None),                     # the largest sea of N = 8: 2^27
     (128, (64, 64), None),                       # the largest of a default bake
     (128, (60, 60), None),                       # Figure 9's, the command's default
@@ -262,6 +277,16 @@ def test_tiles_are_bounded_by_the_triangles_of_a_draw_and_a_frame(tiny_bake, til
         ocean.check_budget(with_tile_res(tiny_bake, tile_res), options)
     message = str(err.value)
     assert "\n" not in message and words in message and "--tile-res" in message, message
+
+
+def test_a_tile_is_one_draw_at_least(tiny_bake, monkeypatch):
+    monkeypatch.setattr(ocean, "MAX_DRAW_TRIANGLES", 2**14)   # a tile of N = 90
+    options = OceanOptions(size=(64, 36), tiles=(2, 2), video=False)
+    ocean.check_budget(with_tile_res(tiny_bake, 90), options)
+    with pytest.raises(CausticsError) as err:
+        ocean.check_budget(with_tile_res(tiny_bake, 91), options)
+    message = str(err.value)
+    assert "\n" not in message and "use a bake with --tile-res 90 or lower" in message, message
 
 
 def test_a_refused_sea_makes_no_gl_context(tiny_bake, tmp_path, monkeypatch, capsys):
@@ -283,20 +308,22 @@ def test_a_refused_sea_makes_no_gl_context(tiny_bake, tmp_path, monkeypatch, cap
     assert not out.exists()
 
 
-def test_draw_bands_are_whole_rows_within_the_budget():
-    for tiles, n in [((60, 60), 128), ((1024, 1024), 8), ((7, 5), 8), ((128, 256), 128)]:
-        bands = ocean.draw_bands(tiles, n)
-        assert [b[0] for b in bands] == [0, *(b[1] for b in bands[:-1])]
-        assert bands[-1][1] == tiles[1]
-        assert all((end - first) * tiles[0] * 2 * n * n <= ocean.MAX_DRAW_TRIANGLES
-                   for first, end in bands)
-    assert ocean.draw_bands((60, 60), 128) == [(r, r + 2) for r in range(0, 60, 2)]
-    assert ocean.draw_bands((60, 60), 8) == [(0, 60)]
+def test_draws_are_whole_tiles_within_the_budget():
+    for count, n in [(3600, 128), (2**20, 8), (35, 8), (128 * 256, 128), (7, 1024)]:
+        chunks = ocean.draw_chunks(count, 2 * n * n)
+        assert [c[0] for c in chunks] == [0, *(c[1] for c in chunks[:-1])]
+        assert chunks[-1][1] == count
+        assert all((end - first) * 2 * n * n <= ocean.MAX_DRAW_TRIANGLES
+                   for first, end in chunks)
+    assert ocean.draw_chunks(3600, 2 * 128**2) == [(k, min(k + 128, 3600))
+                                                  for k in range(0, 3600, 128)]
+    assert ocean.draw_chunks(3600, 2 * 8**2) == [(0, 3600)]
+    assert ocean.draw_chunks(0, 2) == []
 
 
 def test_a_sea_drawn_in_bands_is_the_sea_drawn_at_once(gl, monkeypatch):
-    """Split into bands of two rows the sea is the same picture, bit for bit (the
-    vertices are computed the same way), in one draw a band."""
+    """Split into draws of two rows the full mesh's sea is the same picture, bit for
+    bit (the vertices are computed the same way)."""
     n, variants, side = 8, 17, 6
     rng = np.random.default_rng(2)
     cells = rng.integers(variants, size=(side, side))
@@ -311,9 +338,9 @@ def test_a_sea_drawn_in_bands_is_the_sea_drawn_at_once(gl, monkeypatch):
         with monkeypatch.context() as patch:
             patch.setattr(ocean, "MAX_DRAW_TRIANGLES", budget)
             recorder = Recorder(gl.ctx, patch)
-            sea = OceanRenderer(gl, cells, n, 1.0, variants, (96, 64))
+            sea = OceanRenderer(gl, cells, n, 1.0, variants, (96, 64), lod=False)
             pictures.append(sea.render(layers, camera, look))
-            draws.append((sorted(recorder.draws), sea.draw_calls))
+            draws.append((sorted(recorder.draws), sea.drawn[0]))
             sea.release()
     assert draws == [([1, 36], DRAW_CALLS), ([1, 12, 12, 12], DRAW_CALLS + 2)]
     assert pictures[0].std() > 0 and np.array_equal(pictures[0], pictures[1])
@@ -333,13 +360,14 @@ def test_the_largest_sea_still_renders(gl, tiny_bake, monkeypatch):
 @pytest.mark.slow
 @pytest.mark.subprocess
 def test_sigterm_is_honoured_between_draws(tiny_bake, tmp_path):
-    """A SIGTERM while the largest sea draws (a frame of about 12 s here, bands of
-    about 0.6 s) ends the run within seconds, as Ctrl-C would: exit 143, one line, no
-    render folder left.  One draw of the whole frame held it until the frame was done."""
+    """A SIGTERM while the largest sea draws its full meshes (a frame of about 12 s
+    here, draws of about 0.6 s) ends the run within seconds, as Ctrl-C would: exit
+    143, one line, no render folder left.  One draw of the whole frame held it until
+    the frame was done."""
     out = tmp_path / "ocean"
     args = [sys.executable, "-m", "caustics", "render", "ocean", "--quiet", "--bake",
             str(tiny_bake.path), "--out", str(out), "--tiles", "1024x1024", "--frames", "0",
-            "--size", "64x36", "--no-video"]
+            "--size", "64x36", "--no-video", "--lod", "off"]
     proc = subprocess.Popen(args, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 120
@@ -358,6 +386,180 @@ def test_sigterm_is_honoured_between_draws(tiny_bake, tmp_path):
     assert "terminated" in err and len(err.strip().splitlines()) == 1, err
     assert waited < 6.0, f"SIGTERM took {waited:.1f} s to end the run"
     assert not out.exists() and not staging_path(out).exists()
+
+
+# --- level of detail (issue #22) ----------------------------------------------------
+
+
+def wave_layers(n: int, variants: int, amplitude: float, seed: int, kmax: float,
+                roughness: float = 0.0) -> np.ndarray:
+    """Water of every variant (as :func:`ocean.water_layers`) on tiles of side 1 m:
+    the same periodic waves, 1 to ``kmax`` waves a tile with amplitude falling as
+    1/k^2, of ``amplitude`` m in all, with exact normals; plus each variant's own random bumps
+    of ``roughness`` m, which vanish on the tile's edges (so every tile's edges meet
+    every neighbour's whatever its variant)."""
+    rng = np.random.default_rng(seed)
+    i, j = np.mgrid[0:n + 1, 0:n + 1]
+    x, y = j / n, -i / n                       # m: east and north (row 0 north)
+    height, dx, dy = (np.zeros((n + 1, n + 1)) for _ in range(3))
+    waves = [(kx, ky) for kx in range(-n, n + 1) for ky in range(-n, n + 1)
+             if 1 <= np.hypot(kx, ky) <= kmax]
+    for kx, ky in waves:
+        a, phase = amplitude / np.hypot(kx, ky) ** 2, rng.uniform(0, 2 * np.pi)
+        arg = 2 * np.pi * (kx * x + ky * y) + phase
+        height += a * np.cos(arg)
+        dx -= a * 2 * np.pi * kx * np.sin(arg)
+        dy -= a * 2 * np.pi * ky * np.sin(arg)
+    scale = amplitude / np.abs(height).max()
+    layers = np.zeros((variants, n + 1, n + 1, 4), np.float32)
+    normals = np.stack([-dx * scale, -dy * scale, np.ones_like(dx)], -1)
+    layers[..., :3] = normals / np.linalg.norm(normals, axis=-1, keepdims=True)
+    window = np.sin(np.pi * i / n) * np.sin(np.pi * j / n)   # 0 on the edges
+    layers[..., 3] = height * scale + roughness * window * rng.uniform(
+        -1, 1, (variants, n + 1, n + 1))
+    return layers
+
+
+def test_level_errors_are_the_coarse_meshes_errors():
+    """level_errors against the coarse mesh itself: each fine vertex's height against
+    the coarse grid_triangles triangle it lies in (barycentric), brute force."""
+    n, rng = 8, np.random.default_rng(7)
+    heights = rng.normal(size=(2, n + 1, n + 1)).astype(np.float32)
+    steps = ocean.lod_steps(n)
+    assert steps == [1, 2, 4, 8] and ocean.lod_steps(12) == [1, 2, 4] \
+        and ocean.lod_steps(9) == [1]
+    expected = [0.0]
+    for step in steps[1:]:
+        m = n // step
+        worst = 0.0
+        for i in range(n + 1):
+            for j in range(n + 1):
+                ci, cj = min(i // step, m - 1), min(j // step, m - 1)
+                v, u = i / step - ci, j / step - cj
+                corner = heights[:, ci * step:, cj * step:][:, ::step, ::step]
+                if u + v <= 1:   # (i, j), (i+1, j), (i, j+1)
+                    h = (1 - u - v) * corner[:, 0, 0] + v * corner[:, 1, 0] + u * corner[:, 0, 1]
+                else:            # (i+1, j), (i+1, j+1), (i, j+1)
+                    h = ((1 - u) * corner[:, 1, 0] + (u + v - 1) * corner[:, 1, 1]
+                         + (1 - v) * corner[:, 0, 1])
+                worst = max(worst, float(np.abs(heights[:, i, j] - h).max()))
+        expected.append(worst)
+    np.testing.assert_allclose(ocean.level_errors(heights, steps), expected, atol=1e-5)
+
+
+def test_lod_matches_the_full_mesh(gl):
+    """A sea of 24 x 24 tiles of N = 32, centimetre waves down to 5 cells long (as
+    a default bake's shortest, 0.04 m of 128 cells a metre), seen as the default
+    camera sees its sea: with level of detail its picture (sRGB, at
+    the full mesh's exposure) is within 35 dB PSNR of the full mesh's (the issue's
+    bound), drawn with at least 3 levels and under a tenth of the triangles."""
+    n, side, size = 32, 24, (320, 180)
+    layers = wave_layers(n, 1, 0.01, 3, n / 5)
+    camera = ocean.default_camera((side, side), 1.0)
+    look = sea_uniforms(OceanOptions(), 1.333)
+    pictures, drawn = [], []
+    for lod in (False, True):
+        sea = OceanRenderer(gl, np.zeros((side, side), int), n, 1.0, 1, size, lod)
+        pictures.append(sea.render(layers, camera, look))
+        drawn.append(sea.drawn)
+        sea.release()
+    level = ocean.exposure(pictures[0], camera)
+    full, lod = (tone.to_png_array(tone.tonemap(p, level), 8).astype(float) for p in pictures)
+    psnr = 10 * np.log10(255.0**2 / np.mean((lod - full) ** 2))
+    assert psnr >= 35.0, psnr
+    assert drawn[0] == (DRAW_CALLS, side * side * 2 * n * n)
+    assert drawn[1][0] >= 1 + 3 and drawn[1][1] < drawn[0][1] / 10, drawn
+
+
+def test_lod_of_no_error_is_the_full_mesh(gl, monkeypatch):
+    """With an error budget of 0 pixels every tile in view is drawn with the full
+    grid, near ones first, and those wholly outside the view not at all: the same
+    picture as the full mesh's, bit for bit (so the culling drops no visible tile),
+    from fewer triangles."""
+    monkeypatch.setattr(ocean, "LOD_ERROR_PX", 0.0)
+    n, side = 16, 12
+    layers = wave_layers(n, 1, 0.01, 3, n / 5)
+    camera = Camera((4.0, 2.0, 1.0), (9.0, 8.0, 0.0), 50.0)   # looking north-east
+    look = sea_uniforms(OceanOptions(), 1.333)
+    pictures, drawn = [], []
+    for lod in (False, True):
+        sea = OceanRenderer(gl, np.zeros((side, side), int), n, 1.0, 1, (96, 64), lod)
+        pictures.append(sea.render(layers, camera, look))
+        drawn.append(sea.drawn)
+        sea.release()
+    assert pictures[0].std() > 0 and np.array_equal(pictures[0], pictures[1])
+    assert drawn[1][0] == DRAW_CALLS and drawn[1][1] < 0.6 * drawn[0][1], drawn
+
+
+def depth(sea: OceanRenderer) -> np.ndarray:
+    """The depth buffer of the last picture, (height, width), row 0 at the bottom:
+    1 where no tile was drawn (the background writes none)."""
+    width, height = sea.size
+    data = sea.target._fbo.read(components=1, attachment=-1, dtype="f4")
+    return np.frombuffer(data, np.float32).reshape(height, width)
+
+
+def test_lod_seams_are_closed(gl, monkeypatch):
+    """Tiles of different levels meet without cracks: 16 x 16 tiles of four variants,
+    rough water (centimetre waves and bumps) and an error budget of 3 pixels, so that
+    at least 3 levels meet and a fine tile's edge vertices stand up to centimetres
+    off its coarse neighbour's edge: seen from a low eye whose every
+    pixel looks at the tiles, every pixel is a tile's (its depth was written).  With
+    the edges not moved onto the coarser grid (ocean.vert) background shows through
+    the cracks."""
+    monkeypatch.setattr(ocean, "LOD_ERROR_PX", 3.0)
+    n, side, variants = 16, 16, 4
+    cells = np.random.default_rng(4).integers(variants, size=(side, side))
+    layers = wave_layers(n, variants, 0.03, 5, n / 2, roughness=0.03)
+    camera = Camera((8.0, 1.0, 2.0), (8.0, 5.0, 0.0), 30.0)
+    sea = OceanRenderer(gl, cells, n, 1.0, variants, (256, 192))
+    sea.render(layers, camera, sea_uniforms(OceanOptions(), 1.333))
+    covered, drawn = depth(sea) < 1.0, sea.drawn
+    sea.release()
+    assert drawn[0] >= 1 + 3, drawn   # at least 3 levels drawn
+    assert covered.all(), f"{(~covered).sum()} pixels show the background between tiles"
+
+
+def test_lod_work_does_not_grow_with_tiles(gl):
+    """With level of detail a far tile costs 2 triangles and one outside the view none:
+    seen from the same eye, 120 x 120 tiles draw at most 2 triangles more a tile than
+    30 x 30, and under a hundredth of their full meshes' triangles."""
+    n = 32
+    layers = wave_layers(n, 1, 0.01, 3, n / 5)
+    camera = Camera((15.0, -1.0, 1.5), (15.0, 30.0, 0.0), 40.0)
+    look = sea_uniforms(OceanOptions(), 1.333)
+    triangles = {}
+    for side in (30, 120):
+        sea = OceanRenderer(gl, np.zeros((side, side), int), n, 1.0, 1, (64, 36))
+        query = gl.ctx.query(primitives=True)
+        with query:
+            sea.render(layers, camera, look)
+        triangles[side] = sea.drawn[1]
+        assert query.primitives == sea.drawn[1] + 1   # and the background's one
+        sea.release()
+    assert triangles[120] - triangles[30] <= 2 * (120**2 - 30**2), triangles
+    assert triangles[120] < 120**2 * 2 * n * n / 100, triangles
+
+
+def test_lod_from_the_command_line(tiny_bake, tmp_path):
+    """--lod on (the default) and off reach the render and its manifest."""
+    modes = {}
+    for extra in ([], ["--lod", "off"]):
+        out = tmp_path / f"ocean{len(extra)}"
+        status, err = cli("render", "ocean", "--quiet", "--bake", tiny_bake.path, "--out", out,
+                          "--tiles", "4x4", "--size", "32x18", "--frames", "0", "--no-video",
+                          *extra)
+        assert status == 0, err
+        modes[len(extra)] = render_format.read_render_manifest(out).ocean.lod.mode
+    assert modes == {0: "on", 2: "off"}
+
+
+def test_bad_lod_is_one_line(tiny_bake, tmp_path):
+    status, err = cli("render", "ocean", "--quiet", "--bake", tiny_bake.path, "--out",
+                      tmp_path / "ocean", "--lod", "maybe")
+    assert status == 2 and len(err.strip().splitlines()) == 1, err
+    assert "--lod" in err and "'on', 'off'" in err, err
+    assert not (tmp_path / "ocean").exists()
 
 
 def regenerate() -> None:

@@ -149,7 +149,7 @@ def test_a_damaged_file_is_one_line(folders, tmp_path, gl, damage, reader):
     line, exit 1 or 2, and writes nothing."""
     kind = "tiles" if reader == "floor mapper" else "pool"
     folder = _copy(folders[kind], tmp_path / "work")
-    victim, other = ((folder / "atlas.0000.exr", folder / "atlas.0001.exr") if kind == "tiles"
+    victim, other = ((folder / "atlas.0000.png", folder / "atlas.0001.png") if kind == "tiles"
                      else (folder / "floor.0000.exr", folder / "floor.0001.exr"))
     if damage == "truncated":
         victim.write_bytes(victim.read_bytes()[:500])

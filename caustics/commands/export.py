@@ -3,7 +3,9 @@
 ``export tiles --bake DIR``: the bake's tile set as per-frame atlases and
 ``tiles.json``, for a renderer that lays the tiles at render time
 (:mod:`caustics.exports.tiles`); ``export gltf --pool DIR``: a pool frame as a glTF 2.0
-scene (:mod:`caustics.exports.gltf`).  Each kind of export is one sub-subcommand here.
+scene (:mod:`caustics.exports.gltf`); ``export blender --pool DIR``: a pool's whole loop
+as an animated Blender scene, pool.blend (:mod:`caustics.exports.blender`).  Each kind
+of export is one sub-subcommand here.
 """
 
 from __future__ import annotations
@@ -17,16 +19,18 @@ from caustics.core.frames import parse_frames
 from caustics.core.progress import Progress
 from caustics.exports.tiles import export_tiles
 from caustics.formats.bake import load_bake
+from caustics.formats.tiles import ENCODINGS
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
-    """Add the ``export`` subcommand and its kinds (``tiles``, ``gltf``)."""
+    """Add the ``export`` subcommand and its kinds (``tiles``, ``gltf``, ``blender``)."""
     p = sub.add_parser("export", help="export baked results for renderers",
                        description="Write baked results in forms other programs read; "
-                       "give the kind of export (tiles, gltf).")
+                       "give the kind of export (tiles, gltf, blender).")
     kinds = p.add_subparsers(dest="what", required=True, metavar="WHAT")
     _register_tiles(kinds, parents)
     _register_gltf(kinds, parents)
+    _register_blender(kinds, parents)
 
 
 def _register_tiles(kinds: argparse._SubParsersAction,
@@ -34,7 +38,8 @@ def _register_tiles(kinds: argparse._SubParsersAction,
     t = kinds.add_parser("tiles", parents=parents[:1],
                          help="the baked tiles as per-frame atlases for a GPU",
                          description="Write per frame one atlas of every tile variant's "
-                         "oversized caustic map (float32 EXR, linear PNG, raw half "
+                         "oversized caustic map (a 16-bit PNG, linear, one scale per slot; "
+                         "with --encoding float a float32 EXR, linear PNG and raw half "
                          "floats), atlases of the tiles' water height and normals, the "
                          "lookup table (table.i32) and shader (caustics_mapping.glsl), two "
                          "examples (example_floor.py, index.html), and tiles.json: the "
@@ -48,8 +53,12 @@ def _register_tiles(kinds: argparse._SubParsersAction,
                    help="output folder (default: ./tiles)")
     t.add_argument("--frames", default=None, metavar="SEL",
                    help="frames to export, e.g. 0, 0-15, 0,4,8 (default: all, so it loops)")
-    t.add_argument("--png-bits", type=int, choices=(8, 16), default=16,
-                   help="bits per PNG sample")
+    t.add_argument("--encoding", choices=ENCODINGS, default=ENCODINGS[0],
+                   help="the caustic atlases: unorm16 (default: 16-bit PNGs, one scale per "
+                   "slot, half-float water) or float (float32 EXRs, preview PNGs, raw half "
+                   "floats, float32 water; five times the bytes)")
+    t.add_argument("--png-bits", type=int, choices=(8, 16), default=None,
+                   help="bits per preview PNG sample, with --encoding float (default 16)")
     t.set_defaults(func=run_tiles)
 
 
@@ -61,9 +70,9 @@ def run_tiles(args: argparse.Namespace) -> int:
     count = len(frames or range(bake.frames))
     progress.message(f"export tiles: {len(bake.params.tiles)} tile variants x {count} frames "
                      f"from {args.bake}")
-    manifest = export_tiles(bake, args.out, frames, args.png_bits, progress)
+    manifest = export_tiles(bake, args.out, frames, args.png_bits, progress, args.encoding)
     width, height = manifest.atlas.size_px
-    progress.message(f"export tiles: {width}x{height}-pixel atlases, wrote "
+    progress.message(f"export tiles: {width}x{height}-pixel {args.encoding} atlases, wrote "
                      f"{args.out / formats.TILES.manifest}")
     return 0
 
@@ -84,10 +93,15 @@ def _register_gltf(kinds: argparse._SubParsersAction,
                    help="output folder (default: ./gltf)")
     g.add_argument("--frame", type=whole_number, default=0, metavar="N",
                    help="the pool's frame to export (default: 0)")
-    g.add_argument("--albedo", type=path, default=None, metavar="IMAGE",
-                   help="an image (PNG, JPEG, EXR) for the base colour, laid over the "
-                   "floor and repeated on the walls (default: pool tiles)")
+    _albedo_option(g)
     g.set_defaults(func=run_gltf)
+
+
+def _albedo_option(parser: argparse.ArgumentParser) -> None:
+    """``--albedo``, as ``render pool`` takes it: the scenes' exports lay it alike."""
+    parser.add_argument("--albedo", type=path, default=None, metavar="IMAGE",
+                        help="an image (PNG, JPEG, EXR) for the tiles' colour, laid over "
+                        "the floor and repeated on the walls (default: pool tiles)")
 
 
 def run_gltf(args: argparse.Namespace) -> int:
@@ -99,4 +113,34 @@ def run_gltf(args: argparse.Namespace) -> int:
     water = manifest.nodes["water"].vertices
     progress.message(f"export gltf: frame {args.frame} of {args.pool}, {water} water "
                      f"vertices, wrote {args.out / manifest.files.glb}")
+    return 0
+
+
+def _register_blender(kinds: argparse._SubParsersAction,
+                      parents: list[argparse.ArgumentParser]) -> None:
+    b = kinds.add_parser("blender", parents=parents[:1],
+                         help="a pool's whole loop as an animated Blender scene (pool.blend)",
+                         description="Write a pool folder as pool.blend (made with bpy, the "
+                         "optional extra caustics[blender]) beside the image sequences it "
+                         "reads by relative paths, so the folder can be moved: the floor "
+                         "and the four walls lit by their caustic images, the water as a "
+                         "mesh the height images move, Figure 7's camera and a sun lamp "
+                         "along the bake's sun, looping over the pool's frames.")
+    b.add_argument("--pool", type=path, required=True, metavar="DIR",
+                   help="a folder made by caustics pool (with its walls, surface and every "
+                   "frame)")
+    b.add_argument("--out", type=path, default=Path("blender"), metavar="DIR",
+                   help="output folder (default: ./blender)")
+    _albedo_option(b)
+    b.set_defaults(func=run_blender)
+
+
+def run_blender(args: argparse.Namespace) -> int:
+    """Export the pool as a Blender scene, say where it is."""
+    from caustics.exports.blender import export_blender
+
+    progress = Progress(quiet=args.quiet)
+    manifest = export_blender(args.pool, args.out, args.albedo, progress)
+    progress.message(f"export blender: {manifest.loop_frames} frames of {args.pool}, "
+                     f"{len(manifest.objects)} objects, wrote {args.out / manifest.blend}")
     return 0

@@ -110,6 +110,10 @@ def _register_ocean(scenes: argparse._SubParsersAction,
     r.add_argument("--sun", type=sun, default=None, metavar="ELEV[,AZIM]",
                    help="sun elevation above the horizon and compass azimuth, degrees "
                    "(default: the ocean's low sun)")
+    r.add_argument("--lod", choices=("on", "off"), default="on",
+                   help="on: far tiles with coarser meshes, each moving the picture by at "
+                   "most a quarter of a pixel; off: every tile the bake's full mesh (the "
+                   "reference)")
     r.set_defaults(func=run_ocean)
 
 
@@ -122,7 +126,7 @@ def run_ocean(args: argparse.Namespace) -> int:
     frames = parse_frames(args.frames, bake.frames) if args.frames is not None else None
     extra = {"sun": args.sun} if args.sun is not None else {}
     options = OceanOptions(size=args.size, tiles=args.tiles, seed=args.seed, frames=frames,
-                           camera=camera, video=args.video, **extra)
+                           camera=camera, video=args.video, lod=args.lod == "on", **extra)
     check_budget(bake, options)  # --tiles and --size, before a GL context is made
     return _render(args, lambda gl, progress: render_ocean(gl, bake, args.out, options,
                                                            progress))

@@ -12,9 +12,11 @@ folder holds it shared (:func:`reading`), so it is not rebuilt meanwhile.
 The formats themselves, file names included, live in one submodule each:
 :mod:`.bake` (caustic maps of the tiles), :mod:`.surface` (water-surface
 tiles), :mod:`.pool` (a composited pool: floor, surface, preview) and
-:mod:`.tiles` (a bake's tiles as per-frame atlases for a renderer),
+:mod:`.tiles` (a bake's tiles as per-frame atlases for a renderer, in
+:mod:`.unorm16` by default, with :mod:`.lookup`'s table),
 :mod:`.render` (pictures and looping videos of the pool and ocean scenes) and
-:mod:`.gltf` (a pool frame as a glTF 2.0 scene).
+:mod:`.gltf` (a pool frame as a glTF 2.0 scene) and :mod:`.blender` (a pool's loop as
+a Blender scene beside its image sequences).
 Each kind's manifest is one dataclass (:mod:`.schema` types its fields) with
 one writer and one reader in its module; the readers go through
 :func:`read_typed` (kind and version by :func:`read_manifest`, then every field,
@@ -64,11 +66,13 @@ BAKE = FolderKind("caustics-bake", 4, "bake")  # 3: kind, focus gain, checksums,
 # 4: frames summed on the GPU in float32, margins from a bound (maps differ from 3's)
 SURFACE = FolderKind("caustics-surface", 3, "surface")  # 3: focus_gain, amplitude_m apart
 POOL = FolderKind("caustics-pool", 2, "pool")
-TILES = FolderKind("caustics-tiles", 2, "export tiles", "tiles.json")
+TILES = FolderKind("caustics-tiles", 3, "export tiles", "tiles.json")  # 3: atlas encodings
 GLTF = FolderKind("caustics-gltf", 1, "export gltf")  # a pool's scene as one glTF binary
+BLENDER = FolderKind("caustics-blender", 1, "export blender")  # a pool's loop, pool.blend
 # A pool or ocean rendered through a camera; 2: the scene's own fields under pool or
-# ocean, each frame's time, frames.* videos for a selection.
-RENDER = FolderKind("caustics-render", 2, "render")
+# ocean, each frame's time, frames.* videos for a selection; 3: the ocean's lod (mode,
+# error_px, steps, each frame's triangles), draw_calls the most of a frame.
+RENDER = FolderKind("caustics-render", 3, "render")
 
 
 def _json(path: Path) -> object:

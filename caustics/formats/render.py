@@ -39,7 +39,7 @@ from caustics.io.video import LoopEncoder, check_video_size
 
 __all__ = ["VIDEO_NAMES", "whole_loop", "frame_names", "write_frame", "check_video_size",
            "LoopVideo", "write_render_manifest", "read_render_manifest", "RenderManifest",
-           "RenderFrame", "RenderCamera", "RenderVideo", "PoolView", "OceanView", "Sun",
+           "RenderFrame", "RenderCamera", "RenderVideo", "PoolView", "OceanView", "OceanLod", "Sun",
            "RADIANCE"]
 
 @dataclass(frozen=True)
@@ -144,8 +144,23 @@ class Sun:
 
 
 @dataclass(frozen=True)
+class OceanLod:
+    """How the ocean's tiles were meshed: ``mode`` "on", level of detail (each tile
+    the coarsest grid whose height error moves the picture by at most ``error_px``
+    pixels, tiles outside the view not drawn), or "off", every tile the bake's full
+    grid (``error_px`` None); the grid ``steps`` (in the bake's vertices) a tile may
+    be drawn with; each frame's water ``triangles``, in the order of ``files``."""
+
+    mode: Literal["on", "off"]
+    error_px: float | None
+    steps: tuple[int, ...]
+    triangles: tuple[int, ...]
+
+
+@dataclass(frozen=True)
 class OceanView:
-    """What an ocean render was made from: the tiles laid, the light and the bake."""
+    """What an ocean render was made from: the tiles laid, the meshes, the light and
+    the bake."""
 
     tiles: tuple[int, int]           # cells (columns, rows)
     seed: int
@@ -154,12 +169,13 @@ class OceanView:
     world_size: tuple[float, float]
     loop_seconds: float
     instances: int
-    draw_calls: int
+    draw_calls: int                  # the most of any frame
     gpu_bytes: dict[str, int]
     sun: Sun
     haze_m: float
     deep_water: tuple[float, float, float]  # linear RGB
     horizon: str
+    lod: OceanLod
     bake: BakeSource
 
 

@@ -3,19 +3,31 @@
 ::
 
     TILESDIR/.caustics-kind        "caustics-tiles"
-    TILESDIR/atlas.FFFF.exr        every variant's caustic map of frame FFFF, float32
-                                   irradiance (Y, or R, G, B): the bake's values exactly
-    TILESDIR/atlas.FFFF.png        the same, linear, quantised: irradiance =
-                                   value / (2^bits - 1) * png scale (tiles.json)
+
+    encoding "unorm16" (the default):
+    TILESDIR/atlas.FFFF.png        every variant's caustic map of frame FFFF (Y, or R, G,
+                                   B), 16-bit, linear, one scale per slot: irradiance =
+                                   value / 65535 * scales[variant] of the frame's
+                                   tiles.json entry (the map's largest value); every
+                                   row Up-filtered (PNG filter 2)
+    TILESDIR/height.FFFF.exr       every variant's water heights (channel "height", m)
+    TILESDIR/normal.FFFF.exr       and unit normals (X, Y, Z), vertex grids (see
+                                   .surface), half floats
+
+    encoding "float" (``export tiles --encoding float``):
+    TILESDIR/atlas.FFFF.exr        the caustic atlas as float32 irradiance: the bake's
+                                   values exactly
+    TILESDIR/atlas.FFFF.png        the same, linear, quantised with one scale for the
+                                   loop: irradiance = value / (2^bits - 1) * png scale
     TILESDIR/atlas.FFFF.f16        the same, raw for a browser or an engine: little-endian
                                    IEEE 754 half floats, [row][col][channel] (rows =
                                    atlas size_px[1], cols = size_px[0], channels as in
-                                   tiles.json), row 0 north, no header
-    TILESDIR/height.FFFF.exr       every variant's water heights (channel "height", m)
-    TILESDIR/normal.FFFF.exr       and unit normals (X, Y, Z), vertex grids (see .surface)
+                                   tiles.json), row 0 north, no header; its scales are 1
+    TILESDIR/height.FFFF.exr       water heights and normals as above, float32
+    TILESDIR/normal.FFFF.exr
     TILESDIR/table.i32             caustics_table (glsl/library/caustics_mapping.glsl), raw:
                                    little-endian int32, [row][texel][component], 20 x 256
-                                   x 4 (caustics.mapping.lookup.table of tiles.json)
+                                   x 4 (caustics.formats.lookup.table of tiles.json)
     TILESDIR/caustics_mapping.glsl the render-time mapping library, byte for byte
     TILESDIR/example_floor.py      two small examples that draw a floor from this folder
     TILESDIR/index.html, example.js  (moderngl; WebGL 2 in a browser), see their headers,
@@ -26,6 +38,11 @@
 mapping reads the bake (corner schemes star and shared, maps reaching at most
 2 cells); tiles.json's ``mapping`` names them (null otherwise).
 
+Each frame's ``atlas`` is the one a renderer uploads (the PNG, or the half
+floats), with its SHA-256 in tiles.json; :mod:`caustics.formats.unorm16` is the
+default encoding (filtered as stored: a scale spans every footprint up to mip
+level 3, see :data:`SLOT_WHY`).
+
 An atlas is a grid of equal square slots, one per variant in variant order,
 each holding its image at the slot's top-left and zeros elsewhere; row 0 of
 every image is north.  :data:`CONVENTIONS` is the text ``tiles.json`` carries
@@ -35,29 +52,26 @@ writes the folder.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
-from pathlib import Path
+from pathlib import Path, PurePosixPath
+from typing import Literal
 
 import numpy as np
 
 from caustics.core.errors import CausticsError
 from caustics.core.shared import (
-    MAX_REACH,
-    STAR_BASE,
-    TABLE_ROW_CODES,
-    TABLE_ROW_HEADER,
-    TABLE_ROW_SIZES,
-    TABLE_ROW_SLOTS,
     TABLE_ROWS,
     TABLE_WIDTH,
-    VARIANT_BASE,
 )
-from caustics.formats import TILES, read_typed, surface, write_manifest
+from caustics.formats import TILES, read_typed, surface, unorm16, write_manifest
 from caustics.formats.bake import BakeSource
+from caustics.formats.lookup import Lookup, LookupVariant, table
 from caustics.formats.pool import BAKE_ATTR, FRAME_ATTR
 from caustics.formats.schema import FileName, encode
 from caustics.io import exr, png, tone
 from caustics.io.atomic import write_bytes_atomic
+from caustics.light.optics import normals
 
 # What tiles.json states about its numbers (one string each, for people writing renderers).
 CONVENTIONS = {
@@ -89,9 +103,15 @@ CONVENTIONS = {
              "samples: sample (i, j) of the cell (col, row) lies at x = x0 + col*L + "
              "j*L/tile_res, y = y1 - row*L - i*L/tile_res; the border samples of "
              "neighbouring cells are equal",
-    "raw": "atlas_f16 files are the caustic atlas (the EXR's values rounded to half floats) as "
-           "little-endian IEEE 754 half floats, [row][col][channel], atlas size_px[1] rows of "
-           "size_px[0] columns of len(channels) values, row 0 north, no header; table.i32 is "
+    "atlas": "each frame's atlas file is the caustic atlas a renderer uploads as one layer "
+             "of caustics_atlas; the irradiance of a texel of variant v's slot is its value "
+             "times the frame's scales[v] (caustics_scales, texel (v, frame)); unorm16: a "
+             "16-bit PNG (grey or RGB, every row Up-filtered), value = sample / 65535, linear, "
+             "so it is filtered and mipmapped as it is; float: raw half floats, scales 1",
+    "raw": "atlas .f16 files (encoding float) are the caustic atlas (the EXR's values rounded to "
+           "half floats) as little-endian IEEE 754 half floats, [row][col][channel], atlas "
+           "size_px[1] rows of size_px[0] columns of len(channels) values, row 0 north, no "
+           "header; table.i32 is "
            "caustics_table as little-endian int32, [row][texel][component], 20 rows of 256 "
            "texels of 4 (RGBA32I, row 0 first: upload it as is)",
 }
@@ -101,9 +121,17 @@ SLOT_WHY = ("slot sides are multiples of 8 and every slot keeps at least gutter_
             "level 3 reads zeros, not the next slot")
 
 
+ENCODINGS = ("unorm16", "float")  # the first is the default (caustics.formats.unorm16)
+
+
 def atlas_name(frame: int, ext: str) -> str:
     """The caustic atlas of ``frame`` as ``ext`` ("exr", "png" or "f16")."""
     return f"atlas.{frame:04d}.{ext}"
+
+
+def file_checksum(data: bytes) -> str:
+    """An atlas file's checksum in tiles.json: SHA-256 (32 hex digits) of its bytes."""
+    return hashlib.sha256(data).hexdigest()[:32]
 
 
 def water_names(frame: int) -> dict[str, str]:
@@ -114,50 +142,12 @@ def water_names(frame: int) -> dict[str, str]:
 TABLE_NAME = "table.i32"
 LIBRARY_NAME = "caustics_mapping.glsl"  # the glsl/ library keeps its name in an export
 EXAMPLE_NAMES = ("example_floor.py", "example_floor.frag", "index.html", "example.js")
+# The library's ports for other shading languages (caustics.exports.ports), by language.
+PORT_NAMES = {"hlsl": "caustics_mapping.hlsl", "wgsl": "caustics_mapping.wgsl",
+              "metal": "caustics_mapping.metal"}
 
 
 # --- The manifest ------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class LookupVariant:
-    """Where one tile variant's map lies in an atlas (pixels, (x, y) = (column, row);
-    a variant without a map has map_px (0, 0))."""
-
-    id: int
-    tile: int                        # its Ammann tile
-    corners: tuple[int, int, int, int]  # corner ids at (nw, ne, se, sw)
-    slot_px: tuple[int, int]         # its slot's top-left in the atlas
-    map_px: tuple[int, int]          # its map's (width, height)
-    offset_px: tuple[int, int]       # its map's top-left minus its cell's
-
-
-@dataclass(frozen=True)
-class Lookup:
-    """What the render-time mapping's table is made from
-    (:func:`caustics.mapping.lookup.table`): a tiles.json's fields, or a pool's
-    own atlas."""
-
-    tile_pixels: int                 # a cell's side in map pixels
-    channels: tuple[str, ...]
-    reach_cells: int                 # cells beyond its own any map reaches
-    corner_scheme: str
-    corner_keys: tuple[tuple[int, ...], ...]  # corner id -> its key
-    variants: tuple[LookupVariant, ...]
-
-    def check(self) -> None:
-        if self.tile_pixels < 1 or self.reach_cells < 0:
-            raise ValueError("tile_pixels must be positive and reach_cells not negative")
-        if self.channels not in (("Y",), ("R", "G", "B")):
-            raise ValueError(f"channels {list(self.channels)} are not [Y] or [R, G, B]")
-        ids = [v.id for v in self.variants]
-        if not ids or sorted(ids) != list(range(len(ids))):
-            raise ValueError("variants' ids are not 0 to their count - 1")
-        if any(not 0 <= c < len(self.corner_keys) for v in self.variants for c in v.corners) \
-                or any(not 0 <= v.tile < VARIANT_BASE for v in self.variants):
-            raise ValueError("a variant names a tile or corner id that does not exist")
-        if any(min(v.slot_px) < 0 or min(v.map_px) < 0 for v in self.variants):
-            raise ValueError("a variant's slot or map size is negative")
 
 
 @dataclass(frozen=True)
@@ -187,7 +177,8 @@ class PngScale:
 
 @dataclass(frozen=True)
 class CausticAtlas:
-    """The caustic atlas's layout: square slots of ``slot_px``, columns x rows of them."""
+    """The caustic atlas's layout: square slots of ``slot_px``, columns x rows of them;
+    its encoding (:data:`ENCODINGS`) and the loop's largest irradiance."""
 
     slot_px: int
     columns: int
@@ -196,13 +187,20 @@ class CausticAtlas:
     gutter_px: int
     align_px: int
     why: str
-    exr: str
-    png: PngScale
+    encoding: Literal["unorm16", "float"]
+    decode: str
+    peak: float                      # the largest irradiance of the loop
+    exr: str | None                  # float: the EXRs' meaning
+    png: PngScale | None             # float: the preview PNGs' scale
 
     def check(self) -> None:
         if min(self.slot_px, self.columns, self.rows) < 1 or self.size_px != (
                 self.columns * self.slot_px, self.rows * self.slot_px):
             raise ValueError(f"atlas size_px {list(self.size_px)} is not its slots'")
+        if self.peak <= 0 or (self.encoding == "float") != (self.png is not None) \
+                or (self.exr is None) != (self.png is None):
+            raise ValueError(f"atlas peak {self.peak} must be positive, and only the float "
+                             "encoding has EXRs and a png scale")
 
 
 @dataclass(frozen=True)
@@ -215,19 +213,29 @@ class WaterAtlas:
     size_px: tuple[int, int]
     height: str
     normal: str
+    pixels: Literal["half", "float"]  # the EXRs' pixel type
 
 
 @dataclass(frozen=True)
 class TilesFrame:
-    """One frame's files in tiles.json."""
+    """One frame's files in tiles.json: the atlas a renderer uploads (the unorm16 PNG
+    or the float form's half floats), its checksum and each variant's scale (by
+    variant id: irradiance = atlas value x scale), the water's, and the float form's
+    EXR and preview PNG."""
 
     frame: int
     time_s: float
-    atlas_exr: FileName
-    atlas_png: FileName
-    atlas_f16: FileName
+    atlas: FileName
+    atlas_checksum: str
+    scales: tuple[float, ...]
     height: FileName
     normal: FileName
+    atlas_exr: FileName | None = None
+    atlas_png: FileName | None = None
+
+    def check(self) -> None:
+        if not all(0 < s <= np.finfo(np.float32).max for s in self.scales):
+            raise ValueError(f"frame {self.frame}'s scales must be positive float32 numbers")
 
 
 @dataclass(frozen=True)
@@ -238,8 +246,12 @@ class MappingFiles:
     table_shape: tuple[int, int, int]
     library: FileName
     examples: tuple[FileName, ...]
+    ports: tuple[FileName, ...]  # the library in HLSL, WGSL and MSL
 
     def check(self) -> None:
+        if sorted(self.ports) != sorted(PORT_NAMES.values()):
+            raise ValueError(f"mapping.ports {list(self.ports)} are not "
+                             f"{sorted(PORT_NAMES.values())}")
         if self.table_shape != (TABLE_ROWS, TABLE_WIDTH, 4):
             raise ValueError(f"mapping.table_shape {list(self.table_shape)} is not "
                              f"{[TABLE_ROWS, TABLE_WIDTH, 4]}")
@@ -279,6 +291,13 @@ class TilesManifest:
                     or v.water_slot_px != _slot(k, self.water.columns, self.water.slot_px) \
                     or max(v.map_px) > self.atlas.slot_px:
                 raise ValueError(f"variant {v.id}'s map is not in slot {k} of the atlases")
+        unorm = self.atlas.encoding == "unorm16"
+        for f in self.frames:
+            if len(f.scales) != len(self.variants) or (f.atlas_exr is None) != unorm \
+                    or (f.atlas_png is None) != unorm or not (unorm or set(f.scales) == {1.0}) \
+                    or PurePosixPath(f.atlas).suffix != (".png" if unorm else ".f16"):
+                raise ValueError(f"frame {f.frame}'s files or scales are not those of the "
+                                 f"{self.atlas.encoding} encoding")
         frames = [f.frame for f in self.frames]
         if (not frames or len(set(frames)) != len(frames) or self.loop_frames < 1
                 or not all(0 <= f < self.loop_frames for f in frames)):
@@ -291,10 +310,11 @@ class TilesManifest:
 
     def names(self) -> tuple[FileName, ...]:
         """Every file tiles.json names."""
-        files = [n for f in self.frames for n in (f.atlas_exr, f.atlas_png, f.atlas_f16,
-                                                    f.height, f.normal)]
+        files = [n for f in self.frames for n in (f.atlas, f.atlas_exr, f.atlas_png,
+                                                    f.height, f.normal) if n is not None]
         if self.mapping is not None:
-            files += [self.mapping.table_i32, self.mapping.library, *self.mapping.examples]
+            files += [self.mapping.table_i32, self.mapping.library, *self.mapping.examples,
+                      *self.mapping.ports]
         return tuple(files)
 
 
@@ -304,77 +324,28 @@ def _slot(k: int, columns: int, side: int) -> tuple[int, int]:
     return (k % columns) * side, (k // columns) * side
 
 
-def table(lookup: Lookup, corners: bool = True) -> np.ndarray:
-    """caustics_table, ``(TABLE_ROWS, TABLE_WIDTH, 4)`` int32, from a tiles.json's
-    fields (:meth:`caustics.formats.tiles.TilesManifest.lookup`) or a pool's atlas:
-    corner ids by star code, the sorted variant codes, each variant's slot, offset
-    and map size, the maps' reach beyond their cells (the layout is
-    :mod:`caustics.core.shared`'s).  Without ``corners`` the corner and code rows
-    stay 0: for a host that gives every cell's variant in the variant cache, so
-    any corner scheme (and a periodic tiling) is drawn."""
-    scheme, variants = lookup.corner_scheme, lookup.variants
-    if scheme not in ("star", "shared") and corners:
-        raise CausticsError(f"render-time mapping reads corner schemes star and shared, not "
-                            f"{scheme!r}: bake with --corners star")
-    if lookup.reach_cells > MAX_REACH:
-        raise CausticsError(f"this bake's maps reach {lookup.reach_cells} cells "
-                            f"(at most {MAX_REACH} are looked up): bake with a lower --depth")
-    if len(variants) > TABLE_WIDTH or max(v.id for v in variants) >= TABLE_WIDTH:
-        raise CausticsError(f"this bake has {len(variants)} tile variants, more than the "
-                            f"{TABLE_WIDTH} the lookup table holds: bake with --corners star")
-    out = np.zeros((TABLE_ROWS, TABLE_WIDTH, 4), dtype=np.int32)
-    if corners:
-        _corner_rows(out, lookup)
-    for v in variants:
-        out[TABLE_ROW_SLOTS, v.id] = [*v.slot_px, *v.offset_px]
-        out[TABLE_ROW_SIZES, v.id, :2] = v.map_px
-    px = lookup.tile_pixels
-    out[TABLE_ROW_HEADER, 0] = [len(variants), px, lookup.reach_cells, len(lookup.channels)]
-    out[TABLE_ROW_HEADER, 1] = np.max([(-ox, -oy, ox + w - px, oy + h - px) for v in variants
-                                       if v.map_px[0] > 0
-                                       for (ox, oy), (w, h) in [(v.offset_px, v.map_px)]]
-                                      + [(0, 0, 0, 0)], axis=0).clip(0)
-    return out
-
-
-def _code(digits: tuple[int, ...], base: int) -> int:
-    """``digits`` (most significant first) as a number in ``base``."""
-    code = 0
-    for digit in digits:
-        code = code * base + digit
-    return code
-
-
-def _corner_rows(out: np.ndarray, lookup: Lookup) -> None:
-    """The corner and code rows of caustics_table: corner ids by star code, sorted
-    variant codes."""
-    scheme, variants = lookup.corner_scheme, lookup.variants
-    corners = out[:TABLE_ROW_CODES].reshape(-1, 4)
-    corners[:, 0] = -1 if scheme == "star" else 0
-    for index, key in enumerate(lookup.corner_keys):
-        # the periodic tile's key is never looked up
-        if scheme == "star" and max(key) < STAR_BASE:
-            corners[_code(key, STAR_BASE), 0] = index
-    codes = sorted((_code((v.tile, *v.corners), VARIANT_BASE), v.id) for v in variants)
-    out[TABLE_ROW_CODES, :len(codes), :2] = codes
-
-
 def mapping_entry(table_shape: tuple[int, ...]) -> MappingFiles:
     """tiles.json's ``mapping``: the names of the render-time mapping's files and the
     table's shape."""
-    return MappingFiles(TABLE_NAME, tuple(table_shape), LIBRARY_NAME, EXAMPLE_NAMES)
+    return MappingFiles(TABLE_NAME, tuple(table_shape), LIBRARY_NAME, EXAMPLE_NAMES,
+                        tuple(sorted(PORT_NAMES.values())))
 
 
 def write_mapping(folder: Path, table: np.ndarray, library: bytes,
-                  examples: dict[str, bytes]) -> MappingFiles:
-    """``table.i32`` (``table``, int32), the library's bytes and the examples' (by
-    name, :data:`EXAMPLE_NAMES`); returns tiles.json's ``mapping``."""
+                  examples: dict[str, bytes], ports: dict[str, bytes]) -> MappingFiles:
+    """``table.i32`` (``table``, int32), the library's bytes, the examples' (by name,
+    :data:`EXAMPLE_NAMES`) and the ports' (by language, :data:`PORT_NAMES`); returns
+    tiles.json's ``mapping``."""
     if set(examples) != set(EXAMPLE_NAMES):
         raise ValueError(f"examples {sorted(examples)} are not {EXAMPLE_NAMES}")
+    if set(ports) != set(PORT_NAMES):
+        raise ValueError(f"ports {sorted(ports)} are not {sorted(PORT_NAMES)}")
     write_bytes_atomic(folder / TABLE_NAME, np.ascontiguousarray(table, dtype="<i4").tobytes())
     write_bytes_atomic(folder / LIBRARY_NAME, library)
     for name in EXAMPLE_NAMES:
         write_bytes_atomic(folder / name, examples[name])
+    for language, name in PORT_NAMES.items():
+        write_bytes_atomic(folder / name, ports[language])
     return mapping_entry(np.shape(table))
 
 
@@ -389,10 +360,10 @@ def read_table(folder: Path, manifest: TilesManifest) -> np.ndarray:
 
 
 def read_atlas_f16(folder: Path, manifest: TilesManifest, entry: TilesFrame) -> np.ndarray:
-    """The half-float caustic atlas of one of tiles.json's ``frames`` entries:
+    """The half-float caustic atlas of one of a float export's ``frames`` entries:
     (rows, cols, channels) float16; CausticsError if its size is not the atlas's."""
     width, height = manifest.atlas.size_px
-    return _raw(folder / entry.atlas_f16, "<f2", (height, width, len(manifest.channels))
+    return _raw(folder / entry.atlas, "<f2", (height, width, len(manifest.channels))
                 ).astype(np.float16)
 
 
@@ -411,26 +382,71 @@ def png_levels(bits: int) -> int:
     return (1 << bits) - 1
 
 
-def write_atlas(folder: Path, frame: int, atlas: np.ndarray, channels: tuple[str, ...],
-                bake_hash: str, scale: float, bits: int) -> dict[str, str]:
-    """One frame's caustic atlas: float32 EXR of ``atlas`` (irradiance, (rows, cols)
-    or (rows, cols, 3)), a linear PNG of ``atlas / scale`` in ``bits`` bits, and the
-    raw half floats (see :data:`CONVENTIONS` "raw")."""
-    names = {"atlas_exr": atlas_name(frame, "exr"), "atlas_png": atlas_name(frame, "png"),
-             "atlas_f16": atlas_name(frame, "f16")}
+def write_atlas(folder: Path, frame: int, atlas: np.ndarray, manifest_part: CausticAtlas,
+                variants: tuple[LookupVariant, ...], channels: tuple[str, ...],
+                bake_hash: str) -> dict[str, object]:
+    """One frame's caustic atlas (float32 irradiance, (rows, cols) or (rows, cols, 3))
+    in ``manifest_part``'s encoding; returns its frame entry's atlas fields.
+
+    unorm16: a 16-bit PNG of each slot's map over its largest value (see the module
+    docstring); float: a float32 EXR, a linear PNG over the loop's peak and the raw
+    half floats (see :data:`CONVENTIONS` "raw")."""
+    if manifest_part.encoding == "unorm16":
+        data, scales = unorm16.encode_png(atlas, _regions(variants))
+        write_bytes_atomic(folder / atlas_name(frame, "png"), data)
+        return {"atlas": atlas_name(frame, "png"), "atlas_checksum": file_checksum(data),
+                "scales": scales}
+    names = {"atlas": atlas_name(frame, "f16"), "atlas_exr": atlas_name(frame, "exr"),
+             "atlas_png": atlas_name(frame, "png")}
     exr.write_exr(folder / names["atlas_exr"], exr.named_planes(atlas, channels),
                   attributes={BAKE_ATTR: bake_hash, FRAME_ATTR: frame})
+    scale, bits = manifest_part.png.scale, manifest_part.png.bits
     linear = np.asarray(atlas, dtype=np.float64) / scale
     png.write_png(folder / names["atlas_png"], tone.to_png_array(linear, bits), bits)
-    write_bytes_atomic(folder / names["atlas_f16"],
-                       np.ascontiguousarray(atlas, dtype="<f2").tobytes())
-    return names
+    data = np.ascontiguousarray(atlas, dtype="<f2").tobytes()
+    write_bytes_atomic(folder / names["atlas"], data)
+    return {**names, "atlas_checksum": file_checksum(data), "scales": (1.0,) * len(variants)}
+
+
+def read_atlas_unorm16(folder: Path, manifest: TilesManifest, entry: TilesFrame) -> np.ndarray:
+    """The 16-bit samples of a unorm16 export's atlas of one ``frames`` entry: (rows,
+    cols, channels) uint16, checked against its checksum and tiles.json's size."""
+    path = Path(folder) / entry.atlas
+    width, height = manifest.atlas.size_px
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise CausticsError(f"{path} cannot be read ({exc.strerror or exc}): {REDO_TILES}") \
+            from None
+    if file_checksum(data) != entry.atlas_checksum:
+        raise CausticsError(f"{path} is not the atlas of frame {entry.frame} its tiles.json "
+                            f"records (its checksum differs): {REDO_TILES}")
+    try:
+        return unorm16.decode_png(data, width, height, len(manifest.channels))
+    except ValueError as exc:
+        raise CausticsError(f"{path} is not a {width}x{height} 16-bit PNG of "
+                            f"{len(manifest.channels)} channels ({exc}): {REDO_TILES}") from None
+
+
+def decode_unorm16(values: np.ndarray, variants: tuple[LookupVariant, ...],
+                   scales: tuple[float, ...]) -> np.ndarray:
+    """unorm16 samples as float32 irradiance (:func:`caustics.formats.unorm16.decode`)."""
+    return unorm16.decode(values, _regions(variants), scales)
+
+
+def _regions(variants: tuple[LookupVariant, ...]) -> list[unorm16.Region]:
+    """The variants' maps in the atlas by id: ((x, y), (width, height))."""
+    return [(v.slot_px, v.map_px) for v in sorted(variants, key=lambda v: v.id)]
 
 
 def read_atlas(folder: Path, manifest: TilesManifest, entry: TilesFrame) -> np.ndarray:
-    """The float32 caustic atlas of one of tiles.json's ``frames`` entries:
-    (rows, cols, channels), whatever the channel count; CausticsError if it is not
-    the atlas's size or its header names another bake or frame."""
+    """The float32 caustic irradiance of one of tiles.json's ``frames`` entries:
+    (rows, cols, channels), whatever the channel count: a float export's EXR, or a
+    unorm16 export's PNG decoded (:func:`decode_unorm16`); CausticsError if it is
+    not the atlas's size, or not the file of that frame and bake."""
+    if manifest.atlas.encoding == "unorm16":
+        return decode_unorm16(read_atlas_unorm16(folder, manifest, entry), manifest.variants,
+                              entry.scales)
     path = Path(folder) / entry.atlas_exr
     planes, found = exr.read_exr(path, expect=manifest.channels)
     atlas = np.stack([planes[c] for c in manifest.channels], -1).astype(np.float32)
@@ -443,11 +459,19 @@ def read_atlas(folder: Path, manifest: TilesManifest, entry: TilesFrame) -> np.n
     return atlas
 
 
-def write_water(folder: Path, frame: int, water: dict[str, np.ndarray]) -> dict[str, str]:
+def write_water(folder: Path, frame: int, water: dict[str, np.ndarray],
+                half: bool) -> dict[str, str]:
     """One frame's height and normal atlases from ``water`` ("height" (m), "grad_x",
-    "grad_y" atlases), written as the surface folder writes a tile's."""
+    "grad_y" atlases), written as the surface folder writes a tile's, as half floats
+    if ``half``."""
     names = water_names(frame)
-    surface.write_frame(folder, names, water)
+    if not half:
+        surface.write_frame(folder, names, water)
+        return names
+    exr.write_exr(folder / names["height"], {"height": np.asarray(water["height"])}, half=True)
+    normal = normals(water["grad_x"], water["grad_y"])
+    exr.write_exr(folder / names["normal"], {axis: normal[..., i] for i, axis in enumerate("XYZ")},
+                  half=True)
     return names
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from caustics.core import limits
 from caustics.core.errors import CausticsError
 from caustics.formats.bake import Bake, MapRecord
-from caustics.formats.tiles import Lookup, LookupVariant
+from caustics.formats.lookup import Lookup, LookupVariant
 
 SLOT_ALIGN = 8               # pixels: slot sides are multiples of this (see SLOT_WHY)
 GUTTER_PX = 8                # zero pixels at least right of and below every map
@@ -111,7 +111,7 @@ def reach_cells(records: Sequence[MapRecord], tile_px: int) -> int:
 
 def lookup_body(bake: Bake, records: Sequence[MapRecord], caustic: Grid,
                 packed: Sequence[int]) -> Lookup:
-    """What :func:`caustics.mapping.lookup.table` reads, for an atlas of the
+    """What :func:`caustics.formats.lookup.table` reads, for an atlas of the
     ``packed`` variants (slot k holds ``packed[k]``'s map; every other variant of
     ``records`` has no map, size 0)."""
     return Lookup(bake.params.map_res, tuple(bake.channels),

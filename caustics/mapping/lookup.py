@@ -27,7 +27,7 @@ from caustics.core.shared import (
     TABLE_WIDTH,
 )
 from caustics.formats import tiles as tiles_format
-from caustics.formats.tiles import Lookup, table
+from caustics.formats.lookup import Lookup, table
 from caustics.gl import shaders
 from caustics.gl.accumulate import Accumulator
 from caustics.gl.context import GL, GLObjects
@@ -140,21 +140,28 @@ class VariantCache:
 
 class MappingPass:
     """caustics_irradiance over windows of the seed's floor (GL): the lookup table,
-    ``layers`` atlas frames of ``size`` = (width, height) pixels, each variant's
+    ``layers`` atlas frames of ``size`` = (width, height) pixels, float32 or, with
+    ``unorm16``, 16-bit unsigned normalised, each slot's scale and each variant's
     mean irradiance per frame (for the filtered lookup) and, with ``cached``, the
-    per-window variant cache.  Layers are written by the caller."""
+    per-window variant cache.  Layers are written by the caller (scales 1 until
+    then)."""
 
     def __init__(self, gl: GL, lookup: np.ndarray, seed: int, size: tuple[int, int],
-                 layers: int, loop_seconds: float, cached: bool = True) -> None:
+                 layers: int, loop_seconds: float, cached: bool = True,
+                 unorm16: bool = False) -> None:
         self.ctx = gl.ctx
         head = lookup[TABLE_ROW_HEADER, 0]
         self.variants, self.tile_px, self.channels = int(head[0]), int(head[1]), int(head[3])
         self._gl = GLObjects()
         try:
             self.atlas = self._gl.keep(self.ctx.texture_array(
-                (*size, layers), 1 if self.channels == 1 else 3, dtype="f4"))
+                (*size, layers), 1 if self.channels == 1 else 3,
+                dtype="nu2" if unorm16 else "f4"))
             self.atlas.filter = moderngl.NEAREST, moderngl.NEAREST
             self.means = self._gl.keep(self.ctx.texture((self.variants, layers), 3, dtype="f4"))
+            self.scales = self._gl.keep(self.ctx.texture(
+                (self.variants, layers), 1, np.ones((layers, self.variants), "f4").tobytes(),
+                dtype="f4"))
             self.table = self._gl.keep(self.ctx.texture((TABLE_WIDTH, TABLE_ROWS), 4, dtype="i4",
                                                     data=lookup.tobytes()))
             defines = {"CAUSTICS_VARIANT_CACHE": 1} if cached else {}
@@ -162,6 +169,7 @@ class MappingPass:
                                                   "mapping/mapping_floor.frag", defines=defines))
             shaders.set_uniforms(self.prog, {
                 "caustics_atlas": 0, "caustics_table": 1, "caustics_means": 2,
+                "caustics_scales": 4,
                 "caustics_frames": layers, "caustics_loop_seconds": float(loop_seconds),
                 # with the cache only the cache's pass descends the tiling
                 **({"caustics_variant_cache": 3} if cached else {"caustics_seed": seed})})
@@ -173,14 +181,20 @@ class MappingPass:
             self.release()
             raise
 
-    def write_layer(self, layer: int, atlas: np.ndarray, means: np.ndarray) -> None:
-        """Atlas frame ``layer`` (float32 (height, width[, 3])) and its variants' means
-        (``(variants, 3)``, :func:`means`)."""
+    def write_layer(self, layer: int, atlas: np.ndarray, means: np.ndarray,
+                    scales: tuple[float, ...] | None = None) -> None:
+        """Atlas frame ``layer`` ((height, width[, 3]): float32 irradiance, or the
+        unorm16 samples), its variants' means (``(variants, 3)``, :func:`means`) and
+        slot scales (by variant id; None: 1)."""
         width, height = self.atlas.size[:2]
-        self.atlas.write(np.ascontiguousarray(atlas, dtype="f4").tobytes(),
+        dtype = "u2" if self.atlas.dtype == "nu2" else "f4"
+        self.atlas.write(np.ascontiguousarray(atlas, dtype=dtype).tobytes(),
                          viewport=(0, 0, layer, width, height, 1))
         self.means.write(np.ascontiguousarray(means, dtype="f4").tobytes(),
                          viewport=(0, layer, self.variants, 1))
+        if scales is not None:
+            self.scales.write(np.asarray(scales, dtype="f4").tobytes(),
+                              viewport=(0, layer, self.variants, 1))
 
     def build_mipmaps(self) -> None:
         """Mipmaps for caustics_irradiance_filtered (the exact lookup fetches level 0)."""
@@ -218,6 +232,7 @@ class MappingPass:
         shaders.set_uniforms(self.prog, uniforms)
         self.atlas.use(location=0)
         self.means.use(location=2)
+        self.scales.use(location=4)
         px = self.tile_px
         return self._targets.accumulate(
             rows * px // scale, cols * px // scale, self.channels,
@@ -231,7 +246,8 @@ class MappingPass:
 class FloorMapper(MappingPass):
     """caustics_irradiance over windows of a floor of any size, from a tiles export:
     every exported frame uploaded once as a layer of the atlas array (with mipmaps,
-    for the filtered lookup)."""
+    for the filtered lookup), as a host uploads it: a unorm16 export's samples as
+    R16 with its scales, a float export's float32 EXRs with scales 1."""
 
     def __init__(self, gl: GL, tiles_dir: str | Path, seed: int, cached: bool = True) -> None:
         folder = Path(tiles_dir)
@@ -242,10 +258,17 @@ class FloorMapper(MappingPass):
                                 f"the loop's {manifest.loop_frames}: export them all")
         # Everything that can refuse is checked before a GL object exists.
         seed, lookup = tiling.check_tiling_seed(seed), table(manifest.lookup())
-        layers = [tiles_format.read_atlas(folder, manifest, f) for f in frames]
-        super().__init__(gl, lookup, seed, manifest.atlas.size_px, len(layers),
-                         manifest.loop_seconds, cached)
-        for f, (layer, mean) in enumerate(zip(layers, means(manifest.lookup(), layers),
-                                              strict=True)):
-            self.write_layer(f, layer, mean)
+        unorm16 = manifest.atlas.encoding == "unorm16"
+        stored, light = [], []  # each frame as uploaded, and its variants' means
+        for f in frames:
+            values = (tiles_format.read_atlas_unorm16 if unorm16 else tiles_format.read_atlas)(
+                folder, manifest, f)
+            layer = (tiles_format.decode_unorm16(values, manifest.variants, f.scales)
+                     if unorm16 else values)
+            stored.append(values)
+            light.append(means(manifest.lookup(), [layer])[0])
+        super().__init__(gl, lookup, seed, manifest.atlas.size_px, len(stored),
+                         manifest.loop_seconds, cached, unorm16)
+        for k, (values, mean) in enumerate(zip(stored, light, strict=True)):
+            self.write_layer(k, values, mean, frames[k].scales)
         self.build_mipmaps()

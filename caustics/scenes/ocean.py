@@ -3,22 +3,37 @@
 A window of ``tiles`` = (columns, rows) cells of the seed's aperiodic tiling is
 laid on the sea, cell (row, col) over x in [col L, (col+1) L], y in
 [(rows-1-row) L, (rows-row) L] (row 0 north, the package conventions), and
-drawn in one instanced draw: the tiles' mesh exists once (the bake's (N+1)^2
-vertex grid), each frame's water once (a texture array, one layer per tile
-variant, of every vertex's unit normal and height), and each instance reads its
-cell's variant from a small integer texture by ``gl_InstanceID``.  So the GPU
-holds the same buffers for 36 tiles as for 3600, apart from that cells texture
-(4 bytes a cell), and draws one pass of full-screen background and one
-instanced draw per frame (:data:`DRAW_CALLS`), up to :data:`MAX_DRAW_TRIANGLES`.
+drawn instanced: each frame's water exists once (a texture array, one layer per
+tile variant, of every vertex's unit normal and height), and each instance
+reads its cell's variant from a small integer texture.  So the GPU holds the
+same buffers for 36 tiles as for 3600, apart from the cells' textures (12 bytes
+a cell).
+
+Level of detail (``lod``, the default; :func:`tile_steps`): a tile is drawn with
+the grid of every s-th vertex of the bake's (N+1)^2, s = 1, 2, 4 ... (powers of
+two that divide N: a coarse grid's vertices are fine ones, with the same
+heights), the coarsest whose height error, seen from the eye, stays within
+:data:`LOD_ERROR_PX` pixels: epsilon_s f / d <= LOD_ERROR_PX, epsilon_s
+(:func:`level_errors`) the largest height difference (m) between the frame's
+water and its grid of step s, over every variant, f the focal length in pixels
+and d the distance from the eye to the tile's box (a height error epsilon at
+distance d subtends at most epsilon / d radians).  Tiles wholly outside the view
+are not drawn.  Seams: a vertex on a tile's edge moves to the nearest vertex of
+the coarser of the two grids that meet there (glsl/scenes/ocean.vert), so both
+tiles' edges are the same segments between the same vertices, computed alike,
+and no crack opens.  The shading reads the normals from the full-resolution
+water texture whatever the mesh, so only the surface's place moves (by at most
+that error).  One instanced draw per level (and per :data:`MAX_DRAW_TRIANGLES`
+of it), each instance finding its cell in a list sorted by level, then
+distance, so near tiles are drawn first.  ``lod=False`` draws every tile with
+the full grid, as before level of detail (the reference: the same picture,
+bit for bit).
 
 The work is bounded (:func:`check_budget`, before anything is made): a frame's
-water triangles by :data:`MAX_FRAME_TRIANGLES`, and a sea of more than
-:data:`MAX_DRAW_TRIANGLES` is drawn in bands of whole rows, one instanced draw
-each (:func:`draw_bands`), finished one at a time: a GL draw cannot be
-interrupted, and Ctrl-C or SIGTERM is honoured between two.  A band starting at
-row r0 reads its own cells texture, the window's rows r0 to the last: the shader
-then places its instances (from ``gl_InstanceID`` and that texture's size) at
-their own cells, with the same vertex arithmetic as one draw of the whole sea.
+water triangles with the full grid by :data:`MAX_FRAME_TRIANGLES`, and the
+draws by :data:`MAX_DRAW_TRIANGLES` each (:func:`draw_chunks`), finished one at
+a time: a GL draw cannot be interrupted, and Ctrl-C or SIGTERM is honoured
+between two.
 
 Shading (glsl/scenes/ocean_sea.glsl): the sky and the sun (glsl/scenes/sky.glsl) reflected
 through the water's normals, Fresnel-weighted, the deep water's colour
@@ -53,6 +68,7 @@ from caustics.core.progress import ProgressFn
 from caustics.formats import render as render_format
 from caustics.formats.bake import Bake
 from caustics.formats.render import (
+    OceanLod,
     OceanView,
     RenderCamera,
     RenderFrame,
@@ -72,10 +88,17 @@ from caustics.transport.refraction import grid_triangles
 from caustics.water.kernel import FieldSpectrum
 from caustics.water.waves import harmonics_bound
 
-DRAW_CALLS = 2          # per frame: the background (sky and the sea beyond) + the tiles,
-                        # for a sea of one band (draw_bands); one more for each further band
+DRAW_CALLS = 2          # per frame without level of detail: the background (sky and the
+                        # sea beyond) + the tiles, for a sea of one draw (draw_chunks)
+# px: the most a tile's level of detail may move the surface in the picture (its height
+# error at the tile's nearest point).  At the README's view (benchmarks/ocean.py) the
+# picture's PSNR against the full mesh's was 32, 36, 40 and 44 dB at 1, 1/2, 1/4 and
+# 1/8 px (the glitter's pixels flip), for 10 k, 52 k, 0.28 M and 1.2 M of its 118 M
+# triangles: a quarter of a pixel leaves 5 dB to spare over 35.
+LOD_ERROR_PX = 0.25
 FADE_TILES = 3.0        # tiles: the patch's border strip that fades into the sea beyond
 MAX_TILES = 1024        # tiles a side: 10^6 instances, a texture side GPUs take
+ORDER_WIDTH = 1024      # entries a texel row of the draw order (a power of two)
 # Water triangles (2 N^2 a tile) of one draw and of one frame.  Measured here (Mesa
 # llvmpipe, LLVM 15, 2 cores that other work shared; the default camera, each draw
 # finished): Figure 9's default, 60x60 tiles of a default bake's N = 128 (118 M
@@ -101,7 +124,8 @@ class OceanOptions:
     ``video``, the ``sun`` (elevation, compass azimuth in degrees), the haze's
     ``haze_m`` (m: the distance over which the sea fades by 1/e towards the
     horizon's colour; None = clear air) and ``deep_water``, the radiance (RGB, in
-    the sun's irradiance per steradian) that the water below the surface sends up."""
+    the sun's irradiance per steradian) that the water below the surface sends up;
+    ``lod``: far tiles with coarser grids (False: every tile the bake's full grid)."""
 
     size: tuple[int, int] = (640, 360)
     tiles: tuple[int, int] = (60, 60)
@@ -112,6 +136,7 @@ class OceanOptions:
     sun: tuple[float, float] = (12.0, 0.0)
     haze_m: float | None = 80.0
     deep_water: tuple[float, float, float] = (0.0004, 0.0022, 0.0034)
+    lod: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.size, (tuple, list)) or len(self.size) != 2 or not all(
@@ -139,6 +164,9 @@ class OceanOptions:
                                 f"the water: give an eye z of at least {MIN_EYE_HEIGHT:g} m")
         if not isinstance(self.video, bool):
             raise CausticsError(f"video {self.video!r} must be True or False")
+        if not isinstance(self.lod, bool):
+            raise CausticsError(f"lod {self.lod!r} must be True (level of detail) or False "
+                                "(every tile the full grid)")
         self._check_light()
 
     def _check_light(self) -> None:
@@ -187,106 +215,185 @@ def water_layers(spectra: list[FieldSpectrum], frame: int) -> np.ndarray:
     return np.stack(layers).astype(np.float32)
 
 
-def draw_bands(tiles: tuple[int, int], tile_res: int) -> list[tuple[int, int]]:
-    """The (first, end) rows of each instanced draw of a sea of ``tiles`` (columns,
-    rows) tiles of ``tile_res`` N: as many whole rows a draw as keep it within
-    :data:`MAX_DRAW_TRIANGLES` (2 N^2 a tile), at least one."""
-    columns, rows = tiles
-    step = max(1, MAX_DRAW_TRIANGLES // (columns * 2 * tile_res**2))
-    return [(first, min(first + step, rows)) for first in range(0, rows, step)]
+def draw_chunks(count: int, triangles: int) -> list[tuple[int, int]]:
+    """The (first, end) instances of each draw of ``count`` instances of ``triangles``
+    triangles each: as many a draw as keep it within :data:`MAX_DRAW_TRIANGLES`, at
+    least one."""
+    step = max(1, MAX_DRAW_TRIANGLES // triangles)
+    return [(first, min(first + step, count)) for first in range(0, count, step)]
 
 
 def memory_estimate(bake: Bake, options: OceanOptions) -> int:
     """Peak bytes: every variant's spectra, a frame's water layers (numpy and GL with
-    mipmaps, about 100 bytes a vertex), the picture (target, read-back and the
-    encoders, about 80 bytes a pixel) and the cells (the tiling's arrays and the
-    manifest's list, about 40 bytes a cell, and 4 bytes a cell in each band's cells
-    texture, which holds the rows from the band's first on)."""
+    mipmaps, about 100 bytes a vertex, and 48 more for the level of detail's error
+    arithmetic), the picture (target, read-back and the encoders, about 80 bytes a
+    pixel) and the cells (the tiling's arrays and the manifest's list, about 40 bytes
+    a cell, 12 bytes a cell in the GL textures, and the level of detail's choice,
+    numpy arrays of about 300 bytes a cell)."""
     surface = bake.params.rendered_surface
     vertices = len(bake.params.tiles) * (surface.tile_res + 1) ** 2
     spectra = vertices * 48 * harmonics_bound(surface.water, surface.geometry)
     width, height = options.size
     columns, rows = options.tiles
-    textures = 4 * columns * sum(rows - first for first, _ in
-                                 draw_bands(options.tiles, surface.tile_res))
-    return (spectra + 100 * vertices + 80 * width * height + 40 * columns * rows
-            + textures)
+    return (spectra + (148 if options.lod else 100) * vertices + 80 * width * height
+            + (352 if options.lod else 52) * columns * rows)
 
 
 def check_budget(bake: Bake, options: OceanOptions) -> None:
     """CausticsError (one line: the limit and the fix) unless the sea of ``options``
     on ``bake``'s tiles fits :data:`caustics.core.limits.MEMORY_BUDGET` and the work
-    budget: a frame within :data:`MAX_FRAME_TRIANGLES` and a row of tiles within
-    :data:`MAX_DRAW_TRIANGLES` (a draw is whole rows).  Makes nothing: the command
-    calls it before a GL context exists."""
+    budget: a frame of full grids within :data:`MAX_FRAME_TRIANGLES` (the most level
+    of detail draws) and a tile within :data:`MAX_DRAW_TRIANGLES` (a draw is whole
+    tiles).  Makes nothing: the command calls it before a GL context exists."""
     (columns, rows), (width, height) = options.tiles, options.size
     n = bake.params.rendered_surface.tile_res
     limits.check_memory(f"an ocean of {width}x{height} pixels and {columns}x{rows} tiles",
                         memory_estimate(bake, options), "use a smaller --size or fewer "
                         "--tiles, or a bake with a lower --tile-res")
     per_tile = 2 * n * n
-    most_columns = MAX_DRAW_TRIANGLES // per_tile
+    if per_tile > MAX_DRAW_TRIANGLES:
+        raise CausticsError(
+            f"a tile of {n}x{n} cells is {per_tile} triangles, more than the "
+            f"{MAX_DRAW_TRIANGLES} one draw may have (a draw is whole tiles, and Ctrl-C "
+            f"waits for it): use a bake with --tile-res {math.isqrt(MAX_DRAW_TRIANGLES // 2)} "
+            "or lower")
     if columns * rows * per_tile > MAX_FRAME_TRIANGLES:
-        side = min(math.isqrt(MAX_FRAME_TRIANGLES // per_tile), most_columns, MAX_TILES)
+        side = min(math.isqrt(MAX_FRAME_TRIANGLES // per_tile), MAX_TILES)
         raise CausticsError(
             f"ocean tiles {columns}x{rows} of {n}x{n} cells are {columns * rows * per_tile} "
             f"triangles a frame, more than the {MAX_FRAME_TRIANGLES} a frame may have "
             "(up to a minute a frame on Mesa llvmpipe): use at most "
             f"{MAX_FRAME_TRIANGLES // per_tile} tiles in all, e.g. --tiles {side}x{side}, "
             "or a bake with a lower --tile-res")
-    if columns > most_columns:
-        fewer = f"use at most {most_columns} columns of --tiles, or" if most_columns else "use"
-        raise CausticsError(
-            f"ocean tiles {columns}x{rows}: a row of {columns} tiles of {n}x{n} cells is "
-            f"{columns * per_tile} triangles, more than the {MAX_DRAW_TRIANGLES} one draw "
-            f"may have (a draw is whole rows, and Ctrl-C waits for it): {fewer} a bake "
-            "with a lower --tile-res")
+
+
+def lod_steps(tile_res: int) -> list[int]:
+    """The grid steps, in the bake's vertices, a tile of ``tile_res`` N may be drawn
+    with: 1, 2, 4 ... while they divide N (N = 128: 1 to 128, the last 2 triangles)."""
+    steps = [1]
+    while tile_res % (2 * steps[-1]) == 0:
+        steps.append(2 * steps[-1])
+    return steps
+
+
+def level_errors(heights: np.ndarray, steps: list[int]) -> np.ndarray:
+    """Each step's height error (m): the largest |difference|, over every vertex and
+    variant, between the water ``heights`` (variants, N+1, N+1) and the same water
+    drawn with the grid of every step-th vertex, whose cells split into two
+    triangles as :func:`caustics.transport.refraction.grid_triangles` splits them
+    (both surfaces are linear between the fine vertices, so the difference is
+    largest at one of them).  float64 (len(steps),); 0 for step 1."""
+    variants, n = heights.shape[0], heights.shape[1] - 1
+    errors = np.zeros(len(steps))
+    for k, step in enumerate(steps[1:], 1):
+        m = n // step
+        t = np.arange(step, dtype=np.float32) / step   # a fine vertex's place in its cell
+        coarse = heights[:, ::step, ::step]             # (variants, m + 1, m + 1)
+        h00, h10 = coarse[:, :-1, None, :-1, None], coarse[:, 1:, None, :-1, None]
+        h01, h11 = coarse[:, :-1, None, 1:, None], coarse[:, 1:, None, 1:, None]
+        v, u = t[:, None, None], t   # along i (rows) and j (columns) of a cell
+        # The triangle (i, j), (i+1, j), (i, j+1) below the diagonal u + v = 1, and above
+        # it the other, which differs from the first's plane by (u + v - 1) times this:
+        bend = (h00 + h11 - h10 - h01) * np.maximum(u + v - 1.0, 0.0)
+        inside = h00 + v * (h10 - h00) + u * (h01 - h00) + bend
+        fine = heights[:, :n, :n].reshape(variants, m, step, m, step)
+        # The last row and column lie on the south and east edges of the last cells,
+        # where both triangles' surface is linear between the edge's two vertices.
+        last = [(heights[:, n, :], coarse[:, m, :]), (heights[:, :, n], coarse[:, :, m])]
+        edges = [np.abs(line[:, :n].reshape(variants, m, step) - (
+            ends[:, :-1, None] + t * (ends[:, 1:, None] - ends[:, :-1, None]))).max()
+            for line, ends in last]
+        errors[k] = float(max(np.abs(fine - inside).max(), *edges))
+    return errors
+
+
+def tile_steps(window: tuple[int, int], tile_size: float, steps: list[int],
+               errors: np.ndarray, heights: tuple[float, float], camera: Camera,
+               clip: np.ndarray, height_px: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each cell's grid step (int32 (rows, columns)), 0 where the tile is wholly
+    outside the view, and its distance d (m, from the eye to the tile's box, its
+    cell by the water's ``heights``, lowest and highest, m).  The step is the largest
+    of ``steps`` whose error (``errors``, m, of :func:`level_errors`, and every finer
+    step's) seen from the eye is within :data:`LOD_ERROR_PX`: errors f / d <=
+    LOD_ERROR_PX, f the focal length in pixels of a picture ``height_px`` high.
+    ``clip`` is the world -> clip matrix (numpy's row-vector convention: p @ clip)."""
+    columns, rows = window
+    row, col = np.mgrid[0:rows, 0:columns]
+    low = np.stack([col * tile_size, (rows - 1 - row) * tile_size], -1)   # (rows, cols, 2)
+    box_low = np.concatenate([low, np.full((rows, columns, 1), heights[0])], -1)
+    box_high = np.concatenate([low + tile_size, np.full((rows, columns, 1), heights[1])], -1)
+    eye = np.asarray(camera.eye, dtype=np.float64)
+    distance = np.linalg.norm(np.maximum(np.maximum(box_low - eye, eye - box_high), 0.0),
+                              axis=-1)
+    focal = height_px / (2.0 * math.tan(math.radians(camera.fov_deg) / 2.0))
+    worst = np.maximum.accumulate(errors) * focal   # px at 1 m: a step and all finer ones
+    level = np.searchsorted(worst, LOD_ERROR_PX * distance, side="right") - 1
+    chosen = np.asarray(steps, dtype=np.int32)[np.maximum(level, 0)]
+    # A box is outside the view when its 8 corners are all beyond one plane of the
+    # view's frustum (left, right, bottom, top, near; clip coordinates), a corner at a time.
+    beyond = np.ones((5, rows, columns), bool)
+    for bits in np.ndindex(2, 2, 2):
+        corner = np.where(np.array(bits, bool), box_high, box_low)
+        x, y, z, w = np.moveaxis(np.concatenate([corner, np.ones((rows, columns, 1))], -1)
+                                 @ clip, -1, 0)
+        beyond &= np.stack([x > w, x < -w, y > w, y < -w, z < -w])
+    return np.where(beyond.any(0), 0, chosen).astype(np.int32), distance
 
 
 class OceanRenderer:
     """GL: the sea of tile variants ``cells`` ((rows, columns) variant ids), each
     tile an N x N grid of side ``tile_size`` m, ``variants`` layers of water, into
-    ``size`` (width, height) pictures, in the :func:`draw_bands` of the sea.  Call
-    :meth:`release`."""
+    ``size`` (width, height) pictures, with level of detail (``lod``, see the module)
+    or every tile the full grid.  Call :meth:`release`."""
 
     def __init__(self, gl: GL, cells: np.ndarray, tile_res: int, tile_size: float,
-                 variants: int, size: tuple[int, int]) -> None:
+                 variants: int, size: tuple[int, int], lod: bool = True) -> None:
         self.ctx, self.size, self.cells = gl.ctx, size, np.asarray(cells, dtype=np.int32)
-        self.tile_res, self.tile_size = tile_res, tile_size
-        rows, columns = self.cells.shape
+        self.tile_res, self.tile_size, self.lod = tile_res, tile_size, lod
+        self.steps = lod_steps(tile_res) if lod else [1]
+        self.drawn = (0, 0)   # the last frame's draw calls and water triangles
         self._gl = GLObjects()
         try:
-            self._build(variants, rows, columns)
+            self._build(variants)
         except BaseException:
             self._gl.release()
             raise
 
-    def _build(self, variants: int, rows: int, columns: int) -> None:
+    def _build(self, variants: int) -> None:
         n, ctx = self.tile_res, self.ctx
+        rows, columns = self.cells.shape
         self.target = self._gl.keep(SceneTarget(ctx, *self.size))
         self.tiles = self._gl.keep(shaders.program(ctx, "scenes/ocean.vert", "scenes/ocean.frag"))
         self.far = self._gl.keep(shaders.program(ctx, "common/fullscreen.vert",
                                                  "scenes/ocean_far.frag"))
-        i, j = np.mgrid[0:n + 1, 0:n + 1]
-        self.vertices = self._gl.keep(ctx.buffer(np.stack([j, i], -1).astype("i4").tobytes()))
-        self.indices = self._gl.keep(ctx.buffer(grid_triangles(n, n).tobytes()))
+        self.grids, self.vaos = [], {}   # per step: its vertex and index buffers, its VAO
+        for step in self.steps:
+            i, j = np.mgrid[0:n + 1:step, 0:n + 1:step]
+            vertices = self._gl.keep(ctx.buffer(np.stack([j, i], -1).astype("i4").tobytes()))
+            indices = self._gl.keep(ctx.buffer(grid_triangles(n // step, n // step).tobytes()))
+            self.grids.append((vertices, indices))
+            self.vaos[step] = self._gl.keep(ctx.vertex_array(
+                self.tiles, [(vertices, "2i", "in_vertex")], indices))
         self.water = self._gl.keep(ctx.texture_array((n + 1, n + 1, variants), 4, dtype="f4"))
         self.water.filter = moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR
         self.water.repeat_x = self.water.repeat_y = False
-        self.bands = draw_bands((columns, rows), n)
-        self.cell_textures = []  # a band's: the window's rows from its first on
-        for first, _ in self.bands:
-            texture = self._gl.keep(ctx.texture((columns, rows - first), 1,
-                                                self.cells[first:].tobytes(), dtype="i4"))
+        # Per cell, texel (col, row): its variant and its grid step (0: not drawn); and
+        # the cells drawn, (row << 16) | col, in draw order, ORDER_WIDTH a texel row.
+        order_rows = -(-rows * columns // ORDER_WIDTH)
+        self.cell_textures = {}
+        for name, size, data in (("u_cells", (columns, rows), self.cells),
+                                 ("u_steps", (columns, rows), None),
+                                 ("u_order", (ORDER_WIDTH, order_rows), None)):
+            texture = self._gl.keep(ctx.texture(size, 1, None if data is None
+                                                else data.tobytes(), dtype="i4"))
             texture.filter = moderngl.NEAREST, moderngl.NEAREST
-            self.cell_textures.append(texture)
-        self.tile_vao = self._gl.keep(ctx.vertex_array(
-            self.tiles, [(self.vertices, "2i", "in_vertex")], self.indices))
+            self.cell_textures[name] = texture
         self.far_vao = self._gl.keep(ctx.vertex_array(self.far, []))
         size = self.tile_size
         shaders.set_uniforms(self.tiles, {
-            "u_cells": 0, "u_water": 1, "u_tile_res": n, "u_tile_size": size,
-            "u_patch": (0.0, 0.0, columns * size, rows * size),
+            "u_cells": 0, "u_water": 1, "u_steps": 2, "u_order": 3,
+            "u_order_bits": ORDER_WIDTH.bit_length() - 1, "u_tile_res": n,
+            "u_tile_size": size, "u_patch": (0.0, 0.0, columns * size, rows * size),
             "u_fade_m": size * min(FADE_TILES, min(rows, columns) / 4)})
         shaders.set_uniforms(self.far, {"u_picture": tuple(map(float, self.size))})
 
@@ -296,20 +403,46 @@ class OceanRenderer:
         (cols, rows, layers), width, height = self.water.size, *self.size
         levels = sum((cols >> k or 1) * (rows >> k or 1)
                      for k in range(max(cols, rows).bit_length()))
-        cells = sum(4 * texture.width * texture.height for texture in self.cell_textures)
-        return {"grid vertices": self.vertices.size, "grid indices": self.indices.size,
+        cells = sum(4 * texture.width * texture.height
+                    for texture in self.cell_textures.values())
+        return {"grid vertices": sum(vertices.size for vertices, _ in self.grids),
+                "grid indices": sum(indices.size for _, indices in self.grids),
                 "water": 16 * levels * layers, "cells": cells, "target": 20 * width * height}
 
-    @property
-    def draw_calls(self) -> int:
-        """Draws a frame takes: the background and one per band of rows."""
-        return 1 + len(self.bands)
+    def _draws(self, layers: np.ndarray, camera: Camera, clip: np.ndarray
+               ) -> list[tuple[int, int, int]]:
+        """Write the cells' steps and draw order for ``camera``; the frame's draws,
+        (step, first entry of the order, instances)."""
+        rows, columns = self.cells.shape
+        if self.lod:
+            heights = layers[..., 3]
+            steps, distance = tile_steps(
+                (columns, rows), self.tile_size, self.steps, level_errors(heights, self.steps),
+                (float(heights.min()), float(heights.max())), camera, clip, self.size[1])
+            # By step, then distance: the near tiles first, whose depth hides the far ones'.
+            order = np.lexsort((distance.ravel(), steps.ravel()))
+            order = order[steps.ravel()[order] > 0]
+        else:   # every cell, in the window's order, the full grid
+            steps = np.ones((rows, columns), np.int32)
+            order = np.arange(rows * columns)
+        self.cell_textures["u_steps"].write(steps.tobytes())
+        texture = self.cell_textures["u_order"]
+        packed = np.zeros(texture.width * texture.height, np.int32)
+        packed[:len(order)] = (order // columns) << 16 | order % columns
+        texture.write(packed.tobytes())
+        ordered = steps.ravel()[order]
+        draws = []
+        for step in self.steps:
+            first, end = np.searchsorted(ordered, [step, step + 1])
+            m = self.tile_res // step
+            draws += [(step, first + a, b - a) for a, b in draw_chunks(end - first, 2 * m * m)]
+        return draws
 
     def render(self, layers: np.ndarray, camera: Camera, look: dict[str, object]
                ) -> np.ndarray:
         """One picture, float32 (height, width, 3) linear radiance, row 0 at the top,
         of the water ``layers`` (:func:`water_layers`) seen by ``camera``; ``look``
-        holds the sea's uniforms (:func:`sea_uniforms`)."""
+        holds the sea's uniforms (:func:`sea_uniforms`).  Sets :attr:`drawn`."""
         self.water.write(np.ascontiguousarray(layers, dtype="f4").tobytes())
         self.water.build_mipmaps()
         width, height = self.size
@@ -317,25 +450,31 @@ class OceanRenderer:
         eye_height = camera.eye[2] - float(layers[..., 3].max())
         far = 2.0 * (np.linalg.norm(camera.eye) + self.tile_size * max(self.cells.shape))
         projection = camera.projection(width / height, max(eye_height, 1e-3) / 10, far)
+        clip = view.astype(np.float64) @ projection
+        draws = self._draws(layers, camera, clip)
         frame = {"u_eye": tuple(map(float, camera.eye)),
                  "u_far_normal": tuple(map(float, layers[..., :3].mean(axis=(0, 1, 2)))),
                  **look}
         shaders.set_uniforms(self.far, {**frame, "u_inverse_view_projection": tuple(
-            np.linalg.inv(view.astype(np.float64) @ projection).astype("f4").ravel())})
+            np.linalg.inv(clip).astype("f4").ravel())})
         shaders.set_uniforms(self.tiles, {**frame, "u_view": tuple(view.ravel()),
                                           "u_projection": tuple(projection.ravel())})
         self.target.use()
         self.water.use(location=1)
+        for name, location in (("u_cells", 0), ("u_steps", 2), ("u_order", 3)):
+            self.cell_textures[name].use(location=location)
         self.ctx.disable(moderngl.DEPTH_TEST)  # the background is behind everything
         self.far_vao.render(moderngl.TRIANGLES, vertices=3)
         self.ctx.enable(moderngl.DEPTH_TEST)
-        columns = self.cells.shape[1]
-        for (first, end), cells in zip(self.bands, self.cell_textures, strict=True):
-            cells.use(location=0)
-            self.tile_vao.render(moderngl.TRIANGLES, instances=(end - first) * columns)
+        triangles = 0
+        for step, first, count in draws:
+            shaders.set_uniforms(self.tiles, {"u_step": step, "u_first": int(first)})
+            self.vaos[step].render(moderngl.TRIANGLES, instances=int(count))
+            triangles += 2 * (self.tile_res // step) ** 2 * int(count)
             # The driver queues draws: waiting for each here bounds the time spent in one
             # GL call, after which Python delivers a pending Ctrl-C or SIGTERM.
             self.ctx.finish()
+        self.drawn = (1 + len(draws), triangles)
         return self.target.read()
 
     def release(self) -> None:
@@ -388,19 +527,19 @@ def _render_ocean(gl: GL, bake: Bake, out: str | Path, options: OceanOptions,
     spectra = water_spectra(bake.params, progress)
     with ExitStack() as gl_objects:
         sea = OceanRenderer(gl, cells, surface.tile_res, surface.tile_size,
-                            len(bake.params.tiles), options.size)
+                            len(bake.params.tiles), options.size, options.lod)
         gl_objects.callback(sea.release)
         with formats.building(out, formats.RENDER, (bake.path,)) as staging:
             fps = bake.frames / surface.water.loop_seconds
-            files, videos, level = _frames(sea, spectra, frames, camera, options, bake,
-                                           staging, fps, progress)
+            files, videos, level, drawn = _frames(sea, spectra, frames, camera, options,
+                                                  bake, staging, fps, progress)
             manifest = RenderManifest(
                 scene="ocean", camera=RenderCamera(camera.eye, camera.target, camera.fov_deg,
                                                    None),
                 size=options.size, frames=tuple(frames), loop_frames=bake.frames, fps=fps,
                 exposure=level, radiance=render_format.RADIANCE, ior=bake.params.viewing_ior,
                 video=videos, files=files, pool=None,
-                ocean=_view(bake, options, cells, sea))
+                ocean=_view(bake, options, cells, sea, drawn))
             render_format.write_render_manifest(staging, manifest)
     return manifest
 
@@ -408,18 +547,20 @@ def _render_ocean(gl: GL, bake: Bake, out: str | Path, options: OceanOptions,
 def _frames(sea: OceanRenderer, spectra: list[FieldSpectrum], frames: list[int],
             camera: Camera, options: OceanOptions, bake: Bake, out: Path, fps: float,
             progress: ProgressFn | None
-            ) -> tuple[tuple[RenderFrame, ...], RenderVideo | None, float]:
-    """Render and write every frame (and the video); the frames' files, the videos'
-    and the loop's exposure."""
+            ) -> tuple[tuple[RenderFrame, ...], RenderVideo | None, float,
+                       list[tuple[int, int]]]:
+    """Render and write every frame (and the video); the frames' files, the videos',
+    the loop's exposure and each frame's draw calls and water triangles."""
     look = sea_uniforms(options, bake.params.viewing_ior)
     loop = bake.params.surface.water.loop_seconds
-    records, level = [], None
+    records, level, drawn = [], None, []
     video = (render_format.LoopVideo(out, fps, options.size,
                                      render_format.whole_loop(frames, bake.frames))
              if options.video else None)
     try:
         for k, frame in enumerate(frames):
             picture = sea.render(water_layers(spectra, frame), camera, look)
+            drawn.append(sea.drawn)
             level = exposure(picture, camera) if level is None else level  # one for the loop
             names, srgb = render_format.write_frame(out, frame, picture, level)
             if video is not None:
@@ -432,11 +573,11 @@ def _frames(sea: OceanRenderer, spectra: list[FieldSpectrum], frames: list[int],
             video.discard(exc)
         raise
     videos = video.close() if video is not None else None
-    return tuple(records), videos, level
+    return tuple(records), videos, level, drawn
 
 
-def _view(bake: Bake, options: OceanOptions, cells: np.ndarray, sea: OceanRenderer
-          ) -> OceanView:
+def _view(bake: Bake, options: OceanOptions, cells: np.ndarray, sea: OceanRenderer,
+          drawn: list[tuple[int, int]]) -> OceanView:
     surface = bake.params.rendered_surface
     columns, rows = options.tiles
     return OceanView(
@@ -444,9 +585,12 @@ def _view(bake: Bake, options: OceanOptions, cells: np.ndarray, sea: OceanRender
         tile_size=surface.tile_size,
         world_size=(columns * surface.tile_size, rows * surface.tile_size),
         loop_seconds=surface.water.loop_seconds, instances=columns * rows,
-        draw_calls=sea.draw_calls, gpu_bytes=sea.gpu_bytes(),
+        draw_calls=max(draws for draws, _ in drawn), gpu_bytes=sea.gpu_bytes(),
         sun=Sun(*options.sun), haze_m=options.haze_m, deep_water=tuple(options.deep_water),
         horizon="beyond the tiles the still plane z = 0, shaded with the tiles' mean normal, "
                 "the tiles' border fading into it, hazed to the sky's horizon colour at "
                 "infinity",
+        lod=OceanLod(mode="on" if options.lod else "off",
+                     error_px=LOD_ERROR_PX if options.lod else None, steps=tuple(sea.steps),
+                     triangles=tuple(triangles for _, triangles in drawn)),
         bake=bake.describe())

@@ -3,9 +3,10 @@
 //
 // Two functions.  caustics_tile(cell, seed) needs nothing but this file.
 // caustics_irradiance(cell, frac, time) also reads an export of
-// `caustics export tiles`: the atlas frames as the layers of caustics_atlas, and
-// caustics_table, an integer texture the host builds from tiles.json
-// (caustics.mapping.lookup.table in Python; layout below).
+// `caustics export tiles`: the atlas frames as the layers of caustics_atlas,
+// caustics_scales (each slot's scale per frame) and caustics_table, an integer
+// texture the host builds from tiles.json (caustics.mapping.lookup.table in
+// Python; layout below).
 //
 // caustics_tile(cell, seed) is the Ammann tile (0..15) at a cell of the seed's
 // infinite aperiodic tiling, the same tiling `caustics tiling --seed S` and
@@ -159,7 +160,14 @@ int caustics_tile(ivec2 cell, uint seed) {
 
 const int CAUSTICS_BLOCK = 2 * CAUSTICS_MAX_REACH + 3;
 
-uniform highp sampler2DArray caustics_atlas;   // layer f: atlas.FFFF of frame f
+// The atlas's texels are decoded as value * caustics_scales(v, f): a unorm16 export
+// (the default) uploads its 16-bit PNGs as R16 / RGB16 unsigned normalised (or, in
+// WebGL 2 without EXT_texture_norm16, the samples / 65535 as R16F / RGB16F) with
+// each frame's tiles.json scales; a float export uploads its half floats with
+// scales of 1.  The scale is linear and constant over a slot, so hardware filtering
+// and mipmaps of the stored values are exact (the gutters keep slots apart).
+uniform highp sampler2DArray caustics_atlas;   // layer f: frame f's atlas (tiles.json)
+uniform highp sampler2D caustics_scales;       // R32F texel (v, f): frames[f].scales[v]
 uniform highp isampler2D caustics_table;
 uniform uint caustics_seed;                    // the tiling seed
 uniform int caustics_frames;                   // the loop's frames (atlas layers)
@@ -251,6 +259,11 @@ void caustics_begin(ivec2 cell, int reach) {
 #endif
 }
 
+// The irradiance an atlas value of 1 stands for in variant v's slot in frame f.
+float caustics_scale(int v, int f) {
+    return texelFetch(caustics_scales, ivec2(v, f), 0).r;
+}
+
 bool caustics_lit(ivec2 from) {
     return from.x >= caustics_cells.x && from.x < caustics_cells.z
         && from.y >= caustics_cells.y && from.y < caustics_cells.w;
@@ -282,8 +295,10 @@ vec3 caustics_irradiance(ivec2 cell, vec2 frac, float time) {
             ivec2 texel = pixel - ivec2(dx, dy) * tile_px - place.zw;
             if (any(lessThan(texel, ivec2(0))) || any(greaterThanEqual(texel, size))) continue;
             ivec2 at = place.xy + texel;
-            sum += (1.0 - later) * texelFetch(caustics_atlas, ivec3(at, frames.x), 0).rgb;
-            if (later > 0.0) sum += later * texelFetch(caustics_atlas, ivec3(at, frames.y), 0).rgb;
+            sum += (1.0 - later) * caustics_scale(v, frames.x)
+                 * texelFetch(caustics_atlas, ivec3(at, frames.x), 0).rgb;
+            if (later > 0.0) sum += later * caustics_scale(v, frames.y)
+                                  * texelFetch(caustics_atlas, ivec3(at, frames.y), 0).rgb;
         }
     }
     return head.w == 1 ? vec3(sum.r) : sum;
@@ -328,10 +343,12 @@ vec3 caustics_irradiance_filtered(ivec2 cell, vec2 frac, float time, vec2 dx, ve
                     continue;
                 vec2 uv = (vec2(place.xy) + texel) / atlas;
                 sum += (1.0 - far) * (
-                    (1.0 - later) * textureGrad(caustics_atlas, vec3(uv, float(frames.x)),
-                                                dx / atlas, dy / atlas).rgb
-                    + later * textureGrad(caustics_atlas, vec3(uv, float(frames.y)),
-                                          dx / atlas, dy / atlas).rgb);
+                    (1.0 - later) * caustics_scale(v, frames.x)
+                    * textureGrad(caustics_atlas, vec3(uv, float(frames.x)),
+                                  dx / atlas, dy / atlas).rgb
+                    + later * caustics_scale(v, frames.y)
+                    * textureGrad(caustics_atlas, vec3(uv, float(frames.y)),
+                                  dx / atlas, dy / atlas).rgb);
             }
         }
     }

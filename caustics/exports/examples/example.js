@@ -1,21 +1,26 @@
 // example.js: the caustic floor of index.html, drawn with WebGL 2 from this folder.
 //
-// It reads, beside it: tiles.json, the atlases as raw half floats (atlas.FFFF.f16:
-// little-endian, [row][col][channel], row 0 north), the mapping table (table.i32:
+// It reads, beside it: tiles.json, each frame's atlas (a unorm16 export's 16-bit PNGs,
+// atlas.FFFF.png, inflated with DecompressionStream and uploaded as R16F / RGB16F of
+// sample / 65535 with each slot's scale in caustics_scales; a float export's raw half
+// floats, atlas.FFFF.f16: little-endian, [row][col][channel], row 0 north), the
+// mapping table (table.i32:
 // little-endian int32, 20 rows x 256 texels x RGBA) and the shader library
 // caustics_mapping.glsl and the view's example_floor.frag, compiled in that order after
 // "#version 300 es" and precision lines.
 // The view is example_floor.py's exact one: cells rows [row0, row0 + rows), columns
 // [col0, col0 + cols) of the tiling `seed`, one canvas pixel per map pixel, every
 // cell lit, at `time` seconds, by caustics_irradiance; gray = clamp(irradiance *
-// exposure, 0, 1) with exposure = 4 / tiles.json's atlas.png.scale.
+// exposure, 0, 1) with exposure = 4 / tiles.json's atlas.peak.
 // It checks them all before drawing (checkManifest, checkFiles), as example_floor.py
 // does, and refuses a folder it cannot draw right.
 // When done, document.title is "ready" (or "error: ..." with the log in <pre>).
 "use strict";
 
 const KIND = "caustics-tiles";
-const VERSION = 2;  // the tiles.json version this page reads, and no other
+const VERSION = 3;  // the tiles.json version this page reads, and no other
+const ENCODINGS = ["unorm16", "float"];  // atlas.encoding: 16-bit PNGs, or raw half floats
+const UNORM16 = 65535;   // the PNG sample that stands for its slot's scale
 const EXPOSURE_PEAKS = 4.0;
 const DOMAIN = 16777216;
 const INT_MAX = 2147483647;
@@ -94,8 +99,8 @@ function fileName(value, where) {
 }
 
 // tiles.json's fields the page reads, checked (the rules example_floor.py checks):
-// {width, height, channels, px, reach, loopSeconds, peak, variants (by id), atlases
-// (atlas_f16 by frame), table, library}.
+// {width, height, channels, encoding, px, reach, loopSeconds, peak, variants (by id),
+// atlases and scales (by frame), table, library}.
 function checkManifest(m) {
   if (m === null || typeof m !== "object" || m.kind !== KIND)
     fail("tiles.json is not a tiles export");
@@ -127,26 +132,31 @@ function checkManifest(m) {
     if (variants[id]) fail(`tiles.json is corrupt: ${where} repeats variant ${id}; ${REDO}`);
     variants[id] = {slot: [x, y], offset, size: [w, h]};
   });
+  const encoding = field(atlas, "encoding", "atlas.encoding");
+  if (!ENCODINGS.includes(encoding)) corrupt("atlas.encoding", encoding, show(ENCODINGS));
   const loopFrames = integer(field(m, "loop_frames", "loop_frames"), "loop_frames", 1);
   const frames = field(m, "frames", "frames");
   if (!Array.isArray(frames)) corrupt("frames", frames, "a list");
-  const atlases = [];
+  const atlases = [], scales = [];
   frames.forEach((f, i) => {
     const where = `frames[${i}]`;
     const frame = integer(field(f, "frame", `${where}.frame`), `${where}.frame`, 0, loopFrames - 1);
     if (atlases[frame] !== undefined)
       fail(`tiles.json is corrupt: ${where} repeats frame ${frame}; ${REDO}`);
-    atlases[frame] = fileName(field(f, "atlas_f16", `${where}.atlas_f16`), `${where}.atlas_f16`);
+    atlases[frame] = fileName(field(f, "atlas", `${where}.atlas`), `${where}.atlas`);
+    const list = field(f, "scales", `${where}.scales`);
+    if (!Array.isArray(list) || list.length !== entries.length)
+      corrupt(`${where}.scales`, list, `a list of ${entries.length} numbers`);
+    scales[frame] = list.map((s, k) => positive(s, `${where}.scales[${k}]`));
   });
   if (frames.length !== loopFrames)
     fail(`tiles.json lists ${frames.length} of the loop's ${loopFrames} frames: export them all`);
   return {
-    width, height, channels: channels.length, variants, atlases,
+    width, height, channels: channels.length, encoding, variants, atlases, scales,
     px: integer(field(m, "tile_pixels", "tile_pixels"), "tile_pixels", 1, MAX_SIDE),
     reach: integer(field(m, "reach_cells", "reach_cells"), "reach_cells", 0, MAX_REACH),
     loopSeconds: positive(field(m, "loop_seconds", "loop_seconds"), "loop_seconds"),
-    peak: positive(field(field(atlas, "png", "atlas.png"), "scale", "atlas.png.scale"),
-                   "atlas.png.scale"),
+    peak: positive(field(atlas, "peak", "atlas.peak"), "atlas.peak"),
     table: fileName(field(mapping, "table_i32", "mapping.table_i32"), "mapping.table_i32"),
     library: fileName(field(mapping, "library", "mapping.library"), "mapping.library"),
   };
@@ -159,8 +169,9 @@ function checkFiles(tiles, library, table, layers) {
     if (data.byteLength !== expected)
       fail(`${name} is ${data.byteLength} bytes, not the ${expected} of ${what}: ${REDO}`);
   };
-  layers.forEach((data, f) => bytes(tiles.atlases[f], data, tiles.width * tiles.height *
-    tiles.channels * 2, `a ${tiles.width}x${tiles.height} atlas of ${tiles.channels} half floats`));
+  if (tiles.encoding === "float")
+    layers.forEach((data, f) => bytes(tiles.atlases[f], data, tiles.width * tiles.height *
+      tiles.channels * 2, `a ${tiles.width}x${tiles.height} atlas of ${tiles.channels} half floats`));
   bytes(tiles.table, table, TABLE_SHAPE[0] * TABLE_SHAPE[1] * 16, "20 x 256 RGBA32I texels");
   const values = new Int32Array(table);
   const texel = (row, i) => Array.from(values.subarray((row * TABLE_SHAPE[1] + i) * 4,
@@ -181,6 +192,49 @@ function checkFiles(tiles, library, table, layers) {
   if (!library.includes("caustics_irradiance"))
     fail(`${tiles.library} has no caustics_irradiance: it is not the file this page ` +
          `needs; ${REDO}`);
+}
+
+// A unorm16 atlas: the 16-bit grey or RGB PNG the export writes (every row Up-filtered,
+// as caustics writes it), as the samples / 65535 in a Float32Array, [row][col][channel].
+async function decodePng16(name, data, tiles) {
+  const bytes = new Uint8Array(data), view = new DataView(data);
+  const signature = [137, 80, 78, 71, 13, 10, 26, 10];
+  if (bytes.length < 8 || signature.some((b, i) => bytes[i] !== b))
+    fail(`${name} is not a PNG: ${REDO}`);
+  let header = null;
+  const idat = [];
+  for (let at = 8; at + 12 <= bytes.length;) {
+    const length = view.getUint32(at), kind = String.fromCharCode(...bytes.subarray(at + 4, at + 8));
+    if (at + 12 + length > bytes.length) fail(`${name} is cut short: ${REDO}`);
+    if (kind === "IHDR") header = Array.from(bytes.subarray(at + 8, at + 8 + length));
+    if (kind === "IDAT") idat.push(bytes.subarray(at + 8, at + 8 + length));
+    at += 12 + length;
+  }
+  const {width, height, channels} = tiles;
+  const want = [...[width, height].flatMap(v => [v >>> 24, (v >>> 16) & 255, (v >>> 8) & 255,
+                                                   v & 255]), 16, channels === 1 ? 0 : 2, 0, 0, 0];
+  if (String(header) !== String(want))
+    fail(`${name} is not a ${width}x${height} 16-bit PNG of ${channels} channels: ${REDO}`);
+  let rows;
+  try {
+    const stream = new Blob(idat).stream().pipeThrough(new DecompressionStream("deflate"));
+    rows = new Uint8Array(await new Response(stream).arrayBuffer());
+  } catch (error) {
+    fail(`${name}'s pixels do not inflate: ${REDO}`);
+  }
+  const row = width * channels * 2;
+  if (rows.length !== height * (row + 1))
+    fail(`${name} holds ${rows.length} bytes of rows, not ${height * (row + 1)}: ${REDO}`);
+  const values = new Float32Array(width * height * channels), above = new Uint8Array(row);
+  for (let y = 0; y < height; y++) {
+    const start = y * (row + 1);
+    if (rows[start] !== 2 && !(y === 0 && rows[start] === 0))
+      fail(`${name} has rows filtered other than Up, which this page does not decode: ${REDO}`);
+    for (let i = 0; i < row; i++) above[i] = (above[i] + rows[start + 1 + i]) & 255;
+    for (let i = 0; i < row; i += 2)
+      values[(y * row + i) / 2] = (above[i] * 256 + above[i + 1]) / UNORM16;
+  }
+  return values;
 }
 
 // A file beside this page (XMLHttpRequest: file:// needs --allow-file-access-from-files).
@@ -242,19 +296,33 @@ async function main() {
   if (Math.max(canvas.width, canvas.height) > gl.getParameter(gl.MAX_VIEWPORT_DIMS)[0])
     fail("the view is larger than the browser draws: fewer rows or cols");
 
-  // The atlas: one layer per frame, half floats uploaded as they are (R16F or RGB16F).
+  // The atlas: one layer per frame, R16F or RGB16F (WebGL 2 has no 16-bit unsigned
+  // normalised format without EXT_texture_norm16): a float export's half floats as they
+  // are, a unorm16 export's samples / 65535 (rounded to half floats: 2^-11 relative).
   const atlas = gl.createTexture();
   gl.activeTexture(gl.TEXTURE0);
   gl.bindTexture(gl.TEXTURE_2D_ARRAY, atlas);
   const [internal, format] = channels === 1 ? [gl.R16F, gl.RED] : [gl.RGB16F, gl.RGB];
   gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
   gl.texStorage3D(gl.TEXTURE_2D_ARRAY, 1, internal, width, height, layers.length);
-  layers.forEach((data, f) => {
-    gl.texSubImage3D(gl.TEXTURE_2D_ARRAY, 0, 0, 0, f, width, height, 1, format, gl.HALF_FLOAT,
-                     new Uint16Array(data));
-  });
+  for (let f = 0; f < layers.length; f++) {
+    if (tiles.encoding === "unorm16")
+      gl.texSubImage3D(gl.TEXTURE_2D_ARRAY, 0, 0, 0, f, width, height, 1, format, gl.FLOAT,
+                       await decodePng16(tiles.atlases[f], layers[f], tiles));
+    else
+      gl.texSubImage3D(gl.TEXTURE_2D_ARRAY, 0, 0, 0, f, width, height, 1, format, gl.HALF_FLOAT,
+                       new Uint16Array(layers[f]));
+  }
   for (const p of [gl.TEXTURE_MIN_FILTER, gl.TEXTURE_MAG_FILTER])
     gl.texParameteri(gl.TEXTURE_2D_ARRAY, p, gl.NEAREST);
+
+  // caustics_scales: R32F, variants x frames, texel (v, f) = frames[f].scales[v].
+  gl.activeTexture(gl.TEXTURE2);
+  gl.bindTexture(gl.TEXTURE_2D, gl.createTexture());
+  gl.texImage2D(gl.TEXTURE_2D, 0, gl.R32F, tiles.variants.length, layers.length, 0, gl.RED,
+                gl.FLOAT, new Float32Array(tiles.scales.flat()));
+  for (const p of [gl.TEXTURE_MIN_FILTER, gl.TEXTURE_MAG_FILTER])
+    gl.texParameteri(gl.TEXTURE_2D, p, gl.NEAREST);
 
   // caustics_table: RGBA32I, 256 x 20, row 0 first, as table.i32 holds it.
   const [rows, texels] = TABLE_SHAPE;
@@ -279,6 +347,7 @@ async function main() {
   };
   uniform("caustics_atlas", "uniform1i", 0);
   uniform("caustics_table", "uniform1i", 1);
+  uniform("caustics_scales", "uniform1i", 2);
   uniform("caustics_seed", "uniform1ui", view.seed);
   uniform("caustics_frames", "uniform1i", layers.length);
   uniform("caustics_loop_seconds", "uniform1f", tiles.loopSeconds);

@@ -3,15 +3,17 @@
 
 A standalone example for engine developers: moderngl and numpy (Pillow for the
 PNG if it is installed, else a PGM/PPM), and nothing of the ``caustics``
-package.  It reads only this folder: ``tiles.json``, the atlases as raw half
-floats (``atlas.FFFF.f16``), the mapping table (``table.i32``), the shader
+package.  It reads only this folder: ``tiles.json``, each frame's atlas (the
+default unorm16 export's 16-bit PNGs, ``atlas.FFFF.png``, decoded with zlib and
+uploaded as R16 unsigned normalised with each slot's scale; a float export's raw
+half floats, ``atlas.FFFF.f16``), the mapping table (``table.i32``), the shader
 library ``caustics_mapping.glsl`` and the view's shader ``example_floor.frag``,
 compiled in that order after a ``#version 330`` line.  It checks all of them
 first (:func:`load_export`) and refuses a folder it cannot draw right in one
 line (exit 2; 1 when the GL driver fails).
 
 Two views, both from above, tone mapped as gray = clamp(irradiance * exposure,
-0, 1), exposure = 4 / tiles.json's atlas.png.scale (the loop's peak), 8 bits:
+0, 1), exposure = 4 / tiles.json's atlas.peak (the loop's peak), 8 bits:
 
 * exact (default): cells rows [row0, row0 + rows), columns [col0, col0 + cols)
   of the seed's infinite tiling, one screen pixel per map pixel, every cell lit,
@@ -33,7 +35,9 @@ import json
 import math
 import os
 import stat
+import struct
 import sys
+import zlib
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
@@ -41,7 +45,7 @@ import moderngl
 import numpy as np
 
 KIND = "caustics-tiles"
-VERSION = 2             # the tiles.json version this script reads, and no other
+VERSION = 3             # the tiles.json version this script reads, and no other
 MANIFEST = "tiles.json"
 DOMAIN = 2**24          # cells within +-DOMAIN of the origin (the library's domain)
 MAX_SIDE = 16384        # pixels: the largest framebuffer side asked for
@@ -49,6 +53,9 @@ EXPOSURE_PEAKS = 4.0    # exposure = EXPOSURE_PEAKS / the loop's peak irradiance
 FLOAT_MAX = float(np.finfo(np.float32).max)  # a float uniform's largest value
 INT_MAX = 2**31 - 1                          # an int uniform's
 CHANNELS = (["Y"], ["R", "G", "B"])
+ENCODINGS = ("unorm16", "float")  # atlas.encoding: 16-bit PNGs, or raw half floats
+UNORM16 = 65535         # the PNG sample that stands for its slot's scale
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 # caustics_table (caustics_mapping.glsl): 20 rows of 256 RGBA32I texels; the rows
 # this script checks against tiles.json (texel v of a variant row is variant v's).
 TABLE_SHAPE = (20, 256, 4)
@@ -116,9 +123,11 @@ class Manifest:
     reach: int                 # cells beyond its own any map reaches
     loop_seconds: float
     atlas_size: tuple[int, int]   # (width, height) pixels
-    peak: float                # atlas.png.scale: the loop's largest irradiance
+    encoding: str              # atlas.encoding, one of ENCODINGS
+    peak: float                # atlas.peak: the loop's largest irradiance
     variants: tuple[Variant, ...]  # by id
-    atlases: tuple[str, ...]   # each frame's atlas_f16, by frame
+    atlases: tuple[str, ...]   # each frame's atlas, by frame
+    scales: tuple[tuple[float, ...], ...]  # each frame's scales (by variant id), by frame
     table: str                 # mapping.table_i32
     library: str               # mapping.library
 
@@ -188,6 +197,16 @@ class _Fields:
             raise _Corrupt(f"{where} is {_show(value)}, not a positive number")
         return float(value)
 
+    def numbers(self, key: str, count: int) -> tuple[float, ...]:
+        """A list of ``count`` positive numbers."""
+        value, where = self.get(key)
+        if not isinstance(value, list) or len(value) != count:
+            raise _Corrupt(f"{where} is {_show(value)}, not a list of {count} numbers")
+        for i, v in enumerate(value):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v <= FLOAT_MAX:
+                raise _Corrupt(f"{where}[{i}] is {_show(v)}, not a positive number")
+        return tuple(float(v) for v in value)
+
     def name(self, key: str) -> str:
         """A file of the folder: relative, no ``..``, ``.`` or backslash."""
         value, where = self.get(key)
@@ -247,12 +266,16 @@ def check_fields(doc: _Fields) -> Manifest:
     if not 1 <= len(entries) <= TABLE_SHAPE[1] or sorted(variants) != list(range(len(entries))):
         raise _Corrupt(f"variants' ids are not 0 to their count - 1 (at most {TABLE_SHAPE[1]})")
     loop_frames = doc.integer("loop_frames", 1)
-    atlases = {}
+    encoding, where = atlas.get("encoding")
+    if encoding not in ENCODINGS:
+        raise _Corrupt(f"{where} is {_show(encoding)}, not one of {list(ENCODINGS)}")
+    atlases, scales = {}, {}
     for entry in doc.children("frames"):
         frame = entry.integer("frame", 0, loop_frames - 1)
         if frame in atlases:
             raise _Corrupt(f"{entry.where} repeats frame {frame}")
-        atlases[frame] = entry.name("atlas_f16")
+        scales[frame] = entry.numbers("scales", len(entries))
+        atlases[frame] = entry.name("atlas")
     if len(atlases) != loop_frames:
         raise ExampleError(f"{MANIFEST} lists {len(atlases)} of the loop's {loop_frames} "
                            "frames: export them all")
@@ -260,9 +283,10 @@ def check_fields(doc: _Fields) -> Manifest:
         tile_pixels=doc.integer("tile_pixels", 1, MAX_SIDE), channels=len(channels),
         reach=doc.integer("reach_cells", 0, MAX_REACH),
         loop_seconds=doc.positive("loop_seconds"), atlas_size=(width, height),
-        peak=atlas.child("png").positive("scale"),
+        encoding=encoding, peak=atlas.positive("peak"),
         variants=tuple(v for _, v in sorted(variants.items())),
         atlases=tuple(atlases[f] for f in range(loop_frames)),
+        scales=tuple(scales[f] for f in range(loop_frames)),
         table=mapping.name("table_i32"), library=mapping.name("library"))
 
 
@@ -326,14 +350,61 @@ def check_files(folder: Path, manifest: Manifest) -> Files:
     """Every file the script reads: in the folder, of its size, the table agreeing with
     tiles.json, the library and the view's shader readable text."""
     width, height = manifest.atlas_size
-    atlases = tuple(member(folder, name, height * width * manifest.channels * 2)
-                    for name in manifest.atlases)
+    raw = height * width * manifest.channels * 2 if manifest.encoding == "float" else None
+    atlases = tuple(member(folder, name, raw) for name in manifest.atlases)
     path = member(folder, manifest.table, int(np.prod(TABLE_SHAPE)) * 4)
     table = np.fromfile(path, dtype="<i4").astype(np.int32).reshape(TABLE_SHAPE)
     check_table(path, table, manifest)
     library = member(folder, manifest.library)
     source = _text(library, LIBRARY_NEEDS) + _text(member(folder, FRAGMENT), "void main")
     return Files(atlases, table, library, source)
+
+
+def read_png16(path: Path, manifest: Manifest) -> np.ndarray:
+    """A unorm16 atlas: the 16-bit grey or RGB PNG the export writes (every row
+    Up-filtered, as caustics writes it) as (height, width, channels) uint16."""
+    width, height = manifest.atlas_size
+    channels = manifest.channels
+    data = path.read_bytes()
+    at, header, idat = 8, None, []
+    while data[:8] == PNG_SIGNATURE and at + 12 <= len(data):
+        length, kind = struct.unpack(">I4s", data[at:at + 8])
+        body, crc = data[at + 8:at + 8 + length], data[at + 8 + length:at + 12 + length]
+        if len(crc) != 4 or zlib.crc32(kind + body) != struct.unpack(">I", crc)[0]:
+            raise ExampleError(f"{path} is cut short or damaged (chunk {kind!r}): {REDO}")
+        if kind == b"IHDR":
+            header = struct.unpack(">IIBBBBB", body)
+        idat += [body] if kind == b"IDAT" else []
+        at += 12 + length
+    if header != (width, height, 16, 0 if channels == 1 else 2, 0, 0, 0):
+        raise ExampleError(f"{path} is not a {width}x{height} 16-bit PNG of {channels} "
+                           f"channels: {REDO}")
+    row = width * channels * 2
+    try:
+        rows = np.frombuffer(zlib.decompress(b"".join(idat)), np.uint8)
+    except zlib.error:
+        raise ExampleError(f"{path}'s pixels do not inflate: {REDO}") from None
+    if rows.size != height * (row + 1):
+        raise ExampleError(f"{path} holds {rows.size} bytes of rows, not "
+                           f"{height * (row + 1)}: {REDO}")
+    rows = rows.reshape(height, row + 1)
+    if (rows[1:, 0] != 2).any() or rows[0, 0] not in (0, 2):
+        raise ExampleError(f"{path} has rows filtered other than Up, which this script "
+                           f"does not decode: {REDO}")
+    # Up adds the row above, byte by byte modulo 256 (above the first row: zeros).
+    values = np.cumsum(rows[:, 1:], axis=0, dtype=np.uint8)
+    return values.view(">u2").astype(np.uint16).reshape(height, width, channels)
+
+
+def read_layer(path: Path, manifest: Manifest) -> np.ndarray:
+    """One frame's atlas as uploaded: uint16 samples (unorm16) or half floats."""
+    if manifest.encoding == "unorm16":
+        return read_png16(path, manifest)
+    width, height = manifest.atlas_size
+    layer = np.fromfile(path, dtype="<f2").reshape(height, width, manifest.channels)
+    if not np.isfinite(layer).all():
+        raise ExampleError(f"{path} holds values that are not finite: {REDO}")
+    return layer
 
 
 def load_export(folder: Path) -> tuple[Manifest, Files]:
@@ -360,8 +431,9 @@ def check_out(path: Path) -> None:
 
 
 class Floor:
-    """The export on the GPU: the atlas frames as layers (half floats, mipmapped),
-    the table, each variant's mean per frame, and the two programs."""
+    """The export on the GPU: the atlas frames as layers (16-bit unsigned normalised
+    or half floats, mipmapped), the table, each slot's scale and each variant's mean
+    per frame, and the two programs."""
 
     def __init__(self, ctx: moderngl.Context, manifest: Manifest, files: Files, seed: int,
                  exposure: float) -> None:
@@ -369,17 +441,19 @@ class Floor:
         width, height = manifest.atlas_size
         channels, frames = manifest.channels, len(files.atlases)
         px = manifest.tile_pixels
-        self.atlas = ctx.texture_array((width, height, frames), channels, dtype="f2")
+        unorm = manifest.encoding == "unorm16"
+        self.atlas = ctx.texture_array((width, height, frames), channels,
+                                       dtype="nu2" if unorm else "f2")
         means = np.zeros((frames, len(manifest.variants), 3), dtype=np.float32)
+        scales = np.array(manifest.scales, dtype=np.float32)  # (frames, variants)
+        unit = 1 / UNORM16 if unorm else 1.0   # the value a stored unit stands for
         for frame, path in enumerate(files.atlases):
-            layer = np.fromfile(path, dtype="<f2").reshape(height, width, channels)
-            if not np.isfinite(layer).all():
-                raise ExampleError(f"{path} holds values that are not finite: {REDO}")
+            layer = read_layer(path, manifest)
             self.atlas.write(layer.tobytes(), viewport=(0, 0, frame, width, height, 1))
             for k, v in enumerate(manifest.variants):  # each map's light over its own cell
                 (x, y), (w, h) = v.slot, v.size
                 total = layer[y:y + h, x:x + w].reshape(h * w, channels).sum(0, dtype="f8")
-                means[frame, k, :channels] = total / px**2
+                means[frame, k, :channels] = total * unit * scales[frame, k] / px**2
             del layer
         self.atlas.build_mipmaps()
         self.atlas.filter = moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR
@@ -387,6 +461,7 @@ class Floor:
         self.table = ctx.texture((table.shape[1], table.shape[0]), 4, table.tobytes(),
                                  dtype="i4")
         self.means = ctx.texture((means.shape[1], frames), 3, means.tobytes(), dtype="f4")
+        self.scales = ctx.texture((scales.shape[1], frames), 1, scales.tobytes(), dtype="f4")
         self.programs = {}
         for filtered in (False, True):
             defines = "#define FILTERED\n" if filtered else ""
@@ -397,7 +472,8 @@ class Floor:
                 raise ExampleError(f"{files.library} with {FRAGMENT} does not compile "
                                    f"({_first_error(exc)}): {REDO}") from None
             for name, value in {"caustics_atlas": 0, "caustics_table": 1,
-                                "caustics_means": 2, "caustics_seed": seed,
+                                "caustics_means": 2, "caustics_scales": 3,
+                                "caustics_seed": seed,
                                 "caustics_frames": frames,
                                 "caustics_loop_seconds": manifest.loop_seconds,
                                 "u_exposure": exposure}.items():
@@ -422,7 +498,7 @@ class Floor:
         fbo = self.ctx.framebuffer(color_attachments=[target])
         fbo.use()
         self.ctx.viewport = (0, 0, width, height)
-        for unit, texture in enumerate((self.atlas, self.table, self.means)):
+        for unit, texture in enumerate((self.atlas, self.table, self.means, self.scales)):
             texture.use(location=unit)
         vao = self.ctx.vertex_array(prog, [])
         vao.render(moderngl.TRIANGLES, vertices=3)
@@ -534,7 +610,7 @@ def main(argv: list[str] | None = None) -> int:
                 raise ExampleError(f"{what} {start} with {count} cells leaves the tiling's "
                                    f"domain of +-2^24 cells")
         exposure = _number(EXPOSURE_PEAKS / manifest.peak if args.exposure is None
-                           else args.exposure, "--exposure (default 4 / atlas.png.scale)",
+                           else args.exposure, "--exposure (default 4 / atlas.peak)",
                            positive=True)
         try:
             floor = Floor(create_context(), manifest, files, args.seed, exposure)
