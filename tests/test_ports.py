@@ -5,6 +5,7 @@ the GLSL library run by moderngl on llvmpipe, over the same textures."""
 
 from __future__ import annotations
 
+import functools
 import shutil
 import struct
 import subprocess
@@ -239,8 +240,15 @@ def _std140(members, values) -> bytes:
     return bytes(out + bytes(-len(out) % 16))
 
 
+@functools.cache
 def _lavapipe():
-    wgpu = pytest.importorskip("wgpu")
+    """wgpu and a device on lavapipe, made once.  wgpu may look at Vulkan only: its
+    OpenGL backend makes its own EGL context current on this thread, and the session's
+    moderngl context then creates no program ("cannot create program")."""
+    import wgpu
+    from wgpu.backends.wgpu_native.extras import set_instance_extras
+
+    set_instance_extras(backends=["Vulkan"])
     adapters = [a for a in wgpu.gpu.enumerate_adapters_sync()
                 if a.info["backend_type"] == "Vulkan" and a.info["adapter_type"] == "CPU"]
     assert adapters, "no lavapipe adapter: apt-get install mesa-vulkan-drivers"
@@ -348,3 +356,12 @@ def test_the_hlsl_equals_the_glsl_on_lavapipe(made, library, resources, referenc
     # than the WGSL (DXC and FXC keep them in a constant buffer).
     _compare(_wgpu_results(spirv.read_bytes(), resources, mips, queries[::HLSL_EVERY],
                            _bindings(library)), expected[::HLSL_EVERY])
+
+
+def test_wgpu_leaves_the_sessions_gl_context_working(gl):
+    """After wgpu's adapters are listed, the session's moderngl context still makes
+    programs (wgpu's OpenGL backend, left on, would make its own EGL context current
+    and break every later GL test of the suite)."""
+    _lavapipe()
+    program = gl.ctx.program(vertex_shader="#version 330\nvoid main() { gl_Position = vec4(0.0); }")
+    program.release()
