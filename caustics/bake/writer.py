@@ -26,13 +26,14 @@ from __future__ import annotations
 import queue
 import threading
 from collections.abc import Callable
-from types import TracebackType
+
+from caustics.core.closing import ClosesOnExit
 
 QUEUED = 2       # items waiting beyond those being written: enough to cover a slow fsync
 _STOP = object()  # tells a thread to end
 
 
-class BackgroundWriter:
+class BackgroundWriter(ClosesOnExit):
     """``write(*item)`` for every :meth:`put` item, on ``threads`` background threads
     (0: in the caller), at most ``queued`` items waiting.  Use as a context manager:
     a clean exit waits for every write (:meth:`close`), an exception drops the
@@ -76,16 +77,6 @@ class BackgroundWriter:
         """Drop the queued writes, wait for those in progress, end the threads."""
         self._abort = True
         self._stop()
-
-    def __enter__(self) -> BackgroundWriter:
-        return self
-
-    def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
-        if kind is None:
-            self.close()
-        else:
-            self.abort()
 
     def _stop(self) -> None:
         # The threads skip queued items once aborted or failed, so these puts never wait

@@ -41,6 +41,7 @@ from types import TracebackType
 from typing import Generic, Protocol, TypeVar
 
 from caustics.bake.writer import BackgroundWriter
+from caustics.core.closing import ClosesOnExit
 
 T = TypeVar("T")
 Job = Callable[[], None]
@@ -52,7 +53,7 @@ class Cancelled(Exception):
     reaches the caller, which is already raising the error that aborted them."""
 
 
-class Lanes:
+class Lanes(ClosesOnExit):
     """Jobs in named lanes, ``queued`` = {lane: jobs that may wait in it}, each lane
     on one background thread (or, with ``background=False``, on the caller's)."""
 
@@ -112,16 +113,6 @@ class Lanes:
         self._cancel.set()
         for lane in self._lanes.values():
             lane.abort()
-
-    def __enter__(self) -> Lanes:
-        return self
-
-    def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
-        if kind is None:
-            self.close()
-        else:
-            self.abort()
 
     def _run(self, job: Job) -> None:
         self.check()
