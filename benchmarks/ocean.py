@@ -2,7 +2,8 @@
 detail, with the full mesh and from an older tree, and its memory against its tiles.
 
     .venv/bin/python -m benchmarks.ocean [--bake DIR] [--runs 2] [--frames 3]
-                                         [--old DIR | --old-rev REV] [--parts frame,cpu]
+                                         [--old DIR | --old-rev REV]
+                                         [--parts frame,cpu,memory,shallow]
 
 1. **frame**: the README's view (``caustics render ocean --bake DIR``: 640x360,
    60x60 tiles, the default camera and light) rendered by a child process per
@@ -22,6 +23,10 @@ detail, with the full mesh and from an older tree, and its memory against its ti
 3. **memory**: one frame of 6x6, 30x30 and 60x60 tiles of a small bake, each in
    a fresh process: peak RSS, the GL buffers' and textures' bytes (all, and
    without the cells' textures) and the seconds, with their ratios to 36 tiles.
+4. **shallow**: the README's view's frame with and without ``--shallow`` (the sand
+   floor lit by the caustics lookup; the bake's sun), timed as part 1, side by
+   side, and the deep frame's look: the share of its PNG's pixels clipped (any
+   channel 255) and its water's peak over its median in linear light.
 
 Without ``--bake`` it bakes the 8-frame default bake (about 2 minutes) for parts 1
 and 2, and part 3 a small bake (N = 32, 8 frames), into a temporary folder.
@@ -51,7 +56,9 @@ from caustics.gl.context import create_context
 from caustics.io import exr, tone
 from caustics.model.params import BakeParams, water_spectra
 from caustics.scenes import ocean
+from caustics.scenes.camera import Camera
 from caustics.scenes.ocean import OceanOptions, render_ocean
+from caustics.scenes.sea import exposure_for, slope_variance
 from caustics.water.surface import SurfaceParams
 from caustics.water.waves import WaterParams
 
@@ -76,20 +83,25 @@ stamps = []
 def progress(done, total, what):
     if what == "ocean":
         stamps.append(time.perf_counter())
-extra = {} if mode == "old" else {"lod": mode == "lod"}
+baked = load_bake(bake_dir)
+extra = {} if mode == "old" else {"lod": mode != "off"}
+if mode == "shallow":
+    extra.update(shallow=True, sun=(baked.params.sun_elevation, baked.params.sun_azimuth))
 options = OceanOptions(frames=list(range(frames)), video=False, **extra)
-render_ocean(create_context(), load_bake(bake_dir), out, options, progress)
+render_ocean(create_context(), baked, out, options, progress)
 print(json.dumps({"package": caustics.__file__,
                   "seconds": [b - a for a, b in zip(stamps, stamps[1:])]}))
 """
 
 
-def frame_runs(bake_dir: Path, old: Path, root: Path, runs: int, frames: int) -> dict:
-    """Part 1: per mode, every frame's seconds of every run (the modes interleaved,
-    so the machine's load falls on each alike); the last run's folders in ``root``."""
-    seconds: dict[str, list[float]] = {mode: [] for mode in MODES}
+def frame_runs(bake_dir: Path, old: Path | None, root: Path, runs: int, frames: int,
+               modes: tuple[str, ...] = MODES) -> dict:
+    """Parts 1 and 4: per mode, every frame's seconds of every run (the modes
+    interleaved, so the machine's load falls on each alike); the last run's folders
+    in ``root``."""
+    seconds: dict[str, list[float]] = {mode: [] for mode in modes}
     for run in range(runs):
-        for mode in MODES:
+        for mode in modes:
             out = root / f"ocean-{mode}"
             shutil.rmtree(out, ignore_errors=True)
             tree = old if mode == "old" else REPO
@@ -169,7 +181,8 @@ def cpu_split(bake_dir: Path, frames: int) -> dict:
                             look)
             timed("  of which level errors (numpy)", ocean.level_errors, layers[..., 3],
                   sea.steps)
-            level = timed("exposure", ocean.exposure, picture, camera)
+            level = timed("exposure", exposure_for, options.sun[0], slope_variance(layers),
+                          loaded.params.viewing_ior)
             timed("EXR and PNG", render_format.write_frame, Path(tmp), frame, picture, level)
     sea.release()
     return {name: statistics.median(values) for name, values in stages.items()}
@@ -181,6 +194,34 @@ def print_cpu(stages: dict, frames: int) -> None:
           f"{frames} frames, {load()} at the end)")
     for name, seconds in stages.items():
         print(f"  {name:<40}{seconds:8.3f} s", flush=True)
+
+
+def look(root: Path) -> dict:
+    """Part 4's look of the deep frame 0 (``root``/ocean-lod): the share of its PNG's
+    pixels clipped, and its water's peak over its median (linear, largest channel)."""
+    folder = root / "ocean-lod"
+    manifest = render_format.read_render_manifest(folder)
+    picture = _picture(folder)
+    srgb = tone.to_png_array(tone.tonemap(picture, manifest.exposure), 8)
+    camera = Camera(manifest.camera.eye, manifest.camera.target, manifest.camera.fov_deg)
+    height, width = picture.shape[:2]
+    y, x = np.mgrid[0:height, 0:width]
+    water = picture.max(-1)[camera.ray(x, y, width, height)[1][..., 2] < 0]
+    return {"clipped": float((srgb == 255).any(-1).mean()), "exposure": manifest.exposure,
+            "glint": float(water.max() / np.median(water))}
+
+
+def print_shallow(seconds: dict, looks: dict, runs: int) -> None:
+    """Part 4's table."""
+    medians = {mode: statistics.median(values) for mode, values in seconds.items()}
+    print(f"\n4. one ocean frame at the README's view with and without --shallow, medians "
+          f"of {len(seconds['lod'])} frames of {runs} runs ({load()} at the end)")
+    print(f"  {'':<34}{'s a frame':>10}{'/ deep':>8}")
+    for mode, name in (("lod", "deep water (the default)"), ("shallow", "--shallow")):
+        print(f"  {name:<34}{medians[mode]:10.2f}{medians[mode] / medians['lod']:8.3f}")
+    print(f"  the deep frame 0 at exposure {looks['exposure']:.3f}: "
+          f"{100 * looks['clipped']:.2f} % of its pixels clipped, its glint's peak "
+          f"{looks['glint']:.0f} times the water's median", flush=True)
 
 
 def child(bake_dir: str, side: int) -> dict:
@@ -232,7 +273,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--old", type=Path, help="a folder holding the old caustics package")
     parser.add_argument("--old-rev", default=OLD_REV,
                         help=f"the commit to compare with, without --old (default {OLD_REV})")
-    parser.add_argument("--parts", default="frame,cpu", help="frame, cpu and/or memory")
+    parser.add_argument("--parts", default="frame,cpu",
+                        help="frame, cpu, memory and/or shallow")
     parser.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.frames < 2:
@@ -244,14 +286,19 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         print(f"{os.cpu_count()} cores, {load()}", flush=True)
-        if parts & {"frame", "cpu"}:
+        if parts & {"frame", "cpu", "shallow"}:
             bake_dir = args.bake or make_bake(root)
+        if parts & {"frame", "cpu"}:
             if "frame" in parts:
                 seconds = frame_runs(bake_dir, args.old or old_tree(root, args.old_rev), root,
                                      args.runs, args.frames)
                 print_frames(seconds, compare_pictures(root), args.runs)
             if "cpu" in parts:
                 print_cpu(cpu_split(bake_dir, args.frames), args.frames)
+        if "shallow" in parts:
+            seconds = frame_runs(bake_dir, None, root, args.runs, args.frames,
+                                 ("lod", "shallow"))
+            print_shallow(seconds, look(root), args.runs)
         if "memory" in parts:
             small = args.bake
             if small is None:

@@ -14,13 +14,15 @@ scripts/setup.sh
 # not install them): tests/test_example.py opens the exported WebGL 2 page in
 # headless Chromium, tests/test_video.py reads the videos' colour tags with ffprobe,
 # tests/test_ports.py remakes the shader ports (SPIRV-Cross, naga) and runs them on
-# Vulkan on the CPU (lavapipe).
+# Vulkan on the CPU (lavapipe), tests/test_gltf.py runs the Khronos glTF validator
+# (node).
 test_pkgs=()
 command -v chromium >/dev/null 2>&1 || test_pkgs+=(chromium)
 command -v ffprobe >/dev/null 2>&1 || test_pkgs+=(ffmpeg)
 command -v spirv-cross >/dev/null 2>&1 || test_pkgs+=(spirv-cross)
 ls /usr/share/vulkan/icd.d/lvp_icd*.json >/dev/null 2>&1 || test_pkgs+=(mesa-vulkan-drivers)
 ldconfig -p 2>/dev/null | grep -q 'libvulkan.so.1 ' || test_pkgs+=(libvulkan1)
+command -v npm >/dev/null 2>&1 || test_pkgs+=(nodejs npm)
 if [ ${#test_pkgs[@]} -gt 0 ]; then
     sudo_cmd=""
     [ "$(id -u)" -eq 0 ] || sudo_cmd=sudo
@@ -38,6 +40,11 @@ export PATH="$HOME/.cargo/bin:$PATH"
 if [ "$(naga --version 2>/dev/null)" != "30.0.1" ]; then
     echo "test: installing naga-cli 30.0.1 with cargo (a few minutes, once)" >&2
     cargo install naga-cli --version 30.0.1 --locked --quiet
+fi
+# tests/test_gltf.py's Khronos glTF-Validator (npm's build, run by node), pinned, in the venv.
+if [ ! -d .venv/gltf-validator/node_modules/gltf-validator ]; then
+    echo "test: installing the Khronos glTF validator with npm" >&2
+    npm install --silent --prefix .venv/gltf-validator gltf-validator@2.0.0-dev.3.10
 fi
 .venv/bin/ruff check caustics tests benchmarks
 .venv/bin/python -m pytest -q "${marks[@]}" "$@"

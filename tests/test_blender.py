@@ -31,7 +31,8 @@ from caustics.pool.make import PoolOptions, make_pool
 from .test_pool import small_params
 
 SIZE = (3, 2)        # tiles of 1 m: a floor of 96 x 64 pixels
-OBJECTS = {"floor", *(f"wall_{w}" for w in WALLS), "deck", "water", "camera", "sun"}
+OBJECTS = {"floor", *(f"wall_{w}" for w in WALLS), "coping", "deck", "lawn", "water", "camera",
+           "sun"}
 # Skipped without bpy, but never in CI (scripts/test.sh installs it): there a missing
 # bpy fails the tests.
 needs_bpy = pytest.mark.skipif(importlib.util.find_spec("bpy") is None
@@ -152,11 +153,11 @@ def test_the_blend_holds_the_pool_scene(bpy, pool, exported):
 @pytest.mark.slow
 @needs_bpy
 def test_a_freeboard_raises_the_deck_and_the_walls_go_on_to_it(bpy, gl, shared_bake, tmp_path):
-    """With --freeboard 0.3 the deck lies 0.3 m above the water, out to the render's
-    reach, and each wall has a second, dry face from the water line up to it; an
-    --albedo image becomes the tiles' colour."""
+    """With --freeboard 0.3 the deck lies 0.3 m above the water, the coping's lip
+    above it and the lawn out to the render's reach, and each wall has a second, dry
+    face from the water line up to it; an --albedo image becomes the tiles' colour."""
     from caustics.exports.blender import export_blender
-    from caustics.scenes.pool import DECK_REACH
+    from caustics.scenes.pool import COPING_RISE, DECK_REACH
 
     make_pool(gl, load_bake(shared_bake(small_params())), tmp_path / "pool",
               PoolOptions(size=(1, 1), preview=False, freeboard=0.3))
@@ -170,10 +171,12 @@ def test_a_freeboard_raises_the_deck_and_the_walls_go_on_to_it(bpy, gl, shared_b
     def corners(name: str) -> np.ndarray:
         return np.array([v.co for v in scene.objects[name].data.vertices])
 
-    deck = corners("deck")
-    np.testing.assert_allclose(deck[:, 2], 0.3, atol=1e-6)
-    np.testing.assert_allclose([deck[:, :2].min(0), deck[:, :2].max(0)],
+    np.testing.assert_allclose(corners("deck")[:, 2], 0.3, atol=1e-6)
+    lawn = corners("lawn")
+    np.testing.assert_allclose(lawn[:, 2], 0.3, atol=1e-6)
+    np.testing.assert_allclose([lawn[:, :2].min(0), lawn[:, :2].max(0)],
                                [[-DECK_REACH] * 2, [1 + DECK_REACH] * 2], atol=1e-4)
+    assert corners("coping")[:, 2].max() == pytest.approx(0.3 + COPING_RISE)
     for wall in WALLS:
         mesh = scene.objects[f"wall_{wall}"].data
         assert [mesh.materials[p.material_index].name for p in mesh.polygons] == \
@@ -240,14 +243,12 @@ def blur(image: np.ndarray, sigma: float = 1.0) -> np.ndarray:
 
 def floor_png_irradiance(pool: Path, frame: int) -> np.ndarray:
     """floor.FFFF.png undone into irradiance: sRGB decoded, then the inverse of the
-    extended Reinhard curve of caustics.io.tone, over the pool's exposure."""
+    tone curve of caustics.io.tone, over the pool's exposure."""
     manifest = pool_format.read_pool_manifest(pool)
     with Image.open(pool / pool_format.floor_name(frame, "png")) as picture:
         t = np.asarray(picture.convert("L"), np.float64) / 255
     t = np.where(t <= 0.04045, t / 12.92, ((t + 0.055) / 1.055) ** 2.4)
-    white = tone.WHITE
-    x = white**2 / 2 * ((t - 1) + np.sqrt((1 - t) ** 2 + 4 * t / white**2))
-    return x / manifest.exposure
+    return tone.neutral_grey_inverse(np.minimum(t, 1 - 1e-6)) / manifest.exposure
 
 
 def correlation(a: np.ndarray, b: np.ndarray) -> float:

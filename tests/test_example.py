@@ -23,6 +23,7 @@ from PIL import Image
 
 from caustics.core import shared
 from caustics.exports.tiles import EXAMPLES_DIR, _write_mapping, export_tiles
+from caustics.exports.web import HEADLESS_CHROMIUM
 from caustics.formats import TILES
 from caustics.formats import tiles as tiles_format
 from caustics.formats.bake import load_bake
@@ -174,12 +175,8 @@ def test_the_script_refuses_bad_input_in_one_line(exported, tmp_path, args, mess
 def _chromium(url: str, *args: str) -> subprocess.CompletedProcess:
     browser = shutil.which("chromium")
     assert browser, "chromium is missing: run ./scripts/test.sh (apt-get install -y chromium)"
-    return subprocess.run(
-        [browser, "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
-         "--enable-unsafe-swiftshader", "--allow-file-access-from-files",
-         "--virtual-time-budget=20000", "--force-device-scale-factor=1",
-         "--force-color-profile=srgb", "--hide-scrollbars", *args, url],
-        capture_output=True, text=True, timeout=120)
+    return subprocess.run([browser, *HEADLESS_CHROMIUM, *args, url], capture_output=True,
+                          text=True, timeout=120)
 
 
 def _title(dom: str) -> str:

@@ -18,11 +18,19 @@ import pytest
 from PIL import Image
 
 from caustics.core.errors import CausticsError, RunFailure
+from caustics.core.shared import TONE_TOE_OFFSET
 from caustics.io import atomic
 from caustics.io.atomic import atomic_path, ensure_dir, write_json_atomic
 from caustics.io.exr import read_exr, write_exr
 from caustics.io.png import encode_png, write_png
-from caustics.io.tone import WHITE, to_png_array, tonemap
+from caustics.io.tone import (
+    AUTO_LEVEL,
+    auto_exposure,
+    neutral,
+    neutral_grey_inverse,
+    to_png_array,
+    tonemap,
+)
 
 from .conftest import cli
 
@@ -382,23 +390,41 @@ def test_png_rejects_unquantised_or_odd_images():
         encode_png(np.zeros((2, 2), np.uint8), 12)
 
 
-def test_tonemap_is_monotonic_and_bounded():
-    linear = np.unique(np.concatenate([np.linspace(0, 3, 500), np.geomspace(3, 1e4, 500)]))
+def test_tonemap_is_monotonic_bounded_and_rolls_off_without_clipping():
+    """The curve rises strictly over twelve decades and reaches 1 only at +inf: a
+    highlight 100 times the white card is still below white (PBR Neutral's roll-off)."""
+    linear = np.unique(np.concatenate([np.linspace(0, 3, 500), np.geomspace(3, 1e6, 500)]))
     out = tonemap(linear, exposure=1.0)
-    assert out.min() >= 0 and out.max() <= 1
-    assert np.all(np.diff(out) >= 0)
-    below_white = linear < WHITE
-    assert np.all(np.diff(out[below_white]) > 0)
-    assert out[0] == 0 and out[-1] == 1
+    assert out.min() >= 0 and out.max() < 1
+    assert np.all(np.diff(out) > 0)
+    assert out[0] == 0 and tonemap(np.array([np.inf]), 1.0)[0] == 1
+    assert to_png_array(tonemap(np.array([10.0]), 1.0))[0] < 255
 
 
-def test_tonemap_auto_exposure_puts_the_percentile_at_white():
+def test_tonemap_keeps_colours_below_the_knee_and_desaturates_highlights():
+    """An albedo under the unit light keeps its hue: below TONE_START the curve only
+    subtracts the toe's constant from every channel; far above it colours go white."""
+    albedo = np.array([[[0.6, 0.35, 0.2]]])
+    exposed = neutral(albedo)[0, 0]
+    np.testing.assert_allclose(exposed, albedo[0, 0] - TONE_TOE_OFFSET, atol=1e-12)
+    bright = neutral(albedo * 200)[0, 0]
+    assert bright.max() - bright.min() < 0.25 * (albedo.max() - albedo.min())
+
+
+def test_the_grey_inverse_undoes_the_curve():
+    x = np.concatenate([np.linspace(0, 0.1, 50), np.geomspace(0.1, 1e4, 200)])
+    back = neutral_grey_inverse(neutral(x[:, None])[:, 0])
+    np.testing.assert_allclose(back, x, rtol=1e-9, atol=1e-12)
+
+
+def test_tonemap_auto_exposure_puts_the_percentile_at_the_level():
     rng = np.random.default_rng(5)
     linear = rng.gamma(2.0, 0.5, size=(100, 100))
-    out = tonemap(linear)
     level = np.percentile(linear, 99.5)
-    assert np.mean(out >= 1.0 - 1e-12) == pytest.approx(0.005, abs=0.001)
-    assert tonemap(np.array([level * 0.999]), exposure=WHITE / level)[0] < 1
+    assert auto_exposure(linear) == pytest.approx(AUTO_LEVEL / level)
+    out = tonemap(linear)
+    assert np.mean(out >= tonemap(np.array([level]), AUTO_LEVEL / level)[0]) \
+        == pytest.approx(0.005, abs=0.001)
     assert 0.3 < np.median(out) < 0.9
 
 
@@ -406,7 +432,7 @@ def test_tonemap_handles_black_and_non_finite():
     assert np.all(tonemap(np.zeros((3, 3))) == 0)
     out = tonemap(np.array([np.nan, -1.0, np.inf, 1.0]))
     assert out.tolist()[:3] == [0.0, 0.0, 1.0]
-    assert 0 < out[3] <= 1
+    assert 0 < out[3] < 1
 
 
 def test_to_png_array_quantises_to_nearest():

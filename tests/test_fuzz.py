@@ -122,6 +122,7 @@ OPTIONS["render pool"] = {**GL, "--pool": POOLS, "--size": PICTURE,
 OPTIONS["render ocean"] = {**GL, "--bake": OPTIONS["pool"]["--bake"], "--size": PICTURE,
                            "--frames": OPTIONS["pool"]["--frames"], "--camera": CAMERAS,
                            "--no-video": [FLAG], "--lod": ["on", "off", "auto", ""],
+                           "--shallow": [FLAG],
                            "--tiles": ["2x2", "1x1", "0x2", "65x64",
                                                              "1000x1000", "3x-1"],
                            "--seed": OPTIONS["tiling"]["--seed"],
@@ -129,6 +130,9 @@ OPTIONS["render ocean"] = {**GL, "--bake": OPTIONS["pool"]["--bake"], "--size": 
 OPTIONS["export gltf"] = {"--pool": POOLS, "--frame": ["0", "1", "-1", "99999", "x"],
                           "--albedo": [FILE, MISSING, TMP], "--out": [*OUT_PATHS, POOL],
                           "--quiet": [FLAG]}
+OPTIONS["export web"] = {"--pool": POOLS, "--tiles": [BAKE, POOL, MISSING, TMP, FILE, ""],
+                         "--albedo": [FILE, MISSING, TMP], "--out": [*OUT_PATHS, POOL],
+                         "--quiet": [FLAG]}
 SIZES = ["1x1", "8x5", "34x21", "100000x1", "1x100000", "100000x100000", "0x3", "-3x2",
          "3x-2", "abc", "", "2.5x2", "9" * 40 + "x1"]
 # Small valid runs: drawn options come after these, so they override them.
@@ -143,7 +147,8 @@ BASE = {"info": ["--quiet"], "tiling": [],
                         "--out", NEW, "--quiet"],
         "render ocean": ["--bake", BAKE, "--size", "32x18", "--tiles", "2x2", "--frames", "0",
                          "--no-video", "--out", NEW, "--quiet"],
-        "export gltf": ["--pool", POOL, "--out", NEW, "--quiet"]}
+        "export gltf": ["--pool", POOL, "--out", NEW, "--quiet"],
+        "export web": ["--pool", POOL, "--tiles", BAKE, "--out", NEW, "--quiet"]}
 
 
 @st.composite
@@ -236,6 +241,7 @@ def run_in_process(args: list[str]) -> tuple[object, str]:
              mock.patch.object(pool_command, "create_context", lambda *a: None),
              mock.patch.object(export_command, "export_tiles", _reached),
              mock.patch("caustics.exports.gltf.export_gltf", _reached),
+             mock.patch("caustics.exports.web.export_web", _reached),
              mock.patch.object(render_command, "_render", _reached),
              mock.patch.object(info_command, "create_context", _reached),
              mock.patch.object(tiling_command, "write_png", _reached),

@@ -1,9 +1,16 @@
 """``caustics export gltf``: a pool frame as pool.glb, read back with trimesh (another
-library than the pygltflib that wrote it)."""
+library than the pygltflib that wrote it), checked by the Khronos glTF-Validator, and
+imported by Blender's glTF importer and rendered under a viewer's light (bpy; both
+skipped where they are not installed, but not in CI)."""
 
 from __future__ import annotations
 
+import json
+import math
+import os
 import struct
+import subprocess
+import sys
 import warnings
 from dataclasses import replace
 from pathlib import Path
@@ -23,15 +30,29 @@ from caustics.exports import gltf
 from caustics.formats import gltf as gltf_format
 from caustics.formats import pool as pool_format
 from caustics.formats.bake import load_bake
+from caustics.io import exr, tone
 from caustics.model.params import DEFAULT_ABSORPTION
 from caustics.pool.make import PoolOptions, make_pool
 from caustics.scenes.albedo import pool_tiles
 
+from .test_blender import blur, correlation, needs_bpy
 from .test_pool import small_params
 
 DEPTH = 0.74   # m: not a whole number of 1/32 m pixels, so a wall's last row is partial
 SIZE = (3, 2)  # tiles of 1 m
 FLOAT32 = 1e-5  # m: positions are float32, whose rounding at a few metres is ~2e-7 m
+# A viewer's neutral default light: a uniform grey sky and one white sun 60 degrees
+# high, which show a white diffuse floor at 0.3 + 0.8 sin 60 = 0.99, as bright as
+# white paper gets unclipped.
+VIEWER_SKY = 0.3              # the world's radiance
+VIEWER_SUN = 0.8 * math.pi    # W/m^2, Blender's sun strength
+VIEWER_SUN_ELEVATION = 60.0   # degrees
+# The Khronos glTF-Validator, npm's build, installed into the venv by scripts/test.sh;
+# skipped where it is missing, but never in CI.
+VALIDATOR = Path(sys.prefix) / "gltf-validator" / "node_modules" / "gltf-validator"
+needs_validator = pytest.mark.skipif(not VALIDATOR.is_dir() and not os.environ.get("CI"),
+                                     reason="the Khronos glTF validator is not installed "
+                                            "(scripts/test.sh installs it)")
 
 
 def world(points: np.ndarray) -> np.ndarray:
@@ -165,9 +186,9 @@ def test_another_frame_has_its_own_water_and_caustics(pools, tmp_path):
     first = pool_format.read_surface(pools["full"], doc, doc.files[0])
     assert np.abs(height - first["height"]).max() > 1e-4  # the frames differ
     np.testing.assert_array_equal(loaded.geometry["water"].vertices[:, 1], height.ravel())
-    emitted = np.asarray(loaded.geometry["floor"].visual.material.emissiveTexture)
-    np.testing.assert_array_equal(emitted, np.asarray(Image.open(pools["full"]
-                                                                 / record.floor_png)))
+    floor = np.asarray(loaded.geometry["floor"].visual.material.baseColorTexture)
+    assert_levels_close(floor, baked_reference(pools["full"], record, "floor",
+                                               pool_tiles(*SIZE, round(1 / doc.pixel_size))))
 
 
 # --- materials and images ------------------------------------------------------------
@@ -180,56 +201,87 @@ def srgb8(linear: np.ndarray) -> np.ndarray:
     return np.rint(encoded * 255).astype(np.uint8)
 
 
-def test_the_images_are_the_pools_pictures_and_the_tiles(pools, exported):
-    """Each box material emits its caustic PNG pixel for pixel (and byte for byte in
-    the buffer), and its base colour is the pool tiles over the same rectangle,
-    encoded as sRGB by an independent formula: equal pixel for pixel."""
+def pbr_neutral(rgb: np.ndarray) -> np.ndarray:
+    """Khronos PBR Neutral of linear ``rgb`` (..., 3), as the Khronos reference GLSL
+    writes it (start of compression 0.8 - 0.04, desaturation 0.15)."""
+    start, desaturation = 0.8 - 0.04, 0.15
+    low = rgb.min(axis=-1, keepdims=True)
+    color = rgb - np.where(low < 0.08, low - 6.25 * low * low, 0.04)
+    peak = color.max(axis=-1, keepdims=True)
+    d = 1 - start
+    new_peak = 1 - d * d / (peak + d - start)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scaled = color * new_peak / peak
+    g = 1 - 1 / (desaturation * (peak - new_peak) + 1)
+    return np.where(peak < start, color, scaled * (1 - g) + new_peak * g)
+
+
+def baked_reference(pool: Path, record: pool_format.PoolFiles, surface: str,
+                    albedo: np.ndarray) -> np.ndarray:
+    """What a base colour texel must be: a diffuse tile of ``albedo`` (on the light's
+    grid) lit by the surface's irradiance E (its EXR), exposed so that a white one
+    facing the sun (E = 1, radiance 1/pi) is 1, i.e. albedo x E; PBR Neutral; sRGB."""
+    doc = pool_manifest(pool)
+    light = pool_format.read_floor(pool, doc, record) if surface == "floor" else \
+        pool_format.read_walls(pool, doc, record)[surface.removeprefix("wall_")]
+    return srgb8(pbr_neutral(albedo.astype(np.float64) * light))
+
+
+def assert_levels_close(got: np.ndarray, expected: np.ndarray, name: str = "") -> None:
+    """Equal to one 8-bit level (float32 against float64 rounding at a level's edge),
+    and exactly equal almost everywhere."""
+    assert got.shape == expected.shape, name
+    diff = np.abs(got.astype(int) - expected)
+    assert diff.max() <= 1 and (diff > 0).mean() < 0.01, (name, diff.max(), (diff > 0).mean())
+
+
+def test_the_base_colour_is_the_tiles_lit_by_the_caustics(pools, exported):
+    """Each box material's base colour is its pool tiles (on the caustic image's grid)
+    lit by its caustic EXR, exposed and tone-mapped as a scene render is: against an
+    independent PBR Neutral and sRGB encoding, to one level.  Nothing is emitted, and
+    the extras name the EXR and the exposure."""
     doc = pool_manifest(pools["full"])
     record, p = doc.files[0], doc.pixel_size
-    loaded = scene(exported)
     glb = pygltflib.GLTF2.load(exported / gltf_format.GLB)
-    stored = {bytes(glb.binary_blob()[v.byteOffset:v.byteOffset + v.byteLength])
-              for v in (glb.bufferViews[i.bufferView] for i in glb.images)}
+    loaded = scene(exported)
     for name in gltf.NODES[:-1]:
-        material = loaded.geometry[name].visual.material
-        source = pools["full"] / pool_format.picture(doc, record, name)[0]
-        assert source.read_bytes() in stored, name
-        np.testing.assert_array_equal(np.asarray(material.emissiveTexture),
-                                      np.asarray(Image.open(source)), err_msg=name)
-        assert list(material.emissiveFactor) == [1, 1, 1] and material.metallicFactor == 0
+        material = next(m for m in glb.materials if m.name == name)
+        assert material.emissiveTexture is None and material.emissiveFactor == [0, 0, 0]
+        assert material.pbrMetallicRoughness.metallicFactor == 0
+        extras = material.extras["caustics"]
+        assert extras["exr"] == pool_format.picture(doc, record, name)[1]
+        assert extras["exposure"] == math.pi
         if name == "floor":
             rect = doc.world_size
         else:
             wall = doc.walls.entry(name.removeprefix("wall_"))
             rect = (wall.length_m, wall.pixels[1] * p)
-        reference = srgb8(pool_tiles(*rect, round(1 / p)))
-        np.testing.assert_array_equal(np.asarray(material.baseColorTexture), reference,
-                                      err_msg=name)
+        base = np.asarray(loaded.geometry[name].visual.material.baseColorTexture)
+        assert_levels_close(base, baked_reference(pools["full"], record, name,
+                                                  pool_tiles(*rect, round(1 / p))), name)
+    floor = np.asarray(loaded.geometry["floor"].visual.material.baseColorTexture)
+    assert floor.std() > 20 and floor.max() < 255  # the caustics, rolled off below white
 
 
-def test_the_tone_map_is_undone_by_the_extras(pools, exported):
-    """The floor material's extras turn each emitted 8-bit texel back into irradiance:
-    the pool's EXR value lies in the interval its texel's rounding (half a level)
-    allows, for every unclipped pixel."""
-    glb = pygltflib.GLTF2.load(exported / gltf_format.GLB)
-    extras = next(m for m in glb.materials if m.name == "floor").extras["caustics"]
+def test_a_floor_beyond_the_side_limit_is_baked_from_a_mip_level(pools, tmp_path,
+                                                                 monkeypatch):
+    """With a 48-pixel limit the 96 x 64 floor's light comes from its first MIP level
+    (48 x 32, 2x2 means) and the tiles are drawn at 16 pixels a metre: a 48 x 32
+    base colour, the reference's at that level."""
+    monkeypatch.setattr(gltf, "ALBEDO_MAX_SIDE", 48)
+    gltf.export_gltf(pools["full"], tmp_path / "g")
     doc = pool_manifest(pools["full"])
-    record = doc.files[0]
-    assert (extras["png"], extras["exr"]) == (record.floor_png, record.floor_exr)
-    linear = pool_format.read_floor(pools["full"], doc, record)[..., 0].astype(np.float64)
-    level = np.asarray(Image.open(pools["full"] / extras["png"]), np.float64)
-    white = extras["white"]
+    light = pool_format.read_floor(pools["full"], doc, doc.files[0]).astype(np.float64)
+    level = light.reshape(32, 2, 48, 2, -1).mean(axis=(1, 3))
+    floor = np.asarray(scene(tmp_path / "g").geometry["floor"].visual.material
+                       .baseColorTexture)
+    expected = srgb8(pbr_neutral(pool_tiles(*SIZE, 16).astype(np.float64) * level))
+    assert_levels_close(floor, expected)
 
-    def decode(srgb: np.ndarray) -> np.ndarray:  # the extras' formula, as written there
-        t = np.where(srgb <= 0.04045, srgb / 12.92, ((srgb + 0.055) / 1.055) ** 2.4)
-        x = white**2 / 2 * ((t - 1) + np.sqrt((1 - t) ** 2 + 4 * t / white**2))
-        return x / extras["exposure"]
 
-    low, high = decode((level - 0.5) / 255), decode(np.minimum(level + 0.5, 255) / 255)
-    unclipped = level < 255
-    assert unclipped.mean() > 0.9 and linear.max() > 0
-    inside = (linear >= low - 1e-6) & (linear <= high + 1e-6)
-    assert inside[unclipped].all()
+def srgb_decode(v: np.ndarray) -> np.ndarray:
+    """The sRGB decoding (IEC 61966-2-1) of values in [0, 1]."""
+    return np.where(v <= 0.04045, v / 12.92, ((v + 0.055) / 1.055) ** 2.4)
 
 
 def test_the_water_is_clear_with_the_bakes_ior(pools, exported):
@@ -260,19 +312,34 @@ def test_the_waters_volume_absorbs_as_the_render_does(pools):
 
 
 def test_an_albedo_image_is_laid_over_the_floor_and_repeated_on_the_walls(pools, tmp_path):
-    """--albedo IMAGE: the floor shows that image pixel for pixel, and each wall the
-    image at the floor's scale from its top-left: here 10 px/m across and 20 down,
-    so a wall of 0.75 m of image rows has 15, the 3 m walls 30 columns, the 2 m ones 20."""
-    image = np.random.default_rng(1).integers(0, 256, (40, 30, 3), dtype=np.uint8)
+    """--albedo IMAGE on the caustics' grid (32 px/m): the floor's base colour is that
+    image lit by the floor's light, and each wall's the image at the floor's scale
+    from its top-left (a wall of 0.75 m of image rows has 24 of them, the 3 m walls
+    96 columns, the 2 m ones 64) lit by the wall's light."""
+    image = np.random.default_rng(1).integers(0, 256, (64, 96, 3), dtype=np.uint8)
     Image.fromarray(image).save(tmp_path / "albedo.png")
     gltf.export_gltf(pools["full"], tmp_path / "g", albedo=tmp_path / "albedo.png")
     loaded = scene(tmp_path / "g")
-    base = {name: np.asarray(loaded.geometry[name].visual.material.baseColorTexture)
-            for name in gltf.NODES[:-1]}
-    np.testing.assert_array_equal(base["floor"], image)
-    for name, columns in {"north": 30, "east": 20, "south": 30, "west": 20}.items():
-        np.testing.assert_array_equal(base[f"wall_{name}"], image[:15, :columns],
-                                      err_msg=name)
+    record = pool_manifest(pools["full"]).files[0]
+    linear = srgb_decode(image / 255.0)
+    for name, columns in {"floor": 96, "wall_north": 96, "wall_east": 64, "wall_south": 96,
+                          "wall_west": 64}.items():
+        base = np.asarray(loaded.geometry[name].visual.material.baseColorTexture)
+        albedo = linear if name == "floor" else linear[:24, :columns]
+        assert_levels_close(base, baked_reference(pools["full"], record, name, albedo), name)
+
+
+def test_a_coarse_albedo_image_keeps_the_caustics_sharp(pools, tmp_path):
+    """An albedo image of 30 x 40 pixels over the 3 x 2 m floor, coarser than its 96 x 64
+    caustic pixels: the base colour stays on the caustics' grid, and of one colour
+    it is the floor's light pixel for pixel."""
+    Image.new("RGB", (30, 40), (200, 200, 200)).save(tmp_path / "albedo.png")
+    gltf.export_gltf(pools["full"], tmp_path / "g", albedo=tmp_path / "albedo.png")
+    base = np.asarray(scene(tmp_path / "g").geometry["floor"].visual.material
+                      .baseColorTexture)
+    record = pool_manifest(pools["full"]).files[0]
+    grey = np.full((64, 96, 3), srgb_decode(200 / 255))
+    assert_levels_close(base, baked_reference(pools["full"], record, "floor", grey))
 
 
 # --- the file ------------------------------------------------------------------------
@@ -313,6 +380,20 @@ def test_the_file_is_well_formed_and_deterministic(pools, exported, tmp_path):
     assert (tmp_path / "again" / gltf_format.GLB).read_bytes() == data
 
 
+@needs_validator
+def test_the_khronos_validator_finds_no_error_or_warning(exported):
+    """The Khronos glTF-Validator (the npm build, run by node) reports no error and no
+    warning; its infos only say that the images' sides are not powers of two."""
+    script = ("const v = require(process.argv[1]); const fs = require('fs');"
+              "v.validateBytes(new Uint8Array(fs.readFileSync(process.argv[2])))"
+              ".then(r => console.log(JSON.stringify(r.issues)));")
+    done = subprocess.run(["node", "-e", script, str(VALIDATOR), str(exported / gltf_format.GLB)],
+                          capture_output=True, text=True, timeout=60, check=True)
+    issues = json.loads(done.stdout)
+    assert (issues["numErrors"], issues["numWarnings"]) == (0, 0), issues["messages"]
+    assert {m["code"] for m in issues["messages"]} <= {"IMAGE_NPOT_DIMENSIONS"}
+
+
 def test_the_manifest_says_what_is_inside(pools, exported):
     doc = gltf_format.read_gltf_manifest(exported)
     assert doc.frame == 0 and doc.files.glb == gltf_format.GLB
@@ -320,6 +401,80 @@ def test_the_manifest_says_what_is_inside(pools, exported):
     assert doc.nodes["water"] == gltf_format.NodeSize(cols * rows, 2 * (cols - 1) * (rows - 1))
     assert {p.name for p in exported.iterdir()} == {gltf_format.GLB, formats.MANIFEST,
                                                     formats.MARKER}
+
+
+# --- in a viewer: Blender's glTF importer --------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def viewer(pools, exported, tmp_path_factory) -> dict[str, np.ndarray]:
+    """pool.glb imported by Blender's own glTF importer, its floor rendered with Cycles
+    from straight above (orthographic, one pixel per floor pixel: 96 x 64, 16
+    samples) through the Standard view transform (clipped at 1, as three.js shows
+    by default), under a viewer's neutral light (:data:`VIEWER_SKY`,
+    :data:`VIEWER_SUN`) and with no light at all: linear RGB (rows, cols, 3) by
+    "lit" and "dark".  The walls and the water are left out: their shade and
+    refraction are not the floor material's."""
+    from caustics.exports.blender import load_bpy, native_output_silenced
+
+    bpy = load_bpy()
+    folder = tmp_path_factory.mktemp("viewer")
+    with native_output_silenced():
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        assert bpy.ops.import_scene.gltf(filepath=str(exported / gltf_format.GLB)) == \
+            {"FINISHED"}
+    for obj in [o for o in bpy.data.objects if o.name != "floor"]:
+        bpy.data.objects.remove(obj)
+    scene = bpy.context.scene
+    width, length = SIZE
+    camera = bpy.data.objects.new("top", bpy.data.cameras.new("top"))
+    camera.data.type, camera.data.ortho_scale = "ORTHO", width
+    camera.location = (width / 2, length / 2, 3.0)   # looking down, north up
+    sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", "SUN"))
+    sun.data.angle = 0.0
+    sun.rotation_euler = (math.radians(90 - VIEWER_SUN_ELEVATION), 0, 0)  # in the south
+    for obj in (camera, sun):
+        scene.collection.objects.link(obj)
+    scene.camera = camera
+    scene.world = bpy.data.worlds.new("grey")
+    background = scene.world.node_tree.nodes["Background"]
+    scene.render.engine = "CYCLES"
+    scene.render.resolution_x, scene.render.resolution_y = 96, 64
+    scene.cycles.samples, scene.cycles.use_denoising, scene.cycles.seed = 16, False, 1
+    scene.view_settings.view_transform = "Standard"
+    scene.render.image_settings.file_format = "OPEN_EXR"
+    pictures = {}
+    for name, (sky, strength) in {"lit": (VIEWER_SKY, VIEWER_SUN), "dark": (0, 0)}.items():
+        background.inputs["Color"].default_value = (sky, sky, sky, 1)
+        sun.data.energy = strength
+        scene.render.filepath = str(folder / f"{name}.exr")
+        with native_output_silenced():
+            bpy.ops.render.render(write_still=True)
+        planes, _ = exr.read_exr(scene.render.filepath)
+        pictures[name] = np.stack([planes[c] for c in "RGB"], axis=-1)
+    return pictures
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_in_a_viewer_the_caustics_modulate_the_floor_and_do_not_wash_it_out(pools, viewer):
+    """Under a viewer's neutral light at most 0.5 % of the floor's pixels clip (0 %
+    measured; the emissive textures of format version 1 clipped 46 %); the caustic
+    pattern keeps its contrast: the displayed luminance's standard deviation is at
+    least 0.12 (0.18 measured, 0.105 for the emissive export), and after a 1-pixel
+    blur it correlates with the pool's floor.0000.png at 0.9 or more (0.97
+    measured: the pattern is the frame's, in place).  Without light the floor is
+    black: nothing glows on its own."""
+    lit = viewer["lit"]
+    assert np.isfinite(lit).all()
+    assert (lit >= 1).any(axis=-1).mean() <= 0.005
+    shown = tone.srgb_oetf(np.clip(lit, 0, 1)) @ np.array([0.2126, 0.7152, 0.0722])
+    assert shown.std() >= 0.12
+    record = pool_manifest(pools["full"]).files[0]
+    with Image.open(pools["full"] / record.floor_png) as picture:
+        png = np.asarray(picture.convert("L"), np.float64) / 255
+    assert correlation(blur(shown), blur(png)) >= 0.9
+    assert viewer["dark"].max() < 0.01
 
 
 # --- bad input -----------------------------------------------------------------------

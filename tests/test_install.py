@@ -38,6 +38,9 @@ def test_wheel_installs_and_draws(tmp_path):
     assert not [n for n in names if n.rsplit("/", 1)[-1] in benchmark_only]
     assert {f"caustics/exports/examples/{n}" for n in ("example_floor.py", "example_floor.frag",
                                                "index.html", "example.js")} <= set(names)
+    assert {"caustics/exports/web_page/index.html", "caustics/exports/web_page/pool.js",
+            "caustics/glsl/web/resolve.frag", "caustics/glsl/common/tone.glsl",
+            "caustics/glsl/scenes/underwater.glsl"} <= set(names)
     venv = tmp_path / "venv"
     _run(sys.executable, "-m", "venv", venv)
     py = venv / "bin" / "python"

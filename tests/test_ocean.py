@@ -22,13 +22,17 @@ from caustics.bake.run import bake
 from caustics.core.errors import CausticsError
 from caustics.formats import render as render_format
 from caustics.formats.bake import load_bake
+from caustics.gl import shaders
 from caustics.gl.context import create_context
 from caustics.io import exr, tone
 from caustics.io.atomic import staging_path
 from caustics.io.video import read_mp4
 from caustics.light.optics import fresnel_transmittance
-from caustics.model.params import BakeParams
+from caustics.mapping import atlas
+from caustics.mapping.lookup import MAX_REACH
+from caustics.model.params import BakeParams, water_spectra
 from caustics.scenes import ocean
+from caustics.scenes import sea as ocean_sea
 from caustics.scenes.camera import Camera
 from caustics.scenes.ocean import (
     DRAW_CALLS,
@@ -36,6 +40,14 @@ from caustics.scenes.ocean import (
     OceanRenderer,
     render_ocean,
     sea_uniforms,
+)
+from caustics.scenes.sea import (
+    SAND_ALBEDO,
+    ShallowFloor,
+    exposure_for,
+    floor_uniforms,
+    slope_variance,
+    sun_path,
 )
 from caustics.water.surface import SurfaceParams
 from caustics.water.waves import WaterParams
@@ -54,11 +66,12 @@ TINY = BakeParams(
     map_res=8)
 GOLDEN_OCEAN = GOLDEN / "ocean_small.0003.exr"
 # The haze is as thick for these 12 m as the default's 80 m are for 60 tiles.  The
-# picture is the full mesh's (--lod off), stored before level of detail existed.
+# picture is the full mesh's (--lod off).
 GOLDEN_OPTIONS = OceanOptions(size=(96, 54), tiles=(12, 12), seed=3, frames=[3], video=False,
                               haze_m=16.0, lod=False)
-# Glints are thousands of sky radiances: clipped at 5 skies (0.05 each) the comparison
-# weighs the sky, the sea and the haze, and a glint counts by its pixels.
+# Glints are tens to thousands of times the sky's radiance (about 0.1 near the
+# horizon): clipped at 0.25 the comparison weighs the sky, the sea and the haze, and a
+# glint counts by its pixels.
 GLINT_CLIP = 0.25
 
 
@@ -77,8 +90,9 @@ def side_by_side(picture: np.ndarray) -> np.ndarray:
 
 def test_golden_picture(gl, tiny_bake, tmp_path):
     """A small ocean (frame 3, 12x12 tiles, the default camera and light) with every
-    tile the full mesh (--lod off) against the picture the code stored before level
-    of detail existed (which --lod off still draws bit for bit on llvmpipe).
+    tile the full mesh (--lod off) against the picture stored with Preetham's sky and
+    the glint of the slopes' lobe (issue #23; the tests above check its parts against
+    independent references: the sky's numpy twin, Fresnel, the glint's energy).
     Tolerance: relative L1 0.2 % of the picture's light (llvmpipe repeats it exactly,
     a GPU's rounding moves less, and 10 % more or less haze six times as much); no
     limit on single pixels, whose glints may flip between GL drivers."""
@@ -236,6 +250,7 @@ def test_video_loops(gl, tiny_bake, tmp_path):
     {"camera": Camera((0.0, 0.0, -1.0), (0.0, 1.0, -1.0), 40.0)}, {"camera": "0,0,1"},
     {"sun": (0.0, 0.0)}, {"sun": (12.0,)}, {"haze_m": 0.0}, {"haze_m": float("nan")},
     {"deep_water": (0.1, 0.1)}, {"deep_water": (-0.1, 0.0, 0.0)}, {"lod": "off"},
+    {"shallow": 1},
 ])
 def test_bad_options_are_one_line(change):
     with pytest.raises(CausticsError) as err:
@@ -451,7 +466,7 @@ def test_lod_matches_the_full_mesh(gl):
     """A sea of 24 x 24 tiles of N = 32, centimetre waves down to 5 cells long (as
     a default bake's shortest, 0.04 m of 128 cells a metre), seen as the default
     camera sees its sea: with level of detail its picture (sRGB, at
-    the full mesh's exposure) is within 35 dB PSNR of the full mesh's (the issue's
+    the render's exposure) is within 35 dB PSNR of the full mesh's (the issue's
     bound), drawn with at least 3 levels and under a tenth of the triangles."""
     n, side, size = 32, 24, (320, 180)
     layers = wave_layers(n, 1, 0.01, 3, n / 5)
@@ -463,7 +478,7 @@ def test_lod_matches_the_full_mesh(gl):
         pictures.append(sea.render(layers, camera, look))
         drawn.append(sea.drawn)
         sea.release()
-    level = ocean.exposure(pictures[0], camera)
+    level = exposure_for(OceanOptions().sun[0], slope_variance(layers), 1.333)
     full, lod = (tone.to_png_array(tone.tonemap(p, level), 8).astype(float) for p in pictures)
     psnr = 10 * np.log10(255.0**2 / np.mean((lod - full) ** 2))
     assert psnr >= 35.0, psnr
@@ -577,3 +592,259 @@ def regenerate() -> None:
 if __name__ == "__main__":
     regenerate()
     sys.exit(0)
+
+
+# --- the shallow sea (issue #23) ------------------------------------------------------
+
+
+def floor_light(baked, cells: np.ndarray, frame: int) -> np.ndarray:
+    """The floor's irradiance under ``cells`` in numpy, from the bake's maps alone: each
+    cell's variant's map added at its place (the cell's pixel plus the map's offset),
+    only the window's cells throwing light; float64 (rows, cols) map pixels, from
+    MAX_REACH cells north-west of the window (row 0 north)."""
+    px, reach = baked.params.map_res, MAX_REACH
+    rows, columns = cells.shape
+    light = np.zeros(((rows + 2 * reach) * px, (columns + 2 * reach) * px))
+    for (row, col), variant in np.ndenumerate(cells):
+        record = baked.records[int(variant), frame]
+        image = baked.read(int(variant), frame)
+        image = image if image.ndim == 2 else image[..., 0]
+        y, x = (row + reach) * px + record.offset_px[1], (col + reach) * px + record.offset_px[0]
+        light[y:y + image.shape[0], x:x + image.shape[1]] += image
+    return light
+
+
+def bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``image`` at (x, y) pixels (texel centres at + 0.5), linearly interpolated, 0 outside."""
+    padded = np.pad(image, 1)
+    u, v = x - 0.5 + 1, y - 0.5 + 1
+    i, j = np.floor(v).astype(int), np.floor(u).astype(int)
+    fu, fv = u - j, v - i
+    return ((1 - fv) * ((1 - fu) * padded[i, j] + fu * padded[i, j + 1])
+            + fv * ((1 - fu) * padded[i + 1, j] + fu * padded[i + 1, j + 1]))
+
+
+def test_shallow_floor_follows_the_caustics_lookup(gl, tiny_bake):
+    """Still water seen from straight above a 6x6 sea: between frames 0 and 4 only the
+    floor's caustics change (the sky, its reflection and the glint do not), so the
+    pictures' difference is the lookup's light difference, seen through the surface:
+    (1 - R) albedo / pi (E_0 - E_4) exp(-a s) / n^2 at the floor point each pixel's
+    refracted ray meets (Snell in numpy), E from the bake's maps added in numpy.
+    Tolerance: 0.5 % of the largest difference (measured 0.11 %: the GPU's bilinear
+    weights are 8-bit fractions); a floor lit by another cell's variant, or shifted
+    by a pixel, is off by tens of percent."""
+    n, side, size = tiny_bake.params.surface.tile_res, 6, 96
+    cells = ocean.lay_cells((side, side), 0, tiny_bake)
+    floor = ShallowFloor(gl, tiny_bake, cells)
+    sea_view = OceanRenderer(gl, cells, n, 1.0, len(tiny_bake.params.tiles), (size, size),
+                             floor=floor)
+    options = OceanOptions(sun=(90.0, 0.0), haze_m=None, shallow=True)
+    look = {**sea_uniforms(options, tiny_bake.params.viewing_ior),
+            **floor_uniforms(tiny_bake)}
+    eye_height, half = 50.0, 1.0   # looking down at the 2 x 2 middle cells
+    fov = 2 * np.degrees(np.arctan(half / eye_height))
+    camera = Camera((3.0, 3.0, eye_height), (3.0, 3.0 + 1e-4, 0.0), fov)
+    pictures = []
+    for frame in (0, 4):
+        floor.frame(frame)
+        pictures.append(sea_view.render(flat_layers(len(tiny_bake.params.tiles), n), camera,
+                                        look))
+    sea_view.release()
+    floor.release()
+    ior, depth = tiny_bake.params.viewing_ior, tiny_bake.params.depth
+    y, x = np.mgrid[0:size, 0:size]
+    eye, rays = camera.ray(x, y, size, size)
+    surface = eye + rays * (-eye[2] / rays[..., 2:])
+    cos_i = -rays[..., 2]
+    cos_t = np.sqrt(1 - (1 - cos_i**2) / ior**2)
+    down = np.concatenate([rays[..., :2] / ior, -cos_t[..., None]], -1)
+    path = depth / cos_t
+    hit = surface + down * path[..., None]
+    px = tiny_bake.params.map_res
+    at_x, at_y = (hit[..., 0] + MAX_REACH) * px, (side - hit[..., 1] + MAX_REACH) * px
+    light = [bilinear(floor_light(tiny_bake, cells, f), at_x, at_y) for f in (0, 4)]
+    absorption = np.array(tiny_bake.params.viewing_absorption)
+    transmit = fresnel_transmittance(cos_i, ior)[..., None] * np.exp(-absorption * path[..., None])
+    expected = (transmit * np.array(SAND_ALBEDO) / np.pi * np.array(sun_path(tiny_bake))
+                * (light[0] - light[1])[..., None] / ior**2)
+    got = pictures[0] - pictures[1]
+    scale = np.abs(expected).max()
+    assert scale > 0
+    np.testing.assert_allclose(got, expected, atol=0.005 * scale)
+
+
+# --- the glint (issue #23): a lobe of the slopes' variance that holds the sun's light --
+
+GLINT_PROBE = """#version 330
+#include "scenes/sky.glsl"
+#include "scenes/underwater.glsl"
+#include "scenes/ocean_sea.glsl"
+uniform vec2 u_grid;        // (azimuths, zenith angles) of the view directions
+uniform vec2 u_variance;
+out vec4 out_value;
+void main() {
+    float phi = 2.0 * PI * gl_FragCoord.x / u_grid.x;
+    float theta = 0.5 * PI * gl_FragCoord.y / u_grid.y;
+    vec3 to_eye = vec3(sin(theta) * cos(phi), sin(theta) * sin(phi), cos(theta));
+    out_value = vec4(sun_glint(to_eye, vec3(0.0, 0.0, 1.0), u_variance), 0.0, 0.0, 0.0);
+}
+"""
+
+
+def test_the_glint_is_the_suns_light_spread_by_the_slopes(gl, tmp_path):
+    """ocean_sea.glsl's sun_glint over every view direction (a 1024 x 512 grid of the
+    hemisphere) for still-on-average water of slope variances (0.004, 0.0015): its
+    integral of L cos theta_v is the sun's cosine (every facet's light goes
+    somewhere: the lobe is the sun's light, not a slab of any height), and the
+    facets it shows have the water's slope variance, plus the sun disc's
+    (a physically sized lobe).  Tolerance 1 %: the grid's midpoint rule and
+    Smith's masking at the lobe's edge (the sun is 45 degrees up)."""
+    width, height, variance = 1024, 512, (0.004, 0.0015)
+    probe = tmp_path / "glint_probe.frag"
+    probe.write_text(GLINT_PROBE)
+    to_sun = (0.0, np.cos(np.radians(45.0)), np.sin(np.radians(45.0)))
+    prog = shaders.program(gl.ctx, "common/fullscreen.vert", probe)
+    vao = gl.ctx.vertex_array(prog, [])
+    texture = gl.ctx.texture((width, height), 4, dtype="f4")
+    fbo = gl.ctx.framebuffer(color_attachments=[texture])
+    try:
+        fbo.use()
+        gl.ctx.viewport = (0, 0, width, height)
+        shaders.set_uniforms(prog, {"u_to_sun": to_sun, "u_grid": (width, height),
+                                    "u_variance": variance})
+        vao.render(moderngl.TRIANGLES, vertices=3)
+        glint = np.frombuffer(fbo.read(components=4, dtype="f4"), "f4").reshape(
+            height, width, 4)[..., 0].astype(np.float64)
+    finally:
+        for obj in (fbo, texture, vao, prog):
+            obj.release()
+    theta = 0.5 * np.pi * (np.arange(height) + 0.5) / height
+    phi = 2 * np.pi * (np.arange(width) + 0.5) / width
+    theta, phi = np.meshgrid(theta, phi, indexing="ij")
+    weight = glint * np.cos(theta) * np.sin(theta) * (0.5 * np.pi / height) * (2 * np.pi / width)
+    assert weight.sum() == pytest.approx(to_sun[2], rel=0.01)
+    to_eye = np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi),
+                       np.cos(theta)], -1)
+    half = to_eye + to_sun
+    slopes = -half[..., :2] / half[..., 2:]
+    mean = (weight[..., None] * slopes).sum((0, 1)) / weight.sum()
+    spread = (weight[..., None] * (slopes - mean) ** 2).sum((0, 1)) / weight.sum()
+    disc = ocean_sea.SUN_SOLID_ANGLE / (8 * np.pi)
+    np.testing.assert_allclose(spread, np.array(variance) + disc, rtol=0.01)
+
+
+def test_the_far_seas_glint_peaks_as_the_slopes_say(gl):
+    """The sea beyond the tiles, seen where it mirrors a 30-degree sun, shines with the
+    glint_peak of the tiles' own slope variance (slope_variance of their water): the
+    lobe drawn is the tiles' (a wider lobe would peak lower, a narrower higher), and
+    its peak is the sun's light spread over it.  The view is far from the tiles, so
+    only the plane beyond them is seen; tolerance 3 % for the sky's reflection and
+    the deep water (about 1 %) and the lobe's peak lying slightly off the mirror point
+    (measured 1.2 % below)."""
+    n, variants = 16, 2
+    layers = wave_layers(n, variants, 0.01, 3, n / 4, roughness=0.002)
+    slopes = slope_variance(layers)
+    height = 2.0
+    camera = Camera((500.0, 0.0, height), (500.0, height / np.tan(np.radians(30.0)), 0.0), 20.0)
+    options = OceanOptions(sun=(30.0, 0.0), haze_m=None)
+    water = OceanRenderer(gl, np.zeros((2, 2), int), n, 1.0, variants, (96, 96))
+    picture = water.render(layers, camera, sea_uniforms(options, 1.333))
+    water.release()
+    assert 0.5 * slopes[0] < slopes[1] < 2 * slopes[0], slopes   # both axes matter
+    peak = float(picture[48:].max())   # the water (below the horizon, which lies far up)
+    assert peak == pytest.approx(ocean_sea.glint_peak(30.0, slopes, 1.333), rel=0.03)
+
+
+@pytest.mark.slow
+def test_the_readme_ocean_clips_little_and_its_glint_shows(gl):
+    """The README's frame: the default camera, sun, haze and 60 x 60 tiles at half its
+    size (320 x 180, the same view), of the default water (the spectrum, wind and
+    amplitude of a default bake) synthesised at N = 64 instead of 128, which resolves
+    the whole spectrum (its shortest waves, 4 cm, are 2.6 cells), so the slopes, and
+    with them the glint, are the default bake's.  At the ocean's exposure
+    (exposure_for) at most 0.5 % of the PNG's pixels are clipped (any channel 255),
+    while the glint stands out: the water's peak is at least 4 times its median in
+    linear light.  Measured: 0.10 % clipped, a peak 159 times the median; under the
+    scenes' exposure alone (pi) the glitter path clips 2.4 %."""
+    params = BakeParams(surface=SurfaceParams(tile_res=64))
+    spectra = water_spectra(params)
+    layers = ocean.water_layers(spectra, 0)
+    options = OceanOptions(size=(320, 180))
+    cells = np.random.default_rng(0).integers(len(spectra), size=(60, 60))
+    water = OceanRenderer(gl, cells, 64, 1.0, len(spectra), options.size)
+    camera = ocean.default_camera(options.tiles, 1.0)
+    picture = water.render(layers, camera, sea_uniforms(options, params.viewing_ior))
+    water.release()
+    level = exposure_for(options.sun[0], slope_variance(layers), params.viewing_ior)
+    clipped = {e: (tone.to_png_array(tone.tonemap(picture, e), 8) == 255).any(-1).mean()
+               for e in (level, tone.SCENE_EXPOSURE)}
+    assert clipped[level] <= 0.005, clipped
+    assert clipped[tone.SCENE_EXPOSURE] > 0.005, clipped
+    y, x = np.mgrid[0:180, 0:320]
+    below = camera.ray(x, y, 320, 180)[1][..., 2] < 0
+    light = picture.max(-1)[below]
+    assert light.max() >= 4 * np.median(light), (light.max(), np.median(light))
+
+
+# --- render ocean --shallow (issue #23) ----------------------------------------------
+
+SHALLOW = dataclasses.replace(TINY, surface=dataclasses.replace(TINY.surface, frames=16))
+
+
+@pytest.mark.slow
+def test_shallow_frames_differ_on_the_floor(gl, shared_bake, tmp_path):
+    """``--shallow`` frames 0 and 8 (half the loop) seen looking down at the floor: the
+    floor's caustics move, so the pictures differ by far more than the deep sea's do
+    (whose only change is the surface's reflection): their mean difference was 9.9
+    times the deep sea's (at least 3 asked), and 29 % of the pixels changed by more
+    than 10 % (at least 20 % asked)."""
+    baked = load_bake(shared_bake(SHALLOW))
+    camera = Camera((3.0, 0.0, 3.0), (3.0, 4.0, 0.0), 40.0)   # the sun's glint out of view
+    changes = {}
+    for shallow in (True, False):
+        options = OceanOptions(size=(64, 64), tiles=(6, 6), frames=[0, 8], camera=camera,
+                               video=False, haze_m=None, shallow=shallow,
+                               sun=(90.0, 0.0))
+        out = tmp_path / f"ocean{shallow}"
+        manifest = render_ocean(gl, baked, out, options)
+        pictures = [np.stack([exr.read_exr(out / f.exr)[0][c] for c in "RGB"], -1)
+                    for f in manifest.files]
+        changes[shallow] = (np.abs(pictures[0] - pictures[1]).mean(), pictures)
+    assert changes[True][0] >= 3 * changes[False][0], changes
+    first, second = changes[True][1]
+    relative = np.abs(first - second).max(-1) / first.max(-1)
+    assert (relative > 0.1).mean() > 0.2, (relative > 0.1).mean()
+
+
+@pytest.mark.slow
+def test_shallow_from_the_command_line(shared_bake, tmp_path):
+    """--shallow takes the bake's sun and is recorded in the manifest, with --lod off
+    too; a --sun other than the bake's is refused with one line, nothing written."""
+    baked = shared_bake(SHALLOW)
+    for lod in ("on", "off"):
+        out = tmp_path / f"ocean-{lod}"
+        status, err = cli("render", "ocean", "--quiet", "--bake", baked, "--out", out,
+                          "--tiles", "4x4", "--size", "32x18", "--frames", "0", "--no-video",
+                          "--shallow", "--lod", lod)
+        assert status == 0, err
+        view = render_format.read_render_manifest(out).ocean
+        assert view.shallow is not None and view.shallow.depth_m == SHALLOW.depth
+        assert (view.sun.elevation_deg, view.lod.mode) == (SHALLOW.sun_elevation, lod)
+    status, err = cli("render", "ocean", "--quiet", "--bake", baked, "--out",
+                      tmp_path / "refused", "--shallow", "--sun", "40")
+    assert status == 2 and len(err.strip().splitlines()) == 1, err
+    assert "--sun" in err and "bake" in err, err
+    assert not (tmp_path / "refused").exists()
+
+
+def test_a_shallow_sea_counts_its_floor_and_needs_the_bakes_sun(tiny_bake):
+    """The budget counts the floor's atlas (16 bytes a pixel of every variant's slot);
+    a shallow sea under another sun than the bake's is refused with one line."""
+    deep, shallow = (ocean.memory_estimate(tiny_bake, OceanOptions(shallow=s))
+                     for s in (False, True))
+    side = atlas.slot_side(atlas.placements(tiny_bake))
+    assert shallow - deep == 16 * len(tiny_bake.params.tiles) * side * side
+    ocean_sea.check_shallow_sun(tiny_bake, (90.0, 0.0))
+    with pytest.raises(CausticsError) as err:
+        ocean_sea.check_shallow_sun(tiny_bake, (12.0, 0.0))
+    assert "\n" not in str(err.value) and "--sun" in str(err.value)

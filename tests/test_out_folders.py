@@ -46,6 +46,9 @@ def commands(inputs: dict[str, Path]) -> dict[str, list]:
                          "--tiles", "2x2", "--frames", "0", "--no-video", "--quiet"],
         "export tiles": ["export", "tiles", "--bake", inputs["bake"], "--quiet"],
         "export gltf": ["export", "gltf", "--pool", inputs["pool"], "--quiet"],
+        # The --out check comes before the inputs are read: any folder stands for tiles.
+        "export web": ["export", "web", "--pool", inputs["pool"], "--tiles", inputs["bake"],
+                       "--quiet"],
     }
 
 
@@ -135,7 +138,7 @@ def test_an_empty_folder_and_a_folder_caustics_wrote_are_replaced(inputs, tmp_pa
 
 
 READERS = {"pool": "bake", "render pool": "pool", "render ocean": "bake",
-           "export tiles": "bake", "export gltf": "pool"}
+           "export tiles": "bake", "export gltf": "pool", "export web": "pool"}
 
 
 @pytest.mark.parametrize("command", list(READERS))

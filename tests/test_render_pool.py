@@ -8,43 +8,53 @@ and say why):  .venv/bin/python -m tests.test_render_pool
 from __future__ import annotations
 
 import math
+import shutil
+import subprocess
 import tempfile
 from pathlib import Path
+from types import SimpleNamespace
 
 import moderngl
 import numpy as np
 import pytest
+from PIL import Image
 
 from caustics import cli
 from caustics.bake.run import bake
 from caustics.core import limits
 from caustics.core.errors import CausticsError, RunFailure
+from caustics.exports.tiles import export_tiles
 from caustics.formats import render as render_format
 from caustics.formats.bake import load_bake
 from caustics.gl import target
 from caustics.gl.context import create_context
-from caustics.io import exr, png
+from caustics.io import exr, png, tone
 from caustics.io.video import read_mp4
 from caustics.light import optics
+from caustics.light.sky import clear_sky
 from caustics.pool.make import PoolOptions, make_pool
 from caustics.scenes.albedo import GROUT_ALBEDO, GROUT_M, TILE_ALBEDO, TILE_M, pool_tiles
 from caustics.scenes.camera import Camera
-from caustics.scenes.pool import DECK_ALBEDO, SUPERSAMPLE, PoolRenderOptions, render_pool
+from caustics.scenes.pool import (
+    COPING_ALBEDO,
+    COPING_RISE,
+    COPING_WIDTH,
+    DECK_ALBEDO,
+    DECK_WIDTH,
+    LAWN_ALBEDO,
+    SUPERSAMPLE,
+    PoolRenderOptions,
+    render_pool,
+)
 from tests.golden import GOLDEN, compare
 from tests.test_walls import DEPTH, params
 
 POOL_SIZE = (2, 2)   # tiles of 1 m
 GOLDEN_FRAME = 1
 GOLDEN_PATH = GOLDEN / f"render_pool_fig7.{GOLDEN_FRAME:04d}.exr"
-# numpy copy of glsl/scenes/sky.glsl's sky: the reference the GL sky is checked against.
-SKY_ZENITH = np.array([0.012, 0.024, 0.050])
-SKY_HORIZON = np.array([0.050, 0.055, 0.060])
-SKY_FALLOFF = 3.0
-
-
-def sky_radiance(d: np.ndarray) -> np.ndarray:
-    mu = np.clip(d[..., 2:3], 0.0, 1.0)
-    return SKY_ZENITH + (SKY_HORIZON - SKY_ZENITH) * (1.0 - mu) ** SKY_FALLOFF
+# The test pools' sun is overhead: glsl/scenes/sky.glsl's sky for it, in numpy
+# (caustics.light.sky, which tests/test_sky.py checks against the GLSL).
+OVERHEAD_SKY = clear_sky((0.0, 0.0, 1.0))
 
 
 def make_test_pool(gl, folder: Path, amplitude: float, rgb: bool = False, frames: int = 2,
@@ -199,7 +209,7 @@ def _rays(camera: Camera, picture: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def test_flat_water_reflects_fresnel_times_the_sky(black_render):
     """Albedo 0: a water pixel's radiance is R(theta) x sky(mirrored ray), R the
     unpolarised Fresnel reflectance (1 - optics.fresnel_transmittance) at the view
-    ray's angle and the sky glsl/scenes/sky.glsl's (copied here in numpy).  Tolerance
+    ray's angle and the sky glsl/scenes/sky.glsl's (its numpy twin, caustics.light.sky).  Tolerance
     1e-3 relative: the water is flat to 1e-6 m, whose slopes (~4e-5) tilt the
     mirrored rays enough to move the sky's radiance by up to 2.3e-4; Schlick's
     approximation instead of the exact formula, or an ior off by 0.01, is off
@@ -213,28 +223,46 @@ def test_flat_water_reflects_fresnel_times_the_sky(black_render):
     assert inside.sum() > 1000
     reflectance = 1.0 - optics.fresnel_transmittance(-d[..., 2], optics.WATER_IOR)
     mirrored = d * np.array([1.0, 1.0, -1.0])
-    expected = reflectance[..., None] * sky_radiance(mirrored)
+    expected = reflectance[..., None] * OVERHEAD_SKY.radiance(mirrored)
     assert np.allclose(picture[inside], expected[inside], rtol=1e-3, atol=1e-7)
     # Grazing rays reflect more: the check spans a range of angles.
     assert np.ptp(reflectance[inside]) > 0.01
 
 
 def test_the_deck_is_lit_by_the_sun_and_the_sky(black_render):
-    """Deck pixels (z = 0 outside the pool, overhead sun): albedo / pi x (1 + the
-    sky's irradiance), that irradiance integrated here numerically from the numpy
-    sky (checks sky_irradiance()'s closed form); tolerance 1e-4 relative."""
+    """Deck pixels (the paving band between the coping and the lawn, z = freeboard,
+    overhead sun): albedo / pi x (1 + the sky's irradiance), that irradiance
+    integrated here numerically from the numpy sky (checks the sky's irradiance
+    uniform); tolerance 1e-4 relative.  The coping and the lawn beyond are their own
+    stones: their pixels show COPING_ALBEDO's and LAWN_ALBEDO's light."""
     picture, camera = black_render
     eye, d = _rays(camera, picture)
-    ground = eye + d * (-eye[2] / np.minimum(d[..., 2:3], -1e-9))
-    x, y, margin = ground[..., 0], ground[..., 1], 0.1  # m: no ray of the pixel in the pool
-    deck = (d[..., 2] < 0) & ((x < -margin) | (x > POOL_SIZE[0] + margin) | (y < -margin)
-                              | (y > POOL_SIZE[1] + margin))
-    assert deck.sum() > 100
     mu = (np.arange(100000) + 0.5) / 100000
     dirs = np.stack([np.sqrt(1 - mu**2), 0 * mu, mu], -1)
-    irradiance = 2 * np.pi * (sky_radiance(dirs) * mu[:, None]).mean(0)
-    expected = np.array(DECK_ALBEDO) / np.pi * (1.0 + irradiance)
-    assert np.allclose(picture[deck], expected, rtol=1e-4)
+    irradiance = 2 * np.pi * (OVERHEAD_SKY.radiance(dirs) * mu[:, None]).mean(0)
+    margin = 0.05  # m: no ray of the pixel on another band
+
+    def beyond(height: float) -> np.ndarray:
+        """Where each ray meets z = height, its distance outside the pool's rectangle
+        along x or y (m; the bands' Chebyshev distance)."""
+        at = eye + d * ((height - eye[2]) / np.minimum(d[..., 2:3], -1e-9))
+        return np.maximum(np.maximum(-at[..., 0], at[..., 0] - POOL_SIZE[0]),
+                          np.maximum(-at[..., 1], at[..., 1] - POOL_SIZE[1]))
+
+    # A ray that crosses the lip's height over the coping is stopped by it.
+    over_coping = (beyond(COPING_RISE) > -margin) & (beyond(COPING_RISE) < COPING_WIDTH + margin)
+    # The bands and the pixels each shows at least (the lawn is at the picture's top).
+    for albedo, height, inner, outer, least in (
+            (DECK_ALBEDO, 0.0, COPING_WIDTH, COPING_WIDTH + DECK_WIDTH, 1000),
+            (COPING_ALBEDO, COPING_RISE, 0.0, COPING_WIDTH, 200),
+            (LAWN_ALBEDO, 0.0, COPING_WIDTH + DECK_WIDTH, 50.0, 3)):
+        out = beyond(height)
+        band = (d[..., 2] < 0) & (out > inner + margin) & (out < outer - margin)
+        if height == 0.0:
+            band &= ~over_coping
+        assert band.sum() >= least, albedo
+        expected = np.array(albedo) / np.pi * (1.0 + irradiance)
+        assert np.allclose(picture[band], expected, rtol=1e-4), albedo
 
 
 # --- golden picture and the loop -----------------------------------------------------
@@ -446,6 +474,304 @@ def test_an_incomplete_target_is_a_run_failure(gl):
     assert err.value.exit_code == 1 and "\n" not in message
     assert "64x36" in message and "INCOMPLETE_ATTACHMENT" in message and "--size" in message
     assert ctx.made == ctx.released == 2
+
+
+# --- the floor lit at render time from a tiles export (issue #23) ---------------------
+
+TILED_ORIGIN = (2, 3)   # (row, col): the pool's cells off the tiling's origin, and not square
+TILED_SIZE = (96, 54)
+
+
+def tiled_params(amplitude: float = 0.008):
+    """The wavy RGB pool's bake (test_walls' tiles), shared by the session."""
+    return params((90.0, 0.0), amplitude=amplitude, rgb=True, frames=4,
+                  absorption=(0.3, 0.08, 0.04))
+
+
+@pytest.fixture(scope="module")
+def tiled(gl, shared_bake, tmp_path_factory) -> dict[str, Path]:
+    """A wavy RGB pool of seed 5 at TILED_ORIGIN, a tiles export of its bake, and its
+    frame 1 rendered from the floor images ("by_images") and from the tiles ("by_tiles")."""
+    folder = tmp_path_factory.mktemp("tiled")
+    baked = load_bake(shared_bake(tiled_params()))
+    make_pool(gl, baked, folder / "pool", PoolOptions(size=POOL_SIZE, seed=5,
+                                                      origin=TILED_ORIGIN, preview=False))
+    export_tiles(baked, folder / "tiles")
+    made = {"pool": folder / "pool", "tiles": folder / "tiles", "folder": folder}
+    for name, tiles in (("by_images", None), ("by_tiles", folder / "tiles")):
+        render_pool(gl, folder / "pool", folder / name, PoolRenderOptions(
+            size=TILED_SIZE, frames=[GOLDEN_FRAME], video=False, tiles=tiles))
+        made[name] = folder / name
+    return made
+
+
+def rendered(folder: Path) -> np.ndarray:
+    return frame_picture(folder, render_format.read_render_manifest(folder))
+
+
+@pytest.mark.slow
+def test_tiles_render_reads_no_floor_file(gl, tiled, tmp_path):
+    """The issue's done-when: with --tiles the render gives the same picture, to the
+    bit (EXR pixels and PNG bytes), after the pool folder's floor EXRs and PNGs
+    (and box.png, the floor unfolded with the walls) are deleted: it reads none."""
+    pool = tmp_path / "pool"
+    shutil.copytree(tiled["pool"], pool)
+    gone = [*pool.glob("floor.*.exr"), *pool.glob("floor.*.png"), pool / "box.png"]
+    assert len(gone) == 4 * 2 + 1   # 4 frames
+    for path in gone:
+        path.unlink()
+    manifest = render_pool(gl, pool, tmp_path / "r", PoolRenderOptions(
+        size=TILED_SIZE, frames=[GOLDEN_FRAME], video=False, tiles=tiled["tiles"]))
+    assert np.array_equal(rendered(tmp_path / "r"), rendered(tiled["by_tiles"]))
+    name = manifest.files[0].png
+    assert (tmp_path / "r" / name).read_bytes() == (tiled["by_tiles"] / name).read_bytes()
+    # Without --tiles the floor images are needed, and their absence is one line.
+    with pytest.raises(CausticsError, match="floor.0000.exr is missing"):
+        render_pool(gl, pool, tmp_path / "r2", PoolRenderOptions(size=TILED_SIZE, video=False))
+
+
+# Measured 40.1 dB here (llvmpipe) at 96 x 54, frame 1 of the tiled pool (46.0 dB at
+# 192 x 108 of another pool): the two routes sum the same maps (the floor image by
+# the pool's overlap-add, the lookup per shaded point) and differ by the filtering,
+# the image's bilinear texels (no mipmaps: they alias on the far floor, where the
+# difference lies) against the atlas's footprint-filtered lookup, and by the walls'
+# bounce light (the floor image's mean against the cells' means, which count the
+# light leaving the floor).  The tiles' frame 2 instead of 1 measured 24.4 dB.
+TILES_PSNR_DB = 37.0
+
+
+@pytest.mark.slow
+def test_tiles_and_floor_images_light_the_floor_alike(tiled):
+    """The --tiles picture against the floor-image picture of the same frame: PSNR
+    of the tone-mapped pictures at least TILES_PSNR_DB, and they are not the same
+    picture (the lookup is used)."""
+    images, tiles = rendered(tiled["by_images"]), rendered(tiled["by_tiles"])
+    assert psnr(images, tiles) >= TILES_PSNR_DB
+    assert not np.array_equal(images, tiles)
+
+
+def psnr(a: np.ndarray, b: np.ndarray) -> float:
+    """dB between two pictures tone-mapped as their PNGs are (at the scenes' exposure)."""
+    x, y = (tone.tonemap(p, tone.SCENE_EXPOSURE) for p in (a, b))
+    return float(10 * np.log10(1.0 / np.mean((x - y) ** 2)))
+
+
+@pytest.mark.slow
+def test_a_mono_pool_lit_from_its_tiles(gl, flat_pool, tmp_path):
+    """A mono bake (one channel, Y): the lookup's light in all three channels and the
+    cells' means copied from the first, as the floor image is; the flat pool's two
+    routes agree to the same bound (measured 55.1 dB: flat water, little to alias)."""
+    export_tiles(load_bake(flat_pool.parent / "bake"), tmp_path / "tiles")
+    for name, tiles in (("by_images", None), ("by_tiles", tmp_path / "tiles")):
+        render_pool(gl, flat_pool, tmp_path / name, PoolRenderOptions(
+            size=TILED_SIZE, frames=[0], video=False, tiles=tiles))
+    assert psnr(rendered(tmp_path / "by_images"),
+                rendered(tmp_path / "by_tiles")) >= TILES_PSNR_DB
+
+
+@pytest.mark.slow
+def test_a_wrong_frame_of_the_tiles_is_seen(gl, tiled, tmp_path):
+    """The same comparison is sensitive: the tiles' frame 2 against the images' frame 1
+    falls well below the bound (the floor's light follows the lookup's time)."""
+    other = render_pool(gl, tiled["pool"], tmp_path / "r", PoolRenderOptions(
+        size=TILED_SIZE, frames=[2], video=False, tiles=tiled["tiles"]))
+    assert other.files[0].frame == 2
+    assert psnr(rendered(tiled["by_images"]), rendered(tmp_path / "r")) < TILES_PSNR_DB - 5
+
+
+@pytest.mark.slow
+def test_a_float_tiles_export_lights_the_floor_as_the_unorm16_one(gl, shared_bake, tiled,
+                                                                  tmp_path):
+    """The float encoding (half floats, scales 1) and the default unorm16 one (16-bit
+    samples x a scale per slot) are one light: their pictures agree to 50 dB (the
+    encodings round the maps by about 1e-4 and 5e-4 of their peaks)."""
+    export_tiles(load_bake(shared_bake(tiled_params())), tmp_path / "tiles", encoding="float")
+    render_pool(gl, tiled["pool"], tmp_path / "r", PoolRenderOptions(
+        size=TILED_SIZE, frames=[GOLDEN_FRAME], video=False, tiles=tmp_path / "tiles"))
+    assert psnr(rendered(tmp_path / "r"), rendered(tiled["by_tiles"])) >= 50.0
+
+
+@pytest.mark.slow
+def test_the_presets_clip_at_most_half_a_percent(gl, tiled, tmp_path):
+    """The issue's bound on the pool frames: at most 0.5 % of the PNG's pixels at 255
+    in any channel, in Figure 7's and Figure 8's views lit from the tiles (the tone
+    curve rolls the coping and the glints off; measured 0 % here)."""
+    for preset in ("fig7", "fig8"):
+        manifest = render_pool(gl, tiled["pool"], tmp_path / preset, PoolRenderOptions(
+            size=(160, 90), frames=[0], video=False, tiles=tiled["tiles"], preset=preset))
+        with Image.open(tmp_path / preset / manifest.files[0].png) as picture:
+            clipped = (np.asarray(picture.convert("RGB")).max(axis=-1) == 255).mean()
+        assert clipped <= 0.005, (preset, clipped)
+
+
+@pytest.mark.slow
+def test_the_render_manifest_names_the_tiles(tiled):
+    assert render_format.read_render_manifest(tiled["by_tiles"]).pool.tiles == \
+        str(tiled["tiles"].resolve())
+    assert render_format.read_render_manifest(tiled["by_images"]).pool.tiles is None
+
+
+@pytest.fixture(scope="module")
+def wrong_tiles(gl, shared_bake, tiled) -> dict[str, Path]:
+    """Tiles a render must refuse: another bake's, one missing frames; a periodic pool."""
+    folder = tiled["folder"] / "wrong"
+    export_tiles(load_bake(shared_bake(tiled_params(0.006))), folder / "other")
+    export_tiles(load_bake(shared_bake(tiled_params())), folder / "partial", frames=[0, 1])
+    make_pool(gl, load_bake(shared_bake(tiled_params())), folder / "periodic",
+              PoolOptions(size=POOL_SIZE, periodic=True, preview=False, frames=[0]))
+    return {"other": folder / "other", "partial": folder / "partial",
+            "periodic": folder / "periodic"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case,words", [
+    ("other", "are of bake"),
+    ("partial", "lack frame 2 of the 4-frame loop"),
+    ("periodic", "is periodic"),
+    ("missing", "tiles.json"),
+    ("inside", "is inside the input folder"),
+])
+def test_wrong_tiles_are_one_line_and_exit_2(tiled, wrong_tiles, tmp_path, capsys, case,
+                                             words):
+    pool = wrong_tiles["periodic"] if case == "periodic" else tiled["pool"]
+    tiles = {"missing": tmp_path / "none", "periodic": tiled["tiles"],
+             "inside": tiled["tiles"]}.get(case, wrong_tiles.get(case))
+    out = tiled["tiles"] / "render" if case == "inside" else tmp_path / "out"
+    status = cli.main(["render", "pool", "--quiet", "--pool", str(pool), "--tiles", str(tiles),
+                       "--out", str(out), "--frames", "0"])
+    err = capsys.readouterr().err.strip()
+    assert status == 2
+    assert len(err.splitlines()) == 1 and words in err, err
+    assert not out.exists()
+
+
+# --- the draw's contract: what the web page of the pool reads -----------------------
+
+
+@pytest.mark.parametrize("lookup", [False, True])
+def test_the_contract_sets_every_uniform_of_every_pass(gl, flat_pool, lookup):
+    """Each pass's program has exactly the uniforms scene_uniforms, view_uniforms and
+    pool_samplers give it: one a shader gained and the contract lacks would keep its
+    default (0) in a host that follows the contract (the web page), silently."""
+    from caustics.gl.shaders import program
+    from caustics.scenes import pool as scene
+
+    geometry = scene.read_pool(flat_pool).geometry
+    # scene_uniforms reads only tiles.json's loop and pixel size: a stand-in has them.
+    stand_in = SimpleNamespace(loop_frames=4, loop_seconds=0.25, pixel_size=1 / 64)
+    tiles = scene.PoolTiles(Path(), stand_in, 0, (0, 0, 2, 2), np.zeros((4, 3)),
+                            np.zeros((6, 6), np.int32)) if lookup else None
+    static = scene.scene_uniforms(geometry, tiles, (64, 36))
+    views = scene.view_uniforms(geometry, scene.preset_camera(geometry, "fig7"), (64, 36),
+                                0.0, (0.1, 0.1, 0.1), lookup)
+    samplers = scene.pool_samplers(lookup)
+    assert [p.name for p in scene.pool_passes(lookup)] == ["sky", "dry", "water"]
+    for p in scene.pool_passes(lookup):
+        prog = program(gl.ctx, p.vertex, p.fragment, defines=p.defines)
+        try:
+            have = {name.split("[")[0] for name in prog
+                    if isinstance(prog[name], moderngl.Uniform)}
+        finally:
+            prog.release()
+        given = [*static[p.name], *views[p.name], *samplers[p.name]]
+        assert len(given) == len(set(given)) and set(given) == have, p.name
+        assert all(t in scene.TEXTURES for t in samplers[p.name].values())
+
+
+ES_HEADER = ("#version 300 es", "precision highp float;", "precision highp int;",
+             "precision highp sampler2DArray;", "precision highp isampler2D;")
+
+
+def _es_errors(text: str, stage: str) -> str:
+    """glslangValidator's complaints about ``text`` as a GLSL ES ``stage`` ('' if none)."""
+    found = subprocess.run(["glslangValidator", "--stdin", "-S", stage], input=text,
+                           capture_output=True, text=True, timeout=60)
+    return "" if found.returncode == 0 else found.stdout + found.stderr
+
+
+@pytest.mark.skipif(shutil.which("glslangValidator") is None,
+                    reason="glslang-tools is not installed (scripts/setup.sh installs it)")
+@pytest.mark.parametrize("lookup", [False, True])
+def test_the_pool_shaders_are_glsl_es_300(lookup):
+    """Every pass's stages, as the loader resolves them (includes, generated blocks,
+    the pass's defines), compile as GLSL ES 3.00 (the web page's) with
+    glslangValidator once #version 330 is replaced by the ES header; an int * float
+    (legal in 3.30 with its implicit conversion) is refused the same way, so the
+    check is ES's."""
+    from caustics.gl.shaders import source
+    from caustics.scenes.pool import pool_passes
+
+    for p in pool_passes(lookup):
+        for stage, name in (("vert", p.vertex), ("frag", p.fragment)):
+            version, _, rest = source(name).partition("\n")
+            assert version == "#version 330"
+            defines = [f"#define {k} {v}" for k, v in p.defines.items()]
+            assert _es_errors("\n".join([*ES_HEADER, *defines, rest]), stage) == "", name
+    bad = "\n".join([*ES_HEADER, "out vec4 o;", "void main() { int k = 2; "
+                      "o = vec4(k * 0.5); }"])
+    assert "'*'" in _es_errors(bad, "frag")
+
+
+@pytest.mark.parametrize("size", [(2.0, 2.0), (8.0, 5.0)])
+def test_the_preset_views_show_the_pool(size):
+    """Figures 7 and 8's views, around the deck and coping: fig7 sees the whole
+    water (its four corners inside the picture) over at least 15 % of it, fig8
+    fills at least half of its picture with water (rays cast in numpy)."""
+    from caustics.scenes import pool as scene
+
+    geometry = scene.PoolGeometry(size, 2.0, 0.0, (3, 3), {}, 1.0, (0.0, 0.0, 1.0), 1.33,
+                                  (0.0, 0.0, 0.0))
+    width, height = 160, 90
+    y, x = np.mgrid[0:height, 0:width]
+    for preset, least in (("fig7", 0.15), ("fig8", 0.5)):
+        camera = scene.preset_camera(geometry, preset)
+        eye, d = camera.ray(x, y, width, height)
+        at = eye + d * (-eye[2] / np.minimum(d[..., 2:3], -1e-12))
+        water = ((d[..., 2] < 0) & (at[..., 0] > 0) & (at[..., 0] < size[0])
+                 & (at[..., 1] > 0) & (at[..., 1] < size[1]))
+        assert water.mean() >= least, (preset, water.mean())
+        if preset == "fig7":
+            corners = np.array([[0, 0, 0, 1], [size[0], 0, 0, 1], [0, size[1], 0, 1],
+                                [*size, 0, 1]])
+            clip = corners @ scene.view_matrix(camera, (width, height))
+            assert (np.abs(clip[:, :2] / clip[:, 3:]) < 1).all()
+
+
+def test_the_coping_deck_and_lawn_surround_the_pool(flat_pool):
+    """dry_surfaces' level bands, by albedo, cover the rings around the W x L pool
+    (the coping COPING_WIDTH wide at the lip's height, the deck DECK_WIDTH beyond it
+    and the lawn out to DECK_REACH, at the deck's), without gaps or overlaps (their
+    areas are the rings'), and the coping's inner and outer faces rise from the
+    deck to the lip all round."""
+    from caustics.scenes import pool as scene
+
+    g = scene.read_pool(flat_pool).geometry
+    dry = scene.dry_surfaces(g).reshape(-1, 3, 9).astype(np.float64)
+    w, length = g.size
+
+    def ring(a: float, b: float) -> float:
+        return (w + 2 * b) * (length + 2 * b) - (w + 2 * a) * (length + 2 * a)
+
+    area = 0.5 * np.linalg.norm(np.cross(dry[:, 1, :3] - dry[:, 0, :3],
+                                         dry[:, 2, :3] - dry[:, 0, :3]), axis=1)
+    up = dry[:, 0, 5] > 0.5
+    lip = g.freeboard + scene.COPING_RISE
+    outer = scene.COPING_WIDTH + scene.DECK_WIDTH
+    for albedo, z, a, b in ((scene.COPING_ALBEDO, lip, 0.0, scene.COPING_WIDTH),
+                            (scene.DECK_ALBEDO, g.freeboard, scene.COPING_WIDTH, outer),
+                            (scene.LAWN_ALBEDO, g.freeboard, outer, scene.DECK_REACH)):
+        mine = up & np.all(np.isclose(dry[:, :, 6:], albedo, atol=1e-6), axis=(1, 2))
+        assert np.allclose(dry[mine][:, :, 2], z, atol=1e-6)
+        assert area[mine].sum() == pytest.approx(ring(a, b), rel=1e-5)
+    faces = ~up & np.all(np.isclose(dry[:, :, 6:], scene.COPING_ALBEDO, atol=1e-6), axis=(1, 2))
+    perimeter = 2 * (w + length) + 2 * (w + 2 * scene.COPING_WIDTH + length
+                                        + 2 * scene.COPING_WIDTH)
+    assert area[faces].sum() == pytest.approx(perimeter * scene.COPING_RISE, rel=1e-5)
+    # The inner face looks into the pool, the outer one away from it.
+    centre = np.array([w / 2, length / 2])
+    outward = np.einsum("ij,ij->i", dry[faces][:, 0, 3:5], dry[faces][:, 0, :2] - centre)
+    inner = np.abs(dry[faces][:, 0, :2] - centre).max(-1) < max(w, length) / 2 + 1e-6
+    assert (outward[inner] < 0).all() and (outward[~inner] > 0).all()
 
 
 def regenerate() -> None:

@@ -4,7 +4,8 @@
 ``tiles.json``, for a renderer that lays the tiles at render time
 (:mod:`caustics.exports.tiles`); ``export gltf --pool DIR``: a pool frame as a glTF 2.0
 scene (:mod:`caustics.exports.gltf`); ``export blender --pool DIR``: a pool's whole loop
-as an animated Blender scene, pool.blend (:mod:`caustics.exports.blender`).  Each kind
+as an animated Blender scene, pool.blend (:mod:`caustics.exports.blender`); ``export web
+--pool DIR --tiles DIR``: the pool scene as a WebGL 2 page (:mod:`caustics.exports.web`).  Each kind
 of export is one sub-subcommand here.
 """
 
@@ -23,14 +24,16 @@ from caustics.formats.tiles import ENCODINGS
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
-    """Add the ``export`` subcommand and its kinds (``tiles``, ``gltf``, ``blender``)."""
+    """Add the ``export`` subcommand and its kinds (``tiles``, ``gltf``, ``blender``,
+    ``web``)."""
     p = sub.add_parser("export", help="export baked results for renderers",
                        description="Write baked results in forms other programs read; "
-                       "give the kind of export (tiles, gltf, blender).")
+                       "give the kind of export (tiles, gltf, blender, web).")
     kinds = p.add_subparsers(dest="what", required=True, metavar="WHAT")
     _register_tiles(kinds, parents)
     _register_gltf(kinds, parents)
     _register_blender(kinds, parents)
+    _register_web(kinds, parents)
 
 
 def _register_tiles(kinds: argparse._SubParsersAction,
@@ -45,7 +48,7 @@ def _register_tiles(kinds: argparse._SubParsersAction,
                          "examples (example_floor.py, index.html), and tiles.json: the "
                          "layout, each variant's place and offset, and how to sum and "
                          "interpolate, so that a renderer lays the tiles on a floor of any "
-                         "size at render time.")
+                         "size at render time (as caustics render pool --tiles DIR does).")
     accept_negative_values(t)  # '--frames -1' is reported as a value
     t.add_argument("--bake", type=path, required=True, metavar="DIR",
                    help="a folder made by caustics bake")
@@ -83,8 +86,9 @@ def _register_gltf(kinds: argparse._SubParsersAction,
                          help="one frame of a pool as a glTF 2.0 scene (pool.glb)",
                          description="Write one frame of a pool folder as pool.glb, a glTF "
                          "2.0 binary for Blender, three.js and the like: the floor and the "
-                         "four walls with the albedo as base colour and the caustic PNGs as "
-                         "emissive textures, and the water surface as a clear mesh "
+                         "four walls with the albedo lit by the caustics baked into the base "
+                         "colour (lit again by the viewer's lights, never glowing), and the "
+                         "water surface as a clear mesh "
                          "(KHR_materials_transmission, _ior, _volume); y up, metres.")
     accept_negative_values(g)  # '--frame -1' is reported as a frame the pool lacks
     g.add_argument("--pool", type=path, required=True, metavar="DIR",
@@ -143,4 +147,39 @@ def run_blender(args: argparse.Namespace) -> int:
     manifest = export_blender(args.pool, args.out, args.albedo, progress)
     progress.message(f"export blender: {manifest.loop_frames} frames of {args.pool}, "
                      f"{len(manifest.objects)} objects, wrote {args.out / manifest.blend}")
+    return 0
+
+
+def _register_web(kinds: argparse._SubParsersAction,
+                  parents: list[argparse.ArgumentParser]) -> None:
+    w = kinds.add_parser("web", parents=parents[:1],
+                         help="the pool scene as a WebGL 2 page (index.html)",
+                         description="Write a self-contained WebGL 2 page of a pool: the "
+                         "scene render pool draws, with its shader files as GLSL ES 3.00 "
+                         "and the floor's caustics looked up at render time from a tiles "
+                         "export; orbit and zoom (drag and wheel, or touch), play and pause "
+                         "the loop.  Open index.html?view=fig7|fig8&frame=N&size=WxH (a "
+                         "browser started with --allow-file-access-from-files, or the folder "
+                         "served over HTTP).  The pool's water and wall light are 16-bit "
+                         "PNGs, the tiles' atlases their own.")
+    w.add_argument("--pool", type=path, required=True, metavar="DIR",
+                   help="a folder made by caustics pool --seed S (with its walls, surface "
+                   "and every frame)")
+    w.add_argument("--tiles", type=path, required=True, metavar="DIR",
+                   help="a folder made by caustics export tiles from the pool's bake (every "
+                   "frame, the default unorm16 encoding)")
+    w.add_argument("--out", type=path, default=Path("web"), metavar="DIR",
+                   help="output folder (default: ./web)")
+    _albedo_option(w)
+    w.set_defaults(func=run_web)
+
+
+def run_web(args: argparse.Namespace) -> int:
+    """Export the pool as a web page, say where it is and how large it is."""
+    from caustics.exports.web import export_web, folder_bytes
+
+    progress = Progress(quiet=args.quiet)
+    manifest = export_web(args.pool, args.tiles, args.out, args.albedo, progress)
+    progress.message(f"export web: {manifest.loop_frames} frames of {args.pool}, "
+                     f"{folder_bytes(args.out) / 1e6:.1f} MB, wrote {args.out / 'index.html'}")
     return 0

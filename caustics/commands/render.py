@@ -56,11 +56,19 @@ def _register_pool(scenes: argparse._SubParsersAction,
                           description="Render a pool folder through a camera: the water "
                           "surface (its own height and normal maps) reflects the sky and "
                           "sun (Fresnel) and refracts into the pool, whose tiled floor and "
-                          "walls are lit by the pool's caustic images and tinted by the "
-                          "water's absorption (the bake's, or clear pool water's).  The "
+                          "walls are lit by the pool's caustic images (with --tiles the "
+                          "floor's caustics are looked up at render time from a tiles "
+                          "export instead, and no floor image is read) and tinted by the "
+                          "water's absorption (the bake's, or clear pool water's); a stone "
+                          "coping, a paved deck and lawn to the horizon surround it.  The "
                           "default view is Figure 7's, from above the near corner.")
     r.add_argument("--pool", type=path, required=True, metavar="DIR",
                    help="a folder made by caustics pool (with its walls and surface)")
+    r.add_argument("--tiles", type=path, default=None, metavar="DIR",
+                   help="light the floor at render time from this folder of caustics "
+                   "export tiles (of the pool's bake, every frame) with "
+                   "caustics_mapping.glsl, reading none of the pool's floor images "
+                   "(default: the pool's floor images)")
     _common(r, "render")
     r.add_argument("--preset", choices=("fig7", "fig8"), default="fig7",
                    help="the camera without --camera: fig7 the whole pool from above its "
@@ -74,11 +82,12 @@ def _register_pool(scenes: argparse._SubParsersAction,
 def run_pool(args: argparse.Namespace) -> int:
     """Check the options and the pool, render it, say where the frames are."""
     camera = parse_camera(*args.camera) if args.camera else None
-    pool = read_pool(args.pool)
+    pool = read_pool(args.pool, floor=args.tiles is None)
     frames = (parse_frames(args.frames, pool.manifest.loop_frames)
               if args.frames is not None else None)
     options = PoolRenderOptions(size=args.size, frames=frames, camera=camera,
-                                preset=args.preset, albedo=args.albedo, video=args.video)
+                                preset=args.preset, albedo=args.albedo, video=args.video,
+                                tiles=args.tiles)
     return _render(args, lambda gl, progress: render_pool(gl, args.pool, args.out, options,
                                                           progress))
 
@@ -99,7 +108,10 @@ def _register_ocean(scenes: argparse._SubParsersAction,
                           help="the open sea of a bake's tiles, as Stam's Figure 9",
                           description="Render the open sea: the bake's water tiles laid "
                           "along an aperiodic tiling of CxR tiles (Figure 9's 60x60 = 3600 "
-                          "instances) under a low sun, seen through a camera.")
+                          "instances) under a low sun, seen through a camera: the sky "
+                          "reflected, the sun's glint from the waves' slopes, deep water "
+                          "and haze; --shallow shows a sand floor at the bake's depth "
+                          "instead, lit by the bake's caustics in every tile.")
     r.add_argument("--bake", type=path, required=True, metavar="DIR",
                    help="a folder made by caustics bake")
     _common(r, "ocean")
@@ -109,24 +121,36 @@ def _register_ocean(scenes: argparse._SubParsersAction,
                    help="which infinite tiling, 0 to 2^32-1")
     r.add_argument("--sun", type=sun, default=None, metavar="ELEV[,AZIM]",
                    help="sun elevation above the horizon and compass azimuth, degrees "
-                   "(default: the ocean's low sun)")
+                   "(default: the ocean's low sun; with --shallow the bake's, the only "
+                   "one allowed)")
     r.add_argument("--lod", choices=("on", "off"), default="on",
                    help="on: far tiles with coarser meshes, each moving the picture by at "
                    "most a quarter of a pixel; off: every tile the bake's full mesh (the "
                    "reference)")
+    r.add_argument("--shallow", action="store_true",
+                   help="a sand floor at the bake's depth seen through the water (Snell, "
+                   "Fresnel, the bake's absorption), lit by the bake's caustics: the floor "
+                   "under each tile takes that tile variant's light")
     r.set_defaults(func=run_ocean)
 
 
 def run_ocean(args: argparse.Namespace) -> int:
     """Check the options, render the sea, say where the frames are."""
     from caustics.scenes.ocean import OceanOptions, check_budget, render_ocean
+    from caustics.scenes.sea import check_shallow_sun
 
     camera = parse_camera(*args.camera) if args.camera else None
     bake = load_bake(args.bake)
     frames = parse_frames(args.frames, bake.frames) if args.frames is not None else None
-    extra = {"sun": args.sun} if args.sun is not None else {}
+    sun = args.sun
+    if sun is None and args.shallow:   # the caustics were baked for the bake's sun
+        sun = (bake.params.sun_elevation, bake.params.sun_azimuth)
+    extra = {"sun": sun} if sun is not None else {}
     options = OceanOptions(size=args.size, tiles=args.tiles, seed=args.seed, frames=frames,
-                           camera=camera, video=args.video, lod=args.lod == "on", **extra)
+                           camera=camera, video=args.video, lod=args.lod == "on",
+                           shallow=args.shallow, **extra)
     check_budget(bake, options)  # --tiles and --size, before a GL context is made
+    if options.shallow:
+        check_shallow_sun(bake, options.sun)
     return _render(args, lambda gl, progress: render_ocean(gl, bake, args.out, options,
                                                            progress))

@@ -31,6 +31,22 @@ MAX_REACH = 2            # cells a map may reach beyond its own, each side
 STAR_BASE = 8            # a vertex's star: its four edge colours (< 8) in base 8
 VARIANT_BASE = 64        # a variant's code: its tile and four corner ids (< 64) in base 64
 
+# The tone curve of every picture people look at (caustics.io.tone.tonemap and
+# glsl/common/tone.glsl): Khronos PBR Neutral.  Below TONE_START (exposed, after the
+# toe's offset) colours pass unchanged; above it the largest channel rolls off towards
+# 1 and the colour towards white by TONE_DESATURATION.  The toe subtracts up to
+# TONE_TOE_OFFSET from every channel, quadratically below 2 TONE_TOE_OFFSET.
+TONE_START = 0.76
+TONE_DESATURATION = 0.15
+TONE_TOE_OFFSET = 0.04
+
+
+def glsl_tone() -> dict[str, float]:
+    """The tone curve's numbers by their shader name (float constants)."""
+    return {"CAUSTICS_TONE_START": TONE_START,
+            "CAUSTICS_TONE_DESATURATION": TONE_DESATURATION,
+            "CAUSTICS_TONE_TOE_OFFSET": TONE_TOE_OFFSET}
+
 
 def glsl_defines() -> dict[str, int]:
     """Every shared number by its shader name."""

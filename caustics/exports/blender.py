@@ -118,11 +118,24 @@ def read_pool(folder: str | Path) -> BlenderPool:
                             "--tile-res")
     geometry = pool_scene.read_pool(folder).geometry
     view = pool_scene.preset_camera(geometry, "fig7")
-    dry = pool_scene.dry_surfaces(geometry)
-    deck = dry[dry[:, 5] > 0.5, :3].reshape(-1, 3, 3)   # the dry surfaces that face up
     return BlenderPool(folder, manifest, params,
                        RenderCamera(view.eye, view.target, view.fov_deg, "fig7"),
-                       optics.sun_direction(params.sun_elevation, params.sun_azimuth), deck)
+                       optics.sun_direction(params.sun_elevation, params.sun_azimuth),
+                       surroundings(geometry))
+
+
+SURROUNDINGS = {"coping": pool_scene.COPING_ALBEDO, "deck": pool_scene.DECK_ALBEDO,
+                "lawn": pool_scene.LAWN_ALBEDO}
+
+
+def surroundings(geometry: pool_scene.PoolGeometry
+                 ) -> dict[str, tuple[tuple[float, float, float], np.ndarray]]:
+    """The dry surfaces :func:`caustics.scenes.pool.dry_surfaces` draws around the
+    basin, by name: albedo and triangles (n, 3, 3), m.  The walls' dry faces, whose
+    albedo is the tiles' image, are the walls' own objects."""
+    dry = pool_scene.dry_surfaces(geometry).reshape(-1, 3, 9)
+    return {name: (albedo, dry[np.all(np.isclose(dry[:, 0, 6:9], albedo), axis=1), :, :3])
+            for name, albedo in SURROUNDINGS.items()}
 
 
 def _floor_image(pool: BlenderPool, entry: pool_format.PoolFiles) -> np.ndarray:

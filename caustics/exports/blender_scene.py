@@ -15,9 +15,10 @@ so the objects are placed as the pool's manifest places them, untransformed:
   Geometry Nodes modifier to the height image of the scene frame modulo the loop;
   a clear refractor of the bake's index whose shading normals are the pool's normal
   images, tinted by the view ray's Beer-Lambert loss over the depth.
-- ``deck``: the paving around the pool at the walls' top (the walls go on above the
-  water to it, in plain tiles, when the pool has a freeboard), as caustics render pool
-  draws it.
+- ``coping``, ``deck``, ``lawn``: the stone lip around the basin, the paving at the
+  walls' top beyond it and the grass out towards the horizon (the walls go on above
+  the water to them, in plain tiles, when the pool has a freeboard), as caustics
+  render pool draws them.
 - ``camera``: Figure 7's view (:func:`caustics.scenes.pool.preset_camera`), and
   ``sun``: a sun lamp shining along the bake's sun direction.
 """
@@ -62,7 +63,8 @@ def build_scene(pool: BlenderPool, folder: Path, first: BlenderFrame,
         material = _tile_material(name, _image(folder / albedo[name], "sRGB", sequence=False),
                                   _image(folder / light, "Linear Rec.709"), loop, sun.data)
         _link(scene, _face(name, corners, v_bottom, [material, dry], pool.manifest.freeboard))
-    _link(scene, _deck(pool))
+    for name in pool.surroundings:
+        _link(scene, _surrounding(pool, name))
     _link(scene, _water(pool, folder, first, loop))
     _camera(scene, pool)
     _settings(scene, pool)
@@ -190,12 +192,14 @@ def _face(name: str, corners: np.ndarray, v_bottom: float,
     return bpy.data.objects.new(name, mesh)
 
 
-def _deck(pool: BlenderPool) -> bpy.types.Object:
-    """The paving around the pool at the walls' top, far towards the horizon (the
-    deck of :func:`caustics.scenes.pool.dry_surfaces`)."""
-    mesh = _mesh("deck", pool.deck.reshape(-1, 3), np.arange(pool.deck.size // 3).reshape(-1, 3))
-    mesh.materials.append(_plain("deck", pool_scene.DECK_ALBEDO))
-    return bpy.data.objects.new("deck", mesh)
+def _surrounding(pool: BlenderPool, name: str) -> bpy.types.Object:
+    """One of the dry surfaces around the basin (the coping, the deck, the lawn out
+    towards the horizon, as :func:`caustics.scenes.pool.dry_surfaces` has them), in
+    a plain material of its albedo."""
+    albedo, triangles = pool.surroundings[name]
+    mesh = _mesh(name, triangles.reshape(-1, 3), np.arange(triangles.size // 3).reshape(-1, 3))
+    mesh.materials.append(_plain(name, albedo))
+    return bpy.data.objects.new(name, mesh)
 
 
 def _plain(name: str, albedo: tuple[float, float, float]) -> bpy.types.Material:

@@ -15,17 +15,30 @@ Blender the pool lies in the world frame itself.  Texture coordinates have
 glTF's origin at the image's top-left, so image row 0 (north, or a wall's
 water line) is v = 0.
 
-Materials (metallic-roughness): floor and walls have the albedo as their base
-colour (:func:`caustics.scenes.albedo.pool_tiles`, or an ``--albedo`` image laid over the
-floor and repeated on the walls, as ``caustics render pool`` does)
-and the pool's tone-mapped caustic PNG, byte for byte, as ``emissiveTexture``
-with ``emissiveFactor`` 1.  Emission is what Blender (Principled BSDF
-emission, strength 1) and three.js (``MeshStandardMaterial.emissiveMap``) show
-without any set-up: the caustics appear as the pool's pictures show them, even
-with no lights, while lights still shade the albedo; baking albedo x caustics
-into the base colour instead would be lit a second time by the viewer's
-lights.  Each material's ``extras.caustics`` holds the exposure and tone curve
-that undo the PNG into linear irradiance.  The water is a clear dielectric:
+Materials (metallic-roughness): the floor and the walls carry the caustics in
+their base colour, lightmap style, and emit nothing.  A texel is the picture
+the scene renders take of a diffuse tile lit by the frame's caustic light
+alone (:func:`baked_texels`): radiance ``albedo x E / pi`` (E the pool's EXR,
+in units of the sun's irradiance; the albedo
+:func:`caustics.scenes.albedo.pool_tiles`, or an ``--albedo`` image laid over
+the floor and repeated on the walls, as ``caustics render pool`` does), exposed
+by :data:`caustics.io.tone.SCENE_EXPOSURE` (a white tile facing the sun at 1),
+Khronos PBR Neutral, sRGB.  Why: the viewer's lights then modulate the
+caustics.  Under lights that show a white diffuse surface as white the floor
+shows that picture, and it is never brighter than white paper under the same
+lights; PBR Neutral keeps the tiles' colours and rolls the caustic lines off
+below 1, as a reflectance must stay.  Emission (``emissiveTexture``, this
+export's format version 1) is added to the lit base colour and washed the
+floor out under any viewer's default lights; ``KHR_materials_emissive_strength``
+only scales that glow; ``KHR_materials_unlit`` ignores the viewer's lights (and
+Blender imports it as emission).  The texture lies on the finer of the light's
+and the albedo's grids, axis by axis, at most :data:`ALBEDO_MAX_SIDE` a side
+(the floor's light then from its first MIP level that fits); each material's
+``extras.caustics`` names the EXR of the unrounded light and the formula.
+The walls show the sun's light only, as the pool's wall images do: a wall in
+the pool's shade is dark (the sky light of ``render pool`` is not baked in).
+
+The water is a clear dielectric:
 KHR_materials_transmission (factor 1) and KHR_materials_ior with the bake's
 index, which both viewers import: Cycles refracts through the real waves, and
 three.js, given KHR_materials_volume's thickness (the pool's depth, the water
@@ -45,6 +58,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
 
 from caustics import formats
 from caustics.core.errors import CausticsError
@@ -62,6 +76,10 @@ AXES = "glTF (x, y, z) = world (x, z, -y): +x east, +y up, +z south; metres"
 NODES = ("floor", *(f"wall_{w}" for w in WALLS), "water")
 MAX_WATER_VERTICES = 2**22     # a 16x16 m pool at 128 cells per metre is just over
 ALBEDO_MAX_SIDE = 4096         # pixels: base colour images most WebGL devices take
+# zlib level of the baked base colours: on the default pool's floor, level 2 took 0.9 s
+# for 5.11 MB and level 9 4.6 s for 5.24 MB (the caustics' noise defeats zlib's search).
+PNG_LEVEL = 2
+_BAND_ROWS = 64  # rows tone-mapped at once: small float64 temporaries, and faster
 TILE_ROUGHNESS = 0.4           # glazed pool tiles: a soft sheen
 WATER_TINT = (0.85, 0.97, 1.0, 1.0)  # linear: the slight blue-green of clear water
 WATER_ROUGHNESS = 0.02
@@ -99,7 +117,8 @@ class PoolFrame:
 
 def read_pool(folder: str | Path, frame: int) -> PoolFrame:
     """The pool folder's manifest entries for ``frame``; CausticsError (one line) if it
-    is not a pool, has no walls or surface, lacks the frame or has too big a surface."""
+    is not a pool, has no walls or surface, lacks the frame or has too big a surface
+    (its images are read, and checked, by :func:`light_images`)."""
     folder = Path(folder)
     if not folder.is_dir():
         raise CausticsError(f"pool folder {folder} not found: run caustics pool --out "
@@ -115,13 +134,8 @@ def read_pool(folder: str | Path, frame: int) -> PoolFrame:
         raise CausticsError(f"pool {folder}'s water surface has {cols}x{rows} vertices, more "
                             f"than the {MAX_WATER_VERTICES} a glTF export takes: export a "
                             "smaller pool (--size) or one baked with a lower --tile-res")
-    entry = manifest.frame(frame)
-    # The scene names the frame's EXRs for hosts that want the unrounded light: each
-    # is read whole once, so a damaged or foreign one is refused here, not shipped.
-    pool_format.read_floor(folder, manifest, entry)
-    pool_format.read_walls(folder, manifest, entry)
-    return PoolFrame(folder, manifest, entry, params.depth, params.viewing_ior,
-                     params.viewing_absorption)
+    return PoolFrame(folder, manifest, manifest.frame(frame), params.depth,
+                     params.viewing_ior, params.viewing_absorption)
 
 
 def to_gltf(points: np.ndarray) -> np.ndarray:
@@ -168,18 +182,58 @@ def water_mesh(pool: PoolFrame, material: Material) -> Mesh:
     return Mesh("water", positions, normals, grid_triangles(rows - 1, cols - 1), material)
 
 
-def albedo_pngs(pool: PoolFrame, image: np.ndarray | None) -> dict[str, bytes]:
-    """Each box surface's base colour as an 8-bit sRGB PNG over the same rectangle as
-    its caustic image: pool tiles at the caustics' pixel density or less
-    (:data:`ALBEDO_MAX_SIDE`), or the linear ``image`` laid over the floor and
-    repeated at that scale on the walls, from their top-left."""
+def albedo_images(pool: PoolFrame, image: np.ndarray | None) -> dict[str, np.ndarray]:
+    """Each box surface's linear albedo, float32 (rows, cols, 3), over the same
+    rectangle as its caustic image: pool tiles at the caustics' pixel density or
+    less (:data:`ALBEDO_MAX_SIDE`), or the linear ``image`` laid over the floor
+    and repeated at that scale on the walls, from their top-left."""
     rects = {"floor": pool.size, **{f"wall_{w}": (e.length_m, e.pixels[1] * pool.pixel_size)
                                     for w, e in pool.walls.items()}}
     if image is not None:
-        return {name: _srgb_png(_repeated(image, rect, pool.size)) for name, rect in rects.items()}
+        return {name: _repeated(image, rect, pool.size) for name, rect in rects.items()}
     longest = max(max(r) for r in rects.values())
     density = max(1, min(round(1 / pool.pixel_size), math.floor(ALBEDO_MAX_SIDE / longest)))
-    return {name: _srgb_png(pool_tiles(*rect, density)) for name, rect in rects.items()}
+    return {name: pool_tiles(*rect, density) for name, rect in rects.items()}
+
+
+def albedo_pngs(pool: PoolFrame, image: np.ndarray | None) -> dict[str, bytes]:
+    """:func:`albedo_images` as 8-bit sRGB PNGs."""
+    return {name: png.encode_png(tone.to_png_array(tone.srgb_oetf(np.clip(albedo, 0, 1))), 8)
+            for name, albedo in albedo_images(pool, image).items()}
+
+
+def light_images(pool: PoolFrame) -> dict[str, np.ndarray]:
+    """Each box surface's caustic irradiance in the frame (units of the sun's
+    irradiance), float32 (rows, cols, channels) from the pool's EXRs, checked; the
+    floor at its first MIP level of at most :data:`ALBEDO_MAX_SIDE` a side."""
+    floor = pool_format.read_floor(pool.folder, pool.manifest, pool.files,
+                                   max_side=ALBEDO_MAX_SIDE)
+    walls = pool_format.read_walls(pool.folder, pool.manifest, pool.files)
+    return {"floor": floor, **{f"wall_{w}": light for w, light in walls.items()}}
+
+
+def baked_texels(albedo: np.ndarray, light: np.ndarray) -> np.ndarray:
+    """The 8-bit sRGB colour, uint8 (rows, cols, 3), of a diffuse surface of linear
+    ``albedo`` (rows, cols, 3) lit by the irradiance ``light`` (rows', cols', 1 or 3;
+    units of the sun's) over the same rectangle, as the scene renders expose and
+    tone-map it: radiance ``albedo x light / pi`` at
+    :data:`caustics.io.tone.SCENE_EXPOSURE`.  Both are resampled onto the finer of
+    their grids, axis by axis, at most :data:`ALBEDO_MAX_SIDE` a side."""
+    shape = tuple(min(ALBEDO_MAX_SIDE, max(a, b))
+                  for a, b in zip(albedo.shape[:2], light.shape[:2], strict=True))
+    albedo, light = _resampled(albedo, shape), _resampled(light, shape)
+    return np.concatenate([tone.to_png_array(tone.tonemap(
+        albedo[i:i + _BAND_ROWS] * light[i:i + _BAND_ROWS] / math.pi, tone.SCENE_EXPOSURE))
+        for i in range(0, shape[0], _BAND_ROWS)])
+
+
+def _resampled(image: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """float32 ``image`` (rows, cols, channels) on a (rows', cols') grid over the same
+    rectangle: Pillow's bilinear filter, widened to the pixels it covers when it
+    shrinks; the same pixels when the grid is the image's."""
+    return np.stack([np.asarray(Image.fromarray(np.ascontiguousarray(plane, np.float32), "F")
+                                .resize(shape[::-1], Image.Resampling.BILINEAR))
+                     for plane in np.moveaxis(image, -1, 0)], axis=-1)
 
 
 def _repeated(image: np.ndarray, rect: tuple[float, float], floor: tuple[float, float]
@@ -191,31 +245,24 @@ def _repeated(image: np.ndarray, rect: tuple[float, float], floor: tuple[float, 
     return image[np.arange(down)[:, None] % rows, np.arange(across)[None, :] % cols]
 
 
-def _srgb_png(linear: np.ndarray) -> bytes:
-    return png.encode_png(tone.to_png_array(tone.srgb_oetf(np.clip(linear, 0, 1)), 8), 8)
+def box_materials(pool: PoolFrame, albedo: dict[str, np.ndarray]) -> dict[str, Material]:
+    """Floor and wall materials: the base colour ``albedo[name]`` lit by the frame's
+    caustics (:func:`baked_texels`), nothing emitted, and in ``extras`` the formula
+    and the light's EXR."""
+    light = light_images(pool)
+    return {name: Material(name, roughness=TILE_ROUGHNESS, base_colour_png=png.encode_png(
+                               baked_texels(albedo[name], light[name]), 8, PNG_LEVEL),
+                           extras={"caustics": _light_extras(pool, name)})
+            for name in NODES[:-1]}
 
 
-def box_materials(pool: PoolFrame, albedo: dict[str, bytes]) -> dict[str, Material]:
-    """Floor and wall materials: base colour ``albedo[name]``, the pool's caustic PNG
-    emitted, and in ``extras`` how to undo its tone map."""
-    materials = {}
-    for name in NODES[:-1]:
-        caustic, linear = pool_format.picture(pool.manifest, pool.files, name)
-        emitted = pool_format.read_picture(pool.folder, pool.manifest, pool.files, name)
-        materials[name] = Material(name, base_colour_png=albedo[name], emissive_png=emitted,
-                                   emissive_factor=(1.0, 1.0, 1.0), roughness=TILE_ROUGHNESS,
-                                   extras={"caustics": _tone_extras(pool, caustic, linear)})
-    return materials
-
-
-def _tone_extras(pool: PoolFrame, caustic: str, linear: str) -> dict:
-    return {"png": caustic, "exr": linear, "exposure": pool.manifest.exposure,
-            "white": tone.WHITE,
-            "units": "irradiance in units of the sun's irradiance perpendicular to its rays",
-            "decode": "t = the emissive texel sRGB-decoded to [0, 1]; x = white^2/2 * "
-                      "((t - 1) + sqrt((1 - t)^2 + 4 t / white^2)); irradiance = x / "
-                      "exposure (t = 1: x >= white, clipped); the EXR named here holds it "
-                      "unrounded"}
+def _light_extras(pool: PoolFrame, surface: str) -> dict:
+    return {"exr": pool_format.picture(pool.manifest, pool.files, surface)[1],
+            "units": "irradiance E in units of the sun's irradiance perpendicular to its rays",
+            "exposure": tone.SCENE_EXPOSURE,
+            "base_colour": "sRGB-encoded Khronos PBR Neutral of exposure * albedo * E / pi "
+                           "(a diffuse tile lit by the caustics alone, as the scene renders "
+                           "expose it)"}
 
 
 def water_material(pool: PoolFrame) -> Material:
@@ -239,7 +286,7 @@ def scene_extras(pool: PoolFrame) -> dict:
 def scene_meshes(pool: PoolFrame, albedo: np.ndarray | None) -> list[Mesh]:
     """The six meshes of :data:`NODES` with their materials, base colour from the
     linear ``albedo`` image (None: pool tiles)."""
-    materials = box_materials(pool, albedo_pngs(pool, albedo))
+    materials = box_materials(pool, albedo_images(pool, albedo))
     return [*box_meshes(pool, materials), water_mesh(pool, water_material(pool))]
 
 

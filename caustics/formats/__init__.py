@@ -16,7 +16,8 @@ tiles), :mod:`.pool` (a composited pool: floor, surface, preview) and
 :mod:`.unorm16` by default, with :mod:`.lookup`'s table),
 :mod:`.render` (pictures and looping videos of the pool and ocean scenes) and
 :mod:`.gltf` (a pool frame as a glTF 2.0 scene) and :mod:`.blender` (a pool's loop as
-a Blender scene beside its image sequences).
+a Blender scene beside its image sequences) and :mod:`.web` (the pool scene as a
+WebGL 2 page).
 Each kind's manifest is one dataclass (:mod:`.schema` types its fields) with
 one writer and one reader in its module; the readers go through
 :func:`read_typed` (kind and version by :func:`read_manifest`, then every field,
@@ -32,7 +33,7 @@ import errno
 import json
 import os
 import stat
-from collections.abc import Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -67,12 +68,16 @@ BAKE = FolderKind("caustics-bake", 4, "bake")  # 3: kind, focus gain, checksums,
 SURFACE = FolderKind("caustics-surface", 3, "surface")  # 3: focus_gain, amplitude_m apart
 POOL = FolderKind("caustics-pool", 2, "pool")
 TILES = FolderKind("caustics-tiles", 3, "export tiles", "tiles.json")  # 3: atlas encodings
-GLTF = FolderKind("caustics-gltf", 1, "export gltf")  # a pool's scene as one glTF binary
+GLTF = FolderKind("caustics-gltf", 2, "export gltf")  # a pool's scene as one glTF binary;
+# 2: the caustics baked into the base colour (PBR Neutral, SCENE_EXPOSURE), no emission
 BLENDER = FolderKind("caustics-blender", 1, "export blender")  # a pool's loop, pool.blend
+WEB = FolderKind("caustics-web", 1, "export web")  # the pool scene as a WebGL 2 page
 # A pool or ocean rendered through a camera; 2: the scene's own fields under pool or
 # ocean, each frame's time, frames.* videos for a selection; 3: the ocean's lod (mode,
-# error_px, steps, each frame's triangles), draw_calls the most of a frame.
-RENDER = FolderKind("caustics-render", 3, "render")
+# error_px, steps, each frame's triangles), draw_calls the most of a frame; 4: a pool
+# render's tiles (the floor lit at render time from a tiles export), an ocean render's
+# shallow floor.
+RENDER = FolderKind("caustics-render", 4, "render")
 
 
 def _json(path: Path) -> object:
@@ -252,17 +257,19 @@ def read_manifest(folder: Path, kind: FolderKind, redo: str) -> dict:
 M = TypeVar("M")
 
 
-def read_typed(folder: Path, kind: FolderKind, cls: type[M], redo: str) -> M:
+def read_typed(folder: Path, kind: FolderKind, cls: type[M], redo: str,
+               names: Callable[[M], Iterable[str]] | None = None) -> M:
     """The manifest of a ``kind`` folder as ``cls`` (a :mod:`.schema` dataclass), every
-    field checked, and every file it names (``cls.names()``) a regular file inside
-    ``folder`` (:func:`member`).  Every problem is one CausticsError ending in ``redo``."""
+    field checked, and every file it names (``cls.names()``, or ``names(manifest)``: a
+    reader that uses only some of them) a regular file inside ``folder``
+    (:func:`member`).  Every problem is one CausticsError ending in ``redo``."""
     doc = read_manifest(folder, kind, redo)
     body = {k: v for k, v in doc.items() if k not in ("kind", "version")}
     try:
         manifest = decode(cls, body)
     except ValueError as exc:
         raise CausticsError(f"{folder / kind.manifest} is corrupt ({exc}): {redo}") from None
-    for name in getattr(manifest, "names", tuple)():
+    for name in (names(manifest) if names else getattr(manifest, "names", tuple)()):
         member(folder, name, redo)
     return manifest
 

@@ -68,7 +68,9 @@ class BlenderPool:
     params: BakeParams
     camera: RenderCamera             # Figure 7's view
     sun_direction: tuple[float, float, float]  # the way the sunlight travels
-    deck: np.ndarray                 # float32 (n, 3, 3): the deck's triangles, corners in m
+    # The dry surfaces around the basin (coping, deck, lawn) by name: their linear RGB
+    # albedo and float32 (n, 3, 3) triangles, corners in m.
+    surroundings: dict[str, tuple[tuple[float, float, float], np.ndarray]]
 
     @property
     def size(self) -> tuple[float, float]:

@@ -34,9 +34,8 @@ TRANSMISSION, IOR, VOLUME = ("KHR_materials_transmission", "KHR_materials_ior",
 
 @dataclass(frozen=True)
 class Material:
-    """A metallic-roughness material: ``base_colour`` (linear RGBA factor) times the
-    optional sRGB PNG ``base_colour_png``, an emitted sRGB PNG ``emissive_png``
-    scaled by ``emissive_factor``; ``ior`` makes it a clear dielectric
+    """A metallic-roughness material that emits nothing: ``base_colour`` (linear RGBA
+    factor) times the optional sRGB PNG ``base_colour_png``; ``ior`` makes it a clear dielectric
     (KHR_materials_transmission, KHR_materials_ior) instead of an opaque one, over
     a volume ``thickness`` m deep (KHR_materials_volume, which rasterisers such
     as three.js use to refract) if that is > 0, which passes the linear RGB
@@ -45,8 +44,6 @@ class Material:
     name: str
     base_colour: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
     base_colour_png: bytes | None = None
-    emissive_png: bytes | None = None
-    emissive_factor: tuple[float, float, float] = (0.0, 0.0, 0.0)
     roughness: float = 1.0
     ior: float | None = None
     thickness: float = 0.0
@@ -132,8 +129,7 @@ def _material(m: Material, textures: _Textures) -> gltf2.Material:
         name=m.name, doubleSided=False, extras=m.extras, extensions=extensions,
         pbrMetallicRoughness=gltf2.PbrMetallicRoughness(
             baseColorFactor=list(m.base_colour), metallicFactor=0.0, roughnessFactor=m.roughness,
-            baseColorTexture=textures.info(m.base_colour_png)),
-        emissiveTexture=textures.info(m.emissive_png), emissiveFactor=list(m.emissive_factor))
+            baseColorTexture=textures.info(m.base_colour_png)))
 
 
 def _primitive(mesh: Mesh, buffer: _Buffer, material: int) -> gltf2.Primitive:

@@ -22,7 +22,6 @@ atlases, video) is one more such function here, chosen in :mod:`caustics.pool`.
 
 from __future__ import annotations
 
-import io
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import ExitStack
 from dataclasses import dataclass
@@ -385,6 +384,15 @@ class PoolManifest:
         return (*(n for n in (self.preview, self.box) if n is not None),
                 *(n for entry in self.files for n in entry.names()))
 
+    def scene_names(self, floor: bool) -> tuple[FileName, ...]:
+        """The files a scene reads (:func:`read_scene_pool`): every frame's wall and
+        surface EXRs, and its floor EXR if ``floor`` (a render lit from a tiles
+        export reads no floor file, so it may be missing)."""
+        return tuple(n for entry in self.files
+                     for n in ((entry.floor_exr,) if floor else ())
+                     + tuple(entry.wall(w, "exr") for w in WALLS)
+                     + (entry.surface_height, entry.surface_normal) if n is not None)
+
 
 def write_pool_manifest(folder: Path, manifest: PoolManifest) -> Path:
     """The pool folder's manifest (see :func:`caustics.pool.make.make_pool`)."""
@@ -396,11 +404,13 @@ def write_pool_manifest(folder: Path, manifest: PoolManifest) -> Path:
 REDO_POOL = "make it again with caustics pool --out DIR"
 
 
-def read_pool_manifest(folder: Path) -> PoolManifest:
+def read_pool_manifest(folder: Path, names: Callable[[PoolManifest], Iterable[str]] | None = None
+                       ) -> PoolManifest:
     """The manifest of a finished pool folder, every field and every file it names
-    checked (:func:`caustics.formats.read_typed`), and its sizes against its bake's
+    (or ``names(manifest)``, the ones a reader uses) checked
+    (:func:`caustics.formats.read_typed`), and its sizes against its bake's
     parameters; CausticsError if it is not one."""
-    manifest = read_typed(folder, POOL, PoolManifest, REDO_POOL)
+    manifest = read_typed(folder, POOL, PoolManifest, REDO_POOL, names)
     try:
         check_made_by(manifest, manifest.bake.bake_params())
     except ValueError as exc:
@@ -425,11 +435,14 @@ def check_made_by(manifest: PoolManifest, params: BakeParams) -> None:
                              "bake's parameters give")
 
 
-def read_scene_pool(folder: Path, use: str) -> tuple[PoolManifest, BakeParams]:
+def read_scene_pool(folder: Path, use: str,
+                    names: Callable[[PoolManifest], Iterable[str]] | None = None
+                    ) -> tuple[PoolManifest, BakeParams]:
     """The manifest of a finished pool folder that has the walls and the water
     surface a scene needs, and its bake's parameters; ``use`` names the scene in
-    the error ("a render")."""
-    manifest = read_pool_manifest(folder)
+    the error ("a render"), ``names`` the files it reads (default: every file;
+    e.g. :meth:`PoolManifest.scene_names`)."""
+    manifest = read_pool_manifest(folder, names)
     for value, option, what in ((manifest.walls, "--no-walls", "walls"),
                                 (manifest.surface_vertices, "--no-surface", "water surface")):
         if value is None:
@@ -512,26 +525,3 @@ def picture(manifest: PoolManifest, entry: PoolFiles, surface: str) -> tuple[str
         return entry.floor_png, entry.floor_exr
     wall = surface.removeprefix("wall_")
     return entry.wall(wall, "png"), entry.wall(wall, "exr")
-
-
-def read_picture(folder: Path, manifest: PoolManifest, entry: PoolFiles, surface: str) -> bytes:
-    """The PNG bytes of ``surface`` ("floor" or "wall_NAME") in ``entry``, checked to be
-    a whole PNG of the size the manifest gives it (the floor's at its
-    ``floor_png_level``); CausticsError otherwise."""
-    name = picture(manifest, entry, surface)[0]
-    if surface == "floor":
-        size = tiled_exr.level_sizes(*manifest.pixels)[manifest.floor_png_level]
-    else:
-        size = manifest.walls.entry(surface.removeprefix("wall_")).pixels
-    path = folder / name
-    try:
-        data = path.read_bytes()
-        with Image.open(io.BytesIO(data), formats=["PNG"]) as image:
-            found = image.size
-            image.load()  # decodes every row: a truncated or corrupt file fails here
-    except (OSError, Image.DecompressionBombError) as exc:
-        raise CausticsError(f"{path} is not a whole PNG ({exc}): {REDO_POOL}") from None
-    if found != tuple(size):
-        raise CausticsError(f"{path} is {found[0]}x{found[1]} pixels, not the "
-                            f"{size[0]}x{size[1]} its pool's manifest says: {REDO_POOL}")
-    return data

@@ -39,7 +39,8 @@ from caustics.io.video import LoopEncoder, check_video_size
 
 __all__ = ["VIDEO_NAMES", "whole_loop", "frame_names", "write_frame", "check_video_size",
            "LoopVideo", "write_render_manifest", "read_render_manifest", "RenderManifest",
-           "RenderFrame", "RenderCamera", "RenderVideo", "PoolView", "OceanView", "OceanLod", "Sun",
+           "RenderFrame", "RenderCamera", "RenderVideo", "PoolView", "OceanView", "OceanLod",
+           "OceanShallow", "Sun",
            "RADIANCE"]
 
 @dataclass(frozen=True)
@@ -133,6 +134,8 @@ class PoolView:
     albedo: str                      # the albedo image, or "pool tiles"
     absorption: tuple[float, float, float]  # 1/m, R G B (BakeParams.viewing_absorption)
     absorption_source: Literal["bake", "default"]
+    tiles: str | None = None         # the tiles export that lit the floor at render
+                                     # time (None: the pool's floor images)
 
 
 @dataclass(frozen=True)
@@ -158,6 +161,20 @@ class OceanLod:
 
 
 @dataclass(frozen=True)
+class OceanShallow:
+    """A shallow sea's floor (``render ocean --shallow``): sand of albedo ``sand``
+    (linear RGB) ``depth_m`` below the still water (the bake's depth), seen through
+    water of ``absorption`` (1/m, R G B: BakeParams.viewing_absorption, whose
+    ``absorption_source``), lit as ``light`` says."""
+
+    depth_m: float
+    sand: tuple[float, float, float]
+    absorption: tuple[float, float, float]
+    absorption_source: Literal["bake", "default"]
+    light: str
+
+
+@dataclass(frozen=True)
 class OceanView:
     """What an ocean render was made from: the tiles laid, the meshes, the light and
     the bake."""
@@ -176,6 +193,7 @@ class OceanView:
     deep_water: tuple[float, float, float]  # linear RGB
     horizon: str
     lod: OceanLod
+    shallow: OceanShallow | None     # None: deep water
     bake: BakeSource
 
 

@@ -9,10 +9,12 @@ A shader marks a generated block with two lines::
 and :func:`caustics.gl.shaders.source` replaces what lies between them with
 :data:`BLOCKS`' text of that name every time it loads the file: the shared
 numbers of :mod:`caustics.core.shared` as ``#define`` lines ("constants"),
-and the tiling's substitution tables of :mod:`caustics.tiling.ammann`
-("tables").  The files in ``glsl/`` hold the same text for people and for
-hosts that take a shader as it is (the exported mapping library); a test keeps
-them current, and ``python -m caustics.gl.generated`` rewrites them.
+the tone curve's as float constants ("tone"), the sun's solid angle and the
+sky's colour matrix (:data:`caustics.light.sky.XYZ_TO_RGB`, "sky"), and the tiling's substitution
+tables of :mod:`caustics.tiling.ammann` ("tables").  The files in ``glsl/``
+hold the same text for people and for hosts that take a shader as it is (the
+exported mapping library); a test keeps them current, and
+``python -m caustics.gl.generated`` rewrites them.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from caustics.core import shared
+from caustics.light.sky import SUN_SOLID_ANGLE, XYZ_TO_RGB
 from caustics.tiling import ammann as tiling
 
 BEGIN = "// BEGIN GENERATED "
@@ -86,7 +89,21 @@ def tables() -> str:
         _array("CAUSTICS_FIB", fib)])
 
 
-BLOCKS: dict[str, Callable[[], str]] = {"constants": constants, "tables": tables}
+def tone() -> str:
+    """The tone curve's constants (glsl/common/tone.glsl)."""
+    return "\n".join(f"const float {k} = {v!r};" for k, v in shared.glsl_tone().items())
+
+
+def sky() -> str:
+    """The sky's numbers (glsl/scenes/sky.glsl): the sun's solid angle and linear sRGB
+    from CIE XYZ."""
+    columns = ", ".join(repr(float(v)) for v in XYZ_TO_RGB.T.ravel())   # GLSL: by column
+    return "\n".join([f"const float SUN_SOLID_ANGLE = {SUN_SOLID_ANGLE!r};   // sr",
+                      f"const mat3 CAUSTICS_XYZ_TO_RGB = mat3({columns});"])
+
+
+BLOCKS: dict[str, Callable[[], str]] = {"constants": constants, "tables": tables,
+                                        "tone": tone, "sky": sky}
 
 
 def blocks(lines: list[str]) -> Iterator[tuple[int, int, str]]:

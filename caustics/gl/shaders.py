@@ -122,6 +122,36 @@ def standalone(name: str) -> str:
 
 _INCLUDE = re.compile(r'^#include "([\w./]+)"$')
 
+# GLSL ES 3.00 gives fragment shaders no default float precision and the array and
+# integer samplers none in either stage: a host of :func:`es_source` needs all four.
+ES_HEADER = ("#version 300 es", "precision highp float;", "precision highp int;",
+             "precision highp sampler2DArray;", "precision highp isampler2D;")
+_LINE = re.compile(r"^#line (\d+) (\d+)$", re.M)
+
+
+def es_source(name: str, defines: Mapping[str, object] | None = None) -> str:
+    """The text of one shader file under ``glsl/`` (a ``#version 330`` stage) for GLSL
+    ES 3.00 (WebGL 2): :func:`source`'s text with :data:`ES_HEADER` for its
+    ``#version`` line, ``#define NAME VALUE`` lines of ``defines`` after it (as
+    :func:`program` puts them), and its ``#line`` directives numbered by the order
+    the files appear in it (1, 2, ...: the same text whatever this process loaded
+    before), a comment naming each number's file.  Line ``n * LINES + k`` of a
+    browser's log is line ``k`` of file ``n``."""
+    version, _, rest = source(name).partition("\n")
+    if version != "#version 330":
+        raise CausticsError(f"shader {name} starts with {version!r}, not #version 330: it is "
+                            "not a stage (an included file has no #version)")
+    local: dict[int, int] = {}
+
+    def renumber(match: re.Match) -> str:
+        number = local.setdefault(int(match.group(2)), len(local) + 1)
+        return _line(int(match.group(1)) % LINES, number)
+
+    body = _LINE.sub(renumber, rest)
+    files = {n: file_of(g * LINES).rsplit(":", 1)[0] for g, n in local.items()}
+    named = "// #line files: " + ", ".join(f"{n} {f}" for n, f in sorted(files.items()))
+    return _defined("\n".join([*ES_HEADER, named, body]), defines or {})
+
 
 def program(ctx: moderngl.Context, vert: str | Path, frag: str | Path | None,
             geom: str | Path | None = None,

@@ -35,17 +35,24 @@ draws by :data:`MAX_DRAW_TRIANGLES` each (:func:`draw_chunks`), finished one at
 a time: a GL draw cannot be interrupted, and Ctrl-C or SIGTERM is honoured
 between two.
 
-Shading (glsl/scenes/ocean_sea.glsl): the sky and the sun (glsl/scenes/sky.glsl) reflected
-through the water's normals, Fresnel-weighted, the deep water's colour
-transmitted, and haze towards the horizon's colour with distance.  The horizon:
-beyond the tiles the sea goes on as the still plane z = 0 shaded with the
-tiles' mean normal (whose shortening widens the sun's glint the way the
-tiles' slopes do), the tiles' last :data:`FADE_TILES` tiles blend into it, and
-the haze takes both to the sky's horizon colour at infinity, so the window's
-edge is no cliff and the sea meets the sky at the true horizon.
+Shading (glsl/scenes/ocean_sea.glsl, :mod:`caustics.scenes.sea`): Preetham's sky
+(glsl/scenes/sky.glsl) reflected at each pixel's mean normal, Fresnel-weighted;
+the sun's glint from the slopes the pixel averages (a Gaussian lobe of their
+variance that holds the sun's light, so it rolls off instead of clipping); the
+deep water's colour transmitted, or with ``shallow`` a sand floor at the bake's
+depth seen through the water (Snell, Fresnel, Beer-Lambert), lit by the bake's
+caustics of each cell's variant (the mapping library's lookup); and haze towards
+the horizon's colour with distance.  The horizon: beyond the tiles the sea goes
+on as the still plane z = 0 shaded with the tiles' mean normal and slope
+variance, the tiles' last :data:`FADE_TILES` tiles blend into it, and the haze
+takes both to the sky's horizon colour at infinity, so the window's edge is no
+cliff and the sea meets the sky at the true horizon.  The exposure is
+:func:`caustics.scenes.sea.exposure_for`: the scenes' rule, lowered so the
+glint's peak rolls off.
 
 The water is the bake's (the waves it refracted), lit by its own sun
-(``sun``, by default low ahead of the default camera: a glitter path).
+(``sun``, by default low ahead of the default camera: a glitter path; with
+``shallow`` the bake's sun, for which the caustics were baked).
 Memory: every variant's surface spectra (as a tile export's), one frame's water
 layers and the picture; independent of the number of tiles but for the cells.
 """
@@ -79,10 +86,20 @@ from caustics.formats.render import (
 from caustics.gl import shaders
 from caustics.gl.context import GL, GLObjects
 from caustics.gl.target import SceneTarget, check_picture
-from caustics.io import tone
 from caustics.light import optics
+from caustics.light.sky import clear_sky
+from caustics.mapping import atlas
 from caustics.model.params import water_spectra
 from caustics.scenes.camera import Camera
+from caustics.scenes.levels import level_errors, lod_steps
+from caustics.scenes.sea import (
+    ShallowFloor,
+    check_shallow_sun,
+    exposure_for,
+    floor_uniforms,
+    shallow_view,
+    slope_variance,
+)
 from caustics.tiling import ammann as tiling
 from caustics.transport.refraction import grid_triangles
 from caustics.water.kernel import FieldSpectrum
@@ -112,7 +129,6 @@ MAX_FRAME_TRIANGLES = 2**27
 EYE_HEIGHT = 1.5        # the default eye, in tile sides above the still water
 LOOK_AHEAD = 15.0       # the default target on the water, in tile sides ahead (north)
 FOV_DEG = 40.0          # the default vertical field of view
-SKY_WHITE = 5.0        # the tone curve's white, in medians of the sky's radiance
 MIN_EYE_HEIGHT = 1e-3   # m: the camera must be above the still water
 
 
@@ -125,7 +141,9 @@ class OceanOptions:
     ``haze_m`` (m: the distance over which the sea fades by 1/e towards the
     horizon's colour; None = clear air) and ``deep_water``, the radiance (RGB, in
     the sun's irradiance per steradian) that the water below the surface sends up;
-    ``lod``: far tiles with coarser grids (False: every tile the bake's full grid)."""
+    ``lod``: far tiles with coarser grids (False: every tile the bake's full grid);
+    ``shallow``: a sand floor at the bake's depth seen through the water, lit by the
+    bake's caustics (the sun must be the bake's), instead of the deep water."""
 
     size: tuple[int, int] = (640, 360)
     tiles: tuple[int, int] = (60, 60)
@@ -137,6 +155,7 @@ class OceanOptions:
     haze_m: float | None = 80.0
     deep_water: tuple[float, float, float] = (0.0004, 0.0022, 0.0034)
     lod: bool = True
+    shallow: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.size, (tuple, list)) or len(self.size) != 2 or not all(
@@ -164,6 +183,9 @@ class OceanOptions:
                                 f"the water: give an eye z of at least {MIN_EYE_HEIGHT:g} m")
         if not isinstance(self.video, bool):
             raise CausticsError(f"video {self.video!r} must be True or False")
+        if not isinstance(self.shallow, bool):
+            raise CausticsError(f"shallow {self.shallow!r} must be True (a sand floor lit by "
+                                "the caustics) or False (deep water)")
         if not isinstance(self.lod, bool):
             raise CausticsError(f"lod {self.lod!r} must be True (level of detail) or False "
                                 "(every tile the full grid)")
@@ -229,14 +251,19 @@ def memory_estimate(bake: Bake, options: OceanOptions) -> int:
     arithmetic), the picture (target, read-back and the encoders, about 80 bytes a
     pixel) and the cells (the tiling's arrays and the manifest's list, about 40 bytes
     a cell, 12 bytes a cell in the GL textures, and the level of detail's choice,
-    numpy arrays of about 300 bytes a cell)."""
+    numpy arrays of about 300 bytes a cell); ``shallow``, the frame's atlas of every
+    variant's map (numpy, the maps read, GL with mipmaps: 16 bytes a pixel)."""
     surface = bake.params.rendered_surface
     vertices = len(bake.params.tiles) * (surface.tile_res + 1) ** 2
     spectra = vertices * 48 * harmonics_bound(surface.water, surface.geometry)
     width, height = options.size
     columns, rows = options.tiles
+    floor = 0
+    if options.shallow:   # the frame's atlas: numpy, its maps read, GL with mipmaps
+        side = atlas.slot_side(atlas.placements(bake))
+        floor = 16 * len(bake.params.tiles) * side * side
     return (spectra + (148 if options.lod else 100) * vertices + 80 * width * height
-            + (352 if options.lod else 52) * columns * rows)
+            + (352 if options.lod else 52) * columns * rows + floor)
 
 
 def check_budget(bake: Bake, options: OceanOptions) -> None:
@@ -265,46 +292,6 @@ def check_budget(bake: Bake, options: OceanOptions) -> None:
             "(up to a minute a frame on Mesa llvmpipe): use at most "
             f"{MAX_FRAME_TRIANGLES // per_tile} tiles in all, e.g. --tiles {side}x{side}, "
             "or a bake with a lower --tile-res")
-
-
-def lod_steps(tile_res: int) -> list[int]:
-    """The grid steps, in the bake's vertices, a tile of ``tile_res`` N may be drawn
-    with: 1, 2, 4 ... while they divide N (N = 128: 1 to 128, the last 2 triangles)."""
-    steps = [1]
-    while tile_res % (2 * steps[-1]) == 0:
-        steps.append(2 * steps[-1])
-    return steps
-
-
-def level_errors(heights: np.ndarray, steps: list[int]) -> np.ndarray:
-    """Each step's height error (m): the largest |difference|, over every vertex and
-    variant, between the water ``heights`` (variants, N+1, N+1) and the same water
-    drawn with the grid of every step-th vertex, whose cells split into two
-    triangles as :func:`caustics.transport.refraction.grid_triangles` splits them
-    (both surfaces are linear between the fine vertices, so the difference is
-    largest at one of them).  float64 (len(steps),); 0 for step 1."""
-    variants, n = heights.shape[0], heights.shape[1] - 1
-    errors = np.zeros(len(steps))
-    for k, step in enumerate(steps[1:], 1):
-        m = n // step
-        t = np.arange(step, dtype=np.float32) / step   # a fine vertex's place in its cell
-        coarse = heights[:, ::step, ::step]             # (variants, m + 1, m + 1)
-        h00, h10 = coarse[:, :-1, None, :-1, None], coarse[:, 1:, None, :-1, None]
-        h01, h11 = coarse[:, :-1, None, 1:, None], coarse[:, 1:, None, 1:, None]
-        v, u = t[:, None, None], t   # along i (rows) and j (columns) of a cell
-        # The triangle (i, j), (i+1, j), (i, j+1) below the diagonal u + v = 1, and above
-        # it the other, which differs from the first's plane by (u + v - 1) times this:
-        bend = (h00 + h11 - h10 - h01) * np.maximum(u + v - 1.0, 0.0)
-        inside = h00 + v * (h10 - h00) + u * (h01 - h00) + bend
-        fine = heights[:, :n, :n].reshape(variants, m, step, m, step)
-        # The last row and column lie on the south and east edges of the last cells,
-        # where both triangles' surface is linear between the edge's two vertices.
-        last = [(heights[:, n, :], coarse[:, m, :]), (heights[:, :, n], coarse[:, :, m])]
-        edges = [np.abs(line[:, :n].reshape(variants, m, step) - (
-            ends[:, :-1, None] + t * (ends[:, 1:, None] - ends[:, :-1, None]))).max()
-            for line, ends in last]
-        errors[k] = float(max(np.abs(fine - inside).max(), *edges))
-    return errors
 
 
 def tile_steps(window: tuple[int, int], tile_size: float, steps: list[int],
@@ -344,11 +331,14 @@ class OceanRenderer:
     """GL: the sea of tile variants ``cells`` ((rows, columns) variant ids), each
     tile an N x N grid of side ``tile_size`` m, ``variants`` layers of water, into
     ``size`` (width, height) pictures, with level of detail (``lod``, see the module)
-    or every tile the full grid.  Call :meth:`release`."""
+    or every tile the full grid, over deep water or, given a ``floor``, the shallow
+    sea's sand floor it lights.  Call :meth:`release`."""
 
     def __init__(self, gl: GL, cells: np.ndarray, tile_res: int, tile_size: float,
-                 variants: int, size: tuple[int, int], lod: bool = True) -> None:
+                 variants: int, size: tuple[int, int], lod: bool = True,
+                 floor: ShallowFloor | None = None) -> None:
         self.ctx, self.size, self.cells = gl.ctx, size, np.asarray(cells, dtype=np.int32)
+        self.floor = floor
         self.tile_res, self.tile_size, self.lod = tile_res, tile_size, lod
         self.steps = lod_steps(tile_res) if lod else [1]
         self.drawn = (0, 0)   # the last frame's draw calls and water triangles
@@ -363,9 +353,11 @@ class OceanRenderer:
         n, ctx = self.tile_res, self.ctx
         rows, columns = self.cells.shape
         self.target = self._gl.keep(SceneTarget(ctx, *self.size))
-        self.tiles = self._gl.keep(shaders.program(ctx, "scenes/ocean.vert", "scenes/ocean.frag"))
+        defines = {"OCEAN_SHALLOW": 1} if self.floor is not None else {}
+        self.tiles = self._gl.keep(shaders.program(ctx, "scenes/ocean.vert", "scenes/ocean.frag",
+                                                   defines=defines))
         self.far = self._gl.keep(shaders.program(ctx, "common/fullscreen.vert",
-                                                 "scenes/ocean_far.frag"))
+                                                 "scenes/ocean_far.frag", defines=defines))
         self.grids, self.vaos = [], {}   # per step: its vertex and index buffers, its VAO
         for step in self.steps:
             i, j = np.mgrid[0:n + 1:step, 0:n + 1:step]
@@ -399,7 +391,7 @@ class OceanRenderer:
 
     def gpu_bytes(self) -> dict[str, int]:
         """Bytes of each GL buffer and texture the renderer holds (mipmaps and the
-        target's depth included), by name."""
+        target's depth included; a shallow sea's floor lookup), by name."""
         (cols, rows, layers), width, height = self.water.size, *self.size
         levels = sum((cols >> k or 1) * (rows >> k or 1)
                      for k in range(max(cols, rows).bit_length()))
@@ -407,7 +399,8 @@ class OceanRenderer:
                     for texture in self.cell_textures.values())
         return {"grid vertices": sum(vertices.size for vertices, _ in self.grids),
                 "grid indices": sum(indices.size for _, indices in self.grids),
-                "water": 16 * levels * layers, "cells": cells, "target": 20 * width * height}
+                "water": 16 * levels * layers, "cells": cells, "target": 20 * width * height,
+                **({"floor": self.floor.gpu_bytes()} if self.floor is not None else {})}
 
     def _draws(self, layers: np.ndarray, camera: Camera, clip: np.ndarray
                ) -> list[tuple[int, int, int]]:
@@ -454,7 +447,7 @@ class OceanRenderer:
         draws = self._draws(layers, camera, clip)
         frame = {"u_eye": tuple(map(float, camera.eye)),
                  "u_far_normal": tuple(map(float, layers[..., :3].mean(axis=(0, 1, 2)))),
-                 **look}
+                 "u_far_slopes": slope_variance(layers), **look}
         shaders.set_uniforms(self.far, {**frame, "u_inverse_view_projection": tuple(
             np.linalg.inv(clip).astype("f4").ravel())})
         shaders.set_uniforms(self.tiles, {**frame, "u_view": tuple(view.ravel()),
@@ -463,6 +456,10 @@ class OceanRenderer:
         self.water.use(location=1)
         for name, location in (("u_cells", 0), ("u_steps", 2), ("u_order", 3)):
             self.cell_textures[name].use(location=location)
+        if self.floor is not None:   # the lookup's textures from unit 4 on
+            mean = {"u_floor_mean": self.floor.mean}
+            shaders.set_uniforms(self.tiles, {**mean, **self.floor.use(4)})
+            shaders.set_uniforms(self.far, mean)
         self.ctx.disable(moderngl.DEPTH_TEST)  # the background is behind everything
         self.far_vao.render(moderngl.TRIANGLES, vertices=3)
         self.ctx.enable(moderngl.DEPTH_TEST)
@@ -483,23 +480,13 @@ class OceanRenderer:
 
 
 def sea_uniforms(options: OceanOptions, ior: float) -> dict[str, object]:
-    """The sea's light (glsl/scenes/ocean_sea.glsl) for ``options`` and the water's ``ior``."""
-    return {"u_to_sun": options.sun_towards(), "u_ior": float(ior),
-            "u_deep_water": tuple(map(float, options.deep_water)),
+    """The sea's light (glsl/scenes/ocean_sea.glsl) for ``options`` and the water's
+    ``ior``: the sky, the deep water's colour (a shallow sea's floor:
+    :func:`caustics.scenes.sea.floor_uniforms`), the haze."""
+    deep = {} if options.shallow else {"u_deep_water": tuple(map(float, options.deep_water))}
+    sky = clear_sky(options.sun_towards()).uniforms(radiance=True, irradiance=options.shallow)
+    return {**sky, "u_ior": float(ior), **deep,
             "u_haze_per_m": 0.0 if options.haze_m is None else 1.0 / options.haze_m}
-
-
-def exposure(picture: np.ndarray, camera: Camera) -> float:
-    """The exposure that puts :data:`SKY_WHITE` times the median of the sky the
-    ``camera`` sees (of the whole picture, if it sees none) at the tone curve's
-    white: the sky and the sea's reflections of it show, while the sun and its
-    glints, hundreds of times brighter, clip (an exposure for the brightest pixels,
-    as tone.auto_exposure's, would leave the sea black)."""
-    height, width = picture.shape[:2]
-    y, x = np.mgrid[0:height, 0:width]
-    sky = camera.ray(x, y, width, height)[1][..., 2] > 0
-    level = SKY_WHITE * float(np.median(picture[sky] if sky.any() else picture))
-    return tone.WHITE / level if level > 0 else 1.0
 
 
 def render_ocean(gl: GL, bake: Bake, out: str | Path, options: OceanOptions = OceanOptions(),
@@ -520,14 +507,20 @@ def _render_ocean(gl: GL, bake: Bake, out: str | Path, options: OceanOptions,
         render_format.check_video_size(*options.size)
     out = formats.check_out(out, formats.RENDER, bake.path)
     check_budget(bake, options)
+    if options.shallow:
+        check_shallow_sun(bake, options.sun)
     check_picture(gl.ctx, options.size)
     surface = bake.params.rendered_surface
     camera = options.camera or default_camera(options.tiles, surface.tile_size)
     cells = lay_cells(options.tiles, options.seed, bake)
     spectra = water_spectra(bake.params, progress)
     with ExitStack() as gl_objects:
+        floor = None
+        if options.shallow:
+            floor = ShallowFloor(gl, bake, cells)
+            gl_objects.callback(floor.release)
         sea = OceanRenderer(gl, cells, surface.tile_res, surface.tile_size,
-                            len(bake.params.tiles), options.size, options.lod)
+                            len(bake.params.tiles), options.size, options.lod, floor)
         gl_objects.callback(sea.release)
         with formats.building(out, formats.RENDER, (bake.path,)) as staging:
             fps = bake.frames / surface.water.loop_seconds
@@ -551,7 +544,8 @@ def _frames(sea: OceanRenderer, spectra: list[FieldSpectrum], frames: list[int],
                        list[tuple[int, int]]]:
     """Render and write every frame (and the video); the frames' files, the videos',
     the loop's exposure and each frame's draw calls and water triangles."""
-    look = sea_uniforms(options, bake.params.viewing_ior)
+    ior = bake.params.viewing_ior
+    look = {**sea_uniforms(options, ior), **(floor_uniforms(bake) if options.shallow else {})}
     loop = bake.params.surface.water.loop_seconds
     records, level, drawn = [], None, []
     video = (render_format.LoopVideo(out, fps, options.size,
@@ -559,9 +553,13 @@ def _frames(sea: OceanRenderer, spectra: list[FieldSpectrum], frames: list[int],
              if options.video else None)
     try:
         for k, frame in enumerate(frames):
-            picture = sea.render(water_layers(spectra, frame), camera, look)
+            layers = water_layers(spectra, frame)
+            if sea.floor is not None:
+                sea.floor.frame(frame)
+            if level is None:   # one for the loop
+                level = exposure_for(options.sun[0], slope_variance(layers), ior)
+            picture = sea.render(layers, camera, look)
             drawn.append(sea.drawn)
-            level = exposure(picture, camera) if level is None else level  # one for the loop
             names, srgb = render_format.write_frame(out, frame, picture, level)
             if video is not None:
                 video.add(srgb)
@@ -587,10 +585,10 @@ def _view(bake: Bake, options: OceanOptions, cells: np.ndarray, sea: OceanRender
         loop_seconds=surface.water.loop_seconds, instances=columns * rows,
         draw_calls=max(draws for draws, _ in drawn), gpu_bytes=sea.gpu_bytes(),
         sun=Sun(*options.sun), haze_m=options.haze_m, deep_water=tuple(options.deep_water),
-        horizon="beyond the tiles the still plane z = 0, shaded with the tiles' mean normal, "
-                "the tiles' border fading into it, hazed to the sky's horizon colour at "
-                "infinity",
+        horizon="beyond the tiles the still plane z = 0, shaded with the tiles' mean normal "
+                "and slope variance, the tiles' border fading into it, hazed to the sky's "
+                "horizon colour at infinity",
         lod=OceanLod(mode="on" if options.lod else "off",
                      error_px=LOD_ERROR_PX if options.lod else None, steps=tuple(sea.steps),
                      triangles=tuple(triangles for _, triangles in drawn)),
-        bake=bake.describe())
+        shallow=shallow_view(bake) if options.shallow else None, bake=bake.describe())

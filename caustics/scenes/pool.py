@@ -5,22 +5,21 @@ render folder.
 The pool's folder holds everything but the camera: per frame the floor's and
 the walls' caustic irradiance and the water surface, and in its manifest the
 box (``world_size``, the walls' places) and the bake's light (depth, sun, ior,
-absorption, loop).  Light: the water's index and Beer-Lambert absorption are
-the bake's viewing ones (:attr:`caustics.model.params.BakeParams.viewing_ior`,
-``viewing_absorption``: a default clear-pool tint when the bake had none, and
-then only the view ray and the sky light are tinted: the caustic maps keep
-their clear-water light).  Pictures
-are tone-mapped at one fixed EXPOSURE, so frames, renders and cameras compare;
-the files are written by :mod:`caustics.formats.render`.
+absorption, loop).  With a tiles export of the same bake (``--tiles``,
+:func:`read_pool_tiles`) the floor's caustics are instead evaluated at each
+shaded point by ``glsl/library/caustics_mapping.glsl`` over the pool's cells of
+its seed's tiling, and no floor image of the pool is read.  Light: the water's
+index and Beer-Lambert absorption are the bake's viewing ones
+(:attr:`caustics.model.params.BakeParams.viewing_ior`, ``viewing_absorption``: a
+default clear-pool tint when the bake had none, and then only the view ray and
+the sky light are tinted: the caustic maps keep their clear-water light).
+Pictures are tone-mapped at one fixed EXPOSURE, so frames, renders and cameras
+compare; the files are written by :mod:`caustics.formats.render`.
 
-:class:`PoolRenderer` draws a frame (GL) in three passes into one
-:class:`caustics.gl.target.SceneTarget`: the sky behind everything
-(glsl/scenes/sky_background.frag), the dry surfaces (the deck around the pool at
-the walls' top and the walls' inner faces, glsl/scenes/scene_dry.*), and the
-water (glsl/scenes/pool_water.*): the pool's own height and normal maps displace
-a vertex grid, and each fragment reflects the sky and refracts into the box,
-whose floor or wall it meets analytically and lights from the pool's caustic
-images.  Plain numpy in (:class:`PoolFrame`), a float32 picture out.
+:class:`PoolRenderer` draws a frame (GL) as :mod:`caustics.scenes.pool_draw` says
+(the passes, buffers, uniforms and textures, GL-free, which the WebGL page of
+``caustics export web`` follows too).  Plain numpy in (:class:`PoolFrame`), a
+float32 picture out.
 """
 
 from __future__ import annotations
@@ -38,210 +37,173 @@ from caustics import formats
 from caustics.core.errors import CausticsError
 from caustics.core.frames import check_frames
 from caustics.core.progress import ProgressFn
-from caustics.core.shared import WALLS
+from caustics.core.shared import MAX_REACH, WALLS
 from caustics.formats import pool as pool_format
 from caustics.formats import render as render_format
+from caustics.formats import tiles as tiles_format
 from caustics.formats.pool import PoolManifest
 from caustics.formats.render import PoolView, RenderCamera, RenderFrame, RenderManifest, RenderVideo
 from caustics.gl.context import GL, GLObjects
 from caustics.gl.shaders import program, set_uniforms
 from caustics.gl.target import SceneTarget, check_picture
+from caustics.io import tone
 from caustics.light import optics
+from caustics.mapping.lookup import FloorMapper, means
 from caustics.model.params import BakeParams
 from caustics.scenes.albedo import load_albedo, pool_tiles
 from caustics.scenes.camera import Camera
-from caustics.transport.refraction import grid_triangles
+from caustics.scenes.pool_draw import (
+    COPING_ALBEDO,
+    COPING_RISE,
+    COPING_WIDTH,
+    DECK_ALBEDO,
+    DECK_REACH,
+    DECK_WIDTH,
+    FAR,
+    LAWN_ALBEDO,
+    NEAR,
+    SUPERSAMPLE,
+    TEXTURES,
+    DrawBuffers,
+    PoolGeometry,
+    PoolTiles,
+    ScenePass,
+    TextureSpec,
+    WallPlace,
+    dry_surfaces,
+    floor_exitance,
+    mesh_step,
+    pool_buffers,
+    pool_passes,
+    pool_samplers,
+    scene_uniforms,
+    view_matrix,
+    view_uniforms,
+)
 
-DECK_REACH = 200.0   # m: the deck runs this far from the pool, to near the horizon
-DECK_ALBEDO = (0.45, 0.42, 0.38)   # linear RGB of pale stone paving
-NEAR, FAR = 0.05, 1000.0            # m: clip distances
-SUPERSAMPLE = 2      # rays per pixel side: each pixel is the mean of 2 x 2 rays
-GLINT_SCALE = 4.0    # the sun's disc in reflections, x its solid angle (see sky.glsl)
-MESH_CELLS = 256     # the water mesh's cells along the pool's longer side, at least
-
-
-@dataclass(frozen=True)
-class WallPlace:
-    """A side wall as the pool's manifest places it (m, world): its left end at the
-    water line seen from inside, the unit vector along it, its inward normal."""
-
-    left: tuple[float, float, float]
-    along: tuple[float, float, float]
-    normal: tuple[float, float, float]
-    length: float
-
-
-@dataclass(frozen=True)
-class PoolGeometry:
-    """The box and its light: ``size`` (width east, length north) and ``depth`` in m,
-    the walls' top ``freeboard`` (m above the still water), ``vertices`` (columns,
-    rows) of the surface grid, the walls by name, the metres a wall image's rows
-    span, the unit vector towards the sun, the water's ``ior`` and ``absorption``
-    (1/m, R G B)."""
-
-    size: tuple[float, float]
-    depth: float
-    freeboard: float
-    vertices: tuple[int, int]
-    walls: dict[str, WallPlace]
-    wall_image_depth: float
-    to_sun: tuple[float, float, float]
-    ior: float
-    absorption: tuple[float, float, float]
+# The scene's draw (caustics.scenes.pool_draw) is part of this module's interface: the
+# exports that show the same scene (glTF, Blender, the web page) read it from here.
+__all__ = ["COPING_ALBEDO", "COPING_RISE", "COPING_WIDTH", "DECK_ALBEDO", "DECK_REACH",
+           "DECK_WIDTH", "FAR", "LAWN_ALBEDO", "NEAR", "SUPERSAMPLE", "TEXTURES", "DrawBuffers",
+           "PoolGeometry", "PoolTiles", "ScenePass", "TextureSpec", "WallPlace", "dry_surfaces",
+           "floor_exitance", "mesh_step", "pool_buffers", "pool_passes", "pool_samplers",
+           "scene_uniforms", "view_matrix", "view_uniforms", "EXPOSURE", "PRESETS", "Pool",
+           "PoolFrame", "PoolRenderOptions", "PoolRenderer", "check_camera", "frame_inputs",
+           "pool_albedo", "preset_camera", "read_pool", "read_pool_tiles", "render_pool"]
 
 
 @dataclass(frozen=True)
 class PoolFrame:
-    """One frame's inputs: floor and wall irradiance (rows, cols, 3), the surface's
-    height (rows, cols) and normals (rows, cols, 3) on its vertex grid."""
+    """One frame's inputs: floor (None when a tiles export lights it) and wall
+    irradiance (rows, cols, 3), the surface's height (rows, cols) and normals
+    (rows, cols, 3) on its vertex grid."""
 
-    floor: np.ndarray
+    floor: np.ndarray | None
     walls: dict[str, np.ndarray]
     height: np.ndarray
     normal: np.ndarray
 
 
-def mesh_step(vertices: tuple[int, int]) -> int:
-    """Surface samples per water mesh cell: the largest power of two that divides both
-    sides' cells and leaves at least MESH_CELLS cells along the longer side (the
-    heights move the surface by centimetres; the normals keep full resolution)."""
-    step = 1
-    while all((n - 1) % (2 * step) == 0 for n in vertices) \
-            and (max(vertices) - 1) // (2 * step) >= MESH_CELLS:
-        step *= 2
-    return step
-
-
-def dry_surfaces(geometry: PoolGeometry) -> np.ndarray:
-    """float32 (n, 9) triangle vertices (position, normal, albedo) of the deck (four
-    bands around the pool at the walls' top, DECK_ALBEDO) and the walls' inner faces
-    from the floor up to it, where the albedo is (u, v, -1): the pool's albedo image
-    at (u, v) (glsl/scenes/scene_dry.frag); the water hides what is under it."""
-    w, length = geometry.size
-    top, reach = geometry.freeboard, DECK_REACH
-    quads = [((-reach, -reach), (0.0, length + reach)), ((w, -reach), (w + reach, length + reach)),
-             ((0.0, -reach), (w, 0.0)), ((0.0, length), (w, length + reach))]
-    vertices = []
-    for (x0, y0), (x1, y1) in quads:
-        corners = [(x0, y0, top), (x1, y0, top), (x1, y1, top), (x0, y1, top)]
-        vertices += _quad(corners, (0.0, 0.0, 1.0), [DECK_ALBEDO] * 4)
-    for wall in geometry.walls.values():
-        left = np.array(wall.left[:2])
-        right = left + np.array(wall.along[:2]) * wall.length
-        corners = [(*left, -geometry.depth), (*right, -geometry.depth), (*right, top),
-                   (*left, top)]
-        # The albedo image repeats on the walls at the floor's scale (pool_water.frag).
-        uv = [(run / w, -z / length, -1.0) for run, z in
-              ((0.0, -geometry.depth), (wall.length, -geometry.depth), (wall.length, top),
-               (0.0, top))]
-        vertices += _quad(corners, wall.normal, uv)
-    return np.array(vertices, dtype=np.float32)
-
-
-def _quad(corners: list, normal: tuple, albedo: list) -> list:
-    order = (0, 1, 2, 0, 2, 3)
-    return [(*corners[k], *normal, *albedo[k]) for k in order]
-
-
 class PoolRenderer:
     """The pool's programs, textures and buffers for pictures of ``size`` (width,
-    height) pixels; ``albedo`` (rows, cols, 3) covers the floor and repeats on the
-    walls.  Call :meth:`release`."""
+    height) pixels, drawn as :func:`pool_passes` say; ``albedo`` (rows, cols, 3)
+    covers the floor and repeats on the walls; ``tiles`` lights the floor (None:
+    each frame's floor image).  Call :meth:`release`."""
 
-    def __init__(self, ctx: moderngl.Context, geometry: PoolGeometry, albedo: np.ndarray,
-                 size: tuple[int, int]) -> None:
-        self.ctx, self.geometry, self.size = ctx, geometry, size
+    def __init__(self, gl: GL, geometry: PoolGeometry, albedo: np.ndarray,
+                 size: tuple[int, int], tiles: PoolTiles | None = None) -> None:
+        self.ctx, self.geometry, self.size, self.tiles = gl.ctx, geometry, size, tiles
         self._gl = GLObjects()
         try:
-            self._build(albedo)
+            self._build(gl, albedo)
         except BaseException:
             self.release()
             raise
 
-    def _build(self, albedo: np.ndarray) -> None:
-        ctx, g = self.ctx, self.geometry
+    def _build(self, gl: GL, albedo: np.ndarray) -> None:
+        ctx, lookup = self.ctx, self.tiles is not None
         width, height = self.size
         self.target = self._gl.keep(SceneTarget(ctx, width * SUPERSAMPLE, height * SUPERSAMPLE))
-        self.sky = self._gl.keep(program(ctx, "common/fullscreen.vert",
-                                         "scenes/sky_background.frag"))
-        self.dry = self._gl.keep(program(ctx, "scenes/scene_dry.vert", "scenes/scene_dry.frag"))
-        self.water = self._gl.keep(program(ctx, "scenes/pool_water.vert", "scenes/pool_water.frag"))
-        self.sky_vao = self._gl.keep(ctx.vertex_array(self.sky, []))
-        dry = self._gl.keep(ctx.buffer(dry_surfaces(g).tobytes()))
-        self.dry_vao = self._gl.keep(ctx.vertex_array(
-            self.dry, [(dry, "3f 3f 3f", "in_position", "in_normal", "in_albedo")]))
-        self.mesh_step = mesh_step(g.vertices)
-        columns, rows = ((n - 1) // self.mesh_step for n in g.vertices)   # mesh cells
-        indices = self._gl.keep(ctx.buffer(grid_triangles(rows, columns).tobytes()))
-        self.water_vao = self._gl.keep(ctx.vertex_array(self.water, [], index_buffer=indices,
-                                                     index_element_size=4))
-        self.albedo = self._gl.keep(ctx.texture(albedo.shape[1::-1], 3,
-                                             np.ascontiguousarray(albedo, "f4").tobytes(),
-                                             dtype="f4"))
-        self.albedo.build_mipmaps()
-        self.mean_albedo = albedo.mean(axis=(0, 1))
-        self.albedo.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
-        self.albedo.anisotropy = 16.0
-        self.albedo.repeat_x = self.albedo.repeat_y = True
+        self.passes = pool_passes(lookup)
+        buffers = pool_buffers(self.geometry)
+        self.programs: dict[str, moderngl.Program] = {}
+        self._draws: dict[str, tuple[moderngl.VertexArray, int | None]] = {}
+        for p in self.passes:
+            prog = self.programs[p.name] = self._gl.keep(
+                program(ctx, p.vertex, p.fragment, defines=p.defines))
+            b = buffers[p.name]
+            content = [] if b.vertices is None else [(
+                self._gl.keep(ctx.buffer(b.vertices.tobytes())),
+                " ".join(f"{n}f" for _, n in b.attributes), *(a for a, _ in b.attributes))]
+            indices = None if b.indices is None else self._gl.keep(ctx.buffer(b.indices.tobytes()))
+            vao = self._gl.keep(ctx.vertex_array(prog, content, index_buffer=indices,
+                                                 index_element_size=4))
+            self._draws[p.name] = (vao, b.count if indices is None else None)
+        self.mean_albedo = albedo.mean(axis=(0, 1), dtype=np.float64)
         self._textures: dict[str, moderngl.Texture] = {}
-        set_uniforms(self.water, {
-            "u_pool_size": g.size, "u_vertices": g.vertices, "u_depth": g.depth,
-            "u_mesh_step": self.mesh_step,
-            "u_ior": g.ior, "u_absorption": g.absorption, "u_glint_scale": GLINT_SCALE,
-            "u_wall_image_depth": g.wall_image_depth, "u_to_sun": g.to_sun,
-            "u_wall_left": [g.walls[w].left for w in WALLS],
-            "u_wall_along": [g.walls[w].along for w in WALLS],
-            "u_wall_length": [g.walls[w].length for w in WALLS]})
-        set_uniforms(self.dry, {"u_to_sun": g.to_sun})
-        set_uniforms(self.sky, {"u_to_sun": g.to_sun, "u_viewport": self.target.size})
+        self._made(self._gl.keep(ctx.texture(albedo.shape[1::-1], 3,
+                                             np.ascontiguousarray(albedo, "f4").tobytes(),
+                                             dtype="f4")), "albedo")
+        if lookup:
+            mapper = self._gl.keep(FloorMapper(gl, self.tiles.path, self.tiles.seed))
+            self._textures.update({"caustics_atlas": mapper.atlas, "caustics_table": mapper.table,
+                                   "caustics_scales": mapper.scales, "caustics_means": mapper.means,
+                                   "caustics_variant_cache": mapper.cache.write(
+                                       self.tiles.variants)})
+        samplers = pool_samplers(lookup)
+        # One texture unit per texture, in a fixed order, the same for every pass.
+        self._units = {name: unit for unit, name in enumerate(
+            dict.fromkeys(t for uses in samplers.values() for t in uses.values()))}
+        for name, values in scene_uniforms(self.geometry, self.tiles, self.size).items():
+            set_uniforms(self.programs[name], {
+                **values, **{u: self._units[t] for u, t in samplers[name].items()}})
 
-    def _texture(self, name: str, image: np.ndarray, smooth: bool) -> str:
+    def _made(self, tex: moderngl.Texture, name: str) -> None:
+        """Give ``tex`` the filtering and wrapping TEXTURES says for ``name``."""
+        spec = TEXTURES[name]
+        if spec.mipmaps:
+            tex.build_mipmaps()
+        tex.filter = getattr(moderngl, spec.min_filter), getattr(moderngl, spec.mag_filter)
+        tex.repeat_x = tex.repeat_y = spec.wrap == "REPEAT"
+        tex.anisotropy = spec.anisotropy
+        self._textures[name] = tex
+
+    def _upload(self, name: str, image: np.ndarray) -> None:
         """Upload ``image`` (rows, cols[, c]) float32 as texture ``name`` (made on first
-        use, rewritten after); linear filtering if ``smooth``, else texel-exact."""
+        use, rewritten after)."""
         data = np.ascontiguousarray(image, dtype="f4")
-        components = 1 if data.ndim == 2 else data.shape[2]
         if name not in self._textures:
-            tex = self._gl.keep(self.ctx.texture(data.shape[1::-1], components, dtype="f4"))
-            tex.filter = (moderngl.LINEAR, moderngl.LINEAR) if smooth else \
-                (moderngl.NEAREST, moderngl.NEAREST)
-            tex.repeat_x = tex.repeat_y = False
-            self._textures[name] = tex
+            components = 1 if data.ndim == 2 else data.shape[2]
+            self._made(self._gl.keep(self.ctx.texture(data.shape[1::-1], components,
+                                                      dtype="f4")), name)
         self._textures[name].write(data.tobytes())
-        return name
 
-    def _bind(self, frame: PoolFrame) -> dict[str, int]:
-        """Upload ``frame``'s images and bind them (the albedo to unit 0); the
-        water program's sampler uniforms -> texture units."""
-        samplers = {"u_floor_light": self._texture("floor", frame.floor, True),
-                    "u_height": self._texture("height", frame.height, False),
-                    "u_normal": self._texture("normal", frame.normal, True),
-                    **{f"u_wall_light_{w}": self._texture(w, frame.walls[w], True)
-                       for w in WALLS}}
-        self.albedo.use(0)
-        units = {"u_albedo": 0}
-        for unit, (uniform, name) in enumerate(samplers.items(), start=1):
-            self._textures[name].use(unit)
-            units[uniform] = unit
-        return units
-
-    def render(self, camera: Camera, frame: PoolFrame) -> np.ndarray:
-        """The picture (height, width, 3) float32 radiance, row 0 at the top."""
+    def render(self, camera: Camera, frame: PoolFrame, time_s: float) -> np.ndarray:
+        """The picture (height, width, 3) float32 radiance, row 0 at the top, of
+        ``frame`` at ``time_s`` (s of the loop: the tiles' frames are looked up then)."""
         width, height = self.size
-        view_projection = (camera.view() @ camera.projection(width / height, NEAR, FAR)
-                           ).astype(np.float64)
-        matrix = tuple(view_projection.ravel())
-        exitance = self.mean_albedo * frame.floor.mean(axis=(0, 1))
-        set_uniforms(self.water, {**self._bind(frame), "u_view_projection": matrix,
-                                  "u_eye": camera.eye, "u_floor_exitance": tuple(exitance)})
-        set_uniforms(self.dry, {"u_view_projection": matrix, "u_albedo": 0})
-        set_uniforms(self.sky, {"u_inverse_view_projection":
-                                tuple(np.linalg.inv(view_projection).ravel())})
+        images = {"height": frame.height, "normal": frame.normal,
+                  **{f"wall_light:{w}": frame.walls[w] for w in WALLS}}
+        if self.tiles is None:
+            images["floor_light"] = frame.floor
+            light = frame.floor.mean(axis=(0, 1), dtype=np.float64)
+        else:
+            light = self.tiles.floor_irradiance(time_s)
+        for name, image in images.items():
+            self._upload(name, image)
+        for name, unit in self._units.items():
+            self._textures[name].use(unit)
+        views = view_uniforms(self.geometry, camera, self.size, time_s,
+                              floor_exitance(self.mean_albedo, light), self.tiles is not None)
         self.target.use()
-        self.ctx.disable(moderngl.DEPTH_TEST)   # the sky is behind everything: no depth
-        self.sky_vao.render(moderngl.TRIANGLES, vertices=3)
-        self.ctx.enable(moderngl.DEPTH_TEST)
-        self.dry_vao.render(moderngl.TRIANGLES)
-        self.water_vao.render(moderngl.TRIANGLES)
+        for p in self.passes:
+            set_uniforms(self.programs[p.name], views[p.name])
+            (self.ctx.enable if p.depth_test else self.ctx.disable)(moderngl.DEPTH_TEST)
+            vao, count = self._draws[p.name]
+            if count is None:
+                vao.render(moderngl.TRIANGLES)
+            else:
+                vao.render(moderngl.TRIANGLES, vertices=count)
         rays = self.target.read()   # each ray's radiance, SUPERSAMPLE^2 per pixel
         return rays.reshape(height, SUPERSAMPLE, width, SUPERSAMPLE, 3).mean(axis=(1, 3))
 
@@ -251,9 +213,7 @@ class PoolRenderer:
 
 
 PRESETS = ("fig7", "fig8")
-# Linear multiplier on radiance before tone.tonemap: a white diffuse surface under
-# an overhead sun (radiance 1/pi) is exposed to 1, a light grey.
-EXPOSURE = math.pi
+EXPOSURE = tone.SCENE_EXPOSURE   # the scenes' one exposure rule (caustics.io.tone)
 ALBEDO_PIXELS_PER_M = 256   # the tile albedo's resolution: 3 pixels per grout line
 MAX_ALBEDO_SIDE = 4096      # pixels: larger floors get a coarser albedo
 MAX_PICTURE_SIDE = 8192     # pixels a side of a rendered frame
@@ -266,7 +226,8 @@ class PoolRenderOptions:
     ``camera`` (None: the ``preset`` view, "fig7" the whole pool from its south-west
     corner or "fig8" a close-up of the far wall), ``albedo`` an image laid over the
     floor and repeated on the walls (None: square pool tiles), ``video`` the MP4
-    and GIF."""
+    and GIF, ``tiles`` a tiles export of the pool's bake that lights the floor at
+    render time (None: the pool's floor images)."""
 
     size: tuple[int, int] = (640, 360)
     frames: list[int] | None = None
@@ -274,6 +235,7 @@ class PoolRenderOptions:
     preset: str = "fig7"
     albedo: Path | None = None
     video: bool = True
+    tiles: Path | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.size, (tuple, list)) or len(self.size) != 2 or not all(
@@ -304,10 +266,13 @@ class Pool:
     geometry: PoolGeometry
 
 
-def read_pool(pool_dir: str | Path) -> Pool:
-    """The pool at ``pool_dir``, checked to have what a render needs (walls, surface)."""
+def read_pool(pool_dir: str | Path, floor: bool = True) -> Pool:
+    """The pool at ``pool_dir``, checked to have what a render needs (walls, surface)
+    and the files it reads: every frame's wall and surface EXRs, and its floor EXR
+    if ``floor`` (a render lit by a tiles export needs none)."""
     path = Path(pool_dir)
-    manifest, params = pool_format.read_scene_pool(path, "a render")
+    manifest, params = pool_format.read_scene_pool(path, "a render",
+                                                   lambda m: m.scene_names(floor))
     return Pool(path, manifest, params, _geometry(manifest, params))
 
 
@@ -325,17 +290,62 @@ def _geometry(manifest: PoolManifest, params: BakeParams) -> PoolGeometry:
         absorption=params.viewing_absorption)
 
 
+# Figure 7's view: from the pool's centre towards the eye (south-west and above), and
+# how far: the nearest eye that shows the coping's four outer corners within
+# FIG7_FIT of the picture's half-width and half-height at FIG7_ASPECT.
+FIG7_TOWARDS_EYE = (-0.42, -0.62, 0.66)
+FIG7_FIT = 0.92
+FIG7_ASPECT = (16, 9)   # width, height: the default --size's (640x360)
+
+
 def preset_camera(geometry: PoolGeometry, preset: str) -> Camera:
     """The ``preset`` view of a pool: "fig7" from above its south-west corner,
-    looking down across it at the far (north-east) corner, the whole pool in view;
-    "fig8" a close-up from above the water of the floor and the far (north) wall."""
+    looking down across it at its centre, the whole pool and its coping in view (a
+    16:9 picture; :data:`FIG7_FIT`); "fig8" a close-up from above the water of the
+    floor and the far (north) wall."""
     w, length = geometry.size
     d, span = geometry.depth, max(geometry.size)
     if preset == "fig7":
-        return Camera((-0.18 * w, -0.4 * length, geometry.freeboard + 0.55 * span),
-                      (0.6 * w, 0.62 * length, -d), 45.0)
+        return _fig7(geometry)
     return Camera((0.45 * w, 0.45 * length, 0.35 * d + 0.15 * span),
                   (0.55 * w, 0.95 * length, -0.6 * d), 45.0)
+
+
+def _fig7(geometry: PoolGeometry) -> Camera:
+    """Figure 7's camera: its distance found by bisection (the corners' reach in the
+    picture shrinks as the eye backs away), then its target moved on the water's
+    plane to where the corners' middle in the picture looks, and fitted again, so
+    the pool sits in the middle of the picture."""
+    w, length = geometry.size
+    grow, lip = COPING_WIDTH, geometry.freeboard + COPING_RISE
+    corners = np.array([[x, y, lip, 1.0] for x in (-grow, w + grow)
+                        for y in (-grow, length + grow)])
+    towards = np.array(FIG7_TOWARDS_EYE) / np.linalg.norm(FIG7_TOWARDS_EYE)
+
+    def camera(target: np.ndarray, distance: float) -> Camera:
+        return Camera(tuple(float(c) for c in target + distance * towards),
+                      tuple(float(c) for c in target), 45.0)
+
+    def seen(view: Camera) -> np.ndarray | None:
+        clip = corners @ view_matrix(view, FIG7_ASPECT)
+        return clip[:, :2] / clip[:, 3:] if np.all(clip[:, 3] > 0) else None
+
+    target = np.array([w / 2, length / 2, 0.0])
+    for _ in range(4):   # the middle moves less each time; 4 leave it within a pixel
+        near, far = 0.0, 100.0 * max(w, length)
+        for _ in range(40):  # to 1e-12 of the far bound: centimetres for any pool
+            mid = 0.5 * (near + far)
+            ndc = seen(camera(target, mid))
+            near, far = (near, mid) if ndc is not None and np.abs(ndc).max() <= FIG7_FIT \
+                else (mid, far)
+        view = camera(target, far)
+        middle = (seen(view).min(axis=0) + seen(view).max(axis=0)) / 2
+        aspect = FIG7_ASPECT[0] / FIG7_ASPECT[1]
+        half = math.tan(math.radians(view.fov_deg) / 2)
+        basis = view.view().astype(np.float64)[:3, :3]   # the camera's axes as columns
+        ray = basis @ np.array([middle[0] * half * aspect, middle[1] * half, -1.0])
+        target = np.array(view.eye) + ray * (-view.eye[2] / ray[2])
+    return view
 
 
 def check_camera(geometry: PoolGeometry, camera: Camera) -> None:
@@ -354,7 +364,7 @@ def check_camera(geometry: PoolGeometry, camera: Camera) -> None:
     if z < -geometry.depth:
         raise CausticsError(f"camera eye {camera.eye} is under the pool's floor "
                             f"(z = {-geometry.depth:g} m): put it above the water, z > 0")
-    top = 0.0 if inside else geometry.freeboard
+    top = 0.0 if inside else geometry.freeboard + COPING_RISE
     if z <= top:
         where = "in the water" if inside else "under the deck"
         raise CausticsError(f"camera eye {camera.eye} is {where} (z must exceed {top:g} m "
@@ -380,8 +390,48 @@ def _frames(pool: Pool, wanted: list[int] | None) -> list[int]:
     return frames
 
 
-def _frame_inputs(pool: Pool, frame: int) -> PoolFrame:
-    """The pool's files of ``frame`` as the renderer's RGB inputs."""
+def read_pool_tiles(tiles_dir: str | Path, pool: Pool) -> PoolTiles:
+    """The tiles export at ``tiles_dir`` (:func:`caustics.formats.tiles.read_tiles_manifest`)
+    checked to light ``pool``'s floor: the same bake (params hash), the render-time
+    mapping's files, every frame of the loop (the lookup blends frame f with f + 1),
+    and a pool laid from a seed; its atlases decoded for the floor's mean light.
+    CausticsError (one line) otherwise."""
+    path, m = Path(tiles_dir), pool.manifest
+    if m.seed is None or m.origin is None:
+        raise CausticsError(f"pool {pool.path} is periodic (made with --periodic), but "
+                            "--tiles lays the cells of a seed's tiling: make the pool with "
+                            "--seed, or render it without --tiles")
+    manifest = tiles_format.read_tiles_manifest(path)
+    if manifest.bake.params_hash != m.bake.params_hash:
+        raise CausticsError(f"tiles {path} are of bake {manifest.bake.params_hash}, but pool "
+                            f"{pool.path} of bake {m.bake.params_hash}: export the pool's "
+                            f"bake (caustics export tiles --bake {m.bake.path} --out DIR)")
+    if manifest.mapping is None:
+        raise CausticsError(f"tiles {path} have no render-time mapping (tiles.json's mapping "
+                            "is null): bake with a corner scheme the mapping reads")
+    have = sorted(f.frame for f in manifest.frames)
+    if have != list(range(manifest.loop_frames)):
+        missing = sorted(set(range(manifest.loop_frames)) - set(have))
+        raise CausticsError(f"tiles {path} lack frame {missing[0]} of the "
+                            f"{manifest.loop_frames}-frame loop, which the render looks up "
+                            f"(frames blend into the next): export every frame "
+                            f"(caustics export tiles --bake {m.bake.path} --out {path})")
+    lookup = manifest.lookup()
+    light = np.stack([means(lookup, [tiles_format.read_atlas(path, manifest, entry)])[0]
+                      for entry in sorted(manifest.frames, key=lambda e: e.frame)])
+    if len(manifest.channels) == 1:  # mono: the first component holds the light
+        light[..., 1:] = light[..., :1]
+    cells = np.asarray(m.variants, np.int32)
+    row, col = m.origin
+    columns, rows = m.size
+    return PoolTiles(path, manifest, m.seed, (col, row, col + columns, row + rows),
+                     light[:, cells].mean(axis=(1, 2), dtype=np.float64),
+                     np.pad(cells, MAX_REACH))
+
+
+def frame_inputs(pool: Pool, frame: int, floor: bool) -> PoolFrame:
+    """The pool's files of ``frame`` as the renderer's RGB inputs (the floor's only if
+    ``floor``)."""
     manifest = pool.manifest
     entry = manifest.frame(frame)
 
@@ -390,8 +440,8 @@ def _frame_inputs(pool: Pool, frame: int) -> PoolFrame:
 
     walls = pool_format.read_walls(pool.path, manifest, entry)
     water = pool_format.read_surface(pool.path, manifest, entry)
-    floor = pool_format.read_floor(pool.path, manifest, entry, MAX_FLOOR_SIDE)
-    return PoolFrame(rgb(floor),
+    image = pool_format.read_floor(pool.path, manifest, entry, MAX_FLOOR_SIDE) if floor else None
+    return PoolFrame(None if image is None else rgb(image),
                      {name: rgb(image) for name, image in walls.items()},
                      water["height"], water["normal"])
 
@@ -401,27 +451,30 @@ def render_pool(gl: GL, pool_dir: str | Path, out: str | Path,
                 progress: ProgressFn | None = None) -> RenderManifest:
     """Render the pool at ``pool_dir`` for the selected frames into the render folder
     ``out``; everything is checked before a file is written.  Returns the manifest."""
-    with formats.reading(pool_dir):  # an input rebuilt meanwhile is refused
+    inputs = (pool_dir,) if options.tiles is None else (pool_dir, options.tiles)
+    with formats.reading(*inputs):  # an input rebuilt meanwhile is refused
         return _render_pool(gl, pool_dir, out, options, progress)
 
 
 def _render_pool(gl: GL, pool_dir: str | Path, out: str | Path,
                  options: PoolRenderOptions,
                  progress: ProgressFn | None) -> RenderManifest:
-    pool = read_pool(pool_dir)
+    pool = read_pool(pool_dir, floor=options.tiles is None)
     camera = options.camera or preset_camera(pool.geometry, options.preset)
     check_camera(pool.geometry, camera)
     check_picture(gl.ctx, options.size, SUPERSAMPLE)
     frames = _frames(pool, options.frames)
-    out = formats.check_out(out, formats.RENDER, pool.path)
+    inputs = (pool.path,) if options.tiles is None else (pool.path, Path(options.tiles))
+    out = formats.check_out(out, formats.RENDER, *inputs)
+    tiles = None if options.tiles is None else read_pool_tiles(options.tiles, pool)
     albedo = pool_albedo(options, pool.geometry.size)
     fps = pool.manifest.loop_frames / pool.params.surface.water.loop_seconds
     if progress:  # everything is checked: the progress line starts
         progress(0, len(frames), "render pool")
     with ExitStack() as gl_objects:
-        renderer = PoolRenderer(gl.ctx, pool.geometry, albedo, options.size)
+        renderer = PoolRenderer(gl, pool.geometry, albedo, options.size, tiles)
         gl_objects.callback(renderer.release)
-        with formats.building(out, formats.RENDER, (pool.path,)) as staging:
+        with formats.building(out, formats.RENDER, inputs) as staging:
             looping = render_format.whole_loop(frames, pool.manifest.loop_frames)
             with (render_format.LoopVideo(staging, fps, options.size, looping)
                   if options.video else nullcontext()) as video:
@@ -444,11 +497,12 @@ def _counted(frames: list[int], progress: ProgressFn | None) -> Iterator[int]:
 def _frame(renderer: PoolRenderer, pool: Pool, camera: Camera, frame: int, out: Path,
            video: render_format.LoopVideo | None) -> RenderFrame:
     """Render, write and (to ``video``) add one frame; its manifest entry."""
-    picture = renderer.render(camera, _frame_inputs(pool, frame))
+    time_s = frame * pool.params.surface.water.loop_seconds / pool.manifest.loop_frames
+    picture = renderer.render(camera, frame_inputs(pool, frame, renderer.tiles is None),
+                              time_s)
     names, srgb = render_format.write_frame(out, frame, picture, EXPOSURE)
     if video is not None:
         video.add(srgb)
-    time_s = frame * pool.params.surface.water.loop_seconds / pool.manifest.loop_frames
     return RenderFrame(frame=frame, time_s=time_s, **names)
 
 
@@ -458,7 +512,8 @@ def _manifest(pool: Pool, camera: Camera, options: PoolRenderOptions, frames: li
     g = pool.geometry
     view = PoolView(str(pool.path.resolve()), pool.manifest.bake.params_hash,
                     str(options.albedo) if options.albedo else "pool tiles", g.absorption,
-                    pool.params.absorption_source)
+                    pool.params.absorption_source,
+                    None if options.tiles is None else str(Path(options.tiles).resolve()))
     return RenderManifest(
         scene="pool", camera=RenderCamera(camera.eye, camera.target, camera.fov_deg,
                                           None if options.camera else options.preset),

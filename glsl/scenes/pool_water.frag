@@ -3,10 +3,21 @@
 // reflected, plus the rest refracted (Snell) into the pool box, whose floor or
 // wall it meets is found analytically (the box's planes), shaded as albedo x
 // (caustic irradiance + sky light, + the floor's light on a wall) and dimmed by
-// Beer-Lambert along the way.
+// Beer-Lambert along the way.  The floor's caustics come from the pool's floor
+// image, or with CAUSTICS_FLOOR_LOOKUP defined from a tiles export, looked up at
+// the hit point by caustics_mapping.glsl over the pool's cells of its seed's
+// tiling (caustics_cells), filtered over the ray's footprint.
 // Radiance in units of the sun's irradiance per steradian (see sky.glsl).
 
 #include "sky.glsl"
+#include "underwater.glsl"
+#ifdef CAUSTICS_FLOOR_LOOKUP
+#include "library/caustics_mapping.glsl"
+uniform float u_time;              // s of the loop: the tiles' frames at that time
+uniform float u_map_pixel;         // m, a caustic map pixel's side
+#else
+uniform sampler2D u_floor_light;   // irradiance / sun, texel row 0 north
+#endif
 
 uniform vec3 u_eye;                // m, the camera
 uniform float u_ior;               // refractive index of the water
@@ -16,7 +27,6 @@ uniform sampler2D u_normal;        // unit world normals on the vertex grid (as 
 uniform ivec2 u_vertices;          // that grid's (columns, rows)
 uniform vec3 u_absorption;         // 1/m per channel, along the view ray and the sky light
 uniform float u_glint_scale;       // the sun disc's solid angle in glints, x the sun's
-uniform sampler2D u_floor_light;   // irradiance / sun, texel row 0 north
 uniform sampler2D u_wall_light_north;  // row 0 at the water line, columns left to right
 uniform sampler2D u_wall_light_east;   //   as seen from inside the pool
 uniform sampler2D u_wall_light_south;
@@ -56,9 +66,6 @@ uniform float u_wall_length[CAUSTICS_WALLS];
 in vec3 v_world;
 out vec4 f_radiance;
 
-// Diffuse sky light a flat surface lets through (Fresnel over a uniform sky).
-const float SKY_TRANSMITTANCE = 0.93;
-
 // Distance along unit d from p (inside the box) to the box's side planes x = 0, W
 // and y = 0, L, and to the floor; 1e30 for a plane the ray runs parallel to.
 vec3 exit_distances(vec3 p, vec3 d) {
@@ -86,6 +93,28 @@ vec3 wall_light(int wall, vec2 uv) {
          : wall == CAUSTICS_WALL_SOUTH ? south : west;
 }
 
+// The floor's caustic irradiance at floor_uv (0 to 1 east, 0 to 1 south of the
+// north-west corner), for a ray that meets the floor (``on_floor``).  Called in
+// uniform control flow: the lookup's footprint is the derivatives of the floor
+// position across the screen.
+vec3 floor_light(vec2 floor_uv, bool on_floor) {
+#ifdef CAUSTICS_FLOOR_LOOKUP
+    vec2 px = floor_uv * u_pool_size / u_map_pixel;   // map pixels east, south
+    vec2 dx = dFdx(px), dy = dFdy(px);
+    // Its gradients given, the lookup may branch: a ray that meets a wall skips it.
+    if (!on_floor) return vec3(0.0);
+    float tile_px = float(texelFetch(caustics_table, ivec2(0, CAUSTICS_ROW_HEADER), 0).y);
+    vec2 cells = px / tile_px;
+    // The box's edge belongs to its last cell (a hit at x = W is not beyond the pool).
+    ivec2 local = clamp(ivec2(floor(cells)), ivec2(0),
+                        caustics_cells.zw - caustics_cells.xy - 1);
+    return caustics_irradiance_filtered(caustics_cells.xy + local, cells - vec2(local),
+                                        u_time, dx, dy);
+#else
+    return texture(u_floor_light, floor_uv).rgb;
+#endif
+}
+
 // Radiance leaving the floor or wall point a refracted ray d from p reaches,
 // arriving back at the surface (absorbed along the way).
 vec3 pool_radiance(vec3 p, vec3 d) {
@@ -98,7 +127,8 @@ vec3 pool_radiance(vec3 p, vec3 d) {
     float run = dot(hit - left, along);
     vec2 floor_uv = vec2(hit.x, u_pool_size.y - hit.y) / u_pool_size;
     vec2 wall_uv = vec2(run / u_wall_length[wall], -hit.z / u_wall_image_depth);
-    vec3 light = on_floor ? texture(u_floor_light, floor_uv).rgb : wall_light(wall, wall_uv);
+    vec3 on_floor_light = floor_light(floor_uv, on_floor);
+    vec3 light = on_floor ? on_floor_light : wall_light(wall, wall_uv);
     vec2 albedo_uv = on_floor ? floor_uv : vec2(run, -hit.z) / u_pool_size;
     vec3 albedo = texture(u_albedo, albedo_uv).rgb;
     // The sky through the surface: all of it on the floor, half on a wall.  A wall
@@ -122,8 +152,8 @@ void main() {
     vec3 mirrored = reflect(view, normal);
     vec3 reflected = sky_radiance(mirrored) + sun_radiance(mirrored, u_glint_scale);
     vec3 refracted = refract(view, normal, 1.0 / u_ior);
-    // Radiance / n^2 is conserved across the surface: leaving the water it is
-    // divided by n^2, and weighted by 1 - R (a path's transmittance is reciprocal).
-    vec3 seen = pool_radiance(v_world, refracted) / (u_ior * u_ior);
-    f_radiance = vec4(reflectance * reflected + (1.0 - reflectance) * seen, 1.0);
+    // pool_radiance has its path's absorption already: no more water to cross.
+    vec3 seen = through_surface(pool_radiance(v_world, refracted), 0.0, u_absorption,
+                                reflectance, u_ior);
+    f_radiance = vec4(reflectance * reflected + seen, 1.0);
 }

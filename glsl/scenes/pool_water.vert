@@ -16,7 +16,7 @@ void main() {
     int columns = (u_vertices.x - 1) / u_mesh_step + 1;
     ivec2 cell = ivec2(gl_VertexID % columns, gl_VertexID / columns) * u_mesh_step;
     vec2 step = u_pool_size / vec2(u_vertices - 1);
-    vec2 xy = vec2(cell.x * step.x, u_pool_size.y - cell.y * step.y);
+    vec2 xy = vec2(float(cell.x) * step.x, u_pool_size.y - float(cell.y) * step.y);
     v_world = vec3(xy, texelFetch(u_height, cell, 0).r);
     gl_Position = u_view_projection * vec4(v_world, 1.0);
 }

@@ -7,33 +7,48 @@
 uniform vec3 u_to_sun;  // unit vector from the scene towards the sun (z > 0); the
                         // refraction passes' u_sun_dir is the way the light travels
 
-// A clear sky as a gradient in the cosine mu of the zenith angle:
-// L(mu) = zenith + (horizon - zenith) (1 - mu)^SKY_FALLOFF, which integrates in
-// closed form (sky_irradiance).  Below the horizon it is the horizon's radiance.
-const vec3 SKY_ZENITH = vec3(0.012, 0.024, 0.050);
-const vec3 SKY_HORIZON = vec3(0.050, 0.055, 0.060);
-const float SKY_FALLOFF = 3.0;
+// Preetham's clear sky (caustics.light.sky, which computes these uniforms and the
+// same radiance in numpy): the luminance Y and chromaticities x, y of a direction are
+// the zenith's times Perez's F(theta, gamma), gamma the angle from the sun; then
+// linear sRGB.  Below the horizon the sky is the horizon's.
+uniform vec3 u_sky_perez[5];    // Perez's A, B, C, D, E, each for (Y, x, y)
+uniform vec3 u_sky_zenith;      // the zenith's (Y, x, y) over F(0, theta_sun)
+uniform vec3 u_sky_irradiance;  // RGB the whole sky gives a horizontal plane
 const float PI = 3.14159265358979;
-const float SUN_SOLID_ANGLE = 6.8e-5;  // sr, a disc of 0.267 degrees radius
+const float HORIZON_COS = 1e-4;        // cos theta at and below the horizon
+// BEGIN GENERATED sky
+const float SUN_SOLID_ANGLE = 6.8e-05;   // sr
+const mat3 CAUSTICS_XYZ_TO_RGB = mat3(3.2406, -0.9689, 0.0557, -1.5372, 1.8758, -0.204, -0.4986, 0.0415, 1.057);
+// END GENERATED sky
 
 vec3 sky_radiance(vec3 dir) {
-    float mu = clamp(dir.z, 0.0, 1.0);
-    return SKY_ZENITH + (SKY_HORIZON - SKY_ZENITH) * pow(1.0 - mu, SKY_FALLOFF);
+    // A direction below the horizon sees the horizon at its azimuth.
+    vec3 up = vec3(dir.xy, max(dir.z, 0.0));
+    up = length(up) > 0.0 ? normalize(up) : vec3(1.0, 0.0, 0.0);
+    float cos_theta = max(up.z, HORIZON_COS);
+    float gamma = acos(clamp(dot(up, u_to_sun), -1.0, 1.0));
+    vec3 perez = (1.0 + u_sky_perez[0] * exp(u_sky_perez[1] / cos_theta))
+               * (1.0 + u_sky_perez[2] * exp(u_sky_perez[3] * gamma)
+                  + u_sky_perez[4] * cos(gamma) * cos(gamma));
+    vec3 yxy = u_sky_zenith * perez;
+    vec3 xyz = vec3(yxy.y * yxy.x / yxy.z, yxy.x, (1.0 - yxy.y - yxy.z) * yxy.x / yxy.z);
+    return CAUSTICS_XYZ_TO_RGB * xyz;
 }
 
-// The sky's irradiance on a horizontal plane: the integral of L(mu) mu over the
-// upper hemisphere, pi zenith + 2 pi (horizon - zenith) / ((k + 1)(k + 2)).
+// The sky's irradiance on a horizontal plane (integrated once, in Python).
 vec3 sky_irradiance() {
-    float k = SKY_FALLOFF;
-    return PI * SKY_ZENITH + 2.0 * PI * (SKY_HORIZON - SKY_ZENITH) / ((k + 1.0) * (k + 2.0));
+    return u_sky_irradiance;
 }
 
 // The sun's disc widened to solid_angle_scale times its solid angle with the same
-// irradiance (1), so a glint covers pixels instead of aliasing; soft-edged.
+// irradiance (1), so a glint covers pixels instead of aliasing; soft-edged.  The
+// edge's ramp is symmetric in the cosine, in which solid angle is linear, so the
+// disc keeps its solid angle and its irradiance.
 vec3 sun_radiance(vec3 dir, float solid_angle_scale) {
     float omega = SUN_SOLID_ANGLE * solid_angle_scale;
     float edge = 1.0 - omega / (2.0 * PI);   // cos of the disc's radius
-    float inside = smoothstep(edge - 0.2 * (1.0 - edge), edge, dot(dir, u_to_sun));
+    float soft = 0.1 * (1.0 - edge);
+    float inside = smoothstep(edge - soft, edge + soft, dot(dir, u_to_sun));
     return vec3(inside / omega);
 }
 

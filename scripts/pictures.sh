@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# Remake every picture of the README and docs/ by its own command, into
+# assets/readme/: run after ./scripts/demo.sh (which makes out/bake and out/pool).
+# The commands are the ones the README and docs/outputs.md show.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+[ -f out/pool/manifest.json ] || scripts/demo.sh
+c=.venv/bin/caustics
+py=.venv/bin/python
+a=assets/readme
+$c export tiles --bake out/bake --out out/tiles
+$c render pool --pool out/pool --tiles out/tiles --out out/render
+$c render pool --pool out/pool --tiles out/tiles --out out/render_fig8 --preset fig8 --frames 0 --no-video
+$c render ocean --bake out/bake --out out/ocean
+$c render ocean --bake out/bake --out out/shallow --shallow --tiles 16x16 \
+    --camera 6,5,1.2 7,7.5,-2 60 --frames 0 --no-video
+$c export web --pool out/pool --tiles out/tiles --out out/web
+# The page's GIF is of a pool of a coarser bake (64 map pixels a tile): the default
+# bake's 32 atlases need about 1 GB of GPU memory, more than headless Chromium's
+# software WebGL draws in time.
+$c bake --depth 2.0 --map-res 64 --out out/bake64
+$c pool --bake out/bake64 --size 8x5 --out out/pool64
+$c export tiles --bake out/bake64 --out out/tiles64
+$c export web --pool out/pool64 --tiles out/tiles64 --out out/web64
+$py scripts/page_gif.py out/web64 --out "$a/page.gif" --size 480x270 --degrees 20
+$c bake --depth 2.0 --sun 45,135 --frames 8 --out out/bake45
+$c pool --bake out/bake45 --size 6x4 --frames 0 --out out/pool45
+cp out/render/frame.0000.png "$a/render_pool.png"
+cp out/render_fig8/frame.0000.png "$a/render_pool_fig8.png"
+cp out/ocean/frame.0000.png "$a/render_ocean.png"
+cp out/shallow/frame.0000.png "$a/render_shallow.png"
+cp out/bake/contact_sheet.png "$a/contact_sheet.png"
+# The floor's north-west quarter, and the unfolded box at a third of its size.
+$py - <<'PY'
+from PIL import Image
+with Image.open("out/pool/floor.0000.png") as floor:
+    floor.crop((0, 0, floor.width // 2, floor.height // 2)).save("assets/readme/pool_floor.png")
+with Image.open("out/pool45/box.png") as box:
+    box.resize((box.width // 3, box.height // 3), Image.LANCZOS).save("assets/readme/pool_box.png")
+PY
+# mapping_floor.png (docs/engine-integration.md) is the tiles example's own grey
+# picture, independent of the tone curve:
+$py out/tiles/example_floor.py out/tiles --rows 4 --cols 6 --row0 1000000 --col0 1000000 \
+    --exposure 0.35 --out out/mapping_floor.png
+$py - <<'PY'
+from PIL import Image
+with Image.open("out/mapping_floor.png") as image:
+    image.resize((image.width // 2, image.height // 2), Image.LANCZOS).save(
+        "assets/readme/mapping_floor.png")
+PY
+echo "pictures: assets/readme/ remade from out/"
