@@ -56,7 +56,6 @@ from caustics.formats.web import (
 )
 from caustics.gl import shaders
 from caustics.io.atomic import write_bytes_atomic
-from caustics.mapping.lookup import means as lookup_means
 from caustics.scenes import pool as scene
 from caustics.scenes.camera import Camera
 
@@ -218,8 +217,7 @@ def _tiles_textures(staging: Path, tiles: scene.PoolTiles) -> dict[str, WebTextu
         shutil.copyfile(formats.member(tiles.path, entry.atlas, "export the tiles again"),
                         staging / entry.atlas)
     scales = np.array([e.scales for e in entries], dtype="<f4")     # [frame][variant]
-    means = lookup_means(m.lookup(), [tiles_format.read_atlas(tiles.path, m, e)
-                                      for e in entries])            # [frame][variant][3]
+    means = tiles.variant_means                                     # [frame][variant][3]
     table = tiles_format.read_table(tiles.path, m).astype("<i4")    # [row][texel][4]
     rgba = np.concatenate([means, np.zeros(means.shape[:2] + (1,), "f4")], axis=2)
     cells = np.ascontiguousarray(tiles.variants, "<i4")              # [row][col]

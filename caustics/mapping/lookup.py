@@ -269,6 +269,7 @@ class FloorMapper(MappingPass):
             light.append(means(manifest.lookup(), [layer])[0])
         super().__init__(gl, lookup, seed, manifest.atlas.size_px, len(stored),
                          manifest.loop_seconds, cached, unorm16)
+        self.variant_means = np.stack(light)   # caustics_means: (frames, variants, 3)
         for k, (values, mean) in enumerate(zip(stored, light, strict=True)):
             self.write_layer(k, values, mean, frames[k].scales)
         self.build_mipmaps()

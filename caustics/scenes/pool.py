@@ -146,6 +146,8 @@ class PoolRenderer:
                                              dtype="f4")), "albedo")
         if lookup:
             mapper = self._gl.keep(FloorMapper(gl, self.tiles.path, self.tiles.seed))
+            if self.tiles.floor_light is None:   # the means of the atlases just uploaded
+                self.tiles = self.tiles.lit(mapper.variant_means)
             self._textures.update({"caustics_atlas": mapper.atlas, "caustics_table": mapper.table,
                                    "caustics_scales": mapper.scales, "caustics_means": mapper.means,
                                    "caustics_variant_cache": mapper.cache.write(
@@ -390,11 +392,12 @@ def _frames(pool: Pool, wanted: list[int] | None) -> list[int]:
     return frames
 
 
-def read_pool_tiles(tiles_dir: str | Path, pool: Pool) -> PoolTiles:
+def read_pool_tiles(tiles_dir: str | Path, pool: Pool, light: bool = True) -> PoolTiles:
     """The tiles export at ``tiles_dir`` (:func:`caustics.formats.tiles.read_tiles_manifest`)
     checked to light ``pool``'s floor: the same bake (params hash), the render-time
     mapping's files, every frame of the loop (the lookup blends frame f with f + 1),
-    and a pool laid from a seed; its atlases decoded for the floor's mean light.
+    and a pool laid from a seed; with ``light`` its atlases decoded for the floor's
+    mean light (without, the renderer takes it from the atlases it uploads).
     CausticsError (one line) otherwise."""
     path, m = Path(tiles_dir), pool.manifest
     if m.seed is None or m.origin is None:
@@ -416,17 +419,15 @@ def read_pool_tiles(tiles_dir: str | Path, pool: Pool) -> PoolTiles:
                             f"{manifest.loop_frames}-frame loop, which the render looks up "
                             f"(frames blend into the next): export every frame "
                             f"(caustics export tiles --bake {m.bake.path} --out {path})")
-    lookup = manifest.lookup()
-    light = np.stack([means(lookup, [tiles_format.read_atlas(path, manifest, entry)])[0]
-                      for entry in sorted(manifest.frames, key=lambda e: e.frame)])
-    if len(manifest.channels) == 1:  # mono: the first component holds the light
-        light[..., 1:] = light[..., :1]
-    cells = np.asarray(m.variants, np.int32)
     row, col = m.origin
     columns, rows = m.size
-    return PoolTiles(path, manifest, m.seed, (col, row, col + columns, row + rows),
-                     light[:, cells].mean(axis=(1, 2), dtype=np.float64),
-                     np.pad(cells, MAX_REACH))
+    tiles = PoolTiles(path, manifest, m.seed, (col, row, col + columns, row + rows), None,
+                      None, np.pad(np.asarray(m.variants, np.int32), MAX_REACH))
+    if not light:
+        return tiles
+    lookup = manifest.lookup()
+    return tiles.lit(np.stack([means(lookup, [tiles_format.read_atlas(path, manifest, entry)])[0]
+                               for entry in sorted(manifest.frames, key=lambda e: e.frame)]))
 
 
 def frame_inputs(pool: Pool, frame: int, floor: bool) -> PoolFrame:
@@ -466,7 +467,7 @@ def _render_pool(gl: GL, pool_dir: str | Path, out: str | Path,
     frames = _frames(pool, options.frames)
     inputs = (pool.path,) if options.tiles is None else (pool.path, Path(options.tiles))
     out = formats.check_out(out, formats.RENDER, *inputs)
-    tiles = None if options.tiles is None else read_pool_tiles(options.tiles, pool)
+    tiles = None if options.tiles is None else read_pool_tiles(options.tiles, pool, light=False)
     albedo = pool_albedo(options, pool.geometry.size)
     fps = pool.manifest.loop_frames / pool.params.surface.water.loop_seconds
     if progress:  # everything is checked: the progress line starts

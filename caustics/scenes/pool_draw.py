@@ -25,7 +25,7 @@ z up, the still water at z = 0.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -186,9 +186,12 @@ def pool_samplers(lookup: bool) -> dict[str, dict[str, str]]:
 class PoolTiles:
     """A tiles export checked to light a pool (:func:`read_pool_tiles`): its folder
     and tiles.json, the pool's ``seed``, ``cells`` = caustics_cells (the pool's
-    cells in the seed's tiling: columns [x, z), rows [y, w)), ``floor_light``,
-    (loop frames, 3) float64: the pool floor's mean irradiance in each frame (the
-    mean of its cells' caustics_means), and ``variants``, int32 (rows + 2 MAX_REACH,
+    cells in the seed's tiling: columns [x, z), rows [y, w)), ``variant_means``,
+    (loop frames, variants, 3) float32: caustics_means, each variant's mean irradiance
+    per frame (a mono export's in R), and ``floor_light``, (loop frames, 3) float64:
+    the pool floor's mean irradiance in each frame (the mean of its cells'
+    caustics_means); both None until the atlases are read (:meth:`lit`); and
+    ``variants``, int32 (rows + 2 MAX_REACH,
     columns + 2 MAX_REACH): the pool's cells' variant ids (its manifest's, which its
     seed's tiling gives) with MAX_REACH never-lit cells (0) around them, row 0
     north: the variant cache, texel (0, 0) at cell :attr:`variant_origin`."""
@@ -197,8 +200,19 @@ class PoolTiles:
     manifest: TilesManifest
     seed: int
     cells: tuple[int, int, int, int]
-    floor_light: np.ndarray
+    variant_means: np.ndarray | None
+    floor_light: np.ndarray | None
     variants: np.ndarray
+
+    def lit(self, variant_means: np.ndarray) -> PoolTiles:
+        """These tiles with their atlases' ``variant_means`` (frames, variants, 3) and
+        the pool floor's light from them."""
+        light = np.array(variant_means, dtype=np.float64)
+        if len(self.manifest.channels) == 1:  # mono: the first component holds the light
+            light[..., 1:] = light[..., :1]
+        inside = self.variants[MAX_REACH:-MAX_REACH, MAX_REACH:-MAX_REACH]
+        return replace(self, variant_means=variant_means,
+                       floor_light=light[:, inside].mean(axis=(1, 2), dtype=np.float64))
 
     @property
     def variant_origin(self) -> tuple[int, int]:
