@@ -659,7 +659,7 @@ def test_the_contract_sets_every_uniform_of_every_pass(gl, flat_pool, lookup):
     geometry = scene.read_pool(flat_pool).geometry
     # scene_uniforms reads only tiles.json's loop and pixel size: a stand-in has them.
     stand_in = SimpleNamespace(loop_frames=4, loop_seconds=0.25, pixel_size=1 / 64)
-    tiles = scene.PoolTiles(Path(), stand_in, 0, (0, 0, 2, 2), None, np.zeros((4, 3)),
+    tiles = scene.PoolTiles(Path(), stand_in, 0, (0, 0, 2, 2), None,
                             np.zeros((6, 6), np.int32)) if lookup else None
     static = scene.scene_uniforms(geometry, tiles, (64, 36))
     views = scene.view_uniforms(geometry, scene.preset_camera(geometry, "fig7"), (64, 36),

@@ -57,9 +57,8 @@ def tonemap(linear: np.ndarray, exposure: float | None = None) -> np.ndarray:
         raise ValueError(f"exposure must be a finite number > 0, got {exposure}")
     exposed = np.minimum(values * scale, _LARGE)
     colour = exposed.ndim >= 3 and exposed.shape[-1] == 3
-    rgb = exposed if colour else exposed[..., None]
-    return srgb_oetf(np.clip(neutral(rgb), 0.0, 1.0)) if colour else \
-        srgb_oetf(np.clip(neutral(rgb)[..., 0], 0.0, 1.0))
+    mapped = neutral(exposed) if colour else neutral(exposed[..., None])[..., 0]
+    return srgb_oetf(np.clip(mapped, 0.0, 1.0))
 
 
 def neutral(rgb: np.ndarray) -> np.ndarray:

@@ -28,7 +28,7 @@ irradiance with the sun overhead and 0.40 at 12 degrees (integrated in
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -111,8 +111,8 @@ def clear_sky(to_sun: tuple[float, float, float], turbidity: float = TURBIDITY) 
     zenith = np.array([luminance / sun_illuminance(s[2], t),
                        turb @ _ZENITH_X @ powers, turb @ _ZENITH_Y @ powers])
     zenith = zenith / _perez(perez, 1.0, theta_s)
-    sky = Sky(tuple(float(c) for c in s), perez, zenith, np.zeros(3))
-    return Sky(sky.to_sun, perez, zenith, sky_irradiance(sky))
+    sky = Sky(tuple(float(c) for c in s), perez, zenith, np.zeros(3))   # its radiance only
+    return replace(sky, irradiance=sky_irradiance(sky))
 
 
 def sun_illuminance(cos_zenith: float, turbidity: float = TURBIDITY) -> float:

@@ -146,7 +146,7 @@ class PoolRenderer:
                                              dtype="f4")), "albedo")
         if lookup:
             mapper = self._gl.keep(FloorMapper(gl, self.tiles.path, self.tiles.seed))
-            if self.tiles.floor_light is None:   # the means of the atlases just uploaded
+            if self.tiles.variant_means is None:   # the means of the atlases just uploaded
                 self.tiles = self.tiles.lit(mapper.variant_means)
             self._textures.update({"caustics_atlas": mapper.atlas, "caustics_table": mapper.table,
                                    "caustics_scales": mapper.scales, "caustics_means": mapper.means,
@@ -422,7 +422,7 @@ def read_pool_tiles(tiles_dir: str | Path, pool: Pool, light: bool = True) -> Po
     row, col = m.origin
     columns, rows = m.size
     tiles = PoolTiles(path, manifest, m.seed, (col, row, col + columns, row + rows), None,
-                      None, np.pad(np.asarray(m.variants, np.int32), MAX_REACH))
+                      np.pad(np.asarray(m.variants, np.int32), MAX_REACH))
     if not light:
         return tiles
     lookup = manifest.lookup()

@@ -188,10 +188,8 @@ class PoolTiles:
     and tiles.json, the pool's ``seed``, ``cells`` = caustics_cells (the pool's
     cells in the seed's tiling: columns [x, z), rows [y, w)), ``variant_means``,
     (loop frames, variants, 3) float32: caustics_means, each variant's mean irradiance
-    per frame (a mono export's in R), and ``floor_light``, (loop frames, 3) float64:
-    the pool floor's mean irradiance in each frame (the mean of its cells'
-    caustics_means); both None until the atlases are read (:meth:`lit`); and
-    ``variants``, int32 (rows + 2 MAX_REACH,
+    per frame (a mono export's in R; None until the atlases are read, :meth:`lit`),
+    and ``variants``, int32 (rows + 2 MAX_REACH,
     columns + 2 MAX_REACH): the pool's cells' variant ids (its manifest's, which its
     seed's tiling gives) with MAX_REACH never-lit cells (0) around them, row 0
     north: the variant cache, texel (0, 0) at cell :attr:`variant_origin`."""
@@ -201,18 +199,23 @@ class PoolTiles:
     seed: int
     cells: tuple[int, int, int, int]
     variant_means: np.ndarray | None
-    floor_light: np.ndarray | None
     variants: np.ndarray
 
     def lit(self, variant_means: np.ndarray) -> PoolTiles:
-        """These tiles with their atlases' ``variant_means`` (frames, variants, 3) and
-        the pool floor's light from them."""
-        light = np.array(variant_means, dtype=np.float64)
+        """These tiles with their atlases' ``variant_means`` (frames, variants, 3)."""
+        return replace(self, variant_means=variant_means)
+
+    @property
+    def floor_light(self) -> np.ndarray:
+        """(loop frames, 3) float64: the pool floor's mean irradiance in each frame, the
+        mean of its cells' caustics_means."""
+        if self.variant_means is None:
+            raise ValueError("the tiles' atlases are not read yet (PoolTiles.lit)")
+        light = np.array(self.variant_means, dtype=np.float64)
         if len(self.manifest.channels) == 1:  # mono: the first component holds the light
             light[..., 1:] = light[..., :1]
         inside = self.variants[MAX_REACH:-MAX_REACH, MAX_REACH:-MAX_REACH]
-        return replace(self, variant_means=variant_means,
-                       floor_light=light[:, inside].mean(axis=(1, 2), dtype=np.float64))
+        return light[:, inside].mean(axis=(1, 2), dtype=np.float64)
 
     @property
     def variant_origin(self) -> tuple[int, int]:
@@ -226,8 +229,8 @@ class PoolTiles:
         phase = (time_s % self.manifest.loop_seconds) / self.manifest.loop_seconds * frames
         first = math.floor(phase)
         later = phase - first
-        return ((1.0 - later) * self.floor_light[first % frames]
-                + later * self.floor_light[(first + 1) % frames])
+        light = self.floor_light
+        return (1.0 - later) * light[first % frames] + later * light[(first + 1) % frames]
 
 
 def scene_uniforms(geometry: PoolGeometry, tiles: PoolTiles | None,
