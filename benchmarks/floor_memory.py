@@ -34,7 +34,7 @@ def main(argv: list[str] | None = None) -> int:
 
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        bake(create_context(), small_params(frames=2), root / "bake")
+        bake(create_context(), small_params(frames=3), root / "bake")
         res = small_params().map_res
         print(f"pool floor only (--no-walls --no-surface), one frame, {res} px tiles")
         print(f"{'tiles':>9} {'pixels':>13} {'peak RSS MiB':>13} {'seconds':>8} {'EXR MiB':>8}")

@@ -4,7 +4,7 @@
                                         [--keep DIR] [--parts 1,2,3]
 
 The 8x5 pool (``--size 8x5 --frames 0-7``, every output: walls, surface, GIF and
-box picture) of an 8-frame default bake (``caustics bake --frames 8``, made in a
+box picture) of a 9-frame default bake (``caustics bake --frames 9``, made in a
 temporary folder unless ``--bake`` names one; about 2 minutes here).
 
 1. **Whole runs**: ``caustics pool`` as a child process from the old tree
@@ -52,7 +52,8 @@ from caustics.pool import make
 
 REPO = Path(__file__).resolve().parents[1]
 OLD_REV = "7e7cb47"  # the pool before issue #22: PNGs at zlib 9, every frame in turn
-FRAMES = 8
+FRAMES = 8       # pool frames timed
+LOOP_FRAMES = 9  # the bake's loop: 8 frames of the default band are refused as a strobe
 POOL_ARGS = ["--size", "8x5", "--frames", f"0-{FRAMES - 1}", "--quiet"]
 PNG_LEVELS = (1, 2, 3, 4, 6, 9)
 TILED_COMPRESSIONS = ("zip", "zips", "piz", "rle", "none")   # OpenImageIO's names
@@ -252,10 +253,10 @@ def encoders(pool: Path, runs: int) -> dict[str, dict[str, tuple[float, float]]]
 
 
 def make_bake(root: Path) -> Path:
-    """The 8-frame default bake, in a child process (as a user would make it)."""
-    print("baking the 8-frame default bake (about 2 minutes) ...", flush=True)
+    """The 9-frame default bake, in a child process (as a user would make it)."""
+    print("baking the 9-frame default bake (about 2 minutes) ...", flush=True)
     out = root / "bake"
-    subprocess.run([sys.executable, "-m", "caustics", "bake", "--frames", str(FRAMES),
+    subprocess.run([sys.executable, "-m", "caustics", "bake", "--frames", str(LOOP_FRAMES),
                     "--out", str(out), "--quiet"], check=True, cwd=tempfile.gettempdir(),
                    env={**os.environ, "PYTHONPATH": str(REPO)})
     return out

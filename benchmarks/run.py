@@ -66,7 +66,7 @@ class Mode:
     growth_frames: tuple[int, ...]  # frames of its memory-growth sweep (one tile)
 
 
-QUICK = Mode("quick", runs=3, pool_frames=4, scale_frames=8,
+QUICK = Mode("quick", runs=3, pool_frames=4, scale_frames=9,
              large=BakeParams(surface=SurfaceParams(tile_res=128, frames=64, depth=2.0),
                               map_res=256),
              growth_frames=(16, 32, 64))

@@ -23,7 +23,7 @@ $c pool --bake out/bake64 --size 8x5 --out out/pool64
 $c export tiles --bake out/bake64 --out out/tiles64
 $c export web --pool out/pool64 --tiles out/tiles64 --out out/web64
 $py scripts/page_gif.py out/web64 --out "$a/page.gif" --size 480x270 --degrees 20
-$c bake --depth 2.0 --sun 45,135 --frames 8 --out out/bake45
+$c bake --depth 2.0 --sun 45,135 --frames 16 --out out/bake45
 $c pool --bake out/bake45 --size 6x4 --frames 0 --out out/pool45
 cp out/render/frame.0000.png "$a/render_pool.png"
 cp out/render_fig8/frame.0000.png "$a/render_pool_fig8.png"

@@ -26,7 +26,7 @@ from caustics.water.waves import WaterParams
 GOLDEN = Path(__file__).resolve().parents[1] / "assets" / "golden"
 # A small bake: every stage (noise, kernel, refraction, coverage) shapes its maps.
 SMALL_BAKE = BakeParams(
-    surface=SurfaceParams(tile_res=24, kernel_half_width=6, frames=6, seed=11, depth=1.0,
+    surface=SurfaceParams(tile_res=24, kernel_half_width=6, frames=7, seed=11, depth=1.0,
                           water=WaterParams(amplitude=0.004, min_wavelength=0.1,
                                             max_wavelength=0.45, loop_seconds=1.0)),
     map_res=32)

@@ -294,7 +294,7 @@ def test_regular_file_refuses_an_unreadable_file(tmp_path):
 def small_pool(gl, tmp_path_factory) -> Path:
     from tests.test_render_pool import make_test_pool
 
-    return make_test_pool(gl, tmp_path_factory.mktemp("albedo"), 1e-6, frames=2)
+    return make_test_pool(gl, tmp_path_factory.mktemp("albedo"), 1e-6, frames=3)
 
 
 @pytest.mark.slow

@@ -57,6 +57,19 @@ def test_every_tile_and_frame_is_written(small):
     assert leftovers == []
 
 
+def test_no_two_frames_of_a_loop_are_the_same_map(small):
+    """The loop moves: within every variant each frame is its own picture (a strobe
+    of two alternating maps was once baked at some frame counts)."""
+    out, manifest = small
+    for variant in sorted({r.variant for r in manifest.maps}):
+        maps = [read_map(out, _record(manifest, variant, f), ("Y",))
+                for f in range(SMALL_BAKE.surface.frames)]
+        scale = max(float(np.abs(m).max()) for m in maps)
+        for a in range(len(maps)):
+            for b in range(a + 1, len(maps)):
+                assert np.abs(maps[a] - maps[b]).max() > 1e-3 * scale, (variant, a, b)
+
+
 def test_map_energy_equals_flux_entering_its_tile(small):
     out, manifest = small
     synth = SurfaceSynthesizer(SMALL_BAKE.surface)
@@ -149,6 +162,36 @@ def test_interrupted_bake_leaves_no_partial_file_and_resumes(gl, small, tmp_path
     assert kept == stamps, "finished maps kept, not made again"
 
 
+def test_an_interrupted_forced_bake_keeps_its_maps_and_resumes(gl, small, tmp_path,
+                                                               monkeypatch):
+    """The reported loss: Ctrl-C during ``bake --force`` deleted the 378 finished maps,
+    then said earlier results were kept.  They are, and a rerun finishes the bake;
+    maps an interrupted bake of other parameters left go only with --force."""
+    out, manifest = small
+    target = tmp_path / "b"
+    deeper = replace(SMALL_BAKE, surface=replace(SMALL_BAKE.surface, depth=1.2))
+    real_write, calls = exr.write_exr, []
+
+    def flaky(path, *args, **kwargs):
+        calls.append(path)
+        if len(calls) == 15:
+            raise KeyboardInterrupt
+        return real_write(path, *args, **kwargs)
+
+    monkeypatch.setattr(exr, "write_exr", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        bake(gl, deeper, target)  # an interrupted bake of other parameters
+    calls.clear()
+    with pytest.raises(KeyboardInterrupt):
+        bake(gl, SMALL_BAKE, target, force=True)
+    monkeypatch.setattr(exr, "write_exr", real_write)
+    written = sorted((staging_path(target) / "maps").iterdir())
+    assert len(written) == 14, "the forced bake's finished maps are kept, the others gone"
+    stamps = {p.name: p.stat().st_ino for p in written}
+    assert bake(gl, SMALL_BAKE, target, force=True) == manifest
+    assert {n: (target / "maps" / n).stat().st_ino for n in stamps} == stamps
+
+
 def test_other_parameters_are_not_overwritten(gl, small, tmp_path):
     out, _ = small
     deeper = replace(SMALL_BAKE, surface=replace(SMALL_BAKE.surface, depth=1.2))
@@ -173,7 +216,7 @@ def test_rgb_half_bake(gl, tmp_path):
     assert {c: stored[c].pixels.dtype for c in "RGB"} == dict.fromkeys("RGB", np.float16)
 
 
-SMALL_CLI = ["--depth", "1.0", "--tile-res", "24", "--kernel", "6", "--frames", "6",
+SMALL_CLI = ["--depth", "1.0", "--tile-res", "24", "--kernel", "6", "--frames", "7",
              "--map-res", "32", "--seed", "11", "--amplitude", "0.004", "--min-wavelength",
              "0.1", "--max-wavelength", "0.45", "--loop-seconds", "1.0", "--quiet"]
 
@@ -197,6 +240,8 @@ def test_default_cli_options_and_manifest(tmp_path):
     (["--sun", "0"], "sun elevation"),
     (["--absorption", "1,2"], "absorption"),
     (["--kernel", "12"], "kernel half-width"),
+    (["--frames", "6"], "repeat every 3 frames"),   # all waves on harmonic 2: a strobe
+    (["--frames", "4"], "slow enough for 4 frames"),
     (["--frobnicate"], "unrecognized arguments"),
 ])
 def test_bad_input_is_one_clear_line(tmp_path, args, needle):
@@ -367,8 +412,9 @@ def test_cli_jobs_auto_follows_the_renderer_and_the_affinity(
         if "--quiet" in extra:
             assert first == ""
         else:
-            assert first.startswith(f"bake: {tmp_path / 'b'}: 6 frames") and \
-                f"depth 1.0 m {words}; note:" in first and len(first.splitlines()) == 1, first
+            assert first.startswith(f"bake: {tmp_path / 'b'}: 7 frames, 2 harmonics (2-3 of "
+                                    "the 1 s loop), waves 0.128-0.444 m") and \
+                f"depth 1 m {words}; note:" in first and len(first.splitlines()) == 1, first
     assert jobs_reaching_the_bake == [expected] * 3
 
 

@@ -136,7 +136,7 @@ OPTIONS["export web"] = {"--pool": POOLS, "--tiles": [BAKE, POOL, MISSING, TMP, 
 SIZES = ["1x1", "8x5", "34x21", "100000x1", "1x100000", "100000x100000", "0x3", "-3x2",
          "3x-2", "abc", "", "2.5x2", "9" * 40 + "x1"]
 # Small valid runs: drawn options come after these, so they override them.
-SMALL = ["--tile-res", "8", "--frames", "2", "--min-wavelength", "0.3", "--loop-seconds", "0.5",
+SMALL = ["--tile-res", "8", "--frames", "3", "--min-wavelength", "0.3", "--loop-seconds", "0.5",
          "--quiet"]
 BASE = {"info": ["--quiet"], "tiling": [],
         "surface": [*SMALL, "--out", NEW],

@@ -65,7 +65,7 @@ def pools(gl, tmp_path_factory) -> dict[str, Path]:
     """A small oblique-sun bake's pools: a full one, and one each without walls and
     without surface."""
     root = tmp_path_factory.mktemp("gltf")
-    params = small_params(frames=2)
+    params = small_params(frames=3)
     params = replace(params, sun_elevation=50.0, sun_azimuth=120.0,
                      surface=replace(params.surface, corners="shared", depth=DEPTH))
     bake(gl, params, root / "bake")

@@ -31,7 +31,7 @@ from caustics.water.waves import WaterParams
 from .conftest import cli
 
 # Small enough for a bake in about a second on CPU GL (17 tiles x 2 frames of 8 px).
-SMALL = ["--tile-res", "8", "--frames", "2", "--min-wavelength", "0.3", "--loop-seconds", "0.5",
+SMALL = ["--tile-res", "8", "--frames", "3", "--min-wavelength", "0.3", "--loop-seconds", "0.5",
          "--quiet"]
 
 
@@ -108,9 +108,9 @@ def test_pool_size_is_checked_before_the_tiling_is_laid(tmp_path, monkeypatch, s
 
 
 @pytest.mark.parametrize("selection, words", [
-    ("0-99999999999", ["frame 99999999999 is out of range", "2 frames (0-1)"]),
-    ("9" * 5000, ["is out of range", "2 frames"]),
-    ("-1", ["malformed", "0 to 1"]),
+    ("0-99999999999", ["frame 99999999999 is out of range", "3 frames (0-2)"]),
+    ("9" * 5000, ["is out of range", "3 frames"]),
+    ("-1", ["malformed", "0 to 2"]),
     ("1-0", ["backwards"]),
 ])
 def test_frame_selection_is_checked_before_it_is_expanded(tmp_path, monkeypatch, small_bake,
@@ -178,7 +178,7 @@ def test_implausible_quantities(tmp_path, monkeypatch, args, words):
 
 
 def test_sun_azimuth_and_wind_direction_are_normalised():
-    surface = SurfaceParams(tile_res=8, frames=2, water=WaterParams(
+    surface = SurfaceParams(tile_res=8, frames=3, water=WaterParams(
         wind_dir=1e300, min_wavelength=0.3, loop_seconds=0.5))
     assert 0 <= surface.water.wind_dir < 2 * math.pi
     params = BakeParams(surface=surface, sun_elevation=60.0, sun_azimuth=1e300)
@@ -217,7 +217,7 @@ def test_shallow_auto_depth_advises_a_depth_that_works(tmp_path, monkeypatch):
                     "too shallow for amplitude auto", "use --depth")
     advice = float(re.search(r"use --depth ([0-9.e+-]+)", line).group(1))
     assert 0.01 < advice < 10
-    surface = SurfaceParams(tile_res=8, frames=2, depth=advice * 1.01,
+    surface = SurfaceParams(tile_res=8, frames=3, depth=advice * 1.01,
                             water=WaterParams(min_wavelength=0.3, loop_seconds=0.5))
     assert surface.amplitude > 0  # the advised depth is accepted
 
@@ -227,11 +227,11 @@ def test_trough_advice_follows_the_amplitude_rule(monkeypatch):
     amplitude auto halves them when the depth doubles."""
     monkeypatch.setattr(bake_maps, "_lowest_and_reach", lambda *a: (-3.0, 0.1))
     water = WaterParams(min_wavelength=0.3, loop_seconds=0.5)
-    auto = BakeParams(surface=SurfaceParams(tile_res=8, frames=2, depth=1.0, water=water),
+    auto = BakeParams(surface=SurfaceParams(tile_res=8, frames=3, depth=1.0, water=water),
                       map_res=8)
     with pytest.raises(CausticsError, match=r"greater than 1\.73 \(amplitude auto"):
         tile_grid(auto, None)
-    fixed = BakeParams(surface=SurfaceParams(tile_res=8, frames=2, depth=1.0, water=WaterParams(
+    fixed = BakeParams(surface=SurfaceParams(tile_res=8, frames=3, depth=1.0, water=WaterParams(
         min_wavelength=0.3, loop_seconds=0.5, amplitude=0.004)), map_res=8)
     with pytest.raises(CausticsError, match=r"greater than 3 or a smaller --amplitude"):
         tile_grid(fixed, None)
@@ -239,7 +239,7 @@ def test_trough_advice_follows_the_amplitude_rule(monkeypatch):
 
 def test_a_margin_beyond_gl_is_refused(monkeypatch):
     monkeypatch.setattr(bake_maps, "_lowest_and_reach", lambda *a: (-0.01, 100000.0))
-    params = BakeParams(surface=SurfaceParams(tile_res=8, frames=2, water=WaterParams(
+    params = BakeParams(surface=SurfaceParams(tile_res=8, frames=3, water=WaterParams(
         min_wavelength=0.3, loop_seconds=0.5)), map_res=8)
     with pytest.raises(CausticsError, match="exceeds the limit of 16384 pixels a side"):
         tile_grid(params, None)

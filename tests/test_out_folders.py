@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import stat
 from pathlib import Path
 
 import pytest
@@ -17,20 +18,23 @@ import pytest
 from .conftest import cli
 
 # A bake of about a second on CPU GL (17 tiles x 2 frames of 8 px), and its small pool.
-BAKE = ["--tile-res", "8", "--frames", "2", "--min-wavelength", "0.3", "--loop-seconds",
+BAKE = ["--tile-res", "8", "--frames", "3", "--min-wavelength", "0.3", "--loop-seconds",
         "0.5", "--quiet"]
-SURFACE = ["--tile-res", "8", "--frames", "2", "--min-wavelength", "0.3", "--loop-seconds",
+SURFACE = ["--tile-res", "8", "--frames", "3", "--min-wavelength", "0.3", "--loop-seconds",
            "0.5", "--amplitude", "0.002", "--quiet"]
 
 
 @pytest.fixture(scope="module")
 def inputs(tmp_path_factory) -> dict[str, Path]:
-    """One small bake and one small pool of it (with walls and surface)."""
+    """One small bake, its tiles export and a small pool of it (its whole loop, with
+    walls and surface)."""
     root = tmp_path_factory.mktemp("inputs")
     assert cli("bake", *BAKE, "--out", root / "bake")[0] == 0
-    assert cli("pool", "--bake", root / "bake", "--size", "2x2", "--frames", "0",
-                "--quiet", "--out", root / "pool")[0] == 0
-    return {"bake": root / "bake", "pool": root / "pool"}
+    assert cli("export", "tiles", "--bake", root / "bake", "--quiet", "--out",
+               root / "tiles")[0] == 0
+    assert cli("pool", "--bake", root / "bake", "--size", "2x2", "--quiet", "--out",
+               root / "pool")[0] == 0
+    return {"bake": root / "bake", "pool": root / "pool", "tiles": root / "tiles"}
 
 
 def commands(inputs: dict[str, Path]) -> dict[str, list]:
@@ -46,13 +50,12 @@ def commands(inputs: dict[str, Path]) -> dict[str, list]:
                          "--tiles", "2x2", "--frames", "0", "--no-video", "--quiet"],
         "export tiles": ["export", "tiles", "--bake", inputs["bake"], "--quiet"],
         "export gltf": ["export", "gltf", "--pool", inputs["pool"], "--quiet"],
-        # The --out check comes before the inputs are read: any folder stands for tiles.
-        "export web": ["export", "web", "--pool", inputs["pool"], "--tiles", inputs["bake"],
+        "export web": ["export", "web", "--pool", inputs["pool"], "--tiles", inputs["tiles"],
                        "--quiet"],
     }
 
 
-COMMANDS = list(commands({"bake": Path(), "pool": Path()}))
+COMMANDS = list(commands({"bake": Path(), "pool": Path(), "tiles": Path()}))
 
 
 def _snapshot(folder: Path) -> dict[Path, bytes]:
@@ -117,12 +120,86 @@ def test_a_link_to_a_caustics_folder_is_replaced_through_the_link(inputs, tmp_pa
 
 
 @pytest.mark.parametrize("hidden", [".out.partial", ".out.old"])
-def test_a_users_folder_where_the_staging_goes_is_kept(inputs, tmp_path, hidden):
+@pytest.mark.parametrize("what", ["folder", "empty folder", "link"])
+def test_a_users_folder_where_the_staging_goes_is_kept(inputs, tmp_path, hidden, what):
+    """The reported loss: an empty ``.NAME.old`` beside --out was removed; a linked one
+    got an error naming ``.NAME.partial``."""
     mine = tmp_path / hidden
-    mine.mkdir()
-    (mine / "notes.txt").write_text("precious")
-    _refused([*commands(inputs)["surface"], "--out", tmp_path / "out"], hidden, "in the way")
-    assert (mine / "notes.txt").read_text() == "precious"
+    if what == "link":
+        (tmp_path / "elsewhere").mkdir()
+        (tmp_path / "elsewhere" / "notes.txt").write_text("precious")
+        mine.symlink_to(tmp_path / "elsewhere")
+    else:
+        mine.mkdir()
+        if what == "folder":
+            (mine / "notes.txt").write_text("precious")
+    for _ in range(2):  # as a new --out and as one caustics wrote
+        _refused([*commands(inputs)["surface"], "--out", tmp_path / "out"], hidden,
+                 "in the way")
+        assert mine.is_symlink() == (what == "link") and mine.is_dir()
+        assert [p.name for p in mine.iterdir()] == ([] if what == "empty folder"
+                                                   else ["notes.txt"])
+        os.rename(mine, tmp_path / "aside")
+        assert cli(*commands(inputs)["surface"], "--out", tmp_path / "out")[0] == 0
+        os.rename(tmp_path / "aside", mine)
+
+
+@pytest.mark.parametrize("what", ["file", "empty file", "fifo", "link"])
+@pytest.mark.parametrize("beside", ["out", "input"])
+def test_a_users_file_named_like_a_lock_is_kept(inputs, tmp_path, what, beside):
+    """The reported loss: ``echo mine > d/.pool2.lock; caustics pool --bake B --out
+    d/pool2`` removed the user's file (a FIFO too), beside --out or beside an input."""
+    bake = tmp_path / "bake"
+    shutil.copytree(inputs["bake"], bake)
+    lock = tmp_path / (".pool2.lock" if beside == "out" else ".bake.lock")
+    if what == "fifo":
+        os.mkfifo(lock)
+    elif what == "link":
+        lock.symlink_to(tmp_path / "target")
+        (tmp_path / "target").write_text("mine")
+    else:
+        lock.write_text("" if what == "empty file" else "mine")
+    args = ["pool", "--bake", bake, "--size", "2x2", "--frames", "0", "--quiet",
+            "--out", tmp_path / "pool2"]
+    _refused(args, lock.name, "caustics did not make it")
+    assert os.path.lexists(lock) and not (tmp_path / "pool2").exists()
+    if what in ("file", "empty file"):
+        assert lock.read_text() == ("" if what == "empty file" else "mine")
+    assert (what == "fifo") == stat.S_ISFIFO(lock.lstat().st_mode)
+    assert (what == "link") == lock.is_symlink()
+    lock.unlink()
+    assert cli(*args)[0] == 0
+    assert not list(tmp_path.glob(".*.lock")), "caustics' own locks go"
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_what_a_user_adds_to_a_caustics_folder_is_refused_then_moved_aside(inputs, tmp_path,
+                                                                           command):
+    """The reported loss: ``cp -a pool mypool; echo x > mypool/notes.txt; caustics pool
+    ... --out mypool`` deleted notes.txt without a word.  A file, a subfolder and an
+    edited file are refused by name; --force moves them into OUT.kept and says so."""
+    out = tmp_path / "out"
+    args = [*commands(inputs)[command], "--out", out]
+    code, err = cli(*args)
+    assert code == 0, err
+    edited = min(p for p in out.rglob("*") if p.is_file() and p.name != ".caustics-kind")
+    edited.write_bytes(edited.read_bytes() + b"edited")
+    (out / "notes.txt").write_text("mine")
+    (out / "mine").mkdir()
+    (out / "mine" / "a.txt").write_text("also mine")
+    before = _snapshot(out)
+    _refused(args, "was not written by caustics", "--force", "2 more")
+    assert _snapshot(out) == before
+    code, err = cli(*args, "--force")
+    assert code == 0, err
+    kept = tmp_path / "out.kept"
+    assert f"into {kept}" in err
+    assert (kept / "notes.txt").read_text() == "mine"
+    assert (kept / "mine" / "a.txt").read_text() == "also mine"
+    assert (kept / edited.relative_to(out)).read_bytes() == before[edited.relative_to(out)]
+    assert not (out / "notes.txt").exists() and not (out / "mine").exists()
+    assert edited.read_bytes() != before[edited.relative_to(out)], "made again"
+    assert cli(*args)[0] == 0, "the new folder holds only what caustics wrote"
 
 
 @pytest.mark.slow

@@ -178,7 +178,7 @@ def test_focusing_gain_matches_the_refraction(elevation):
 
 
 def test_auto_amplitude_follows_an_oblique_sun():
-    surface = SurfaceParams(tile_res=24, kernel_half_width=6, frames=6, depth=1.0,
+    surface = SurfaceParams(tile_res=24, kernel_half_width=6, frames=7, depth=1.0,
                             water=WaterParams(min_wavelength=0.1, max_wavelength=0.45,
                                               loop_seconds=1.0))
     overhead = BakeParams(surface=surface, map_res=32)

@@ -57,7 +57,7 @@ GOLDEN_PATH = GOLDEN / f"render_pool_fig7.{GOLDEN_FRAME:04d}.exr"
 OVERHEAD_SKY = clear_sky((0.0, 0.0, 1.0))
 
 
-def make_test_pool(gl, folder: Path, amplitude: float, rgb: bool = False, frames: int = 2,
+def make_test_pool(gl, folder: Path, amplitude: float, rgb: bool = False, frames: int = 3,
                    sun: tuple[float, float] = (90.0, 0.0)) -> Path:
     """A 2 x 2 m pool from a small bake (test_walls' tiles); RGB ones absorb."""
     p = params(sun, amplitude=amplitude, rgb=rgb, frames=frames,

@@ -365,12 +365,12 @@ def test_cli_reports_bad_values(tmp_path, capsys, args, message):
 
 def test_band_note_warns_when_few_frames_cut_the_band():
     from caustics.commands.surface import band_note
-    from caustics.water.waves import shortest_wave
-    few = SurfaceParams(tile_res=64, frames=8)
-    shortest = shortest_wave(few.water, few.geometry)
-    assert 0.25 < shortest < 0.35      # m <= 4 harmonics of a 2 s loop: omega <= 14 rad/s
+    few = SurfaceParams(tile_res=64, frames=16)
+    shortest = few.band.shortest
+    assert 0.09 < shortest < 0.13      # m <= 7 harmonics of a 2 s loop: omega <= 22 rad/s
     assert f"from {shortest:.3g} m only" in band_note(few)
     assert band_note(SurfaceParams(tile_res=64, frames=32)) == ""
+    assert "pulse more than they travel" in band_note(SurfaceParams(tile_res=64, frames=11))
 
 
 @pytest.mark.slow

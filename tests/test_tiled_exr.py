@@ -134,7 +134,7 @@ def test_pool_on_a_full_disk_is_one_line_and_keeps_the_old_pool(tmp_path, full_s
     the earlier pool byte for byte, and no staging folder or temporary file left."""
     made, state = full_scratch
     state["writable"] = 10**6
-    small = ["--tile-res", "8", "--frames", "2", "--min-wavelength", "0.3",
+    small = ["--tile-res", "8", "--frames", "3", "--min-wavelength", "0.3",
              "--loop-seconds", "0.5", "--quiet", "--map-res", "8"]
     assert main(["bake", *small, "--out", str(tmp_path / "bake")]) == 0
     pool = ["pool", "--bake", str(tmp_path / "bake"), "--out", str(tmp_path / "pool"),
@@ -163,7 +163,7 @@ def big_pool(tmp_path_factory):
     """A 200 x 200-tile pool of 8-pixel tiles (a 1600 x 1600 floor), floor only, and
     its bake, made in chunks of 50 x 50 cells (CHUNK_PX 2048 would make it one)."""
     root = tmp_path_factory.mktemp("big")
-    small = ["--tile-res", "8", "--frames", "2", "--min-wavelength", "0.3",
+    small = ["--tile-res", "8", "--frames", "3", "--min-wavelength", "0.3",
              "--loop-seconds", "0.5", "--quiet", "--map-res", "8"]
     assert main(["bake", *small, "--out", str(root / "bake")]) == 0
     with pytest.MonkeyPatch.context() as patch:

@@ -1,5 +1,7 @@
 """Ocean spectra, space-time kernels, analytic derivatives and the curvature statistics."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -12,6 +14,7 @@ from caustics.water.kernel import (
     space_time_inner,
     window,
 )
+from caustics.water.surface import SurfaceParams, SurfaceSynthesizer
 from caustics.water.waves import GRAVITY, SECOND_ORDER, KernelGeometry, WaterParams, jonswap
 
 BAND = WaterParams(min_wavelength=0.25, max_wavelength=0.5, amplitude=0.003, wind_dir=0.3)
@@ -81,8 +84,6 @@ def layers_of(noise, active):
     layers = np.empty((2 * len(active),) + noise.shape[1:])
     layers[0::2] = spectrum.real / np.sqrt(frames / 2)
     layers[1::2] = spectrum.imag / np.sqrt(frames / 2)
-    nyquist = 2 * active == frames
-    layers[0::2][nyquist] = spectrum[nyquist].real / np.sqrt(frames)
     return layers
 
 
@@ -92,7 +93,7 @@ def test_direct_space_time_sum_at_frame_T_equals_frame_0():
     geo = KernelGeometry(1.0 / 32, 4, 8)
     kern = build_kernel(WaterParams(min_wavelength=0.1, loop_seconds=1.0), geo, 0.003)
     operator = KernelOperator(kern)
-    assert operator.active[-1] == 4, "the Nyquist harmonic is exercised"
+    assert operator.active[-1] == 3, "harmonic 4, the Nyquist one of 8 frames, is dropped"
     rng = np.random.default_rng(1)
     noise = rng.standard_normal((8, 14, 15))
     fast = operator.field(operator(layers_of(noise, operator.active))).frame(0)["height"]
@@ -117,7 +118,7 @@ def test_frequency_domain_layers_have_the_statistics_of_white_noise():
     assert np.array_equal(field.frame(8)["height"], frames[0])
 
 
-@pytest.mark.parametrize("frames", [8, 9])  # with and without the Nyquist harmonic
+@pytest.mark.parametrize("frames", [8, 9])  # an even and an odd loop
 def test_space_time_inner_equals_the_tabulated_sum(frames):
     geo = KernelGeometry(1.0 / 32, 4, frames)
     kern = build_kernel(WaterParams(min_wavelength=0.1, loop_seconds=1.0, wind_dir=0.4), geo,
@@ -174,8 +175,8 @@ def test_stam_model_is_separable_in_space_and_time():
 
 
 def test_empty_band_is_an_error():
-    geo = KernelGeometry(1.0 / 32, 8, 2)  # 2 frames: only harmonic 1 (0.5 Hz) fits
-    with pytest.raises(CausticsError, match="add frames or raise min_wavelength"):
+    geo = KernelGeometry(1.0 / 32, 8, 2)  # 2 frames: harmonic 1 is their Nyquist, none fits
+    with pytest.raises(CausticsError, match=r"slow enough for 2 frames.*--frames 9 or more"):
         build_kernel(WaterParams(min_wavelength=0.1), geo, 0.003)
 
 
@@ -257,3 +258,56 @@ def test_hessian_covariance_is_the_unit_kernels_and_cached():
     np.testing.assert_allclose(cov, expect, rtol=1e-12)
     assert np.all(np.linalg.eigvalsh(cov) > 0)
     assert hessian_covariance(BAND, geo) is cov and not cov.flags.writeable
+
+
+# A 0.25 m tile of 16 steps holds the default 4-50 cm band cheaply: every frame count
+# and loop length below is synthesised in a second or two.
+LOOP_TILE = dict(tile_size=0.25, tile_res=16, kernel_half_width=4)
+
+
+@pytest.mark.parametrize("loop_seconds", [0.5, 1.0, 2.0, 3.7])
+def test_every_loop_moves_or_is_refused_with_a_frame_count_that_does(loop_seconds):
+    """Over frame counts and loop lengths: a loop is either refused in one line that
+    names a --frames that works, or no two of its frames are the same water."""
+    water = WaterParams(loop_seconds=loop_seconds)
+    for frames in range(2, 41):
+        try:
+            params = SurfaceParams(frames=frames, water=water, **LOOP_TILE)
+        except CausticsError as exc:
+            message = str(exc)
+            assert "\n" not in message and "--frames" in message, message
+            suggested = int(re.search(r"--frames (\d+)", message).group(1))
+            assert suggested > frames
+            SurfaceParams(frames=suggested, water=water, **LOOP_TILE)  # that one works
+            continue
+        assert all(2 * m < frames for m in params.band.harmonics), "below Nyquist"
+        heights = SurfaceSynthesizer(params).spectrum(0).series()["height"]
+        rms = float(heights.std())
+        flat = heights.reshape(frames, -1)
+        gaps = np.abs(flat[:, None, :] - flat[None, :, :]).max(axis=2)
+        gaps[np.arange(frames), np.arange(frames)] = np.inf
+        assert gaps.min() > 1e-3 * rms, (frames, loop_seconds, params.band.harmonics)
+
+
+def test_the_strobe_of_the_issue_is_refused_and_its_fix_works():
+    """8 frames of the default 2 s loop once kept only harmonic 4, their Nyquist: frames
+    0, 2, 4, 6 were one picture and 1, 3, 5, 7 another."""
+    with pytest.raises(CausticsError, match=r"slow enough for 8 frames.*--frames 9 or more"):
+        SurfaceParams(tile_res=64, frames=8)
+    with pytest.raises(CausticsError, match=r"repeat every 5 frames.*--frames 11"):
+        SurfaceParams(tile_res=64, frames=10)   # harmonic 4 alone, of 10 frames
+    assert SurfaceParams(tile_res=64, frames=11).band.harmonics == (4, 5)
+
+
+def test_auto_amplitude_keeps_the_whole_seas_height_when_frames_cut_the_band():
+    """Amplitude auto focuses the whole band at the depth; a loop too short for the
+    fast waves drops them instead of raising the slow ones (an 8-frame bake once
+    reported 11.9 mm where 32 frames give 2.2 mm)."""
+    whole = SurfaceParams(tile_res=64, frames=32)
+    for frames in (9, 11, 16, 24):
+        cut = SurfaceParams(tile_res=64, frames=frames)
+        assert cut.band.harmonics == tuple(h for h in whole.band.harmonics if 2 * h < frames)
+        # Fewer waves, less height: never more than the whole sea's.
+        assert 0.5 * whole.amplitude < cut.amplitude < whole.amplitude
+    assert SurfaceParams(tile_res=64, frames=27).amplitude == pytest.approx(
+        whole.amplitude, rel=1e-12)

@@ -17,9 +17,11 @@ import numpy as np
 from caustics.core import limits
 from caustics.core.errors import CausticsError
 from caustics.formats.bake import (
+    MAP_GLOB,
     MapRecord,
     checksum,
     map_name,
+    read_map_header,
     read_own_map,
     stored_pixels,
 )
@@ -133,6 +135,18 @@ def _existing(sources: tuple[Path, ...], name: str, digest: str,
                 _share(folder / name, staging / name)
             return record
     return None
+
+
+def discard_other_maps(staging: Path, digest: str) -> None:
+    """Remove the maps of other parameters that an interrupted bake left in the staging
+    folder (``bake --force``): those of ``digest`` stay, to be verified and kept."""
+    for path in sorted(staging.glob(MAP_GLOB)):
+        try:
+            _, found, _ = read_map_header(path)
+        except CausticsError:
+            continue  # damaged: remade and replaced like any map that fails its check
+        if found != digest:
+            path.unlink()
 
 
 class MapMaker:

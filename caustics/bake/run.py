@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from caustics import formats
-from caustics.bake.maps import MapMaker, existing_maps
+from caustics.bake.maps import MapMaker, discard_other_maps, existing_maps
 from caustics.bake.writer import BackgroundWriter
 from caustics.core.errors import CausticsError, RunFailure
 from caustics.core.limits import MEMORY_BUDGET, gib
@@ -280,14 +280,15 @@ def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
     The new bake is built beside ``out`` and replaces it whole when complete
     (:func:`caustics.formats.building`); maps that an interrupted run left, or
     that ``out`` already holds for the same parameters, are verified and kept
-    unless ``force``.
+    unless ``force``; ``force`` keeps only an interrupted run's maps of these
+    parameters, replaces a bake of others and moves what a user added aside.
     """
     _check_workers(jobs, scheduler, task_frames, writers)
     if scheduler is not None:  # before anything is written
         from caustics.bake.cluster import check_scheduler
 
         check_scheduler(scheduler)
-    out = formats.check_out(out, formats.BAKE)
+    out = formats.check_out(out, formats.BAKE, force=force)
     tiles = params.tiles if tiles is None else tuple(tiles)
     if scheduler is not None:
         jobs, where = 1, f"on the Dask cluster at {scheduler}"  # this process only writes
@@ -302,8 +303,12 @@ def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
     variants = variant_set(params.surface.corners)
     digest = params.digest()
     previous = _check_previous(out, digest, force)
-    with formats.building(out, formats.BAKE, resume=not force) as staging:
+    # Always resumed: an interrupted --force bake keeps its finished maps too; those of
+    # an interrupted bake of other parameters go only with --force.
+    with formats.building(out, formats.BAKE, resume=True, force=force) as staging:
         ensure_dir(staging / "maps")
+        if force:
+            discard_other_maps(staging, digest)
         sources = (staging,) if previous is None else (staging, previous)
         records = _bake_records(gl, params, sources, progress, jobs, tiles, writers,
                                 scheduler, task_frames)

@@ -99,6 +99,15 @@ def path(text: str) -> Path:
     return Path(text)
 
 
+def add_force(parser: argparse.ArgumentParser) -> None:
+    """``--force``: replace an earlier output that holds files caustics did not write,
+    moving them aside (:func:`caustics.formats.building`)."""
+    parser.add_argument("--force", action="store_true",
+                        help="replace an earlier --out of this command even if it holds "
+                        "files caustics did not write (added or changed since): they are "
+                        "moved into DIR.kept beside it")
+
+
 def finite_float(text: str) -> float:
     """A finite float (NaN and infinities are refused)."""
     try:

@@ -56,7 +56,9 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
                    help="with --scheduler: frames of a tile per cluster task (default: all; "
                    "fewer spread a few tiles over more workers)")
     p.add_argument("--force", action="store_true",
-                   help="replace a different bake already in --out")
+                   help="replace a different bake already in --out, or one holding files "
+                   "caustics did not write (moved into DIR.kept beside it); an "
+                   "interrupted --force bake resumes")
     add_surface_arguments(p)
     p.set_defaults(func=run)
 
@@ -121,8 +123,10 @@ def run(args: argparse.Namespace) -> int:
                         fresnel=args.fresnel, half=args.half)
     worker_bytes = check(params, args.jobs)
     progress = Progress(quiet=args.quiet)
-    first = (f"bake: {args.out}: {params.surface.frames} frames, RMS height "
-             f"{params.rendered_surface.amplitude * 1000:.3g} mm, depth {params.depth} m")
+    surface = params.surface
+    first = (f"bake: {args.out}: {surface.frames} frames, "
+             f"{surface.band.describe(surface.water.loop_seconds)}, RMS height "
+             f"{params.rendered_surface.amplitude * 1000:.3g} mm, depth {params.depth:g} m")
     note = band_note(params.surface)
     # The bake chooses its processes (--jobs auto) from the context's renderer.
     manifest = bake(create_context(args.gl), params, args.out, force=args.force,

@@ -15,7 +15,7 @@ import argparse
 from pathlib import Path
 
 from caustics import formats
-from caustics.commands._args import accept_negative_values, path, whole_number
+from caustics.commands._args import accept_negative_values, add_force, path, whole_number
 from caustics.core.frames import parse_frames
 from caustics.core.progress import Progress
 from caustics.exports.tiles import export_tiles
@@ -54,6 +54,7 @@ def _register_tiles(kinds: argparse._SubParsersAction,
                    help="a folder made by caustics bake")
     t.add_argument("--out", type=path, default=Path("tiles"), metavar="DIR",
                    help="output folder (default: ./tiles)")
+    add_force(t)
     t.add_argument("--frames", default=None, metavar="SEL",
                    help="frames to export, e.g. 0, 0-15, 0,4,8 (default: all, so it loops)")
     t.add_argument("--encoding", choices=ENCODINGS, default=ENCODINGS[0],
@@ -73,7 +74,8 @@ def run_tiles(args: argparse.Namespace) -> int:
     count = len(frames or range(bake.frames))
     progress.message(f"export tiles: {len(bake.params.tiles)} tile variants x {count} frames "
                      f"from {args.bake}")
-    manifest = export_tiles(bake, args.out, frames, args.png_bits, progress, args.encoding)
+    manifest = export_tiles(bake, args.out, frames, args.png_bits, progress, args.encoding,
+                            force=args.force)
     width, height = manifest.atlas.size_px
     progress.message(f"export tiles: {width}x{height}-pixel {args.encoding} atlases, wrote "
                      f"{args.out / formats.TILES.manifest}")
@@ -93,6 +95,7 @@ def _register_gltf(kinds: argparse._SubParsersAction,
     accept_negative_values(g)  # '--frame -1' is reported as a frame the pool lacks
     g.add_argument("--pool", type=path, required=True, metavar="DIR",
                    help="a folder made by caustics pool (with its walls and surface)")
+    add_force(g)
     g.add_argument("--out", type=path, default=Path("gltf"), metavar="DIR",
                    help="output folder (default: ./gltf)")
     g.add_argument("--frame", type=whole_number, default=0, metavar="N",
@@ -113,7 +116,8 @@ def run_gltf(args: argparse.Namespace) -> int:
     from caustics.exports.gltf import export_gltf
 
     progress = Progress(quiet=args.quiet)
-    manifest = export_gltf(args.pool, args.out, args.frame, args.albedo, progress)
+    manifest = export_gltf(args.pool, args.out, args.frame, args.albedo, progress,
+                           force=args.force)
     water = manifest.nodes["water"].vertices
     progress.message(f"export gltf: frame {args.frame} of {args.pool}, {water} water "
                      f"vertices, wrote {args.out / manifest.files.glb}")
@@ -133,6 +137,7 @@ def _register_blender(kinds: argparse._SubParsersAction,
     b.add_argument("--pool", type=path, required=True, metavar="DIR",
                    help="a folder made by caustics pool (with its walls, surface and every "
                    "frame)")
+    add_force(b)
     b.add_argument("--out", type=path, default=Path("blender"), metavar="DIR",
                    help="output folder (default: ./blender)")
     _albedo_option(b)
@@ -144,7 +149,7 @@ def run_blender(args: argparse.Namespace) -> int:
     from caustics.exports.blender import export_blender
 
     progress = Progress(quiet=args.quiet)
-    manifest = export_blender(args.pool, args.out, args.albedo, progress)
+    manifest = export_blender(args.pool, args.out, args.albedo, progress, force=args.force)
     progress.message(f"export blender: {manifest.loop_frames} frames of {args.pool}, "
                      f"{len(manifest.objects)} objects, wrote {args.out / manifest.blend}")
     return 0
@@ -168,6 +173,7 @@ def _register_web(kinds: argparse._SubParsersAction,
     w.add_argument("--tiles", type=path, required=True, metavar="DIR",
                    help="a folder made by caustics export tiles from the pool's bake (every "
                    "frame, the default unorm16 encoding)")
+    add_force(w)
     w.add_argument("--out", type=path, default=Path("web"), metavar="DIR",
                    help="output folder (default: ./web)")
     _albedo_option(w)
@@ -179,7 +185,8 @@ def run_web(args: argparse.Namespace) -> int:
     from caustics.exports.web import export_web, folder_bytes
 
     progress = Progress(quiet=args.quiet)
-    manifest = export_web(args.pool, args.tiles, args.out, args.albedo, progress)
+    manifest = export_web(args.pool, args.tiles, args.out, args.albedo, progress,
+                          force=args.force)
     progress.message(f"export web: {manifest.loop_frames} frames of {args.pool}, "
                      f"{folder_bytes(args.out) / 1e6:.1f} MB, wrote {args.out / 'index.html'}")
     return 0

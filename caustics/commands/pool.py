@@ -8,6 +8,7 @@ from pathlib import Path
 
 from caustics.commands._args import (
     accept_negative_values,
+    add_force,
     cell,
     finite_float,
     path,
@@ -51,6 +52,7 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
                    "instead of compositing the baked maps")
     p.add_argument("--out", type=path, default=Path("pool"), metavar="DIR",
                    help="output folder (default: ./pool)")
+    add_force(p)
     p.add_argument("--png-bits", type=int, choices=(8, 16), default=8,
                    help="bits per PNG sample")
     p.add_argument("--preview", choices=("gif", "none"), default="gif",
@@ -80,7 +82,8 @@ def run(args: argparse.Namespace) -> int:
     width, height = args.size
     progress.message(f"pool: {width}x{height} {'periodic' if args.periodic else 'aperiodic'} "
                      f"tiles from {args.bake}, {len(frames or range(bake.frames))} frames")
-    manifest = make_pool(create_context(args.gl), bake, args.out, options, progress)
+    manifest = make_pool(create_context(args.gl), bake, args.out, options, progress,
+                         force=args.force)
     value = manifest.repetition.value
     # A result, not progress: printed even with --quiet.
     print(f"repetition {'n/a' if value is None else f'{value:.4f}'} (lag-one-tile "

@@ -12,7 +12,14 @@ import argparse
 from collections.abc import Callable
 from pathlib import Path
 
-from caustics.commands._args import accept_negative_values, path, size, sun, tiling_seed
+from caustics.commands._args import (
+    accept_negative_values,
+    add_force,
+    path,
+    size,
+    sun,
+    tiling_seed,
+)
 from caustics.core.frames import parse_frames
 from caustics.core.progress import Progress
 from caustics.formats.bake import load_bake
@@ -39,6 +46,7 @@ def _common(r: argparse.ArgumentParser, default_out: str) -> None:
     accept_negative_values(r)  # '--size -2x2', '--camera -1,-2,3 ...' are values
     r.add_argument("--out", type=path, default=Path(default_out), metavar="DIR",
                    help=f"output folder (default: ./{default_out})")
+    add_force(r)
     r.add_argument("--size", type=size, default=(640, 360), metavar="WxH",
                    help="picture width and height in pixels, even for the video")
     r.add_argument("--frames", default=None, metavar="SEL",
@@ -89,7 +97,7 @@ def run_pool(args: argparse.Namespace) -> int:
                                 preset=args.preset, albedo=args.albedo, video=args.video,
                                 tiles=args.tiles)
     return _render(args, lambda gl, progress: render_pool(gl, args.pool, args.out, options,
-                                                          progress))
+                                                          progress, force=args.force))
 
 
 def _render(args: argparse.Namespace, render: Callable[[GL, Progress], dict]) -> int:
@@ -153,4 +161,4 @@ def run_ocean(args: argparse.Namespace) -> int:
     if options.shallow:
         check_shallow_sun(bake, options.sun)
     return _render(args, lambda gl, progress: render_ocean(gl, bake, args.out, options,
-                                                           progress))
+                                                           progress, force=args.force))

@@ -10,6 +10,7 @@ import argparse
 
 from caustics.commands._args import (
     accept_negative_values,
+    add_force,
     add_sun_arguments,
     finite_float,
     path,
@@ -22,7 +23,7 @@ from caustics.exports.surface import export_surface
 from caustics.model.params import BakeParams
 from caustics.tiling.variants import SCHEMES
 from caustics.water.surface import SurfaceParams
-from caustics.water.waves import MODELS, SPECTRA, WaterParams, shortest_wave
+from caustics.water.waves import MODELS, SPECTRA, WaterParams
 
 
 def amplitude(text: str) -> float | str:
@@ -87,13 +88,24 @@ def surface_params_from_args(args: argparse.Namespace) -> SurfaceParams:
 
 
 def band_note(params: SurfaceParams) -> str:
-    """A warning when the loop's frames drop part of the wave band, else ''."""
-    shortest = shortest_wave(params.water, params.geometry)
-    if shortest < 1.1 * params.water.min_wavelength:
-        return ""
-    return (f"; note: {params.frames} frames per {params.water.loop_seconds:g} s loop keep "
-            f"waves from {shortest:.3g} m only (more --frames keep the band down to "
-            f"{params.water.min_wavelength:g} m)")
+    """A warning when the loop's frames drop part of the wave band or leave it too
+    few harmonics to travel, else ''."""
+    band, water = params.band, params.water
+    note = ""
+    if len(band.harmonics) < FEW_HARMONICS:
+        note = (f"; note: waves on {len(band.harmonics)} harmonic"
+                f"{'s' if len(band.harmonics) > 1 else ''} pulse more than they travel "
+                f"(more --frames keep more of the band)")
+    elif band.shortest >= 1.1 * water.min_wavelength:
+        note = (f"; note: {params.frames} frames per {water.loop_seconds:g} s loop keep "
+                f"waves from {band.shortest:.3g} m only (more --frames keep the band down "
+                f"to {water.min_wavelength:g} m)")
+    return note
+
+
+# Fewer harmonics than this and the water looks like a few standing patterns blinking
+# in turn rather than a sea: a warning, since the frames still all differ.
+FEW_HARMONICS = 3
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
@@ -105,6 +117,7 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
                        "EXR and a normal EXR plus manifest.json.")
     accept_negative_values(p)  # '--wind-dir -inf' is a value, reported as one
     p.add_argument("--out", type=path, required=True, metavar="DIR", help="output folder")
+    add_force(p)
     add_surface_arguments(p)
     add_sun_arguments(p.add_argument_group(
         "light (amplitude auto focuses for it: give a bake's --sun and --ior to get its water)"))
@@ -119,9 +132,10 @@ def run(args: argparse.Namespace) -> int:
     gain = BakeParams(surface=params, map_res=8, ior=args.ior, sun_elevation=args.sun[0],
                       sun_azimuth=args.sun[1]).focus_gain
     progress = Progress(quiet=args.quiet)
-    progress.message(f"surface: RMS height {params.focused_amplitude(gain) * 1000:.3g} mm, "
+    progress.message(f"surface: {params.band.describe(params.water.loop_seconds)}, RMS height "
+                     f"{params.focused_amplitude(gain) * 1000:.3g} mm, "
                      f"{params.tile_res + 1}^2 samples x {params.frames} frames per tile"
                      + band_note(params))
-    manifest = export_surface(params, args.out, progress, focus_gain=gain)
+    manifest = export_surface(params, args.out, progress, focus_gain=gain, force=args.force)
     progress.message(str(manifest))
     return 0

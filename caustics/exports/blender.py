@@ -187,15 +187,16 @@ def _place(folder: Path, name: str) -> Path:
 
 
 def export_blender(pool_dir: str | Path, out: str | Path, albedo: Path | None = None,
-                   progress: ProgressFn | None = None, session: str = "fresh"
-                   ) -> BlenderManifest:
+                   progress: ProgressFn | None = None, session: str = "fresh",
+                   force: bool = False) -> BlenderManifest:
     """Export the pool folder ``pool_dir`` as ``out``/pool.blend and its image sequences,
     the tile colour from ``albedo`` (an image file) or pool tiles.  Everything is read
     and checked before ``out`` is touched; it is built beside ``out`` and switched in
     whole, manifest last.  ``session`` "fresh" empties bpy's data first (a
     command-line run); "keep" adds the scene to the file open in Blender (the add-on).
     Either way the scene stays in bpy's data, reading its images from ``out``.
-    Returns the manifest."""
+    ``force`` moves what a user added to an earlier ``out`` aside.  Returns the
+    manifest."""
     if session not in ("fresh", "keep"):
         raise ValueError(f"session {session!r} is not 'fresh' or 'keep'")
     bpy = load_bpy()
@@ -203,17 +204,18 @@ def export_blender(pool_dir: str | Path, out: str | Path, albedo: Path | None = 
         pool = read_pool(pool_dir)
         if albedo is not None:
             load_albedo(albedo)  # a bad image is refused before --out is touched
-        out = formats.check_out(out, blender_format.BLENDER, pool.folder)
-        return _export(bpy, pool, out, albedo, progress, session)
+        out = formats.check_out(out, blender_format.BLENDER, pool.folder, force=force)
+        return _export(bpy, pool, out, albedo, progress, session, force)
 
 
 def _export(bpy: ModuleType, pool: BlenderPool, out: Path, albedo: Path | None,
-            progress: ProgressFn | None, session: str) -> BlenderManifest:
+            progress: ProgressFn | None, session: str, force: bool) -> BlenderManifest:
     from caustics.exports import blender_scene  # imports bpy: only once it has loaded
 
     loop = pool.manifest.loop_frames
     steps = loop + 2
-    with formats.building(out, blender_format.BLENDER, (pool.folder,)) as staging:
+    with formats.building(out, blender_format.BLENDER, (pool.folder,),
+                          force=force) as staging:
         albedo_names = write_albedo(pool, staging, albedo)
         frames = []
         for frame in range(loop):

@@ -291,27 +291,28 @@ def scene_meshes(pool: PoolFrame, albedo: np.ndarray | None) -> list[Mesh]:
 
 
 def export_gltf(pool_dir: str | Path, out: str | Path, frame: int = 0,
-                albedo: Path | None = None, progress: ProgressFn | None = None
-                ) -> gltf_format.GltfManifest:
+                albedo: Path | None = None, progress: ProgressFn | None = None,
+                force: bool = False) -> gltf_format.GltfManifest:
     """Export ``frame`` of the pool folder ``pool_dir`` as ``out``/pool.glb, the base
     colour from ``albedo`` (an image file) or pool tiles.  Everything is read and
     checked before ``out`` is touched; it is built beside ``out`` and switched in
-    whole, manifest last.  Returns the manifest."""
+    whole, manifest last; ``force`` moves what a user added to an earlier ``out``
+    aside.  Returns the manifest."""
     with formats.reading(pool_dir):  # an input rebuilt meanwhile is refused
-        return _export_gltf(pool_dir, out, frame, albedo, progress)
+        return _export_gltf(pool_dir, out, frame, albedo, progress, force)
 
 
 def _export_gltf(pool_dir: str | Path, out: str | Path, frame: int,
-                 albedo: Path | None, progress: ProgressFn | None
+                 albedo: Path | None, progress: ProgressFn | None, force: bool
                  ) -> gltf_format.GltfManifest:
     pool = read_pool(pool_dir, frame)
     image = load_albedo(albedo) if albedo is not None else None
-    out = formats.check_out(out, formats.GLTF, pool.folder)
+    out = formats.check_out(out, formats.GLTF, pool.folder, force=force)
     meshes = scene_meshes(pool, image)
     if progress:
         progress(1, 2, "export gltf")
     doc = gltf_format.document(meshes, scene_extras(pool))
-    with formats.building(out, formats.GLTF, (pool.folder,)) as staging:
+    with formats.building(out, formats.GLTF, (pool.folder,), force=force) as staging:
         manifest = gltf_format.GltfManifest(
             pool=str(pool.folder.resolve()), frame=frame, time_s=pool.files.time_s,
             files=gltf_format.GltfFiles(gltf_format.write_glb(staging, doc)), axes=AXES,

@@ -14,21 +14,23 @@ from caustics.water.surface import SurfaceParams, SurfaceSynthesizer
 
 
 def export_surface(params: SurfaceParams, out_dir: str | Path,
-                   progress: ProgressFn | None = None, focus_gain: float = 1.0) -> Path:
+                   progress: ProgressFn | None = None, focus_gain: float = 1.0,
+                   force: bool = False) -> Path:
     """Write per tile and frame a height EXR (channel "height", m) and a normal
     EXR (channels X, Y, Z), plus ``manifest.json``; returns the manifest path.
 
     Amplitude "auto" is resolved for ``focus_gain`` (a bake's, to get its water).
     Tiles are synthesized one at a time and written frame by frame, so memory
     stays at one tile's spectra and one frame.  The folder format is
-    :mod:`caustics.formats.surface`'s.
+    :mod:`caustics.formats.surface`'s; ``force`` moves what a user added to an
+    earlier ``out_dir`` aside.
     """
-    formats.check_out(out_dir, formats.SURFACE)
+    formats.check_out(out_dir, formats.SURFACE, force=force)
     synth = SurfaceSynthesizer(params.focused(focus_gain))
     count, frames, n = synth.partition.n_tiles, params.frames, params.tile_res
     rect = (0.0, 0.0, float(params.tile_size), float(params.tile_size))
     files = []
-    with formats.building(out_dir, formats.SURFACE) as out:
+    with formats.building(out_dir, formats.SURFACE, force=force) as out:
         for t in range(count):
             spectrum = synth.spectrum(t)
             for f in range(frames):

@@ -120,23 +120,25 @@ def _write_frame(out: Path, bake: Bake, frame: int, plan: _Plan) -> TilesFrame:
 
 def export_tiles(bake: Bake, out: str | Path, frames: list[int] | None = None,
                  png_bits: int | None = None, progress: ProgressFn | None = None,
-                 encoding: str = tiles_format.ENCODINGS[0]) -> TilesManifest:
+                 encoding: str = tiles_format.ENCODINGS[0], force: bool = False
+                 ) -> TilesManifest:
     """Write the tiles folder of ``bake`` for ``frames`` (None = all) into ``out`` in
     ``encoding`` ("unorm16" or "float"; ``png_bits``, 8 or 16 (default), is the
     float form's preview PNGs').
 
     Everything is checked before the first file is written (the selection, the
     folder, every map's header and checksum, the atlas sizes, the memory); the
-    folder is built beside ``out`` and switched in whole, ``tiles.json`` last.
-    Returns the manifest (also written).
+    folder is built beside ``out`` and switched in whole, ``tiles.json`` last;
+    ``force`` moves what a user added to an earlier ``out`` aside.  Returns the
+    manifest (also written).
     """
     with formats.reading(bake.path):  # an input rebuilt meanwhile is refused
-        return _export_tiles(bake, out, frames, png_bits, progress, encoding)
+        return _export_tiles(bake, out, frames, png_bits, progress, encoding, force)
 
 
 def _export_tiles(bake: Bake, out: str | Path, frames: list[int] | None,
                   png_bits: int | None, progress: ProgressFn | None,
-                  encoding: str) -> TilesManifest:
+                  encoding: str, force: bool) -> TilesManifest:
     frames = check_frames(list(range(bake.frames)) if frames is None else list(frames),
                           bake.frames)
     if encoding not in tiles_format.ENCODINGS:
@@ -148,7 +150,7 @@ def _export_tiles(bake: Bake, out: str | Path, frames: list[int] | None,
     png_bits = 16 if png_bits is None else png_bits
     if png_bits not in (8, 16) or isinstance(png_bits, bool):
         raise CausticsError(f"PNG bits {png_bits!r} must be 8 or 16")
-    out = formats.check_out(out, formats.TILES, bake.path)
+    out = formats.check_out(out, formats.TILES, bake.path, force=force)
     check_maps(bake, bake.params.tiles, list(range(bake.frames)))
     records = placements(bake)
     n = bake.params.surface.tile_res
@@ -162,7 +164,7 @@ def _export_tiles(bake: Bake, out: str | Path, frames: list[int] | None,
     atlas = _atlas(caustic, encoding, peak, png_bits)
     variants = _variants(bake, records, caustic, water)
     plan = _Plan(caustic, water, water_spectra(bake.params, progress), atlas, variants)
-    with formats.building(out, formats.TILES, (bake.path,)) as staging:
+    with formats.building(out, formats.TILES, (bake.path,), force=force) as staging:
         entries = []
         for k, frame in enumerate(frames):
             entries.append(_write_frame(staging, bake, frame, plan))

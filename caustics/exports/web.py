@@ -76,12 +76,14 @@ HEADLESS_CHROMIUM = ("--headless", "--no-sandbox", "--disable-gpu", "--use-gl=sw
 
 def export_web(pool_dir: str | Path, tiles_dir: str | Path, out: str | Path,
                albedo_image: Path | None = None,
-               progress: ProgressFn | None = None) -> WebManifest:
+               progress: ProgressFn | None = None, force: bool = False) -> WebManifest:
     """Write the web folder ``out`` of the pool at ``pool_dir`` lit by the tiles export
     at ``tiles_dir`` (of the pool's bake, every frame of the loop, unorm16), the
     floor's albedo ``albedo_image`` (None: pool tiles) as render pool lays it;
-    everything is checked before a file is written.  Returns the manifest."""
-    out = formats.check_out(out, formats.WEB, pool_dir, tiles_dir)
+    everything is checked before a file is written.  ``force`` moves what a user added
+    to an earlier ``out`` aside (:func:`caustics.formats.building`).  Returns the
+    manifest."""
+    out = formats.check_out(out, formats.WEB, pool_dir, tiles_dir, force=force)
     with formats.reading(pool_dir, tiles_dir):
         pool = scene.read_pool(pool_dir, floor=False)
         tiles = scene.read_pool_tiles(tiles_dir, pool)
@@ -98,7 +100,8 @@ def export_web(pool_dir: str | Path, tiles_dir: str | Path, out: str | Path,
             progress(0, steps, "export web")
         albedo = scene.pool_albedo(scene.PoolRenderOptions(albedo=albedo_image, video=False),
                                    pool.geometry.size)
-        with formats.building(out, formats.WEB, (pool.path, tiles.path)) as staging:
+        with formats.building(out, formats.WEB, (pool.path, tiles.path),
+                              force=force) as staging:
             textures = {**_pool_textures(staging, pool, albedo, frames, progress, steps),
                         **_tiles_textures(staging, tiles)}
             passes, per_frame = _passes(staging, pool, tiles, albedo)

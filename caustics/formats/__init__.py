@@ -33,6 +33,8 @@ import errno
 import json
 import os
 import stat
+import sys
+import zlib
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
@@ -140,11 +142,88 @@ def _resolved_out(folder: str | Path) -> Path:
 
 
 def owned_by(folder: Path, kind: FolderKind) -> bool:
-    """Whether caustics may replace or reuse ``folder`` for ``kind``: it is missing or
-    empty, or it declares ``kind`` (a folder of any other kind is someone else's)."""
-    if not folder.is_dir():
-        return not folder.exists()
-    return folder_kind(folder) == kind.name or _first_entry(folder) is None
+    """Whether caustics may reuse or remove the hidden folder ``folder`` (a staging or
+    old folder beside an output) for ``kind``: it declares ``kind``.  An empty folder
+    of that name, or a link, is a user's and is never removed."""
+    return (folder.is_dir() and not folder.is_symlink()
+            and folder_kind(folder) == kind.name)
+
+
+def _inventory(folder: Path) -> dict[str, list[int]]:
+    """Every file below ``folder`` but the marker, as its relative path -> [size in
+    bytes, CRC-32]: what caustics wrote, for :func:`foreign_entries` (the same files
+    give the same list: no times)."""
+    found = {}
+    for root, dirs, files in os.walk(folder):
+        dirs.sort()
+        for name in sorted(files):
+            path = Path(root) / name
+            rel = path.relative_to(folder).as_posix()
+            if rel != MARKER:
+                found[rel] = [path.lstat().st_size, _crc32(path)]
+    return found
+
+
+def _crc32(path: Path) -> int:
+    """The CRC-32 of a file's bytes (about 5 GB/s: a change detector, not a seal)."""
+    crc = 0
+    with path.open("rb") as stream:
+        while chunk := stream.read(1 << 22):
+            crc = zlib.crc32(chunk, crc)
+    return crc
+
+
+def foreign_entries(folder: Path) -> list[str] | None:
+    """The entries of a caustics folder that caustics did not write as they are now
+    (added, or changed since: another size or CRC-32; a link or FIFO in a file's
+    place), as relative paths, a whole added subfolder as one; None for a folder
+    whose marker lists no files (written before caustics kept the list)."""
+    marker = _json(folder / MARKER)
+    listed = marker.get("files") if isinstance(marker, dict) else None
+    if not isinstance(listed, dict):
+        return None
+    parents = {Path(rel).parent.as_posix() for rel in listed}
+    parents |= {parent.as_posix() for rel in listed for parent in Path(rel).parents}
+    foreign = []
+    for root, dirs, files in os.walk(folder):
+        here = Path(root).relative_to(folder)
+        for name in sorted(dirs):
+            rel = (here / name).as_posix()
+            if rel not in parents or (Path(root) / name).is_symlink():
+                foreign.append(rel)
+        dirs[:] = sorted(d for d in dirs if (here / d).as_posix() not in foreign)
+        for name in sorted(files):
+            rel = (here / name).as_posix()
+            if rel == MARKER:
+                continue
+            path = Path(root) / name
+            info = path.lstat()
+            want = listed.get(rel)
+            same = (isinstance(want, list) and len(want) == 2 and stat.S_ISREG(info.st_mode)
+                    and info.st_size == want[0] and _crc32(path) == want[1])
+            if not same:
+                foreign.append(rel)
+    return foreign
+
+
+def _aside_path(out: Path) -> Path:
+    """A new folder beside ``out`` for the files a user added to it."""
+    for n in range(1, 10_000):
+        path = out.with_name(f"{out.name}.kept" + (f"-{n}" if n > 1 else ""))
+        if not os.path.lexists(path):
+            return path
+    raise CausticsError(f"too many {out.name}.kept-N folders beside {out}: move them away")
+
+
+def _move_aside(out: Path, foreign: list[str]) -> Path:
+    """Move ``foreign`` (relative paths in ``out``) into a new folder beside ``out``, at
+    the same relative paths; returns that folder."""
+    aside = _aside_path(out)
+    for rel in foreign:
+        target = aside / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        os.rename(out / rel, target)
+    return aside
 
 
 def _check_apart(out: Path, kind: FolderKind, inputs: tuple[Path, ...]) -> None:
@@ -162,7 +241,8 @@ def _check_apart(out: Path, kind: FolderKind, inputs: tuple[Path, ...]) -> None:
                                 "an --out outside the input")
 
 
-def check_out(folder: str | Path, kind: FolderKind, *inputs: str | Path) -> Path:
+def check_out(folder: str | Path, kind: FolderKind, *inputs: str | Path,
+              force: bool = False) -> Path:
     """``folder`` (a symbolic link resolved) as the ``--out`` of a ``kind`` command made
     from the folders ``inputs``: the one check every command that writes a folder makes.
 
@@ -170,7 +250,9 @@ def check_out(folder: str | Path, kind: FolderKind, *inputs: str | Path) -> Path
     inside an input, and it must be missing, empty or a ``kind`` folder.  A
     non-empty folder without a caustics marker is a user's and is refused whatever
     ``--force`` says, as is a folder of another kind, a file, and a broken or
-    looping link.
+    looping link.  A ``kind`` folder holding files caustics did not write (added or
+    changed since, :func:`foreign_entries`) is refused unless ``force``, which
+    moves them aside when the new folder is switched in (:func:`building`).
     """
     out = _resolved_out(folder)
     _check_apart(out, kind, tuple(Path(p) for p in inputs))
@@ -189,25 +271,63 @@ def check_out(folder: str | Path, kind: FolderKind, *inputs: str | Path) -> Path
                 else f"a {found} folder")
         raise CausticsError(f"{out} holds {what}, not a {kind.name}: choose another --out "
                             f"for caustics {kind.command}")
+    if found is not None and not force:
+        _refuse_foreign(out, kind)
     return out
+
+
+def _refuse_foreign(out: Path, kind: FolderKind) -> None:
+    """CausticsError naming one file of ``out`` that caustics did not write."""
+    try:
+        foreign = foreign_entries(out)
+    except OSError as exc:
+        raise os_error(exc, out) from exc
+    if foreign:
+        more = f" and {len(foreign) - 1} more" if len(foreign) > 1 else ""
+        raise CausticsError(f"{out / foreign[0]}{more} in {out} was not written by caustics "
+                            f"(added or changed since), and caustics {kind.command} replaces "
+                            "its --out whole: move it out, choose another --out, or pass "
+                            f"--force to move it into {_aside_path(out).name} beside it")
 
 
 @contextmanager
 def building(folder: str | Path, kind: FolderKind, inputs: tuple[str | Path, ...] = (),
-             resume: bool = False) -> Iterator[Path]:
+             resume: bool = False, force: bool = False,
+             told: Callable[[str], None] | None = None) -> Iterator[Path]:
     """Build a new ``kind`` folder at ``folder`` from the folders ``inputs``, replacing
     what is there as a whole.
 
     Yields the staging folder (marked with ``kind``) to write into; it becomes
     ``folder`` when the body succeeds (see :func:`caustics.io.atomic.atomic_folder`:
     locked, switched atomically, ``resume`` keeps an interrupted run's files).
-    ``folder`` must pass :func:`check_out`, and the hidden folders beside it that
-    the switch reuses or removes must be this kind's too (:func:`owned_by`).
+    ``folder`` must pass :func:`check_out` (again under the lock), and the hidden
+    folders beside it that the switch reuses or removes must be this kind's too
+    (:func:`owned_by`).  The marker then lists every file written, so that a later
+    run knows what a user added.  With ``force``, what a user added to the old
+    folder is moved into ``FOLDER.kept`` beside it just before the switch, and
+    ``told`` (a progress message) names it.
     """
-    out = check_out(folder, kind, *inputs)
+    out = check_out(folder, kind, *inputs, force=force)
     with atomic_folder(out, resume=resume, owned=lambda p: owned_by(p, kind)) as staging:
-        write_json_atomic(staging / MARKER, {"kind": kind.name, "version": kind.version})
+        if not force and out.is_dir():
+            _refuse_foreign(out, kind)   # again under the lock: it may have changed
+        marker = {"kind": kind.name, "version": kind.version}
+        write_json_atomic(staging / MARKER, marker)
         yield staging
+        write_json_atomic(staging / MARKER, {**marker, "files": _inventory(staging)})
+        foreign = foreign_entries(out) if out.is_dir() else None
+        if foreign:
+            try:
+                aside = _move_aside(out, foreign)
+            except OSError as exc:
+                raise os_error(exc, out) from exc
+            (told or _tell)(f"caustics {kind.command}: moved {len(foreign)} "
+                            f"entr{'ies' if len(foreign) > 1 else 'y'} caustics did not "
+                            f"write from {out} into {aside}")
+
+
+def _tell(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
 
 
 @contextmanager

@@ -43,6 +43,9 @@ def map_name(variant: int, frame: int) -> str:
     return f"maps/caustic_v{variant:03d}.{frame:04d}.exr"
 
 
+MAP_GLOB = "maps/caustic_v*.exr"  # every name map_name gives
+
+
 @dataclass(frozen=True)
 class MapRecord:
     """One baked map: which tile variant and frame, its file and the floor it covers."""

@@ -192,27 +192,44 @@ def _old_path(folder: Path) -> Path:
     return folder.with_name(f".{folder.name}.old")
 
 
+# What a lock file made by caustics holds: a file of that name holding anything else
+# (or a link, a FIFO) is a user's, and is neither used nor removed.
+LOCK_TEXT = b"caustics lock: removed by the last run that holds it\n"
+
+
 @contextmanager
 def folder_lock(folder: Path, shared: bool = False) -> Iterator[None]:
     """Hold the lock of ``folder``, in a file beside it (so it outlives the switch):
     exclusive for a run that writes the folder, ``shared`` for runs that read it.
     Nobody waits: a writer meeting any other holder, or a reader meeting a writer,
-    gets a :class:`RunFailure` at once.  The last holder removes the lock file."""
+    gets a :class:`RunFailure` at once.  The lock file is created exclusively and
+    holds :data:`LOCK_TEXT`; the last holder removes it.  A file of its name that
+    caustics did not make is refused, never removed."""
     lock = _lock_path(folder)
+    mode = (fcntl.LOCK_SH if shared else fcntl.LOCK_EX) | fcntl.LOCK_NB
     while True:
+        fd, made = _open_lock(lock)
         try:
-            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
-        except OSError as exc:
-            raise os_error(exc, lock) from exc
-        try:
-            fcntl.flock(fd, (fcntl.LOCK_SH if shared else fcntl.LOCK_EX) | fcntl.LOCK_NB)
+            fcntl.flock(fd, mode)
         except BlockingIOError:
+            if made:  # still empty, and so nobody's but this run's
+                with suppress(OSError):
+                    lock.unlink()
             os.close(fd)
             raise RunFailure(
                 f"another caustics run is writing {folder} now: wait for it to finish, "
                 "then run this again" if shared else
                 f"another caustics run is writing or reading {folder} now: wait for it "
                 "to finish, or choose another --out") from None
+        except OSError:  # a file that takes no lock (a FIFO on some systems)
+            made = False
+        if made:
+            os.write(fd, LOCK_TEXT)
+        elif not _is_caustics_lock(fd):
+            os.close(fd)
+            raise CausticsError(f"{lock} is in the way and caustics did not make it (a "
+                                "caustics lock holds its own text): move it away, or "
+                                "choose another --out")
         if _still_named(fd, lock):
             break
         os.close(fd)  # the last holder removed this file as we opened it: lock anew
@@ -220,6 +237,31 @@ def folder_lock(folder: Path, shared: bool = False) -> Iterator[None]:
         yield
     finally:
         _release(fd, lock)
+
+
+def _open_lock(lock: Path) -> tuple[int, bool]:
+    """The lock file opened, and whether this call created it (exclusively).  An
+    existing one is opened without following a link or waiting on a FIFO."""
+    try:
+        try:
+            return os.open(lock, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644), True
+        except FileExistsError:
+            return os.open(lock, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK), False
+    except FileNotFoundError:
+        return _open_lock(lock)  # removed by its last holder between the two opens
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:  # O_NOFOLLOW met a link
+            raise CausticsError(f"{lock} is a link, so caustics did not make it: move it "
+                                "away, or choose another --out") from None
+        raise os_error(exc, lock) from exc
+
+
+def _is_caustics_lock(fd: int) -> bool:
+    """Whether the open file ``fd`` is a lock file caustics made (regular, its text)."""
+    info = os.fstat(fd)
+    if not stat.S_ISREG(info.st_mode) or info.st_size != len(LOCK_TEXT):
+        return False
+    return os.pread(fd, len(LOCK_TEXT) + 1, 0) == LOCK_TEXT
 
 
 def _still_named(fd: int, path: Path) -> bool:
@@ -272,8 +314,9 @@ def _switch(staging: Path, folder: Path) -> None:
 
 def _check_owned(path: Path, owned: Callable[[Path], bool]) -> None:
     """CausticsError unless ``path`` (a hidden folder beside the output, about to be
-    reused or removed) is missing or ``owned``: a user's folder is never removed."""
-    if path.exists() and not (path.is_dir() and owned(path)):
+    reused or removed) is missing or ``owned``: a user's folder, an empty one or a
+    link included, is never removed."""
+    if os.path.lexists(path) and not owned(path):
         raise CausticsError(f"{path} is in the way and caustics did not write it: move it "
                             "away, or choose another --out")
 
@@ -281,8 +324,8 @@ def _check_owned(path: Path, owned: Callable[[Path], bool]) -> None:
 def _recover(folder: Path, owned: Callable[[Path], bool]) -> None:
     """Undo what a run killed inside the two-rename fallback of :func:`_switch` left."""
     old = _old_path(folder)
+    _check_owned(old, owned)
     if old.is_dir():
-        _check_owned(old, owned)
         if folder.exists():
             shutil.rmtree(old)
         else:
@@ -306,8 +349,9 @@ def atomic_folder(folder: str | os.PathLike[str], resume: bool = False,
     staging folder itself if this run fails too), for work that can continue;
     otherwise the staging folder starts empty and is removed on failure.  A
     leftover staging or old folder is reused or removed only when ``owned`` says
-    this kind of run wrote it (by default never).  A symbolic link to a folder is
-    followed.  OSErrors become CausticsError.
+    this kind of run wrote it (by default never); the folder itself may also be
+    missing or empty.  A symbolic link to a folder is followed.  OSErrors become
+    CausticsError.
     """
     target = _real_target(Path(folder))
     check_not_file(target)  # the switch would otherwise swap a file for the folder
@@ -316,10 +360,18 @@ def atomic_folder(folder: str | os.PathLike[str], resume: bool = False,
         staging = staging_path(target)
         try:
             _recover(target, owned)
-            _check_owned(target, owned)  # again under the lock: it may have changed
+            if not (target.is_dir() and not any(target.iterdir())):  # empty: nothing lost
+                _check_owned(target, owned)  # again under the lock: it may have changed
             _check_owned(staging, owned)
             if staging.exists() and not resume:
                 shutil.rmtree(staging)
+            if not staging.exists():
+                try:
+                    staging.mkdir()  # exclusively: a folder made meanwhile is not ours
+                except FileExistsError:
+                    raise CausticsError(f"{staging} appeared while this run was starting "
+                                        "and caustics did not make it: move it away, or "
+                                        "choose another --out") from None
             ensure_dir(staging)
             sweep_temporaries(staging)
         except OSError as exc:

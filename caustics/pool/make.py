@@ -306,7 +306,8 @@ class _Sides:
 
 
 def make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions = PoolOptions(),
-              progress: ProgressFn | None = None, *, background: bool = True) -> PoolManifest:
+              progress: ProgressFn | None = None, *, background: bool = True,
+              force: bool = False) -> PoolManifest:
     """Make and export the pool's floor (and surface) for the selected frames.
 
     Everything that can be checked is checked before the first file is written;
@@ -314,21 +315,22 @@ def make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions = PoolOp
     ``manifest.json`` written last.  Returns the manifest (also written).
     ``background`` encodes and writes frames on threads while the next ones are
     drawn (:mod:`caustics.pool.pipeline`); False does it all in turn on this
-    thread, with the same files.
+    thread, with the same files.  ``force`` moves what a user added to an earlier
+    ``out`` aside (:func:`caustics.formats.building`).
     """
     with formats.reading(bake.path):  # an input rebuilt meanwhile is refused
-        return _make_pool(gl, bake, out, options, progress, background)
+        return _make_pool(gl, bake, out, options, progress, background, force)
 
 
 def _make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions,
-               progress: ProgressFn | None, background: bool) -> PoolManifest:
+               progress: ProgressFn | None, background: bool, force: bool) -> PoolManifest:
     options.check_floor(bake.params)
     tiles, cells = lay_cells(options, bake.variants)
     frames = check_frames(list(range(bake.frames)) if options.frames is None
                           else list(options.frames), bake.frames)
     if not options.direct:
         check_maps(bake, tuple(int(t) for t in np.unique(cells)), frames)
-    out = formats.check_out(out, formats.POOL, bake.path)
+    out = formats.check_out(out, formats.POOL, bake.path, force=force)
     water = (TiledSurface(bake.params.rendered_surface, cells, progress)
              if options.needs_water() else None)
     # GL objects are released however the run ends (a lock held, a shader, a full disk),
@@ -345,7 +347,7 @@ def _make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions,
             gl_objects.callback(sides.release)
         # Built beside ``out`` and switched in whole: a failed or killed run keeps the
         # old pool.
-        with formats.building(out, formats.POOL, (bake.path,)) as staging:
+        with formats.building(out, formats.POOL, (bake.path,), force=force) as staging:
             run = _Run(bake, cells, options, staging, progress)
             records, gif, box = run.frames(frames, (floor, sides), surfaces, background)
             gl_objects.close()

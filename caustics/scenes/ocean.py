@@ -490,22 +490,23 @@ def sea_uniforms(options: OceanOptions, ior: float) -> dict[str, object]:
 
 
 def render_ocean(gl: GL, bake: Bake, out: str | Path, options: OceanOptions = OceanOptions(),
-                 progress: ProgressFn | None = None) -> RenderManifest:
+                 progress: ProgressFn | None = None, force: bool = False) -> RenderManifest:
     """Render the open sea of ``bake``'s water tiles into the render folder ``out``:
     per frame a linear EXR and an sRGB PNG, the looping MP4 and GIF (``video``) at
     the loop's frame rate, and the manifest, written last.  Everything is checked
-    before the first file is written.  Returns the manifest."""
+    before the first file is written; ``force`` moves what a user added to an earlier
+    ``out`` aside.  Returns the manifest."""
     with formats.reading(bake.path):  # an input rebuilt meanwhile is refused
-        return _render_ocean(gl, bake, out, options, progress)
+        return _render_ocean(gl, bake, out, options, progress, force)
 
 
 def _render_ocean(gl: GL, bake: Bake, out: str | Path, options: OceanOptions,
-                  progress: ProgressFn | None) -> RenderManifest:
+                  progress: ProgressFn | None, force: bool) -> RenderManifest:
     frames = check_frames(list(range(bake.frames)) if options.frames is None
                           else list(options.frames), bake.frames)
     if options.video:
         render_format.check_video_size(*options.size)
-    out = formats.check_out(out, formats.RENDER, bake.path)
+    out = formats.check_out(out, formats.RENDER, bake.path, force=force)
     check_budget(bake, options)
     if options.shallow:
         check_shallow_sun(bake, options.sun)
@@ -522,7 +523,7 @@ def _render_ocean(gl: GL, bake: Bake, out: str | Path, options: OceanOptions,
         sea = OceanRenderer(gl, cells, surface.tile_res, surface.tile_size,
                             len(bake.params.tiles), options.size, options.lod, floor)
         gl_objects.callback(sea.release)
-        with formats.building(out, formats.RENDER, (bake.path,)) as staging:
+        with formats.building(out, formats.RENDER, (bake.path,), force=force) as staging:
             fps = bake.frames / surface.water.loop_seconds
             files, videos, level, drawn = _frames(sea, spectra, frames, camera, options,
                                                   bake, staging, fps, progress)

@@ -449,24 +449,25 @@ def frame_inputs(pool: Pool, frame: int, floor: bool) -> PoolFrame:
 
 def render_pool(gl: GL, pool_dir: str | Path, out: str | Path,
                 options: PoolRenderOptions = PoolRenderOptions(),
-                progress: ProgressFn | None = None) -> RenderManifest:
+                progress: ProgressFn | None = None, force: bool = False) -> RenderManifest:
     """Render the pool at ``pool_dir`` for the selected frames into the render folder
-    ``out``; everything is checked before a file is written.  Returns the manifest."""
+    ``out``; everything is checked before a file is written.  ``force`` moves what a
+    user added to an earlier ``out`` aside.  Returns the manifest."""
     inputs = (pool_dir,) if options.tiles is None else (pool_dir, options.tiles)
     with formats.reading(*inputs):  # an input rebuilt meanwhile is refused
-        return _render_pool(gl, pool_dir, out, options, progress)
+        return _render_pool(gl, pool_dir, out, options, progress, force)
 
 
 def _render_pool(gl: GL, pool_dir: str | Path, out: str | Path,
                  options: PoolRenderOptions,
-                 progress: ProgressFn | None) -> RenderManifest:
+                 progress: ProgressFn | None, force: bool) -> RenderManifest:
     pool = read_pool(pool_dir, floor=options.tiles is None)
     camera = options.camera or preset_camera(pool.geometry, options.preset)
     check_camera(pool.geometry, camera)
     check_picture(gl.ctx, options.size, SUPERSAMPLE)
     frames = _frames(pool, options.frames)
     inputs = (pool.path,) if options.tiles is None else (pool.path, Path(options.tiles))
-    out = formats.check_out(out, formats.RENDER, *inputs)
+    out = formats.check_out(out, formats.RENDER, *inputs, force=force)
     tiles = None if options.tiles is None else read_pool_tiles(options.tiles, pool, light=False)
     albedo = pool_albedo(options, pool.geometry.size)
     fps = pool.manifest.loop_frames / pool.params.surface.water.loop_seconds
@@ -475,7 +476,7 @@ def _render_pool(gl: GL, pool_dir: str | Path, out: str | Path,
     with ExitStack() as gl_objects:
         renderer = PoolRenderer(gl, pool.geometry, albedo, options.size, tiles)
         gl_objects.callback(renderer.release)
-        with formats.building(out, formats.RENDER, inputs) as staging:
+        with formats.building(out, formats.RENDER, inputs, force=force) as staging:
             looping = render_format.whole_loop(frames, pool.manifest.loop_frames)
             with (render_format.LoopVideo(staging, fps, options.size, looping)
                   if options.video else nullcontext()) as video:

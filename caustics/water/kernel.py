@@ -16,11 +16,12 @@ exact: frame T is frame 0.
 The kernel has only a few temporal harmonics, so the noise is drawn where it
 matters, in the temporal frequency domain: the rfft over T frames of unit
 white noise has, at each harmonic 0 < m < T/2, independent real and imaginary
-parts ~ N(0, T/2), and at m = T/2 a real value ~ N(0, T), independent across
-harmonics.  :class:`KernelOperator` scales two standard-normal noise layers per
-kept harmonic accordingly, so the field has exactly the statistics of filtered
-time-domain noise, while a tile holds its outputs' spectra at those harmonics
-(:class:`FieldSpectrum`) instead of all T frames: memory does not grow with T.
+parts ~ N(0, T/2), independent across harmonics (the loop keeps no harmonic at
+T/2, whose wave would only flip sign from frame to frame).  :class:`KernelOperator`
+scales two standard-normal noise layers per kept harmonic accordingly, so the
+field has exactly the statistics of filtered time-domain noise, while a tile
+holds its outputs' spectra at those harmonics (:class:`FieldSpectrum`) instead
+of all T frames: memory does not grow with T.
 
 Kernel (both models), with ``A(k) = sqrt(S(k))``, ``S = SPECTRA[spectrum]``, on the band
 ``min_wavelength <= 2*pi/|k| <= max_wavelength``::
@@ -31,7 +32,7 @@ Kernel (both models), with ``A(k) = sqrt(S(k))``, ``S = SPECTRA[spectrum]``, on 
 ``omega_m = 2*pi*m/loop_seconds`` with ``m = max(1, round(sqrt(G|k|) *
 loop_seconds / (2*pi)))``: deep-water dispersion quantised to the loop's
 harmonics (gravity waves only; no surface tension).  Components with
-``m > frames/2`` (temporal Nyquist) are dropped.  Stam's temporal filter ``f``
+``m >= frames/2`` (temporal Nyquist) are dropped.  Stam's temporal filter ``f``
 has the same per-harmonic energy as the dispersive model (its marginal
 frequency distribution) but no coupling to ``|k|``: each noise sample is a
 time series filtered in time, spatially uncorrelated, then filtered in space.
@@ -177,6 +178,13 @@ def rms_slope_per_metre(params: WaterParams, geometry: KernelGeometry) -> float:
     return math.sqrt(slope / height)
 
 
+def band_energy(params: WaterParams, geometry: KernelGeometry) -> float:
+    """The height variance (m^2, relative) that the loop's kept band carries per
+    frame, before any amplitude: what dropping harmonics takes from the sea."""
+    kernel = _raw_first_order(_shape_of(params), geometry)
+    return space_time_inner(kernel, "height", "height") / geometry.frames
+
+
 # Steeper than any water, as an RMS slope: Cox & Munk (1954) measured about 0.3 under
 # a 20 m/s wind, and a Stokes wave breaks where its slope reaches 0.58 (30 degrees),
 # which a random sea with RMS slope 0.5 (27 degrees) passes everywhere.
@@ -186,16 +194,11 @@ MAX_RMS_SLOPE = 0.5
 def space_time_inner(kernel: SpaceTimeKernel, a: str, b: str) -> float:
     """sum over the T frames and the kernel grid of g_a * g_b, without a T-frame table.
 
-    Discrete orthogonality of the loop harmonics (distinct, 1 <= m <= T/2):
-    T sum_x [sum_{m<T/2} Re(c_a conj(c_b)) / 2 + Re c_a Re c_b at m = T/2].
+    Discrete orthogonality of the loop harmonics (distinct, 1 <= m < T/2):
+    (T / 2) sum_m sum_x Re(c_a conj(c_b)).
     """
-    frames = kernel.geometry.frames
     ca, cb = kernel.coeffs[a], kernel.coeffs[b]
-    nyquist = 2 * kernel.harmonics == frames
-    weight = np.where(nyquist, 1.0, 0.5)
-    terms = (ca * np.conj(cb)).real
-    terms[nyquist] = ca[nyquist].real * cb[nyquist].real
-    return float(frames * np.sum(weight[:, None, None] * terms))
+    return float(0.5 * kernel.geometry.frames * np.sum((ca * np.conj(cb)).real))
 
 
 def expected_frame_variance(kernel: SpaceTimeKernel, name: str = "height") -> np.ndarray:
@@ -226,7 +229,7 @@ class KernelOperator:
 
     Maps noise layers ``(2H, R+2K, C+2K)`` (standard normal; layers 2h, 2h+1
     are the real and imaginary parts of the noise spectrum at kept harmonic
-    ``active[h]``, the imaginary one unused at the Nyquist harmonic T/2) to
+    ``active[h]``) to
     the outputs' temporal spectra ``{name: (H, R, C)}`` (complex128): per
     harmonic a zero-padded spatial FFT convolution (batched with fft2), the
     valid part cropped.  :meth:`field` wraps them for frame evaluation.
@@ -239,8 +242,6 @@ class KernelOperator:
         self.kernel = kernel
         self.names = names
         self.active = np.unique(kernel.harmonics)
-        frames = kernel.geometry.frames
-        self._nyquist = 2 * self.active == frames  # (H,) bool; only the last can be True
         self._spectra = {n: self._kernel_spectrum(kernel.coeffs[n], offset) for n in names}
         self._padded: dict[tuple[int, int], dict[str, np.ndarray]] = {}
 
@@ -253,22 +254,18 @@ class KernelOperator:
         """rfft over the T frames of ``g(t + offset)`` at the kept harmonics, in closed form.
 
         For ``g(t) = Re c exp(-2 pi i m t / T)``: ``(T/2) conj(c) exp(2 pi i m offset / T)``
-        below Nyquist, ``T Re(c exp(-pi i offset))`` at m = T/2 (no T-frame table needed).
+        (0 < m < T/2; no T-frame table needed).
         """
         frames = self.kernel.geometry.frames
         per_harmonic = np.zeros((len(self.active),) + coeffs.shape[1:], dtype=complex)
         np.add.at(per_harmonic, np.searchsorted(self.active, self.kernel.harmonics), coeffs)
         shift = np.exp(2j * np.pi * self.active * offset / frames)[:, None, None]
-        out = 0.5 * frames * np.conj(per_harmonic) * shift
-        out[self._nyquist] = out[self._nyquist].real * 2  # conj(z) + z at m = T/2
-        return out
+        return 0.5 * frames * np.conj(per_harmonic) * shift
 
     def _noise_spectrum(self, layers: np.ndarray) -> np.ndarray:
         """The rfft over time of unit white noise at the kept harmonics, from its layers."""
         frames = self.kernel.geometry.frames
-        out = (layers[0::2] + 1j * layers[1::2]) * math.sqrt(frames / 2)
-        out[self._nyquist] = layers[0::2][self._nyquist] * math.sqrt(frames)
-        return out
+        return (layers[0::2] + 1j * layers[1::2]) * math.sqrt(frames / 2)
 
     def _kernel_ffts(self, shape: tuple[int, int]) -> dict[str, np.ndarray]:
         if shape not in self._padded:
@@ -290,8 +287,6 @@ class KernelOperator:
         for name, kernel in self._kernel_ffts(shape).items():
             conv = np.fft.ifft2(spectrum * kernel)[:, 2 * k: 2 * k + rows, 2 * k: 2 * k + cols]
             out[name] = conv.copy()  # a copy, so the padded array is freed
-            # The Nyquist spectrum of a real series is real; irfft drops this rounding too.
-            out[name][self._nyquist] = out[name][self._nyquist].real
         return out
 
     def field(self, spectra: dict[str, np.ndarray]) -> FieldSpectrum:
@@ -307,7 +302,7 @@ class FieldSpectrum:
     output ``name`` at harmonic ``harmonics[h]`` (every other harmonic is zero),
     in the output's units times frames.  Frame t is the irfft, evaluated on demand::
 
-        field(t) = (1/T) (2 Re sum_{0<m<T/2} S_m exp(+2 pi i m t / T) + S_{T/2} (-1)^t)
+        field(t) = (2/T) Re sum_{0<m<T/2} S_m exp(+2 pi i m t / T)
 
     at ``H (R C)`` complex multiply-adds per output, independent of T.
     """
@@ -323,8 +318,8 @@ class FieldSpectrum:
 
     @property
     def weights(self) -> np.ndarray:
-        """The irfft's weight per kept harmonic, ``(H,)``: 2/T, and 1/T at m = T/2."""
-        return np.where(2 * self.harmonics == self.frames, 1.0, 2.0) / self.frames
+        """The irfft's weight per kept harmonic, ``(H,)``: 2/T (no harmonic is at T/2)."""
+        return np.full(len(self.harmonics), 2.0 / self.frames)
 
     def phasors(self, f: int) -> tuple[np.ndarray, np.ndarray]:
         """Frame ``f``'s weighted phasors ``(w cos, w sin)`` per harmonic, float64 ``(H,)``:

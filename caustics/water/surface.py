@@ -26,6 +26,7 @@ from caustics.water.kernel import (
     MAX_RMS_SLOPE,
     FieldSpectrum,
     KernelOperator,
+    band_energy,
     build_kernel,
     hessian_covariance,
     rms_slope_per_metre,
@@ -34,11 +35,15 @@ from caustics.water.noise import NoisePartition, TileBuilder, assemble
 from caustics.water.waves import (
     FIRST_ORDER,
     KernelGeometry,
+    LoopBand,
     WaterParams,
+    check_loop_moves,
     harmonics_bound,
     kernel_bytes,
     longest_wave,
+    loop_band,
     operator_bytes,
+    whole_band,
 )
 
 MAX_TILE_RES = 4096   # lattice steps per tile; memory_estimate usually binds first
@@ -112,6 +117,9 @@ class SurfaceParams:
                      f"and up to {harmonics_bound(self.water, self.geometry)} harmonics",
                      self.memory_estimate(), "lower --tile-res or --kernel (or --frames "
                      "or --loop-seconds, which set how many harmonics are kept)")
+        # After the memory check: it lays the band's spectral grid, which the memory
+        # estimate covers.
+        check_loop_moves(self.water, self.geometry)  # no two frames alike
 
     def _check_band(self) -> None:
         """The wave band against the sampling: at least two samples per shortest wave,
@@ -127,6 +135,11 @@ class SurfaceParams:
                                 f"the {longest:.4g} m the kernel's spectral grid holds "
                                 f"(tile_size {self.tile_size:g} m, kernel half-width "
                                 f"{self.kernel_half_width}): use at most {longest:.4g} m")
+
+    @property
+    def band(self) -> LoopBand:
+        """What the loop keeps of the wave band: its harmonics and wavelengths."""
+        return loop_band(self.water, self.geometry)
 
     def memory_estimate(self) -> int:
         """Peak bytes of synthesising these tiles (:mod:`caustics.water`'s estimates):
@@ -147,7 +160,7 @@ class SurfaceParams:
     @property
     def amplitude(self) -> float:
         """RMS height in metres; "auto" puts the median first focus of a vertical sun
-        at ``depth``."""
+        at ``depth`` for the whole band, of which the loop keeps its share."""
         return self.focused_amplitude(1.0)
 
     def focused_amplitude(self, focus_gain: float) -> float:
@@ -156,18 +169,27 @@ class SurfaceParams:
         (:func:`caustics.light.optics.focusing_gain`).
 
         CausticsError if the waves would be steeper than water gets: an RMS slope
-        above :data:`caustics.water.kernel.MAX_RMS_SLOPE`, or an RMS height above
-        max_wavelength/20 (Stokes' limit, see :class:`~caustics.water.waves.WaterParams`).
+        above :data:`caustics.water.kernel.MAX_RMS_SLOPE`, or an RMS height above a
+        twentieth of the longest wave the loop keeps (Stokes' limit, see
+        :class:`~caustics.water.waves.WaterParams`; a narrow band of short waves, which
+        few frames leave, must not be given the height of the band's longest).
         """
         auto = self.water.amplitude == "auto"
         if auto:
-            metres = amplitude_for_focus(hessian_covariance(self.water, self.geometry),
+            # The whole band's sea focuses at depth; frames too few for its fastest
+            # waves drop them and leave the others at their height, instead of
+            # heaping the sea's height onto the slow waves that remain.
+            whole = whole_band(self.water, self.geometry)
+            metres = amplitude_for_focus(hessian_covariance(self.water, whole),
                                          float(self.depth) * float(focus_gain))
+            if whole != self.geometry:
+                metres *= math.sqrt(band_energy(self.water, self.geometry)
+                                    / band_energy(self.water, whole))
         else:
             metres = float(self.water.amplitude)
         per_metre = rms_slope_per_metre(self.water, self.geometry)
         highest = min(MAX_RMS_SLOPE / per_metre if per_metre > 0 else math.inf,
-                      self.water.max_wavelength / 20)
+                      self.band.longest / 20)
         if metres > highest:
             why = (f"RMS height {metres * 1000:.3g} mm and RMS slope {metres * per_metre:.2f}"
                    f": water breaks beyond {highest * 1000:.3g} mm and slope {MAX_RMS_SLOPE}")

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -27,8 +28,9 @@ class WaterParams:
     ``spectrum`` names an entry of :data:`SPECTRA`; ``wind_speed`` is in m/s and
     ``wind_dir`` is the direction the wind blows towards (0 = east, pi/2 =
     north); ``amplitude`` is the RMS height in metres, or ``"auto"`` to put
-    the median first-focus distance at the pool depth (see
-    :func:`caustics.light.optics.amplitude_for_focus`).  ``fetch`` (m, the distance
+    the median first-focus distance of the whole band at the pool depth (see
+    :func:`caustics.light.optics.amplitude_for_focus`; a loop whose frames cannot
+    show the band's fastest waves keeps the rest at that sea's height).  ``fetch`` (m, the distance
     the wind has blown over the water) and ``peak_enhancement`` (gamma >= 1,
     dimensionless; 1 is Pierson-Moskowitz) shape the ``"jonswap"`` spectrum only.
     """
@@ -214,11 +216,92 @@ def jonswap(kx: np.ndarray, ky: np.ndarray, params: WaterParams) -> np.ndarray:
 SPECTRA: dict[str, Spectrum] = {"phillips": phillips, "jonswap": jonswap}
 
 
-def shortest_wave(params: WaterParams, geometry: KernelGeometry) -> float:
-    """The shortest wavelength (m) the loop keeps: waves faster than its temporal
-    Nyquist limit are dropped, which with few frames cuts the band's short end."""
-    kx, ky, _, _ = band_components(params, geometry)
-    return float(2 * np.pi / np.hypot(kx, ky).max())
+@dataclass(frozen=True)
+class LoopBand:
+    """What a loop keeps of the wave band: its distinct temporal ``harmonics`` (each
+    m < T/2, ascending) and its ``shortest`` and ``longest`` waves (m)."""
+
+    harmonics: tuple[int, ...]
+    shortest: float
+    longest: float
+
+    def describe(self, loop_seconds: float) -> str:
+        """``9 harmonics (4-12 of the 2 s loop), waves 0.04-0.5 m``."""
+        count = len(self.harmonics)
+        which = (f"{self.harmonics[0]}" if count == 1
+                 else f"{self.harmonics[0]}-{self.harmonics[-1]}")
+        return (f"{count} harmonic{'s' if count > 1 else ''} ({which} of the "
+                f"{loop_seconds:g} s loop), waves {self.shortest:.3g}-{self.longest:.3g} m")
+
+
+@lru_cache(maxsize=64)
+def loop_band(params: WaterParams, geometry: KernelGeometry) -> LoopBand:
+    """The kept band (:func:`band_components`) summarised, cached: a bake and its
+    checks ask for it several times."""
+    kx, ky, _, m = band_components(params, geometry)
+    k = np.hypot(kx, ky)
+    return LoopBand(tuple(int(h) for h in np.unique(m)), float(2 * np.pi / k.max()),
+                    float(2 * np.pi / k.min()))
+
+
+def check_loop_moves(params: WaterParams, geometry: KernelGeometry) -> LoopBand:
+    """The kept band, or CausticsError if its frames repeat inside the loop.
+
+    Frame f + d equals frame f for every kept harmonic m exactly when T divides m d,
+    so the loop's own period is T / gcd(T, m_1, m_2, ...): a gcd above 1 (all the
+    waves on harmonic 4 of 10 frames, say) makes a loop of T / gcd pictures shown
+    gcd times, a strobe rather than water that travels.
+    """
+    band = loop_band(params, geometry)
+    repeat = math.gcd(geometry.frames, *band.harmonics)
+    if repeat > 1:
+        better = _moving_frames(params, geometry)
+        raise CausticsError(
+            f"{geometry.frames} frames per {params.loop_seconds:g} s loop repeat every "
+            f"{geometry.frames // repeat} frames: the waves it keeps lie on loop "
+            f"harmonic{'s' if len(band.harmonics) > 1 else ''} "
+            f"{', '.join(map(str, band.harmonics))}, all multiples of {repeat}; use "
+            f"--frames {better}" + (" or more" if better > geometry.frames else ""))
+    return band
+
+
+def whole_band(params: WaterParams, geometry: KernelGeometry) -> KernelGeometry:
+    """``geometry`` with at least the frames that keep the whole band (every harmonic
+    up to the shortest wave's below T/2); ``geometry`` itself when it already does."""
+    fastest = int(harmonic_of(np.array([2 * np.pi / params.min_wavelength]),
+                              params.loop_seconds)[0])
+    return replace(geometry, frames=max(geometry.frames, 2 * fastest + 1))
+
+
+def _moving_frames(params: WaterParams, geometry: KernelGeometry) -> int:
+    """The smallest frame count above ``geometry.frames`` whose loop keeps waves and
+    does not repeat: from the harmonics of the whole band (no frame cut), those each
+    count keeps, m < T/2."""
+    whole = loop_band(params, whole_band(params, geometry)).harmonics
+    frames = geometry.frames + 1
+    while True:  # ends: a prime above every harmonic is coprime with them all
+        kept = [m for m in whole if 2 * m < frames]
+        if kept and math.gcd(frames, *kept) == 1:
+            return frames
+        frames += 1
+
+
+def _nyquist_advice(params: WaterParams, geometry: KernelGeometry) -> str:
+    """How to make a band that the frames cut away entirely visible: the frames that
+    keep its slowest wave and all of it, or the longer (slower) waves that fit."""
+    frames, loop = geometry.frames, params.loop_seconds
+    longest = min(params.max_wavelength, longest_wave(geometry))
+    lowest, highest = (int(m) for m in harmonic_of(
+        np.array([2 * np.pi / longest, 2 * np.pi / params.min_wavelength]), loop))
+    advice = (f"use --frames {2 * lowest + 1} or more (--frames {2 * highest + 1} keeps the "
+              f"whole band)")
+    fitting = (frames - 1) // 2  # the highest harmonic these frames show
+    if fitting >= 1:
+        # Waves whose frequency rounds to harmonic <= fitting: longer than this.
+        needed = GRAVITY * (loop / (fitting + 0.5)) ** 2 / (2 * np.pi)
+        if needed < longest_wave(geometry):
+            advice += f", or raise --max-wavelength above {needed:.3g} m (slower waves)"
+    return advice
 
 
 def harmonic_of(k: np.ndarray, loop_seconds: float) -> np.ndarray:
@@ -242,7 +325,8 @@ def _wavenumbers(geometry: KernelGeometry) -> tuple[np.ndarray, np.ndarray]:
 
 def band_components(params: WaterParams, geometry: KernelGeometry
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Kept spectral components ``(kx, ky, amplitude sqrt(S), harmonic m)``, 1-D arrays.
+    """Kept spectral components ``(kx, ky, amplitude sqrt(S), harmonic m)``, 1-D arrays;
+    every kept harmonic is below the temporal Nyquist limit, 1 <= m < T/2.
 
     Raises CausticsError if the band is empty after the temporal Nyquist cut or
     cannot be sampled at this spacing.
@@ -256,12 +340,15 @@ def band_components(params: WaterParams, geometry: KernelGeometry
     with np.errstate(divide="ignore"):
         wavelength = np.where(k > 0, 2 * np.pi / np.where(k > 0, k, 1.0), np.inf)
     m = harmonic_of(k, params.loop_seconds)
+    # Strictly below T/2: the Nyquist harmonic only flips sign from frame to frame, a
+    # strobe in place rather than a wave that travels.
     keep = ((wavelength >= params.min_wavelength) & (wavelength <= params.max_wavelength)
-            & (m <= frames // 2))
+            & (2 * m < frames))
     if not keep.any():
-        raise CausticsError(f"no wave fits {frames} frames per {params.loop_seconds} s loop "
-                            f"between {params.min_wavelength} and {params.max_wavelength} m: "
-                            "add frames or raise min_wavelength")
+        raise CausticsError(f"no wave between {params.min_wavelength:g} and "
+                            f"{params.max_wavelength:g} m is slow enough for {frames} frames "
+                            f"per {params.loop_seconds:g} s loop (each needs more than 2 "
+                            f"frames per period): {_nyquist_advice(params, geometry)}")
     with np.errstate(over="ignore", under="ignore", divide="ignore", invalid="ignore"):
         amp = np.sqrt(SPECTRA[params.spectrum](kx, ky, params))
     keep &= np.isfinite(amp) & (amp > 0)
@@ -280,13 +367,13 @@ def longest_wave(geometry: KernelGeometry) -> float:
 
 def harmonics_bound(params: WaterParams, geometry: KernelGeometry) -> int:
     """At most how many temporal harmonics the band keeps (without building its grid):
-    the loop harmonics between the band's longest and shortest waves, and at most
-    the T/2 the frames can show."""
+    the loop harmonics between the band's longest and shortest waves, and only those
+    below the T/2 the frames can show."""
     longest = min(params.max_wavelength, longest_wave(geometry))
     lowest, highest = harmonic_of(np.array([2 * np.pi / longest,
                                             2 * np.pi / params.min_wavelength]),
                                   params.loop_seconds)
-    return int(max(1, min(geometry.frames // 2, highest) - lowest + 1))
+    return int(max(1, min((geometry.frames - 1) // 2, highest) - lowest + 1))
 
 
 def kernel_bytes(params: WaterParams, geometry: KernelGeometry) -> int:
