@@ -3,7 +3,7 @@
     .venv/bin/python -m benchmarks.cluster [--runs N]
 
 1. Whole bakes with ``writers=0`` (each map encoded and fsynced before the next
-   one renders) and ``writers=1`` (:mod:`caustics.bake.writer`).
+   one renders) and ``writers=1`` (:mod:`caustics.core.writer`).
 2. Per-task overhead on a 2-worker LocalCluster (separate processes, one thread
    each, like ``dask worker --nthreads 1``): every task submitted alone and
    waited for, minus the same render in this process (warm, both); medians

@@ -20,9 +20,9 @@ from caustics.gl.context import GL
 from caustics.light import optics
 from caustics.light.optics import Optics
 from caustics.model.params import BakeParams
-from caustics.transport.refraction import CausticRenderer, MapGrid, grid_triangles
+from caustics.transport.refraction import CausticRenderer, MapGrid
 from caustics.water.kernel import FieldSpectrum
-from caustics.water.surface import vertex_xy
+from caustics.water.surface import grid_triangles, vertex_xy
 
 RAYS = ["v_base", "v_shift", "v_weight", "v_height"]  # 6 floats per vertex, captured
 

@@ -18,6 +18,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from .fixtures import small_params
+
 FLOORS = ("10x10", "1000x1000")
 
 
@@ -40,7 +42,6 @@ def small_export(root: Path) -> Path:
     from caustics.exports.tiles import export_tiles
     from caustics.formats.bake import load_bake
     from caustics.gl.context import create_context
-    from tests.test_pool import small_params
 
     bake(create_context(), small_params(frames=4), root / "bake")
     export_tiles(load_bake(root / "bake"), root / "tiles")

@@ -26,19 +26,10 @@ from caustics.formats import tiles as tiles_format
 from caustics.formats import unorm16
 from caustics.formats.bake import load_bake
 
+from .fixtures import folder_bytes, small_params
 from .run import median_time
 
 ENCODINGS = ("float", "unorm16")  # old, new
-
-
-def folder_bytes(folder: Path) -> dict[str, int]:
-    """Bytes per kind of file (``atlas.*.png``; the rest by name)."""
-    sizes: dict[str, int] = {}
-    for path in sorted(folder.iterdir()):
-        parts = path.name.split(".")
-        kind = f"{parts[0]}.*.{parts[-1]}" if len(parts) == 3 else "table, library, examples, json"
-        sizes[kind] = sizes.get(kind, 0) + path.stat().st_size
-    return sizes
 
 
 def atlas_error(encoded: Path, floats: Path) -> tuple[float, float]:
@@ -72,7 +63,6 @@ def main(argv: list[str] | None = None) -> int:
         if args.bake is None:
             from caustics.bake.run import bake
             from caustics.gl.context import create_context
-            from tests.test_pool import small_params
 
             bake(create_context(), small_params(frames=4), root / "bake")
         source = load_bake(args.bake or root / "bake")
@@ -82,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
             times[encoding] = median_time(
                 lambda out=out, encoding=encoding: export_tiles(source, out, encoding=encoding),
                 args.runs)
-            sizes[encoding] = folder_bytes(out)
+            sizes[encoding] = folder_bytes(out, "table, library, examples, json")
         relative, levels = atlas_error(root / "unorm16", root / "float")
         manifest = tiles_format.read_tiles_manifest(root / "unorm16")
         width, height = manifest.atlas.size_px

@@ -17,6 +17,7 @@ import tempfile
 from pathlib import Path
 
 from .example_memory import run_child
+from .fixtures import small_params
 
 SIDES = (16, 64, 200)
 
@@ -30,7 +31,6 @@ def main(argv: list[str] | None = None) -> int:
     sides = [int(s) for s in parser.parse_args(argv).sides.split(",")]
     from caustics.bake.run import bake
     from caustics.gl.context import create_context
-    from tests.test_pool import small_params
 
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)

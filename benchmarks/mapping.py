@@ -18,6 +18,7 @@ import argparse
 import tempfile
 from pathlib import Path
 
+from benchmarks.fixtures import small_params
 from caustics.bake.run import bake
 from caustics.exports.tiles import export_tiles
 from caustics.formats.bake import load_bake
@@ -25,7 +26,6 @@ from caustics.gl.context import create_context
 from caustics.mapping.lookup import FloorMapper, TileLookup
 from caustics.pool.floor import MappedFloor
 from caustics.pool.make import PoolOptions, lay_cells
-from tests.test_pool import small_params
 
 from .run import median_time
 

@@ -32,6 +32,8 @@ from caustics.io import tone
 from caustics.model.params import BakeParams
 from caustics.pool.make import PoolOptions, make_pool
 from caustics.scenes import pool as scene
+from caustics.scenes import pool_draw as draw
+from caustics.scenes import pool_scene
 from caustics.water.surface import SurfaceParams, WaterParams
 
 
@@ -44,12 +46,12 @@ def small_bake_params() -> BakeParams:
     return BakeParams(surface=surface, map_res=32, rgb=True, absorption=(0.3, 0.08, 0.04))
 
 
-def routes(gl, pool: scene.Pool, tiles: scene.PoolTiles, size: tuple[int, int],
+def routes(gl, pool: pool_scene.Pool, tiles: draw.PoolTiles, size: tuple[int, int],
            runs: int) -> dict[str, tuple[float, float, np.ndarray]]:
     """By route, set-up seconds, median seconds a frame and frame 0's picture; the
     routes' frames interleaved, so that a load on the machine falls on both."""
-    camera = scene.preset_camera(pool.geometry, "fig7")
-    albedo = scene.pool_albedo(scene.PoolRenderOptions(size=size), pool.geometry.size)
+    camera = pool_scene.preset_camera(pool.geometry, "fig7")
+    albedo = pool_scene.pool_albedo(pool_scene.PoolRenderOptions(size=size), pool.geometry.size)
     loop = pool.params.surface.water.loop_seconds
     renderers, setup = {}, {}
     try:
@@ -63,7 +65,7 @@ def routes(gl, pool: scene.Pool, tiles: scene.PoolTiles, size: tuple[int, int],
             frame = pool.manifest.frames[k % len(pool.manifest.frames)]
             for name, renderer in renderers.items():
                 start = time.perf_counter()
-                inputs = scene.frame_inputs(pool, frame, renderer.tiles is None)
+                inputs = pool_scene.frame_inputs(pool, frame, renderer.tiles is None)
                 picture = renderer.render(camera, inputs,
                                           frame * loop / pool.manifest.loop_frames)
                 times[name].append(time.perf_counter() - start)
@@ -99,16 +101,16 @@ def main(argv: list[str] | None = None) -> int:
         if not (tiles_dir / "tiles.json").exists():
             export_tiles(baked, tiles_dir)
         make_pool(gl, baked, folder / "pool", PoolOptions(size=cells, preview=False))
-        pool = scene.read_pool(folder / "pool")
+        pool = pool_scene.read_pool(folder / "pool")
         start = time.perf_counter()
-        tiles = scene.read_pool_tiles(tiles_dir, pool)
+        tiles = pool_scene.read_pool_tiles(tiles_dir, pool)
         reading = time.perf_counter() - start
         measured = routes(gl, pool, tiles, size, args.runs)
     images = measured["floor images"]
     a, b = (tone.tonemap(r[2], tone.SCENE_EXPOSURE) for r in measured.values())
     psnr = 10 * np.log10(1.0 / np.mean((a - b) ** 2))
     print(f"render pool, {cells[0]}x{cells[1]} cells, {size[0]}x{size[1]} pixels "
-          f"(x{scene.SUPERSAMPLE}^2 rays), medians of {args.runs} frames; "
+          f"(x{draw.SUPERSAMPLE}^2 rays), medians of {args.runs} frames; "
           f"{gl.ctx.info['GL_RENDERER']}")
     print(f"{'route':<26}{'set-up s':>10}{'frame s':>10}{'frame vs images':>17}")
     for name, (setup, frame, _) in measured.items():

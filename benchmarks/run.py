@@ -38,9 +38,15 @@ from caustics.model.params import BakeParams
 from caustics.model.reference import reference_map
 from caustics.pool.floor import DirectFloor, MappedFloor
 from caustics.pool.make import PoolOptions, lay_cells, reach
-from caustics.transport.refraction import CausticRenderer, MapGrid, grid_triangles
+from caustics.transport.refraction import CausticRenderer, MapGrid
 from caustics.transport.walls import WallRenderer
-from caustics.water.surface import SurfaceParams, SurfaceSynthesizer, TiledSurface, vertex_xy
+from caustics.water.surface import (
+    SurfaceParams,
+    SurfaceSynthesizer,
+    TiledSurface,
+    grid_triangles,
+    vertex_xy,
+)
 
 from .coverage import PulledRenderer, boxes_of, quad_indices
 

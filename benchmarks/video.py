@@ -16,9 +16,9 @@ import argparse
 import tempfile
 from pathlib import Path
 
+from benchmarks.fixtures import loop_frames
 from caustics.formats import render
 from caustics.io import video
-from tests.test_video import loop_frames
 
 from .run import median_time
 

@@ -104,3 +104,29 @@ def test_resolve_tells_names_that_exist_from_those_that_do_not(name, resolves):
         assert not resolves
     else:
         assert resolves
+
+
+def test_the_format_versions_name_every_folder_kind():
+    """Every FolderKind of caustics.formats is named in "Format versions", and only those."""
+    from caustics import formats
+
+    kinds = {n for n, v in vars(formats).items() if isinstance(v, formats.FolderKind)}
+    section = PAGE.read_text().split("## Format versions", 1)[1].split("\n## ", 1)[0]
+    named = set(re.findall(r"`caustics\.formats\.([A-Z]+)`", section)) - {"MARKER"}
+    assert named == kinds
+
+
+def test_the_entry_points_name_every_command():
+    """The command list under "Entry points" is the command line's."""
+    from caustics.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    commands = set()
+    for name, command in sub.choices.items():
+        inner = [a for a in command._actions if a.__class__.__name__ == "_SubParsersAction"]
+        commands |= {f"{name} {what}" for what in inner[0].choices} if inner else {name}
+    section = PAGE.read_text().split("## Entry points", 1)[1].split("\n## ", 1)[0]
+    listed = section.split("The commands, one module each", 1)[1]
+    named = {" ".join(n.split()) for n in re.findall(r"`([a-z][a-z ]*)`", listed)}
+    assert named == commands

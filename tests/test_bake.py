@@ -427,7 +427,7 @@ def test_cli_jobs_n_is_kept_and_the_library_takes_auto(tmp_path, monkeypatch, ca
     monkeypatch.setattr("os.sched_getaffinity", lambda pid: {0, 2, 5})
     with pytest.raises(_Reached):
         main(["bake", "--out", str(tmp_path / "b"), *SMALL_CLI[:-1], "--jobs", "2"])
-    assert "depth 1.0 m on 2 processes (--jobs 2); note:" in capsys.readouterr().err
+    assert "depth 1 m on 2 processes (--jobs 2); note:" in capsys.readouterr().err
     with pytest.raises(_Reached):
         bake(llvmpipe, SMALL_BAKE, tmp_path / "c", jobs="auto")
     assert jobs_reaching_the_bake == [2, 3]

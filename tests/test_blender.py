@@ -7,12 +7,14 @@ The tests that need bpy are skipped where it is not installed; CI installs it
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import math
 import os
 import shutil
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -157,7 +159,7 @@ def test_a_freeboard_raises_the_deck_and_the_walls_go_on_to_it(bpy, gl, shared_b
     above it and the lawn out to the render's reach, and each wall has a second, dry
     face from the water line up to it; an --albedo image becomes the tiles' colour."""
     from caustics.exports.blender import export_blender
-    from caustics.scenes.pool import COPING_RISE, DECK_REACH
+    from caustics.scenes.pool_draw import COPING_RISE, DECK_REACH
 
     make_pool(gl, load_bake(shared_bake(small_params())), tmp_path / "pool",
               PoolOptions(size=(1, 1), preview=False, freeboard=0.3))
@@ -256,16 +258,47 @@ def correlation(a: np.ndarray, b: np.ndarray) -> float:
     return float((a * b).sum() / math.sqrt((a * a).sum() * (b * b).sum()))
 
 
+@contextlib.contextmanager
+def moved_aside(folder: Path) -> Iterator[Path]:
+    """``folder`` renamed to a hidden name beside it while the body runs (yielded), and
+    back at its own name however the body ends."""
+    hidden = folder.rename(folder.with_name(f".{folder.name}.hidden"))
+    try:
+        yield hidden
+    finally:
+        hidden.rename(folder)
+
+
+@pytest.mark.parametrize("ending", ["returns", "fails", "is interrupted"])
+def test_a_folder_moved_aside_comes_back_however_the_body_ends(tmp_path, ending):
+    folder = tmp_path / "export"
+    folder.mkdir()
+    (folder / "pool.blend").write_bytes(b"blend")
+    raised = {"returns": None, "fails": AssertionError, "is interrupted": KeyboardInterrupt}
+    with contextlib.suppress(AssertionError, KeyboardInterrupt), moved_aside(folder) as hidden:
+        assert not folder.exists() and (hidden / "pool.blend").is_file()
+        if raised[ending]:
+            raise raised[ending]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["export"]
+    assert (folder / "pool.blend").read_bytes() == b"blend"
+
+
 @pytest.fixture(scope="module")
 def renders(bpy, pool, exported, tmp_path_factory) -> dict[int, np.ndarray]:
     """The export moved elsewhere, then frames 0 and 16 rendered with Cycles from
     straight above, orthographic, one pixel per floor pixel (96 x 64, 16 samples), the
-    water hidden from the camera so that each pixel sees its own point of the floor."""
-    from caustics.exports.blender import native_output_silenced
-
+    water hidden from the camera so that each pixel sees its own point of the floor.
+    While they render the export itself is moved aside (the images must come from
+    the moved copy), and put back however the renders end, for the tests after."""
     moved = tmp_path_factory.mktemp("moved") / "elsewhere"
     shutil.copytree(exported, moved)
-    hidden = exported.rename(exported.with_name("hidden"))  # the images must come from moved
+    with moved_aside(exported):
+        return _render_from_above(bpy, pool, moved)
+
+
+def _render_from_above(bpy, pool: Path, moved: Path) -> dict[int, np.ndarray]:
+    from caustics.exports.blender import native_output_silenced
+
     scene = open_blend(bpy, moved)
     for image in bpy.data.images:
         assert Path(bpy.path.abspath(image.filepath)).resolve().is_relative_to(moved.resolve())
@@ -289,7 +322,6 @@ def renders(bpy, pool, exported, tmp_path_factory) -> dict[int, np.ndarray]:
             bpy.ops.render.render(write_still=True, scene=scene.name)
         planes, _ = exr.read_exr(scene.render.filepath)
         pictures[frame] = planes["G"]
-    hidden.rename(exported)   # back, for the tests after this one
     return pictures
 
 

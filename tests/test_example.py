@@ -4,7 +4,6 @@ against the script."""
 
 from __future__ import annotations
 
-import ast
 import io
 import json
 import re
@@ -21,21 +20,19 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from caustics.core import shared
 from caustics.exports.tiles import EXAMPLES_DIR, _write_mapping, export_tiles
 from caustics.exports.web import HEADLESS_CHROMIUM
-from caustics.formats import TILES
 from caustics.formats import tiles as tiles_format
 from caustics.formats.bake import load_bake
-from caustics.formats.tiles import LIBRARY_NAME, TilesManifest
-from caustics.gl import shaders
-from caustics.mapping.lookup import LIBRARY, FloorMapper, table
+from caustics.formats.shipped import EXPOSURE_PEAKS
+from caustics.formats.tiles import LIBRARY, LIBRARY_NAME, TilesManifest
+from caustics.gl import sources
+from caustics.mapping.lookup import FloorMapper, table
 
 from .test_pool import small_params
 
 pytestmark = pytest.mark.slow
 
-EXPOSURE_PEAKS = 4.0   # the examples' tone mapping: exposure = 4 / the loop's peak
 # The page against the script, in 8-bit levels: both sum the same 16-bit samples times
 # the same scales, the page's rounded to half floats (2^-11 relative, under 0.2 of a
 # level), so they differ only by that and a rasteriser's rounding (measured: equal).
@@ -77,11 +74,11 @@ def test_the_export_ships_raw_data_the_library_and_the_examples(exported):
     mapping = manifest.mapping
     assert (mapping.table_i32, mapping.library, *mapping.examples) == (
         "table.i32", "caustics_mapping.glsl", "example_floor.py", "example_floor.frag",
-        "index.html", "example.js")
+        "index.html", "example.js", "common.js")
     np.testing.assert_array_equal(tiles_format.read_table(folder, manifest),
                                   table(manifest.lookup()))
     # The library as a host takes it: glsl/'s text, its generated blocks current.
-    assert (folder / LIBRARY_NAME).read_bytes() == (shaders.glsl_dir() / LIBRARY).read_bytes()
+    assert (folder / LIBRARY_NAME).read_bytes() == (sources.glsl_dir() / LIBRARY).read_bytes()
     for name in tiles_format.EXAMPLE_NAMES:
         assert (folder / name).read_bytes() == (EXAMPLES_DIR / name).read_bytes(), name
     assert manifest.atlas.encoding == "unorm16"
@@ -223,30 +220,6 @@ def test_the_page_reports_a_shader_that_does_not_compile(exported, tmp_path):
 # --- the examples trust nothing in the folder (issue #21) ----------------------------
 
 
-def test_the_examples_read_the_version_and_table_caustics_writes():
-    """The version and table layout the examples check are written into them by hand
-    (they import nothing of caustics): they must be the package's."""
-    script = (EXAMPLES_DIR / "example_floor.py").read_text()
-    page = (EXAMPLES_DIR / "example.js").read_text()
-
-    def constant(text: str, pattern: str) -> object:
-        found = re.search(pattern, text, re.M)
-        assert found, pattern
-        return ast.literal_eval(found.group(1))
-
-    assert constant(script, r"^KIND = (\S+)") == constant(page, r"^const KIND = (\S+);") \
-        == TILES.name
-    assert constant(script, r"^VERSION = (\d+)") == constant(page, r"^const VERSION = (\d+);") \
-        == TILES.version
-    shape = (shared.TABLE_ROWS, shared.TABLE_WIDTH, 4)
-    assert constant(script, r"^TABLE_SHAPE = (\(.*?\))") == shape
-    assert tuple(constant(page, r"^const TABLE_SHAPE = (\[.*?\]);")) == shape
-    for name in ("ROW_SLOTS", "ROW_SIZES", "ROW_HEADER", "MAX_REACH"):
-        value = getattr(shared, name if name == "MAX_REACH" else f"TABLE_{name}")
-        assert constant(script, rf"^{name} = (\d+)") == value, name
-        assert constant(page, rf"^const {name} = (\d+);") == value, name
-
-
 _DROP = object()
 
 
@@ -358,7 +331,8 @@ _DAMAGES = [
     (_field("mapping.table_shape", [20, 128, 4]), "mapping.table_shape is [20, 128, 4]"),
     (_field("frames.0.atlas", "/etc/passwd"), "not a file name inside the folder"),
     (_field("mapping.table_i32", "../tiles/table.i32"), "not a file name inside the folder"),
-    (_field("atlas.size_px", [504, 1008]), "atlas.0000.png is not a 504x1008 16-bit PNG"),
+    (_field("atlas.size_px", [504, 1008]),
+     "atlas.0000.png is not a 504x1008 16-bit PNG of 1 channels (its header is ("),
     (_link_outside, "atlas.0001.png leads outside"),
     (_library_is_a_folder, "sub is not a regular file"),
     (_bytes("tiles.json", lambda d: d[:100]), "has no readable tiles.json"),
@@ -370,9 +344,10 @@ _DAMAGES = [
     (_table(17, 5, 0, 8), "row 17, texel 5 is"),
     (_table(18, 7, 1, -1), "row 18, texel 7 is"),
     (_table(18, 200, 0, 8), "row 18, texel 200 is [8, 0, 0, 0]"),
-    (_bytes("atlas.0002.png", lambda d: d[:-20]), "atlas.0002.png is cut short or damaged"),
-    (_bytes("atlas.0002.png", _flip), "atlas.0002.png is cut short or damaged"),
-    (_bytes("atlas.0002.png", _unfiltered), "atlas.0002.png has rows filtered other than Up"),
+    (_bytes("atlas.0002.png", lambda d: d[:-20]),
+     "16-bit PNG of 1 channels (its IDAT chunk is cut short or damaged): export"),
+    (_bytes("atlas.0002.png", _flip), "(its IDAT chunk is cut short or damaged): export"),
+    (_bytes("atlas.0002.png", _unfiltered), "(a row is filtered other than Up): export"),
     (_bytes(LIBRARY_NAME, lambda d: None), f"{LIBRARY_NAME} is missing"),
     (_bytes(LIBRARY_NAME, lambda d: bytes(range(256)) * 8), f"{LIBRARY_NAME} is not UTF-8"),
     (_bytes(LIBRARY_NAME, lambda d: d.replace(b"caustics_irradiance", b"caustics_x")),

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from benchmarks.fixtures import folder_bytes, small_params
 from caustics import cli
 from caustics.core.errors import CausticsError
 from caustics.exports.tiles import export_tiles
@@ -23,8 +24,6 @@ from caustics.mapping.atlas import MAX_SIDE, layout
 from caustics.model.params import BakeParams
 from caustics.pool.make import PoolOptions, lay_cells, make_pool
 from caustics.water.surface import SurfaceSynthesizer
-
-from .test_pool import small_params
 
 FRAMES = 4
 
@@ -52,16 +51,6 @@ def encoded(baked, tmp_path_factory) -> tuple[Path, TilesManifest]:
     """The default export (unorm16)."""
     out = tmp_path_factory.mktemp("tiles") / "tiles"
     return out, export_tiles(load_bake(baked), out)
-
-
-def folder_bytes(folder: Path) -> dict[str, int]:
-    """Bytes per kind of file: atlas.*.png, height.*.exr, ..., the rest by name."""
-    sizes: dict[str, int] = {}
-    for path in folder.iterdir():
-        parts = path.name.split(".")
-        kind = f"{parts[0]}.*.{parts[-1]}" if len(parts) == 3 else path.name
-        sizes[kind] = sizes.get(kind, 0) + path.stat().st_size
-    return sizes
 
 
 def planes(path: Path, channels: list[str]) -> np.ndarray:

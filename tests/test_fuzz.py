@@ -10,6 +10,11 @@ failure is exactly one line on stderr.  Two layers:
 * subprocess: ``python -m caustics`` under a 4 GiB address-space limit and a 60 s
   timeout, with every output path inside a fresh temporary folder; real runs.
 
+Both layers draw their examples command by command (:data:`COMMANDS`), so that every
+command that writes a folder (:data:`WRITING`) is run, and each writing command's
+base line (:data:`BASE`, before any drawn option) is checked to be a real run that
+writes its folder.
+
 Valid values are kept small (tile-res <= 16, frames <= 4, map-res <= 32, pools up to
 4x4), so the runs that are accepted take about a second.  Both layers are
 derandomized, so CI runs the same examples every time.
@@ -41,6 +46,7 @@ from caustics.commands import render as render_command
 from caustics.commands import surface as surface_command
 from caustics.commands import tiling as tiling_command
 from caustics.core import limits
+from caustics.formats import MANIFEST, folder_kind
 
 pytestmark = pytest.mark.fuzz
 
@@ -55,9 +61,9 @@ HOSTILE = ["0", "-0", "1", "-1", "2", "0.5", "-0.5", "1e-300", "-1e-300", "1e300
 FLAG = None  # an option without a value
 
 # Tokens replaced per example by a path inside its temporary folder.
-NEW, TMP, FILE, UNDER_FILE, LONG, NESTED, BAKE, POOL, MISSING = (
+NEW, TMP, FILE, UNDER_FILE, LONG, NESTED, BAKE, POOL, TILES, MISSING = (
     "<new>", "<tmp>", "<file>", "<under-file>", "<long>", "<nested>", "<bake>", "<pool>",
-    "<missing>")
+    "<tiles>", "<missing>")
 OUT_PATHS = [NEW, NEW, TMP, FILE, UNDER_FILE, LONG, NESTED, "", " "]
 
 GL = {"--gl": ["auto", "egl", "osmesa", "vulkan", ""], "--quiet": [FLAG]}
@@ -87,7 +93,7 @@ OPTIONS = {
                "--origin": ["0,0", "-5,1000000", "16777216,0", "1,2,3", ","],
                "--periodic": [FLAG], "--json": OUT_PATHS,
                "--png": OUT_PATHS, "--tile-pixels": ["5", "24", "256", "4", "257", "0"]},
-    "surface": {"--quiet": [FLAG], "--out": OUT_PATHS, **WATER},
+    "surface": {"--quiet": [FLAG], "--out": OUT_PATHS, "--force": [FLAG], **WATER},
     "bake": {**GL, "--out": OUT_PATHS, **WATER,
              "--map-res": ["8", "16", "32", "7", "8193"], "--rgb": [FLAG],
              "--absorption": ["0", "0.1", "0.1,0.2,0.3", "100", "101", "-1,1,1"],
@@ -103,12 +109,12 @@ OPTIONS = {
              "--periodic": [FLAG], "--direct": [FLAG], "--no-surface": [FLAG],
              "--out": [*OUT_PATHS, BAKE], "--png-bits": ["8", "16", "4"],
              "--preview": ["gif", "none", "mp4"], "--no-walls": [FLAG],
-             "--freeboard": ["0", "0.3", "-0.1", "nan", "1e9"]},
+             "--freeboard": ["0", "0.3", "-0.1", "nan", "1e9"], "--force": [FLAG]},
 }
 OPTIONS["export tiles"] = {"--bake": OPTIONS["pool"]["--bake"],
                            "--frames": OPTIONS["pool"]["--frames"],
                            "--out": OPTIONS["pool"]["--out"], "--png-bits": ["8", "16", "4"],
-                           "--quiet": [FLAG]}
+                           "--quiet": [FLAG], "--force": [FLAG]}
 POOLS = [POOL, POOL, MISSING, TMP, FILE, BAKE, "", " "]
 PICTURE = ["32x18", "64x36", "2x2", "101x50", "0x0", "16386x2", "8192x8192", "-2x2"]
 # --camera takes three words: each value is split at "|".
@@ -118,7 +124,9 @@ CAMERAS = ["-1,-1,2|1,1,-0.5|45", "1,1,0.5|1,1,0.5|45", "1e30,0,5|1,1,0|45",
 OPTIONS["render pool"] = {**GL, "--pool": POOLS, "--size": PICTURE,
                           "--frames": OPTIONS["pool"]["--frames"], "--camera": CAMERAS,
                           "--no-video": [FLAG], "--preset": ["fig7", "fig8", "fig9"],
-                          "--albedo": [FILE, MISSING, TMP, BAKE], "--out": [*OUT_PATHS, POOL]}
+                          "--albedo": [FILE, MISSING, TMP, BAKE], "--out": [*OUT_PATHS, POOL],
+                          "--tiles": [TILES, TILES, BAKE, POOL, MISSING, FILE, ""],
+                          "--force": [FLAG]}
 OPTIONS["render ocean"] = {**GL, "--bake": OPTIONS["pool"]["--bake"], "--size": PICTURE,
                            "--frames": OPTIONS["pool"]["--frames"], "--camera": CAMERAS,
                            "--no-video": [FLAG], "--lod": ["on", "off", "auto", ""],
@@ -126,13 +134,15 @@ OPTIONS["render ocean"] = {**GL, "--bake": OPTIONS["pool"]["--bake"], "--size": 
                            "--tiles": ["2x2", "1x1", "0x2", "65x64",
                                                              "1000x1000", "3x-1"],
                            "--seed": OPTIONS["tiling"]["--seed"],
-                           "--sun": WATER["--sun"], "--out": [*OUT_PATHS, BAKE]}
-OPTIONS["export gltf"] = {"--pool": POOLS, "--frame": ["0", "1", "-1", "99999", "x"],
-                          "--albedo": [FILE, MISSING, TMP], "--out": [*OUT_PATHS, POOL],
-                          "--quiet": [FLAG]}
-OPTIONS["export web"] = {"--pool": POOLS, "--tiles": [BAKE, POOL, MISSING, TMP, FILE, ""],
-                         "--albedo": [FILE, MISSING, TMP], "--out": [*OUT_PATHS, POOL],
-                         "--quiet": [FLAG]}
+                           "--sun": WATER["--sun"], "--out": [*OUT_PATHS, BAKE],
+                           "--force": [FLAG]}
+# The exports of a pool: its path, an --albedo image, an --out, --quiet and --force.
+POOL_EXPORT = {"--pool": POOLS, "--albedo": [FILE, MISSING, TMP],
+               "--out": [*OUT_PATHS, POOL], "--quiet": [FLAG], "--force": [FLAG]}
+OPTIONS["export gltf"] = {**POOL_EXPORT, "--frame": ["0", "1", "-1", "99999", "x"]}
+OPTIONS["export blender"] = dict(POOL_EXPORT)
+OPTIONS["export web"] = {**POOL_EXPORT,
+                         "--tiles": [TILES, TILES, BAKE, POOL, MISSING, TMP, FILE, ""]}
 SIZES = ["1x1", "8x5", "34x21", "100000x1", "1x100000", "100000x100000", "0x3", "-3x2",
          "3x-2", "abc", "", "2.5x2", "9" * 40 + "x1"]
 # Small valid runs: drawn options come after these, so they override them.
@@ -148,15 +158,22 @@ BASE = {"info": ["--quiet"], "tiling": [],
         "render ocean": ["--bake", BAKE, "--size", "32x18", "--tiles", "2x2", "--frames", "0",
                          "--no-video", "--out", NEW, "--quiet"],
         "export gltf": ["--pool", POOL, "--out", NEW, "--quiet"],
-        "export web": ["--pool", POOL, "--tiles", BAKE, "--out", NEW, "--quiet"]}
+        "export blender": ["--pool", POOL, "--out", NEW, "--quiet"],
+        "export web": ["--pool", POOL, "--tiles", TILES, "--out", NEW, "--quiet"]}
+# Every command that writes a folder, and the folder kind its base line writes.
+WRITING = {"bake": "caustics-bake", "surface": "caustics-surface", "pool": "caustics-pool",
+           "render pool": "caustics-render", "render ocean": "caustics-render",
+           "export tiles": "caustics-tiles", "export gltf": "caustics-gltf",
+           "export blender": "caustics-blender", "export web": "caustics-web"}
+# The examples' commands: "none" is no or an unknown subcommand, or a top-level option.
+COMMANDS = [*WRITING, "info", "tiling", "none"]
 
 
 @st.composite
-def command_lines(draw: st.DrawFn) -> list[str | None]:
-    """A command line with path tokens: subcommand, base options, drawn options."""
-    command = draw(st.sampled_from([*OPTIONS, "tiling", "bake", "pool", "render pool",
-                                    "none"]))
-    if command == "none":  # no or an unknown subcommand, or a top-level option
+def command_lines(draw: st.DrawFn, command: str) -> list[str | None]:
+    """A command line of ``command`` with path tokens: subcommand, base options, drawn
+    options."""
+    if command == "none":
         return draw(st.sampled_from([[], ["bogus"], ["--version"], ["--frobnicate"], [""]]))
     args: list[str | None] = command.split()  # "render pool": a subcommand's subcommand
     if command == "tiling":
@@ -172,14 +189,14 @@ def command_lines(draw: st.DrawFn) -> list[str | None]:
     return args
 
 
-def resolve(args: list[str], tmp: Path, inputs: tuple[Path, Path]) -> list[str]:
+def resolve(args: list[str], tmp: Path, inputs: tuple[Path, Path, Path]) -> list[str]:
     """Replace the path tokens by paths inside ``tmp`` (a new one for each <new>) and
-    by the small bake and pool ``inputs``."""
+    by the small bake, pool and tiles export ``inputs``."""
     (tmp / "file.txt").write_text("not a folder\n")
     new = iter(range(100))
     paths = {TMP: tmp, FILE: tmp / "file.txt", UNDER_FILE: tmp / "file.txt" / "x",
              LONG: tmp / ("n" * 300), NESTED: tmp / "a" / "b" / "c", BAKE: inputs[0],
-             POOL: inputs[1], MISSING: tmp / "missing"}
+             POOL: inputs[1], TILES: inputs[2], MISSING: tmp / "missing"}
     return [str(tmp / f"new{next(new)}") if a == NEW else str(paths.get(a, a)) for a in args]
 
 
@@ -194,14 +211,32 @@ def check_outcome(code: object, err: str) -> None:
 
 
 @pytest.fixture(scope="module")
-def small_bake(tmp_path_factory) -> tuple[Path, Path]:
-    """A bake the pool, ocean and tiles examples read (17 tiles x 2 frames of 8 px
-    maps), and a 2x2 pool of it the render and glTF examples read."""
+def small_bake(tmp_path_factory) -> tuple[Path, Path, Path]:
+    """A bake the pool, ocean and tiles examples read (17 tiles x 3 frames of 8 px
+    maps), a 2x2 pool of its whole loop the render and pool exports read, and its
+    tiles export that render pool --tiles and export web read."""
     root = tmp_path_factory.mktemp("fuzz")
     assert cli.main(["bake", *SMALL, "--map-res", "8", "--out", str(root / "bake")]) == 0
     assert cli.main(["pool", "--bake", str(root / "bake"), "--size", "2x2", "--quiet",
                      "--out", str(root / "pool")]) == 0
-    return root / "bake", root / "pool"
+    assert cli.main(["export", "tiles", "--bake", str(root / "bake"), "--quiet",
+                     "--out", str(root / "tiles")]) == 0
+    return root / "bake", root / "pool", root / "tiles"
+
+
+@pytest.mark.parametrize("command", sorted(WRITING))
+def test_each_writing_commands_base_line_writes_its_folder(command, small_bake, tmp_path):
+    """The line every example of ``command`` starts from is a real run (exit 0, no
+    output on stderr with --quiet) that writes a complete folder of its kind, so the
+    drawn options are tried against runs that work, not only against refusals."""
+    args = resolve([*command.split(), *BASE[command]], tmp_path, small_bake)
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = cli.main(args)
+    assert (code, err.getvalue()) == (0, "")
+    out = Path(args[args.index("--out") + 1])
+    assert folder_kind(out) == WRITING[command]
+    assert (out / ("tiles.json" if command == "export tiles" else MANIFEST)).is_file()
 
 
 # --- in-process: the validation paths ------------------------------------------------
@@ -221,7 +256,7 @@ def _reached_bake(gl: object, params: object, out: Path, **kwargs: object) -> No
 
 
 def _reached_pool(gl: object, bake: object, out: Path, options: object,
-                  progress: object = None) -> None:
+                  progress: object = None, force: bool = False) -> None:
     assert options.memory_estimate(bake.params) <= limits.MEMORY_BUDGET
     assert str(out).strip()
     raise Reached
@@ -241,6 +276,7 @@ def run_in_process(args: list[str]) -> tuple[object, str]:
              mock.patch.object(pool_command, "create_context", lambda *a: None),
              mock.patch.object(export_command, "export_tiles", _reached),
              mock.patch("caustics.exports.gltf.export_gltf", _reached),
+             mock.patch("caustics.exports.blender.export_blender", _reached),
              mock.patch("caustics.exports.web.export_web", _reached),
              mock.patch.object(render_command, "_render", _reached),
              mock.patch.object(info_command, "create_context", _reached),
@@ -261,17 +297,25 @@ def run_in_process(args: list[str]) -> tuple[object, str]:
     return code, err.getvalue()
 
 
-@settings(max_examples=600, deadline=None, derandomize=True, database=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
-@given(args=command_lines())
-def test_any_arguments_are_checked_in_one_line(args, small_bake):
-    with tempfile.TemporaryDirectory() as tmp:
-        code, err = run_in_process(resolve(args, Path(tmp), small_bake))
-    event(f"exit {code}")
-    if code == "reached":
-        assert err == "", err
-    else:
-        check_outcome(code, err)
+IN_PROCESS = 50  # examples a command: 600 in all, about 40 s here
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_any_arguments_are_checked_in_one_line(command, small_bake):
+    @settings(max_examples=IN_PROCESS, deadline=None, derandomize=True, database=None,
+              suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                     HealthCheck.too_slow])
+    @given(args=command_lines(command))
+    def check(args: list[str | None]) -> None:
+        with tempfile.TemporaryDirectory() as tmp:
+            code, err = run_in_process(resolve(args, Path(tmp), small_bake))
+        event(f"exit {code}")
+        if code == "reached":
+            assert err == "", err
+        else:
+            check_outcome(code, err)
+
+    check()
 
 
 # --- subprocess: real runs under a memory and time cap ---------------------------------
@@ -285,14 +329,22 @@ def _limit_memory() -> None:
 ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 
 
-@settings(max_examples=100, deadline=None, derandomize=True, database=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
-@given(args=command_lines())
-def test_any_arguments_end_cleanly_within_memory_and_time(args, small_bake):
-    with tempfile.TemporaryDirectory() as tmp:
-        done = subprocess.run([sys.executable, "-m", "caustics",
-                               *resolve(args, Path(tmp), small_bake)],
-                              cwd=tmp, capture_output=True, text=True, errors="replace",
-                              timeout=TIMEOUT_S, preexec_fn=_limit_memory, env=ENV)
-    event(f"exit {done.returncode}")
-    check_outcome(done.returncode, done.stderr)
+SUBPROCESS = 8  # examples a command: 96 in all, a few seconds each
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_any_arguments_end_cleanly_within_memory_and_time(command, small_bake):
+    @settings(max_examples=SUBPROCESS, deadline=None, derandomize=True, database=None,
+              suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                     HealthCheck.too_slow])
+    @given(args=command_lines(command))
+    def check(args: list[str | None]) -> None:
+        with tempfile.TemporaryDirectory() as tmp:
+            done = subprocess.run([sys.executable, "-m", "caustics",
+                                   *resolve(args, Path(tmp), small_bake)],
+                                  cwd=tmp, capture_output=True, text=True, errors="replace",
+                                  timeout=TIMEOUT_S, preexec_fn=_limit_memory, env=ENV)
+        event(f"exit {done.returncode}")
+        check_outcome(done.returncode, done.stderr)
+
+    check()

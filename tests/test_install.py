@@ -14,7 +14,7 @@ from .conftest import REPO
 pytestmark = pytest.mark.install
 
 _DRAW = ("from caustics.gl.context import create_context; from caustics.gl.info import draw_probe;"
-         "import caustics.gl.shaders as s; print(s.glsl_dir());"
+         "import caustics.gl.sources as s; print(s.glsl_dir());"
          "print(float(draw_probe(create_context(), 1).sum()))")
 
 
@@ -37,7 +37,8 @@ def test_wheel_installs_and_draws(tmp_path):
     benchmark_only = {p.name for p in (REPO / "benchmarks" / "glsl").iterdir()}
     assert not [n for n in names if n.rsplit("/", 1)[-1] in benchmark_only]
     assert {f"caustics/exports/examples/{n}" for n in ("example_floor.py", "example_floor.frag",
-                                               "index.html", "example.js")} <= set(names)
+                                               "index.html", "example.js", "common.js")
+            } <= set(names)
     assert {"caustics/exports/web_page/index.html", "caustics/exports/web_page/pool.js",
             "caustics/glsl/web/resolve.frag", "caustics/glsl/common/tone.glsl",
             "caustics/glsl/scenes/underwater.glsl"} <= set(names)

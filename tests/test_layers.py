@@ -142,17 +142,114 @@ def test_no_module_is_over_600_lines():
     assert {m: n for m, n in lines.items() if n > MAX_LINES} == {}
 
 
-def test_the_gl_free_layers_do_not_load_moderngl():
-    """Transitively, as Python loads them: importing every module of the GL-free
-    layers (a reader of a bake folder, say) must not pull in moderngl."""
-    names = [m for m in _modules() if _layer(m) in GL_FREE and not m.endswith("__init__")]
-    code = ("import sys\n" + "".join(f"import {m}\n" for m in names) +
-            "print(sorted(n for n in sys.modules if n.split('.')[0] in "
-            "('moderngl', 'glcontext')))")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          cwd=REPO, timeout=120)
+# The layers whose every module may load GL, and the modules elsewhere that draw with it
+# or make a context; every other module loads without moderngl (test below).
+GL_LAYERS = ("gl", "transport", "bake")
+GL_MODULES = ("caustics.mapping.lookup", "caustics.pool.floor", "caustics.pool.make",
+              "caustics.scenes.ocean", "caustics.scenes.pool", "caustics.scenes.sea",
+              "caustics.commands.bake", "caustics.commands.info", "caustics.commands.pool",
+              "caustics.commands.render")
+# Loading these in a fresh interpreter: moderngl cannot be imported at all, so a module
+# that reaches it, however indirectly, fails to load.
+_WITHOUT_GL = """
+import importlib, sys
+class NoGL:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in ("moderngl", "glcontext"):
+            raise ImportError(f"{name} is not importable here")
+sys.meta_path.insert(0, NoGL())
+failed = []
+for name in sys.argv[1:]:
+    try:
+        importlib.import_module(name)
+    except ImportError as exc:
+        failed.append(f"not loaded: {name}: {exc}")
+print("\\n".join(failed))  # bpy prints too: only these lines count
+"""
+
+
+def _gl_free_modules() -> list[str]:
+    return [m.removesuffix(".__init__") for m in _modules()
+            if _layer(m) not in GL_LAYERS and m not in GL_MODULES]
+
+
+def _load_without_gl(names: list[str]) -> list[str]:
+    done = subprocess.run([sys.executable, "-c", _WITHOUT_GL, *names], capture_output=True,
+                          text=True, cwd=REPO, timeout=300)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "[]"
+    return [line for line in done.stdout.splitlines() if line.startswith("not loaded: ")]
+
+
+def test_no_module_outside_the_gl_layers_loads_moderngl():
+    """Every module but those of :data:`GL_LAYERS` and :data:`GL_MODULES` loads in an
+    interpreter where moderngl cannot be imported: a module called GL-free (an export,
+    a reader, the scene's draw) reaches no GL, even through another module."""
+    assert _load_without_gl(_gl_free_modules()) == []
+
+
+def test_the_gl_module_list_holds_only_modules_that_need_gl():
+    """The check itself: each listed module does reach moderngl (a module that no
+    longer needs GL leaves the list), and a GL-free module reaching GL is caught."""
+    failed = _load_without_gl(list(GL_MODULES))
+    assert len(failed) == len(GL_MODULES), failed
+    assert _load_without_gl(["caustics.gl.shaders"]), "moderngl is really blocked"
+
+
+# Raw writers: bytes to a file, bypassing the formats' names and io's typed, atomic
+# writers (an io encoder such as io.exr.write_exr writes through io.atomic itself).
+RAW_WRITERS = {"write_bytes_atomic", "write_json_atomic", "atomic_path", "write_text",
+               "write_bytes", "copyfile", "copy", "copy2", "copytree", "tofile", "link"}
+# Writes that are no command's output, each with its reason.
+WRITES_ALLOWED = {
+    "caustics.bake.maps": "a verified map of the bake being replaced, linked or copied "
+                          "into the staging folder (ARCHITECTURE.md's known exception)",
+    "caustics.exports.ports": "the tools' scratch files in a TemporaryDirectory, and main() "
+                              "rewriting the repository's own ports",
+    "caustics.gl.generated": "main() rewriting the repository's generated blocks",
+}
+
+
+def raw_writes(source: str) -> list[str]:
+    """The raw file writes in ``source``: calls of :data:`RAW_WRITERS` (``os.link``,
+    ``shutil.copy``; any ``.write_text`` ...) and ``open`` for writing, as line: name."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if not isinstance(node, ast.Call):
+            continue
+        f = node.func
+        name = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", None)
+        owner = getattr(f.value, "id", None) if isinstance(f, ast.Attribute) else None
+        if name in ("link", "copy") and owner not in ("os", "shutil"):
+            continue  # bpy's node links, a dict's copy
+        mode = node.args[1] if name == "open" and len(node.args) > 1 else None
+        if name in RAW_WRITERS or (isinstance(mode, ast.Constant)
+                                   and set(str(mode.value)) & set("wax")):
+            found.append(f"{node.lineno}: {name}")
+    return found
+
+
+def test_every_file_is_written_by_formats_or_io():
+    """A module outside caustics/formats and caustics/io writes no file itself: a
+    folder's names and encodings are its format's, every write atomic."""
+    bad = {m: w for m, p in _modules().items()
+           if _layer(m) not in ("formats", "io") and m not in WRITES_ALLOWED
+           and (w := raw_writes(p.read_text()))}
+    assert bad == {}, bad
+
+
+def test_a_raw_write_would_be_caught():
+    assert raw_writes("import shutil\nshutil.copyfile(a, b)") == ["2: copyfile"]
+    assert raw_writes("with open(p, 'wb') as f: pass") == ["1: open"]
+    assert raw_writes("Path(p).write_bytes(b'x')") == ["1: write_bytes"]
+    assert raw_writes("links.link(a, b); d.copy(); open(p)") == []
+
+
+def test_benchmarks_stand_alone():
+    """No benchmark imports a test module: what both need is in benchmarks/fixtures.py."""
+    bad = {path.name: sorted(n for n in imports_of(path.read_text(), f"benchmarks.{path.stem}")
+                             if n.split(".")[0] == "tests")
+           for path in sorted((REPO / "benchmarks").glob("*.py"))}
+    assert {name: found for name, found in bad.items() if found} == {}
 
 
 def test_architecture_names_every_layer_in_order():

@@ -14,10 +14,10 @@ import pytest
 from caustics.core.errors import CausticsError
 from caustics.exports.tiles import export_tiles
 from caustics.formats.bake import load_bake
-from caustics.formats.tiles import read_tiles_manifest
-from caustics.gl import shaders
+from caustics.formats.tiles import LIBRARY, read_tiles_manifest
+from caustics.gl import shaders, sources
 from caustics.io import exr
-from caustics.mapping.lookup import LIBRARY, FloorMapper, TileLookup, table
+from caustics.mapping.lookup import FloorMapper, TileLookup, table
 from caustics.model.reference import overlap_add
 from caustics.pool.make import PoolOptions, make_pool
 from caustics.tiling import ammann as tiling
@@ -97,7 +97,7 @@ def test_the_library_compiles_as_glsl_es_300_and_330(tmp_path, version):
     assert validator, "glslang-tools is missing: run ./scripts/setup.sh"
     precision = "precision highp float;\nprecision highp int;\n" if "es" in version else ""
     source = (f"#version {version}\n{precision}"
-              + shaders.standalone(LIBRARY)
+              + sources.standalone(LIBRARY)
               + "\nuniform ivec2 u_first_cell;\nuniform uint u_seed;\nout vec4 colour;\n"
               "void main() {\n    int t = caustics_tile(u_first_cell + ivec2(gl_FragCoord.xy),"
               " u_seed);\n    colour = vec4(float(t) / 15.0);\n}\n")

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from benchmarks.fixtures import FRAMES, TILE_PX, TILE_RES, small_params
 from caustics import cli, formats
 from caustics.bake.run import bake
 from caustics.core.errors import CausticsError, RunFailure
@@ -34,25 +35,10 @@ from caustics.pool.make import PoolOptions, chunks, lay_cells, lay_tiles, make_p
 from caustics.pool.pipeline import Lanes, Prefetch
 from caustics.tiling import ammann as tiling
 from caustics.tiling.variants import variant_set
-from caustics.water.surface import SurfaceParams, SurfaceSynthesizer
-from caustics.water.waves import WaterParams
+from caustics.water.surface import SurfaceSynthesizer
 
 pytestmark = pytest.mark.slow
 
-TILE_PX = 32     # map_res: floor pixels per tile
-TILE_RES = 16    # surface lattice steps per tile
-FRAMES = 32
-
-
-def small_params(rgb: bool = False, frames: int = FRAMES) -> BakeParams:
-    """A bake small enough for CPU GL, with real caustics (contrast ~0.7, folds),
-    frames close enough in time (1/16 s) that consecutive ones are alike, and
-    enough of them that border statistics average over many noise samples."""
-    water = WaterParams(amplitude=0.008, loop_seconds=frames / 16, min_wavelength=0.15,
-                        max_wavelength=0.6)
-    surface = SurfaceParams(tile_size=1.0, tile_res=TILE_RES, kernel_half_width=4,
-                            frames=frames, depth=0.75, water=water)
-    return BakeParams(surface=surface, map_res=TILE_PX, rgb=rgb)
 
 
 @pytest.fixture(scope="module")

@@ -19,9 +19,10 @@ from caustics.core.errors import CausticsError
 from caustics.exports import ports
 from caustics.exports.tiles import export_tiles
 from caustics.formats.bake import load_bake
-from caustics.formats.tiles import read_atlas, read_atlas_unorm16, read_tiles_manifest
-from caustics.gl import shaders
-from caustics.mapping.lookup import LIBRARY, means, table
+from caustics.formats.tiles import LIBRARY, read_atlas, read_atlas_unorm16, read_tiles_manifest
+from caustics.gl import sources
+from caustics.mapping.atlas import means
+from caustics.mapping.lookup import table
 from caustics.tiling import ammann as tiling
 
 from .test_pool import small_params
@@ -32,7 +33,7 @@ HLSL_EVERY = 9  # the HLSL runs every 9th query (see its test)
 
 @pytest.fixture(scope="module")
 def library() -> str:
-    return shaders.standalone(LIBRARY)
+    return sources.standalone(LIBRARY)
 
 
 @pytest.fixture(scope="module")
@@ -94,7 +95,7 @@ def test_the_msl_round_trips_through_spirv_cross(made, tmp_path):
     for resource in ("texture2d_array<float> caustics_atlas", "sampler sampler_caustics_atlas",
                      "texture2d<int> caustics_table", "constant caustics_uniforms& caustics"):
         assert resource in signature, resource
-    (tmp_path / "vulkan.comp").write_text(ports.prepared(shaders.standalone(LIBRARY))[0])
+    (tmp_path / "vulkan.comp").write_text(ports.prepared(sources.standalone(LIBRARY))[0])
     done = subprocess.run(["glslangValidator", "-V", "--spirv-val", "-o",
                            str(tmp_path / "v.spv"), str(tmp_path / "vulkan.comp")],
                           capture_output=True, text=True)
@@ -176,7 +177,7 @@ def _glsl_results(gl, library, resources, queries) -> tuple[np.ndarray, list[np.
     """The GLSL library on llvmpipe (moderngl), one query a workgroup, and the atlas's
     mip levels as GL made them (level 0 is the atlas)."""
     ctx = gl.ctx
-    source = "#version 430\n" + library + "\n" + shaders.standalone("ports/probe_gl.glsl")
+    source = "#version 430\n" + library + "\n" + sources.standalone("ports/probe_gl.glsl")
     program = ctx.compute_shader(source)
     layers, height, width, _ = resources["atlas"].shape
     atlas = ctx.texture_array((width, height, layers), 4, data=resources["atlas"].tobytes(),
@@ -213,7 +214,7 @@ def _level(ctx, atlas, level: int) -> np.ndarray:
     """Mip ``level`` of a GL RGBA32F texture array, (layers, rows, cols, 4) float32."""
     layers = atlas.size[2]
     width, height = (max(1, s >> level) for s in atlas.size[:2])
-    program = ctx.compute_shader(shaders.standalone("ports/probe_levels.glsl"))
+    program = ctx.compute_shader(sources.standalone("ports/probe_levels.glsl"))
     out = ctx.buffer(reserve=width * height * layers * 16)
     try:
         atlas.use(location=0)
@@ -338,7 +339,7 @@ def _compare(got, expected):
 @pytest.mark.slow
 def test_the_wgsl_equals_the_glsl_on_lavapipe(made, library, resources, reference):
     queries, expected, mips = reference
-    code = made["wgsl"] + "\n" + (shaders.glsl_dir() / "ports/probe.wgsl").read_text()
+    code = made["wgsl"] + "\n" + (sources.glsl_dir() / "ports/probe.wgsl").read_text()
     _compare(_wgpu_results(code, resources, mips, queries, _bindings(library)), expected)
 
 
@@ -346,7 +347,7 @@ def test_the_wgsl_equals_the_glsl_on_lavapipe(made, library, resources, referenc
 def test_the_hlsl_equals_the_glsl_on_lavapipe(made, library, resources, reference, tmp_path):
     queries, expected, mips = reference
     source = tmp_path / "probe.hlsl"
-    source.write_text(made["hlsl"] + "\n" + (shaders.glsl_dir() / "ports/probe.hlsl").read_text())
+    source.write_text(made["hlsl"] + "\n" + (sources.glsl_dir() / "ports/probe.hlsl").read_text())
     spirv = tmp_path / "probe.spv"
     done = subprocess.run(["glslangValidator", "-D", "-V", "-S", "comp", "-e", "main",
                            "-o", str(spirv), str(source)], capture_output=True, text=True)
@@ -360,8 +361,26 @@ def test_the_hlsl_equals_the_glsl_on_lavapipe(made, library, resources, referenc
 
 def test_wgpu_leaves_the_sessions_gl_context_working(gl):
     """After wgpu's adapters are listed, the session's moderngl context still makes
-    programs (wgpu's OpenGL backend, left on, would make its own EGL context current
-    and break every later GL test of the suite)."""
-    _lavapipe()
-    program = gl.ctx.program(vertex_shader="#version 330\nvoid main() { gl_Position = vec4(0.0); }")
-    program.release()
+    programs and draws with them (wgpu's OpenGL backend, left on, would make its own
+    EGL context current and break every later GL test of the suite): a triangle over
+    a small target, its colour read back exactly."""
+    assert _lavapipe()[1] is not None
+    ctx = gl.ctx
+    program = ctx.program(
+        vertex_shader="#version 330\nvoid main() { vec2 p = vec2(gl_VertexID & 1, "
+                      "gl_VertexID >> 1); gl_Position = vec4(4.0 * p - 1.0, 0.0, 1.0); }",
+        fragment_shader="#version 330\nuniform vec4 u_colour; out vec4 colour; "
+                        "void main() { colour = u_colour; }")
+    target = ctx.texture((4, 3), 4, dtype="f4")
+    fbo = ctx.framebuffer([target])
+    vao = ctx.vertex_array(program, [])
+    try:
+        program["u_colour"] = (0.25, 0.5, 0.75, 1.0)
+        fbo.use()
+        ctx.viewport = (0, 0, 4, 3)
+        vao.render(moderngl.TRIANGLES, vertices=3)
+        drawn = np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32).reshape(3, 4, 4)
+    finally:
+        for obj in (vao, fbo, target, program):
+            obj.release()
+    np.testing.assert_array_equal(drawn, np.broadcast_to([0.25, 0.5, 0.75, 1.0], (3, 4, 4)))

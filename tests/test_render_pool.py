@@ -35,7 +35,8 @@ from caustics.light.sky import clear_sky
 from caustics.pool.make import PoolOptions, make_pool
 from caustics.scenes.albedo import GROUT_ALBEDO, GROUT_M, TILE_ALBEDO, TILE_M, pool_tiles
 from caustics.scenes.camera import Camera
-from caustics.scenes.pool import (
+from caustics.scenes.pool import render_pool
+from caustics.scenes.pool_draw import (
     COPING_ALBEDO,
     COPING_RISE,
     COPING_WIDTH,
@@ -43,9 +44,8 @@ from caustics.scenes.pool import (
     DECK_WIDTH,
     LAWN_ALBEDO,
     SUPERSAMPLE,
-    PoolRenderOptions,
-    render_pool,
 )
+from caustics.scenes.pool_scene import PoolRenderOptions
 from tests.golden import GOLDEN, compare
 from tests.test_walls import DEPTH, params
 
@@ -654,19 +654,20 @@ def test_the_contract_sets_every_uniform_of_every_pass(gl, flat_pool, lookup):
     pool_samplers give it: one a shader gained and the contract lacks would keep its
     default (0) in a host that follows the contract (the web page), silently."""
     from caustics.gl.shaders import program
-    from caustics.scenes import pool as scene
+    from caustics.scenes import pool_draw as draw
+    from caustics.scenes import pool_scene
 
-    geometry = scene.read_pool(flat_pool).geometry
+    geometry = pool_scene.read_pool(flat_pool).geometry
     # scene_uniforms reads only tiles.json's loop and pixel size: a stand-in has them.
     stand_in = SimpleNamespace(loop_frames=4, loop_seconds=0.25, pixel_size=1 / 64)
-    tiles = scene.PoolTiles(Path(), stand_in, 0, (0, 0, 2, 2), None,
+    tiles = draw.PoolTiles(Path(), stand_in, 0, (0, 0, 2, 2), None,
                             np.zeros((6, 6), np.int32)) if lookup else None
-    static = scene.scene_uniforms(geometry, tiles, (64, 36))
-    views = scene.view_uniforms(geometry, scene.preset_camera(geometry, "fig7"), (64, 36),
+    static = draw.scene_uniforms(geometry, tiles, (64, 36))
+    views = draw.view_uniforms(geometry, pool_scene.preset_camera(geometry, "fig7"), (64, 36),
                                 0.0, (0.1, 0.1, 0.1), lookup)
-    samplers = scene.pool_samplers(lookup)
-    assert [p.name for p in scene.pool_passes(lookup)] == ["sky", "dry", "water"]
-    for p in scene.pool_passes(lookup):
+    samplers = draw.pool_samplers(lookup)
+    assert [p.name for p in draw.pool_passes(lookup)] == ["sky", "dry", "water"]
+    for p in draw.pool_passes(lookup):
         prog = program(gl.ctx, p.vertex, p.fragment, defines=p.defines)
         try:
             have = {name.split("[")[0] for name in prog
@@ -675,7 +676,7 @@ def test_the_contract_sets_every_uniform_of_every_pass(gl, flat_pool, lookup):
             prog.release()
         given = [*static[p.name], *views[p.name], *samplers[p.name]]
         assert len(given) == len(set(given)) and set(given) == have, p.name
-        assert all(t in scene.TEXTURES for t in samplers[p.name].values())
+        assert all(t in draw.TEXTURES for t in samplers[p.name].values())
 
 
 ES_HEADER = ("#version 300 es", "precision highp float;", "precision highp int;",
@@ -698,8 +699,8 @@ def test_the_pool_shaders_are_glsl_es_300(lookup):
     glslangValidator once #version 330 is replaced by the ES header; an int * float
     (legal in 3.30 with its implicit conversion) is refused the same way, so the
     check is ES's."""
-    from caustics.gl.shaders import source
-    from caustics.scenes.pool import pool_passes
+    from caustics.gl.sources import source
+    from caustics.scenes.pool_draw import pool_passes
 
     for p in pool_passes(lookup):
         for stage, name in (("vert", p.vertex), ("frag", p.fragment)):
@@ -717,14 +718,15 @@ def test_the_preset_views_show_the_pool(size):
     """Figures 7 and 8's views, around the deck and coping: fig7 sees the whole
     water (its four corners inside the picture) over at least 15 % of it, fig8
     fills at least half of its picture with water (rays cast in numpy)."""
-    from caustics.scenes import pool as scene
+    from caustics.scenes import pool_draw as draw
+    from caustics.scenes import pool_scene
 
-    geometry = scene.PoolGeometry(size, 2.0, 0.0, (3, 3), {}, 1.0, (0.0, 0.0, 1.0), 1.33,
+    geometry = draw.PoolGeometry(size, 2.0, 0.0, (3, 3), {}, 1.0, (0.0, 0.0, 1.0), 1.33,
                                   (0.0, 0.0, 0.0))
     width, height = 160, 90
     y, x = np.mgrid[0:height, 0:width]
     for preset, least in (("fig7", 0.15), ("fig8", 0.5)):
-        camera = scene.preset_camera(geometry, preset)
+        camera = pool_scene.preset_camera(geometry, preset)
         eye, d = camera.ray(x, y, width, height)
         at = eye + d * (-eye[2] / np.minimum(d[..., 2:3], -1e-12))
         water = ((d[..., 2] < 0) & (at[..., 0] > 0) & (at[..., 0] < size[0])
@@ -733,7 +735,7 @@ def test_the_preset_views_show_the_pool(size):
         if preset == "fig7":
             corners = np.array([[0, 0, 0, 1], [size[0], 0, 0, 1], [0, size[1], 0, 1],
                                 [*size, 0, 1]])
-            clip = corners @ scene.view_matrix(camera, (width, height))
+            clip = corners @ draw.view_matrix(camera, (width, height))
             assert (np.abs(clip[:, :2] / clip[:, 3:]) < 1).all()
 
 
@@ -743,10 +745,11 @@ def test_the_coping_deck_and_lawn_surround_the_pool(flat_pool):
     and the lawn out to DECK_REACH, at the deck's), without gaps or overlaps (their
     areas are the rings'), and the coping's inner and outer faces rise from the
     deck to the lip all round."""
-    from caustics.scenes import pool as scene
+    from caustics.scenes import pool_draw as draw
+    from caustics.scenes import pool_scene
 
-    g = scene.read_pool(flat_pool).geometry
-    dry = scene.dry_surfaces(g).reshape(-1, 3, 9).astype(np.float64)
+    g = pool_scene.read_pool(flat_pool).geometry
+    dry = draw.dry_surfaces(g).reshape(-1, 3, 9).astype(np.float64)
     w, length = g.size
 
     def ring(a: float, b: float) -> float:
@@ -755,18 +758,18 @@ def test_the_coping_deck_and_lawn_surround_the_pool(flat_pool):
     area = 0.5 * np.linalg.norm(np.cross(dry[:, 1, :3] - dry[:, 0, :3],
                                          dry[:, 2, :3] - dry[:, 0, :3]), axis=1)
     up = dry[:, 0, 5] > 0.5
-    lip = g.freeboard + scene.COPING_RISE
-    outer = scene.COPING_WIDTH + scene.DECK_WIDTH
-    for albedo, z, a, b in ((scene.COPING_ALBEDO, lip, 0.0, scene.COPING_WIDTH),
-                            (scene.DECK_ALBEDO, g.freeboard, scene.COPING_WIDTH, outer),
-                            (scene.LAWN_ALBEDO, g.freeboard, outer, scene.DECK_REACH)):
+    lip = g.freeboard + draw.COPING_RISE
+    outer = draw.COPING_WIDTH + draw.DECK_WIDTH
+    for albedo, z, a, b in ((draw.COPING_ALBEDO, lip, 0.0, draw.COPING_WIDTH),
+                            (draw.DECK_ALBEDO, g.freeboard, draw.COPING_WIDTH, outer),
+                            (draw.LAWN_ALBEDO, g.freeboard, outer, draw.DECK_REACH)):
         mine = up & np.all(np.isclose(dry[:, :, 6:], albedo, atol=1e-6), axis=(1, 2))
         assert np.allclose(dry[mine][:, :, 2], z, atol=1e-6)
         assert area[mine].sum() == pytest.approx(ring(a, b), rel=1e-5)
-    faces = ~up & np.all(np.isclose(dry[:, :, 6:], scene.COPING_ALBEDO, atol=1e-6), axis=(1, 2))
-    perimeter = 2 * (w + length) + 2 * (w + 2 * scene.COPING_WIDTH + length
-                                        + 2 * scene.COPING_WIDTH)
-    assert area[faces].sum() == pytest.approx(perimeter * scene.COPING_RISE, rel=1e-5)
+    faces = ~up & np.all(np.isclose(dry[:, :, 6:], draw.COPING_ALBEDO, atol=1e-6), axis=(1, 2))
+    perimeter = 2 * (w + length) + 2 * (w + 2 * draw.COPING_WIDTH + length
+                                        + 2 * draw.COPING_WIDTH)
+    assert area[faces].sum() == pytest.approx(perimeter * draw.COPING_RISE, rel=1e-5)
     # The inner face looks into the pool, the outer one away from it.
     centre = np.array([w / 2, length / 2])
     outward = np.einsum("ij,ij->i", dry[faces][:, 0, 3:5], dry[faces][:, 0, :2] - centre)

@@ -1,14 +1,20 @@
 """Tampered folders, property-based (hypothesis): every folder a command reads is
 checked against its manifest, not trusted.
 
-A hostile user edits a finished folder's manifest (a field deleted, a value
-replaced by another type, a huge, negative or non-finite number, a name leading
-outside the folder) or its files (one truncated, one swapped for another frame's
-or replaced by a directory or a named pipe).  Reading it back through its typed
-reader then either gives the same manifest or raises one CausticsError line, and
-the commands that read it (``render pool``, ``export gltf``, ``FloorMapper``) end
-with exit 0, 1 or 2 and one line: never a traceback, never a hang, never a file
-from outside the folder in their output.  Derandomized, so CI runs the same cases.
+A hostile user edits a finished folder's manifest (a field deleted, one added, a
+value replaced by another type, a huge, negative or non-finite number, a name
+leading outside the folder) or its files (one truncated, one swapped for another
+frame's or replaced by a directory or a named pipe).  Reading it back through its
+typed reader, for every folder kind (bake, surface, pool, tiles, render, gltf,
+blender, web), then either gives exactly what was written (every field the reader
+returns is the edited manifest's, and the bake parameters a reader makes of it are
+the ones written) or raises one CausticsError line; and the commands that read a
+folder (``render pool``, ``export gltf``, ``FloorMapper``) end with exit 0, 1 or 2
+and one line: never a traceback, never a hang, never a file from outside the folder
+in their output.  Derandomized, so CI runs the same cases.
+
+The edits some readers still get wrong are :data:`KNOWN`: each is left out of the
+search and kept as its own strict xfail, which fails as soon as it is fixed.
 """
 
 from __future__ import annotations
@@ -19,48 +25,140 @@ import shutil
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from caustics.core.errors import CausticsError
+from caustics.formats import blender as blender_format
 from caustics.formats import gltf as gltf_format
 from caustics.formats import pool as pool_format
 from caustics.formats import render as render_format
 from caustics.formats import surface as surface_format
 from caustics.formats import tiles as tiles_format
+from caustics.formats import web as web_format
 from caustics.formats.bake import load_bake
+from caustics.formats.schema import encode
 from caustics.mapping.lookup import FloorMapper
 
 from .conftest import cli
+from .test_blender import needs_bpy
 from .test_out_folders import BAKE, SURFACE
 
 pytestmark = pytest.mark.fuzz
 
-READERS = {"pool": pool_format.read_pool_manifest, "tiles": tiles_format.read_tiles_manifest,
-           "render": render_format.read_render_manifest,
-           "gltf": gltf_format.read_gltf_manifest, "surface": surface_format.read_surface_manifest,
-           "bake": lambda folder: load_bake(folder).manifest}
+
+def _bake(folder: Path) -> tuple[object, dict]:
+    bake = load_bake(folder)
+    return bake.manifest, bake.params.to_dict()
+
+
+def _made_from_bake(reader):
+    """``reader``'s manifest, and the parameters it makes of the bake it records."""
+    def read(folder: Path) -> tuple[object, dict]:
+        manifest = reader(folder)
+        return manifest, manifest.bake.bake_params().to_dict()
+    return read
+
+
+def _alone(reader):
+    return lambda folder: (reader(folder), None)
+
+
+# Each kind's reader -> (the manifest it returns, the bake parameters it makes of it,
+# or None for a reader that makes none).
+READERS = {"bake": _bake, "surface": _alone(surface_format.read_surface_manifest),
+           "pool": _made_from_bake(pool_format.read_pool_manifest),
+           "tiles": _made_from_bake(tiles_format.read_tiles_manifest),
+           "render": _alone(render_format.read_render_manifest),
+           "gltf": _alone(gltf_format.read_gltf_manifest),
+           "blender": _alone(blender_format.read_blender_manifest),
+           "web": _alone(web_format.read_web_manifest)}
+PARAMS = {"bake": ("params",), "pool": ("bake", "params"), "tiles": ("bake", "params")}
 MANIFESTS = {"tiles": "tiles.json"}
+KINDS = [pytest.param(k, marks=needs_bpy) if k == "blender" else k for k in sorted(READERS)]
 HOSTILE = [None, True, -1, 0, 2**70, 1e308, -1e-300, "", "../../etc/passwd", "/etc/passwd",
            "x" * 300, [], [0], {}, {"a": 1}, [[1, 2], [3]], "NaN"]
+EDITS = ["replace", "delete", "add"]  # a value replaced, a field or entry deleted, one added
 CASES = 100  # per folder kind: about 10 s each here
+
+EXTRA = "caustics_extra"  # the name of a field an "add" edit puts in an object
+
+ANY = "<any value>"  # in KNOWN: every value of HOSTILE
+
+
+def _params_bugs(kind: str) -> list[tuple]:
+    """The edits of the bake parameters a ``kind`` folder records that are accepted but
+    not read back (caustics.model.params.BakeParams.from_dict)."""
+    params = PARAMS[kind]
+    return [(kind, (*params, "focus_gain"), "replace", ANY,
+             "BakeParams.from_dict drops params.focus_gain and recomputes it, so any value "
+             "there is accepted and read as the computed gain"),
+            (kind, (*params, "amplitude_m"), "replace", ANY,
+             "BakeParams.from_dict drops params.amplitude_m and recomputes it, so any value "
+             "there is accepted and read as the computed amplitude"),
+            (kind, (*params, "surface", "*"), "add", ANY,
+             "SurfaceParams.from_dict drops an unknown field of params.surface instead of "
+             "refusing it"),
+            (kind, (*params, "surface", "kernel_half_width"), "replace", None,
+             "SurfaceParams.from_dict reads a null params.surface.kernel_half_width as its "
+             "default 2 instead of refusing it")]
+
+
+LOOP_BUG = ("{}Manifest.check builds list(range(loop_frames)) before any bound: OverflowError "
+            "for 2**70 (and gigabytes for 10**9), not one line")
+VERSION_BUG = ("read_manifest compares the version with !=, and True == 1: a version of true "
+               "is read as version 1")
+TABLE_BUG = ("caustics.formats.lookup.table writes {} into its int32 table unchecked: "
+             "OverflowError, not one line")
+# Edits a reader gets wrong, each its own strict xfail (test_a_known_bad_edit_...) and
+# left out of the search: (kind, path ("*" any key or index), edit, value, the bug).
+KNOWN = [
+    *_params_bugs("bake"), *_params_bugs("pool"), *_params_bugs("tiles"),
+    ("tiles", ("corner_keys", "*"), "replace", [],
+     "caustics.formats.lookup.table takes max() of an empty corner key: ValueError, not one "
+     "line"),
+    ("tiles", ("corner_keys", "*"), "add", [],
+     "caustics.formats.lookup.table takes max() of an empty corner key: ValueError, not one "
+     "line"),
+    ("tiles", ("tile_pixels",), "replace", 2**70, TABLE_BUG.format("tile_pixels")),
+    ("tiles", ("variants", "*", "offset_px", "*"), "replace", 2**70,
+     TABLE_BUG.format("a variant's offset_px")),
+    ("tiles", ("water", "columns"), "replace", 0,
+     "TilesManifest.check takes a slot modulo water.columns: ZeroDivisionError, not one line"),
+    ("blender", ("loop_frames",), "replace", 2**70, LOOP_BUG.format("Blender")),
+    ("blender", ("version",), "replace", True, VERSION_BUG),
+    ("web", ("loop_frames",), "replace", 2**70, LOOP_BUG.format("Web")),
+    ("web", ("version",), "replace", True, VERSION_BUG),
+]
+
+# How each folder is made: the command, {kind} standing for that kind's folder.
+STEPS = {"bake": ["bake", *BAKE], "surface": ["surface", *SURFACE],
+         "pool": ["pool", "--bake", "{bake}", "--size", "2x2", "--quiet"],
+         "render": ["render", "pool", "--pool", "{pool}", "--size", "32x18", "--frames", "0",
+                    "--no-video", "--quiet"],
+         "tiles": ["export", "tiles", "--bake", "{bake}", "--quiet"],
+         "gltf": ["export", "gltf", "--pool", "{pool}", "--quiet"],
+         "blender": ["export", "blender", "--pool", "{pool}", "--quiet"],
+         "web": ["export", "web", "--pool", "{pool}", "--tiles", "{tiles}", "--quiet"]}
 
 
 @pytest.fixture(scope="module")
-def folders(tmp_path_factory) -> dict[str, Path]:
-    """One small finished folder of every kind that a command reads."""
+def folders(tmp_path_factory):
+    """``folders(kind)``: one small finished folder of that kind, made by the command
+    line on first use (with the folders it is made from), so that a run of some kinds
+    makes only theirs.  The pool holds its whole 3-frame loop, as the exports need."""
     root = tmp_path_factory.mktemp("tamper")
-    steps = [("bake", [*BAKE]), ("surface", [*SURFACE]),
-             ("pool", ["--bake", root / "bake", "--size", "2x2", "--frames", "0,1", "--quiet"]),
-             ("render", ["pool", "--pool", root / "pool", "--size", "32x18", "--frames", "0",
-                         "--no-video", "--quiet"]),
-             ("tiles", ["tiles", "--bake", root / "bake", "--quiet"]),
-             ("gltf", ["gltf", "--pool", root / "pool", "--quiet"])]
-    commands = {"render": "render", "tiles": "export", "gltf": "export"}
-    for kind, args in steps:
-        code, err = cli(commands.get(kind, kind), *args, "--out", root / kind)
-        assert code == 0, err
-    return {kind: root / kind for kind, _ in steps}
+    made: dict[str, Path] = {}
+
+    def folder(kind: str) -> Path:
+        if kind not in made:
+            args = [folder(a[1:-1]) if a.startswith("{") else a for a in STEPS[kind]]
+            code, err = cli(*args, "--out", root / kind)
+            assert code == 0, err
+            made[kind] = root / kind
+        return made[kind]
+
+    return folder
 
 
 def _paths(doc: object, prefix: tuple = ()) -> list[tuple]:
@@ -75,14 +173,152 @@ def _paths(doc: object, prefix: tuple = ()) -> list[tuple]:
     return found
 
 
-def _edit(doc: dict, path: tuple, value: object, delete: bool) -> None:
+def _edited(doc: dict, path: tuple, edit: str, value: object) -> dict:
+    """A copy of ``doc`` with ``edit`` made at ``path``: the value there replaced by
+    ``value``, deleted, or ``value`` added beside it (as the field :data:`EXTRA` of an
+    object, at the end of a list)."""
+    doc = json.loads(json.dumps(doc))
     parent = doc
     for key in path[:-1]:
         parent = parent[key]
-    if delete:
-        del parent[path[-1]]
-    else:
+    if edit == "replace":
         parent[path[-1]] = value
+    elif edit == "delete":
+        del parent[path[-1]]
+    elif isinstance(parent, dict):
+        parent[EXTRA] = value
+    else:
+        parent.append(value)
+    return doc
+
+
+def _same(a: object, b: object) -> bool:
+    """JSON values equal as JSON means them: numbers by value (an integer read into a
+    float field is the same number), true and false only as themselves."""
+    if isinstance(a, bool) or isinstance(b, bool):
+        return type(a) is type(b) and a == b
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return a == b
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    return type(a) is type(b) and a == b
+
+
+def _at(doc: object, path: tuple) -> object:
+    for key in path:
+        doc = doc[key]
+    return doc
+
+
+def _one_line(exc: CausticsError) -> None:
+    assert "\n" not in str(exc) and str(exc).strip(), repr(exc)
+
+
+def _read_back(kind: str, folder: Path, original: dict, doc: dict, path: tuple,
+               edit: str) -> str:
+    """Read ``folder``, whose manifest is now ``doc`` (``original`` edited at ``path``):
+    "refused" (one CausticsError line) or "read back" (exactly what ``doc`` says);
+    AssertionError, or the reader's own exception, for anything else."""
+    try:
+        manifest, params = READERS[kind](folder)
+    except CausticsError as exc:
+        _one_line(exc)
+        return "refused"
+    header = ("kind", "version")
+    assert all(_same(doc.get(k), original[k]) for k in header), \
+        f"{kind}: {path} {edit} accepted: {[doc.get(k) for k in header]} read as the kind's"
+    written = {k: v for k, v in doc.items() if k not in header}
+    readings = [written]
+    if edit == "delete" and isinstance(_at(original, path[:-1]), dict):
+        # A field left out reads as null (optional fields may be: older writers did).
+        readings.append(_edited(written, path, "replace", None))
+    got = encode(manifest)
+    assert any(_same(got, r) for r in readings), \
+        f"{kind}: {path} {edit} accepted but read back otherwise: {_diff(got, written)}"
+    if params is not None:
+        # A parameter left out may read as its default, if that is the value it had.
+        assert _same(params, _at(written, PARAMS[kind])) or (
+            edit == "delete" and _same(params, _at(original, PARAMS[kind]))), \
+            f"{kind}: {path} {edit} accepted, but the reader's bake parameters are " \
+            f"otherwise: {_diff(params, _at(written, PARAMS[kind]))}"
+    return "read back"
+
+
+def _diff(got: object, written: object, where: str = "") -> str:
+    """Where ``got`` first differs from ``written``, for messages."""
+    if isinstance(got, dict) and isinstance(written, dict):
+        for key in sorted(got.keys() | written.keys(), key=str):
+            if key not in got or key not in written or not _same(got[key], written[key]):
+                return _diff(got.get(key), written.get(key), f"{where}.{key}")
+    return f"{where or 'manifest'}: {got!r:.80} read, {written!r:.80} written"
+
+
+def _known(kind: str, path: tuple, edit: str, value: object) -> str | None:
+    """The bug of :data:`KNOWN` this edit meets, if any."""
+    for k, pattern, e, v, bug in KNOWN:
+        if (k, e) == (kind, edit) and (v is ANY or _same(v, value)) and _matches(pattern, path):
+            return bug
+    return None
+
+
+def _matches(pattern: tuple, path: tuple) -> bool:
+    return len(pattern) == len(path) and all(p in (q, "*") for p, q in zip(pattern, path,
+                                                                            strict=True))
+
+
+@pytest.fixture
+def tampered(folders, tmp_path):
+    """``tampered(kind)``: a copy of that kind's folder, its manifest's name, and the
+    manifest as written; each edit rewrites only the copy's manifest."""
+    def copy(kind: str) -> tuple[Path, str, dict]:
+        source = folders(kind)
+        name = MANIFESTS.get(kind, "manifest.json")
+        return _copy(source, tmp_path), name, json.loads((source / name).read_text())
+    return copy
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_folder_as_written_is_read_back_exactly(tampered, kind):
+    """What the comparison of the tampered cases rests on: the folder as its command
+    wrote it reads back field for field, bake parameters included."""
+    folder, name, original = tampered(kind)
+    assert _read_back(kind, folder, original, original, (), "none") == "read back"
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_tampered_manifest_is_read_back_exactly_or_refused_in_one_line(tampered, kind):
+    folder, name, original = tampered(kind)
+    paths = _paths(original)
+
+    @settings(max_examples=CASES, deadline=None, derandomize=True, database=None,
+              suppress_health_check=[HealthCheck.function_scoped_fixture])
+    @given(path=st.sampled_from(paths), edit=st.sampled_from(EDITS),
+           value=st.sampled_from(HOSTILE))
+    def check(path: tuple, edit: str, value: object) -> None:
+        assume(_known(kind, path, edit, value) is None)
+        doc = _edited(original, path, edit, value)
+        (folder / name).write_text(json.dumps(doc))
+        _read_back(kind, folder, original, doc, path, edit)
+
+    check()
+
+
+@pytest.mark.parametrize("kind, pattern, edit, value", [
+    pytest.param(k, pattern, e, 2.0 if v is ANY else v,
+                 marks=[pytest.mark.xfail(strict=True, reason=bug),
+                        *([needs_bpy] if k == "blender" else [])],
+                 id=f"{k}-{'.'.join(map(str, pattern))}-{e}-{json.dumps(v)[:12]}")
+    for k, pattern, e, v, bug in KNOWN])
+def test_a_known_bad_edit_is_read_back_exactly_or_refused_in_one_line(tampered, kind, pattern,
+                                                                     edit, value):
+    """Each of :data:`KNOWN` at the first path it matches (a value of 2.0 for any)."""
+    folder, name, original = tampered(kind)
+    path = next(p for p in _paths(original) if _matches(pattern, p))
+    doc = _edited(original, path, edit, value)
+    (folder / name).write_text(json.dumps(doc))
+    assert _read_back(kind, folder, original, doc, path, edit) in ("refused", "read back")
 
 
 def _copy(source: Path, tmp: Path) -> Path:
@@ -93,43 +329,15 @@ def _copy(source: Path, tmp: Path) -> Path:
     return target
 
 
-def _one_line(exc: CausticsError) -> None:
-    assert "\n" not in str(exc) and str(exc).strip(), repr(exc)
-
-
-@pytest.mark.parametrize("kind", sorted(READERS))
-def test_a_tampered_manifest_is_read_back_or_refused_in_one_line(folders, tmp_path_factory,
-                                                                 kind):
-    source = folders[kind]
-    name = MANIFESTS.get(kind, "manifest.json")
-    original = json.loads((source / name).read_text())
-    paths = [p for p in _paths(original) if p[0] not in ("kind", "version")]
-    work = tmp_path_factory.mktemp(f"tamper-{kind}")
-
-    @settings(max_examples=CASES, deadline=None, derandomize=True, database=None,
-              suppress_health_check=[HealthCheck.function_scoped_fixture])
-    @given(path=st.sampled_from(paths), value=st.sampled_from(HOSTILE), delete=st.booleans())
-    def check(path: tuple, value: object, delete: bool) -> None:
-        folder = _copy(source, work)
-        doc = json.loads(json.dumps(original))
-        _edit(doc, path, value, delete)
-        (folder / name).write_text(json.dumps(doc))
-        try:
-            READERS[kind](folder)
-        except CausticsError as exc:
-            _one_line(exc)
-
-    check()
-
 
 def test_a_name_leading_outside_the_folder_is_refused(folders, tmp_path):
     """A manifest entry naming a file outside the folder (by .., an absolute path, or a
     link inside the folder pointing out) is never read: export gltf used to copy a
     system file named there into pool.glb."""
     outside = tmp_path / "secret.png"
-    outside.write_bytes((folders["pool"] / "floor.0000.png").read_bytes())
+    outside.write_bytes((folders("pool") / "floor.0000.png").read_bytes())
     for trick in ("../secret.png", str(outside), "link.png"):
-        pool = _copy(folders["pool"], tmp_path / "work")
+        pool = _copy(folders("pool"), tmp_path / "work")
         os.symlink(outside, pool / "link.png")
         doc = json.loads((pool / "manifest.json").read_text())
         doc["files"][0]["floor_png"] = trick
@@ -148,7 +356,7 @@ def test_a_damaged_file_is_one_line(folders, tmp_path, gl, damage, reader):
     directory, a named pipe (which would block) or garbage: the reader ends in one
     line, exit 1 or 2, and writes nothing."""
     kind = "tiles" if reader == "floor mapper" else "pool"
-    folder = _copy(folders[kind], tmp_path / "work")
+    folder = _copy(folders(kind), tmp_path / "work")
     victim, other = ((folder / "atlas.0000.png", folder / "atlas.0001.png") if kind == "tiles"
                      else (folder / "floor.0000.exr", folder / "floor.0001.exr"))
     if damage == "truncated":
@@ -182,7 +390,7 @@ def test_a_moved_map_is_refused_not_drawn_elsewhere(folders, tmp_path, field, in
     """A variant's slot, water slot, offset or size moved by a pixel would change the
     light FloorMapper draws, silently: tiles.json must agree with the atlas's packing
     and with the table written from it."""
-    tiles = _copy(folders["tiles"], tmp_path)
+    tiles = _copy(folders("tiles"), tmp_path)
     doc = json.loads((tiles / "tiles.json").read_text())
     doc["variants"][1][field][index] += shift
     (tiles / "tiles.json").write_text(json.dumps(doc))

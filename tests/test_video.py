@@ -14,11 +14,12 @@ import numpy as np
 import pytest
 from PIL import Image, ImageSequence
 
+from benchmarks.fixtures import LOOP_FRAMES, LOOP_HEIGHT, LOOP_WIDTH, loop_frames
 from caustics.core.errors import CausticsError, RunFailure
 from caustics.formats import render
 from caustics.io import exr, tone, video
 
-FRAMES, WIDTH, HEIGHT = 24, 64, 48
+FRAMES, WIDTH, HEIGHT = LOOP_FRAMES, LOOP_WIDTH, LOOP_HEIGHT
 FPS = 30 / 8  # loop frames / loop seconds: 3.75, not a whole number
 # Saturated colours (where BT.601 and BT.709 differ by 5 to 16 codes), mid-grey,
 # black and white (where limited and full range differ by 16 and 20).
@@ -26,17 +27,6 @@ COLOURS = np.array([(128, 128, 128), (200, 30, 40), (20, 180, 60), (30, 40, 220)
                     (250, 250, 10), (0, 0, 0), (255, 255, 255)], np.uint8)
 
 LOOP = render.VIDEO_NAMES[True]  # the files of a whole loop's video
-
-
-def loop_frames(n: int = FRAMES, width: int = WIDTH, height: int = HEIGHT) -> np.ndarray:
-    """A smooth coloured pattern drifting one period over ``n`` frames: frame n would be
-    frame 0, so the sequence loops.  uint8 (n, height, width, 3)."""
-    y, x = np.mgrid[0:height, 0:width] / np.array([height, width])[:, None, None]
-    t = 2 * np.pi * np.arange(n)[:, None, None] / n
-    rgb = [0.5 + 0.4 * np.sin(2 * np.pi * x + t) * np.cos(2 * np.pi * y),
-           0.5 + 0.4 * np.cos(2 * np.pi * (x + y) - t),
-           0.5 + 0.3 * np.sin(t + 2 * np.pi * y)]
-    return np.rint(np.stack(rgb, -1) * 255).astype(np.uint8)
 
 
 def encode(folder, frames: np.ndarray, fps: float = FPS) -> dict[str, str]:

@@ -15,7 +15,7 @@ import pytest
 from PIL import Image
 
 from caustics.core.errors import CausticsError
-from caustics.exports.tiles import export_tiles
+from caustics.exports.tiles import EXAMPLES_DIR, export_tiles
 from caustics.exports.web import (
     HEADLESS_CHROMIUM,
     PAGE_DIR,
@@ -24,12 +24,14 @@ from caustics.exports.web import (
     folder_bytes,
     uniform_types,
 )
-from caustics.formats import WEB
 from caustics.formats import web as web_format
 from caustics.formats.bake import load_bake
-from caustics.gl import shaders
+from caustics.formats.tiles import COMMON_JS
+from caustics.gl import sources
 from caustics.pool.make import PoolOptions, make_pool
 from caustics.scenes import pool as scene
+from caustics.scenes import pool_draw as draw
+from caustics.scenes import pool_scene
 
 from .conftest import cli
 from .test_pool import small_params
@@ -52,7 +54,7 @@ def _stages() -> list[tuple[str, dict[str, int]]]:
     """Every shader file of the pool's passes (floor lookup on and off) and the page's."""
     files = {}
     for lookup in (True, False):
-        for p in scene.pool_passes(lookup):
+        for p in draw.pool_passes(lookup):
             files[(p.vertex, tuple(p.defines.items()))] = p.defines
             files[(p.fragment, tuple(p.defines.items()))] = p.defines
     files.update({(name, ()): {} for name in RESOLVE})
@@ -66,7 +68,7 @@ def test_every_pool_shader_compiles_as_glsl_es_300(name, defines):
     sampler's precision given, #line directives it accepts."""
     validator = shutil.which("glslangValidator")
     assert validator, "glslangValidator is missing: apt-get install -y glslang-tools"
-    text = shaders.es_source(name, defines)
+    text = sources.es_source(name, defines)
     assert text.startswith("#version 300 es\n")
     done = subprocess.run([validator, "--stdin", "-S", name.rsplit(".", 1)[1]],
                           input=text, capture_output=True, text=True, timeout=60)
@@ -77,19 +79,19 @@ def test_es_source_numbers_lines_by_file_and_names_them():
     """An error's line in a browser's log names file and line: file n's line k is
     n * LINES + k, n counted in the text itself (the same text whatever was loaded
     before), and the comment says which file n is."""
-    text = shaders.es_source("scenes/sky_background.frag")
+    text = sources.es_source("scenes/sky_background.frag")
     lines = text.split("\n")
     names = re.search(r"^// #line files: (.*)$", text, re.M).group(1)
     assert names == "1 glsl/scenes/sky_background.frag, 2 glsl/scenes/sky.glsl"
     # Following the directives, each line of the text is the file's line they claim.
-    files = {1: shaders.glsl_dir() / "scenes/sky_background.frag",
-             2: shaders.glsl_dir() / "scenes/sky.glsl"}
+    files = {1: sources.glsl_dir() / "scenes/sky_background.frag",
+             2: sources.glsl_dir() / "scenes/sky.glsl"}
     number = row = None
     checked = 0
     for line in lines:
         directive = re.match(r"^#line (\d+) (\d+)$", line)
         if directive:
-            number, row = int(directive.group(2)), int(directive.group(1)) % shaders.LINES
+            number, row = int(directive.group(2)), int(directive.group(1)) % sources.LINES
             continue
         if line.startswith("// BEGIN GENERATED"):   # Python's text, up to the next #line
             number = None
@@ -101,7 +103,7 @@ def test_es_source_numbers_lines_by_file_and_names_them():
             row += 1
     assert checked > 20
     with pytest.raises(CausticsError, match="not #version 330"):
-        shaders.es_source("scenes/sky.glsl")
+        sources.es_source("scenes/sky.glsl")
 
 
 def test_uniform_types_reads_declarations():
@@ -109,13 +111,13 @@ def test_uniform_types_reads_declarations():
     assert uniform_types(text) == {"a": "sampler2DArray", "b": "vec3", "c": "uint"}
 
 
-def test_the_page_reads_the_version_caustics_writes():
-    page = (PAGE_DIR / "pool.js").read_text()
-    assert re.search(r'^const KIND = "(.*)";', page, re.M).group(1) == WEB.name
-    assert int(re.search(r"^const VERSION = (\d+);", page, re.M).group(1)) == WEB.version
-    quantities = re.search(r"^const VIEW = (\[.*\]);", page, re.M).group(1)
-    assert tuple(json.loads(quantities)) == web_format.VIEW_QUANTITIES
-    assert re.search(r'^const RAYS = "(.*)";', page, re.M).group(1) == web_format.RAYS
+def test_the_page_ships_the_tiles_pages_png_decoder():
+    """pool.js's KIND, VERSION, VIEW and RAYS are a generated block (tests/test_generated.py);
+    its 16-bit PNG decoder is common.js, the tiles example page's one file, loaded first."""
+    assert web_format.PAGE_NAMES == ("index.html", "pool.js", COMMON_JS)
+    page = (PAGE_DIR / "index.html").read_text()
+    assert page.index(f'<script src="{COMMON_JS}">') < page.index('<script src="pool.js">')
+    assert (EXAMPLES_DIR / COMMON_JS).is_file() and not (PAGE_DIR / COMMON_JS).exists()
 
 
 # --- the folder ----------------------------------------------------------------------
@@ -143,15 +145,15 @@ def test_the_folder_holds_the_scenes_draw(exported):
     writes them, the buffers byte for byte, the loop's frames, the atlases copied."""
     folder = exported / "web"
     manifest = web_format.read_web_manifest(folder)
-    pool = scene.read_pool(exported / "pool", floor=False)
-    passes = scene.pool_passes(True)
+    pool = pool_scene.read_pool(exported / "pool", floor=False)
+    passes = draw.pool_passes(True)
     assert [p.name for p in manifest.passes] == [*(p.name for p in passes), "resolve"]
     for ours, theirs in zip(manifest.passes, passes, strict=False):
-        assert (folder / ours.fragment).read_text() == shaders.es_source(theirs.fragment,
+        assert (folder / ours.fragment).read_text() == sources.es_source(theirs.fragment,
                                                                           theirs.defines)
         assert ours.depth_test == theirs.depth_test
-        assert ours.samplers == scene.pool_samplers(True)[theirs.name]
-    buffers = scene.pool_buffers(pool.geometry)
+        assert ours.samplers == draw.pool_samplers(True)[theirs.name]
+    buffers = draw.pool_buffers(pool.geometry)
     dry = np.fromfile(folder / manifest.passes[1].draw.vertices, "<f4").reshape(-1, 9)
     np.testing.assert_array_equal(dry, buffers["dry"].vertices)
     water = np.fromfile(folder / manifest.passes[2].draw.indices, "<u4")
@@ -164,7 +166,8 @@ def test_the_folder_holds_the_scenes_draw(exported):
     tiles = exported / "tiles"
     for f in manifest.textures["caustics_atlas"].files:
         assert (folder / f.file).read_bytes() == (tiles / f.file).read_bytes()
-    assert manifest.supersample == scene.SUPERSAMPLE and manifest.exposure == scene.EXPOSURE
+    assert (folder / COMMON_JS).read_bytes() == (tiles / COMMON_JS).read_bytes()
+    assert manifest.supersample == draw.SUPERSAMPLE and manifest.exposure == pool_scene.EXPOSURE
     on_disk = {p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file()}
     assert on_disk - set(manifest.names()) == {".caustics-kind", "manifest.json"}
 
@@ -179,11 +182,11 @@ def test_the_pool_maps_decode_to_the_pools_files(exported):
 
     folder = exported / "web"
     manifest = web_format.read_web_manifest(folder)
-    pool = scene.read_pool(exported / "pool", floor=False)
+    pool = pool_scene.read_pool(exported / "pool", floor=False)
     entry = pool.manifest.frame(2)
     water = pool_format.read_surface(pool.path, pool.manifest, entry)
     walls = pool_format.read_walls(pool.path, pool.manifest, entry)
-    step = scene.mesh_step(pool.geometry.vertices)
+    step = draw.mesh_step(pool.geometry.vertices)
     mesh = (slice(None, None, step), slice(None, None, step))
     for name, exact, where in (("height", water["height"], mesh), ("normal", water["normal"], ()),
                                ("wall_light:east", walls["east"], ())):
@@ -274,7 +277,7 @@ def test_the_page_draws_render_pools_picture(exported, gl, tmp_path, view, frame
     PNGs), says it is ready, and logs no error; so does Figure 8's view of the last
     frame."""
     render = tmp_path / "render"
-    scene.render_pool(gl, exported / "pool", render, scene.PoolRenderOptions(
+    scene.render_pool(gl, exported / "pool", render, pool_scene.PoolRenderOptions(
         size=(640, 360), frames=[frame], preset=view, video=False, tiles=exported / "tiles"))
     url = (exported / "web" / "index.html").as_uri() + f"?view={view}&frame={frame}&size=640x360"
     shot = tmp_path / "page.png"

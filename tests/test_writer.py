@@ -7,8 +7,8 @@ import errno
 import pytest
 
 from caustics.bake.run import bake
-from caustics.bake.writer import BackgroundWriter
 from caustics.core.errors import RunFailure
+from caustics.core.writer import BackgroundWriter
 from caustics.io import atomic
 from caustics.io.atomic import staging_path
 

@@ -9,7 +9,7 @@ lists every map with the floor rectangle it covers.  An interrupted bake is
 completed by re-running it: finished maps of the same parameters are kept.
 
 Maps are encoded and written on a background thread while the next ones render
-(:mod:`caustics.bake.writer`); tiles go to ``--jobs`` worker processes here (``auto``:
+(:mod:`caustics.core.writer`); tiles go to ``--jobs`` worker processes here (``auto``:
 one per core on a software rasteriser, :func:`choose_jobs`), or to the workers of
 a Dask cluster (``--scheduler``, :mod:`caustics.bake.cluster`).
 """
@@ -30,10 +30,10 @@ import numpy as np
 
 from caustics import formats
 from caustics.bake.maps import MapMaker, discard_other_maps, existing_maps
-from caustics.bake.writer import BackgroundWriter
 from caustics.core.errors import CausticsError, RunFailure
 from caustics.core.limits import MEMORY_BUDGET, gib
 from caustics.core.progress import ProgressFn
+from caustics.core.writer import BackgroundWriter
 from caustics.formats.bake import (
     BakeManifest,
     MapRecord,
@@ -274,7 +274,7 @@ def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
     is told where the maps will be made ("on 2 processes (llvmpipe, ...)", "on the
     Dask cluster at ...") before anything is written.  ``writers`` threads encode
     and write the maps while the next ones render (0: in turn, as the tests
-    compare; :mod:`caustics.bake.writer`).
+    compare; :mod:`caustics.core.writer`).
     ``tiles`` bakes only those variant ids (for measurements; a pool needs
     :attr:`BakeParams.tiles`, the default).
     The new bake is built beside ``out`` and replaces it whole when complete

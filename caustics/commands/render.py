@@ -25,7 +25,8 @@ from caustics.core.progress import Progress
 from caustics.formats.bake import load_bake
 from caustics.gl.context import GL, create_context
 from caustics.scenes.camera import parse_camera
-from caustics.scenes.pool import PoolRenderOptions, read_pool, render_pool
+from caustics.scenes.pool import render_pool
+from caustics.scenes.pool_scene import PoolRenderOptions, read_pool
 
 CAMERA_HELP = ("the camera: eye x,y,z and target x,y,z in metres (x east, y north, z up) "
                "and the vertical field of view in degrees, e.g. -2,-3,4 5,4,-1 50")

@@ -125,7 +125,7 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
 
 
 def run(args: argparse.Namespace) -> int:
-    """Synthesize and write the maps; print the manifest path."""
+    """Synthesize and write the maps; say where they are."""
     params = surface_params_from_args(args)
     # The bake's own rule for amplitude "auto" under this sun, with its checks (the
     # smallest maps: their size plays no part in the water, only in a bake's memory).
@@ -137,5 +137,6 @@ def run(args: argparse.Namespace) -> int:
                      f"{params.tile_res + 1}^2 samples x {params.frames} frames per tile"
                      + band_note(params))
     manifest = export_surface(params, args.out, progress, focus_gain=gain, force=args.force)
-    progress.message(str(manifest))
+    progress.message(f"surface: wrote {len(manifest.files)} maps and their manifest into "
+                     f"{args.out}")
     return 0

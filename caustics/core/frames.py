@@ -5,6 +5,7 @@ checked against a loop's frame count without expanding huge ranges first.
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -57,3 +58,9 @@ def check_frames(frames: list[int], count: int) -> list[int]:
             raise CausticsError(f"frame {frame} is out of range: the bake has {count} frames "
                                 f"(0-{count - 1})")
     return frames
+
+
+def select_frames(frames: Iterable[int] | None, count: int) -> list[int]:
+    """``frames`` of a ``count``-frame loop, None for all of them, checked as
+    :func:`check_frames` checks them."""
+    return check_frames(list(range(count)) if frames is None else list(frames), count)

@@ -41,17 +41,15 @@ from caustics import formats
 from caustics.core.errors import CausticsError, RunFailure
 from caustics.core.interrupts import deferred
 from caustics.core.progress import ProgressFn
-from caustics.core.shared import WALLS
 from caustics.exports import gltf
 from caustics.formats import blender as blender_format
 from caustics.formats import pool as pool_format
 from caustics.formats.blender import BlenderFrame, BlenderManifest, BlenderPool
 from caustics.formats.render import RenderCamera
 from caustics.formats.schema import FileName
-from caustics.io import exr, tiled_exr
-from caustics.io.atomic import write_bytes_atomic
+from caustics.io import tiled_exr
 from caustics.light import optics
-from caustics.scenes import pool as pool_scene
+from caustics.scenes import pool_draw, pool_scene
 from caustics.scenes.albedo import load_albedo
 
 INSTALL = "pip install 'caustics[blender]'"
@@ -124,16 +122,16 @@ def read_pool(folder: str | Path) -> BlenderPool:
                        surroundings(geometry))
 
 
-SURROUNDINGS = {"coping": pool_scene.COPING_ALBEDO, "deck": pool_scene.DECK_ALBEDO,
-                "lawn": pool_scene.LAWN_ALBEDO}
+SURROUNDINGS = {"coping": pool_draw.COPING_ALBEDO, "deck": pool_draw.DECK_ALBEDO,
+                "lawn": pool_draw.LAWN_ALBEDO}
 
 
-def surroundings(geometry: pool_scene.PoolGeometry
+def surroundings(geometry: pool_draw.PoolGeometry
                  ) -> dict[str, tuple[tuple[float, float, float], np.ndarray]]:
-    """The dry surfaces :func:`caustics.scenes.pool.dry_surfaces` draws around the
+    """The dry surfaces :func:`caustics.scenes.pool_draw.dry_surfaces` draws around the
     basin, by name: albedo and triangles (n, 3, 3), m.  The walls' dry faces, whose
     albedo is the tiles' image, are the walls' own objects."""
-    dry = pool_scene.dry_surfaces(geometry).reshape(-1, 3, 9)
+    dry = pool_draw.dry_surfaces(geometry).reshape(-1, 3, 9)
     return {name: (albedo, dry[np.all(np.isclose(dry[:, 0, 6:9], albedo), axis=1), :, :3])
             for name, albedo in SURROUNDINGS.items()}
 
@@ -146,23 +144,12 @@ def _floor_image(pool: BlenderPool, entry: pool_format.PoolFiles) -> np.ndarray:
 
 def write_frame(pool: BlenderPool, folder: Path, frame: int) -> BlenderFrame:
     """One frame's images, read from the pool (each checked against its manifest) and
-    written into ``folder`` as :mod:`caustics.formats.blender` names them."""
+    written into ``folder`` (:func:`caustics.formats.blender.write_frame`)."""
     entry = pool.manifest.frame(frame)
-    channels = pool.manifest.channels
-    light = {blender_format.floor_file(frame): _floor_image(pool, entry)}
-    for wall, image in pool_format.read_walls(pool.folder, pool.manifest, entry).items():
-        light[blender_format.wall_file(wall, frame)] = image
-    for name, image in light.items():
-        exr.write_exr(_place(folder, name), exr.named_planes(image[..., 0] if len(channels) == 1
-                                                              else image, channels), half=True)
-    water = pool_format.read_surface(pool.folder, pool.manifest, entry)
-    names = blender_format.water_files(frame)
-    exr.write_exr(_place(folder, names["height"]), {"Y": water["height"]})
-    exr.write_exr(_place(folder, names["normal"]),
-                  exr.named_planes(water["normal"], ("R", "G", "B")), half=True)
-    return BlenderFrame(frame, entry.time_s, FileName(blender_format.floor_file(frame)),
-                        {w: FileName(blender_format.wall_file(w, frame)) for w in WALLS},
-                        FileName(names["height"]), FileName(names["normal"]))
+    return blender_format.write_frame(
+        folder, frame, entry.time_s, _floor_image(pool, entry),
+        pool_format.read_walls(pool.folder, pool.manifest, entry),
+        pool_format.read_surface(pool.folder, pool.manifest, entry), pool.manifest.channels)
 
 
 def write_albedo(pool: BlenderPool, folder: Path, albedo: Path | None
@@ -171,19 +158,8 @@ def write_albedo(pool: BlenderPool, folder: Path, albedo: Path | None
     ``albedo`` image laid over the floor and repeated on the walls)."""
     frame = gltf.PoolFrame(pool.folder, pool.manifest, pool.manifest.files[0], pool.depth,
                            pool.params.viewing_ior, pool.params.viewing_absorption)
-    pngs = gltf.albedo_pngs(frame, load_albedo(albedo) if albedo is not None else None)
-    names = {}
-    for surface in blender_format.SURFACES:
-        names[surface] = FileName(blender_format.albedo_file(surface))
-        write_bytes_atomic(_place(folder, names[surface]), pngs[surface])
-    return names
-
-
-def _place(folder: Path, name: str) -> Path:
-    """``folder/name``, its subfolder made."""
-    path = folder / name
-    path.parent.mkdir(parents=True, exist_ok=True)
-    return path
+    return blender_format.write_albedo(
+        folder, gltf.albedo_pngs(frame, load_albedo(albedo) if albedo is not None else None))
 
 
 def export_blender(pool_dir: str | Path, out: str | Path, albedo: Path | None = None,

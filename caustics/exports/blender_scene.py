@@ -19,7 +19,7 @@ so the objects are placed as the pool's manifest places them, untransformed:
   walls' top beyond it and the grass out towards the horizon (the walls go on above
   the water to them, in plain tiles, when the pool has a freeboard), as caustics
   render pool draws them.
-- ``camera``: Figure 7's view (:func:`caustics.scenes.pool.preset_camera`), and
+- ``camera``: Figure 7's view (:func:`caustics.scenes.pool_scene.preset_camera`), and
   ``sun``: a sun lamp shining along the bake's sun direction.
 """
 
@@ -36,7 +36,7 @@ from caustics.core.shared import WALLS
 from caustics.exports import gltf
 from caustics.formats.blender import BlenderFrame, BlenderPool
 from caustics.formats.schema import FileName
-from caustics.scenes import pool as pool_scene
+from caustics.scenes import pool_draw
 from caustics.scenes.albedo import TILE_ALBEDO
 
 SCENE = "Pool"
@@ -194,7 +194,7 @@ def _face(name: str, corners: np.ndarray, v_bottom: float,
 
 def _surrounding(pool: BlenderPool, name: str) -> bpy.types.Object:
     """One of the dry surfaces around the basin (the coping, the deck, the lawn out
-    towards the horizon, as :func:`caustics.scenes.pool.dry_surfaces` has them), in
+    towards the horizon, as :func:`caustics.scenes.pool_draw.dry_surfaces` has them), in
     a plain material of its albedo."""
     albedo, triangles = pool.surroundings[name]
     mesh = _mesh(name, triangles.reshape(-1, 3), np.arange(triangles.size // 3).reshape(-1, 3))
@@ -297,7 +297,7 @@ def _camera(scene: bpy.types.Scene, pool: BlenderPool) -> bpy.types.Object:
     data = bpy.data.cameras.new("camera")
     data.sensor_fit = "VERTICAL"
     data.angle_y = math.radians(view.fov_deg)
-    data.clip_start, data.clip_end = pool_scene.NEAR, pool_scene.FAR
+    data.clip_start, data.clip_end = pool_draw.NEAR, pool_draw.FAR
     camera = bpy.data.objects.new("camera", data)
     camera.location = view.eye
     camera.rotation_mode = "QUATERNION"

@@ -70,7 +70,7 @@ from caustics.formats.gltf import Material, Mesh
 from caustics.formats.pool import PoolFiles, PoolManifest, WallEntry
 from caustics.io import png, tone
 from caustics.scenes.albedo import load_albedo, pool_tiles
-from caustics.transport.refraction import grid_triangles
+from caustics.water.surface import grid_triangles
 
 AXES = "glTF (x, y, z) = world (x, z, -y): +x east, +y up, +z south; metres"
 NODES = ("floor", *(f"wall_{w}" for w in WALLS), "water")

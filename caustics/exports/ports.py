@@ -37,8 +37,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from caustics.core.errors import CausticsError
-from caustics.formats.tiles import PORT_NAMES
-from caustics.gl import shaders
+from caustics.formats.tiles import LIBRARY, PORT_NAMES
+from caustics.gl import sources
 
 STUB = "ports/ports_stub.glsl"  # under glsl/
 ENTRY_POINTS = ("caustics_tile", "caustics_irradiance", "caustics_irradiance_filtered")
@@ -107,7 +107,7 @@ def vulkan_glsl(preprocessed: str) -> tuple[str, tuple[Binding, ...]]:
 
 def translate(library: str) -> dict[str, str]:
     """The ports of ``library`` (the exported text of caustics_mapping.glsl,
-    :func:`caustics.gl.shaders.standalone`), by language ("hlsl", "wgsl",
+    :func:`caustics.gl.sources.standalone`), by language ("hlsl", "wgsl",
     "metal"), each with its header.  Raises :class:`CausticsError` naming a
     missing tool and its install, or a tool's first error line."""
     tools = {name: _tool(name) for name in TOOLS}
@@ -148,13 +148,13 @@ def prepared(library: str) -> tuple[str, tuple[Binding, ...]]:
     resolved), as Vulkan GLSL (:func:`vulkan_glsl`), and its bindings."""
     with tempfile.TemporaryDirectory(prefix="caustics-ports-") as scratch:
         whole = Path(scratch) / "library.comp"
-        whole.write_text("#version 450\n" + library + "\n" + shaders.standalone(STUB))
+        whole.write_text("#version 450\n" + library + "\n" + sources.standalone(STUB))
         return vulkan_glsl(_run(_tool("glslangValidator"), "-E", str(whole)))
 
 
 def shipped() -> dict[str, bytes]:
     """The ports made from the installed library (``glsl/library/``), by language."""
-    folder = shaders.glsl_dir() / "library"
+    folder = sources.glsl_dir() / "library"
     missing = [name for name in PORTS.values() if not (folder / name).is_file()]
     if missing:
         raise CausticsError(f"{', '.join(missing)} missing from {folder}: reinstall caustics")
@@ -163,10 +163,8 @@ def shipped() -> dict[str, bytes]:
 
 def main() -> None:
     """Remake the ports in ``glsl/library/`` from the library there."""
-    from caustics.mapping.lookup import LIBRARY  # loads moderngl: only here
-
-    folder = shaders.glsl_dir() / "library"
-    for lang, text in translate(shaders.standalone(LIBRARY)).items():
+    folder = sources.glsl_dir() / "library"
+    for lang, text in translate(sources.standalone(LIBRARY)).items():
         (folder / PORTS[lang]).write_text(text)
         print(f"wrote {folder / PORTS[lang]}")
 

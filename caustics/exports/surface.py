@@ -15,9 +15,9 @@ from caustics.water.surface import SurfaceParams, SurfaceSynthesizer
 
 def export_surface(params: SurfaceParams, out_dir: str | Path,
                    progress: ProgressFn | None = None, focus_gain: float = 1.0,
-                   force: bool = False) -> Path:
+                   force: bool = False) -> surface_format.SurfaceManifest:
     """Write per tile and frame a height EXR (channel "height", m) and a normal
-    EXR (channels X, Y, Z), plus ``manifest.json``; returns the manifest path.
+    EXR (channels X, Y, Z), plus ``manifest.json``; returns the manifest.
 
     Amplitude "auto" is resolved for ``focus_gain`` (a bake's, to get its water).
     Tiles are synthesized one at a time and written frame by frame, so memory
@@ -26,7 +26,8 @@ def export_surface(params: SurfaceParams, out_dir: str | Path,
     earlier ``out_dir`` aside.
     """
     formats.check_out(out_dir, formats.SURFACE, force=force)
-    synth = SurfaceSynthesizer(params.focused(focus_gain))
+    water = params.focused(focus_gain)   # amplitude "auto" resolved once, for this gain
+    synth = SurfaceSynthesizer(water)
     count, frames, n = synth.partition.n_tiles, params.frames, params.tile_res
     rect = (0.0, 0.0, float(params.tile_size), float(params.tile_size))
     files = []
@@ -44,7 +45,6 @@ def export_surface(params: SurfaceParams, out_dir: str | Path,
                         resolution=(n + 1, n + 1)))
                 if progress:
                     progress(t * frames + f + 1, count * frames, "surface maps")
-        surface_format.write_surface_manifest(
-            out, params.to_dict(), (focus_gain, params.focused_amplitude(focus_gain)),
+        return surface_format.write_surface_manifest(
+            out, params.to_dict(), (focus_gain, float(water.water.amplitude)),
             synth.variants, frames, files)
-    return Path(out_dir) / formats.MANIFEST

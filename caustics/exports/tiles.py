@@ -36,13 +36,15 @@ import numpy as np
 from caustics import formats
 from caustics.core import limits
 from caustics.core.errors import CausticsError
-from caustics.core.frames import check_frames
+from caustics.core.frames import select_frames
 from caustics.core.progress import ProgressFn
 from caustics.exports import ports
 from caustics.formats import tiles as tiles_format
 from caustics.formats import unorm16
 from caustics.formats.bake import Bake, MapRecord, check_maps
+from caustics.formats.lookup import table
 from caustics.formats.tiles import (
+    LIBRARY,
     CausticAtlas,
     MappingFiles,
     PngScale,
@@ -51,7 +53,7 @@ from caustics.formats.tiles import (
     TilesVariant,
     WaterAtlas,
 )
-from caustics.gl import shaders
+from caustics.gl import sources
 from caustics.mapping.atlas import (
     GUTTER_PX,
     SLOT_ALIGN,
@@ -139,8 +141,7 @@ def export_tiles(bake: Bake, out: str | Path, frames: list[int] | None = None,
 def _export_tiles(bake: Bake, out: str | Path, frames: list[int] | None,
                   png_bits: int | None, progress: ProgressFn | None,
                   encoding: str, force: bool) -> TilesManifest:
-    frames = check_frames(list(range(bake.frames)) if frames is None else list(frames),
-                          bake.frames)
+    frames = select_frames(frames, bake.frames)
     if encoding not in tiles_format.ENCODINGS:
         raise CausticsError(f"encoding {encoding!r} must be one of "
                             f"{', '.join(tiles_format.ENCODINGS)}")
@@ -179,8 +180,6 @@ def _export_tiles(bake: Bake, out: str | Path, frames: list[int] | None,
 def _write_mapping(out: Path, manifest: TilesManifest) -> MappingFiles | None:
     """caustics_table, the mapping library and the examples, if the render-time mapping
     reads this tile set (else None: tiles.json's ``mapping`` is null)."""
-    from caustics.mapping.lookup import LIBRARY, table
-
     try:
         values = table(manifest.lookup())
     except CausticsError:
@@ -189,7 +188,7 @@ def _write_mapping(out: Path, manifest: TilesManifest) -> MappingFiles | None:
     if missing:
         raise CausticsError(f"{', '.join(missing)} missing from {EXAMPLES_DIR}: reinstall caustics")
     examples = {name: (EXAMPLES_DIR / name).read_bytes() for name in tiles_format.EXAMPLE_NAMES}
-    library = shaders.standalone(LIBRARY).encode()
+    library = sources.standalone(LIBRARY).encode()
     return tiles_format.write_mapping(out, values, library, examples, ports.shipped())
 
 

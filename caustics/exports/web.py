@@ -1,8 +1,9 @@
 """``caustics export web``: the pool scene as a self-contained WebGL 2 page.
 
-The page (caustics/exports/web_page/: index.html, pool.js) draws what ``caustics
+The page (caustics/exports/web_page/: index.html, pool.js; and common.js, the tiles
+example page's decoder, from caustics/exports/examples/) draws what ``caustics
 render pool --pool P --tiles T`` draws, with the same shader files as GLSL ES 3.00
-(:func:`caustics.gl.shaders.es_source`) and the floor's caustics looked up at
+(:func:`caustics.gl.sources.es_source`) and the floor's caustics looked up at
 render time from the tiles export's atlases, table and scales.  Nothing of the
 scene is restated here or in the page: the passes, their uniforms and samplers,
 the geometry and the supersampling come from :mod:`caustics.scenes.pool`'s GL-free
@@ -25,7 +26,6 @@ tone-maps it (glsl/web/resolve.frag, caustics_tone at
 from __future__ import annotations
 
 import re
-import shutil
 from collections.abc import Callable
 from pathlib import Path
 
@@ -35,9 +35,9 @@ from caustics import formats
 from caustics.core.errors import CausticsError
 from caustics.core.progress import ProgressFn
 from caustics.core.shared import WALLS
+from caustics.exports.tiles import EXAMPLES_DIR
 from caustics.formats import pool as pool_format
 from caustics.formats import tiles as tiles_format
-from caustics.formats import unorm16
 from caustics.formats import web as web_format
 from caustics.formats.schema import FileName
 from caustics.formats.web import (
@@ -54,9 +54,9 @@ from caustics.formats.web import (
     WebUniform,
     WebView,
 )
-from caustics.gl import shaders
-from caustics.io.atomic import write_bytes_atomic
-from caustics.scenes import pool as scene
+from caustics.gl import sources
+from caustics.scenes import pool_draw as draw
+from caustics.scenes import pool_scene as scene
 from caustics.scenes.camera import Camera
 
 PAGE_DIR = Path(__file__).resolve().parent / "web_page"
@@ -106,7 +106,7 @@ def export_web(pool_dir: str | Path, tiles_dir: str | Path, out: str | Path,
                         **_tiles_textures(staging, tiles)}
             passes, per_frame = _passes(staging, pool, tiles, albedo)
             manifest = WebManifest(
-                page=_copy_page(staging), size=PAGE_SIZE, supersample=scene.SUPERSAMPLE,
+                page=_copy_page(staging), size=PAGE_SIZE, supersample=draw.SUPERSAMPLE,
                 exposure=scene.EXPOSURE, loop_frames=len(frames),
                 fps=pool.manifest.loop_frames / pool.params.surface.water.loop_seconds,
                 views=_views(pool), orbit=_orbit(pool),
@@ -133,7 +133,9 @@ def _time(pool: scene.Pool, frame: int) -> float:
 
 def _copy_page(staging: Path) -> tuple[FileName, ...]:
     for name in web_format.PAGE_NAMES:
-        shutil.copyfile(PAGE_DIR / name, staging / name)
+        # The PNG decoder is one file for both pages, kept with the tiles examples.
+        folder = EXAMPLES_DIR if name == tiles_format.COMMON_JS else PAGE_DIR
+        web_format.copy_in(folder / name, staging, name)
     return tuple(FileName(n) for n in web_format.PAGE_NAMES)
 
 
@@ -145,11 +147,11 @@ _FILTERS = {"NEAREST": "nearest", "LINEAR": "linear", "LINEAR_MIPMAP_LINEAR": "m
 
 def _texture(name: str, files: list[WebFile], size: tuple[int, int], channels: int,
              encoding: str = "png16", per_frame: bool = False, layers: int = 0) -> WebTexture:
-    """The texture ``name`` of :data:`caustics.scenes.pool.TEXTURES` as the page uploads it:
+    """The texture ``name`` of :data:`caustics.scenes.pool_draw.TEXTURES` as the page uploads it:
     its filter, wrap and anisotropy; a 16-bit PNG as RGB16F when the spec is RGB or
     the file colour (a grey file broadcast), RGBA16F if it has mip levels (which
     WebGL 2 builds only in renderable formats), else R16F; a raw file as it is."""
-    spec = scene.TEXTURES[name]
+    spec = draw.TEXTURES[name]
     colour = spec.format.startswith("RGB") or channels > 1
     components = channels if encoding != "png16" else \
         (4 if spec.mipmaps else 3) if colour else 1
@@ -160,16 +162,6 @@ def _texture(name: str, files: list[WebFile], size: tuple[int, int], channels: i
                       files=tuple(files))
 
 
-def _png16(staging: Path, name: str, image: np.ndarray, offset: float) -> WebFile:
-    """``image`` (float, (rows, cols[, 3])) - ``offset`` as a 16-bit PNG over its peak."""
-    shifted = np.asarray(image, np.float64) - offset
-    if shifted.ndim == 3 and shifted.shape[2] == 1:   # a mono wall's (rows, cols, 1)
-        shifted = shifted[..., 0]
-    data, (scale,) = unorm16.encode_png(shifted, [((0, 0), (shifted.shape[1], shifted.shape[0]))])
-    write_bytes_atomic(staging / name, data)
-    return WebFile(FileName(name), scale, offset)
-
-
 def _shape(image: np.ndarray) -> tuple[tuple[int, int], int]:
     """(width, height) and channels of an image (rows, cols[, channels])."""
     return (image.shape[1], image.shape[0]), 1 if image.ndim == 2 else image.shape[2]
@@ -178,11 +170,12 @@ def _shape(image: np.ndarray) -> tuple[tuple[int, int], int]:
 def _pool_textures(staging: Path, pool: scene.Pool, albedo: np.ndarray, frames: list[int],
                    progress: ProgressFn | None, steps: int) -> dict[str, WebTexture]:
     """The albedo, and per frame the water's heights and normals and the walls' light."""
-    textures = {"albedo": _texture("albedo", [_png16(staging, "albedo.png", albedo, 0.0)],
+    textures = {"albedo": _texture("albedo", [web_format.write_png16(staging, "albedo.png",
+                                                                     albedo, 0.0)],
                                    *_shape(albedo))}
     files: dict[str, list[WebFile]] = {}
     shapes: dict[str, tuple[tuple[int, int], int]] = {}
-    step = scene.mesh_step(pool.geometry.vertices)
+    step = draw.mesh_step(pool.geometry.vertices)
     for k, frame in enumerate(frames):
         entry = pool.manifest.frame(frame)
         water = pool_format.read_surface(pool.path, pool.manifest, entry)
@@ -193,8 +186,9 @@ def _pool_textures(staging: Path, pool: scene.Pool, albedo: np.ndarray, frames: 
                   "normal": (water["normal"], -1.0),
                   **{f"wall_light:{w}": (walls[w], 0.0) for w in WALLS}}
         for name, (image, offset) in planes.items():
-            file = f"{name.replace(':', '_')}.{frame:04d}.png"
-            files.setdefault(name, []).append(_png16(staging, file, image, offset))
+            file = web_format.frame_texture(name, frame)
+            files.setdefault(name, []).append(web_format.write_png16(staging, file, image,
+                                                                     offset))
             shapes[name] = _shape(image)
         if progress:
             progress(k + 1, steps, "export web")
@@ -211,14 +205,14 @@ def _mesh_samples(height: np.ndarray, step: int, fill: float) -> np.ndarray:
     return kept
 
 
-def _tiles_textures(staging: Path, tiles: scene.PoolTiles) -> dict[str, WebTexture]:
+def _tiles_textures(staging: Path, tiles: draw.PoolTiles) -> dict[str, WebTexture]:
     """The tiles export's atlases (its 16-bit PNGs, copied), scales, table and means, and
     the pool's cells' variants (the variant cache)."""
     m = tiles.manifest
     entries = sorted(m.frames, key=lambda f: f.frame)
     for entry in entries:
-        shutil.copyfile(formats.member(tiles.path, entry.atlas, "export the tiles again"),
-                        staging / entry.atlas)
+        web_format.copy_in(formats.member(tiles.path, entry.atlas, "export the tiles again"),
+                           staging, entry.atlas)
     scales = np.array([e.scales for e in entries], dtype="<f4")     # [frame][variant]
     means = tiles.variant_means                                     # [frame][variant][3]
     table = tiles_format.read_table(tiles.path, m).astype("<i4")    # [row][texel][4]
@@ -226,7 +220,7 @@ def _tiles_textures(staging: Path, tiles: scene.PoolTiles) -> dict[str, WebTextu
     cells = np.ascontiguousarray(tiles.variants, "<i4")              # [row][col]
     for name, values in (("scales.f32", scales), ("means.f32", rgba), ("table.i32", table),
                          ("variants.i32", cells)):
-        write_bytes_atomic(staging / name, values.tobytes())
+        web_format.write_raw(staging, name, values)
     size = (len(m.variants), len(entries))
     return {
         "caustics_variant_cache": _texture(
@@ -266,11 +260,11 @@ def _uniform(types: dict[str, str], name: str, value: object) -> WebUniform:
 
 def _quantities(camera: Camera, picture_size: tuple[int, int]) -> dict[str, tuple]:
     """What the page computes per picture (VIEW_QUANTITIES), as the scene gives it."""
-    matrix = scene.view_matrix(camera, picture_size)
+    matrix = draw.view_matrix(camera, picture_size)
     return {"view_projection": tuple(matrix.ravel()),
             "inverse_view_projection": tuple(np.linalg.inv(matrix).ravel()),
             "eye": tuple(camera.eye),
-            "viewport": tuple(v * scene.SUPERSAMPLE for v in picture_size)}
+            "viewport": tuple(v * draw.SUPERSAMPLE for v in picture_size)}
 
 
 def _same(a: object, b: object) -> bool:
@@ -278,30 +272,30 @@ def _same(a: object, b: object) -> bool:
     return x.shape == y.shape and bool(np.allclose(x, y, rtol=1e-6, atol=1e-9))
 
 
-def _passes(staging: Path, pool: scene.Pool, tiles: scene.PoolTiles, albedo: np.ndarray
+def _passes(staging: Path, pool: scene.Pool, tiles: draw.PoolTiles, albedo: np.ndarray
             ) -> tuple[tuple[WebPass, ...], Callable[[int], dict[str, dict[str, WebUniform]]]]:
     """The pool's passes (lookup on) and the page's last one; and ``per_frame(f)``, the
     uniforms by pass that change with the frame (:func:`_classified`)."""
     g = pool.geometry
     sizes = [PAGE_SIZE, (PAGE_SIZE[0] + 2, PAGE_SIZE[1] + 1)]
     cases = [(c, s) for c in (scene.preset_camera(g, p) for p in scene.PRESETS) for s in sizes]
-    statics = [(scene.scene_uniforms(g, tiles, s), _quantities(cases[0][0], s)) for s in sizes]
+    statics = [(draw.scene_uniforms(g, tiles, s), _quantities(cases[0][0], s)) for s in sizes]
     mean = albedo.mean(axis=(0, 1), dtype=np.float64)
 
     def views(camera: Camera, size: tuple[int, int], frame: int) -> dict:
         time_s = _time(pool, frame)
-        exitance = scene.floor_exitance(mean, tiles.floor_irradiance(time_s))
-        return scene.view_uniforms(g, camera, size, time_s, exitance, True)
+        exitance = draw.floor_exitance(mean, tiles.floor_irradiance(time_s))
+        return draw.view_uniforms(g, camera, size, time_s, exitance, True)
 
     pictures = [(views(c, s, 0), _quantities(c, s)) for c, s in cases]
-    buffers, samplers = scene.pool_buffers(g), scene.pool_samplers(True)
+    buffers, samplers = draw.pool_buffers(g), draw.pool_samplers(True)
     passes, frame_names, types_of = [], {}, {}
-    for p in scene.pool_passes(True):
+    for p in draw.pool_passes(True):
         stages = (p.vertex, p.fragment)
-        sources = [shaders.es_source(path, p.defines) for path in stages]
-        vertex, fragment = (_write_shader(staging, path, p.defines, text)
-                            for path, text in zip(stages, sources, strict=True))
-        types_of[p.name] = {**uniform_types(sources[0]), **uniform_types(sources[1])}
+        texts = [sources.es_source(path, p.defines) for path in stages]
+        vertex, fragment = (web_format.write_shader(staging, path, p.defines, text)
+                            for path, text in zip(stages, texts, strict=True))
+        types_of[p.name] = {**uniform_types(texts[0]), **uniform_types(texts[1])}
         static, view, frame_names[p.name] = _classified(p.name, types_of[p.name], statics,
                                                         pictures)
         passes.append(WebPass(
@@ -353,25 +347,15 @@ def _quantity(pass_name: str, name: str, cases: list[tuple[object, dict[str, tup
                         "and caustics.scenes.pool disagree")
 
 
-def _write_shader(staging: Path, path: str, defines: dict[str, int], text: str) -> FileName:
-    """Write a pass's stage as ``shaders/PATH`` (with its defines' names, when it has any)."""
-    stem, _, ext = path.rpartition(".")
-    name = "_".join([stem.replace("/", "_"), *(k.lower() for k in defines)]) + "." + ext
-    target = staging / web_format.SHADERS / name
-    target.parent.mkdir(exist_ok=True)
-    write_bytes_atomic(target, text.encode())
-    return FileName(f"{web_format.SHADERS}/{name}")
-
-
-def _draw(staging: Path, pass_name: str, buffers: scene.DrawBuffers) -> WebDraw:
+def _draw(staging: Path, pass_name: str, buffers: draw.DrawBuffers) -> WebDraw:
     """A pass's buffers as raw files: float32 vertices, uint32 indices."""
     vertices = indices = None
     if buffers.vertices is not None:
-        vertices = FileName(f"{pass_name}.f32")
-        write_bytes_atomic(staging / vertices, buffers.vertices.astype("<f4").tobytes())
+        vertices = web_format.write_raw(staging, f"{pass_name}.f32",
+                                        buffers.vertices.astype("<f4"))
     if buffers.indices is not None:
-        indices = FileName(f"{pass_name}.u32")
-        write_bytes_atomic(staging / indices, buffers.indices.astype("<u4").tobytes())
+        indices = web_format.write_raw(staging, f"{pass_name}.u32",
+                                       buffers.indices.astype("<u4"))
     offsets = np.cumsum([0, *(n for _, n in buffers.attributes)])
     attributes = tuple(WebAttribute(a, n, int(o))
                        for (a, n), o in zip(buffers.attributes, offsets, strict=False))
@@ -383,13 +367,13 @@ def _draw(staging: Path, pass_name: str, buffers: scene.DrawBuffers) -> WebDraw:
 def _resolve_pass(staging: Path) -> WebPass:
     """The page's last pass: the rays' blocks averaged and tone-mapped onto the canvas."""
     vertex, fragment = RESOLVE
-    sources = [shaders.es_source(vertex), shaders.es_source(fragment)]
-    types = {**uniform_types(sources[0]), **uniform_types(sources[1])}
+    texts = [sources.es_source(vertex), sources.es_source(fragment)]
+    types = {**uniform_types(texts[0]), **uniform_types(texts[1])}
     return WebPass(
-        name="resolve", vertex=_write_shader(staging, vertex, {}, sources[0]),
-        fragment=_write_shader(staging, fragment, {}, sources[1]), target="canvas",
+        name="resolve", vertex=web_format.write_shader(staging, vertex, {}, texts[0]),
+        fragment=web_format.write_shader(staging, fragment, {}, texts[1]), target="canvas",
         depth_test=False,
-        uniforms={"u_supersample": _uniform(types, "u_supersample", scene.SUPERSAMPLE),
+        uniforms={"u_supersample": _uniform(types, "u_supersample", draw.SUPERSAMPLE),
                   "u_exposure": _uniform(types, "u_exposure", scene.EXPOSURE)},
         view={}, samplers={"u_rays": RAYS},
         draw=WebDraw(count=3, vertices=None, stride=0, attributes=(), indices=None))
@@ -405,6 +389,6 @@ def _orbit(pool: scene.Pool) -> WebOrbit:
     ORBIT_REACH times the farthest preset's distance, the scene's clip distances."""
     reach = max(float(np.linalg.norm(np.subtract(v.eye, v.target)))
                 for v in _views(pool).values())
-    return WebOrbit(min_eye_z=pool.geometry.freeboard + scene.COPING_RISE + EYE_CLEARANCE,
-                    max_distance=min(ORBIT_REACH * reach, scene.FAR / 2),
-                    near=scene.NEAR, far=scene.FAR)
+    return WebOrbit(min_eye_z=pool.geometry.freeboard + draw.COPING_RISE + EYE_CLEARANCE,
+                    max_distance=min(ORBIT_REACH * reach, draw.FAR / 2),
+                    near=draw.NEAR, far=draw.FAR)

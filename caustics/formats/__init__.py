@@ -2,7 +2,8 @@
 
 Each output folder declares its kind twice: a marker file :data:`MARKER`,
 written before anything else (so a half-made folder is recognised too), and
-the ``kind`` and ``version`` fields of its ``manifest.json``, written last
+the ``kind`` and ``version`` fields of its manifest (``manifest.json``; a tiles
+folder's is ``tiles.json``), written last
 (so a manifest means "complete").  A command refuses to write into a folder
 of another kind, a user's folder, or one that is, holds or sits inside its
 input (:func:`check_out`) and builds its new folder beside the old
@@ -30,6 +31,7 @@ May import: core, tiling, light, water, model, io. No GL.
 from __future__ import annotations
 
 import errno
+import fnmatch
 import json
 import os
 import stat
@@ -63,10 +65,14 @@ class FolderKind:
     version: int   # raised whenever the bytes of the folder change meaning
     command: str   # the subcommand that makes it, for messages
     manifest: str = MANIFEST  # the manifest's file name in the folder
+    # Listed files (glob patterns) that the command verifies and makes again when they
+    # are damaged, so that a changed one is not a user's (a bake's checksummed maps).
+    remade: tuple[str, ...] = ()
 
 
-BAKE = FolderKind("caustics-bake", 4, "bake")  # 3: kind, focus gain, checksums, variants;
-# 4: frames summed on the GPU in float32, margins from a bound (maps differ from 3's)
+# 3: kind, focus gain, checksums, variants; 4: frames summed on the GPU in float32,
+# margins from a bound (maps differ from 3's)
+BAKE = FolderKind("caustics-bake", 4, "bake", remade=("maps/caustic_v*.exr",))
 SURFACE = FolderKind("caustics-surface", 3, "surface")  # 3: focus_gain, amplitude_m apart
 POOL = FolderKind("caustics-pool", 2, "pool")
 TILES = FolderKind("caustics-tiles", 3, "export tiles", "tiles.json")  # 3: atlas encodings
@@ -173,11 +179,13 @@ def _crc32(path: Path) -> int:
     return crc
 
 
-def foreign_entries(folder: Path) -> list[str] | None:
-    """The entries of a caustics folder that caustics did not write as they are now
+def foreign_entries(folder: Path, kind: FolderKind) -> list[str] | None:
+    """The entries of a ``kind`` folder that caustics did not write as they are now
     (added, or changed since: another size or CRC-32; a link or FIFO in a file's
-    place), as relative paths, a whole added subfolder as one; None for a folder
-    whose marker lists no files (written before caustics kept the list)."""
+    place), as relative paths, a whole added subfolder as one; a listed file the
+    kind remakes when damaged (:attr:`FolderKind.remade`) is caustics' own however
+    it changed.  None for a folder whose marker lists no files (written before
+    caustics kept the list)."""
     marker = _json(folder / MARKER)
     listed = marker.get("files") if isinstance(marker, dict) else None
     if not isinstance(listed, dict):
@@ -199,6 +207,8 @@ def foreign_entries(folder: Path) -> list[str] | None:
             path = Path(root) / name
             info = path.lstat()
             want = listed.get(rel)
+            if want is not None and any(fnmatch.fnmatchcase(rel, p) for p in kind.remade):
+                continue
             same = (isinstance(want, list) and len(want) == 2 and stat.S_ISREG(info.st_mode)
                     and info.st_size == want[0] and _crc32(path) == want[1])
             if not same:
@@ -279,7 +289,7 @@ def check_out(folder: str | Path, kind: FolderKind, *inputs: str | Path,
 def _refuse_foreign(out: Path, kind: FolderKind) -> None:
     """CausticsError naming one file of ``out`` that caustics did not write."""
     try:
-        foreign = foreign_entries(out)
+        foreign = foreign_entries(out, kind)
     except OSError as exc:
         raise os_error(exc, out) from exc
     if foreign:
@@ -315,7 +325,7 @@ def building(folder: str | Path, kind: FolderKind, inputs: tuple[str | Path, ...
         write_json_atomic(staging / MARKER, marker)
         yield staging
         write_json_atomic(staging / MARKER, {**marker, "files": _inventory(staging)})
-        foreign = foreign_entries(out) if out.is_dir() else None
+        foreign = foreign_entries(out, kind) if out.is_dir() else None
         if foreign:
             try:
                 aside = _move_aside(out, foreign)

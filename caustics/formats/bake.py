@@ -43,7 +43,7 @@ def map_name(variant: int, frame: int) -> str:
     return f"maps/caustic_v{variant:03d}.{frame:04d}.exr"
 
 
-MAP_GLOB = "maps/caustic_v*.exr"  # every name map_name gives
+MAP_GLOB = formats.BAKE.remade[0]  # every name map_name gives
 
 
 @dataclass(frozen=True)

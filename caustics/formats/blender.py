@@ -32,6 +32,8 @@ from caustics.formats import BLENDER, read_typed, write_manifest
 from caustics.formats.pool import PoolManifest
 from caustics.formats.render import RenderCamera
 from caustics.formats.schema import FileName, encode
+from caustics.io import exr
+from caustics.io.atomic import write_bytes_atomic
 from caustics.model.params import BakeParams
 
 BLEND = "pool.blend"
@@ -137,6 +139,41 @@ class BlenderManifest:
     def names(self) -> tuple[FileName, ...]:
         """Every file the manifest names."""
         return (self.blend, *self.albedo.values(), *(n for f in self.files for n in f.names()))
+
+
+def _place(folder: Path, name: str) -> Path:
+    """``folder/name``, its subfolder made."""
+    path = folder / name
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def write_frame(folder: Path, frame: int, time_s: float, floor: np.ndarray,
+                walls: dict[str, np.ndarray], water: dict[str, np.ndarray],
+                channels: tuple[str, ...]) -> BlenderFrame:
+    """One frame's images into ``folder`` under this format's names: the floor's and
+    each wall's irradiance (rows, cols, channels; half-float EXRs of ``channels``),
+    the water's height (m, float32) and normals (rows, cols, 3; half); its entry."""
+    light = {floor_file(frame): floor, **{wall_file(w, frame): walls[w] for w in WALLS}}
+    for name, image in light.items():
+        exr.write_exr(_place(folder, name), exr.named_planes(
+            image[..., 0] if len(channels) == 1 else image, channels), half=True)
+    names = water_files(frame)
+    exr.write_exr(_place(folder, names["height"]), {"Y": water["height"]})
+    exr.write_exr(_place(folder, names["normal"]),
+                  exr.named_planes(water["normal"], ("R", "G", "B")), half=True)
+    return BlenderFrame(frame, time_s, FileName(floor_file(frame)),
+                        {w: FileName(wall_file(w, frame)) for w in WALLS},
+                        FileName(names["height"]), FileName(names["normal"]))
+
+
+def write_albedo(folder: Path, pngs: dict[str, bytes]) -> dict[str, FileName]:
+    """Each box surface's tile colour (PNG bytes by :data:`SURFACES`) into ``folder``."""
+    names = {}
+    for surface in SURFACES:
+        names[surface] = FileName(albedo_file(surface))
+        write_bytes_atomic(_place(folder, names[surface]), pngs[surface])
+    return names
 
 
 def write_blender_manifest(folder: Path, manifest: BlenderManifest) -> Path:

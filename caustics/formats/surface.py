@@ -84,15 +84,18 @@ class SurfaceManifest:
 
 
 def write_surface_manifest(folder: Path, params: dict, gain: tuple[float, float],
-                           variants: VariantSet, frames: int, files: list[SurfaceFile]) -> Path:
-    """The surface folder's manifest: parameters, the focus gain and the amplitude it
-    gave, the tile variants (each one's Ammann tile and (nw, ne, se, sw) corner ids,
-    and every corner id's key, as in a bake), and one entry per file."""
-    return write_manifest(folder, SURFACE, encode(SurfaceManifest(
+                           variants: VariantSet, frames: int, files: list[SurfaceFile]
+                           ) -> SurfaceManifest:
+    """Write the surface folder's manifest: parameters, the focus gain and the amplitude
+    it gave, the tile variants (each one's Ammann tile and (nw, ne, se, sw) corner ids,
+    and every corner id's key, as in a bake), and one entry per file; returns it."""
+    manifest = SurfaceManifest(
         params=params, focus_gain=gain[0], amplitude_m=gain[1],
         tiles=len(variants.variants), frames=frames,
         variants=tuple(map(tuple, variants.variants)),
-        corners=tuple(map(tuple, variants.corners)), samples=SAMPLES, files=tuple(files))))
+        corners=tuple(map(tuple, variants.corners)), samples=SAMPLES, files=tuple(files))
+    write_manifest(folder, SURFACE, encode(manifest))
+    return manifest
 
 
 def read_surface_manifest(folder: Path) -> SurfaceManifest:

@@ -32,6 +32,7 @@
     TILESDIR/example_floor.py      two small examples that draw a floor from this folder
     TILESDIR/index.html, example.js  (moderngl; WebGL 2 in a browser), see their headers,
     TILESDIR/example_floor.frag    and the view's shader main they share
+    TILESDIR/common.js              the page's 16-bit PNG decoder
     TILESDIR/tiles.json            written last: everything a renderer needs
 
 ``table.i32``, the library and the examples are written when the render-time
@@ -141,7 +142,9 @@ def water_names(frame: int) -> dict[str, str]:
 
 TABLE_NAME = "table.i32"
 LIBRARY_NAME = "caustics_mapping.glsl"  # the glsl/ library keeps its name in an export
-EXAMPLE_NAMES = ("example_floor.py", "example_floor.frag", "index.html", "example.js")
+LIBRARY = f"library/{LIBRARY_NAME}"      # the render-time lookup, under glsl/
+COMMON_JS = "common.js"   # the 16-bit PNG decoder of both pages (this one's, export web's)
+EXAMPLE_NAMES = ("example_floor.py", "example_floor.frag", "index.html", "example.js", COMMON_JS)
 # The library's ports for other shading languages (caustics.exports.ports), by language.
 PORT_NAMES = {"hlsl": "caustics_mapping.hlsl", "wgsl": "caustics_mapping.wgsl",
               "metal": "caustics_mapping.metal"}

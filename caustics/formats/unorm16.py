@@ -17,6 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from caustics.io import png
+from caustics.io.png import PNG_SIGNATURE
 
 UNORM16 = 65535        # the sample that stands for a slot's scale
 ZLIB_LEVEL = 6         # 1 % larger PNGs than level 9, three times faster
@@ -49,9 +50,13 @@ def decode(values: np.ndarray, regions: Sequence[Region],
 
 
 def decode_png(data: bytes, width: int, height: int, channels: int) -> np.ndarray:
-    """A 16-bit grey or RGB PNG as :func:`encode_png` writes it (no interlace, every
-    row Up-filtered) as (height, width, channels) uint16; ValueError otherwise."""
-    if data[:8] != png.PNG_SIGNATURE:
+    """A 16-bit grey or RGB PNG as caustics writes it (no interlace, every row
+    Up-filtered) as (height, width, channels) uint16; ValueError otherwise.
+
+    Its source is also the exported example_floor.py's decoder (a generated block,
+    :mod:`caustics.formats.shipped`): it uses only struct, zlib, numpy and
+    PNG_SIGNATURE."""
+    if data[:8] != PNG_SIGNATURE:
         raise ValueError("no PNG signature")
     at, header, idat = 8, None, []
     while at + 8 <= len(data):

@@ -4,8 +4,9 @@
 
     WEBDIR/.caustics-kind          "caustics-web"
     WEBDIR/index.html, pool.js     the page (caustics/exports/web_page/), see their headers
+    WEBDIR/common.js                its 16-bit PNG decoder, the tiles example page's
     WEBDIR/shaders/NAME            each pass's shaders as GLSL ES 3.00, the files of
-                                   ``render pool`` resolved (caustics.gl.shaders.es_source)
+                                   ``render pool`` resolved (caustics.gl.sources.es_source)
     WEBDIR/TEXTURE.png             a texture (or one per frame, TEXTURE.FFFF.png, or one
                                    per layer): 16-bit PNGs, linear, every row Up-filtered,
                                    value = sample / 65535 * scale + offset (the file's)
@@ -30,11 +31,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from caustics.formats import WEB, read_typed, write_manifest
+import numpy as np
+
+from caustics.formats import WEB, read_typed, unorm16, write_manifest
 from caustics.formats.bake import BakeSource
 from caustics.formats.schema import FileName, encode
+from caustics.formats.tiles import COMMON_JS
+from caustics.io.atomic import write_bytes_atomic
 
-PAGE_NAMES = ("index.html", "pool.js")
+PAGE_NAMES = ("index.html", "pool.js", COMMON_JS)   # common.js: the tiles example page's
 SHADERS = "shaders"   # the folder of the passes' ES sources
 # What the page computes per picture for a uniform that names one of these: the
 # camera's world -> clip matrix and its inverse (column-major, as GL takes them),
@@ -211,6 +216,46 @@ class WebManifest:
         buffers = {n for p in self.passes for n in (p.draw.vertices, p.draw.indices) if n}
         files = {f.file for t in self.textures.values() for f in t.files}
         return (*self.page, *sorted(shaders), *sorted(buffers), *sorted(files))
+
+
+# --- the files, each written here (atomically) under the name this format gives it ------
+
+
+def copy_in(source: Path, folder: Path, name: str) -> FileName:
+    """``source``'s bytes as ``folder/name`` (a page file, a tiles export's atlas)."""
+    write_bytes_atomic(folder / name, source.read_bytes())
+    return FileName(name)
+
+
+def frame_texture(name: str, frame: int) -> str:
+    """The file of texture ``name`` (``wall_light:north``) at ``frame``."""
+    return f"{name.replace(':', '_')}.{frame:04d}.png"
+
+
+def write_png16(folder: Path, name: str, image: np.ndarray, offset: float) -> WebFile:
+    """``image`` (float, (rows, cols[, 3]); a mono wall's (rows, cols, 1) too) minus
+    ``offset`` as the 16-bit PNG ``folder/name``, over its peak: the file's scale."""
+    shifted = np.asarray(image, np.float64) - offset
+    if shifted.ndim == 3 and shifted.shape[2] == 1:
+        shifted = shifted[..., 0]
+    data, (scale,) = unorm16.encode_png(shifted, [((0, 0), (shifted.shape[1], shifted.shape[0]))])
+    write_bytes_atomic(folder / name, data)
+    return WebFile(FileName(name), scale, offset)
+
+
+def write_raw(folder: Path, name: str, values: np.ndarray) -> FileName:
+    """``values`` as the raw little-endian file ``folder/name`` (its dtype's bytes)."""
+    write_bytes_atomic(folder / name, np.ascontiguousarray(values).tobytes())
+    return FileName(name)
+
+
+def write_shader(folder: Path, path: str, defines: dict[str, int], text: str) -> FileName:
+    """A pass's stage as ``shaders/PATH`` (with its defines' names, when it has any)."""
+    stem, _, ext = path.rpartition(".")
+    name = "_".join([stem.replace("/", "_"), *(k.lower() for k in defines)]) + "." + ext
+    (folder / SHADERS).mkdir(exist_ok=True)
+    write_bytes_atomic(folder / SHADERS / name, text.encode())
+    return FileName(f"{SHADERS}/{name}")
 
 
 def write_web_manifest(folder: Path, manifest: WebManifest) -> Path:

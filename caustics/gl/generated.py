@@ -6,7 +6,7 @@ A shader marks a generated block with two lines::
     ...
     // END GENERATED constants
 
-and :func:`caustics.gl.shaders.source` replaces what lies between them with
+and :func:`caustics.gl.sources.source` replaces what lies between them with
 :data:`BLOCKS`' text of that name every time it loads the file: the shared
 numbers of :mod:`caustics.core.shared` as ``#define`` lines ("constants"),
 the tone curve's as float constants ("tone"), the sun's solid angle and the
@@ -15,6 +15,11 @@ tables of :mod:`caustics.tiling.ammann` ("tables").  The files in ``glsl/``
 hold the same text for people and for hosts that take a shader as it is (the
 exported mapping library); a test keeps them current, and
 ``python -m caustics.gl.generated`` rewrites them.
+
+The standalone files the exports ship (``caustics/exports/examples``,
+``caustics/exports/web_page``) have blocks of the same form, ``#`` comments in
+Python: their text is :data:`caustics.formats.shipped.BLOCKS`' (GL-free), and the
+same test and command keep them current.
 """
 
 from __future__ import annotations
@@ -27,12 +32,16 @@ from pathlib import Path
 import numpy as np
 
 from caustics.core import shared
+from caustics.formats import shipped
 from caustics.light.sky import SUN_SOLID_ANGLE, XYZ_TO_RGB
 from caustics.tiling import ammann as tiling
 
 BEGIN = "// BEGIN GENERATED "
 END = "// END GENERATED "
-_MARK = re.compile(r"^// (BEGIN|END) GENERATED (\w+)")
+_MARK = re.compile(r"^(?://|#) (BEGIN|END) GENERATED (\w+)")   # "#": in Python
+# The files that may hold blocks: shaders, and the exports' standalone Python and JS.
+SUFFIXES = (".glsl", ".vert", ".frag", ".geom", ".py", ".js")
+SHIPPED = Path(__file__).resolve().parents[1] / "exports"   # the shipped files' folders
 
 
 def constants() -> str:
@@ -103,7 +112,7 @@ def sky() -> str:
 
 
 BLOCKS: dict[str, Callable[[], str]] = {"constants": constants, "tables": tables,
-                                        "tone": tone, "sky": sky}
+                                        "tone": tone, "sky": sky, **shipped.BLOCKS}
 
 
 def blocks(lines: list[str]) -> Iterator[tuple[int, int, str]]:
@@ -140,10 +149,10 @@ def filled(text: str) -> str:
 
 
 def main(folder: Path) -> int:
-    """Rewrite the generated blocks of every shader under ``folder``; the files changed."""
+    """Rewrite the generated blocks of every file under ``folder`` that may hold some
+    (:data:`SUFFIXES`); the number of files changed."""
     changed = 0
-    for path in sorted(p for p in folder.rglob("*") if p.suffix in
-                       (".glsl", ".vert", ".frag", ".geom")):
+    for path in sorted(p for p in folder.rglob("*") if p.suffix in SUFFIXES):
         text = path.read_text()
         if filled(text) != text:
             path.write_text(filled(text))
@@ -152,5 +161,7 @@ def main(folder: Path) -> int:
     return changed
 
 
-if __name__ == "__main__":  # in a source checkout: rewrite <repo>/glsl
-    main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[2] / "glsl")
+if __name__ == "__main__":  # in a source checkout: rewrite <repo>/glsl and the shipped files
+    for top in ([Path(sys.argv[1])] if len(sys.argv) > 1
+                else [Path(__file__).resolve().parents[2] / "glsl", SHIPPED]):
+        main(top)

@@ -13,7 +13,7 @@ stamp, so identical input gives identical bytes.
 Threads: a read sends the process's ``sys.stdout`` and file descriptor 2
 elsewhere while OpenEXR decodes, so every OpenEXR call (reads and the encoding
 of writes) holds one lock; the file write and fsync of a map run outside it,
-and writes may come from a background thread (:mod:`caustics.bake.writer`).
+and writes may come from a background thread (:mod:`caustics.core.writer`).
 """
 
 from __future__ import annotations

@@ -140,3 +140,17 @@ def packed_tiles(bake: Bake, used: Sequence[int]) -> tuple[Grid, list[int], Look
                      "or bake with a lower --map-res")
     packed = [r.variant for r in chosen]
     return caustic, packed, lookup_body(bake, records, caustic, packed)
+
+
+def means(lookup: Lookup, layers: list[np.ndarray]) -> np.ndarray:
+    """caustics_means, ``(frames, variants, 3)`` float32: each variant's map's light
+    spread over its own cell (the sum of its pixels / pixels per cell), per frame
+    (mono in the first component)."""
+    px = lookup.tile_pixels
+    out = np.zeros((len(layers), len(lookup.variants), 3), dtype=np.float32)
+    for f, atlas in enumerate(layers):
+        for v in lookup.variants:
+            (x, y), (w, h) = v.slot_px, v.map_px
+            total = atlas[y:y + h, x:x + w].reshape(h * w, -1).sum(0, dtype=np.float64)
+            out[f, v.id, :total.size] = total / px**2
+    return out

@@ -27,13 +27,14 @@ from caustics.core.shared import (
     TABLE_WIDTH,
 )
 from caustics.formats import tiles as tiles_format
-from caustics.formats.lookup import Lookup, table
+from caustics.formats.lookup import table
 from caustics.gl import shaders
 from caustics.gl.accumulate import Accumulator
 from caustics.gl.context import GL, GLObjects
+from caustics.mapping.atlas import means
 from caustics.tiling import ammann as tiling
 
-LIBRARY = f"library/{tiles_format.LIBRARY_NAME}"  # under glsl/; an export keeps its name
+
 class TileLookup:
     """``caustics_tile`` of every cell of a window, drawn into an R32I texture."""
 
@@ -71,20 +72,6 @@ class TileLookup:
         self.prog.release()
 
 
-
-
-def means(lookup: Lookup, layers: list[np.ndarray]) -> np.ndarray:
-    """caustics_means, ``(frames, variants, 3)`` float32: each variant's map's light
-    spread over its own cell (the sum of its pixels / pixels per cell), per frame
-    (mono in the first component)."""
-    px = lookup.tile_pixels
-    out = np.zeros((len(layers), len(lookup.variants), 3), dtype=np.float32)
-    for f, atlas in enumerate(layers):
-        for v in lookup.variants:
-            (x, y), (w, h) = v.slot_px, v.map_px
-            total = atlas[y:y + h, x:x + w].reshape(h * w, -1).sum(0, dtype=np.float64)
-            out[f, v.id, :total.size] = total / px**2
-    return out
 
 
 class VariantCache:
@@ -184,8 +171,8 @@ class MappingPass:
     def write_layer(self, layer: int, atlas: np.ndarray, means: np.ndarray,
                     scales: tuple[float, ...] | None = None) -> None:
         """Atlas frame ``layer`` ((height, width[, 3]): float32 irradiance, or the
-        unorm16 samples), its variants' means (``(variants, 3)``, :func:`means`) and
-        slot scales (by variant id; None: 1)."""
+        unorm16 samples), its variants' means (``(variants, 3)``,
+        :func:`caustics.mapping.atlas.means`) and slot scales (by variant id; None: 1)."""
         width, height = self.atlas.size[:2]
         dtype = "u2" if self.atlas.dtype == "nu2" else "f4"
         self.atlas.write(np.ascontiguousarray(atlas, dtype=dtype).tobytes(),

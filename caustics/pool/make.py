@@ -48,7 +48,7 @@ from PIL import Image
 from caustics import formats
 from caustics.core import limits
 from caustics.core.errors import CausticsError
-from caustics.core.frames import check_frames
+from caustics.core.frames import select_frames
 from caustics.core.progress import ProgressFn
 from caustics.core.shared import WALLS
 from caustics.formats import pool as pool_format
@@ -326,8 +326,7 @@ def _make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions,
                progress: ProgressFn | None, background: bool, force: bool) -> PoolManifest:
     options.check_floor(bake.params)
     tiles, cells = lay_cells(options, bake.variants)
-    frames = check_frames(list(range(bake.frames)) if options.frames is None
-                          else list(options.frames), bake.frames)
+    frames = select_frames(options.frames, bake.frames)
     if not options.direct:
         check_maps(bake, tuple(int(t) for t in np.unique(cells)), frames)
     out = formats.check_out(out, formats.POOL, bake.path, force=force)

@@ -6,7 +6,7 @@ and reads the bake's maps; what needs no GL runs on background threads, so that
 frame k is encoded while frame k + 1 is drawn:
 
 * :class:`Lanes`: named lanes of jobs, each a
-  :class:`caustics.bake.writer.BackgroundWriter` of one thread behind a bounded
+  :class:`caustics.core.writer.BackgroundWriter` of one thread behind a bounded
   queue.  A lane runs its jobs one at a time in the order given, which is what
   keeps a floor's chunks in order into its tiled EXR; two lanes run side by side.
 * :class:`Prefetch`: the next frame's water surface synthesised on one more
@@ -40,8 +40,8 @@ from contextlib import contextmanager
 from types import TracebackType
 from typing import Generic, Protocol, TypeVar
 
-from caustics.bake.writer import BackgroundWriter
 from caustics.core.closing import ClosesOnExit
+from caustics.core.writer import BackgroundWriter
 
 T = TypeVar("T")
 Job = Callable[[], None]

@@ -19,7 +19,7 @@ def level_errors(heights: np.ndarray, steps: list[int]) -> np.ndarray:
     """Each step's height error (m): the largest |difference|, over every vertex and
     variant, between the water ``heights`` (variants, N+1, N+1) and the same water
     drawn with the grid of every step-th vertex, whose cells split into two
-    triangles as :func:`caustics.transport.refraction.grid_triangles` splits them
+    triangles as :func:`caustics.water.surface.grid_triangles` splits them
     (both surfaces are linear between the fine vertices, so the difference is
     largest at one of them).  float64 (len(steps),); 0 for step 1."""
     variants, n = heights.shape[0], heights.shape[1] - 1

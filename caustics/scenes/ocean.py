@@ -70,7 +70,7 @@ import numpy as np
 from caustics import formats
 from caustics.core import limits
 from caustics.core.errors import CausticsError
-from caustics.core.frames import check_frames
+from caustics.core.frames import select_frames
 from caustics.core.progress import ProgressFn
 from caustics.formats import render as render_format
 from caustics.formats.bake import Bake
@@ -101,8 +101,8 @@ from caustics.scenes.sea import (
     slope_variance,
 )
 from caustics.tiling import ammann as tiling
-from caustics.transport.refraction import grid_triangles
 from caustics.water.kernel import FieldSpectrum
+from caustics.water.surface import grid_triangles
 from caustics.water.waves import harmonics_bound
 
 DRAW_CALLS = 2          # per frame without level of detail: the background (sky and the
@@ -502,8 +502,7 @@ def render_ocean(gl: GL, bake: Bake, out: str | Path, options: OceanOptions = Oc
 
 def _render_ocean(gl: GL, bake: Bake, out: str | Path, options: OceanOptions,
                   progress: ProgressFn | None, force: bool) -> RenderManifest:
-    frames = check_frames(list(range(bake.frames)) if options.frames is None
-                          else list(options.frames), bake.frames)
+    frames = select_frames(options.frames, bake.frames)
     if options.video:
         render_format.check_video_size(*options.size)
     out = formats.check_out(out, formats.RENDER, bake.path, force=force)

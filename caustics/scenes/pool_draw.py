@@ -34,7 +34,7 @@ from caustics.core.shared import MAX_REACH, WALLS
 from caustics.formats.tiles import TilesManifest
 from caustics.light.sky import clear_sky
 from caustics.scenes.camera import Camera
-from caustics.transport.refraction import grid_triangles
+from caustics.water.surface import grid_triangles
 
 # Around the basin (m): a coping band of stone at the pool's edge, its lip raised
 # above the deck, then the deck's paving, then lawn to near the horizon.
@@ -159,7 +159,7 @@ TEXTURES: dict[str, TextureSpec] = {
         "RGBA32I, isampler2D", "NEAREST", "NEAREST", "REPEAT"),
     "caustics_means": TextureSpec(
         "texel (v, f): variant v's mean irradiance over its cell in frame f "
-        "(caustics.mapping.lookup.means, mono in R) " + _LIBRARY,
+        "(caustics.mapping.atlas.means, mono in R) " + _LIBRARY,
         "RGB32F, sampler2D", "NEAREST", "NEAREST", "REPEAT"),
     "caustics_variant_cache": TextureSpec(
         "texel (x, y): the variant id of cell caustics_variant_origin + (x, y) of the "

@@ -22,6 +22,7 @@ from caustics.gl.context import GL
 from caustics.light.optics import Optics
 from caustics.transport.evaluate import SurfaceEvaluator
 from caustics.water.kernel import FieldSpectrum
+from caustics.water.surface import grid_triangles
 
 # The vertex and fragment stages every refraction pass shares (bake, walls, blocked light).
 REFRACT = ("transport/refract.vert", "transport/refract.frag")
@@ -42,16 +43,6 @@ class MapGrid:
         """(x0, y0, x1, y1) in metres."""
         return (self.x0, self.y1 - self.rows * self.pixel_size,
                 self.x0 + self.cols * self.pixel_size, self.y1)
-
-
-def grid_triangles(rows: int, cols: int) -> np.ndarray:
-    """Index triples of a (rows+1) x (cols+1) vertex grid, two triangles per cell:
-    (i,j),(i+1,j),(i,j+1) and (i+1,j),(i+1,j+1),(i,j+1); vertex index i*(cols+1)+j."""
-    i, j = np.mgrid[0:rows, 0:cols]
-    v = (i * (cols + 1) + j).ravel()
-    below, right = v + cols + 1, v + 1
-    return np.stack([np.stack([v, below, right], 1), np.stack([below, below + 1, right], 1)],
-                    1).reshape(-1, 3).astype("u4")
 
 
 def refraction_uniforms(optics: Optics, pixel_size: float, cell_size: float,

@@ -37,9 +37,9 @@ from caustics.transport.refraction import (
     REFRACT,
     draw_channels,
     grid_cells,
-    grid_triangles,
     refraction_uniforms,
 )
+from caustics.water.surface import grid_triangles
 
 
 @dataclass(frozen=True)

@@ -235,6 +235,16 @@ def vertex_xy(rect: tuple[float, float, float, float], n: int) -> np.ndarray:
     return np.stack([x, y], axis=-1)
 
 
+def grid_triangles(rows: int, cols: int) -> np.ndarray:
+    """Index triples of a (rows+1) x (cols+1) vertex grid, two triangles per cell:
+    (i,j),(i+1,j),(i,j+1) and (i+1,j),(i+1,j+1),(i,j+1); vertex index i*(cols+1)+j."""
+    i, j = np.mgrid[0:rows, 0:cols]
+    v = (i * (cols + 1) + j).ravel()
+    below, right = v + cols + 1, v + 1
+    return np.stack([np.stack([v, below, right], 1), np.stack([below, below + 1, right], 1)],
+                    1).reshape(-1, 3).astype("u4")
+
+
 def _check_int(name: str, value: object, low: int, fix: str) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
         raise CausticsError(f"{name} {value!r} is invalid: {fix}")

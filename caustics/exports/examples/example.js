@@ -1,7 +1,7 @@
 // example.js: the caustic floor of index.html, drawn with WebGL 2 from this folder.
 //
 // It reads, beside it: tiles.json, each frame's atlas (a unorm16 export's 16-bit PNGs,
-// atlas.FFFF.png, inflated with DecompressionStream and uploaded as R16F / RGB16F of
+// atlas.FFFF.png, decoded by common.js and uploaded as R16F / RGB16F of
 // sample / 65535 with each slot's scale in caustics_scales; a float export's raw half
 // floats, atlas.FFFF.f16: little-endian, [row][col][channel], row 0 north), the
 // mapping table (table.i32:
@@ -11,27 +11,30 @@
 // The view is example_floor.py's exact one: cells rows [row0, row0 + rows), columns
 // [col0, col0 + cols) of the tiling `seed`, one canvas pixel per map pixel, every
 // cell lit, at `time` seconds, by caustics_irradiance; gray = clamp(irradiance *
-// exposure, 0, 1) with exposure = 4 / tiles.json's atlas.peak.
+// exposure, 0, 1) with exposure = EXPOSURE_PEAKS / tiles.json's atlas.peak.
 // It checks them all before drawing (checkManifest, checkFiles), as example_floor.py
 // does, and refuses a folder it cannot draw right.
 // When done, document.title is "ready" (or "error: ..." with the log in <pre>).
 "use strict";
 
-const KIND = "caustics-tiles";
-const VERSION = 3;  // the tiles.json version this page reads, and no other
-const ENCODINGS = ["unorm16", "float"];  // atlas.encoding: 16-bit PNGs, or raw half floats
-const UNORM16 = 65535;   // the PNG sample that stands for its slot's scale
-const EXPOSURE_PEAKS = 4.0;
-const DOMAIN = 16777216;
+// BEGIN GENERATED tiles_js
+// from caustics.formats.shipped (python -m caustics.gl.generated rewrites this block)
+const KIND = "caustics-tiles";  // tiles.json's kind
+const VERSION = 3;  // the tiles.json version this reads, and no other
+const ENCODINGS = ["unorm16", "float"];  // atlas.encoding: 16-bit PNGs, raw half floats
+const UNORM16 = 65535;  // the PNG sample that stands for its slot's scale
+const EXPOSURE_PEAKS = 4.0;  // exposure = this / the loop's peak irradiance
+const DOMAIN = 16777216;  // cells each way from the origin (the library's domain)
+const MAX_SIDE = 16384;  // pixels: the largest framebuffer side asked for
+const MAX_REACH = 2;  // cells a map may reach beyond its own
+const TABLE_SHAPE = [20, 256, 4];  // caustics_table: rows, texels a row, RGBA32I
+const ROW_SLOTS = 17;  // texel v: (slot x, slot y, offset x, offset y)
+const ROW_SIZES = 18;  // texel v: (map width, map height, 0, 0)
+const ROW_HEADER = 19;  // texel 0: (variants, pixels per tile, reach, channels)
+// END GENERATED tiles_js
 const INT_MAX = 2147483647;
-const MAX_SIDE = 16384;
-const MAX_REACH = 2;     // cells a map may reach beyond its own
-// caustics_table: 20 rows of 256 RGBA32I texels; the rows checked against tiles.json
-// (texel v of a variant row is variant v's).
-const TABLE_SHAPE = [20, 256, 4];
-const ROW_SLOTS = 17;    // (slot x, slot y, offset x, offset y)
-const ROW_SIZES = 18;    // (map width, map height, 0, 0)
-const ROW_HEADER = 19;   // texel 0: (variants, pixels per tile, reach, channels)
+// caustics_table is TABLE_SHAPE; the rows ROW_* are checked against tiles.json (texel v
+// of a variant row is variant v's).
 const REDO = "export the tiles again (caustics export tiles --out DIR)";
 
 const VERTEX = `#version 300 es
@@ -194,63 +197,20 @@ function checkFiles(tiles, library, table, layers) {
          `needs; ${REDO}`);
 }
 
-// A unorm16 atlas: the 16-bit grey or RGB PNG the export writes (every row Up-filtered,
-// as caustics writes it), as the samples / 65535 in a Float32Array, [row][col][channel].
-async function decodePng16(name, data, tiles) {
-  const bytes = new Uint8Array(data), view = new DataView(data);
-  const signature = [137, 80, 78, 71, 13, 10, 26, 10];
-  if (bytes.length < 8 || signature.some((b, i) => bytes[i] !== b))
-    fail(`${name} is not a PNG: ${REDO}`);
-  let header = null;
-  const idat = [];
-  for (let at = 8; at + 12 <= bytes.length;) {
-    const length = view.getUint32(at), kind = String.fromCharCode(...bytes.subarray(at + 4, at + 8));
-    if (at + 12 + length > bytes.length) fail(`${name} is cut short: ${REDO}`);
-    if (kind === "IHDR") header = Array.from(bytes.subarray(at + 8, at + 8 + length));
-    if (kind === "IDAT") idat.push(bytes.subarray(at + 8, at + 8 + length));
-    at += 12 + length;
-  }
-  const {width, height, channels} = tiles;
-  const want = [...[width, height].flatMap(v => [v >>> 24, (v >>> 16) & 255, (v >>> 8) & 255,
-                                                   v & 255]), 16, channels === 1 ? 0 : 2, 0, 0, 0];
-  if (String(header) !== String(want))
-    fail(`${name} is not a ${width}x${height} 16-bit PNG of ${channels} channels: ${REDO}`);
-  let rows;
+// A unorm16 atlas: its samples (common.js's decodePng16, loaded before this file) / 65535
+// in a Float32Array, [row][col][channel].
+async function atlasLayer(name, data, tiles) {
+  let samples;
   try {
-    const stream = new Blob(idat).stream().pipeThrough(new DecompressionStream("deflate"));
-    rows = new Uint8Array(await new Response(stream).arrayBuffer());
+    samples = await decodePng16(data, tiles.width, tiles.height, tiles.channels);
   } catch (error) {
-    fail(`${name}'s pixels do not inflate: ${REDO}`);
+    fail(`${name} is not a ${tiles.width}x${tiles.height} 16-bit PNG of ${tiles.channels} ` +
+         `channels (${error.message}): ${REDO}`);
   }
-  const row = width * channels * 2;
-  if (rows.length !== height * (row + 1))
-    fail(`${name} holds ${rows.length} bytes of rows, not ${height * (row + 1)}: ${REDO}`);
-  const values = new Float32Array(width * height * channels), above = new Uint8Array(row);
-  for (let y = 0; y < height; y++) {
-    const start = y * (row + 1);
-    if (rows[start] !== 2 && !(y === 0 && rows[start] === 0))
-      fail(`${name} has rows filtered other than Up, which this page does not decode: ${REDO}`);
-    for (let i = 0; i < row; i++) above[i] = (above[i] + rows[start + 1 + i]) & 255;
-    for (let i = 0; i < row; i += 2)
-      values[(y * row + i) / 2] = (above[i] * 256 + above[i + 1]) / UNORM16;
-  }
-  return values;
+  return Float32Array.from(samples, s => s / UNORM16);
 }
 
 // A file beside this page (XMLHttpRequest: file:// needs --allow-file-access-from-files).
-function load(name, type) {
-  return new Promise((resolve, reject) => {
-    const request = new XMLHttpRequest();
-    request.open("GET", name);
-    request.responseType = type;
-    request.onload = () => (request.status === 0 || request.status === 200) && request.response
-      ? resolve(request.response) : reject(new Error(`${name}: status ${request.status}`));
-    request.onerror = () => reject(new Error(`${name} cannot be read (from file://, start the ` +
-                                             "browser with --allow-file-access-from-files)"));
-    request.send();
-  });
-}
-
 function parameter(query, name, fallback, integer) {
   const text = query.get(name);
   if (text === null) return fallback;
@@ -258,15 +218,6 @@ function parameter(query, name, fallback, integer) {
   if (!Number.isFinite(value) || (integer && !Number.isInteger(value)))
     fail(`${name}=${text} must be ${integer ? "an integer" : "a number"}`);
   return value;
-}
-
-function compile(gl, type, source, what) {
-  const shader = gl.createShader(type);
-  gl.shaderSource(shader, source);
-  gl.compileShader(shader);
-  if (!gl.getShaderParameter(shader, gl.COMPILE_STATUS))
-    fail(`${what} does not compile:\n${gl.getShaderInfoLog(shader)}`);
-  return shader;
 }
 
 async function main() {
@@ -308,7 +259,7 @@ async function main() {
   for (let f = 0; f < layers.length; f++) {
     if (tiles.encoding === "unorm16")
       gl.texSubImage3D(gl.TEXTURE_2D_ARRAY, 0, 0, 0, f, width, height, 1, format, gl.FLOAT,
-                       await decodePng16(tiles.atlases[f], layers[f], tiles));
+                       await atlasLayer(tiles.atlases[f], layers[f], tiles));
     else
       gl.texSubImage3D(gl.TEXTURE_2D_ARRAY, 0, 0, 0, f, width, height, 1, format, gl.HALF_FLOAT,
                        new Uint16Array(layers[f]));
@@ -334,9 +285,9 @@ async function main() {
     gl.texParameteri(gl.TEXTURE_2D, p, gl.NEAREST);
 
   const program = gl.createProgram();
-  gl.attachShader(program, compile(gl, gl.VERTEX_SHADER, VERTEX, "the vertex shader"));
-  gl.attachShader(program, compile(gl, gl.FRAGMENT_SHADER, HEADER + library + fragment,
-                                   tiles.library));
+  gl.attachShader(program, compileShader(gl, gl.VERTEX_SHADER, VERTEX, "the vertex shader"));
+  gl.attachShader(program, compileShader(gl, gl.FRAGMENT_SHADER, HEADER + library + fragment,
+                                         tiles.library));
   gl.linkProgram(program);
   if (!gl.getProgramParameter(program, gl.LINK_STATUS))
     fail(`the program does not link:\n${gl.getProgramInfoLog(program)}`);

@@ -13,7 +13,7 @@ first (:func:`load_export`) and refuses a folder it cannot draw right in one
 line (exit 2; 1 when the GL driver fails).
 
 Two views, both from above, tone mapped as gray = clamp(irradiance * exposure,
-0, 1), exposure = 4 / tiles.json's atlas.peak (the loop's peak), 8 bits:
+0, 1), exposure = EXPOSURE_PEAKS / tiles.json's atlas.peak (the loop's peak), 8 bits:
 
 * exact (default): cells rows [row0, row0 + rows), columns [col0, col0 + cols)
   of the seed's infinite tiling, one screen pixel per map pixel, every cell lit,
@@ -44,25 +44,27 @@ from pathlib import Path, PurePosixPath
 import moderngl
 import numpy as np
 
-KIND = "caustics-tiles"
-VERSION = 3             # the tiles.json version this script reads, and no other
+# BEGIN GENERATED tiles_py
+# from caustics.formats.shipped (python -m caustics.gl.generated rewrites this block)
+KIND = 'caustics-tiles'  # tiles.json's kind
+VERSION = 3  # the tiles.json version this reads, and no other
+ENCODINGS = ('unorm16', 'float')  # atlas.encoding: 16-bit PNGs, raw half floats
+UNORM16 = 65535  # the PNG sample that stands for its slot's scale
+EXPOSURE_PEAKS = 4.0  # exposure = this / the loop's peak irradiance
+DOMAIN = 16777216  # cells each way from the origin (the library's domain)
+MAX_SIDE = 16384  # pixels: the largest framebuffer side asked for
+MAX_REACH = 2  # cells a map may reach beyond its own
+TABLE_SHAPE = (20, 256, 4)  # caustics_table: rows, texels a row, RGBA32I
+ROW_SLOTS = 17  # texel v: (slot x, slot y, offset x, offset y)
+ROW_SIZES = 18  # texel v: (map width, map height, 0, 0)
+ROW_HEADER = 19  # texel 0: (variants, pixels per tile, reach, channels)
+# END GENERATED tiles_py
 MANIFEST = "tiles.json"
-DOMAIN = 2**24          # cells within +-DOMAIN of the origin (the library's domain)
-MAX_SIDE = 16384        # pixels: the largest framebuffer side asked for
-EXPOSURE_PEAKS = 4.0    # exposure = EXPOSURE_PEAKS / the loop's peak irradiance
 FLOAT_MAX = float(np.finfo(np.float32).max)  # a float uniform's largest value
 INT_MAX = 2**31 - 1                          # an int uniform's
 CHANNELS = (["Y"], ["R", "G", "B"])
-ENCODINGS = ("unorm16", "float")  # atlas.encoding: 16-bit PNGs, or raw half floats
-UNORM16 = 65535         # the PNG sample that stands for its slot's scale
-PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-# caustics_table (caustics_mapping.glsl): 20 rows of 256 RGBA32I texels; the rows
-# this script checks against tiles.json (texel v of a variant row is variant v's).
-TABLE_SHAPE = (20, 256, 4)
-ROW_SLOTS = 17          # (slot x, slot y, offset x, offset y)
-ROW_SIZES = 18          # (map width, map height, 0, 0)
-ROW_HEADER = 19         # texel 0: (variants, pixels per tile, reach, channels)
-MAX_REACH = 2           # cells a map may reach beyond its own
+# caustics_table (caustics_mapping.glsl) is TABLE_SHAPE; the rows ROW_* are checked
+# against tiles.json (texel v of a variant row is variant v's).
 LIBRARY_NEEDS = "caustics_irradiance"  # what the view calls in the library
 REDO = "export the tiles again (caustics export tiles --out DIR)"
 
@@ -360,40 +362,57 @@ def check_files(folder: Path, manifest: Manifest) -> Files:
     return Files(atlases, table, library, source)
 
 
-def read_png16(path: Path, manifest: Manifest) -> np.ndarray:
-    """A unorm16 atlas: the 16-bit grey or RGB PNG the export writes (every row
-    Up-filtered, as caustics writes it) as (height, width, channels) uint16."""
-    width, height = manifest.atlas_size
-    channels = manifest.channels
-    data = path.read_bytes()
+# BEGIN GENERATED png16_py
+# caustics.formats.unorm16.decode_png (python -m caustics.gl.generated rewrites this block)
+PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
+
+
+def decode_png(data: bytes, width: int, height: int, channels: int) -> np.ndarray:
+    """A 16-bit grey or RGB PNG as caustics writes it (no interlace, every row
+    Up-filtered) as (height, width, channels) uint16; ValueError otherwise.
+
+    Its source is also the exported example_floor.py's decoder (a generated block,
+    :mod:`caustics.formats.shipped`): it uses only struct, zlib, numpy and
+    PNG_SIGNATURE."""
+    if data[:8] != PNG_SIGNATURE:
+        raise ValueError("no PNG signature")
     at, header, idat = 8, None, []
-    while data[:8] == PNG_SIGNATURE and at + 12 <= len(data):
+    while at + 8 <= len(data):
         length, kind = struct.unpack(">I4s", data[at:at + 8])
         body, crc = data[at + 8:at + 8 + length], data[at + 8 + length:at + 12 + length]
         if len(crc) != 4 or zlib.crc32(kind + body) != struct.unpack(">I", crc)[0]:
-            raise ExampleError(f"{path} is cut short or damaged (chunk {kind!r}): {REDO}")
+            raise ValueError(f"its {kind.decode('latin-1')} chunk is cut short or damaged")
         if kind == b"IHDR":
             header = struct.unpack(">IIBBBBB", body)
         idat += [body] if kind == b"IDAT" else []
         at += 12 + length
     if header != (width, height, 16, 0 if channels == 1 else 2, 0, 0, 0):
-        raise ExampleError(f"{path} is not a {width}x{height} 16-bit PNG of {channels} "
-                           f"channels: {REDO}")
+        raise ValueError(f"its header is {header}")
     row = width * channels * 2
     try:
-        rows = np.frombuffer(zlib.decompress(b"".join(idat)), np.uint8)
-    except zlib.error:
-        raise ExampleError(f"{path}'s pixels do not inflate: {REDO}") from None
-    if rows.size != height * (row + 1):
-        raise ExampleError(f"{path} holds {rows.size} bytes of rows, not "
-                           f"{height * (row + 1)}: {REDO}")
-    rows = rows.reshape(height, row + 1)
-    if (rows[1:, 0] != 2).any() or rows[0, 0] not in (0, 2):
-        raise ExampleError(f"{path} has rows filtered other than Up, which this script "
-                           f"does not decode: {REDO}")
-    # Up adds the row above, byte by byte modulo 256 (above the first row: zeros).
-    values = np.cumsum(rows[:, 1:], axis=0, dtype=np.uint8)
-    return values.view(">u2").astype(np.uint16).reshape(height, width, channels)
+        raw = np.frombuffer(zlib.decompress(b"".join(idat)), np.uint8)
+    except zlib.error as exc:
+        raise ValueError(f"its pixels do not inflate: {exc}") from None
+    if raw.size != height * (row + 1):
+        raise ValueError(f"it holds {raw.size} bytes of rows, not {height * (row + 1)}")
+    rows = raw.reshape(height, row + 1)
+    if not (rows[1:, 0] == 2).all() or rows[0, 0] not in (0, 2):
+        raise ValueError("a row is filtered other than Up")
+    # Up adds the row above, byte by byte mod 256 (above the first row: zeros).
+    decoded = np.cumsum(rows[:, 1:], axis=0, dtype=np.uint8)
+    return decoded.view(">u2").astype(np.uint16).reshape(height, width, channels)
+# END GENERATED png16_py
+
+
+def read_png16(path: Path, manifest: Manifest) -> np.ndarray:
+    """A unorm16 atlas: the 16-bit grey or RGB PNG the export writes, decoded by
+    caustics' own decoder (above), as (height, width, channels) uint16."""
+    width, height = manifest.atlas_size
+    try:
+        return decode_png(path.read_bytes(), width, height, manifest.channels)
+    except ValueError as exc:
+        raise ExampleError(f"{path} is not a {width}x{height} 16-bit PNG of "
+                           f"{manifest.channels} channels ({exc}): {REDO}") from None
 
 
 def read_layer(path: Path, manifest: Manifest) -> np.ndarray:
@@ -578,7 +597,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--screen", default="1024x1024", help="WxH pixels, with --floor")
     parser.add_argument("--out", default="floor.png", help="the image written")
     parser.add_argument("--exposure", type=float, default=None,
-                        help="gray = irradiance x this (default: 4 / the loop's peak)")
+                        help=f"gray = irradiance x this (default: {EXPOSURE_PEAKS:g} / the "
+                        "loop's peak)")
     args = parser.parse_args(argv)
     try:
         if not 0 <= args.seed < 2**32:
@@ -610,8 +630,8 @@ def main(argv: list[str] | None = None) -> int:
                 raise ExampleError(f"{what} {start} with {count} cells leaves the tiling's "
                                    f"domain of +-2^24 cells")
         exposure = _number(EXPOSURE_PEAKS / manifest.peak if args.exposure is None
-                           else args.exposure, "--exposure (default 4 / atlas.peak)",
-                           positive=True)
+                           else args.exposure,
+                           f"--exposure (default {EXPOSURE_PEAKS:g} / atlas.peak)", positive=True)
         try:
             floor = Floor(create_context(), manifest, files, args.seed, exposure)
             image = floor.draw((args.col0, args.row0), screen, scale, (cols, rows), lit,

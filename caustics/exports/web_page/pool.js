@@ -9,22 +9,25 @@
 // target's size); what changes with the frame is given per frame.  The passes but the last draw into a float target
 // of supersample x the picture's pixels a side (EXT_color_buffer_float); the last
 // averages each block and tone-maps it onto the canvas.
-// Textures: 16-bit PNGs (every row Up-filtered, as caustics writes them) decoded here
-// to sample / 65535 * scale + offset and uploaded as half floats (2^-11 relative); raw
+// Textures: 16-bit PNGs (every row Up-filtered, as caustics writes them) decoded by
+// common.js to sample / 65535 * scale + offset and uploaded as half floats (2^-11 relative); raw
 // .f32 / .i32 files as they are.  A texture with a file per frame is uploaded for the picture's frame.
 // Query: ?view=fig7|fig8&frame=N&size=WxH (CSS pixels)&orbit=DEG (the view turned about
 // its target, counter-clockwise seen from above): a view or frame given is shown paused.  When the first picture is drawn document.title is "ready"; on any failure
 // (and on any error reported to the console) it is "error: ..." with the log in <pre>.
 "use strict";
 
-const KIND = "caustics-web";
-const VERSION = 1;   // the manifest version this page reads, and no other
-const UNORM16 = 65535;
+// BEGIN GENERATED web_js
+// from caustics.formats.shipped (python -m caustics.gl.generated rewrites this block)
+const KIND = "caustics-web";  // manifest.json's kind
+const VERSION = 1;  // the manifest version this page reads, and no other
+const UNORM16 = 65535;  // a 16-bit PNG's sample that stands for its scale
+const VIEW = ["view_projection", "inverse_view_projection", "eye", "viewport"];  // what the page computes from its camera
+const RAYS = "rays";  // the texture name of the supersampled float target
+// END GENERATED web_js
 const MAX_PIXEL_RATIO = 2;   // canvas pixels per CSS pixel, at most (phones have 3)
 const ORBIT_RADIANS_PER_PIXEL = 0.005;
 const ZOOM_PER_WHEEL_PIXEL = 0.001;
-const VIEW = ["view_projection", "inverse_view_projection", "eye", "viewport"];
-const RAYS = "rays";
 
 const errors = [];
 const consoleError = console.error.bind(console);
@@ -50,53 +53,6 @@ window.addEventListener("error", event => {
 // --- Files ---------------------------------------------------------------------------
 
 // A file beside this page (XMLHttpRequest: file:// needs --allow-file-access-from-files).
-function load(name, type) {
-  return new Promise((resolve, reject) => {
-    const request = new XMLHttpRequest();
-    request.open("GET", name);
-    request.responseType = type;
-    request.onload = () => (request.status === 0 || request.status === 200) && request.response
-      ? resolve(request.response) : reject(new Error(`${name}: status ${request.status}`));
-    request.onerror = () => reject(new Error(`${name} cannot be read (from file://, start the ` +
-                                             "browser with --allow-file-access-from-files)"));
-    request.send();
-  });
-}
-
-// A 16-bit grey or RGB PNG as caustics writes it (no interlace, rows Up-filtered) as
-// its samples in a Uint16Array, [row][col][channel].
-async function decodePng16(name, data, width, height, channels) {
-  const bytes = new Uint8Array(data), view = new DataView(data);
-  const signature = [137, 80, 78, 71, 13, 10, 26, 10];
-  if (bytes.length < 8 || signature.some((b, i) => bytes[i] !== b)) fail(`${name} is not a PNG`);
-  let header = null;
-  const idat = [];
-  for (let at = 8; at + 12 <= bytes.length;) {
-    const length = view.getUint32(at), kind = String.fromCharCode(...bytes.subarray(at + 4, at + 8));
-    if (at + 12 + length > bytes.length) fail(`${name} is cut short`);
-    if (kind === "IHDR") header = Array.from(bytes.subarray(at + 8, at + 8 + length));
-    if (kind === "IDAT") idat.push(bytes.subarray(at + 8, at + 8 + length));
-    at += 12 + length;
-  }
-  const want = [...[width, height].flatMap(v => [v >>> 24, (v >>> 16) & 255, (v >>> 8) & 255,
-                                                   v & 255]), 16, channels === 1 ? 0 : 2, 0, 0, 0];
-  if (String(header) !== String(want))
-    fail(`${name} is not a ${width}x${height} 16-bit PNG of ${channels} channels`);
-  const stream = new Blob(idat).stream().pipeThrough(new DecompressionStream("deflate"));
-  const rows = new Uint8Array(await new Response(stream).arrayBuffer());
-  const row = width * channels * 2;
-  if (rows.length !== height * (row + 1)) fail(`${name} holds the wrong number of bytes`);
-  const samples = new Uint16Array(width * height * channels), above = new Uint8Array(row);
-  for (let y = 0; y < height; y++) {
-    const start = y * (row + 1);
-    if (rows[start] !== 2 && !(y === 0 && rows[start] === 0))
-      fail(`${name} has rows filtered other than Up, which this page does not decode`);
-    for (let i = 0; i < row; i++) above[i] = (above[i] + rows[start + 1 + i]) & 255;
-    for (let i = 0; i < row; i += 2) samples[(y * row + i) / 2] = above[i] * 256 + above[i + 1];
-  }
-  return samples;
-}
-
 // value's IEEE 754 half float bits, rounded to nearest (WebGL's HALF_FLOAT upload).
 const single = new Float32Array(1), singleBits = new Uint32Array(single.buffer);
 function halfBits(value) {
@@ -114,7 +70,13 @@ async function texels(texture, file, data) {
   const [width, height] = texture.size;
   if (texture.encoding === "i32") return new Int32Array(data);
   if (texture.encoding === "f32") return new Float32Array(data);
-  const samples = await decodePng16(file.file, data, width, height, texture.channels);
+  let samples;
+  try {   // common.js's, loaded before this file
+    samples = await decodePng16(data, width, height, texture.channels);
+  } catch (error) {
+    fail(`${file.file} is not a ${width}x${height} 16-bit PNG of ${texture.channels} channels ` +
+         `(${error.message})`);
+  }
   const out = new Uint16Array(width * height * texture.components);
   const c = texture.channels, k = texture.components, one = halfBits(1.0);
   const scale = file.scale / UNORM16;
@@ -128,15 +90,6 @@ async function texels(texture, file, data) {
 }
 
 // --- WebGL ---------------------------------------------------------------------------
-
-function compile(gl, type, source, name) {
-  const shader = gl.createShader(type);
-  gl.shaderSource(shader, source);
-  gl.compileShader(shader);
-  if (!gl.getShaderParameter(shader, gl.COMPILE_STATUS))
-    fail(`${name} does not compile:\n${gl.getShaderInfoLog(shader)}`);
-  return shader;
-}
 
 // GLSL type names of the active uniforms WebGL reports.
 function glslTypes(gl) {
@@ -169,9 +122,10 @@ class Pass {
     this.gl = gl;
     this.spec = spec;
     const program = gl.createProgram();
-    gl.attachShader(program, compile(gl, gl.VERTEX_SHADER, sources[spec.vertex], spec.vertex));
-    gl.attachShader(program, compile(gl, gl.FRAGMENT_SHADER, sources[spec.fragment],
-                                     spec.fragment));
+    gl.attachShader(program, compileShader(gl, gl.VERTEX_SHADER, sources[spec.vertex],
+                                           spec.vertex));
+    gl.attachShader(program, compileShader(gl, gl.FRAGMENT_SHADER, sources[spec.fragment],
+                                           spec.fragment));
     gl.linkProgram(program);
     if (!gl.getProgramParameter(program, gl.LINK_STATUS))
       fail(`pass ${spec.name} does not link:\n${gl.getProgramInfoLog(program)}`);
@@ -273,18 +227,28 @@ function cross(a, b) { return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b
 function dot(a, b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
 function unit(a) { const n = Math.hypot(...a); return a.map(v => v / n); }
 
-// The world -> clip matrix of a camera, column-major (GL's column vectors).
-function viewProjection(camera, aspect, near, far) {
+// A camera's world -> camera matrix, column-major (GL's column vectors): Camera.view,
+// its up z, or north when it looks (almost) straight up or down.
+function viewMatrix(camera) {
   const forward = unit(sub(camera.target, camera.eye));
   const up = Math.abs(forward[2]) > 1 - 1e-9 ? [0, 1, 0] : [0, 0, 1];
   const side = unit(cross(forward, up)), top = cross(side, forward);
-  const view = [side[0], top[0], -forward[0], 0, side[1], top[1], -forward[1], 0,
-                side[2], top[2], -forward[2], 0,
-                -dot(side, camera.eye), -dot(top, camera.eye), dot(forward, camera.eye), 1];
-  const f = 1 / Math.tan(camera.fov_deg * Math.PI / 360);
-  const projection = [f / aspect, 0, 0, 0, 0, f, 0, 0, 0, 0, (far + near) / (near - far), -1,
-                      0, 0, 2 * far * near / (near - far), 0];
-  return multiply(projection, view);
+  return [side[0], top[0], -forward[0], 0, side[1], top[1], -forward[1], 0,
+          side[2], top[2], -forward[2], 0,
+          -dot(side, camera.eye), -dot(top, camera.eye), dot(forward, camera.eye), 1];
+}
+
+// Camera.projection: a perspective of vertical field `fovDeg` degrees, aspect = width /
+// height, near and far clip distances (m); column-major.
+function projectionMatrix(fovDeg, aspect, near, far) {
+  const f = 1 / Math.tan(fovDeg * Math.PI / 360);
+  return [f / aspect, 0, 0, 0, 0, f, 0, 0, 0, 0, (far + near) / (near - far), -1,
+          0, 0, 2 * far * near / (near - far), 0];
+}
+
+// The world -> clip matrix of a camera, column-major.
+function viewProjection(camera, aspect, near, far) {
+  return multiply(projectionMatrix(camera.fov_deg, aspect, near, far), viewMatrix(camera));
 }
 
 function multiply(a, b) {  // column-major 4x4: a b
