@@ -21,10 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
+from caustics import formats
 from caustics.exports.tiles import export_tiles
 from caustics.formats import tiles as tiles_format
 from caustics.formats import unorm16
 from caustics.formats.bake import load_bake
+from caustics.formats.tiles import TILES
 
 from .fixtures import folder_bytes, small_params
 from .run import median_time
@@ -35,7 +37,7 @@ ENCODINGS = ("float", "unorm16")  # old, new
 def atlas_error(encoded: Path, floats: Path) -> tuple[float, float]:
     """The unorm16 atlases' relative L1 against the float export's, and their largest
     error in levels of the slot's scale (1 level = scale / 65535)."""
-    new, old = tiles_format.read_tiles_manifest(encoded), tiles_format.read_tiles_manifest(floats)
+    new, old = formats.read_typed(encoded, TILES), formats.read_typed(floats, TILES)
     error = total = levels = 0.0
     for entry, exact_entry in zip(new.frames, old.frames, strict=True):
         decoded = tiles_format.read_atlas(encoded, new, entry).astype(np.float64)
@@ -74,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.runs)
             sizes[encoding] = folder_bytes(out, "table, library, examples, json")
         relative, levels = atlas_error(root / "unorm16", root / "float")
-        manifest = tiles_format.read_tiles_manifest(root / "unorm16")
+        manifest = formats.read_typed(root / "unorm16", TILES)
         width, height = manifest.atlas.size_px
         gpu = width * height * len(manifest.channels) * 2 * len(manifest.frames)
     old, new = ENCODINGS

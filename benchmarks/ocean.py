@@ -49,9 +49,11 @@ import numpy as np
 
 from benchmarks.peak import peak_rss_mib
 from benchmarks.pool import load, make_bake, old_tree
+from caustics import formats
 from caustics.bake.run import bake
 from caustics.formats import render as render_format
 from caustics.formats.bake import load_bake
+from caustics.formats.render import RENDER
 from caustics.gl.context import create_context
 from caustics.io import exr, tone
 from caustics.model.params import BakeParams, water_spectra
@@ -128,16 +130,16 @@ def compare_pictures(root: Path) -> dict:
     """Part 1's pictures: the LOD picture's PSNR (dB, sRGB at the full mesh's exposure)
     against --lod off's, and whether --lod off's is the old tree's bit for bit."""
     full, lod, old = (_picture(root / f"ocean-{mode}") for mode in ("off", "lod", "old"))
-    level = render_format.read_render_manifest(root / "ocean-off").exposure
+    level = formats.read_typed(root / "ocean-off", RENDER).exposure
     full_srgb, lod_srgb = (tone.to_png_array(tone.tonemap(p, level), 8).astype(float)
                            for p in (full, lod))
     mse = float(np.mean((lod_srgb - full_srgb) ** 2))
-    manifest = render_format.read_render_manifest(root / "ocean-lod")
+    manifest = formats.read_typed(root / "ocean-lod", RENDER)
     return {"psnr": 10 * np.log10(255.0**2 / mse) if mse else float("inf"),
             "off_is_old": bool(np.array_equal(full, old)),
             "triangles": manifest.ocean.lod.triangles[0],
-            "full_triangles": render_format.read_render_manifest(
-                root / "ocean-off").ocean.lod.triangles[0]}
+            "full_triangles": formats.read_typed(
+                root / "ocean-off", RENDER).ocean.lod.triangles[0]}
 
 
 def print_frames(seconds: dict, pictures: dict, runs: int) -> None:
@@ -200,7 +202,7 @@ def look(root: Path) -> dict:
     """Part 4's look of the deep frame 0 (``root``/ocean-lod): the share of its PNG's
     pixels clipped, and its water's peak over its median (linear, largest channel)."""
     folder = root / "ocean-lod"
-    manifest = render_format.read_render_manifest(folder)
+    manifest = formats.read_typed(folder, RENDER)
     picture = _picture(folder)
     srgb = tone.to_png_array(tone.tonemap(picture, manifest.exposure), 8)
     camera = Camera(manifest.camera.eye, manifest.camera.target, manifest.camera.fov_deg)

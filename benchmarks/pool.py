@@ -44,8 +44,10 @@ import numpy as np
 import OpenEXR
 from PIL import Image
 
+from caustics import formats
 from caustics.formats import pool as pool_format
 from caustics.formats.bake import load_bake
+from caustics.formats.pool import POOL
 from caustics.io import exr, png, tiled_exr, tone
 from caustics.pool import floor as pool_floor
 from caustics.pool import make
@@ -199,7 +201,7 @@ class _TiledAs(tiled_exr.TiledExrWriter):
 
 def encoders(pool: Path, runs: int) -> dict[str, dict[str, tuple[float, float]]]:
     """Part 3: {output: {setting: (ms, MB) a frame}} from frame 0 of ``pool``."""
-    manifest = pool_format.read_pool_manifest(pool)
+    manifest = formats.read_typed(pool, POOL)
     entry, exposure = manifest.files[0], manifest.exposure
     floor = pool_format.floor_level(pool, 0, 0)
     walls = {w: image[..., 0] for w, image in pool_format.read_walls(pool, manifest,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import signal
 import sys
@@ -63,6 +64,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _check_working_folder() -> None:
+    """CausticsError if the folder this runs in was deleted: every relative path (the
+    default --out among them) would fail deep inside a library."""
+    try:
+        os.getcwd()
+    except FileNotFoundError:
+        raise CausticsError("the current folder no longer exists: cd into an existing "
+                            "folder and run this again") from None
+
+
 class Terminated(KeyboardInterrupt):
     """SIGTERM, handled like Ctrl-C: every clean-up that survives Ctrl-C runs."""
 
@@ -85,6 +96,7 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
         # "caustics export tiles", "caustics render pool": the sub-subcommand too
         name = " ".join(["caustics", args.command, *filter(None, [getattr(args, "what", None)])])
+        _check_working_folder()
         return int(args.func(args) or 0)
     except CausticsError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)

@@ -107,13 +107,20 @@ def test_resolve_tells_names_that_exist_from_those_that_do_not(name, resolves):
 
 
 def test_the_format_versions_name_every_folder_kind():
-    """Every FolderKind of caustics.formats is named in "Format versions", and only those."""
+    """Every FolderKind of caustics.formats' modules is named in "Format versions", and
+    only those."""
+    import pkgutil
+
     from caustics import formats
 
-    kinds = {n for n, v in vars(formats).items() if isinstance(v, formats.FolderKind)}
+    kinds = set()
+    for info in pkgutil.iter_modules(formats.__path__):
+        module = importlib.import_module(f"caustics.formats.{info.name}")
+        kinds |= {f"{info.name}.{n}" for n, v in vars(module).items()
+                  if isinstance(v, formats.FolderKind) and v.schema.__module__ == module.__name__}
     section = PAGE.read_text().split("## Format versions", 1)[1].split("\n## ", 1)[0]
-    named = set(re.findall(r"`caustics\.formats\.([A-Z]+)`", section)) - {"MARKER"}
-    assert named == kinds
+    named = set(re.findall(r"`caustics\.formats\.(\w+\.[A-Z]+)`", section)) - {"tiling.VERSION"}
+    assert len(kinds) == 8 and named == kinds
 
 
 def test_the_entry_points_name_every_command():

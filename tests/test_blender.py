@@ -21,11 +21,13 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from caustics import cli
+from caustics import cli, formats
 from caustics.core.shared import WALLS
 from caustics.formats import blender as blender_format
 from caustics.formats import pool as pool_format
 from caustics.formats.bake import load_bake
+from caustics.formats.blender import BLENDER
+from caustics.formats.pool import POOL
 from caustics.io import exr, tone
 from caustics.light import optics
 from caustics.pool.make import PoolOptions, make_pool
@@ -72,7 +74,7 @@ def open_blend(bpy, folder: Path):
 
     with native_output_silenced():
         bpy.ops.wm.open_mainfile(filepath=str(folder / blender_format.BLEND))
-    return bpy.data.scenes[blender_format.read_blender_manifest(folder).scene]
+    return bpy.data.scenes[formats.read_typed(folder, BLENDER).scene]
 
 
 # --- without bpy, and bad input --------------------------------------------------------
@@ -127,14 +129,14 @@ def test_bad_pool_folders_are_refused_in_one_line(gl, pool, shared_bake, capsys,
 def test_the_blend_holds_the_pool_scene(bpy, pool, exported):
     """The objects, Figure 7's camera, a sun along the bake's sun, the loop as the frame
     range, and every image a file of the export named by a path relative to the .blend."""
-    manifest = blender_format.read_blender_manifest(exported)
+    manifest = formats.read_typed(exported, BLENDER)
     scene = open_blend(bpy, exported)
     assert {o.name for o in scene.objects} == OBJECTS == set(manifest.objects)
     assert scene.camera.name == "camera"
     np.testing.assert_allclose(scene.camera.location, manifest.camera.eye, atol=1e-6)
     sun = scene.objects["sun"]
     assert sun.data.type == "SUN" and sun.data.energy == pytest.approx(manifest.sun_strength)
-    params = pool_format.read_pool_manifest(pool).bake.bake_params()
+    params = formats.read_typed(pool, POOL).bake.bake_params()
     along = -np.array(sun.matrix_world.to_3x3().col[2])  # a sun shines along its -z
     np.testing.assert_allclose(along, optics.sun_direction(params.sun_elevation,
                                                            params.sun_azimuth), atol=1e-6)
@@ -192,7 +194,7 @@ def test_a_freeboard_raises_the_deck_and_the_walls_go_on_to_it(bpy, gl, shared_b
 def test_the_water_takes_the_pools_heights_and_loops(bpy, pool, exported):
     """At frames 0 and 16 each water vertex stands at the pool's height EXR's sample
     (to float32 rounding of centimetres), and frame 32 is frame 0 again."""
-    manifest = pool_format.read_pool_manifest(pool)
+    manifest = formats.read_typed(pool, POOL)
     scene = open_blend(bpy, exported)
     width, length = manifest.world_size
     heights = {}
@@ -246,7 +248,7 @@ def blur(image: np.ndarray, sigma: float = 1.0) -> np.ndarray:
 def floor_png_irradiance(pool: Path, frame: int) -> np.ndarray:
     """floor.FFFF.png undone into irradiance: sRGB decoded, then the inverse of the
     tone curve of caustics.io.tone, over the pool's exposure."""
-    manifest = pool_format.read_pool_manifest(pool)
+    manifest = formats.read_typed(pool, POOL)
     with Image.open(pool / pool_format.floor_name(frame, "png")) as picture:
         t = np.asarray(picture.convert("L"), np.float64) / 255
     t = np.where(t <= 0.04045, t / 12.92, ((t + 0.055) / 1.055) ** 2.4)
@@ -302,7 +304,7 @@ def _render_from_above(bpy, pool: Path, moved: Path) -> dict[int, np.ndarray]:
     scene = open_blend(bpy, moved)
     for image in bpy.data.images:
         assert Path(bpy.path.abspath(image.filepath)).resolve().is_relative_to(moved.resolve())
-    width, length = pool_format.read_pool_manifest(pool).world_size
+    width, length = formats.read_typed(pool, POOL).world_size
     data = bpy.data.cameras.new("top")
     data.type, data.ortho_scale = "ORTHO", width
     top = bpy.data.objects.new("top", data)
@@ -346,7 +348,7 @@ def test_the_tiles_are_lit_as_diffuse_tiles_under_the_caustic_light(pool, render
     and the grout lines add a little, the render's noise averages out)."""
     from caustics.scenes.albedo import TILE_ALBEDO
 
-    manifest = pool_format.read_pool_manifest(pool)
+    manifest = formats.read_typed(pool, POOL)
     irradiance = pool_format.read_floor(pool, manifest, manifest.frame(0))[..., 0]
     ratio = renders[0] / (TILE_ALBEDO[1] * irradiance + 1e-6)
     lit = irradiance > 0.5
@@ -368,7 +370,7 @@ def test_the_addon_imports_a_pool_into_the_open_file(bpy, pool, tmp_path):
     try:
         assert bpy.ops.import_scene.caustics_pool(directory=str(pool),
                                                   out=str(tmp_path / "b")) == {"FINISHED"}
-        manifest = blender_format.read_blender_manifest(tmp_path / "b")
+        manifest = formats.read_typed(tmp_path / "b", BLENDER)
         assert {o.name for o in bpy.data.scenes[manifest.scene].objects} == OBJECTS
         for image in bpy.data.images:   # the open file reads the export folder's images
             assert Path(image.filepath).is_relative_to(tmp_path / "b"), image.filepath

@@ -20,12 +20,13 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from caustics import formats
 from caustics.exports.tiles import EXAMPLES_DIR, _write_mapping, export_tiles
 from caustics.exports.web import HEADLESS_CHROMIUM
 from caustics.formats import tiles as tiles_format
 from caustics.formats.bake import load_bake
 from caustics.formats.shipped import EXPOSURE_PEAKS
-from caustics.formats.tiles import LIBRARY, LIBRARY_NAME, TilesManifest
+from caustics.formats.tiles import LIBRARY, LIBRARY_NAME, TILES, TilesManifest
 from caustics.gl import sources
 from caustics.mapping.lookup import FloorMapper, table
 
@@ -70,7 +71,7 @@ def _png(path: Path) -> np.ndarray:
 
 def test_the_export_ships_raw_data_the_library_and_the_examples(exported):
     folder = exported / "tiles"
-    manifest = tiles_format.read_tiles_manifest(folder)
+    manifest = formats.read_typed(folder, TILES)
     mapping = manifest.mapping
     assert (mapping.table_i32, mapping.library, *mapping.examples) == (
         "table.i32", "caustics_mapping.glsl", "example_floor.py", "example_floor.frag",
@@ -82,7 +83,7 @@ def test_the_export_ships_raw_data_the_library_and_the_examples(exported):
     for name in tiles_format.EXAMPLE_NAMES:
         assert (folder / name).read_bytes() == (EXAMPLES_DIR / name).read_bytes(), name
     assert manifest.atlas.encoding == "unorm16"
-    floats = tiles_format.read_tiles_manifest(exported / "float")
+    floats = formats.read_typed(exported / "float", TILES)
     for entry, other in zip(manifest.frames, floats.frames, strict=True):
         assert entry.atlas == f"atlas.{entry.frame:04d}.png"
         exact = tiles_format.read_atlas(exported / "float", floats, other)
@@ -94,7 +95,7 @@ def test_the_export_ships_raw_data_the_library_and_the_examples(exported):
 
 
 def test_a_tile_set_the_mapping_cannot_read_gets_no_table(exported, tmp_path):
-    manifest = tiles_format.read_tiles_manifest(exported / "tiles")
+    manifest = formats.read_typed(exported / "tiles", TILES)
     assert _write_mapping(tmp_path, replace(manifest, corner_scheme="config")) is None
     assert list(tmp_path.iterdir()) == []
 
@@ -108,7 +109,7 @@ def test_the_script_draws_the_floor_mappers_view(gl, exported, tmp_path, seed, r
     16-bit samples and scales; of a float export the script reads the half floats,
     FloorMapper the EXR's float32 (a relative 2^-11, under half a level)."""
     folder = exported / form
-    manifest = tiles_format.read_tiles_manifest(folder)
+    manifest = formats.read_typed(folder, TILES)
     time = frame * manifest.loop_seconds / manifest.loop_frames
     out = tmp_path / "floor.png"
     done = _example(folder, str(folder), "--seed", str(seed), "--row0", str(row0),
@@ -131,7 +132,7 @@ def test_a_large_floor_is_the_filtered_lookup(gl, exported, tmp_path, screen, sc
     same scale, to 1 level: mipmapped maps at 4 map pixels a pixel, the cells'
     means at 16."""
     folder = exported / "tiles"
-    manifest = tiles_format.read_tiles_manifest(folder)
+    manifest = formats.read_typed(folder, TILES)
     out = tmp_path / "large.png"
     done = _example(folder, str(folder), "--seed", "5", "--row0", "-3", "--col0", "8",
                     "--floor", "20x20", "--screen", screen, "--out", str(out))
@@ -187,7 +188,7 @@ def test_the_page_draws_the_scripts_floor_in_chromium(exported, tmp_path):
     SwiftShader) compiles the exported library, reports "ready", and its screenshot
     is the script's PNG to PAGE_LEVELS levels."""
     folder = exported / "tiles"
-    manifest = tiles_format.read_tiles_manifest(folder)
+    manifest = formats.read_typed(folder, TILES)
     time = 2.5 * manifest.loop_seconds / manifest.loop_frames
     view = ["--seed", "3", "--row0", "-7", "--col0", "5", "--rows", "3", "--cols", "4",
             "--time", repr(time)]
@@ -321,7 +322,8 @@ _DAMAGES = [
     (_field("variants.3.map_px", [10**9, 40]), "variants[3]'s map (1000000000x40 at"),
     (_field("channels", []), "channels is []"),
     (_field("tile_pixels", 0), "tile_pixels is 0, not an integer from 1"),
-    (_field("version", 99), "is version 99, and this example_floor.py reads version 3"),
+    (_field("version", 99), f"is version 99, and this example_floor.py reads version "
+                            f"{TILES.version}"),
     (_field("loop_frames", 0), "loop_frames is 0, not an integer from 1"),
     (_field("loop_seconds", "fast"), "loop_seconds is \"fast\", not a positive number"),
     (_field("kind", "caustics-pool"), "is not a tiles export"),
@@ -386,4 +388,5 @@ def test_the_page_refuses_a_tiles_json_of_another_version(exported, tmp_path):
     _field("version", 99)(folder)
     dom = _chromium((folder / "index.html").as_uri(), "--dump-dom")
     assert _title(dom.stdout).startswith(
-        "error: tiles.json is version 99, and this page reads version 3"), dom.stdout
+        f"error: tiles.json is version 99, and this page reads version {TILES.version}"
+    ), dom.stdout

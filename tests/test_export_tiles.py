@@ -11,13 +11,13 @@ import pytest
 from PIL import Image
 
 from benchmarks.fixtures import folder_bytes, small_params
-from caustics import cli
+from caustics import cli, formats
 from caustics.core.errors import CausticsError
 from caustics.exports.tiles import export_tiles
 from caustics.formats import pool as pool_format
 from caustics.formats import tiles as tiles_format
 from caustics.formats.bake import load_bake, map_name
-from caustics.formats.tiles import TilesManifest
+from caustics.formats.tiles import TILES, TilesManifest
 from caustics.io import exr
 from caustics.light.optics import normals
 from caustics.mapping.atlas import MAX_SIDE, layout
@@ -224,8 +224,9 @@ def test_a_swapped_atlas_is_refused(encoded, tmp_path):
     folder = tmp_path / "tiles"
     shutil.copytree(encoded[0], folder)
     shutil.copyfile(folder / "atlas.0001.png", folder / "atlas.0000.png")
-    doc = tiles_format.read_tiles_manifest(folder)
-    with pytest.raises(CausticsError, match="atlas.0000.png is not the atlas of frame 0"):
+    doc = formats.read_typed(folder, TILES)
+    with pytest.raises(CausticsError, match="atlas.0000.png and its scales are not the atlas of "
+                                            "frame 0"):
         tiles_format.read_atlas(folder, doc, doc.frames[0])
 
 
@@ -281,7 +282,7 @@ def test_cli_exports_the_selected_frames(encoded, baked, tmp_path, capsys):
     assert cli.main(["export", "tiles", "--bake", str(baked), "--out", str(out),
                      "--frames", "1,3", "--quiet"]) == 0
     assert capsys.readouterr().err == ""
-    doc = tiles_format.read_tiles_manifest(out)
+    doc = formats.read_typed(out, TILES)
     assert [e.frame for e in doc.frames] == [1, 3]
     expected = set(doc.names())  # the frames' atlases, the table, library and examples
     assert {p.name for p in out.iterdir()} == expected | {"tiles.json", ".caustics-kind"}

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from caustics import formats
+from caustics.formats.bake import BAKE
 from caustics.io.atomic import staging_path
 
 from .test_bake import SMALL_CLI
@@ -218,7 +219,7 @@ def test_an_early_ctrl_c_is_never_a_traceback(tmp_path, delay):
     if done.returncode == -signal.SIGINT:
         # Only once the work is done: the interpreter, shutting down, no longer
         # turns a signal into an exception and dies of it quietly.
-        formats.read_manifest(tmp_path / "b", formats.BAKE, "the bake is complete")
+        formats.read_manifest(tmp_path / "b", BAKE, "the bake is complete")
     else:
         assert done.returncode in (0, 130), (done.returncode, done.stderr)
-    assert formats.folder_kind(tmp_path / "b") in (None, formats.BAKE.name)
+    assert formats.folder_kind(tmp_path / "b") in (None, BAKE.name)

@@ -14,7 +14,11 @@ from caustics import formats
 from caustics.cli import main
 from caustics.core.errors import CausticsError, RunFailure
 from caustics.formats import schema
+from caustics.formats.bake import BAKE
+from caustics.formats.pool import POOL
 from caustics.formats.schema import FileName, Json
+from caustics.formats.surface import SURFACE
+from caustics.formats.tiles import TILES
 from caustics.io.atomic import staging_path
 
 SURFACE_CLI = ["--quiet", "--tile-res", "8", "--kernel", "2", "--frames", "4",
@@ -34,7 +38,7 @@ def _folder_of(kind, tmp_path, made="by the test"):
     return folder
 
 
-@pytest.mark.parametrize("kind", [formats.BAKE, formats.POOL])
+@pytest.mark.parametrize("kind", [BAKE, POOL])
 def test_surface_refuses_a_folder_of_another_kind(tmp_path, capsys, kind):
     folder = _folder_of(kind, tmp_path)
     before = _snapshot(folder)
@@ -46,51 +50,51 @@ def test_surface_refuses_a_folder_of_another_kind(tmp_path, capsys, kind):
 
 def test_an_interrupted_folder_is_recognised_by_its_marker(tmp_path):
     folder = tmp_path / "b"
-    with pytest.raises(KeyboardInterrupt), formats.building(folder, formats.BAKE, resume=True):
+    with pytest.raises(KeyboardInterrupt), formats.building(folder, BAKE, resume=True):
         raise KeyboardInterrupt
     assert not folder.exists()
-    assert formats.folder_kind(staging_path(folder)) == formats.BAKE.name
-    with formats.building(folder, formats.BAKE, resume=True) as staging:   # resumed
+    assert formats.folder_kind(staging_path(folder)) == BAKE.name
+    with formats.building(folder, BAKE, resume=True) as staging:   # resumed
         assert staging == staging_path(folder)
-    assert formats.folder_kind(folder) == formats.BAKE.name
+    assert formats.folder_kind(folder) == BAKE.name
 
 
 def test_a_foreign_manifest_is_refused(tmp_path):
     (tmp_path / "manifest.json").write_text(json.dumps({"name": "someone else's"}))
     with pytest.raises(CausticsError, match="a manifest.json of no caustics kind"):
-        formats.check_out(tmp_path, formats.POOL)
+        formats.check_out(tmp_path, POOL)
     assert json.loads((tmp_path / "manifest.json").read_text()) == {"name": "someone else's"}
     assert not (tmp_path / formats.MARKER).exists()
 
 
 @pytest.mark.parametrize("error", [RuntimeError, KeyboardInterrupt])
 def test_a_failed_rebuild_keeps_the_old_folder_whole(tmp_path, error):
-    folder = _folder_of(formats.POOL, tmp_path, made="old")
+    folder = _folder_of(POOL, tmp_path, made="old")
     before = _snapshot(folder)
-    with pytest.raises(error), formats.building(folder, formats.POOL) as staging:
+    with pytest.raises(error), formats.building(folder, POOL) as staging:
         (staging / "data.bin").write_bytes(b"new, half done")
         raise error("killed half way")
     assert _snapshot(folder) == before
     assert not staging_path(folder).exists()
-    _folder_of(formats.POOL, tmp_path, made="new")
+    _folder_of(POOL, tmp_path, made="new")
     assert (folder / "data.bin").read_bytes() == b"new"
     assert not (folder.parent / f".{folder.name}.old").exists()
 
 
 def test_a_second_run_into_the_same_folder_is_refused_while_the_first_writes(tmp_path):
     folder = tmp_path / "p"
-    with formats.building(folder, formats.POOL) as staging:
+    with formats.building(folder, POOL) as staging:
         (staging / "first").write_bytes(b"1")
         with pytest.raises(RunFailure, match="another caustics run is writing"), \
-                formats.building(folder, formats.POOL):
+                formats.building(folder, POOL):
             pass
     assert (folder / "first").read_bytes() == b"1"
 
 
 def test_manifest_round_trip_declares_kind_and_version(tmp_path):
-    folder = _folder_of(formats.POOL, tmp_path)
-    doc = formats.read_manifest(folder, formats.POOL, "redo")
-    assert doc == {"kind": "caustics-pool", "version": formats.POOL.version,
+    folder = _folder_of(POOL, tmp_path)
+    doc = formats.read_manifest(folder, POOL, "redo")
+    assert doc == {"kind": "caustics-pool", "version": POOL.version,
                    "made": "by the test"}
 
 
@@ -106,7 +110,7 @@ def test_bad_manifests_are_one_clear_error(tmp_path, content, needle):
     if content is not None:
         (tmp_path / "manifest.json").write_text(content)
     with pytest.raises(CausticsError) as info:
-        formats.read_manifest(tmp_path, formats.POOL, "make it again")
+        formats.read_manifest(tmp_path, POOL, "make it again")
     message = str(info.value)
     assert needle in message and "\n" not in message, message
 
@@ -193,3 +197,30 @@ def test_a_file_a_manifest_names_must_be_its_own_regular_file(tmp_path):
                         ("gone.txt", "is missing")):
         with pytest.raises(CausticsError, match=f"{words}.*redo"):
             formats.member(folder, name, "redo")
+
+
+NESTED = "[" * 100_000 + "]" * 100_000   # json.loads alone raises RecursionError on it
+
+
+@pytest.mark.parametrize("name", [formats.MANIFEST, formats.MARKER, "tiles.json"])
+def test_deeply_nested_json_is_one_line_in_every_reader(tmp_path, name):
+    """The reported traceback: a manifest, tiles.json or marker nesting 100,000 lists
+    raised RecursionError in every reader and writer.  The one JSON reader bounds the
+    depth first, so it is a corrupt file like any other."""
+    from caustics.formats import tiling
+    from caustics.formats.schema import MAX_JSON_DEPTH, loads
+
+    folder = tmp_path / "f"
+    folder.mkdir()
+    (folder / name).write_text(NESTED)
+    kind = TILES if name == "tiles.json" else POOL
+    with pytest.raises(CausticsError, match="corrupt|not a finished|is not a") as exc:
+        formats.read_manifest(folder, kind, "redo")
+    assert "\n" not in str(exc.value)
+    with pytest.raises(CausticsError):
+        formats.check_out(folder, SURFACE)   # the folder's kind read safely too
+    with pytest.raises(CausticsError, match="not a caustics-tiling document"):
+        tiling.loads(NESTED)
+    assert loads("[" * MAX_JSON_DEPTH + "]" * MAX_JSON_DEPTH) is not None
+    with pytest.raises(ValueError, match="nested deeper"):
+        loads("[" * (MAX_JSON_DEPTH + 1) + "]" * (MAX_JSON_DEPTH + 1))

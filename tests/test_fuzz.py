@@ -30,6 +30,7 @@ import resource
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from unittest import mock
 
@@ -297,15 +298,24 @@ def run_in_process(args: list[str]) -> tuple[object, str]:
     return code, err.getvalue()
 
 
-IN_PROCESS = 50  # examples a command: 600 in all, about 40 s here
+def for_examples(command: str, examples: int,
+                 check: Callable[[list[str | None]], None]) -> None:
+    """``check`` each of ``examples`` command lines of ``command`` (derandomized)."""
+    @settings(max_examples=examples, deadline=None, derandomize=True, database=None,
+              suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                     HealthCheck.too_slow])
+    @given(args=command_lines(command))
+    def drawn(args: list[str | None]) -> None:
+        check(args)
+
+    drawn()
+
+
+IN_PROCESS = 50  # examples a command: 600 in all, about 15 s here
 
 
 @pytest.mark.parametrize("command", COMMANDS)
 def test_any_arguments_are_checked_in_one_line(command, small_bake):
-    @settings(max_examples=IN_PROCESS, deadline=None, derandomize=True, database=None,
-              suppress_health_check=[HealthCheck.function_scoped_fixture,
-                                     HealthCheck.too_slow])
-    @given(args=command_lines(command))
     def check(args: list[str | None]) -> None:
         with tempfile.TemporaryDirectory() as tmp:
             code, err = run_in_process(resolve(args, Path(tmp), small_bake))
@@ -315,7 +325,7 @@ def test_any_arguments_are_checked_in_one_line(command, small_bake):
         else:
             check_outcome(code, err)
 
-    check()
+    for_examples(command, IN_PROCESS, check)
 
 
 # --- subprocess: real runs under a memory and time cap ---------------------------------
@@ -329,15 +339,11 @@ def _limit_memory() -> None:
 ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 
 
-SUBPROCESS = 8  # examples a command: 96 in all, a few seconds each
+SUBPROCESS = 8  # examples a command: 96 in all, about 70 s here
 
 
 @pytest.mark.parametrize("command", COMMANDS)
 def test_any_arguments_end_cleanly_within_memory_and_time(command, small_bake):
-    @settings(max_examples=SUBPROCESS, deadline=None, derandomize=True, database=None,
-              suppress_health_check=[HealthCheck.function_scoped_fixture,
-                                     HealthCheck.too_slow])
-    @given(args=command_lines(command))
     def check(args: list[str | None]) -> None:
         with tempfile.TemporaryDirectory() as tmp:
             done = subprocess.run([sys.executable, "-m", "caustics",
@@ -347,4 +353,4 @@ def test_any_arguments_end_cleanly_within_memory_and_time(command, small_bake):
         event(f"exit {done.returncode}")
         check_outcome(done.returncode, done.stderr)
 
-    check()
+    for_examples(command, SUBPROCESS, check)

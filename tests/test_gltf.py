@@ -30,6 +30,8 @@ from caustics.exports import gltf
 from caustics.formats import gltf as gltf_format
 from caustics.formats import pool as pool_format
 from caustics.formats.bake import load_bake
+from caustics.formats.gltf import GLTF
+from caustics.formats.pool import POOL
 from caustics.io import exr, tone
 from caustics.model.params import DEFAULT_ABSORPTION
 from caustics.pool.make import PoolOptions, make_pool
@@ -86,7 +88,7 @@ def exported(pools, tmp_path_factory) -> Path:
 
 
 def pool_manifest(pool: Path) -> pool_format.PoolManifest:
-    return pool_format.read_pool_manifest(pool)
+    return formats.read_typed(pool, POOL)
 
 
 def scene(folder: Path) -> trimesh.Scene:
@@ -395,7 +397,7 @@ def test_the_khronos_validator_finds_no_error_or_warning(exported):
 
 
 def test_the_manifest_says_what_is_inside(pools, exported):
-    doc = gltf_format.read_gltf_manifest(exported)
+    doc = formats.read_typed(exported, GLTF)
     assert doc.frame == 0 and doc.files.glb == gltf_format.GLB
     cols, rows = pool_manifest(pools["full"]).surface_vertices
     assert doc.nodes["water"] == gltf_format.NodeSize(cols * rows, 2 * (cols - 1) * (rows - 1))
@@ -516,10 +518,10 @@ def test_a_failed_run_keeps_the_earlier_export(pools, exported, tmp_path, monkey
     gltf.export_gltf(pools["full"], out)
     before = {p.name: p.read_bytes() for p in out.iterdir()}
 
-    def fail(folder: Path, body: dict) -> Path:
+    def fail(folder: Path, kind: object, manifest: object) -> Path:
         raise OSError("disk on fire")
 
-    monkeypatch.setattr(gltf_format, "write_gltf_manifest", fail)
+    monkeypatch.setattr(formats, "write_typed", fail)
     with pytest.raises(OSError):
         gltf.export_gltf(pools["full"], out, frame=1)
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
@@ -541,5 +543,5 @@ def test_the_command_writes_the_export(pools, tmp_path, capsys):
                      "--frame", "1"]) == 0
     err = capsys.readouterr().err
     assert f"wrote {out / gltf_format.GLB}" in err
-    assert gltf_format.read_gltf_manifest(out).frame == 1
+    assert formats.read_typed(out, GLTF).frame == 1
     assert set(scene(out).geometry) == set(gltf.NODES)

@@ -206,6 +206,8 @@ WRITES_ALLOWED = {
     "caustics.exports.ports": "the tools' scratch files in a TemporaryDirectory, and main() "
                               "rewriting the repository's own ports",
     "caustics.gl.generated": "main() rewriting the repository's generated blocks",
+    "caustics.commands._args": "standard output pointed at /dev/null once writing it failed, "
+                               "so that the interpreter's last flush does not fail again",
 }
 
 

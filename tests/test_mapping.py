@@ -11,10 +11,11 @@ import moderngl
 import numpy as np
 import pytest
 
+from caustics import formats
 from caustics.core.errors import CausticsError
 from caustics.exports.tiles import export_tiles
 from caustics.formats.bake import load_bake
-from caustics.formats.tiles import LIBRARY, read_tiles_manifest
+from caustics.formats.tiles import LIBRARY, TILES
 from caustics.gl import shaders, sources
 from caustics.io import exr
 from caustics.mapping.lookup import FloorMapper, TileLookup, table
@@ -201,7 +202,7 @@ def test_time_interpolates_frames_and_loops(gl, exported, mapper):
 
 
 def test_the_table_refuses_what_the_shader_cannot_read(exported):
-    lookup = read_tiles_manifest(exported / "tiles").lookup()
+    lookup = formats.read_typed(exported / "tiles", TILES).lookup()
     assert table(lookup).shape == (20, 256, 4)
     with pytest.raises(CausticsError, match="corner schemes star and shared"):
         table(replace(lookup, corner_scheme="config"))

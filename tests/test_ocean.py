@@ -18,10 +18,12 @@ import moderngl
 import numpy as np
 import pytest
 
+from caustics import formats
 from caustics.bake.run import bake
 from caustics.core.errors import CausticsError
 from caustics.formats import render as render_format
 from caustics.formats.bake import load_bake
+from caustics.formats.render import RENDER
 from caustics.gl import shaders
 from caustics.gl.context import create_context
 from caustics.io import exr, tone
@@ -235,7 +237,7 @@ def test_video_loops(gl, tiny_bake, tmp_path):
              for k in range(FRAMES)]
     assert steps[-1] <= 1.5 * np.median(steps[:-1])
     assert min(steps) > 0  # the water moves
-    body = render_format.read_render_manifest(out)
+    body = formats.read_typed(out, RENDER)
     assert body == manifest and (body.ocean.instances, body.ocean.tiles) == (64, (8, 8))
     lod = body.ocean.lod
     assert (lod.mode, lod.error_px, lod.steps) == ("on", ocean.LOD_ERROR_PX, (1, 2, 4, 8))
@@ -565,7 +567,7 @@ def test_lod_from_the_command_line(tiny_bake, tmp_path):
                           "--tiles", "4x4", "--size", "32x18", "--frames", "0", "--no-video",
                           *extra)
         assert status == 0, err
-        modes[len(extra)] = render_format.read_render_manifest(out).ocean.lod.mode
+        modes[len(extra)] = formats.read_typed(out, RENDER).ocean.lod.mode
     assert modes == {0: "on", 2: "off"}
 
 
@@ -827,7 +829,7 @@ def test_shallow_from_the_command_line(shared_bake, tmp_path):
                           "--tiles", "4x4", "--size", "32x18", "--frames", "0", "--no-video",
                           "--shallow", "--lod", lod)
         assert status == 0, err
-        view = render_format.read_render_manifest(out).ocean
+        view = formats.read_typed(out, RENDER).ocean
         assert view.shallow is not None and view.shallow.depth_m == SHALLOW.depth
         assert (view.sun.elevation_deg, view.lod.mode) == (SHALLOW.sun_elevation, lod)
     status, err = cli("render", "ocean", "--quiet", "--bake", baked, "--out",

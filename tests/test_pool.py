@@ -25,7 +25,8 @@ from caustics.bake.run import bake
 from caustics.core.errors import CausticsError, RunFailure
 from caustics.core.frames import parse_frames
 from caustics.formats import pool as pool_format
-from caustics.formats.bake import load_bake, map_name
+from caustics.formats.bake import BAKE, load_bake, map_name
+from caustics.formats.pool import POOL
 from caustics.io import atomic, exr, tone
 from caustics.io.atomic import staging_path
 from caustics.model.params import BakeParams
@@ -219,7 +220,7 @@ def test_cli_writes_floor_surface_preview_and_manifest(baked, tmp_path, capsys):
                      "--png-bits", "16", "--quiet"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert any(line.startswith("repetition ") for line in lines), lines
-    manifest = pool_format.read_pool_manifest(out)  # every file it names checked
+    manifest = formats.read_typed(out, POOL)  # every file it names checked
     assert manifest.frames == tuple(range(FRAMES)) and manifest.world_size == (3.0, 2.0)
     assert np.array(manifest.tiling).shape == (2, 3)
     assert tiling.mismatches(np.array(manifest.tiling)) == []
@@ -344,9 +345,9 @@ BAD_BAKES = {
                          "corrupt"),
     "other tool": (_manifest_edit(kind="caustics-surface"), "not a caustics-bake"),
     "other version": (_manifest_edit(version=1), "version 1"),
-    "previous format": (_manifest_edit(version=formats.BAKE.version - 1),
-                        f"format version {formats.BAKE.version - 1}, but this caustics reads "
-                        f"version {formats.BAKE.version}"),
+    "previous format": (_manifest_edit(version=BAKE.version - 1),
+                        f"format version {BAKE.version - 1}, but this caustics reads "
+                        f"version {BAKE.version}"),
     "partial": (lambda folder: (folder / map_name(16, 3)).unlink(),
                 "re-run caustics bake"),
     "other params": (_rewrite_map(lambda ch, a: (ch, {**a, "caustics:params": "0" * 16})),

@@ -15,11 +15,17 @@ import moderngl
 import numpy as np
 import pytest
 
+from caustics import formats
 from caustics.core.errors import CausticsError
 from caustics.exports import ports
 from caustics.exports.tiles import export_tiles
 from caustics.formats.bake import load_bake
-from caustics.formats.tiles import LIBRARY, read_atlas, read_atlas_unorm16, read_tiles_manifest
+from caustics.formats.tiles import (
+    LIBRARY,
+    TILES,
+    read_atlas,
+    read_atlas_unorm16,
+)
 from caustics.gl import sources
 from caustics.mapping.atlas import means
 from caustics.mapping.lookup import table
@@ -69,7 +75,7 @@ def test_the_shipped_ports_are_the_librarys(made, library):
 
 def test_a_tiles_export_holds_the_ports(exported):
     """The export's ports are the shipped ones, named in tiles.json and checked on read."""
-    manifest = read_tiles_manifest(exported)
+    manifest = formats.read_typed(exported, TILES)
     assert sorted(manifest.mapping.ports) == sorted(ports.PORTS.values())
     for lang, text in ports.shipped().items():
         assert (exported / ports.PORTS[lang]).read_bytes() == text
@@ -120,7 +126,7 @@ def resources(exported):
     16-bit samples / 65535, as a GPU reads them), caustics_table, the means RGBA, the
     slot scales; the seed and the uniforms."""
     root = exported.parent
-    manifest = read_tiles_manifest(root / "tiles")
+    manifest = formats.read_typed(root / "tiles", TILES)
     frames = sorted(manifest.frames, key=lambda entry: entry.frame)
     unorm16 = manifest.atlas.encoding == "unorm16"  # the default: samples and slot scales
     layers = [read_atlas_unorm16(root / "tiles", manifest, f).astype(np.float32)

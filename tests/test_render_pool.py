@@ -19,13 +19,13 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from caustics import cli
+from caustics import cli, formats
 from caustics.bake.run import bake
 from caustics.core import limits
 from caustics.core.errors import CausticsError, RunFailure
 from caustics.exports.tiles import export_tiles
-from caustics.formats import render as render_format
 from caustics.formats.bake import load_bake
+from caustics.formats.render import RENDER
 from caustics.gl import target
 from caustics.gl.context import create_context
 from caustics.io import exr, png, tone
@@ -302,7 +302,7 @@ def test_video_loops_at_the_loop_rate(wavy_render):
 
 def test_manifest_names_the_camera_pool_and_files(wavy_render):
     folder, manifest = wavy_render
-    on_disk = render_format.read_render_manifest(folder)  # every file it names checked
+    on_disk = formats.read_typed(folder, RENDER)  # every file it names checked
     assert on_disk == manifest and on_disk.scene == "pool" and on_disk.ocean is None
     assert on_disk.camera.preset == "fig7" and on_disk.size == (96, 54)
     assert on_disk.frames == (0, 1, 2, 3) and on_disk.pool.absorption_source == "bake"
@@ -506,7 +506,7 @@ def tiled(gl, shared_bake, tmp_path_factory) -> dict[str, Path]:
 
 
 def rendered(folder: Path) -> np.ndarray:
-    return frame_picture(folder, render_format.read_render_manifest(folder))
+    return frame_picture(folder, formats.read_typed(folder, RENDER))
 
 
 @pytest.mark.slow
@@ -606,9 +606,9 @@ def test_the_presets_clip_at_most_half_a_percent(gl, tiled, tmp_path):
 
 @pytest.mark.slow
 def test_the_render_manifest_names_the_tiles(tiled):
-    assert render_format.read_render_manifest(tiled["by_tiles"]).pool.tiles == \
+    assert formats.read_typed(tiled["by_tiles"], RENDER).pool.tiles == \
         str(tiled["tiles"].resolve())
-    assert render_format.read_render_manifest(tiled["by_images"]).pool.tiles is None
+    assert formats.read_typed(tiled["by_images"], RENDER).pool.tiles is None
 
 
 @pytest.fixture(scope="module")

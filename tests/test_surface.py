@@ -6,11 +6,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from caustics import formats
 from caustics.cli import main
 from caustics.core.errors import CausticsError
 from caustics.exports.surface import export_surface
-from caustics.formats import surface as surface_format
-from caustics.formats.surface import map_name
+from caustics.formats.surface import SURFACE, map_name
 from caustics.io.exr import read_exr
 from caustics.light.optics import first_focus, normals
 from caustics.model.params import BakeParams
@@ -314,7 +314,7 @@ EXPORT = SurfaceParams(tile_res=8, kernel_half_width=2, frames=4,
 @pytest.mark.slow
 def test_export_writes_maps_and_manifest(tmp_path):
     export_surface(EXPORT, tmp_path)
-    manifest = surface_format.read_surface_manifest(tmp_path)  # every file checked
+    manifest = formats.read_typed(tmp_path, SURFACE)  # every file checked
     assert len(manifest.files) == len(variant_set("star").variants) * 4 * 2
     assert SurfaceParams.from_dict(manifest.params) == EXPORT
     tiles = synthesize_tiles(EXPORT)
@@ -335,7 +335,7 @@ def test_cli_surface(tmp_path):
             "--frames", "4", "--min-wavelength", "0.3", "--max-wavelength", "0.9",
             "--loop-seconds", "1", "--amplitude", "auto", "--depth", "1.0"]
     assert main(args) == 0
-    manifest = surface_format.read_surface_manifest(tmp_path)  # every file checked
+    manifest = formats.read_typed(tmp_path, SURFACE)  # every file checked
     assert SurfaceParams.from_dict(manifest.params).water.amplitude == "auto"
     assert manifest.amplitude_m > 0
 
@@ -348,7 +348,7 @@ def test_cli_surface_jonswap(tmp_path):
                         "--out", str(tmp_path), "--tile-res", "16", "--frames", "4",
                         "--loop-seconds", "0.5", "--min-wavelength", "0.15")
     assert done.returncode == 0, done.stderr
-    manifest = surface_format.read_surface_manifest(tmp_path)  # every file checked
+    manifest = formats.read_typed(tmp_path, SURFACE)  # every file checked
     water = SurfaceParams.from_dict(manifest.params).water
     assert (water.spectrum, water.fetch, water.peak_enhancement) == ("jonswap", 30, 3.3)
     assert len(manifest.files) == len(variant_set("star").variants) * 4 * 2
@@ -392,5 +392,5 @@ def test_cli_surface_reproduces_the_water_of_an_oblique_sun_bake(tmp_path):
     np.testing.assert_array_equal(low["height"], expected.astype(np.float32))
     ratio = np.abs(low["height"]).sum() / np.abs(high["height"]).sum()
     assert ratio == pytest.approx(1 / baked.focus_gain, rel=1e-5)
-    manifest = surface_format.read_surface_manifest(tmp_path / "low")
+    manifest = formats.read_typed(tmp_path / "low", SURFACE)
     assert manifest.focus_gain == baked.focus_gain

@@ -13,8 +13,9 @@ folder (``render pool``, ``export gltf``, ``FloorMapper``) end with exit 0, 1 or
 and one line: never a traceback, never a hang, never a file from outside the folder
 in their output.  Derandomized, so CI runs the same cases.
 
-The edits some readers still get wrong are :data:`KNOWN`: each is left out of the
-search and kept as its own strict xfail, which fails as soon as it is fixed.
+The edits readers once got wrong (found by running every path, edit and value of
+every kind once) are :data:`ONCE_WRONG`, each a test of its own, so they stay
+fixed whatever the search samples.
 """
 
 from __future__ import annotations
@@ -25,9 +26,10 @@ import shutil
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from caustics import formats
 from caustics.core.errors import CausticsError
 from caustics.formats import blender as blender_format
 from caustics.formats import gltf as gltf_format
@@ -38,6 +40,7 @@ from caustics.formats import tiles as tiles_format
 from caustics.formats import web as web_format
 from caustics.formats.bake import load_bake
 from caustics.formats.schema import encode
+from caustics.formats.tiles import TILES
 from caustics.mapping.lookup import FloorMapper
 
 from .conftest import cli
@@ -52,84 +55,65 @@ def _bake(folder: Path) -> tuple[object, dict]:
     return bake.manifest, bake.params.to_dict()
 
 
-def _made_from_bake(reader):
-    """``reader``'s manifest, and the parameters it makes of the bake it records."""
+def _made_from_bake(kind):
+    """The ``kind`` folder's manifest, and the parameters it makes of the bake it records."""
     def read(folder: Path) -> tuple[object, dict]:
-        manifest = reader(folder)
+        manifest = formats.read_typed(folder, kind)
         return manifest, manifest.bake.bake_params().to_dict()
     return read
 
 
-def _alone(reader):
-    return lambda folder: (reader(folder), None)
+def _alone(kind):
+    return lambda folder: (formats.read_typed(folder, kind), None)
 
 
 # Each kind's reader -> (the manifest it returns, the bake parameters it makes of it,
 # or None for a reader that makes none).
-READERS = {"bake": _bake, "surface": _alone(surface_format.read_surface_manifest),
-           "pool": _made_from_bake(pool_format.read_pool_manifest),
-           "tiles": _made_from_bake(tiles_format.read_tiles_manifest),
-           "render": _alone(render_format.read_render_manifest),
-           "gltf": _alone(gltf_format.read_gltf_manifest),
-           "blender": _alone(blender_format.read_blender_manifest),
-           "web": _alone(web_format.read_web_manifest)}
+READERS = {"bake": _bake, "surface": _alone(surface_format.SURFACE),
+           "pool": _made_from_bake(pool_format.POOL),
+           "tiles": _made_from_bake(tiles_format.TILES),
+           "render": _alone(render_format.RENDER),
+           "gltf": _alone(gltf_format.GLTF),
+           "blender": _alone(blender_format.BLENDER),
+           "web": _alone(web_format.WEB)}
 PARAMS = {"bake": ("params",), "pool": ("bake", "params"), "tiles": ("bake", "params")}
 MANIFESTS = {"tiles": "tiles.json"}
 KINDS = [pytest.param(k, marks=needs_bpy) if k == "blender" else k for k in sorted(READERS)]
 HOSTILE = [None, True, -1, 0, 2**70, 1e308, -1e-300, "", "../../etc/passwd", "/etc/passwd",
            "x" * 300, [], [0], {}, {"a": 1}, [[1, 2], [3]], "NaN"]
 EDITS = ["replace", "delete", "add"]  # a value replaced, a field or entry deleted, one added
-CASES = 100  # per folder kind: about 10 s each here
+CASES = 200  # per folder kind: 1 to 8 s each here (the surface, of 102 files, slowest)
 
 EXTRA = "caustics_extra"  # the name of a field an "add" edit puts in an object
 
-ANY = "<any value>"  # in KNOWN: every value of HOSTILE
-
-
-def _params_bugs(kind: str) -> list[tuple]:
-    """The edits of the bake parameters a ``kind`` folder records that are accepted but
-    not read back (caustics.model.params.BakeParams.from_dict)."""
+def _derived(kind: str) -> list[tuple]:
+    """The bake parameters' edits a ``kind`` folder once accepted unread: the derived
+    focus_gain and amplitude_m (recomputed, so any value passed), an unknown field of
+    the surface (dropped), a null kernel half-width (read as the default)."""
     params = PARAMS[kind]
-    return [(kind, (*params, "focus_gain"), "replace", ANY,
-             "BakeParams.from_dict drops params.focus_gain and recomputes it, so any value "
-             "there is accepted and read as the computed gain"),
-            (kind, (*params, "amplitude_m"), "replace", ANY,
-             "BakeParams.from_dict drops params.amplitude_m and recomputes it, so any value "
-             "there is accepted and read as the computed amplitude"),
-            (kind, (*params, "surface", "*"), "add", ANY,
-             "SurfaceParams.from_dict drops an unknown field of params.surface instead of "
-             "refusing it"),
-            (kind, (*params, "surface", "kernel_half_width"), "replace", None,
-             "SurfaceParams.from_dict reads a null params.surface.kernel_half_width as its "
-             "default 2 instead of refusing it")]
+    return [(kind, (*params, "focus_gain"), "replace", 2.0),
+            (kind, (*params, "amplitude_m"), "replace", 2.0),
+            (kind, (*params, "surface", "*"), "add", 2.0),
+            (kind, (*params, "surface", "kernel_half_width"), "replace", None)]
 
 
-LOOP_BUG = ("{}Manifest.check builds list(range(loop_frames)) before any bound: OverflowError "
-            "for 2**70 (and gigabytes for 10**9), not one line")
-VERSION_BUG = ("read_manifest compares the version with !=, and True == 1: a version of true "
-               "is read as version 1")
-TABLE_BUG = ("caustics.formats.lookup.table writes {} into its int32 table unchecked: "
-             "OverflowError, not one line")
-# Edits a reader gets wrong, each its own strict xfail (test_a_known_bad_edit_...) and
-# left out of the search: (kind, path ("*" any key or index), edit, value, the bug).
-KNOWN = [
-    *_params_bugs("bake"), *_params_bugs("pool"), *_params_bugs("tiles"),
-    ("tiles", ("corner_keys", "*"), "replace", [],
-     "caustics.formats.lookup.table takes max() of an empty corner key: ValueError, not one "
-     "line"),
-    ("tiles", ("corner_keys", "*"), "add", [],
-     "caustics.formats.lookup.table takes max() of an empty corner key: ValueError, not one "
-     "line"),
-    ("tiles", ("tile_pixels",), "replace", 2**70, TABLE_BUG.format("tile_pixels")),
-    ("tiles", ("variants", "*", "offset_px", "*"), "replace", 2**70,
-     TABLE_BUG.format("a variant's offset_px")),
-    ("tiles", ("water", "columns"), "replace", 0,
-     "TilesManifest.check takes a slot modulo water.columns: ZeroDivisionError, not one line"),
-    ("blender", ("loop_frames",), "replace", 2**70, LOOP_BUG.format("Blender")),
-    ("blender", ("version",), "replace", True, VERSION_BUG),
-    ("web", ("loop_frames",), "replace", 2**70, LOOP_BUG.format("Web")),
-    ("web", ("version",), "replace", True, VERSION_BUG),
+# (kind, path ("*": the first key or index there), edit, value): each once raised
+# another exception than a one-line CausticsError, or was accepted and read otherwise.
+ONCE_WRONG = [
+    *_derived("bake"), *_derived("pool"), *_derived("tiles"),
+    ("tiles", ("corner_keys", "*"), "replace", []),     # max() of an empty key
+    ("tiles", ("corner_keys", "*"), "add", []),
+    ("tiles", ("tile_pixels",), "replace", 2**70),      # beyond the int32 table
+    ("tiles", ("variants", "*", "offset_px", "*"), "replace", 2**70),
+    ("tiles", ("water", "columns"), "replace", 0),      # a slot modulo 0
+    ("tiles", ("frames", "*", "scales", "*"), "replace", 2.0),  # a brighter slot
+    ("bake", ("maps", "*", "file"), "replace", "x" * 300),  # too long to look up
+    ("blender", ("loop_frames",), "replace", 2**70),    # list(range(2**70))
+    ("blender", ("version",), "replace", True),         # True == 1
+    ("web", ("loop_frames",), "replace", 2**70),
+    ("web", ("version",), "replace", True),
 ]
+
 
 # How each folder is made: the command, {kind} standing for that kind's folder.
 STEPS = {"bake": ["bake", *BAKE], "surface": ["surface", *SURFACE],
@@ -255,14 +239,6 @@ def _diff(got: object, written: object, where: str = "") -> str:
     return f"{where or 'manifest'}: {got!r:.80} read, {written!r:.80} written"
 
 
-def _known(kind: str, path: tuple, edit: str, value: object) -> str | None:
-    """The bug of :data:`KNOWN` this edit meets, if any."""
-    for k, pattern, e, v, bug in KNOWN:
-        if (k, e) == (kind, edit) and (v is ANY or _same(v, value)) and _matches(pattern, path):
-            return bug
-    return None
-
-
 def _matches(pattern: tuple, path: tuple) -> bool:
     return len(pattern) == len(path) and all(p in (q, "*") for p, q in zip(pattern, path,
                                                                             strict=True))
@@ -289,6 +265,9 @@ def test_a_folder_as_written_is_read_back_exactly(tampered, kind):
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_a_tampered_manifest_is_read_back_exactly_or_refused_in_one_line(tampered, kind):
+    """One field (or list entry) of the manifest replaced by a hostile value, deleted,
+    or given a hostile sibling: the reader refuses it in one CausticsError line, or
+    returns exactly the edited manifest; any other exception fails."""
     folder, name, original = tampered(kind)
     paths = _paths(original)
 
@@ -297,7 +276,6 @@ def test_a_tampered_manifest_is_read_back_exactly_or_refused_in_one_line(tampere
     @given(path=st.sampled_from(paths), edit=st.sampled_from(EDITS),
            value=st.sampled_from(HOSTILE))
     def check(path: tuple, edit: str, value: object) -> None:
-        assume(_known(kind, path, edit, value) is None)
         doc = _edited(original, path, edit, value)
         (folder / name).write_text(json.dumps(doc))
         _read_back(kind, folder, original, doc, path, edit)
@@ -306,14 +284,12 @@ def test_a_tampered_manifest_is_read_back_exactly_or_refused_in_one_line(tampere
 
 
 @pytest.mark.parametrize("kind, pattern, edit, value", [
-    pytest.param(k, pattern, e, 2.0 if v is ANY else v,
-                 marks=[pytest.mark.xfail(strict=True, reason=bug),
-                        *([needs_bpy] if k == "blender" else [])],
+    pytest.param(k, pattern, e, v, marks=[needs_bpy] if k == "blender" else [],
                  id=f"{k}-{'.'.join(map(str, pattern))}-{e}-{json.dumps(v)[:12]}")
-    for k, pattern, e, v, bug in KNOWN])
-def test_a_known_bad_edit_is_read_back_exactly_or_refused_in_one_line(tampered, kind, pattern,
-                                                                     edit, value):
-    """Each of :data:`KNOWN` at the first path it matches (a value of 2.0 for any)."""
+    for k, pattern, e, v in ONCE_WRONG])
+def test_an_edit_once_wrong_is_read_back_exactly_or_refused_in_one_line(tampered, kind, pattern,
+                                                                       edit, value):
+    """Each of :data:`ONCE_WRONG` at the first path it matches."""
     folder, name, original = tampered(kind)
     path = next(p for p in _paths(original) if _matches(pattern, p))
     doc = _edited(original, path, edit, value)
@@ -395,5 +371,5 @@ def test_a_moved_map_is_refused_not_drawn_elsewhere(folders, tmp_path, field, in
     doc["variants"][1][field][index] += shift
     (tiles / "tiles.json").write_text(json.dumps(doc))
     with pytest.raises(CausticsError) as caught:
-        tiles_format.read_tiles_manifest(tiles)
+        formats.read_typed(tiles, TILES)
     _one_line(caught.value)

@@ -14,11 +14,13 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from caustics import formats
 from caustics.cli import main
 from caustics.core.errors import RunFailure
 from caustics.core.shared import MAX_REACH
 from caustics.formats import pool as pool_format
 from caustics.formats.bake import load_bake
+from caustics.formats.pool import POOL
 from caustics.io import exr, tiled_exr, tone
 from caustics.model.reference import overlap_add
 
@@ -187,7 +189,7 @@ def test_the_chunked_floor_is_the_overlap_add(big_pool):
     their seams cross the windows) equal numpy's overlap-add of the same maps at the
     manifest's variants to 1e-5 of the mean (float32 order of additions)."""
     pool, bake = big_pool / "pool", load_bake(big_pool / "bake")
-    manifest = pool_format.read_pool_manifest(pool)
+    manifest = formats.read_typed(pool, POOL)
     cells, res = np.array(manifest.variants), bake.params.map_res
     floor = exr.read_exr(pool / pool_format.floor_name(0, "exr"))[0]["Y"]
     used = [int(v) for v in np.unique(cells)]

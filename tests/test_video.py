@@ -15,8 +15,10 @@ import pytest
 from PIL import Image, ImageSequence
 
 from benchmarks.fixtures import LOOP_FRAMES, LOOP_HEIGHT, LOOP_WIDTH, loop_frames
+from caustics import formats
 from caustics.core.errors import CausticsError, RunFailure
 from caustics.formats import render
+from caustics.formats.render import RENDER
 from caustics.io import exr, tone, video
 
 FRAMES, WIDTH, HEIGHT = LOOP_FRAMES, LOOP_WIDTH, LOOP_HEIGHT
@@ -265,7 +267,7 @@ def test_render_manifest_round_trip(tmp_path):
     """A manifest written is the manifest read, and one naming a missing file or a
     video of another name is refused."""
     with pytest.raises(CausticsError, match="no manifest.json"):
-        render.read_render_manifest(tmp_path)
+        formats.read_typed(tmp_path, RENDER)
     names, _ = render.write_frame(tmp_path, 0, np.zeros((4, 6, 3), np.float32), 1.0)
     manifest = render.RenderManifest(
         scene="pool", camera=render.RenderCamera((0.0, 0.0, 1.0), (1.0, 1.0, 0.0), 45.0, None),
@@ -273,11 +275,11 @@ def test_render_manifest_round_trip(tmp_path):
         radiance=render.RADIANCE, ior=1.333, video=None,
         files=(render.RenderFrame(frame=0, time_s=0.0, **names),),
         pool=render.PoolView("p", "h", "pool tiles", (0.1, 0.1, 0.1), "default"), ocean=None)
-    render.write_render_manifest(tmp_path, manifest)
-    assert render.read_render_manifest(tmp_path) == manifest
+    formats.write_typed(tmp_path, RENDER, manifest)
+    assert formats.read_typed(tmp_path, RENDER) == manifest
     (tmp_path / names["png"]).unlink()
     with pytest.raises(CausticsError, match="frame.0000.png is missing"):
-        render.read_render_manifest(tmp_path)
+        formats.read_typed(tmp_path, RENDER)
 
 
 def test_only_the_whole_loop_is_named_a_loop():

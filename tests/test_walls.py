@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from caustics import cli
+from caustics import cli, formats
 from caustics.bake.run import bake
 from caustics.core.shared import WALLS
 from caustics.formats import pool as pool_format
 from caustics.formats.bake import load_bake
+from caustics.formats.pool import POOL
 from caustics.io import exr
 from caustics.light import optics
 from caustics.light.optics import map_flux
@@ -256,7 +257,7 @@ def test_cli_walls_and_no_walls(gl, tmp_path):
     out = tmp_path / "pool"
     assert cli.main(["pool", "--bake", str(tmp_path / "bake"), "--size", "3x2", "--out",
                      str(out), "--frames", "0-1", "--quiet"]) == 0
-    manifest = pool_format.read_pool_manifest(out)
+    manifest = formats.read_typed(out, POOL)
     assert manifest.walls.order == WALLS and manifest.box == "box.png"
     with Image.open(out / "box.png") as box:
         side = math.ceil(DEPTH * TILE_PX)
@@ -269,7 +270,7 @@ def test_cli_walls_and_no_walls(gl, tmp_path):
     bare = tmp_path / "bare"
     assert cli.main(["pool", "--bake", str(tmp_path / "bake"), "--size", "3x2", "--out",
                      str(bare), "--frames", "0", "--no-walls", "--quiet"]) == 0
-    manifest = pool_format.read_pool_manifest(bare)
+    manifest = formats.read_typed(bare, POOL)
     assert manifest.walls is None and manifest.box is None
     assert not list(bare.glob("wall_*")) and not (bare / "box.png").exists()
     record = manifest.files[0]

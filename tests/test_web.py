@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from caustics import formats
 from caustics.core.errors import CausticsError
 from caustics.exports.tiles import EXAMPLES_DIR, export_tiles
 from caustics.exports.web import (
@@ -27,6 +28,7 @@ from caustics.exports.web import (
 from caustics.formats import web as web_format
 from caustics.formats.bake import load_bake
 from caustics.formats.tiles import COMMON_JS
+from caustics.formats.web import WEB
 from caustics.gl import sources
 from caustics.pool.make import PoolOptions, make_pool
 from caustics.scenes import pool as scene
@@ -144,7 +146,7 @@ def test_the_folder_holds_the_scenes_draw(exported):
     scene's functions give: the passes in order with their shaders as es_source
     writes them, the buffers byte for byte, the loop's frames, the atlases copied."""
     folder = exported / "web"
-    manifest = web_format.read_web_manifest(folder)
+    manifest = formats.read_typed(folder, WEB)
     pool = pool_scene.read_pool(exported / "pool", floor=False)
     passes = draw.pool_passes(True)
     assert [p.name for p in manifest.passes] == [*(p.name for p in passes), "resolve"]
@@ -181,7 +183,7 @@ def test_the_pool_maps_decode_to_the_pools_files(exported):
     from caustics.formats import unorm16
 
     folder = exported / "web"
-    manifest = web_format.read_web_manifest(folder)
+    manifest = formats.read_typed(folder, WEB)
     pool = pool_scene.read_pool(exported / "pool", floor=False)
     entry = pool.manifest.frame(2)
     water = pool_format.read_surface(pool.path, pool.manifest, entry)

@@ -35,11 +35,10 @@ from caustics.core.limits import MEMORY_BUDGET, gib
 from caustics.core.progress import ProgressFn
 from caustics.core.writer import BackgroundWriter
 from caustics.formats.bake import (
+    BAKE,
     BakeManifest,
     MapRecord,
-    read_bake_manifest,
     read_map,
-    write_bake_manifest,
     write_map,
 )
 from caustics.gl.context import GL, create_context
@@ -57,7 +56,7 @@ def _check_previous(out: Path, digest: str, force: bool) -> Path | None:
     if force or not (out / formats.MANIFEST).is_file():
         return None
     try:
-        old = read_bake_manifest(out, "").params_hash
+        old = formats.read_typed(out, BAKE, names=lambda m: ()).params_hash
     except CausticsError as exc:
         raise CausticsError(f"{out} holds a bake whose manifest.json is damaged or of "
                             "another version: pass --force to replace it, or choose "
@@ -288,7 +287,7 @@ def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
         from caustics.bake.cluster import check_scheduler
 
         check_scheduler(scheduler)
-    out = formats.check_out(out, formats.BAKE, force=force)
+    out = formats.check_out(out, BAKE, force=force)
     tiles = params.tiles if tiles is None else tuple(tiles)
     if scheduler is not None:
         jobs, where = 1, f"on the Dask cluster at {scheduler}"  # this process only writes
@@ -305,7 +304,7 @@ def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
     previous = _check_previous(out, digest, force)
     # Always resumed: an interrupted --force bake keeps its finished maps too; those of
     # an interrupted bake of other parameters go only with --force.
-    with formats.building(out, formats.BAKE, resume=True, force=force) as staging:
+    with formats.building(out, BAKE, resume=True, force=force) as staging:
         ensure_dir(staging / "maps")
         if force:
             discard_other_maps(staging, digest)
@@ -327,7 +326,7 @@ def bake(gl: GL, params: BakeParams, out: Path, *, force: bool = False,
         write_contact_sheet(staging / formats.bake.CONTACT_SHEET,
                             [read_map(staging, first[t], params.channel_names)
                              for t in sorted(first)], [f"tile {t}" for t in sorted(first)])
-        write_bake_manifest(staging, manifest)
+        formats.write_typed(staging, BAKE, manifest)
     return manifest
 
 

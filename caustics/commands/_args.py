@@ -11,8 +11,10 @@ import argparse
 import math
 import os
 import re
+import sys
 from pathlib import Path
 
+from caustics.core.errors import RunFailure
 from caustics.core.limits import MAX_SEED
 from caustics.model.params import BakeParams
 from caustics.tiling.ammann import MAX_TILING_SEED
@@ -97,6 +99,17 @@ def path(text: str) -> Path:
         raise argparse.ArgumentTypeError(f"{show(text)} is too long: use at most 255 bytes "
                                          "per name and 4095 in all")
     return Path(text)
+
+
+def result(text: str) -> None:
+    """Print a result line on standard output, written out at once: a full or closed
+    output is one line (exit 1), and no flush at exit fails again."""
+    try:
+        print(text, flush=True)
+    except OSError as exc:
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - the interpreter closes it
+        raise RunFailure(f"cannot write to standard output: {exc.strerror or exc}; "
+                         "redirect it to a file with space") from None
 
 
 def add_force(parser: argparse.ArgumentParser) -> None:

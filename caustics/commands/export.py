@@ -14,13 +14,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from caustics import formats
 from caustics.commands._args import accept_negative_values, add_force, path, whole_number
 from caustics.core.frames import parse_frames
 from caustics.core.progress import Progress
 from caustics.exports.tiles import export_tiles
 from caustics.formats.bake import load_bake
-from caustics.formats.tiles import ENCODINGS
+from caustics.formats.tiles import ENCODINGS, TILES
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
@@ -78,7 +77,7 @@ def run_tiles(args: argparse.Namespace) -> int:
                             force=args.force)
     width, height = manifest.atlas.size_px
     progress.message(f"export tiles: {width}x{height}-pixel {args.encoding} atlases, wrote "
-                     f"{args.out / formats.TILES.manifest}")
+                     f"{args.out / TILES.manifest}")
     return 0
 
 

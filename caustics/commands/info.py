@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from caustics.commands._args import result
 from caustics.gl.context import create_context
 from caustics.gl.info import describe
 
@@ -20,5 +21,5 @@ def run(args: argparse.Namespace) -> int:
     """Print one ``key: value`` line per fact; exit 1 if the draw probe fails."""
     facts = describe(create_context(args.gl))
     for key, value in facts.items():
-        print(f"{key}: {value}")
+        result(f"{key}: {value}")
     return 0 if facts["float32_additive_blending"] else 1

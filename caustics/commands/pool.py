@@ -12,6 +12,7 @@ from caustics.commands._args import (
     cell,
     finite_float,
     path,
+    result,
     size,
     tiling_seed,
 )
@@ -86,12 +87,12 @@ def run(args: argparse.Namespace) -> int:
                          force=args.force)
     value = manifest.repetition.value
     # A result, not progress: printed even with --quiet.
-    print(f"repetition {'n/a' if value is None else f'{value:.4f}'} (lag-one-tile "
+    result(f"repetition {'n/a' if value is None else f'{value:.4f}'} (lag-one-tile "
           "autocorrelation of the floor: 1 = repeats every tile, 0 = none)")
     figures = manifest.corners.value
     shown = ", ".join(f"{name} {'n/a' if v is None else f'{v:.3f}'}"
                       for name, v in figures.items())
-    print(f"corners: {shown} (mean correlation of floor patches at tile corners, edge "
+    result(f"corners: {shown} (mean correlation of floor patches at tile corners, edge "
           "midpoints and, as the baseline, inside tiles: corners far above it repeat)")
     progress.message(f"pool: wrote {len(manifest.files)} frames and "
                      f"{args.out / 'manifest.json'}")

@@ -8,6 +8,7 @@ from caustics.commands._args import (
     accept_negative_values,
     cell,
     path,
+    result,
     size,
     tiling_seed,
     whole_number,
@@ -94,5 +95,5 @@ def run(args: argparse.Namespace) -> int:
             picture = label_cells(picture, cells, args.tile_pixels)
         write_png(args.png, picture)
     if not (args.json or args.png):
-        print(tiling_format.dumps(doc))
+        result(tiling_format.dumps(doc))
     return 0

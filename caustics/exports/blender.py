@@ -44,7 +44,7 @@ from caustics.core.progress import ProgressFn
 from caustics.exports import gltf
 from caustics.formats import blender as blender_format
 from caustics.formats import pool as pool_format
-from caustics.formats.blender import BlenderFrame, BlenderManifest, BlenderPool
+from caustics.formats.blender import BLENDER, BlenderFrame, BlenderManifest, BlenderPool
 from caustics.formats.render import RenderCamera
 from caustics.formats.schema import FileName
 from caustics.io import tiled_exr
@@ -218,7 +218,7 @@ def _export(bpy: ModuleType, pool: BlenderPool, out: Path, albedo: Path | None,
             sun_strength=blender_scene.SUN_STRENGTH, camera=pool.camera, albedo=albedo_names,
             albedo_source=str(albedo) if albedo is not None else "pool tiles",
             files=tuple(frames))
-        blender_format.write_blender_manifest(staging, manifest)
+        formats.write_typed(staging, BLENDER, manifest)
         built = staging
     blender_scene.rebase(built, out)  # the scene's images now lie in out
     if progress:

@@ -66,7 +66,7 @@ from caustics.core.progress import ProgressFn
 from caustics.core.shared import WALLS
 from caustics.formats import gltf as gltf_format
 from caustics.formats import pool as pool_format
-from caustics.formats.gltf import Material, Mesh
+from caustics.formats.gltf import GLTF, Material, Mesh
 from caustics.formats.pool import PoolFiles, PoolManifest, WallEntry
 from caustics.io import png, tone
 from caustics.scenes.albedo import load_albedo, pool_tiles
@@ -307,19 +307,19 @@ def _export_gltf(pool_dir: str | Path, out: str | Path, frame: int,
                  ) -> gltf_format.GltfManifest:
     pool = read_pool(pool_dir, frame)
     image = load_albedo(albedo) if albedo is not None else None
-    out = formats.check_out(out, formats.GLTF, pool.folder, force=force)
+    out = formats.check_out(out, GLTF, pool.folder, force=force)
     meshes = scene_meshes(pool, image)
     if progress:
         progress(1, 2, "export gltf")
     doc = gltf_format.document(meshes, scene_extras(pool))
-    with formats.building(out, formats.GLTF, (pool.folder,), force=force) as staging:
+    with formats.building(out, GLTF, (pool.folder,), force=force) as staging:
         manifest = gltf_format.GltfManifest(
             pool=str(pool.folder.resolve()), frame=frame, time_s=pool.files.time_s,
             files=gltf_format.GltfFiles(gltf_format.write_glb(staging, doc)), axes=AXES,
             nodes={m.name: gltf_format.NodeSize(len(m.positions), len(m.indices))
                    for m in meshes},
             albedo=str(albedo) if albedo is not None else "pool tiles")
-        gltf_format.write_gltf_manifest(staging, manifest)
+        formats.write_typed(staging, GLTF, manifest)
     if progress:
         progress(2, 2, "export gltf")
     return manifest

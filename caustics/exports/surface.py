@@ -10,6 +10,7 @@ from pathlib import Path
 from caustics import formats
 from caustics.core.progress import ProgressFn
 from caustics.formats import surface as surface_format
+from caustics.formats.surface import SURFACE
 from caustics.water.surface import SurfaceParams, SurfaceSynthesizer
 
 
@@ -25,13 +26,13 @@ def export_surface(params: SurfaceParams, out_dir: str | Path,
     :mod:`caustics.formats.surface`'s; ``force`` moves what a user added to an
     earlier ``out_dir`` aside.
     """
-    formats.check_out(out_dir, formats.SURFACE, force=force)
+    formats.check_out(out_dir, SURFACE, force=force)
     water = params.focused(focus_gain)   # amplitude "auto" resolved once, for this gain
     synth = SurfaceSynthesizer(water)
     count, frames, n = synth.partition.n_tiles, params.frames, params.tile_res
     rect = (0.0, 0.0, float(params.tile_size), float(params.tile_size))
     files = []
-    with formats.building(out_dir, formats.SURFACE, force=force) as out:
+    with formats.building(out_dir, SURFACE, force=force) as out:
         for t in range(count):
             spectrum = synth.spectrum(t)
             for f in range(frames):
@@ -45,6 +46,8 @@ def export_surface(params: SurfaceParams, out_dir: str | Path,
                         resolution=(n + 1, n + 1)))
                 if progress:
                     progress(t * frames + f + 1, count * frames, "surface maps")
-        return surface_format.write_surface_manifest(
-            out, params.to_dict(), (focus_gain, float(water.water.amplitude)),
-            synth.variants, frames, files)
+        manifest = surface_format.surface_manifest(
+            params.to_dict(), (focus_gain, float(water.water.amplitude)), synth.variants,
+            frames, files)
+        formats.write_typed(out, SURFACE, manifest)
+    return manifest

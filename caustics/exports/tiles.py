@@ -45,6 +45,7 @@ from caustics.formats.bake import Bake, MapRecord, check_maps
 from caustics.formats.lookup import table
 from caustics.formats.tiles import (
     LIBRARY,
+    TILES,
     CausticAtlas,
     MappingFiles,
     PngScale,
@@ -151,7 +152,7 @@ def _export_tiles(bake: Bake, out: str | Path, frames: list[int] | None,
     png_bits = 16 if png_bits is None else png_bits
     if png_bits not in (8, 16) or isinstance(png_bits, bool):
         raise CausticsError(f"PNG bits {png_bits!r} must be 8 or 16")
-    out = formats.check_out(out, formats.TILES, bake.path, force=force)
+    out = formats.check_out(out, TILES, bake.path, force=force)
     check_maps(bake, bake.params.tiles, list(range(bake.frames)))
     records = placements(bake)
     n = bake.params.surface.tile_res
@@ -165,7 +166,7 @@ def _export_tiles(bake: Bake, out: str | Path, frames: list[int] | None,
     atlas = _atlas(caustic, encoding, peak, png_bits)
     variants = _variants(bake, records, caustic, water)
     plan = _Plan(caustic, water, water_spectra(bake.params, progress), atlas, variants)
-    with formats.building(out, formats.TILES, (bake.path,), force=force) as staging:
+    with formats.building(out, TILES, (bake.path,), force=force) as staging:
         entries = []
         for k, frame in enumerate(frames):
             entries.append(_write_frame(staging, bake, frame, plan))
@@ -173,7 +174,7 @@ def _export_tiles(bake: Bake, out: str | Path, frames: list[int] | None,
                 progress(k + 1, len(frames), "tiles: frames")
         manifest = _manifest(bake, records, plan, entries)
         manifest = replace(manifest, mapping=_write_mapping(staging, manifest))
-        tiles_format.write_tiles_manifest(staging, manifest)
+        formats.write_typed(staging, TILES, manifest)
     return manifest
 
 

@@ -42,6 +42,7 @@ from caustics.formats import web as web_format
 from caustics.formats.schema import FileName
 from caustics.formats.web import (
     RAYS,
+    WEB,
     WebAttribute,
     WebDraw,
     WebFile,
@@ -83,7 +84,7 @@ def export_web(pool_dir: str | Path, tiles_dir: str | Path, out: str | Path,
     everything is checked before a file is written.  ``force`` moves what a user added
     to an earlier ``out`` aside (:func:`caustics.formats.building`).  Returns the
     manifest."""
-    out = formats.check_out(out, formats.WEB, pool_dir, tiles_dir, force=force)
+    out = formats.check_out(out, WEB, pool_dir, tiles_dir, force=force)
     with formats.reading(pool_dir, tiles_dir):
         pool = scene.read_pool(pool_dir, floor=False)
         tiles = scene.read_pool_tiles(tiles_dir, pool)
@@ -100,7 +101,7 @@ def export_web(pool_dir: str | Path, tiles_dir: str | Path, out: str | Path,
             progress(0, steps, "export web")
         albedo = scene.pool_albedo(scene.PoolRenderOptions(albedo=albedo_image, video=False),
                                    pool.geometry.size)
-        with formats.building(out, formats.WEB, (pool.path, tiles.path),
+        with formats.building(out, WEB, (pool.path, tiles.path),
                               force=force) as staging:
             textures = {**_pool_textures(staging, pool, albedo, frames, progress, steps),
                         **_tiles_textures(staging, tiles)}
@@ -115,7 +116,7 @@ def export_web(pool_dir: str | Path, tiles_dir: str | Path, out: str | Path,
                 pool=WebSource(str(pool.path.resolve()), pool.manifest.bake.params_hash),
                 tiles=WebSource(str(tiles.path.resolve()), tiles.manifest.bake.params_hash),
                 bake=tiles.manifest.bake)
-            web_format.write_web_manifest(staging, manifest)
+            formats.write_typed(staging, WEB, manifest)
             if progress:
                 progress(steps, steps, "export web")
     return manifest

@@ -19,10 +19,11 @@ tiles), :mod:`.pool` (a composited pool: floor, surface, preview) and
 :mod:`.gltf` (a pool frame as a glTF 2.0 scene) and :mod:`.blender` (a pool's loop as
 a Blender scene beside its image sequences) and :mod:`.web` (the pool scene as a
 WebGL 2 page).
-Each kind's manifest is one dataclass (:mod:`.schema` types its fields) with
-one writer and one reader in its module; the readers go through
-:func:`read_typed` (kind and version by :func:`read_manifest`, then every field,
-the class's own rules, and every file it names, :func:`member`), so a dict from
+Each kind's manifest is one dataclass (:mod:`.schema` types its fields) in its
+module, beside the kind (a :class:`FolderKind` carrying the class and its reader's
+fix); :func:`write_typed` writes any of them and :func:`read_typed` reads any (kind
+and version by :func:`read_manifest`, then every field, the class's own rules,
+every file it names, :func:`member`, and its ``check_folder``), so a dict from
 JSON never leaves this package.
 
 May import: core, tiling, light, water, model, io. No GL.
@@ -32,7 +33,6 @@ from __future__ import annotations
 
 import errno
 import fnmatch
-import json
 import os
 import stat
 import sys
@@ -41,10 +41,10 @@ from collections.abc import Callable, Iterable, Iterator
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TypeVar
+from typing import Generic, TypeVar
 
 from caustics.core.errors import CausticsError
-from caustics.formats.schema import decode
+from caustics.formats.schema import decode, encode, loads
 from caustics.io.atomic import (
     atomic_folder,
     check_not_file,
@@ -57,35 +57,30 @@ MANIFEST = "manifest.json"
 MARKER = ".caustics-kind"
 
 
+M = TypeVar("M")
+
+
 @dataclass(frozen=True)
-class FolderKind:
-    """A kind of output folder: its name on disk, format version and command."""
+class FolderKind(Generic[M]):
+    """A kind of output folder: its name on disk, format version, the command that
+    makes it, its manifest's dataclass (``schema``, a :mod:`.schema` dataclass), the
+    fix a reader names for a missing or damaged folder (``redo``; ``{folder}`` is
+    replaced by the folder), and the manifest's file name in the folder.  Each kind is
+    defined beside its manifest, in its module (``caustics.formats.pool.POOL``)."""
 
     name: str      # e.g. "caustics-bake"
     version: int   # raised whenever the bytes of the folder change meaning
     command: str   # the subcommand that makes it, for messages
+    schema: type[M] | None = None
+    redo: str = ""
     manifest: str = MANIFEST  # the manifest's file name in the folder
     # Listed files (glob patterns) that the command verifies and makes again when they
     # are damaged, so that a changed one is not a user's (a bake's checksummed maps).
     remade: tuple[str, ...] = ()
 
-
-# 3: kind, focus gain, checksums, variants; 4: frames summed on the GPU in float32,
-# margins from a bound (maps differ from 3's)
-BAKE = FolderKind("caustics-bake", 4, "bake", remade=("maps/caustic_v*.exr",))
-SURFACE = FolderKind("caustics-surface", 3, "surface")  # 3: focus_gain, amplitude_m apart
-POOL = FolderKind("caustics-pool", 2, "pool")
-TILES = FolderKind("caustics-tiles", 3, "export tiles", "tiles.json")  # 3: atlas encodings
-GLTF = FolderKind("caustics-gltf", 2, "export gltf")  # a pool's scene as one glTF binary;
-# 2: the caustics baked into the base colour (PBR Neutral, SCENE_EXPOSURE), no emission
-BLENDER = FolderKind("caustics-blender", 1, "export blender")  # a pool's loop, pool.blend
-WEB = FolderKind("caustics-web", 1, "export web")  # the pool scene as a WebGL 2 page
-# A pool or ocean rendered through a camera; 2: the scene's own fields under pool or
-# ocean, each frame's time, frames.* videos for a selection; 3: the ocean's lod (mode,
-# error_px, steps, each frame's triangles), draw_calls the most of a frame; 4: a pool
-# render's tiles (the floor lit at render time from a tiles export), an ocean render's
-# shallow floor.
-RENDER = FolderKind("caustics-render", 4, "render")
+    def redo_for(self, folder: Path) -> str:
+        """:attr:`redo` for ``folder``."""
+        return self.redo.replace("{folder}", str(folder))
 
 
 def _json(path: Path) -> object:
@@ -94,7 +89,7 @@ def _json(path: Path) -> object:
     try:
         if not path.is_file():
             return None
-        return json.loads(path.read_text())
+        return loads(path.read_text())
     except (OSError, UnicodeDecodeError, ValueError):
         return None
 
@@ -377,30 +372,47 @@ def read_manifest(folder: Path, kind: FolderKind, redo: str) -> dict:
     if found != kind.name:
         raise CausticsError(f"{path} is not a {kind.name} (its kind is {found!r}): point "
                             f"at a folder made by caustics {kind.command}")
-    if doc.get("version") != kind.version:
-        raise CausticsError(f"{path} is {kind.name} format version {doc.get('version')!r}, "
+    version = doc.get("version")
+    if type(version) is not int or version != kind.version:  # true is no version 1
+        raise CausticsError(f"{path} is {kind.name} format version {version!r}, "
                             f"but this caustics reads version {kind.version} only: make it "
                             f"again with this version (caustics {kind.command} ... --force)")
     return doc
 
 
-M = TypeVar("M")
+def write_typed(folder: Path, kind: FolderKind[M], manifest: M) -> Path:
+    """Write ``manifest`` (a ``kind.schema``) as the ``kind`` folder's manifest, last."""
+    if kind.schema is None or not isinstance(manifest, kind.schema):
+        raise TypeError(f"a {kind.name} manifest must be a {kind.schema}, not "
+                        f"{type(manifest).__name__}")
+    return write_manifest(folder, kind, encode(manifest))
 
 
-def read_typed(folder: Path, kind: FolderKind, cls: type[M], redo: str,
+def read_typed(folder: str | Path, kind: FolderKind[M],
                names: Callable[[M], Iterable[str]] | None = None) -> M:
-    """The manifest of a ``kind`` folder as ``cls`` (a :mod:`.schema` dataclass), every
-    field checked, and every file it names (``cls.names()``, or ``names(manifest)``: a
-    reader that uses only some of them) a regular file inside ``folder``
-    (:func:`member`).  Every problem is one CausticsError ending in ``redo``."""
+    """The manifest of a ``kind`` folder as ``kind.schema``, every field checked (the
+    class's own ``check()``), every file it names (``names()``, or ``names(manifest)``:
+    a reader that uses only some of them) a regular file inside ``folder``
+    (:func:`member`), then the class's ``check_folder(folder)`` if it has one (what
+    the manifest says of its files' contents).  Every problem is one CausticsError
+    ending in the kind's fix."""
+    folder = Path(folder)
+    redo = kind.redo_for(folder)
     doc = read_manifest(folder, kind, redo)
     body = {k: v for k, v in doc.items() if k not in ("kind", "version")}
     try:
-        manifest = decode(cls, body)
+        manifest = decode(kind.schema, body)
     except ValueError as exc:
         raise CausticsError(f"{folder / kind.manifest} is corrupt ({exc}): {redo}") from None
     for name in (names(manifest) if names else getattr(manifest, "names", tuple)()):
         member(folder, name, redo)
+    check = getattr(manifest, "check_folder", None)
+    if check is not None:
+        try:
+            check(folder)
+        except ValueError as exc:
+            raise CausticsError(f"{folder / kind.manifest} disagrees with its files ({exc}): "
+                                f"{redo}") from None
     return manifest
 
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from caustics import formats
 from caustics.core.errors import CausticsError
-from caustics.formats.schema import FileName, Json, decode, encode
+from caustics.formats.schema import FileName, Json, decode, encode, loads
 from caustics.io import exr
 from caustics.model.params import BakeParams
 from caustics.tiling.variants import VariantSet, variant_set
@@ -43,7 +43,7 @@ def map_name(variant: int, frame: int) -> str:
     return f"maps/caustic_v{variant:03d}.{frame:04d}.exr"
 
 
-MAP_GLOB = formats.BAKE.remade[0]  # every name map_name gives
+MAP_GLOB = "maps/caustic_v*.exr"  # every name map_name gives
 
 
 @dataclass(frozen=True)
@@ -75,6 +75,14 @@ class BakeManifest:
     variants: tuple[tuple[int, int, int, int, int], ...]  # id -> (tile, nw, ne, se, sw)
     corners: tuple[tuple[int, ...], ...]                  # corner id -> its key
     maps: tuple[MapRecord, ...]
+
+
+# 3: kind, focus gain, checksums, variants; 4: frames summed on the GPU in float32,
+# margins from a bound (maps differ from 3's)
+BAKE = formats.FolderKind(
+    "caustics-bake", 4, "bake", BakeManifest,
+    "re-run caustics bake --out {folder} with the same options to complete it, or with "
+    "--force to make it anew", remade=(MAP_GLOB,))
 
 
 @dataclass(frozen=True)
@@ -156,7 +164,7 @@ def _checked_pixels(folder: Path, record: MapRecord, planes: dict[str, np.ndarra
 def _header_fields(attrs: dict[str, object]) -> tuple[str | None, MapRecord | None]:
     """The parameter hash and record of a map's header attributes (None if absent)."""
     try:
-        record = decode(MapRecord, json.loads(attrs[RECORD_ATTR]), "map record")
+        record = decode(MapRecord, loads(attrs[RECORD_ATTR]), "map record")
     except (KeyError, TypeError, ValueError):
         record = None
     digest = attrs.get(PARAMS_ATTR)
@@ -225,23 +233,6 @@ class Bake:
         return BakeSource(str(self.path.resolve()), self.params_hash, self.params.to_dict())
 
 
-def write_bake_manifest(folder: Path, manifest: BakeManifest) -> Path:
-    """The bake folder's manifest, written last (see :func:`caustics.bake.run.bake`)."""
-    return formats.write_manifest(folder, formats.BAKE, encode(manifest))
-
-
-def read_bake_manifest(path: Path, redo: str) -> BakeManifest:
-    """A bake folder's manifest, every field checked (not yet its maps: see
-    :func:`load_bake`); CausticsError ending in ``redo`` if it is not one."""
-    doc = formats.read_manifest(path, formats.BAKE, f"{redo} to complete it")
-    try:
-        return decode(BakeManifest, {k: v for k, v in doc.items()
-                                     if k not in ("kind", "version")})
-    except ValueError as exc:
-        raise CausticsError(f"{path / formats.MANIFEST} is corrupt ({exc}): {redo} "
-                            "and --force") from None
-
-
 def load_bake(path: str | Path) -> Bake:
     """Read and check ``path/manifest.json`` and that every map it lists exists.
 
@@ -253,7 +244,7 @@ def load_bake(path: str | Path) -> Bake:
     if not path.is_dir():
         raise CausticsError(f"bake directory {path} not found: run caustics bake --out {path} "
                             "first, or point --bake at an existing bake")
-    manifest = read_bake_manifest(path, redo)
+    manifest = formats.read_typed(path, BAKE, names=lambda m: ())  # maps: below
     try:
         params = BakeParams.from_dict(manifest.params)
     except (ValueError, TypeError, KeyError, CausticsError) as exc:

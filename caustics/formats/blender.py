@@ -28,10 +28,10 @@ from pathlib import Path
 import numpy as np
 
 from caustics.core.shared import WALLS
-from caustics.formats import BLENDER, read_typed, write_manifest
+from caustics.formats import FolderKind
 from caustics.formats.pool import PoolManifest
 from caustics.formats.render import RenderCamera
-from caustics.formats.schema import FileName, encode
+from caustics.formats.schema import FileName
 from caustics.io import exr
 from caustics.io.atomic import write_bytes_atomic
 from caustics.model.params import BakeParams
@@ -127,7 +127,9 @@ class BlenderManifest:
     files: tuple[BlenderFrame, ...]  # one per frame of the loop, in order
 
     def check(self) -> None:
-        if [f.frame for f in self.files] != list(range(self.loop_frames)):
+        # The frames listed first: list(range(loop_frames)) of a hostile 2**70 would not end.
+        if self.loop_frames != len(self.files) or \
+                [f.frame for f in self.files] != list(range(self.loop_frames)):
             raise ValueError("files do not list every frame of the loop in order")
         if any(set(f.walls) != set(WALLS) for f in self.files):
             raise ValueError(f"a frame's walls are not {list(WALLS)}")
@@ -176,12 +178,5 @@ def write_albedo(folder: Path, pngs: dict[str, bytes]) -> dict[str, FileName]:
     return names
 
 
-def write_blender_manifest(folder: Path, manifest: BlenderManifest) -> Path:
-    """The export folder's manifest (see :func:`caustics.exports.blender.export_blender`)."""
-    return write_manifest(folder, BLENDER, encode(manifest))
-
-
-def read_blender_manifest(folder: Path) -> BlenderManifest:
-    """The manifest of a finished Blender export, every field and file checked."""
-    return read_typed(Path(folder), BLENDER, BlenderManifest,
-                      f"re-run caustics export blender --out {folder}")
+BLENDER = FolderKind("caustics-blender", 1, "export blender", BlenderManifest,
+                     "re-run caustics export blender --out {folder}")  # a pool's loop

@@ -22,8 +22,8 @@ import numpy as np
 import pygltflib as gltf2
 
 from caustics import __version__
-from caustics.formats import GLTF, read_typed, write_manifest
-from caustics.formats.schema import FileName, encode
+from caustics.formats import FolderKind
+from caustics.formats.schema import FileName
 from caustics.io.atomic import write_bytes_atomic
 
 GLB = "pool.glb"
@@ -209,12 +209,7 @@ class GltfManifest:
         return (self.files.glb,)
 
 
-def write_gltf_manifest(folder: Path, manifest: GltfManifest) -> Path:
-    """The export folder's manifest (see :func:`caustics.exports.gltf.export_gltf`)."""
-    return write_manifest(folder, GLTF, encode(manifest))
-
-
-def read_gltf_manifest(folder: Path) -> GltfManifest:
-    """The manifest of a finished glTF export, every field and file checked."""
-    return read_typed(Path(folder), GLTF, GltfManifest,
-                      f"re-run caustics export gltf --out {folder}")
+# A pool's scene as one glTF binary; 2: the caustics baked into the base colour (PBR
+# Neutral, SCENE_EXPOSURE), no emission.
+GLTF = FolderKind("caustics-gltf", 2, "export gltf", GltfManifest,
+                  "re-run caustics export gltf --out {folder}")

@@ -27,6 +27,8 @@ from caustics.core.shared import (
     VARIANT_BASE,
 )
 
+INT32_MAX = 2**31 - 1
+
 
 @dataclass(frozen=True)
 class LookupVariant:
@@ -67,6 +69,11 @@ class Lookup:
             raise ValueError("a variant names a tile or corner id that does not exist")
         if any(min(v.slot_px) < 0 or min(v.map_px) < 0 for v in self.variants):
             raise ValueError("a variant's slot or map size is negative")
+        # Every number goes into the int32 table the shaders read.
+        numbers = [self.tile_pixels, self.reach_cells,
+                   *(n for v in self.variants for n in (*v.slot_px, *v.map_px, *v.offset_px))]
+        if any(abs(n) > INT32_MAX for n in numbers):
+            raise ValueError(f"a size or offset is beyond the {INT32_MAX} the int32 table holds")
 
 
 def table(lookup: Lookup, corners: bool = True) -> np.ndarray:

@@ -33,12 +33,14 @@ from PIL import Image
 
 from caustics.core.errors import CausticsError
 from caustics.core.shared import WALLS
-from caustics.formats import POOL, read_typed, surface, write_manifest
+from caustics.formats import FolderKind, read_typed, surface
 from caustics.formats.bake import BakeSource
-from caustics.formats.schema import FileName, encode
+from caustics.formats.schema import FileName
 from caustics.io import exr, png, tiled_exr, tone, video
 from caustics.io.atomic import atomic_path
 from caustics.model.params import BakeParams
+from caustics.tiling import ammann as tiling
+from caustics.tiling.variants import variant_set
 
 PREVIEW = "floor_preview.gif"
 PREVIEW_MAX_SIDE = video.GIF_MAX_SIDE  # pixels; larger floors are box-downscaled
@@ -339,11 +341,28 @@ class PoolManifest:
     files: tuple[PoolFiles, ...]           # one per frame, in frame order
     bake: BakeSource
 
+    def _check_cells(self) -> None:
+        """ValueError unless the tiling and the variants are the ones the pool's seed (or
+        the periodic tiling) lays at its origin: an edited cell would light the floor,
+        the page and the renders from another tile, or from none (variant -1, 999)."""
+        columns, rows = self.size
+        if self.periodic != (self.seed is None) or (self.seed is None) != (self.origin is None):
+            raise ValueError("seed and origin must be null exactly when periodic")
+        around = (tiling.periodic(columns, rows, 1) if self.periodic
+                  else tiling.aperiodic(columns, rows, self.seed, 1, at=tuple(self.origin)))
+        if not np.array_equal(around[1:-1, 1:-1], np.asarray(self.tiling)):
+            raise ValueError("tiling is not the window its seed and origin lay")
+        if not np.array_equal(variant_set(self.corner_scheme).assign(around),
+                              np.asarray(self.variants)):
+            raise ValueError("variants are not the ones its tiling's corners give")
+
     def check(self) -> None:
+        check_made_by(self, self.bake.bake_params())  # its sizes are its bake's
         columns, rows = self.size
         if (columns < 1 or rows < 1 or len(self.tiling) != rows or len(self.variants) != rows
                 or any(len(r) != columns for r in (*self.tiling, *self.variants))):
             raise ValueError(f"tiling or variants is not {rows} rows of {columns} cells")
+        self._check_cells()
         if self.tile_pixels < 1 or self.pixels != (columns * self.tile_pixels,
                                                    rows * self.tile_pixels):
             raise ValueError(f"pixels {list(self.pixels)} are not size x tile_pixels")
@@ -394,29 +413,10 @@ class PoolManifest:
                      + (entry.surface_height, entry.surface_normal) if n is not None)
 
 
-def write_pool_manifest(folder: Path, manifest: PoolManifest) -> Path:
-    """The pool folder's manifest (see :func:`caustics.pool.make.make_pool`)."""
-    return write_manifest(folder, POOL, encode(manifest))
-
-
 # --- Readers (a finished pool read back, e.g. by caustics.scenes.pool) ----------------
 
 REDO_POOL = "make it again with caustics pool --out DIR"
-
-
-def read_pool_manifest(folder: Path, names: Callable[[PoolManifest], Iterable[str]] | None = None
-                       ) -> PoolManifest:
-    """The manifest of a finished pool folder, every field and every file it names
-    (or ``names(manifest)``, the ones a reader uses) checked
-    (:func:`caustics.formats.read_typed`), and its sizes against its bake's
-    parameters; CausticsError if it is not one."""
-    manifest = read_typed(folder, POOL, PoolManifest, REDO_POOL, names)
-    try:
-        check_made_by(manifest, manifest.bake.bake_params())
-    except ValueError as exc:
-        raise CausticsError(f"{folder / POOL.manifest} is corrupt ({exc}): {REDO_POOL}") \
-            from None
-    return manifest
+POOL = FolderKind("caustics-pool", 2, "pool", PoolManifest, REDO_POOL)
 
 
 def check_made_by(manifest: PoolManifest, params: BakeParams) -> None:
@@ -442,7 +442,7 @@ def read_scene_pool(folder: Path, use: str,
     surface a scene needs, and its bake's parameters; ``use`` names the scene in
     the error ("a render"), ``names`` the files it reads (default: every file;
     e.g. :meth:`PoolManifest.scene_names`)."""
-    manifest = read_pool_manifest(folder, names)
+    manifest = read_typed(folder, POOL, names)
     for value, option, what in ((manifest.walls, "--no-walls", "walls"),
                                 (manifest.surface_vertices, "--no-surface", "water surface")):
         if value is None:

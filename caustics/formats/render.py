@@ -19,7 +19,7 @@
 The last frame of a whole loop leads into the first, so its video repeats
 without a jump; a selection's video is named frames.* to say it does not.  The
 manifest is :class:`RenderManifest`; the folder is built through
-:func:`caustics.formats.building` with :data:`caustics.formats.RENDER`.
+:func:`caustics.formats.building` with :data:`RENDER`.
 """
 
 from __future__ import annotations
@@ -30,15 +30,15 @@ from typing import Literal
 
 import numpy as np
 
-from caustics.formats import RENDER, read_typed, write_manifest
+from caustics.formats import FolderKind
 from caustics.formats.bake import BakeSource
 from caustics.formats.pool import FRAME_ATTR
-from caustics.formats.schema import FileName, encode
+from caustics.formats.schema import FileName
 from caustics.io import exr, png, tone
 from caustics.io.video import LoopEncoder, check_video_size
 
 __all__ = ["VIDEO_NAMES", "whole_loop", "frame_names", "write_frame", "check_video_size",
-           "LoopVideo", "write_render_manifest", "read_render_manifest", "RenderManifest",
+           "LoopVideo", "RENDER", "RenderManifest",
            "RenderFrame", "RenderCamera", "RenderVideo", "PoolView", "OceanView", "OceanLod",
            "OceanShallow", "Sun",
            "RADIANCE"]
@@ -235,13 +235,10 @@ class RenderManifest:
 RADIANCE = "relative to the sun's irradiance, per sr"
 
 
-def write_render_manifest(folder: Path, manifest: RenderManifest) -> Path:
-    """The render folder's manifest."""
-    return write_manifest(folder, RENDER, encode(manifest))
-
-
-def read_render_manifest(folder: Path) -> RenderManifest:
-    """The manifest of a finished render folder, every field and file checked;
-    CausticsError if it is not one."""
-    return read_typed(Path(folder), RENDER, RenderManifest,
-                      f"re-run caustics render with --out {folder}")
+# A pool or ocean rendered through a camera; 2: the scene's own fields under pool or
+# ocean, each frame's time, frames.* videos for a selection; 3: the ocean's lod (mode,
+# error_px, steps, each frame's triangles), draw_calls the most of a frame; 4: a pool
+# render's tiles (the floor lit at render time from a tiles export), an ocean render's
+# shallow floor.
+RENDER = FolderKind("caustics-render", 4, "render", RenderManifest,
+                    "re-run caustics render with --out {folder}")

@@ -17,11 +17,15 @@ its one-line CausticsError.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import re
 import types
 import typing
 from pathlib import PurePosixPath
 from typing import Any, Literal, NewType, TypeVar
+
+import numpy as np
 
 FileName = NewType("FileName", str)
 """A file of the folder, relative to it: no absolute path, no ``..``, no
@@ -32,6 +36,23 @@ Json = NewType("Json", object)
 
 T = TypeVar("T")
 
+# Deeper than any manifest caustics writes (they nest 5 levels); far below the
+# recursion limit that a hostile file nesting 100,000 lists would hit in json.loads.
+MAX_JSON_DEPTH = 32
+_STRING = re.compile(r'"(?:[^"\\]|\\.)*"')
+
+
+def loads(text: str) -> object:
+    """The JSON value of ``text``; ValueError if it is not JSON or nests deeper than
+    :data:`MAX_JSON_DEPTH` (measured before parsing, so no recursion limit is met)."""
+    brackets = np.frombuffer(_STRING.sub("", text).encode("utf-8", "surrogatepass"),
+                             dtype=np.uint8)
+    step = (np.isin(brackets, (ord("["), ord("{"))).astype(np.int32)
+            - np.isin(brackets, (ord("]"), ord("}"))))
+    if step.size and int(np.cumsum(step).max()) > MAX_JSON_DEPTH:
+        raise ValueError(f"nested deeper than {MAX_JSON_DEPTH} levels")
+    return json.loads(text)
+
 
 def file_name(text: str) -> FileName:
     """``text`` as a :data:`FileName`; ValueError if it could leave its folder."""
@@ -39,6 +60,9 @@ def file_name(text: str) -> FileName:
     if (not text or "\\" in text or text.startswith("/") or "\x00" in text
             or any(p in ("..", ".") for p in parts) or text.endswith("/")):
         raise ValueError(f"{text!r} is not a file name inside the folder")
+    # Linux's NAME_MAX and PATH_MAX: a longer name fails in every call that looks it up.
+    if max(len(p.encode("utf-8", "surrogatepass")) for p in parts) > 255 or len(text) > 4095:
+        raise ValueError(f"{text[:40]!r}... is longer than a file name can be")
     return FileName(text)
 
 

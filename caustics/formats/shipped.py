@@ -25,9 +25,11 @@ import json
 from collections.abc import Callable
 
 from caustics.core import limits, shared
-from caustics.formats import TILES, WEB, unorm16
 from caustics.formats import tiles as tiles_format
+from caustics.formats import unorm16
 from caustics.formats import web as web_format
+from caustics.formats.tiles import TILES
+from caustics.formats.web import WEB
 from caustics.io import png
 from caustics.tiling import ammann
 

@@ -18,8 +18,8 @@ from typing import Literal
 
 import numpy as np
 
-from caustics.formats import SURFACE, read_typed, write_manifest
-from caustics.formats.schema import FileName, Json, encode
+from caustics.formats import FolderKind
+from caustics.formats.schema import FileName, Json
 from caustics.io import exr
 from caustics.light.optics import normals
 from caustics.tiling.variants import VariantSet
@@ -83,22 +83,17 @@ class SurfaceManifest:
         return tuple(f.file for f in self.files)
 
 
-def write_surface_manifest(folder: Path, params: dict, gain: tuple[float, float],
-                           variants: VariantSet, frames: int, files: list[SurfaceFile]
-                           ) -> SurfaceManifest:
-    """Write the surface folder's manifest: parameters, the focus gain and the amplitude
-    it gave, the tile variants (each one's Ammann tile and (nw, ne, se, sw) corner ids,
-    and every corner id's key, as in a bake), and one entry per file; returns it."""
-    manifest = SurfaceManifest(
+def surface_manifest(params: dict, gain: tuple[float, float], variants: VariantSet,
+                     frames: int, files: list[SurfaceFile]) -> SurfaceManifest:
+    """The surface folder's manifest: parameters, the focus gain and the amplitude it
+    gave, the tile variants (each one's Ammann tile and (nw, ne, se, sw) corner ids,
+    and every corner id's key, as in a bake), and one entry per file."""
+    return SurfaceManifest(
         params=params, focus_gain=gain[0], amplitude_m=gain[1],
         tiles=len(variants.variants), frames=frames,
         variants=tuple(map(tuple, variants.variants)),
         corners=tuple(map(tuple, variants.corners)), samples=SAMPLES, files=tuple(files))
-    write_manifest(folder, SURFACE, encode(manifest))
-    return manifest
 
 
-def read_surface_manifest(folder: Path) -> SurfaceManifest:
-    """The manifest of a finished surface folder, every field and file checked."""
-    return read_typed(Path(folder), SURFACE, SurfaceManifest,
-                      f"re-run caustics surface --out {folder}")
+SURFACE = FolderKind("caustics-surface", 3, "surface", SurfaceManifest,
+                     "re-run caustics surface --out {folder}")  # 3: focus_gain, amplitude_m

@@ -65,14 +65,15 @@ from caustics.core.shared import (
     TABLE_ROWS,
     TABLE_WIDTH,
 )
-from caustics.formats import TILES, read_typed, surface, unorm16, write_manifest
+from caustics.formats import FolderKind, surface, unorm16
 from caustics.formats.bake import BakeSource
 from caustics.formats.lookup import Lookup, LookupVariant, table
 from caustics.formats.pool import BAKE_ATTR, FRAME_ATTR
-from caustics.formats.schema import FileName, encode
+from caustics.formats.schema import FileName
 from caustics.io import exr, png, tone
 from caustics.io.atomic import write_bytes_atomic
 from caustics.light.optics import normals
+from caustics.model.params import BakeParams
 
 # What tiles.json states about its numbers (one string each, for people writing renderers).
 CONVENTIONS = {
@@ -130,9 +131,11 @@ def atlas_name(frame: int, ext: str) -> str:
     return f"atlas.{frame:04d}.{ext}"
 
 
-def file_checksum(data: bytes) -> str:
-    """An atlas file's checksum in tiles.json: SHA-256 (32 hex digits) of its bytes."""
-    return hashlib.sha256(data).hexdigest()[:32]
+def file_checksum(data: bytes, scales: tuple[float, ...]) -> str:
+    """An atlas's checksum in tiles.json: SHA-256 (32 hex digits) of the file's bytes
+    and of its frame's ``scales`` (float64, little-endian): what a renderer uploads and
+    what it multiplies by, so neither can be edited unseen."""
+    return hashlib.sha256(data + np.asarray(scales, "<f8").tobytes()).hexdigest()[:32]
 
 
 def water_names(frame: int) -> dict[str, str]:
@@ -218,6 +221,11 @@ class WaterAtlas:
     normal: str
     pixels: Literal["half", "float"]  # the EXRs' pixel type
 
+    def check(self) -> None:
+        if min(self.slot_px, self.columns, self.rows) < 1 or self.size_px != (
+                self.columns * self.slot_px, self.rows * self.slot_px):
+            raise ValueError(f"water size_px {list(self.size_px)} is not its slots'")
+
 
 @dataclass(frozen=True)
 class TilesFrame:
@@ -285,6 +293,7 @@ class TilesManifest:
 
     def check(self) -> None:
         self.lookup().check()
+        self._check_made_by(self.bake.bake_params())
         if min(self.tile_size, self.pixel_size, self.loop_seconds) <= 0 or self.tile_res < 1:
             raise ValueError("tile_size, pixel_size, loop_seconds and tile_res must be positive")
         if len(self.variants) > self.atlas.columns * self.atlas.rows:
@@ -305,6 +314,25 @@ class TilesManifest:
         if (not frames or len(set(frames)) != len(frames) or self.loop_frames < 1
                 or not all(0 <= f < self.loop_frames for f in frames)):
             raise ValueError("frames do not list distinct frames of the loop")
+
+    def _check_made_by(self, params: BakeParams) -> None:
+        """ValueError unless the sizes are the ones its bake's ``params`` give."""
+        surface = params.surface
+        want = {"tile_size": surface.tile_size, "pixel_size": params.pixel_size,
+                "tile_res": surface.tile_res, "tile_pixels": params.map_res,
+                "channels": params.channel_names, "corner_scheme": surface.corners,
+                "loop_frames": surface.frames, "loop_seconds": surface.water.loop_seconds}
+        for name, value in want.items():
+            if getattr(self, name) != value:
+                raise ValueError(f"{name} {getattr(self, name)!r} is not the {value!r} its "
+                                 "bake's parameters give")
+
+    def check_folder(self, folder: Path) -> None:
+        """ValueError unless the folder's table.i32 is the table these fields give."""
+        if self.mapping is not None and not np.array_equal(read_table(folder, self),
+                                                           table(self.lookup())):
+            raise ValueError(f"{self.mapping.table_i32} is not the table tiles.json's fields "
+                             "give (one of them was edited)")
 
     def lookup(self) -> Lookup:
         """The fields the render-time mapping's table is made from."""
@@ -397,8 +425,8 @@ def write_atlas(folder: Path, frame: int, atlas: np.ndarray, manifest_part: Caus
     if manifest_part.encoding == "unorm16":
         data, scales = unorm16.encode_png(atlas, _regions(variants))
         write_bytes_atomic(folder / atlas_name(frame, "png"), data)
-        return {"atlas": atlas_name(frame, "png"), "atlas_checksum": file_checksum(data),
-                "scales": scales}
+        return {"atlas": atlas_name(frame, "png"),
+                "atlas_checksum": file_checksum(data, tuple(scales)), "scales": scales}
     names = {"atlas": atlas_name(frame, "f16"), "atlas_exr": atlas_name(frame, "exr"),
              "atlas_png": atlas_name(frame, "png")}
     exr.write_exr(folder / names["atlas_exr"], exr.named_planes(atlas, channels),
@@ -408,7 +436,8 @@ def write_atlas(folder: Path, frame: int, atlas: np.ndarray, manifest_part: Caus
     png.write_png(folder / names["atlas_png"], tone.to_png_array(linear, bits), bits)
     data = np.ascontiguousarray(atlas, dtype="<f2").tobytes()
     write_bytes_atomic(folder / names["atlas"], data)
-    return {**names, "atlas_checksum": file_checksum(data), "scales": (1.0,) * len(variants)}
+    ones = (1.0,) * len(variants)
+    return {**names, "atlas_checksum": file_checksum(data, ones), "scales": ones}
 
 
 def read_atlas_unorm16(folder: Path, manifest: TilesManifest, entry: TilesFrame) -> np.ndarray:
@@ -421,9 +450,9 @@ def read_atlas_unorm16(folder: Path, manifest: TilesManifest, entry: TilesFrame)
     except OSError as exc:
         raise CausticsError(f"{path} cannot be read ({exc.strerror or exc}): {REDO_TILES}") \
             from None
-    if file_checksum(data) != entry.atlas_checksum:
-        raise CausticsError(f"{path} is not the atlas of frame {entry.frame} its tiles.json "
-                            f"records (its checksum differs): {REDO_TILES}")
+    if file_checksum(data, entry.scales) != entry.atlas_checksum:
+        raise CausticsError(f"{path} and its scales are not the atlas of frame {entry.frame} "
+                            f"its tiles.json records (their checksum differs): {REDO_TILES}")
     try:
         return unorm16.decode_png(data, width, height, len(manifest.channels))
     except ValueError as exc:
@@ -478,36 +507,7 @@ def write_water(folder: Path, frame: int, water: dict[str, np.ndarray],
     return names
 
 
-def write_tiles_manifest(folder: Path, manifest: TilesManifest) -> Path:
-    """``tiles.json`` (see :func:`caustics.exports.tiles.export_tiles`)."""
-    return write_manifest(folder, TILES, encode(manifest))
-
-
 REDO_TILES = "re-run caustics export tiles --out DIR"
-
-
-def read_tiles_manifest(folder: Path) -> TilesManifest:
-    """``tiles.json`` of a tiles folder, every field and every file it names checked,
-    and its sizes against its bake's parameters."""
-    folder = Path(folder)
-    manifest = read_typed(folder, TILES, TilesManifest, REDO_TILES)
-    if manifest.mapping is not None and not np.array_equal(read_table(folder, manifest),
-                                                           table(manifest.lookup())):
-        raise CausticsError(f"{folder / manifest.mapping.table_i32} disagrees with "
-                            f"{folder / TILES.manifest} (one of them was edited): "
-                            f"{REDO_TILES}")
-    try:
-        params = manifest.bake.bake_params()
-        surface = params.surface
-        want = {"tile_size": surface.tile_size, "pixel_size": params.pixel_size,
-                "tile_res": surface.tile_res, "tile_pixels": params.map_res,
-                "channels": params.channel_names, "corner_scheme": surface.corners,
-                "loop_frames": surface.frames, "loop_seconds": surface.water.loop_seconds}
-        for name, value in want.items():
-            if getattr(manifest, name) != value:
-                raise ValueError(f"{name} {getattr(manifest, name)!r} is not the {value!r} "
-                                 "its bake's parameters give")
-    except ValueError as exc:
-        raise CausticsError(f"{folder / TILES.manifest} is corrupt ({exc}): {REDO_TILES}") \
-            from None
-    return manifest
+# 3: atlas encodings; 4: each atlas's checksum covers its frame's scales
+TILES = FolderKind("caustics-tiles", 4, "export tiles", TilesManifest, REDO_TILES,
+                   "tiles.json")

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from caustics.core.errors import CausticsError
-from caustics.formats import _json, folder_kind
+from caustics.formats import _json, folder_kind, schema
 from caustics.formats.schema import decode, encode
 from caustics.io.atomic import write_json_atomic
 
@@ -86,7 +86,7 @@ def read(path: Path) -> TilingDocument:
 def loads(text: str) -> TilingDocument:
     """The document ``caustics tiling`` printed, checked as :func:`read` checks a file."""
     try:
-        body = json.loads(text)
+        body = schema.loads(text)
     except ValueError:
         body = None
     return _checked(body, "the printed tiling")

@@ -33,9 +33,9 @@ from typing import Literal
 
 import numpy as np
 
-from caustics.formats import WEB, read_typed, unorm16, write_manifest
+from caustics.formats import FolderKind, unorm16
 from caustics.formats.bake import BakeSource
-from caustics.formats.schema import FileName, encode
+from caustics.formats.schema import FileName
 from caustics.formats.tiles import COMMON_JS
 from caustics.io.atomic import write_bytes_atomic
 
@@ -195,7 +195,9 @@ class WebManifest:
     bake: BakeSource
 
     def check(self) -> None:
-        if [f.frame for f in self.frames] != list(range(self.loop_frames)):
+        # The frames listed first: list(range(loop_frames)) of a hostile 2**70 would not end.
+        if self.loop_frames != len(self.frames) or \
+                [f.frame for f in self.frames] != list(range(self.loop_frames)):
             raise ValueError("frames are not every frame of the loop in order")
         if not self.passes or self.passes[-1].target != "canvas" or any(
                 p.target != "rays" for p in self.passes[:-1]):
@@ -258,13 +260,5 @@ def write_shader(folder: Path, path: str, defines: dict[str, int], text: str) ->
     return FileName(f"{SHADERS}/{name}")
 
 
-def write_web_manifest(folder: Path, manifest: WebManifest) -> Path:
-    """The web folder's manifest."""
-    return write_manifest(folder, WEB, encode(manifest))
-
-
-def read_web_manifest(folder: Path) -> WebManifest:
-    """The manifest of a finished web folder, every field and file checked;
-    CausticsError if it is not one."""
-    return read_typed(Path(folder), WEB, WebManifest,
-                      f"re-run caustics export web with --out {folder}")
+WEB = FolderKind("caustics-web", 1, "export web", WebManifest,
+                 "re-run caustics export web with --out {folder}")  # the pool as a page

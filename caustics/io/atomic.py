@@ -103,7 +103,11 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     """
     target = _real_target(Path(path))
     if _is_special(target):
-        yield target
+        _check_reader(target)
+        try:
+            yield target
+        except OSError as exc:  # /dev/full, a reader gone
+            raise os_error(exc, target) from exc
         return
     tmp = temp_path_for(target)
     try:
@@ -118,6 +122,20 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         with suppress(OSError):  # e.g. it was never made: a read-only or missing folder
             tmp.unlink(missing_ok=True)
         raise
+
+
+def _check_reader(path: Path) -> None:
+    """CausticsError if ``path`` is a FIFO nobody reads now: writing would wait forever."""
+    if not stat.S_ISFIFO(path.stat().st_mode):
+        return
+    try:
+        os.close(os.open(path, os.O_WRONLY | os.O_NONBLOCK))
+    except OSError as exc:
+        if exc.errno != errno.ENXIO:
+            raise os_error(exc, path) from exc
+        raise CausticsError(f"{path} is a named pipe that no program reads now, so writing "
+                            "it would wait forever: start its reader first, or give a "
+                            "file") from None
 
 
 def _fsync(path: Path) -> None:

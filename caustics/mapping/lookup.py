@@ -19,6 +19,7 @@ from pathlib import Path
 import moderngl
 import numpy as np
 
+from caustics import formats
 from caustics.core.errors import CausticsError
 from caustics.core.shared import (
     MAX_REACH,
@@ -28,6 +29,7 @@ from caustics.core.shared import (
 )
 from caustics.formats import tiles as tiles_format
 from caustics.formats.lookup import table
+from caustics.formats.tiles import TILES
 from caustics.gl import shaders
 from caustics.gl.accumulate import Accumulator
 from caustics.gl.context import GL, GLObjects
@@ -238,7 +240,7 @@ class FloorMapper(MappingPass):
 
     def __init__(self, gl: GL, tiles_dir: str | Path, seed: int, cached: bool = True) -> None:
         folder = Path(tiles_dir)
-        self.manifest = manifest = tiles_format.read_tiles_manifest(folder)
+        self.manifest = manifest = formats.read_typed(folder, TILES)
         frames = sorted(manifest.frames, key=lambda entry: entry.frame)
         if [f.frame for f in frames] != list(range(manifest.loop_frames)):
             raise CausticsError(f"{folder} holds frames {[f.frame for f in frames]} of "

@@ -177,10 +177,17 @@ class BakeParams:
         if not isinstance(d, dict):
             raise CausticsError(f"bake parameters {d!r:.40} are not an object")
         try:
-            d = {k: v for k, v in d.items() if k not in ("focus_gain", "amplitude_m")}
+            given = {k: d[k] for k in ("focus_gain", "amplitude_m") if k in d}
+            d = {k: v for k, v in d.items() if k not in given}
             d["surface"] = surface.SurfaceParams.from_dict(d["surface"])
             d["absorption"] = tuple(d["absorption"])
-            return cls(**d)
+            params = cls(**d)
+            # Written for readers, recomputed here: a value other than the parameters'
+            # own is an edit (or another caustics's model), not a bake to trust.
+            for name, value in (("focus_gain", params.focus_gain),
+                                ("amplitude_m", params.rendered_surface.amplitude)):
+                surface.check_derived(name, given.get(name, value), value)
+            return params
         except (AttributeError, KeyError, TypeError, ValueError) as exc:
             raise CausticsError(f"bad bake parameters ({type(exc).__name__}: {exc})") from None
 

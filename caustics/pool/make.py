@@ -53,7 +53,15 @@ from caustics.core.progress import ProgressFn
 from caustics.core.shared import WALLS
 from caustics.formats import pool as pool_format
 from caustics.formats.bake import Bake, check_maps
-from caustics.formats.pool import Figure, Figures, PoolFiles, PoolManifest, PoolWalls, WallEntry
+from caustics.formats.pool import (
+    POOL,
+    Figure,
+    Figures,
+    PoolFiles,
+    PoolManifest,
+    PoolWalls,
+    WallEntry,
+)
 from caustics.gl.context import GL
 from caustics.io import tiled_exr, tone
 from caustics.light.optics import map_flux
@@ -329,7 +337,7 @@ def _make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions,
     frames = select_frames(options.frames, bake.frames)
     if not options.direct:
         check_maps(bake, tuple(int(t) for t in np.unique(cells)), frames)
-    out = formats.check_out(out, formats.POOL, bake.path, force=force)
+    out = formats.check_out(out, POOL, bake.path, force=force)
     water = (TiledSurface(bake.params.rendered_surface, cells, progress)
              if options.needs_water() else None)
     # GL objects are released however the run ends (a lock held, a shader, a full disk),
@@ -346,7 +354,7 @@ def _make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions,
             gl_objects.callback(sides.release)
         # Built beside ``out`` and switched in whole: a failed or killed run keeps the
         # old pool.
-        with formats.building(out, formats.POOL, (bake.path,), force=force) as staging:
+        with formats.building(out, POOL, (bake.path,), force=force) as staging:
             run = _Run(bake, cells, options, staging, progress)
             records, gif, box = run.frames(frames, (floor, sides), surfaces, background)
             gl_objects.close()
@@ -354,7 +362,7 @@ def _make_pool(gl: GL, bake: Bake, out: str | Path, options: PoolOptions,
             preview = pool_format.write_preview(staging, gif, fps) if gif else None
             manifest = _manifest(bake, tiles, cells, frames, options, records, run.exposure,
                                  (preview, box))
-            pool_format.write_pool_manifest(staging, manifest)
+            formats.write_typed(staging, POOL, manifest)
     return manifest
 
 

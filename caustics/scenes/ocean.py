@@ -75,6 +75,7 @@ from caustics.core.progress import ProgressFn
 from caustics.formats import render as render_format
 from caustics.formats.bake import Bake
 from caustics.formats.render import (
+    RENDER,
     OceanLod,
     OceanView,
     RenderCamera,
@@ -505,7 +506,7 @@ def _render_ocean(gl: GL, bake: Bake, out: str | Path, options: OceanOptions,
     frames = select_frames(options.frames, bake.frames)
     if options.video:
         render_format.check_video_size(*options.size)
-    out = formats.check_out(out, formats.RENDER, bake.path, force=force)
+    out = formats.check_out(out, RENDER, bake.path, force=force)
     check_budget(bake, options)
     if options.shallow:
         check_shallow_sun(bake, options.sun)
@@ -522,7 +523,7 @@ def _render_ocean(gl: GL, bake: Bake, out: str | Path, options: OceanOptions,
         sea = OceanRenderer(gl, cells, surface.tile_res, surface.tile_size,
                             len(bake.params.tiles), options.size, options.lod, floor)
         gl_objects.callback(sea.release)
-        with formats.building(out, formats.RENDER, (bake.path,), force=force) as staging:
+        with formats.building(out, RENDER, (bake.path,), force=force) as staging:
             fps = bake.frames / surface.water.loop_seconds
             files, videos, level, drawn = _frames(sea, spectra, frames, camera, options,
                                                   bake, staging, fps, progress)
@@ -533,7 +534,7 @@ def _render_ocean(gl: GL, bake: Bake, out: str | Path, options: OceanOptions,
                 exposure=level, radiance=render_format.RADIANCE, ior=bake.params.viewing_ior,
                 video=videos, files=files, pool=None,
                 ocean=_view(bake, options, cells, sea, drawn))
-            render_format.write_render_manifest(staging, manifest)
+            formats.write_typed(staging, RENDER, manifest)
     return manifest
 
 

@@ -36,7 +36,14 @@ from caustics import formats
 from caustics.core.progress import ProgressFn
 from caustics.core.shared import WALLS
 from caustics.formats import render as render_format
-from caustics.formats.render import PoolView, RenderCamera, RenderFrame, RenderManifest, RenderVideo
+from caustics.formats.render import (
+    RENDER,
+    PoolView,
+    RenderCamera,
+    RenderFrame,
+    RenderManifest,
+    RenderVideo,
+)
 from caustics.gl.context import GL, GLObjects
 from caustics.gl.shaders import program, set_uniforms
 from caustics.gl.target import SceneTarget, check_picture
@@ -201,7 +208,7 @@ def _render_pool(gl: GL, pool_dir: str | Path, out: str | Path,
     check_picture(gl.ctx, options.size, SUPERSAMPLE)
     frames = pool_frames(pool, options.frames)
     inputs = (pool.path,) if options.tiles is None else (pool.path, Path(options.tiles))
-    out = formats.check_out(out, formats.RENDER, *inputs, force=force)
+    out = formats.check_out(out, RENDER, *inputs, force=force)
     tiles = None if options.tiles is None else read_pool_tiles(options.tiles, pool, light=False)
     albedo = pool_albedo(options, pool.geometry.size)
     fps = pool.manifest.loop_frames / pool.params.surface.water.loop_seconds
@@ -210,7 +217,7 @@ def _render_pool(gl: GL, pool_dir: str | Path, out: str | Path,
     with ExitStack() as gl_objects:
         renderer = PoolRenderer(gl, pool.geometry, albedo, options.size, tiles)
         gl_objects.callback(renderer.release)
-        with formats.building(out, formats.RENDER, inputs, force=force) as staging:
+        with formats.building(out, RENDER, inputs, force=force) as staging:
             looping = render_format.whole_loop(frames, pool.manifest.loop_frames)
             with (render_format.LoopVideo(staging, fps, options.size, looping)
                   if options.video else nullcontext()) as video:
@@ -218,7 +225,7 @@ def _render_pool(gl: GL, pool_dir: str | Path, out: str | Path,
                            for frame in _counted(frames, progress)]
                 videos = video.close() if video is not None else None
             manifest = _manifest(pool, camera, options, frames, fps, records, videos)
-            render_format.write_render_manifest(staging, manifest)
+            formats.write_typed(staging, RENDER, manifest)
     return manifest
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from caustics import formats
 from caustics.core.errors import CausticsError
 from caustics.core.frames import check_frames
 from caustics.core.shared import MAX_REACH, WALLS
@@ -22,6 +23,7 @@ from caustics.formats import pool as pool_format
 from caustics.formats import render as render_format
 from caustics.formats import tiles as tiles_format
 from caustics.formats.pool import PoolManifest
+from caustics.formats.tiles import TILES
 from caustics.io import tone
 from caustics.light import optics
 from caustics.mapping.atlas import means
@@ -157,15 +159,21 @@ def _fig7(geometry: PoolGeometry) -> Camera:
         return clip[:, :2] / clip[:, 3:] if np.all(clip[:, 3] > 0) else None
 
     target = np.array([w / 2, length / 2, 0.0])
+    # Far enough back for any box: its walls may stand far above the water (freeboard).
+    farthest = 100.0 * max(w, length, lip)
     for _ in range(4):   # the middle moves less each time; 4 leave it within a pixel
-        near, far = 0.0, 100.0 * max(w, length)
+        near, far = 0.0, farthest
         for _ in range(40):  # to 1e-12 of the far bound: centimetres for any pool
             mid = 0.5 * (near + far)
             ndc = seen(camera(target, mid))
             near, far = (near, mid) if ndc is not None and np.abs(ndc).max() <= FIG7_FIT \
                 else (mid, far)
         view = camera(target, far)
-        middle = (seen(view).min(axis=0) + seen(view).max(axis=0)) / 2
+        corners_seen = seen(view)
+        if corners_seen is None or np.abs(corners_seen).max() > FIG7_FIT:
+            raise CausticsError(f"Figure 7's view cannot hold a {w:g} x {length:g} m pool "
+                                f"whose walls rise {geometry.freeboard:g} m: give --camera")
+        middle = (corners_seen.min(axis=0) + corners_seen.max(axis=0)) / 2
         aspect = FIG7_ASPECT[0] / FIG7_ASPECT[1]
         half = math.tan(math.radians(view.fov_deg) / 2)
         basis = view.view().astype(np.float64)[:3, :3]   # the camera's axes as columns
@@ -218,7 +226,7 @@ def pool_frames(pool: Pool, wanted: list[int] | None) -> list[int]:
 
 
 def read_pool_tiles(tiles_dir: str | Path, pool: Pool, light: bool = True) -> PoolTiles:
-    """The tiles export at ``tiles_dir`` (:func:`caustics.formats.tiles.read_tiles_manifest`)
+    """The tiles export at ``tiles_dir`` (``tiles.json``, :data:`caustics.formats.tiles.TILES`)
     checked to light ``pool``'s floor: the same bake (params hash), the render-time
     mapping's files, every frame of the loop (the lookup blends frame f with f + 1),
     and a pool laid from a seed; with ``light`` its atlases decoded for the floor's
@@ -229,7 +237,7 @@ def read_pool_tiles(tiles_dir: str | Path, pool: Pool, light: bool = True) -> Po
         raise CausticsError(f"pool {pool.path} is periodic (made with --periodic), but "
                             "--tiles lays the cells of a seed's tiling: make the pool with "
                             "--seed, or render it without --tiles")
-    manifest = tiles_format.read_tiles_manifest(path)
+    manifest = formats.read_typed(path, TILES)
     if manifest.bake.params_hash != m.bake.params_hash:
         raise CausticsError(f"tiles {path} are of bake {manifest.bake.params_hash}, but pool "
                             f"{pool.path} of bake {m.bake.params_hash}: export the pool's "

@@ -220,10 +220,27 @@ class SurfaceParams:
         try:
             water = WaterParams(**doc.get("water", {}))  # type: ignore[arg-type]
             names = {f.name for f in fields(cls)} - {"water"}
-            return cls(water=water, **{k: v for k, v in doc.items() if k in names})
+            unknown = sorted(set(doc) - names - {"water", "amplitude_m"})
+            if unknown:
+                raise ValueError(f"unknown field {unknown[0]!r}")
+            if "kernel_half_width" in doc and doc["kernel_half_width"] is None:
+                raise ValueError("kernel_half_width null: to_dict writes the one it chose")
+            params = cls(water=water, **{k: v for k, v in doc.items() if k in names})
+            if "amplitude_m" in doc:
+                check_derived("amplitude_m", doc["amplitude_m"], params.amplitude)
+            return params
         except (AttributeError, TypeError, ValueError) as exc:
             raise CausticsError(f"bad surface parameters ({exc}): re-export the manifest"
                                 ) from exc
+
+
+def check_derived(name: str, given: object, computed: float) -> None:
+    """ValueError unless ``given`` (a derived number a manifest records for its readers,
+    such as ``amplitude_m``) is ``computed`` from the parameters, to 1e-9: they are
+    written, never read back."""
+    if isinstance(given, bool) or not isinstance(given, (int, float)) \
+            or not math.isclose(given, computed, rel_tol=1e-9, abs_tol=0.0):
+        raise ValueError(f"{name} {given!r} is not the {computed!r} these parameters give")
 
 
 def vertex_xy(rect: tuple[float, float, float, float], n: int) -> np.ndarray:

@@ -20,7 +20,7 @@
 // BEGIN GENERATED tiles_js
 // from caustics.formats.shipped (python -m caustics.gl.generated rewrites this block)
 const KIND = "caustics-tiles";  // tiles.json's kind
-const VERSION = 3;  // the tiles.json version this reads, and no other
+const VERSION = 4;  // the tiles.json version this reads, and no other
 const ENCODINGS = ["unorm16", "float"];  // atlas.encoding: 16-bit PNGs, raw half floats
 const UNORM16 = 65535;  // the PNG sample that stands for its slot's scale
 const EXPOSURE_PEAKS = 4.0;  // exposure = this / the loop's peak irradiance

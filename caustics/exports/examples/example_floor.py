@@ -47,7 +47,7 @@ import numpy as np
 # BEGIN GENERATED tiles_py
 # from caustics.formats.shipped (python -m caustics.gl.generated rewrites this block)
 KIND = 'caustics-tiles'  # tiles.json's kind
-VERSION = 3  # the tiles.json version this reads, and no other
+VERSION = 4  # the tiles.json version this reads, and no other
 ENCODINGS = ('unorm16', 'float')  # atlas.encoding: 16-bit PNGs, raw half floats
 UNORM16 = 65535  # the PNG sample that stands for its slot's scale
 EXPOSURE_PEAKS = 4.0  # exposure = this / the loop's peak irradiance
