@@ -216,9 +216,9 @@ def encoders(pool: Path, runs: int) -> dict[str, dict[str, tuple[float, float]]]
     for what, images in pictures.items():
         out[what] = {}
         for level in PNG_LEVELS:
-            size = sum(len(png.encode_png(image, 8, level)) for image in images)
+            size = sum(len(png.encode_png(image, 8, level, colour="srgb")) for image in images)
             ms = median_ms(lambda images=images, level=level: [
-                png.encode_png(image, 8, level) for image in images], runs)
+                png.encode_png(image, 8, level, colour="srgb") for image in images], runs)
             out[what][f"zlib {level}"] = (ms, size / 1e6)
     with tempfile.TemporaryDirectory(dir=pool.parent) as tmp:
         target = Path(tmp) / "floor.exr"

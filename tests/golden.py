@@ -60,7 +60,8 @@ def compare(actual: np.ndarray, golden: Path, rel_l1: float, rel_max: float) -> 
     for name, image in (("actual", actual), ("expected", expected),
                         ("diff", np.abs(actual - expected) if np.isfinite(l1) else actual)):
         paths.append(exr.write_exr(folder / f"{name}.exr", {"Y": image}))
-        paths.append(write_png(folder / f"{name}.png", to_png_array(tonemap(image))))
+        paths.append(write_png(folder / f"{name}.png", to_png_array(tonemap(image)),
+                                   colour="srgb"))
     raise AssertionError(f"{golden.name}: relative L1 {l1:.3g} (limit {rel_l1}), max "
                          f"{worst:.3g} of peak (limit {rel_max}); images: "
                          + ", ".join(map(str, paths)))

@@ -125,6 +125,23 @@ def test_bad_pool_folders_are_refused_in_one_line(gl, pool, shared_bake, capsys,
 
 
 @pytest.mark.slow
+@pytest.mark.subprocess
+@needs_bpy
+def test_the_blend_is_a_main_file_that_opens_without_a_warning(exported):
+    """The reported warning: every open of pool.blend said "Library file, loading empty
+    scene", as bpy.data.libraries.write makes a library.  Saved as a main file, a fresh
+    Blender opens it on the pool's scene, and says nothing of it."""
+    code = ("import bpy, sys; bpy.ops.wm.open_mainfile(filepath=sys.argv[1]); "
+            "print('scene:', bpy.context.scene.name, len(bpy.data.scenes))")
+    done = subprocess.run([sys.executable, "-c", code, str(exported / blender_format.BLEND)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    out = done.stdout + done.stderr
+    assert "Library file" not in out and "loading empty scene" not in out, out
+    assert f"scene: {formats.read_typed(exported, BLENDER).scene} 1" in done.stdout
+
+
+@pytest.mark.slow
 @needs_bpy
 def test_the_blend_holds_the_pool_scene(bpy, pool, exported):
     """The objects, Figure 7's camera, a sun along the bake's sun, the loop as the frame

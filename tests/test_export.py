@@ -266,7 +266,7 @@ def test_exr_missing_file(tmp_path):
 
 def test_exr_foreign_file(tmp_path):
     path = tmp_path / "picture.exr"
-    write_png(path, np.zeros((4, 4), np.uint8))
+    write_png(path, np.zeros((4, 4), np.uint8), colour="srgb")
     with pytest.raises(CausticsError, match=r"picture\.exr is not an OpenEXR file"):
         read_exr(path)
 
@@ -356,7 +356,7 @@ def decode_png(data: bytes):
 def test_png_round_trip(tmp_path, bits, shape):
     rng = np.random.default_rng(bits)
     image = rng.integers(0, 2**bits, size=shape).astype(np.uint8 if bits == 8 else np.uint16)
-    path = write_png(tmp_path / "p.png", image, bits)
+    path = write_png(tmp_path / "p.png", image, bits, colour="linear")
     assert np.array_equal(decode_png(path.read_bytes()), image)
     with Image.open(path) as im:
         pil = np.array(im)
@@ -366,28 +366,33 @@ def test_png_round_trip(tmp_path, bits, shape):
     assert np.array_equal(pil.astype(np.int64), expected.astype(np.int64))
 
 
-def test_png_holds_nothing_but_the_pixels_and_is_written_atomically(tmp_path):
-    """Deterministic bytes need a file of pixels alone: no time, text or gamma chunk
-    that could differ between runs, and the same bytes in a fresh process."""
+def test_png_holds_its_pixels_and_colour_and_is_written_atomically(tmp_path):
+    """Deterministic bytes need a file of pixels and what they are alone: no time or
+    text chunk that could differ between runs, and the same bytes in a fresh process."""
     image = np.arange(60, dtype=np.uint16).reshape(4, 5, 3) * 1000
-    data = encode_png(image, 16)
-    assert [kind for kind, _ in png_chunks(data)] == [b"IHDR", b"IDAT", b"IEND"]
+    data = encode_png(image, 16, colour="linear")
+    assert [kind for kind, _ in png_chunks(data)] == [b"IHDR", b"gAMA", b"cICP", b"IDAT",
+                                                      b"IEND"]
+    assert [kind for kind, _ in png_chunks(encode_png(image, 16, colour="srgb"))] == [
+        b"IHDR", b"gAMA", b"sRGB", b"IDAT", b"IEND"]
     code = ("import sys, numpy as np; from caustics.io.png import encode_png; "
             "sys.stdout.buffer.write(encode_png(np.arange(60, dtype=np.uint16)"
-            ".reshape(4, 5, 3) * 1000, 16))")
+            ".reshape(4, 5, 3) * 1000, 16, colour='linear'))")
     other = subprocess.run([sys.executable, "-c", code], capture_output=True, check=True)
     assert other.stdout == data
-    write_png(tmp_path / "p.png", image, 16)
+    write_png(tmp_path / "p.png", image, 16, colour="linear")
     assert leftovers(tmp_path) == []
 
 
 def test_png_rejects_unquantised_or_odd_images():
     with pytest.raises(ValueError, match="uint8"):
-        encode_png(np.zeros((2, 2)), 8)
+        encode_png(np.zeros((2, 2)), 8, colour="srgb")
     with pytest.raises(ValueError, match=r"\(H, W\) or \(H, W, 3\)"):
-        encode_png(np.zeros((2, 2, 4), np.uint8), 8)
+        encode_png(np.zeros((2, 2, 4), np.uint8), 8, colour="srgb")
     with pytest.raises(ValueError, match="8 or 16"):
-        encode_png(np.zeros((2, 2), np.uint8), 12)
+        encode_png(np.zeros((2, 2), np.uint8), 12, colour="srgb")
+    with pytest.raises(ValueError, match="colour must be one of"):
+        encode_png(np.zeros((2, 2), np.uint8), 8, colour="gamma 2.2")
 
 
 def test_tonemap_is_monotonic_bounded_and_rolls_off_without_clipping():
@@ -444,5 +449,5 @@ def test_to_png_array_quantises_to_nearest():
 
 def test_tonemapped_png_is_readable(tmp_path):
     image = to_png_array(tonemap(np.random.default_rng(6).random((8, 8, 3)) * 3), 16)
-    with Image.open(io.BytesIO(encode_png(image, 16))) as im:
+    with Image.open(io.BytesIO(encode_png(image, 16, colour="srgb"))) as im:
         assert im.size == (8, 8)

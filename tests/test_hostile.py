@@ -63,8 +63,8 @@ BAKE = ["--tile-res", "8", "--frames", "3", "--min-wavelength", "0.3", "--loop-s
 def small_pool(tmp_path_factory):
     root = tmp_path_factory.mktemp("hostile")
     assert cli("bake", *BAKE, "--out", root / "bake")[0] == 0
-    assert cli("pool", "--bake", root / "bake", "--size", "3x2", "--frames", "0",
-               "--quiet", "--out", root / "pool")[0] == 0
+    assert cli("pool", "--bake", root / "bake", "--size", "3x2", "--quiet", "--out",
+               root / "pool")[0] == 0
     return root / "pool"
 
 
@@ -120,3 +120,25 @@ def test_an_edited_scale_of_a_tiles_export_is_refused(small_pool, tmp_path):
                     "32x18", "--frames", "0", "--no-video", "--quiet", "--out",
                     tmp_path / "render")
     _one_line(code, err, 2, "checksum differs")
+
+
+
+@pytest.mark.parametrize("copied,over", [
+    ("surface_height.0002.exr", "surface_height.0000.exr"),
+    ("surface_normal.0001.exr", "surface_normal.0000.exr"),
+    ("wall_south.0000.exr", "wall_north.0000.exr"),
+    ("wall_west.0000.exr", "wall_east.0000.exr")])
+def test_a_pool_file_of_another_frame_or_wall_is_refused(small_pool, tmp_path, copied, over):
+    """The reported silent pictures: a surface file of another frame, or another wall's
+    image of the same size, copied in place was drawn by render, glTF, web and
+    Blender.  Every caustic and surface EXR names its bake and frame, each wall its
+    wall, and the readers check them."""
+    import shutil
+
+    pool = tmp_path / "pool"
+    shutil.copytree(small_pool, pool)
+    shutil.copyfile(pool / copied, pool / over)
+    for args in (["render", "pool", "--pool", pool, "--size", "32x18", "--frames", "0",
+                  "--no-video"], ["export", "gltf", "--pool", pool]):
+        code, err = cli(*args, "--quiet", "--out", tmp_path / f"out_{args[0]}")
+        _one_line(code, err, 2, over, "a file of another pool or frame")

@@ -137,7 +137,7 @@ def decoded() -> list[tuple[dict, dict]]:
         shape = (height, width) if channels == 1 else (height, width, 3)
         image = rng.integers(0, 65536, shape, dtype=np.uint16)
         image[0, 0] = 65535
-        cases.append((png.encode_png(image, 16), width, height, channels))
+        cases.append((png.encode_png(image, 16, colour="linear"), width, height, channels))
     good = cases[3][0]
     cases += [(good[:-20], 64, 40, 1), (b"GIF89a" + good[6:], 64, 40, 1),
               (good, 64, 41, 1), (good, 64, 40, 3), (_unfiltered(good), 64, 40, 1)]

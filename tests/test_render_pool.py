@@ -158,7 +158,7 @@ def test_floor_and_wall_light_is_where_the_pool_put_it(gl, tmp_path):
     folder = tmp_path
     pool = make_test_pool(gl, folder, 1e-6, sun=(45.0, 180.0))
     white = folder / "white.png"
-    png.write_png(white, np.full((2, 2, 3), 255, np.uint8))
+    png.write_png(white, np.full((2, 2, 3), 255, np.uint8), colour="srgb")
     camera, width, height = Camera((1.0, -0.5, 1.0), (1.0, 1.3, -DEPTH), 55.0), 160, 120
     manifest = render_pool(gl, pool, folder / "r", PoolRenderOptions(
         size=(width, height), camera=camera, albedo=white, video=False))
@@ -192,7 +192,7 @@ def test_floor_and_wall_light_is_where_the_pool_put_it(gl, tmp_path):
 def black_render(gl, flat_pool, tmp_path_factory) -> tuple[np.ndarray, Camera]:
     folder = tmp_path_factory.mktemp("black")
     black = folder / "black.png"
-    png.write_png(black, np.zeros((4, 4, 3), np.uint8))
+    png.write_png(black, np.zeros((4, 4, 3), np.uint8), colour="srgb")
     width, height = 160, 90
     manifest = render_pool(gl, flat_pool, folder / "r", PoolRenderOptions(
         size=(width, height), albedo=black, video=False))  # the default view: deck and water

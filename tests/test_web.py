@@ -42,10 +42,11 @@ from .test_pool import small_params
 # uniforms and buffers; the page's textures are half floats of 16-bit PNGs (2^-11
 # relative) where render pool's are float32, its GPU (SwiftShader) rounds and filters
 # otherwise than llvmpipe, and the tone curve runs in float32 instead of float64.
-# Measured: 49.7 dB.  A wrong uniform, texture binding, frame, matrix or mesh costs far
-# more (a texture bound to the wrong unit: 14 dB; the lookup's time off by a frame
-# moves every caustic line).
-PAGE_PSNR_DB = 30.0
+# Measured 2026-12-24 on this test's 3x2 m pool: 50.2 dB (fig7, 640x360), 51.6 (fig8,
+# 640x360), 48.7 (fig7, 480x270), 49.5 (fig8, 480x270).  A wrong uniform, texture
+# binding, frame, matrix or mesh costs far more (a texture bound to the wrong unit:
+# 14 dB; the lookup's time off by a frame moves every caustic line).
+PAGE_PSNR_DB = 45.0
 BROWSER_TIMEOUT_S = 600   # SwiftShader draws the lookup at 1280 x 720 rays in ~1 min here
 # Chromium's own performance notes (a readback of the canvas for the screenshot), not
 # errors of the page.
@@ -272,25 +273,31 @@ def psnr(a: np.ndarray, b: np.ndarray) -> float:
 
 @pytest.mark.slow
 @pytest.mark.browser
-@pytest.mark.parametrize("view, frame", [("fig7", 0), ("fig8", 3)])
-def test_the_page_draws_render_pools_picture(exported, gl, tmp_path, view, frame):
+@pytest.mark.parametrize("view, frame, size", [("fig7", 0, (640, 360)), ("fig8", 2, (640, 360)),
+                                               ("fig7", 1, (480, 270)), ("fig8", 0, (480, 270))])
+def test_the_page_draws_render_pools_picture(exported, gl, tmp_path, view, frame, size):
     """index.html?view=fig7&frame=0&size=640x360 in headless Chromium draws frame 0 as
     `caustics render pool --pool P --tiles T --frames 0` does (PAGE_PSNR_DB on the
-    PNGs), says it is ready, and logs no error; so does Figure 8's view of the last
-    frame."""
+    PNGs), says it is ready, and logs no error; so do Figure 8's view, other frames
+    and another size."""
+    width, height = size
     render = tmp_path / "render"
     scene.render_pool(gl, exported / "pool", render, pool_scene.PoolRenderOptions(
-        size=(640, 360), frames=[frame], preset=view, video=False, tiles=exported / "tiles"))
-    url = (exported / "web" / "index.html").as_uri() + f"?view={view}&frame={frame}&size=640x360"
+        size=size, frames=[frame], preset=view, video=False, tiles=exported / "tiles"))
+    url = ((exported / "web" / "index.html").as_uri()
+           + f"?view={view}&frame={frame}&size={width}x{height}")
     shot = tmp_path / "page.png"
-    done = _chromium(url, f"--screenshot={shot}", "--window-size=640,360")
+    done = _chromium(url, f"--screenshot={shot}", f"--window-size={width},{height}")
     assert _console(done.stderr) == ["caustics: ready"], done.stderr[-4000:]
     with Image.open(shot) as image:
         page = np.asarray(image.convert("RGB"))
     with Image.open(render / f"frame.{frame:04d}.png") as image:
         expected = np.asarray(image.convert("RGB"))
-    assert page.shape == expected.shape == (360, 640, 3)
-    assert psnr(page, expected) >= PAGE_PSNR_DB
+    assert page.shape == expected.shape == (height, width, 3)
+    measured = psnr(page, expected)
+    print(f"page against render pool, {view} frame {frame} at {width}x{height}: "
+          f"{measured:.1f} dB")
+    assert measured >= PAGE_PSNR_DB
     assert expected.std() > 20, "a picture with a pool in it, not a flat one"
 
 

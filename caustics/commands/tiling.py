@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
         picture = tiling.image(tiles, args.tile_pixels)
         if cells is not None:
             picture = label_cells(picture, cells, args.tile_pixels)
-        write_png(args.png, picture)
+        write_png(args.png, picture, colour="srgb")
     if not (args.json or args.png):
         result(tiling_format.dumps(doc))
     return 0

@@ -205,8 +205,15 @@ def _export(bpy: ModuleType, pool: BlenderPool, out: Path, albedo: Path | None,
         if progress:
             progress(loop + 1, steps, "export blender")
         with native_output_silenced():
-            bpy.data.libraries.write(str(staging / blender_format.BLEND), {scene},
-                                     path_remap="RELATIVE_ALL", compress=True)
+            if session == "fresh":  # bpy holds this scene alone: a main file of it opens
+                for other in [s for s in bpy.data.scenes if s != scene]:
+                    bpy.data.scenes.remove(other)
+                bpy.ops.wm.save_as_mainfile(
+                    filepath=str((staging / blender_format.BLEND).resolve()), copy=True,
+                    relative_remap=True, compress=True)
+            else:  # Blender's open file holds the user's scenes too: the pool's alone
+                bpy.data.libraries.write(str(staging / blender_format.BLEND), {scene},
+                                         path_remap="RELATIVE_ALL", compress=True)
         pixels = pool.manifest.pixels
         floor = tiled_exr.level_sizes(*pixels)[tiled_exr.fitting_level(*pixels, MAX_FLOOR_SIDE)]
         manifest = BlenderManifest(

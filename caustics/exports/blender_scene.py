@@ -79,7 +79,8 @@ def _link(scene: bpy.types.Scene, obj: bpy.types.Object) -> bpy.types.Object:
 def _image(path: Path, colour: str, sequence: bool = True) -> bpy.types.Image:
     """An image file in colour space ``colour``; with ``sequence``, the first of the
     numbered files (name.0000.exr, name.0001.exr, ...) of an image sequence."""
-    image = bpy.data.images.load(str(path), check_existing=False)
+    # Absolute: a saved file's relative paths are made from it, not from the cwd.
+    image = bpy.data.images.load(str(Path(path).resolve()), check_existing=False)
     if sequence:
         image.source = "SEQUENCE"
     image.colorspace_settings.name = colour
@@ -325,7 +326,7 @@ def _settings(scene: bpy.types.Scene, pool: BlenderPool) -> None:
 
 def rebase(old: Path, new: Path) -> None:
     """Images of files under ``old`` pointed at the same files under ``new``."""
-    prefix = str(old)
+    prefix = str(Path(old).resolve())
     for image in bpy.data.images:
         if image.filepath.startswith(prefix):
-            image.filepath = str(new) + image.filepath[len(prefix):]
+            image.filepath = str(Path(new).resolve()) + image.filepath[len(prefix):]

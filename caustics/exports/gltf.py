@@ -198,7 +198,8 @@ def albedo_images(pool: PoolFrame, image: np.ndarray | None) -> dict[str, np.nda
 
 def albedo_pngs(pool: PoolFrame, image: np.ndarray | None) -> dict[str, bytes]:
     """:func:`albedo_images` as 8-bit sRGB PNGs."""
-    return {name: png.encode_png(tone.to_png_array(tone.srgb_oetf(np.clip(albedo, 0, 1))), 8)
+    return {name: png.encode_png(tone.to_png_array(tone.srgb_oetf(np.clip(albedo, 0, 1))), 8,
+                                 colour="srgb")
             for name, albedo in albedo_images(pool, image).items()}
 
 
@@ -251,7 +252,8 @@ def box_materials(pool: PoolFrame, albedo: dict[str, np.ndarray]) -> dict[str, M
     and the light's EXR."""
     light = light_images(pool)
     return {name: Material(name, roughness=TILE_ROUGHNESS, base_colour_png=png.encode_png(
-                               baked_texels(albedo[name], light[name]), 8, PNG_LEVEL),
+                               baked_texels(albedo[name], light[name]), 8, PNG_LEVEL,
+                               colour="srgb"),
                            extras={"caustics": _light_extras(pool, name)})
             for name in NODES[:-1]}
 

@@ -46,6 +46,7 @@ PREVIEW = "floor_preview.gif"
 PREVIEW_MAX_SIDE = video.GIF_MAX_SIDE  # pixels; larger floors are box-downscaled
 BAKE_ATTR = "caustics:bake"    # EXR header of a floor: the bake's parameter hash
 FRAME_ATTR = "caustics:frame"  # EXR header of a floor: its frame
+WALL_ATTR = "caustics:wall"    # EXR header of a wall: which one it is
 T = TypeVar("T")
 
 
@@ -102,7 +103,7 @@ class FloorWriter:
         png.write_png_bands(self.folder / self.names["floor_png"], width, height,
                             (tone.to_png_array(self._plane(band, exposure), bits) for band in
                              _checked(read_bands(self.exr_path, level, height), check)),
-                            bits, PNG_LEVEL)
+                            bits, PNG_LEVEL, colour="srgb")
         return self.names
 
     def _plane(self, band: np.ndarray, exposure: float) -> np.ndarray:
@@ -155,8 +156,9 @@ def write_walls(folder: Path, frame: int, images: dict[str, np.ndarray],
     for wall, image in _checked(images.items(), check):
         exr_name, png_name = wall_name(wall, frame, "exr"), wall_name(wall, frame, "png")
         exr.write_exr(folder / exr_name, exr.named_planes(image, channels),
-                      attributes={BAKE_ATTR: bake_hash, FRAME_ATTR: frame})
-        png.write_png(folder / png_name, tone.to_png_array(tones[wall], bits), bits, PNG_LEVEL)
+                      attributes={BAKE_ATTR: bake_hash, FRAME_ATTR: frame, WALL_ATTR: wall})
+        png.write_png(folder / png_name, tone.to_png_array(tones[wall], bits), bits, PNG_LEVEL,
+                      colour="srgb")
         names.update({f"wall_{wall}_exr": exr_name, f"wall_{wall}_png": png_name})
     return names
 
@@ -165,7 +167,7 @@ def write_box(folder: Path, floor_tone: np.ndarray, wall_tones: dict[str, np.nda
               bits: int) -> str:
     """Tone-mapped floor and walls unfolded into one PNG (:func:`unfolded_box`)."""
     png.write_png(folder / BOX, tone.to_png_array(unfolded_box(floor_tone, wall_tones), bits),
-                  bits, PNG_LEVEL)
+                  bits, PNG_LEVEL, colour="srgb")
     return BOX
 
 
@@ -187,10 +189,12 @@ def unfolded_box(floor: np.ndarray, walls: dict[str, np.ndarray]) -> np.ndarray:
     return box
 
 
-def write_surface(folder: Path, frame: int, water: dict[str, np.ndarray]) -> dict[str, str]:
-    """The pool's water surface of one frame (height and normal EXRs)."""
+def write_surface(folder: Path, frame: int, water: dict[str, np.ndarray], bake_hash: str
+                  ) -> dict[str, str]:
+    """The pool's water surface of one frame (height and normal EXRs, stamped with the
+    bake and the frame as the floor is)."""
     names = surface_names(frame)
-    surface.write_frame(folder, names, water)
+    surface.write_frame(folder, names, water, {BAKE_ATTR: bake_hash, FRAME_ATTR: frame})
     return {f"surface_{q}": name for q, name in names.items()}
 
 
@@ -416,7 +420,8 @@ class PoolManifest:
 # --- Readers (a finished pool read back, e.g. by caustics.scenes.pool) ----------------
 
 REDO_POOL = "make it again with caustics pool --out DIR"
-POOL = FolderKind("caustics-pool", 2, "pool", PoolManifest, REDO_POOL)
+# 3: the surface's EXRs stamped with the bake and frame, each wall's with its name
+POOL = FolderKind("caustics-pool", 3, "pool", PoolManifest, REDO_POOL)
 
 
 def check_made_by(manifest: PoolManifest, params: BakeParams) -> None:
@@ -503,7 +508,8 @@ def read_walls(folder: Path, manifest: PoolManifest, entry: PoolFiles
     if manifest.walls is None:
         raise ValueError("the pool has no walls")
     return {wall: _read_planes(folder, entry.wall(wall, "exr"), manifest.channels,
-                               manifest.walls.entry(wall).pixels, _stamp(manifest, entry))
+                               manifest.walls.entry(wall).pixels,
+                               {**_stamp(manifest, entry), WALL_ATTR: wall})
             for wall in WALLS}
 
 
@@ -514,9 +520,10 @@ def read_surface(folder: Path, manifest: PoolManifest, entry: PoolFiles
     ``surface_vertices``, which it must have)."""
     if manifest.surface_vertices is None:
         raise ValueError("the pool has no surface")
-    grid = manifest.surface_vertices
-    return {"height": _read_planes(folder, entry.surface_height, ("height",), grid, {})[..., 0],
-            "normal": _read_planes(folder, entry.surface_normal, ("X", "Y", "Z"), grid, {})}
+    grid, stamp = manifest.surface_vertices, _stamp(manifest, entry)
+    return {"height": _read_planes(folder, entry.surface_height, ("height",), grid,
+                                   stamp)[..., 0],
+            "normal": _read_planes(folder, entry.surface_normal, ("X", "Y", "Z"), grid, stamp)}
 
 
 def picture(manifest: PoolManifest, entry: PoolFiles, surface: str) -> tuple[str, str]:

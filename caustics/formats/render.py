@@ -81,7 +81,7 @@ def write_frame(folder: Path, frame: int, linear: np.ndarray, exposure: float
     exr.write_exr(folder / names["exr"], exr.named_planes(linear, ("R", "G", "B")),
                   attributes={FRAME_ATTR: frame})
     srgb = tone.to_png_array(tone.tonemap(linear, exposure), 8)
-    png.write_png(folder / names["png"], srgb, 8)
+    png.write_png(folder / names["png"], srgb, 8, colour="srgb")
     return names, srgb
 
 

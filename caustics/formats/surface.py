@@ -33,13 +33,16 @@ def map_name(quantity: str, variant: int, frame: int) -> str:
     return f"{quantity}_v{variant:03d}.{frame:04d}.exr"
 
 
-def write_frame(folder: Path, names: dict[str, str], water: dict[str, np.ndarray]) -> None:
+def write_frame(folder: Path, names: dict[str, str], water: dict[str, np.ndarray],
+                attributes: dict[str, object] | None = None) -> None:
     """Write one frame's height and normal EXRs (float32) under ``names`` ("height",
-    "normal" -> file name); ``water`` holds "height" (m) and world "grad_x", "grad_y"."""
+    "normal" -> file name), with header ``attributes`` (a pool's stamp); ``water``
+    holds "height" (m) and world "grad_x", "grad_y"."""
     exr.write_exr(folder / names["height"],
-                  {"height": np.asarray(water["height"], dtype=np.float32)})
+                  {"height": np.asarray(water["height"], dtype=np.float32)}, attributes=attributes)
     normal = normals(water["grad_x"], water["grad_y"]).astype(np.float32)
-    exr.write_exr(folder / names["normal"], {axis: normal[..., i] for i, axis in enumerate("XYZ")})
+    exr.write_exr(folder / names["normal"], {axis: normal[..., i] for i, axis in enumerate("XYZ")},
+                  attributes=attributes)
 
 
 @dataclass(frozen=True)

@@ -433,7 +433,8 @@ def write_atlas(folder: Path, frame: int, atlas: np.ndarray, manifest_part: Caus
                   attributes={BAKE_ATTR: bake_hash, FRAME_ATTR: frame})
     scale, bits = manifest_part.png.scale, manifest_part.png.bits
     linear = np.asarray(atlas, dtype=np.float64) / scale
-    png.write_png(folder / names["atlas_png"], tone.to_png_array(linear, bits), bits)
+    png.write_png(folder / names["atlas_png"], tone.to_png_array(linear, bits), bits,
+                  colour="linear")
     data = np.ascontiguousarray(atlas, dtype="<f2").tobytes()
     write_bytes_atomic(folder / names["atlas"], data)
     ones = (1.0,) * len(variants)

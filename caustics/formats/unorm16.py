@@ -35,7 +35,7 @@ def encode_png(atlas: np.ndarray, regions: Sequence[Region]) -> tuple[bytes, tup
         peak = float(image.max()) if image.size else 0.0
         scales.append(peak if peak > 0 else 1.0)
         values[y:y + h, x:x + w] = np.round(image / scales[-1] * UNORM16).astype(np.uint16)
-    return png.encode_png(values, 16, ZLIB_LEVEL), tuple(scales)
+    return png.encode_png(values, 16, ZLIB_LEVEL, colour="linear"), tuple(scales)
 
 
 def decode(values: np.ndarray, regions: Sequence[Region],

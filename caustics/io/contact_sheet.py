@@ -40,7 +40,7 @@ def contact_sheet(maps: list[np.ndarray], labels: list[str], columns: int = 4) -
 
 def write_contact_sheet(path: Path, maps: list[np.ndarray], labels: list[str]) -> Path:
     """Write :func:`contact_sheet` as an 8-bit PNG (atomically)."""
-    return write_png(path, contact_sheet(maps, labels))
+    return write_png(path, contact_sheet(maps, labels), colour="srgb")
 
 
 def label_cells(image: np.ndarray, labels: np.ndarray, pixels_per_tile: int) -> np.ndarray:

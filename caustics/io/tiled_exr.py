@@ -42,7 +42,7 @@ TILE = 64     # pixels: the EXR tiles' side (OpenEXR's and maketx's default)
 BLOCK = 1024  # pixels: the side of the square blocks coarser levels are made in
 
 
-def _oiio() -> ModuleType:
+def load_oiio() -> ModuleType:
     """OpenImageIO, imported when a floor is first written or read, not at every
     command's start.  The import holds Ctrl-C and SIGTERM until it is done: one
     landing inside its native module's initialisation aborted the interpreter
@@ -117,7 +117,7 @@ class TiledExrWriter:
         self.sizes = level_sizes(width, height)
         self.attributes = dict(attributes)
         self.next: _Scratch | None = None  # the scratch file of the next level down
-        self.oiio = _oiio()
+        self.oiio = load_oiio()
         self.out = self.oiio.ImageOutput.create("openexr")  # the temporary name has no .exr
         if self.out is None:
             raise RunFailure(f"OpenImageIO cannot write {self.path}: {self.oiio.geterror()}")
@@ -227,7 +227,7 @@ def read_spec(path: Path, what: str = "image") -> tuple[int, int, tuple[str, ...
     header alone: no pixel is decoded, so a reader can refuse a huge image or the
     wrong channels before it allocates.  A file OpenImageIO cannot open, or one that
     is no OpenEXR, is a one-line :class:`CausticsError` naming ``what`` and ``path``."""
-    oiio = _oiio()
+    oiio = load_oiio()
     image = oiio.ImageInput.open(str(path))
     if image is None:
         # Its message can run over lines; the first names the problem.
@@ -249,7 +249,7 @@ def read_level(path: Path, level: int, rows: tuple[int, int] | None = None) -> n
     """MIP level ``level`` of a tiled EXR (float32, (rows, cols, C)); ``rows`` = (first,
     end) reads a band of it only (first a multiple of :data:`TILE`, end too or the
     level's height)."""
-    oiio = _oiio()
+    oiio = load_oiio()
     image = oiio.ImageInput.open(str(path))
     if image is None:
         raise RunFailure(f"OpenImageIO cannot read {path}: {oiio.geterror()}")

@@ -261,7 +261,7 @@ def _outputs(options: PoolOptions, bake: Bake, check: Callable[[], None]
 
     def surface(out: Path, frame: int, images: FrameImages) -> dict[str, str]:
         check()
-        return pool_format.write_surface(out, frame, images.surface)
+        return pool_format.write_surface(out, frame, images.surface, bake.params_hash)
 
     return ([("walls", walls)] if options.walls else []) + \
         ([("floor", surface)] if options.surface else [])

@@ -25,7 +25,8 @@ from PIL import Image
 from caustics.core.errors import CausticsError
 from caustics.core.limits import IMAGE_MAX_SIDE, MEMORY_BUDGET, check_memory, regular_file
 from caustics.io.exr import read_exr
-from caustics.io.tiled_exr import read_spec
+from caustics.io.png import PNG_SIGNATURE
+from caustics.io.tiled_exr import load_oiio, read_spec
 
 TILE_M = 0.25        # m, side of one square pool tile (mosaic), centre to centre
 GROUT_M = 0.012      # m, grout line width
@@ -172,6 +173,8 @@ def _load_picture(path: Path) -> np.ndarray:
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)
             with Image.open(path) as img:   # reads the header only
                 _check_size(path, *img.size)
+                if _is_rgb16_png(path):       # Pillow would keep only the high bytes
+                    return _srgb_table(65536)[_rgb16(path)]
                 return _decode(path, img)
     except Image.DecompressionBombError:  # above 179 M pixels Pillow refuses to open it
         raise CausticsError(f"{WHAT} {path} claims more than {2 * Image.MAX_IMAGE_PIXELS} "
@@ -180,6 +183,29 @@ def _load_picture(path: Path) -> np.ndarray:
                             "pixels") from None
     except (OSError, ValueError, EOFError, SyntaxError) as exc:  # not an image, truncated
         raise CausticsError(f"{WHAT} {path} cannot be read ({exc}): {fix}") from exc
+
+
+def _is_rgb16_png(path: Path) -> bool:
+    """Whether ``path`` is a PNG of 16-bit RGB (or RGBA) samples, from its header."""
+    with path.open("rb") as stream:
+        head = stream.read(26)
+    return head[:8] == PNG_SIGNATURE and head[12:16] == b"IHDR" and head[24] == 16 \
+        and head[25] in (2, 6)
+
+
+def _rgb16(path: Path) -> np.ndarray:
+    """A 16-bit RGB(A) PNG's R, G, B samples, uint16 (rows, cols, 3), by OpenImageIO."""
+    oiio = load_oiio()
+    image = oiio.ImageInput.open(str(path))
+    if image is None:
+        raise OSError(oiio.geterror().strip() or "unreadable")
+    try:
+        pixels = image.read_image(format="uint16")
+    finally:
+        image.close()
+    if pixels is None or pixels.ndim != 3 or pixels.shape[2] < 3:
+        raise OSError("no RGB samples")
+    return np.ascontiguousarray(pixels[..., :3])
 
 
 def _decode(path: Path, img: Image.Image) -> np.ndarray:
