@@ -142,3 +142,27 @@ def test_a_pool_file_of_another_frame_or_wall_is_refused(small_pool, tmp_path, c
                   "--no-video"], ["export", "gltf", "--pool", pool]):
         code, err = cli(*args, "--quiet", "--out", tmp_path / f"out_{args[0]}")
         _one_line(code, err, 2, over, "a file of another pool or frame")
+
+
+
+@pytest.mark.parametrize("edit", ["freeboard", "a moved wall"])
+def test_an_edited_freeboard_or_wall_of_a_pool_is_refused(small_pool, tmp_path, edit):
+    """The reported silent pictures: a pool's freeboard or a wall's place edited in its
+    manifest changed the render.  The walls' places must be the ones the pool's size
+    gives, and each wall's EXR names the freeboard that shaded it."""
+    import json
+    import shutil
+
+    pool = tmp_path / "pool"
+    shutil.copytree(small_pool, pool)
+    doc = json.loads((pool / "manifest.json").read_text())
+    if edit == "freeboard":
+        doc["freeboard"] = 0.5
+        words = "caustics:freeboard"
+    else:
+        doc["walls"]["north"]["left"][1] += 0.25
+        words = "walls are not where"
+    (pool / "manifest.json").write_text(json.dumps(doc))
+    code, err = cli("render", "pool", "--pool", pool, "--size", "32x18", "--frames", "0",
+                    "--no-video", "--quiet", "--out", tmp_path / "render")
+    _one_line(code, err, 2, words)

@@ -35,9 +35,10 @@ from caustics.core.errors import CausticsError
 from caustics.core.shared import WALLS
 from caustics.formats import FolderKind, read_typed, surface
 from caustics.formats.bake import BakeSource
-from caustics.formats.schema import FileName
+from caustics.formats.schema import FileName, encode
 from caustics.io import exr, png, tiled_exr, tone, video
 from caustics.io.atomic import atomic_path
+from caustics.model.box import pool_walls, wall_rows
 from caustics.model.params import BakeParams
 from caustics.tiling import ammann as tiling
 from caustics.tiling.variants import variant_set
@@ -47,6 +48,8 @@ PREVIEW_MAX_SIDE = video.GIF_MAX_SIDE  # pixels; larger floors are box-downscale
 BAKE_ATTR = "caustics:bake"    # EXR header of a floor: the bake's parameter hash
 FRAME_ATTR = "caustics:frame"  # EXR header of a floor: its frame
 WALL_ATTR = "caustics:wall"    # EXR header of a wall: which one it is
+FREEBOARD_ATTR = "caustics:freeboard"  # and the freeboard (m, as text: EXR floats are
+# float32) whose shade it holds
 T = TypeVar("T")
 
 
@@ -149,14 +152,17 @@ def floor_level(folder: Path, frame: int, level: int) -> np.ndarray:
 
 def write_walls(folder: Path, frame: int, images: dict[str, np.ndarray],
                 tones: dict[str, np.ndarray], channels: tuple[str, ...], bake_hash: str,
-                bits: int, check: Callable[[], None] | None = None) -> dict[str, str]:
-    """Each wall of one frame as EXR and PNG (as the floor's :class:`FloorWriter`);
-    ``check`` is called before each wall (see :meth:`FloorWriter.close`)."""
+                bits: int, freeboard: float, check: Callable[[], None] | None = None
+                ) -> dict[str, str]:
+    """Each wall of one frame as EXR and PNG (as the floor's :class:`FloorWriter`), its
+    EXR stamped with the bake, the frame, the wall and the ``freeboard`` (m) that shaded
+    it; ``check`` is called before each wall (see :meth:`FloorWriter.close`)."""
     names = {}
     for wall, image in _checked(images.items(), check):
         exr_name, png_name = wall_name(wall, frame, "exr"), wall_name(wall, frame, "png")
         exr.write_exr(folder / exr_name, exr.named_planes(image, channels),
-                      attributes={BAKE_ATTR: bake_hash, FRAME_ATTR: frame, WALL_ATTR: wall})
+                      attributes={BAKE_ATTR: bake_hash, FRAME_ATTR: frame, WALL_ATTR: wall,
+                                  FREEBOARD_ATTR: repr(float(freeboard))})
         png.write_png(folder / png_name, tone.to_png_array(tones[wall], bits), bits, PNG_LEVEL,
                       colour="srgb")
         names.update({f"wall_{wall}_exr": exr_name, f"wall_{wall}_png": png_name})
@@ -255,6 +261,19 @@ class PoolWalls:
     def entry(self, wall: str) -> WallEntry:
         """The wall named ``wall`` (one of :data:`WALLS`)."""
         return getattr(self, wall)
+
+
+def walls_entry(params: BakeParams, floor_px: tuple[int, int]) -> PoolWalls:
+    """The manifest's ``walls`` of a pool of ``floor_px`` (columns, rows) floor pixels
+    of a bake of ``params``: each wall's place in the world and its image's size."""
+    p, depth = params.pixel_size, params.depth
+    height = wall_rows(depth, p)
+    return PoolWalls(order=WALLS, rows="row 0 at the still water line, down to the floor",
+                     columns="along the wall, left to right as seen from inside the pool",
+                     **{w.name: WallEntry(**{k: tuple(v) if isinstance(v, list) else v
+                                             for k, v in w.world(p, floor_px, depth).items()},
+                                          pixels=(w.length_px, height))
+                        for w in pool_walls(floor_px)})
 
 
 @dataclass(frozen=True)
@@ -361,7 +380,11 @@ class PoolManifest:
             raise ValueError("variants are not the ones its tiling's corners give")
 
     def check(self) -> None:
-        check_made_by(self, self.bake.bake_params())  # its sizes are its bake's
+        params = self.bake.bake_params()
+        check_made_by(self, params)  # its sizes are its bake's
+        if self.walls is not None and encode(self.walls) != encode(walls_entry(params,
+                                                                                self.pixels)):
+            raise ValueError("walls are not where a pool of its size and bake has them")
         columns, rows = self.size
         if (columns < 1 or rows < 1 or len(self.tiling) != rows or len(self.variants) != rows
                 or any(len(r) != columns for r in (*self.tiling, *self.variants))):
@@ -420,7 +443,8 @@ class PoolManifest:
 # --- Readers (a finished pool read back, e.g. by caustics.scenes.pool) ----------------
 
 REDO_POOL = "make it again with caustics pool --out DIR"
-# 3: the surface's EXRs stamped with the bake and frame, each wall's with its name
+# 3: the surface's EXRs stamped with the bake and frame, each wall's with its name and
+# the freeboard that shaded it
 POOL = FolderKind("caustics-pool", 3, "pool", PoolManifest, REDO_POOL)
 
 
@@ -476,7 +500,8 @@ def _check_file(path: Path, got: tuple[int, int], found: dict[str, object],
     for key, value in header.items():
         if found.get(key) != value:
             raise CausticsError(f"{path} has {key} {found.get(key)!r}, not the {value!r} its "
-                                f"pool's manifest says (a file of another pool or frame): "
+                                f"pool's manifest says (a file of another pool or frame, or "
+                                f"an edited manifest): "
                                 f"{REDO_POOL}")
 
 
@@ -509,7 +534,8 @@ def read_walls(folder: Path, manifest: PoolManifest, entry: PoolFiles
         raise ValueError("the pool has no walls")
     return {wall: _read_planes(folder, entry.wall(wall, "exr"), manifest.channels,
                                manifest.walls.entry(wall).pixels,
-                               {**_stamp(manifest, entry), WALL_ATTR: wall})
+                               {**_stamp(manifest, entry), WALL_ATTR: wall,
+                                FREEBOARD_ATTR: repr(float(manifest.freeboard))})
             for wall in WALLS}
 
 

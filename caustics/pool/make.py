@@ -50,7 +50,6 @@ from caustics.core import limits
 from caustics.core.errors import CausticsError
 from caustics.core.frames import select_frames
 from caustics.core.progress import ProgressFn
-from caustics.core.shared import WALLS
 from caustics.formats import pool as pool_format
 from caustics.formats.bake import Bake, check_maps
 from caustics.formats.pool import (
@@ -59,19 +58,18 @@ from caustics.formats.pool import (
     Figures,
     PoolFiles,
     PoolManifest,
-    PoolWalls,
-    WallEntry,
 )
 from caustics.gl.context import GL
 from caustics.io import tiled_exr, tone
 from caustics.light.optics import map_flux
+from caustics.model.box import wall_rows
 from caustics.model.params import BakeParams
 from caustics.pool.floor import DirectFloor, MappedFloor
 from caustics.pool.metrics import CORNERS, REPETITION, corner_figures, repetition
 from caustics.pool.pipeline import Lanes, Prefetch
 from caustics.tiling import ammann as tiling
 from caustics.tiling.variants import VariantSet
-from caustics.transport.walls import BlockedLight, Deck, WallRenderer, pool_walls, wall_rows
+from caustics.transport.walls import BlockedLight, Deck, WallRenderer
 from caustics.water.surface import TiledSurface
 from caustics.water.waves import harmonics_bound
 
@@ -257,7 +255,7 @@ def _outputs(options: PoolOptions, bake: Bake, check: Callable[[], None]
                              for name, wall in images.walls.items()}
         return pool_format.write_walls(out, frame, images.walls, images.wall_tones,
                                        bake.channels, bake.params_hash, options.png_bits,
-                                       check)
+                                       options.freeboard, check)
 
     def surface(out: Path, frame: int, images: FrameImages) -> dict[str, str]:
         check()
@@ -559,21 +557,11 @@ def _manifest(bake: Bake, tiles: np.ndarray, cells: np.ndarray, frames: list[int
         world_size=(width * size, height * size), pixels=(width * res, height * res),
         floor_png_level=pool_format.png_level((width * res, height * res)),
         surface_vertices=(width * n + 1, height * n + 1) if options.surface else None,
-        walls=_walls_manifest(bake, width * res, height * res) if options.walls else None,
+        walls=(pool_format.walls_entry(bake.params, (width * res, height * res))
+               if options.walls else None),
         freeboard=options.freeboard, channels=tuple(bake.channels), frames=tuple(frames),
         loop_frames=bake.frames, exposure=exposure, png_bits=options.png_bits,
         preview=pictures[0], box=pictures[1],
         repetition=Figure(float(np.mean(known)) if known else None, REPETITION),
         corners=Figures(corners, CORNERS), files=tuple(records),
         bake=bake.describe())
-
-
-def _walls_manifest(bake: Bake, columns: int, rows: int) -> PoolWalls:
-    """Each wall's place in the world and its image size (see :mod:`caustics.transport.walls`)."""
-    p, depth = bake.params.pixel_size, bake.params.depth
-    height = wall_rows(depth, p)
-    return PoolWalls(order=WALLS, rows="row 0 at the still water line, down to the floor",
-                     columns="along the wall, left to right as seen from inside the pool",
-                     **{w.name: WallEntry(**w.world(p, (columns, rows), depth),
-                                          pixels=(w.length_px, height))
-                        for w in pool_walls((columns, rows))})
