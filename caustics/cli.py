@@ -23,7 +23,9 @@ class _Help(argparse.HelpFormatter):
         if "default" in text or default is None or isinstance(default, bool) \
                 or default is argparse.SUPPRESS:
             return text
-        shown = ",".join(map(str, default)) if isinstance(default, tuple) else str(default)
+        # In the form the option takes: 640x360 for a size (WxH, CxR), 90,0 for a list.
+        sep = "x" if action.metavar in ("WxH", "CxR") else ","
+        shown = sep.join(map(str, default)) if isinstance(default, tuple) else str(default)
         return f"{text} (default: {shown})".replace("%", "%%")
 
 

@@ -236,7 +236,7 @@ def test_a_bake_whose_workers_are_all_lost_fails_in_time_and_resumes(
 
 @pytest.mark.parametrize("args,code,needle", [
     (["--scheduler", "tcp://127.0.0.1:9", "--jobs", "2"], 2, "not allowed with"),
-    (["--scheduler", "no-port"], 2, "is not a Dask address"),
+    (["--scheduler", "no-port"], 2, "has no port 1 to 65535"),
     (["--task-frames", "2"], 2, "needs --scheduler"),
 ])
 def test_bad_cluster_options_are_one_line(tmp_path, args, code, needle):

@@ -166,3 +166,70 @@ def test_an_edited_freeboard_or_wall_of_a_pool_is_refused(small_pool, tmp_path, 
     code, err = cli("render", "pool", "--pool", pool, "--size", "32x18", "--frames", "0",
                     "--no-video", "--quiet", "--out", tmp_path / "render")
     _one_line(code, err, 2, words)
+
+
+
+@pytest.mark.parametrize("args,status,words", [
+    (["bake", "--frames", "\u0668"], 2, ["'\u0668' is not a whole number"]),  # Arabic 8
+    (["pool", "--bake", "b", "--size", "\uff13x\uff12"], 2, ["is not a size"]),  # wide 3x2
+    (["bake", "--depth", "\uff12"], 2, ["is not a number"]),
+    (["bake", "--sun", "45,1e308"], 2, ["more than ten turns"]),
+    (["bake", "--wind-dir", "1e300"], 2, ["more than ten turns"]),
+    (["bake", "--amplitude", "1e-30"], 2, ["below a micrometre"]),
+    (["bake", "--ior", "1.0000001"], 2, ["ior 1.0000001 is out of range"]),
+    (["bake", "--scheduler", "inproc://x"], 2, ["which no other process reaches"]),
+    (["bake", "--scheduler", "tcp://256.256.256.256:99999"], 2, ["no port 1 to 65535"]),
+    (["bake", "--scheduler", "tcp://256.256.256.256:8786"], 2, ["is no IPv4 address"]),
+    (["pool", "--bake", "/dev/null"], 2, ["is a file, not a folder"]),
+    (["pool", "--bake", "."], 2, ["no manifest.json"]),
+])
+def test_nonsense_and_misleading_cases_are_one_clear_line(tmp_path, args, status, words):
+    """The reported accepted nonsense (another script's digits, an azimuth of 1e308) and
+    misleading messages ('invalid path value' for '.', a Python unpacking error, an ior
+    shown as 1): each is one line naming the value and the fix."""
+    here = os.getcwd()
+    os.chdir(tmp_path)
+    try:
+        code, err = cli(*args, "--out", tmp_path / "out", "--quiet")
+    finally:
+        os.chdir(here)
+    _one_line(code, err, status, *words)
+    assert "unpack" not in err and "invalid path value" not in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_help_shows_sizes_as_the_options_take_them():
+    """The reported help: defaults shown as 640,360 and 60,60, a form both refuse."""
+    import contextlib
+    import io
+
+    from caustics.cli import build_parser
+
+    for what, default in (("pool", "640x360"), ("ocean", "60x60")):
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out), pytest.raises(SystemExit):
+            build_parser().parse_args(["render", what, "--help"])
+        assert f"(default: {default})" in " ".join(out.getvalue().split())
+
+
+def test_a_nan_texel_in_a_float_atlas_is_refused(small_pool, tmp_path):
+    """The reported silent picture: one NaN texel in a float atlas made 297 of 1,728
+    render values NaN (every filtered lookup touching it)."""
+    from caustics import formats
+    from caustics.formats.tiles import TILES, read_atlas
+    from caustics.io import exr
+
+    tiles = tmp_path / "tiles"
+    bake = small_pool.parent / "bake"
+    assert cli("export", "tiles", "--bake", bake, "--encoding", "float", "--quiet", "--out",
+               tiles)[0] == 0
+    manifest = formats.read_typed(tiles, TILES)
+    entry = manifest.frames[0]
+    planes, attributes = exr.read_exr(tiles / entry.atlas_exr)
+    planes = {name: plane.copy() for name, plane in planes.items()}
+    next(iter(planes.values()))[3, 5] = float("nan")
+    exr.write_exr(tiles / entry.atlas_exr, planes,
+                  attributes={k: v for k, v in attributes.items() if k.startswith("caustics:")})
+    with pytest.raises(formats.CausticsError, match=r"1 NaN, infinite or negative .* row 3, "
+                                                    r"column 5"):
+        read_atlas(tiles, manifest, entry)

@@ -178,11 +178,17 @@ def test_implausible_quantities(tmp_path, monkeypatch, args, words):
 
 
 def test_sun_azimuth_and_wind_direction_are_normalised():
+    """A few turns are reduced to one; more than ten is a typo (1e300 was once reduced
+    to a meaningless remainder), refused in one line."""
     surface = SurfaceParams(tile_res=8, frames=3, water=WaterParams(
-        wind_dir=1e300, min_wavelength=0.3, loop_seconds=0.5))
-    assert 0 <= surface.water.wind_dir < 2 * math.pi
-    params = BakeParams(surface=surface, sun_elevation=60.0, sun_azimuth=1e300)
-    assert 0 <= params.sun_azimuth < 360
+        wind_dir=5 * math.pi, min_wavelength=0.3, loop_seconds=0.5))
+    assert surface.water.wind_dir == pytest.approx(math.pi)
+    params = BakeParams(surface=surface, sun_elevation=60.0, sun_azimuth=725.0)
+    assert params.sun_azimuth == pytest.approx(5.0)
+    with pytest.raises(CausticsError, match="more than ten turns"):
+        WaterParams(wind_dir=1e300)
+    with pytest.raises(CausticsError, match="more than ten turns"):
+        BakeParams(surface=surface, sun_azimuth=1e300)
     assert BakeParams(sun_azimuth=-45.0).sun_azimuth == -45.0  # within a turn: as given
     assert math.isfinite(params.focus_gain)
 

@@ -163,3 +163,20 @@ def test_the_pages_png_decoder_is_the_packages(decoded):
         assert "samples" in answer, answer
         np.testing.assert_array_equal(np.array(answer["samples"], np.uint16), expected.ravel())
     assert sum("error" in a for _, a in decoded) == 5
+
+
+
+_LOOP = _CAMERA.split("const run = ")[0] + """
+process.stdout.write(JSON.stringify(input.cases.map(c => vm.runInContext(
+  `loopFrame(${c[0]}, ${c[1]}, ${c[2]})`, context))));
+"""
+
+
+def test_the_playing_loop_never_asks_for_frame_minus_one():
+    """The reported failure: the page's first tick, its timestamp a little before the
+    loop's start, asked for frame -1 and ended in "Cannot read properties of
+    undefined".  Frames are those of the elapsed time, wrapped, and 0 before it."""
+    cases = [(-16.7, 15, 32), (-1e-9, 16, 4), (0, 16, 4), (999.9, 16, 32), (1000, 16, 32),
+             (2000, 16, 32), (3e7, 15, 32)]
+    frames = _node(_LOOP, {"page": str(PAGE_DIR / "pool.js"), "cases": cases})
+    assert frames == [0, 0, 0, 15, 16, 0, int(3e7 * 15 / 1000) % 32]

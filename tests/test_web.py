@@ -119,7 +119,7 @@ def test_the_page_ships_the_tiles_pages_png_decoder():
     its 16-bit PNG decoder is common.js, the tiles example page's one file, loaded first."""
     assert web_format.PAGE_NAMES == ("index.html", "pool.js", COMMON_JS)
     page = (PAGE_DIR / "index.html").read_text()
-    assert page.index(f'<script src="{COMMON_JS}">') < page.index('<script src="pool.js">')
+    assert page.index(f'<script src="{COMMON_JS}"') < page.index('<script src="pool.js"')
     assert (EXAMPLES_DIR / COMMON_JS).is_file() and not (PAGE_DIR / COMMON_JS).exists()
 
 
@@ -303,6 +303,46 @@ def test_the_page_draws_render_pools_picture(exported, gl, tmp_path, view, frame
 
 @pytest.mark.slow
 @pytest.mark.browser
+@pytest.mark.slow
+@pytest.mark.browser
+@pytest.mark.parametrize("damage,words", [
+    ("count", "draws 1000000000 vertices, but its buffers hold"),
+    ("pool.js missing", "pool.js did not load"),
+    ("pool.js cut short", "error: "),
+    ("common.js missing", "common.js did not load")])
+def test_a_broken_page_says_error_instead_of_loading_for_ever(exported, tmp_path, damage,
+                                                               words):
+    """The reported hangs: a manifest asking for 10^9 vertices never returned, and a
+    page whose pool.js was missing or broken stayed at "loading"."""
+    folder = tmp_path / "web"
+    shutil.copytree(exported / "web", folder)
+    if damage == "count":
+        doc = json.loads((folder / "manifest.json").read_text())
+        doc["passes"][1]["draw"]["count"] = 10**9
+        (folder / "manifest.json").write_text(json.dumps(doc))
+    elif damage.endswith("missing"):
+        (folder / damage.split()[0]).unlink()
+    else:
+        text = (folder / "pool.js").read_text()
+        (folder / "pool.js").write_text(text[: len(text) // 2])
+    done = _chromium((folder / "index.html").as_uri() + "?view=fig7&frame=0&size=64x36",
+                     "--dump-dom")
+    title = re.search(r"<title>(.*?)</title>", done.stdout, re.S).group(1)
+    assert title.startswith("error: ") and words in title, title
+
+
+@pytest.mark.slow
+@pytest.mark.browser
+def test_the_page_plays_its_loop_without_an_error(exported):
+    """An untouched page, left playing (no view or frame asked), is still ready after
+    Chromium's virtual 20 s: its draws of every frame raise nothing.  (The reported
+    first tick that asked for frame -1 is held in tests/test_pages_js.py.)"""
+    done = _chromium((exported / "web" / "index.html").as_uri() + "?size=64x36",
+                     "--dump-dom")
+    title = re.search(r"<title>(.*?)</title>", done.stdout, re.S).group(1)
+    assert title == "ready", (title, done.stderr[-2000:])
+
+
 def test_the_page_reports_what_it_cannot_draw(exported, tmp_path):
     """A damaged folder (a uniform the shaders lack) and a bad query each end in
     document.title "error: ..." with the reason in the page and in the console."""

@@ -25,7 +25,9 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import ctypes
+import ipaddress
 import os
+import re
 import threading
 import time
 import warnings
@@ -111,6 +113,27 @@ def _distributed() -> ModuleType:
     return distributed
 
 
+NETWORK_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")  # the ones another process reaches
+
+
+def _check_location(address: str, scheme: str, location: str) -> None:
+    """CausticsError, at once, for an address no scheduler can have: a scheme of this
+    process only, a port beyond 1 to 65535, an IPv4 address with a part over 255."""
+    fix = "give the cluster's address, like tcp://host:8786"
+    if scheme not in NETWORK_SCHEMES:
+        raise CausticsError(f"--scheduler {address!r} is a {scheme} address, which no other "
+                            f"process reaches: {fix}")
+    host, _, port = location.rpartition(":")
+    if not host or not port.isascii() or not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise CausticsError(f"--scheduler {address!r} has no port 1 to 65535: {fix}")
+    if re.fullmatch(r"[0-9.]+", host):
+        try:
+            ipaddress.IPv4Address(host)
+        except ValueError:
+            raise CausticsError(f"--scheduler {address!r}: {host} is no IPv4 address: "
+                                f"{fix}") from None
+
+
 def check_scheduler(address: str) -> None:
     """One clear line unless a Dask scheduler answers at ``address`` within
     CONNECT_TIMEOUT s: Dask missing, or an address or transport this Dask cannot use
@@ -132,9 +155,10 @@ def _connector(address: str) -> tuple[object, str, dict]:
     try:
         scheme, location = parse_address(address)
         backend = get_backend(scheme)
-    except ValueError as exc:
-        raise CausticsError(f"--scheduler {address!r} is not a Dask address ({exc}): give "
+    except ValueError:
+        raise CausticsError(f"--scheduler {address!r} is not a Dask address: give "
                             "one like tcp://host:8786") from None
+    _check_location(address, scheme, location)
     try:
         with warnings.catch_warnings():  # a stub transport warns as well as fails
             warnings.simplefilter("ignore")

@@ -39,7 +39,8 @@ def show(text: str, limit: int = 40) -> str:
 
 
 def _int(text: str) -> int:
-    match = re.fullmatch(r"\s*[-+]?(\d+)\s*", text)
+    # [0-9], not \d: Python's \d and int() take any script's digits (٨, ３).
+    match = re.fullmatch(r"\s*[-+]?([0-9]+)\s*", text)
     if not match:
         raise argparse.ArgumentTypeError(f"{show(text)} is not a whole number")
     if len(match.group(1)) > 30:  # int() would refuse thousands of digits anyway
@@ -94,7 +95,7 @@ def path(text: str) -> Path:
         raise argparse.ArgumentTypeError(f"{show(text)} is an empty path: give a file or "
                                          "folder name, e.g. ./out")
     # The file system's limits (Linux NAME_MAX and PATH_MAX), so that no call fails on them.
-    longest = max(len(os.fsencode(part)) for part in Path(text).parts)
+    longest = max((len(os.fsencode(part)) for part in Path(text).parts), default=0)  # "."
     if longest > 255 or len(os.fsencode(text)) > 4095:
         raise argparse.ArgumentTypeError(f"{show(text)} is too long: use at most 255 bytes "
                                          "per name and 4095 in all")
@@ -122,8 +123,10 @@ def add_force(parser: argparse.ArgumentParser) -> None:
 
 
 def finite_float(text: str) -> float:
-    """A finite float (NaN and infinities are refused)."""
+    """A finite float (NaN and infinities are refused), in ASCII digits."""
     try:
+        if not text.isascii():  # float() takes any script's digits too
+            raise ValueError(text)
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{show(text)} is not a number") from None
@@ -142,7 +145,7 @@ def positive_float(text: str) -> float:
 
 def size(text: str) -> tuple[int, int]:
     """``WxH`` -> (W, H), both whole numbers of tiles (range checked by the tiling)."""
-    match = re.fullmatch(r"\s*([-+]?\d+)\s*[xX]\s*([-+]?\d+)\s*", text)
+    match = re.fullmatch(r"\s*([-+]?[0-9]+)\s*[xX]\s*([-+]?[0-9]+)\s*", text)
     if not match:
         raise argparse.ArgumentTypeError(f"{show(text)} is not a size: write WxH, e.g. 34x21")
     if max(len(match.group(1)), len(match.group(2))) > 30:

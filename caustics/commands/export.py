@@ -61,7 +61,8 @@ def _register_tiles(kinds: argparse._SubParsersAction,
                    "slot, half-float water) or float (float32 EXRs, preview PNGs, raw half "
                    "floats, float32 water; five times the bytes)")
     t.add_argument("--png-bits", type=int, choices=(8, 16), default=None,
-                   help="bits per preview PNG sample, with --encoding float (default 16)")
+                   help="bits per preview PNG sample of --encoding float, which alone has "
+                   "preview PNGs (default 16)")
     t.set_defaults(func=run_tiles)
 
 

@@ -241,6 +241,9 @@ def load_bake(path: str | Path) -> Bake:
     """
     path = Path(path)
     redo = f"re-run caustics bake --out {path} with the same options"
+    if path.exists() and not path.is_dir():
+        raise CausticsError(f"--bake {path} is a file, not a folder: point --bake at a folder "
+                            "made by caustics bake")
     if not path.is_dir():
         raise CausticsError(f"bake directory {path} not found: run caustics bake --out {path} "
                             "first, or point --bake at an existing bake")

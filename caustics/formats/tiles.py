@@ -489,6 +489,12 @@ def read_atlas(folder: Path, manifest: TilesManifest, entry: TilesFrame) -> np.n
         raise CausticsError(f"{path} is not the {width}x{height} atlas of frame {entry.frame} "
                             f"of bake {manifest.bake.params_hash} its tiles.json says: "
                             f"{REDO_TILES}")
+    bad = ~np.isfinite(atlas) | (atlas < 0)
+    if bad.any():  # one NaN spreads through every filtered lookup that touches it
+        row, col = np.argwhere(bad)[0][:2]
+        raise CausticsError(f"{path} has {int(bad.sum())} NaN, infinite or negative "
+                            f"irradiance values (the first at row {row}, column {col}): "
+                            f"{REDO_TILES}")
     return atlas
 
 

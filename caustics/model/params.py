@@ -63,7 +63,7 @@ class BakeParams:
                                 f"8 to {MAX_MAP_RES} pixels per tile")
         low, high = optics.IOR_RANGE
         if not low <= self.ior <= high:
-            raise CausticsError(f"ior {self.ior:g} is out of range: use {low:g} to {high:g} "
+            raise CausticsError(f"ior {self.ior:.10g} is out of range: use {low:g} to {high:g} "
                                 "(water is 1.333; liquids lie between 1.27 and 1.8 and "
                                 "diamond is 2.42, and a weaker index barely focuses light)")
         if not isinstance(self.absorption, tuple) \
@@ -78,6 +78,9 @@ class BakeParams:
                                 "absorbs 0.0002-0.5/m; at 100/m a centimetre of water is "
                                 "opaque)")
         optics.sun_direction(self.sun_elevation, self.sun_azimuth)  # checks the elevation
+        if abs(self.sun_azimuth) > 3600.0:  # ten turns: a typo, not a direction
+            raise CausticsError(f"sun azimuth {self.sun_azimuth!r} degrees is more than ten "
+                                "turns: give a compass direction, 0 to 360 degrees")
         if abs(self.sun_azimuth) > 360.0:  # a compass direction: reduce to one turn
             object.__setattr__(self, "sun_azimuth", self.sun_azimuth % 360.0)
         limits.check_memory(f"a bake with {self.map_res}^2-pixel maps of "

@@ -235,8 +235,9 @@ def read_pool_tiles(tiles_dir: str | Path, pool: Pool, light: bool = True) -> Po
     path, m = Path(tiles_dir), pool.manifest
     if m.seed is None or m.origin is None:
         raise CausticsError(f"pool {pool.path} is periodic (made with --periodic), but "
-                            "--tiles lays the cells of a seed's tiling: make the pool with "
-                            "--seed, or render it without --tiles")
+                            "the tiles export lights the cells of a seed's tiling: make the "
+                            "pool with --seed (render pool also draws a periodic pool from "
+                            "its own floor images, without --tiles)")
     manifest = formats.read_typed(path, TILES)
     if manifest.bake.params_hash != m.bake.params_hash:
         raise CausticsError(f"tiles {path} are of bake {manifest.bake.params_hash}, but pool "

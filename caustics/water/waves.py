@@ -17,6 +17,7 @@ from caustics.core.errors import CausticsError
 
 GRAVITY = 9.81  # m/s^2
 MODELS = ("dispersive", "stam")
+MIN_AMPLITUDE = 1e-6  # m: a micrometre of RMS height focuses light kilometres down
 FIRST_ORDER = ("height", "grad_x", "grad_y")
 SECOND_ORDER = ("hxx", "hyy", "hxy")
 
@@ -78,10 +79,17 @@ class WaterParams:
                 or not math.isfinite(self.wind_dir):
             raise CausticsError(f"wind_dir {self.wind_dir!r} is not a finite number: give "
                                 "radians counter-clockwise from east")
+        if abs(self.wind_dir) > 20 * math.pi:  # ten turns: a typo, not a direction
+            raise CausticsError(f"wind_dir {self.wind_dir!r} radians is more than ten turns: "
+                                "give a direction, 0 to 2 pi radians from east")
         if abs(self.wind_dir) > 2 * math.pi:  # one turn either way is kept as given
             object.__setattr__(self, "wind_dir", self.wind_dir % (2 * math.pi))
         if self.amplitude != "auto":
             _check_positive("amplitude", self.amplitude, "metres or 'auto'")
+            if self.amplitude < MIN_AMPLITUDE:
+                raise CausticsError(f"amplitude {self.amplitude!r} m is below a micrometre, "
+                                    "where water focuses no light within any depth: give "
+                                    "--amplitude in metres (e.g. 0.002), or auto")
             # Stokes' limit: no water wave is steeper than H/lambda = 1/7, so the RMS
             # height of a sea whose longest wave is lambda stays below lambda/20.
             if self.amplitude > self.max_wavelength / 20:

@@ -16,6 +16,8 @@
 // its target, counter-clockwise seen from above): a view or frame given is shown paused.  When the first picture is drawn document.title is "ready"; on any failure
 // (and on any error reported to the console) it is "error: ..." with the log in <pre>.
 "use strict";
+// index.html checks this after the script: a file cut short or empty still ends in error:.
+window.causticsPage = true;
 
 // BEGIN GENERATED web_js
 // from caustics.formats.shipped (python -m caustics.gl.generated rewrites this block)
@@ -229,6 +231,13 @@ function unit(a) { const n = Math.hypot(...a); return a.map(v => v / n); }
 
 // A camera's world -> camera matrix, column-major (GL's column vectors): Camera.view,
 // its up z, or north when it looks (almost) straight up or down.
+// The loop's frame ``elapsedMs`` after frame 0 was shown.  The first animation tick's
+// timestamp may precede that moment (it is the frame's, taken before performance.now()
+// was read): a negative time is frame 0, never frame -1.
+function loopFrame(elapsedMs, fps, frames) {
+  return Math.floor(Math.max(0, elapsedMs) * fps / 1000) % frames;
+}
+
 function viewMatrix(camera) {
   const forward = unit(sub(camera.target, camera.eye));
   const up = Math.abs(forward[2]) > 1 - 1e-9 ? [0, 1, 0] : [0, 0, 1];
@@ -381,6 +390,17 @@ async function main() {
       manifest.textures[t].files.map(f => load(f.file, "arraybuffer")))))]);
   const sources = Object.fromEntries(shaderNames.map((n, i) => [n, shaderTexts[i]]));
   const bufferData = Object.fromEntries(bufferNames.map((n, i) => [n, buffers[i]]));
+  // Every draw within its buffers (a manifest asking for 10^9 vertices would hang the
+  // browser's GPU process, not fail): indices, or whole vertices, or the 3 a fullscreen
+  // triangle makes from gl_VertexID.
+  for (const p of manifest.passes) {
+    const d = p.draw;
+    const held = d.indices ? bufferData[d.indices].byteLength / 4
+      : d.vertices ? bufferData[d.vertices].byteLength / (4 * d.stride) : 3;
+    if (!Number.isInteger(d.count) || d.count < 1 || d.count > held)
+      fail(`pass ${p.name} draws ${d.count} vertices, but its buffers hold ${held}: ` +
+           "export the page again (caustics export web)");
+  }
 
   const textures = {};
   for (const [i, name] of textureNames.entries())
@@ -486,8 +506,7 @@ async function main() {
   let pending = false, start = 0;   // start: when frame 0 of the playing loop was shown
   const tick = now => {
     pending = false;
-    if (state.playing)
-      state.frame = Math.floor((now - start) * manifest.fps / 1000) % manifest.loop_frames;
+    if (state.playing) state.frame = loopFrame(now - start, manifest.fps, manifest.loop_frames);
     draw();
     if (state.playing) schedule();
   };
