@@ -156,7 +156,9 @@ def test_nan_or_infinity_in_an_exr_is_refused_where_it_is(tmp_path, value):
 
 
 def test_exr_values_are_clamped_to_0_1_and_alpha_ignored(tmp_path):
-    red = np.linspace(-0.5, 2.0, 60, dtype=np.float32).reshape(6, 10)
+    """Rounding past 0 or 1 (within ALBEDO_SLACK) is clamped; further is refused
+    (tests/test_hostile.py)."""
+    red = np.linspace(-0.0005, 1.0005, 60, dtype=np.float32).reshape(6, 10)
     image = load_albedo(_exr(tmp_path / "rgba.exr", {"R": red, "G": 0.25, "B": 1.0, "A": 0.0}))
     assert image.shape == (6, 10, 3) and image.dtype == np.float32
     np.testing.assert_array_equal(image[..., 0], np.clip(red, 0, 1))

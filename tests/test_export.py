@@ -8,7 +8,6 @@ import stat
 import struct
 import subprocess
 import sys
-import threading
 import zlib
 from pathlib import Path
 
@@ -156,14 +155,20 @@ def test_a_link_is_followed_and_kept(tmp_path):
 
 
 def test_a_fifo_is_written_not_replaced(tmp_path):
+    """A named pipe a program reads is written in place (its reader open first: one
+    nobody reads is refused, tests/test_hostile.py)."""
     fifo = tmp_path / "pipe"
     os.mkfifo(fifo)
-    got = []
-    reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()))
-    reader.start()
-    write_json_atomic(fifo, {"a": 1})
-    reader.join(timeout=10)
-    assert json.loads(got[0]) == {"a": 1}
+    reader = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)   # a reader, open before the write
+    try:
+        write_json_atomic(fifo, {"a": 1})   # a few bytes: the pipe's buffer holds them
+        os.set_blocking(reader, True)
+        data = b""
+        while chunk := os.read(reader, 4096):
+            data += chunk
+    finally:
+        os.close(reader)
+    assert json.loads(data) == {"a": 1}
     assert stat.S_ISFIFO(fifo.stat().st_mode) and leftovers(tmp_path) == []
 
 

@@ -175,7 +175,7 @@ def test_an_edited_freeboard_or_wall_of_a_pool_is_refused(small_pool, tmp_path, 
     (["bake", "--depth", "\uff12"], 2, ["is not a number"]),
     (["bake", "--sun", "45,1e308"], 2, ["more than ten turns"]),
     (["bake", "--wind-dir", "1e300"], 2, ["more than ten turns"]),
-    (["bake", "--amplitude", "1e-30"], 2, ["below a micrometre"]),
+    (["bake", "--amplitude", "1e-30"], 2, ["below a nanometre"]),
     (["bake", "--ior", "1.0000001"], 2, ["ior 1.0000001 is out of range"]),
     (["bake", "--scheduler", "inproc://x"], 2, ["which no other process reaches"]),
     (["bake", "--scheduler", "tcp://256.256.256.256:99999"], 2, ["no port 1 to 65535"]),
@@ -233,3 +233,34 @@ def test_a_nan_texel_in_a_float_atlas_is_refused(small_pool, tmp_path):
     with pytest.raises(formats.CausticsError, match=r"1 NaN, infinite or negative .* row 3, "
                                                     r"column 5"):
         read_atlas(tiles, manifest, entry)
+
+
+@pytest.mark.parametrize("values,words", [
+    (-0.2, "holds -0.2 to"), (1e30, r"to 1e\+30"), (None, "is truncated or corrupt")])
+def test_an_albedo_outside_0_to_1_or_cut_short_is_refused(tmp_path, values, words):
+    """The reported silent clamping: albedo values below 0 or of 1e30 were clamped
+    without a word; a user's truncated EXR was told to "delete it and export it again"."""
+    import numpy as np
+
+    from caustics import formats
+    from caustics.io import exr
+    from caustics.scenes.albedo import load_albedo
+
+    path = tmp_path / "albedo.exr"
+    image = np.random.default_rng(0).random((64, 64), np.float32)  # pixels past the header
+    if values is not None:
+        image[1, 2] = values
+    exr.write_exr(path, {"R": image, "G": image, "B": image})
+    if values is None:
+        path.write_bytes(path.read_bytes()[:-40])   # the header whole, the pixels cut
+    with pytest.raises(formats.CausticsError, match=words) as exc:
+        load_albedo(path)
+    assert "export it again" not in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_a_field_of_view_of_1e_30_degrees_is_refused():
+    from caustics import formats
+    from caustics.scenes.camera import Camera
+
+    with pytest.raises(formats.CausticsError, match="use 0.1 to 170 degrees"):
+        Camera((0.0, 0.0, 5.0), (1.0, 1.0, 0.0), 1e-30)

@@ -357,3 +357,17 @@ def test_the_page_reports_what_it_cannot_draw(exported, tmp_path):
         title = re.search(r"<title>(.*?)</title>", done.stdout, re.S).group(1)
         assert title.startswith("error: ") and words in title, title
         assert any(words in m for m in _console(done.stderr)), done.stderr[-2000:]
+
+
+@pytest.mark.slow
+@pytest.mark.browser
+def test_a_cut_manifest_is_named_not_status_200(exported, tmp_path):
+    """The reported message: a manifest.json cut short showed "status 200"."""
+    folder = tmp_path / "web"
+    shutil.copytree(exported / "web", folder)
+    text = (folder / "manifest.json").read_text()
+    (folder / "manifest.json").write_text(text[: len(text) // 2])
+    done = _chromium((folder / "index.html").as_uri() + "?view=fig7&frame=0&size=64x36",
+                     "--dump-dom")
+    title = re.search(r"<title>(.*?)</title>", done.stdout, re.S).group(1)
+    assert title.startswith("error: manifest.json is not valid JSON"), title

@@ -138,6 +138,9 @@ def _exr_colour(path: Path, names: tuple[str, ...]) -> tuple[str, ...]:
                         "an EXR with R, G and B, or one grey channel (Y); A is ignored")
 
 
+ALBEDO_SLACK = 1e-3  # how far a linear EXR albedo may stray past 0 or 1 (half rounding)
+
+
 def _load_exr(path: Path) -> np.ndarray:
     width, height, names = read_spec(path, WHAT)   # the header only: nothing decoded
     keys = _exr_colour(path, names)
@@ -145,7 +148,11 @@ def _load_exr(path: Path) -> np.ndarray:
     # also as itself: 6 bytes a pixel) while the RGB image (12) is filled.
     _check_size(path, width, height,
                 path.stat().st_size + width * height * (6 * len(names) + 12))
-    planes, _ = read_exr(path)
+    try:
+        planes, _ = read_exr(path)
+    except CausticsError:  # a user's file, which no caustics command would make again
+        raise CausticsError(f"{WHAT} {path} is truncated or corrupt: give a complete EXR "
+                            "file") from None
     image = np.empty((height, width, 3), np.float32)
     for k, key in enumerate(keys * (3 // len(keys))):
         plane = planes[key]
@@ -159,6 +166,13 @@ def _load_exr(path: Path) -> np.ndarray:
             raise CausticsError(f"{WHAT} {path} channel {key} has {int(bad.sum())} NaN or "
                                 f"infinite pixels (the first at row {row}, column {col}): "
                                 "give an albedo of finite values 0 to 1")
+        # An albedo is a fraction of the light: rounding may cross 0 or 1 a little, an
+        # albedo of -0.2 or 1e30 is another image (a radiance, a height), not a colour.
+        low, high = float(plane.min()), float(plane.max())
+        if low < -ALBEDO_SLACK or high > 1.0 + ALBEDO_SLACK:
+            raise CausticsError(f"{WHAT} {path} channel {key} holds {low:.4g} to {high:.4g}, "
+                                "but an albedo is a fraction 0 to 1 of the light: give an "
+                                "albedo image (linear values 0 to 1)")
         image[..., k] = plane
     del planes
     return np.clip(image, 0.0, 1.0, out=image)

@@ -21,6 +21,7 @@ from caustics.core.errors import CausticsError
 WORLD_UP = (0.0, 0.0, 1.0)
 NORTH = (0.0, 1.0, 0.0)   # the picture's up when looking straight down
 MAX_FOV = 170.0           # degrees: wider than this is no longer a pinhole picture
+MIN_FOV = 0.1             # degrees: a 300 mm lens sees 4; narrower shows no pool
 # m: the GL path draws in float32, which keeps centimetres only within about 100 km
 # of the origin; no scene caustics draws is seen from farther.
 MAX_COORDINATE = 1e5
@@ -45,9 +46,9 @@ class Camera:
             raise CausticsError(f"camera eye {self.eye} or target {self.target} lies more than "
                                 f"{MAX_COORDINATE:g} m from the origin, where float32 no longer "
                                 "keeps centimetres: put the camera near the scene")
-        if not 0.0 < self.fov_deg <= MAX_FOV:
+        if not MIN_FOV <= self.fov_deg <= MAX_FOV:
             raise CausticsError(f"camera field of view {self.fov_deg:g} deg is out of range: "
-                                f"use more than 0 and at most {MAX_FOV:g} degrees")
+                                f"use {MIN_FOV:g} to {MAX_FOV:g} degrees")
         if np.linalg.norm(np.subtract(self.target, self.eye)) < 1e-6:
             raise CausticsError(f"camera target {self.target} is the eye: look at a point "
                                 "away from the eye")

@@ -17,7 +17,7 @@ from caustics.core.errors import CausticsError
 
 GRAVITY = 9.81  # m/s^2
 MODELS = ("dispersive", "stam")
-MIN_AMPLITUDE = 1e-6  # m: a micrometre of RMS height focuses light kilometres down
+MIN_AMPLITUDE = 1e-9  # m: a nanometre is water flat to float32 (the flat-water tests')
 FIRST_ORDER = ("height", "grad_x", "grad_y")
 SECOND_ORDER = ("hxx", "hyy", "hxy")
 
@@ -87,8 +87,8 @@ class WaterParams:
         if self.amplitude != "auto":
             _check_positive("amplitude", self.amplitude, "metres or 'auto'")
             if self.amplitude < MIN_AMPLITUDE:
-                raise CausticsError(f"amplitude {self.amplitude!r} m is below a micrometre, "
-                                    "where water focuses no light within any depth: give "
+                raise CausticsError(f"amplitude {self.amplitude!r} m is below a nanometre, "
+                                    "flatter than any number of the surface resolves: give "
                                     "--amplitude in metres (e.g. 0.002), or auto")
             # Stokes' limit: no water wave is steeper than H/lambda = 1/7, so the RMS
             # height of a sea whose longest wave is lambda stays below lambda/20.

@@ -16,8 +16,13 @@ function load(name, type) {
     const request = new XMLHttpRequest();
     request.open("GET", name);
     request.responseType = type;
-    request.onload = () => (request.status === 0 || request.status === 200) && request.response
-      ? resolve(request.response) : reject(new Error(`${name}: status ${request.status}`));
+    // A JSON file that does not parse (cut short, edited) arrives as a null response
+    // with status 200: say so, not "status 200".
+    request.onload = () => !(request.status === 0 || request.status === 200)
+      ? reject(new Error(`${name}: status ${request.status}`))
+      : request.response !== null ? resolve(request.response)
+      : reject(new Error(`${name} is ${type === "json" ? "not valid JSON (cut short?)"
+                                                      : "empty"}`));
     request.onerror = () => reject(new Error(`${name} cannot be read (from file://, start the ` +
                                              "browser with --allow-file-access-from-files)"));
     request.send();
