@@ -172,6 +172,7 @@ def test_a_users_file_named_like_a_lock_is_kept(inputs, tmp_path, what, beside):
     assert not list(tmp_path.glob(".*.lock")), "caustics' own locks go"
 
 
+@pytest.mark.slow   # every command three times: about 25 s
 @pytest.mark.parametrize("command", COMMANDS)
 def test_what_a_user_adds_to_a_caustics_folder_is_refused_then_moved_aside(inputs, tmp_path,
                                                                            command):

@@ -15,6 +15,8 @@ from caustics.scenes.albedo import load_albedo
 from .conftest import cli
 from .test_hostile import BAKE
 
+pytestmark = pytest.mark.slow  # six commands' folders: about 20 s
+
 LINEAR, SRGB = "lin_rec709_scene", "srgb_rec709_scene"
 
 
