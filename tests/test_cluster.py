@@ -18,6 +18,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import dask
 import distributed
 import pytest
 
@@ -194,9 +195,13 @@ def test_a_transport_that_needs_what_caustics_lacks_is_one_line(tmp_path, addres
 def lone_worker() -> Iterator[tuple[str, int]]:
     """A scheduler with one worker process and no nanny (nothing restarts it: a
     machine that goes away): the scheduler's address and the worker's process id."""
-    # A second scheduler's HTTP server on a free port: 8787 is the module cluster's.
-    with distributed.LocalCluster(n_workers=0, processes=True,
-                                  dashboard_address=":0") as local:
+    # A second scheduler's HTTP server on a free port: 8787 is the module cluster's.  A
+    # killed worker is dropped when its connection closes, and at the latest when it
+    # misses heartbeats for worker-ttl: 5 s, not Dask's 5 minutes, so that a loaded
+    # machine that misses the close cannot leave the test waiting.
+    with dask.config.set({"distributed.scheduler.worker-ttl": "5s"}), \
+            distributed.LocalCluster(n_workers=0, processes=True,
+                                     dashboard_address=":0") as local:
         worker = subprocess.Popen(
             [sys.executable, "-m", "distributed.cli.dask_worker", local.scheduler_address,
              "--nthreads", "1", "--no-nanny", "--no-dashboard"],
