@@ -185,8 +185,7 @@ def foreign_entries(folder: Path, kind: FolderKind) -> list[str] | None:
     listed = marker.get("files") if isinstance(marker, dict) else None
     if not isinstance(listed, dict):
         return None
-    parents = {Path(rel).parent.as_posix() for rel in listed}
-    parents |= {parent.as_posix() for rel in listed for parent in Path(rel).parents}
+    parents = {parent.as_posix() for rel in listed for parent in Path(rel).parents}
     foreign = []
     for root, dirs, files in os.walk(folder):
         here = Path(root).relative_to(folder)
