@@ -15,7 +15,7 @@ scripts/setup.sh
 # headless Chromium, tests/test_video.py reads the videos' colour tags with ffprobe,
 # tests/test_ports.py remakes the shader ports (SPIRV-Cross, naga) and runs them on
 # Vulkan on the CPU (lavapipe), tests/test_gltf.py runs the Khronos glTF validator
-# (node).
+# and tests/test_containers.py ktx-parse (node).
 test_pkgs=()
 command -v chromium >/dev/null 2>&1 || test_pkgs+=(chromium)
 command -v ffprobe >/dev/null 2>&1 || test_pkgs+=(ffmpeg)
@@ -45,6 +45,11 @@ fi
 if [ ! -d .venv/gltf-validator/node_modules/gltf-validator ]; then
     echo "test: installing the Khronos glTF validator with npm" >&2
     npm install --silent --prefix .venv/gltf-validator gltf-validator@2.0.0-dev.3.10
+fi
+# tests/test_containers.py's independent KTX 2.0 reader, ktx-parse (npm), pinned, in the venv.
+if [ ! -d .venv/ktx-parse/node_modules/ktx-parse ]; then
+    echo "test: installing ktx-parse with npm" >&2
+    npm install --silent --prefix .venv/ktx-parse ktx-parse@2.0.0
 fi
 .venv/bin/ruff check caustics tests benchmarks
 .venv/bin/python -m pytest -q "${marks[@]}" "$@"

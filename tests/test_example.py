@@ -48,7 +48,7 @@ def exported(shared_bake, tmp_path_factory) -> Path:
     default) and its float export."""
     root = tmp_path_factory.mktemp("example")
     (root / "bake").symlink_to(shared_bake(small_params(frames=4)))
-    export_tiles(load_bake(root / "bake"), root / "tiles")
+    export_tiles(load_bake(root / "bake"), root / "tiles", encoding="unorm16")
     export_tiles(load_bake(root / "bake"), root / "float", encoding="float")
     return root
 

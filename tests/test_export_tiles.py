@@ -48,9 +48,9 @@ def exported(baked, tmp_path_factory) -> tuple[Path, TilesManifest]:
 
 @pytest.fixture(scope="module")
 def encoded(baked, tmp_path_factory) -> tuple[Path, TilesManifest]:
-    """The default export (unorm16)."""
+    """The unorm16 export (the bake's own set, ``--budget full``)."""
     out = tmp_path_factory.mktemp("tiles") / "tiles"
-    return out, export_tiles(load_bake(baked), out)
+    return out, export_tiles(load_bake(baked), out, budget="full")
 
 
 def planes(path: Path, channels: list[str]) -> np.ndarray:
@@ -168,7 +168,7 @@ def test_tiles_json_reproduces_the_composited_pool_floor(gl, exported, baked, tm
             "the neighbours' light matters"
 
 
-def test_the_default_atlas_is_the_maps_to_half_a_level_of_each_slots_scale(encoded, baked):
+def test_the_unorm16_atlas_is_the_maps_to_half_a_level_of_each_slots_scale(encoded, baked):
     """Each slot's map decodes (samples / 65535 x its frame's scale, the map's
     largest value) to within half a 16-bit level of that scale, and the whole
     atlas to 0.5 % relative L1 (the issue's bound; measured 0.003 % here, 0.012 %
@@ -194,7 +194,7 @@ def test_the_default_atlas_is_the_maps_to_half_a_level_of_each_slots_scale(encod
         assert error > 0, "quantised, not a copy"
 
 
-def test_the_default_export_is_under_a_third_of_the_float_exports_bytes(encoded, exported):
+def test_the_unorm16_export_is_under_a_third_of_the_float_exports_bytes(encoded, exported):
     """The issue's bound, on the small bake, for the files that hold the bake (the
     shader, its ports, the examples and the table, 0.3 MB whatever the bake, weigh
     more than a small bake's maps; the default bake's numbers are
@@ -207,7 +207,7 @@ def test_the_default_export_is_under_a_third_of_the_float_exports_bytes(encoded,
     assert set(old) - set(new) == {"atlas.*.exr", "atlas.*.f16"}
 
 
-def test_the_default_water_is_the_float_exports_in_half_floats(encoded, exported):
+def test_the_unorm16_water_is_the_float_exports_in_half_floats(encoded, exported):
     """Heights (m) to 2^-11 relative (4 um on the default bake's waves of +-1 cm) and
     normals to 2.4e-4: far below a texel of refraction's effect."""
     (folder, doc), (floats, _) = encoded, exported
@@ -255,7 +255,9 @@ def test_an_rgb_bake_exports_every_channel(shared_bake, tmp_path):
     doc = export_tiles(source, tmp_path / "tiles", frames=[2], png_bits=8, encoding="float")
     assert doc.channels == ("R", "G", "B") and [e.frame for e in doc.frames] == [2]
     check_slots(tmp_path / "tiles", doc, source)
-    rgb = export_tiles(source, tmp_path / "rgb", frames=[2])
+    with pytest.raises(CausticsError, match="holds one channel .Y., and this bake has R, G, B"):
+        export_tiles(source, tmp_path / "compressed", frames=[2])
+    rgb = export_tiles(source, tmp_path / "rgb", frames=[2], encoding="unorm16")
     decoded = tiles_format.read_atlas(tmp_path / "rgb", rgb, rgb.frames[0])
     exact = atlas(tmp_path / "tiles", doc, 2)
     assert np.abs(decoded - exact).max() <= max(rgb.frames[0].scales) * (1 / 65535 / 2 + 2**-22)
@@ -280,7 +282,7 @@ def test_cli_exports_the_selected_frames(encoded, baked, tmp_path, capsys):
     folder, full = encoded
     out = tmp_path / "tiles"
     assert cli.main(["export", "tiles", "--bake", str(baked), "--out", str(out),
-                     "--frames", "1,3", "--quiet"]) == 0
+                     "--frames", "1,3", "--encoding", "unorm16", "--quiet"]) == 0
     assert capsys.readouterr().err == ""
     doc = formats.read_typed(out, TILES)
     assert [e.frame for e in doc.frames] == [1, 3]

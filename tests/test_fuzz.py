@@ -221,7 +221,7 @@ def small_bake(tmp_path_factory) -> tuple[Path, Path, Path]:
     assert cli.main(["pool", "--bake", str(root / "bake"), "--size", "2x2", "--quiet",
                      "--out", str(root / "pool")]) == 0
     assert cli.main(["export", "tiles", "--bake", str(root / "bake"), "--quiet",
-                     "--out", str(root / "tiles")]) == 0
+                     "--encoding", "unorm16", "--out", str(root / "tiles")]) == 0
     return root / "bake", root / "pool", root / "tiles"
 
 

@@ -109,7 +109,8 @@ def test_an_edited_scale_of_a_tiles_export_is_refused(small_pool, tmp_path):
 
     tiles = tmp_path / "tiles"
     bake = small_pool.parent / "bake"
-    assert cli("export", "tiles", "--bake", bake, "--quiet", "--out", tiles)[0] == 0
+    assert cli("export", "tiles", "--bake", bake, "--encoding", "unorm16", "--quiet", "--out",
+               tiles)[0] == 0
     doc = json.loads((tiles / "tiles.json").read_text())
     doc["frames"][0]["scales"][0] *= 1e6
     (tiles / "tiles.json").write_text(json.dumps(doc))

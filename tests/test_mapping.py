@@ -118,7 +118,7 @@ def exported(shared_bake, tmp_path_factory):
     root = tmp_path_factory.mktemp("mapping")
     (root / "bake").symlink_to(shared_bake(small_params(frames=4)))
     export_tiles(load_bake(root / "bake"), root / "tiles", encoding="float")
-    export_tiles(load_bake(root / "bake"), root / "unorm16")
+    export_tiles(load_bake(root / "bake"), root / "unorm16", encoding="unorm16")
     return root
 
 

@@ -116,7 +116,7 @@ def exported(shared_bake, tmp_path_factory) -> Path:
     """A small bake's tiles export (4 frames, unorm16)."""
     root = tmp_path_factory.mktemp("ports")
     (root / "bake").symlink_to(shared_bake(small_params(frames=4)))
-    export_tiles(load_bake(root / "bake"), root / "tiles")
+    export_tiles(load_bake(root / "bake"), root / "tiles", encoding="unorm16")
     return root / "tiles"
 
 

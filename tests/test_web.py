@@ -134,7 +134,7 @@ def exported(gl, shared_bake, tmp_path_factory) -> Path:
     (root / "bake").symlink_to(shared_bake(small_params(frames=4)))
     make_pool(gl, load_bake(root / "bake"), root / "pool",
               PoolOptions(size=(3, 2), seed=1, preview=False))
-    export_tiles(load_bake(root / "bake"), root / "tiles")
+    export_tiles(load_bake(root / "bake"), root / "tiles", encoding="unorm16")
     export_web(root / "pool", root / "tiles", root / "web")
     return root
 

@@ -17,9 +17,10 @@ from pathlib import Path
 from caustics.commands._args import accept_negative_values, add_force, path, whole_number
 from caustics.core.frames import parse_frames
 from caustics.core.progress import Progress
+from caustics.exports.budget import mib
 from caustics.exports.tiles import export_tiles
 from caustics.formats.bake import load_bake
-from caustics.formats.tiles import ENCODINGS, TILES
+from caustics.formats.tiles import ENCODINGS, TILES, Budget
 
 
 def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentParser]) -> None:
@@ -38,13 +39,19 @@ def register(sub: argparse._SubParsersAction, parents: list[argparse.ArgumentPar
 def _register_tiles(kinds: argparse._SubParsersAction,
                     parents: list[argparse.ArgumentParser]) -> None:
     t = kinds.add_parser("tiles", parents=parents[:1],
-                         help="the baked tiles as per-frame atlases for a GPU",
-                         description="Write per frame one atlas of every tile variant's "
-                         "oversized caustic map (a 16-bit PNG, linear, one scale per slot; "
-                         "with --encoding float a float32 EXR, linear PNG and raw half "
-                         "floats), atlases of the tiles' water height and normals, the "
-                         "lookup table (table.i32) and shader (caustics_mapping.glsl), two "
-                         "examples (example_floor.py, index.html), and tiles.json: the "
+                         help="the baked tiles as atlases for a GPU, within a memory budget",
+                         description="Write the atlases of every tile variant's oversized "
+                         "caustic map, by default within a GPU-memory budget (--budget, 64 MiB "
+                         "for the whole loop): every frame a layer of one KTX2 file per codec "
+                         "(BC4 for desktop GPUs, EAC R11 for WebGL 2 and GLES 3, with mip "
+                         "levels) and the BC4 set as DDS, at the largest resolution that "
+                         "fits; with --budget full or --encoding unorm16 one 16-bit PNG a "
+                         "frame (linear, one scale per slot) and the tiles' water height and "
+                         "normals, with --encoding float float32 EXRs, linear PNGs and raw "
+                         "half floats.  Also the "
+                         "lookup table (table.i32) and shader (caustics_mapping.glsl), the "
+                         "examples (example_floor.py, index.html, three.html), and tiles.json: "
+                         "the "
                          "layout, each variant's place and offset, and how to sum and "
                          "interpolate, so that a renderer lays the tiles on a floor of any "
                          "size at render time (as caustics render pool --tiles DIR does).")
@@ -56,10 +63,16 @@ def _register_tiles(kinds: argparse._SubParsersAction,
     add_force(t)
     t.add_argument("--frames", default=None, metavar="SEL",
                    help="frames to export, e.g. 0, 0-15, 0,4,8 (default: all, so it loops)")
-    t.add_argument("--encoding", choices=ENCODINGS, default=ENCODINGS[0],
-                   help="the caustic atlases: unorm16 (default: 16-bit PNGs, one scale per "
-                   "slot, half-float water) or float (float32 EXRs, preview PNGs, raw half "
-                   "floats, float32 water; five times the bytes)")
+    t.add_argument("--budget", default=None, metavar="SIZE",
+                   help="GPU memory for the whole loop of one codec's compressed set: "
+                   "atlas mip levels, table, scales and means, e.g. 16MiB, 64MiB, 256MiB, "
+                   "or full for the bake's own unorm16 set (default: 64MiB)")
+    t.add_argument("--encoding", choices=ENCODINGS, default=None,
+                   help="the caustic atlases: compressed (default: BC4 and EAC R11 in KTX2, "
+                   "BC4 in DDS, within --budget), unorm16 (the default with --budget full: "
+                   "16-bit PNGs, one scale per slot, half-float water) or float (float32 "
+                   "EXRs, preview PNGs, raw half floats, float32 water; five times "
+                   "unorm16's bytes)")
     t.add_argument("--png-bits", type=int, choices=(8, 16), default=None,
                    help="bits per preview PNG sample of --encoding float, which alone has "
                    "preview PNGs (default 16)")
@@ -75,11 +88,22 @@ def run_tiles(args: argparse.Namespace) -> int:
     progress.message(f"export tiles: {len(bake.params.tiles)} tile variants x {count} frames "
                      f"from {args.bake}")
     manifest = export_tiles(bake, args.out, frames, args.png_bits, progress, args.encoding,
-                            force=args.force)
+                            force=args.force, budget=args.budget)
     width, height = manifest.atlas.size_px
-    progress.message(f"export tiles: {width}x{height}-pixel {args.encoding} atlases, wrote "
-                     f"{args.out / TILES.manifest}")
+    if manifest.budget is not None:
+        progress.message(budget_line(manifest.budget, len(manifest.frames)))
+    progress.message(f"export tiles: {width}x{height}-pixel {manifest.atlas.encoding} atlases, "
+                     f"wrote {args.out / TILES.manifest}")
     return 0
+
+
+def budget_line(budget: Budget, frames: int) -> str:
+    """What a budget chose, in one line: resolution, bytes and the predicted error."""
+    asked = "no budget (full)" if budget.asked_bytes is None else mib(budget.asked_bytes)
+    errors = ", ".join(f"{codec} {100 * e:.1f} %" for codec, e in budget.predicted_rel_l1.items())
+    return (f"export tiles: {asked}: {budget.tile_pixels} pixels a tile (the bake's "
+            f"{budget.bake_tile_pixels}), {frames} frames, {mib(budget.gpu_bytes)} on a GPU "
+            f"per codec; predicted error {errors} (relative L1 after a 1-pixel blur, frame 0)")
 
 
 def _register_gltf(kinds: argparse._SubParsersAction,
@@ -172,7 +196,7 @@ def _register_web(kinds: argparse._SubParsersAction,
                    "and every frame)")
     w.add_argument("--tiles", type=path, required=True, metavar="DIR",
                    help="a folder made by caustics export tiles from the pool's bake (every "
-                   "frame, the default unorm16 encoding)")
+                   "frame, --encoding unorm16)")
     add_force(w)
     w.add_argument("--out", type=path, default=Path("web"), metavar="DIR",
                    help="output folder (default: ./web)")

@@ -26,7 +26,11 @@ TABLE_ROWS = 20
 TABLE_ROW_CODES = 16     # texel i: (code, id) of the i-th variant, sorted by code
 TABLE_ROW_SLOTS = 17     # texel v: variant v's slot (x, y) and offset (x, y), pixels
 TABLE_ROW_SIZES = 18     # texel v: variant v's map size (width, height), pixels
-TABLE_ROW_HEADER = 19    # texel 0: (variants, pixels per tile, reach, channels); 1: reaches
+TABLE_ROW_HEADER = 19    # texel 0: (variants, pixels per tile, reach, channels); 1: reaches;
+                         # 2: (the atlas's transfer curve, 0, 0, 0)
+# How an atlas texel's value becomes irradiance over its slot's scale
+# (caustics.formats.blocks): as it is, or squared (block-compressed sets store its root).
+TRANSFERS = ("linear", "sqrt")
 MAX_REACH = 2            # cells a map may reach beyond its own, each side
 STAR_BASE = 8            # a vertex's star: its four edge colours (< 8) in base 8
 VARIANT_BASE = 64        # a variant's code: its tile and four corner ids (< 64) in base 64
@@ -57,5 +61,7 @@ def glsl_defines() -> dict[str, int]:
             "CAUSTICS_TABLE_WIDTH": TABLE_WIDTH, "CAUSTICS_TABLE_ROWS": TABLE_ROWS,
             "CAUSTICS_ROW_CODES": TABLE_ROW_CODES, "CAUSTICS_ROW_SLOTS": TABLE_ROW_SLOTS,
             "CAUSTICS_ROW_SIZES": TABLE_ROW_SIZES, "CAUSTICS_ROW_HEADER": TABLE_ROW_HEADER,
+            "CAUSTICS_TRANSFER_LINEAR": TRANSFERS.index("linear"),
+            "CAUSTICS_TRANSFER_SQRT": TRANSFERS.index("sqrt"),
             "CAUSTICS_MAX_REACH": MAX_REACH, "CAUSTICS_STAR_BASE": STAR_BASE,
             "CAUSTICS_VARIANT_BASE": VARIANT_BASE}

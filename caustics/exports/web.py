@@ -91,7 +91,7 @@ def export_web(pool_dir: str | Path, tiles_dir: str | Path, out: str | Path,
         if tiles.manifest.atlas.encoding != "unorm16":
             raise CausticsError(f"tiles {tiles.path} are of encoding "
                                 f"{tiles.manifest.atlas.encoding}; the page reads the 16-bit "
-                                "PNGs: export the tiles with --encoding unorm16 (the default)")
+                                "PNGs: export the tiles with --encoding unorm16")
         if sorted(pool.manifest.frames) != list(range(pool.manifest.loop_frames)):
             raise CausticsError(f"pool {pool.path} lacks frames of its loop, which the page "
                                 "plays: make the pool with every frame")

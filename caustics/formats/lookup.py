@@ -24,6 +24,7 @@ from caustics.core.shared import (
     TABLE_ROW_SLOTS,
     TABLE_ROWS,
     TABLE_WIDTH,
+    TRANSFERS,
     VARIANT_BASE,
 )
 
@@ -55,8 +56,11 @@ class Lookup:
     corner_scheme: str
     corner_keys: tuple[tuple[int, ...], ...]  # corner id -> its key
     variants: tuple[LookupVariant, ...]
+    transfer: str = TRANSFERS[0]     # how a texel's value is decoded (core.shared.TRANSFERS)
 
     def check(self) -> None:
+        if self.transfer not in TRANSFERS:
+            raise ValueError(f"transfer {self.transfer!r} is not one of {list(TRANSFERS)}")
         if self.tile_pixels < 1 or self.reach_cells < 0:
             raise ValueError("tile_pixels must be positive and reach_cells not negative")
         if self.channels not in (("Y",), ("R", "G", "B")):
@@ -80,9 +84,9 @@ def table(lookup: Lookup, corners: bool = True) -> np.ndarray:
     """caustics_table, ``(TABLE_ROWS, TABLE_WIDTH, 4)`` int32, from a tiles.json's
     fields (:meth:`caustics.formats.tiles.TilesManifest.lookup`) or a pool's atlas:
     corner ids by star code, the sorted variant codes, each variant's slot, offset
-    and map size, the maps' reach beyond their cells (the layout is
-    :mod:`caustics.core.shared`'s).  Without ``corners`` the corner and code rows
-    stay 0: for a host that gives every cell's variant in the variant cache, so
+    and map size, the maps' reach beyond their cells and the atlas's transfer curve
+    (the layout is :mod:`caustics.core.shared`'s).  Without ``corners`` the corner
+    and code rows stay 0: for a host that gives every cell's variant in the variant cache, so
     any corner scheme (and a periodic tiling) is drawn."""
     scheme, variants = lookup.corner_scheme, lookup.variants
     if scheme not in ("star", "shared") and corners:
@@ -106,6 +110,7 @@ def table(lookup: Lookup, corners: bool = True) -> np.ndarray:
                                        if v.map_px[0] > 0
                                        for (ox, oy), (w, h) in [(v.offset_px, v.map_px)]]
                                       + [(0, 0, 0, 0)], axis=0).clip(0)
+    out[TABLE_ROW_HEADER, 2, 0] = TRANSFERS.index(lookup.transfer)
     return out
 
 

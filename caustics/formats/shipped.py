@@ -48,7 +48,8 @@ def tiles_constants() -> list[Constant]:
     return [
         ("KIND", TILES.name, "tiles.json's kind"),
         ("VERSION", TILES.version, "the tiles.json version this reads, and no other"),
-        ("ENCODINGS", tiles_format.ENCODINGS, "atlas.encoding: 16-bit PNGs, raw half floats"),
+        ("ENCODINGS", tuple(e for e in tiles_format.ENCODINGS if e != "compressed"),
+         "atlas.encoding: 16-bit PNGs, raw half floats"),
         ("UNORM16", unorm16.UNORM16, "the PNG sample that stands for its slot's scale"),
         ("EXPOSURE_PEAKS", EXPOSURE_PEAKS, "exposure = this / the loop's peak irradiance"),
         ("DOMAIN", ammann.DOMAIN, "cells each way from the origin (the library's domain)"),

@@ -4,7 +4,16 @@
 
     TILESDIR/.caustics-kind        "caustics-tiles"
 
-    encoding "unorm16" (the default):
+    encoding "compressed" (the default, within ``--budget``, 64 MiB by default):
+    TILESDIR/atlas.bc4.ktx2        every frame's caustic atlas as a layer of one KTX2 2D
+    TILESDIR/atlas.eac_r11.ktx2    array texture, BC4 (desktop GPUs) or EAC R11 (WebGL 2,
+                                   GLES 3), with mip levels 0-3, zstd supercompressed;
+                                   texel value = sqrt(irradiance / scales[variant]) of
+                                   its frame's tiles.json entry (caustics.formats.blocks)
+    TILESDIR/atlas.bc4.dds         the BC4 set as DDS (DX10 header), for DirectX engines
+                                   (no water: the page's water is still pool-wide)
+
+    encoding "unorm16" (``--budget full``, the bake's own set):
     TILESDIR/atlas.FFFF.png        every variant's caustic map of frame FFFF (Y, or R, G,
                                    B), 16-bit, linear, one scale per slot: irradiance =
                                    value / 65535 * scales[variant] of the frame's
@@ -53,7 +62,6 @@ writes the folder.
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Literal
@@ -65,11 +73,12 @@ from caustics.core.shared import (
     TABLE_ROWS,
     TABLE_WIDTH,
 )
-from caustics.formats import FolderKind, surface, unorm16
+from caustics.formats import FolderKind, ktx2, surface, tiles_sets, unorm16
 from caustics.formats.bake import BakeSource
 from caustics.formats.lookup import Lookup, LookupVariant, table
 from caustics.formats.pool import BAKE_ATTR, FRAME_ATTR
 from caustics.formats.schema import FileName
+from caustics.formats.tiles_sets import REDO_TILES, AtlasSet, Budget, file_checksum
 from caustics.io import exr, png, tone
 from caustics.io.atomic import write_bytes_atomic
 from caustics.light.optics import normals
@@ -105,11 +114,17 @@ CONVENTIONS = {
              "samples: sample (i, j) of the cell (col, row) lies at x = x0 + col*L + "
              "j*L/tile_res, y = y1 - row*L - i*L/tile_res; the border samples of "
              "neighbouring cells are equal",
-    "atlas": "each frame's atlas file is the caustic atlas a renderer uploads as one layer "
-             "of caustics_atlas; the irradiance of a texel of variant v's slot is its value "
-             "times the frame's scales[v] (caustics_scales, texel (v, frame)); unorm16: a "
-             "16-bit PNG (grey or RGB, every row Up-filtered), value = sample / 65535, linear, "
-             "so it is filtered and mipmapped as it is; float: raw half floats, scales 1",
+    "atlas": "frame f's caustic atlas is layer f of caustics_atlas; the irradiance of a "
+             "texel of variant v's slot is its decoded value times the frame's scales[v] "
+             "(caustics_scales, texel (v, frame)); compressed (atlas.transfer sqrt): one KTX2 "
+             "or DDS array texture for the loop, layer f frame f, BC4 or EAC R11 blocks with "
+             "atlas.levels mip levels, irradiance = value^2 * scale (square after filtering); "
+             "unorm16: each frame's 16-bit PNG (grey or RGB, every row Up-filtered), value = "
+             "sample / 65535, linear, so it is filtered and mipmapped as it is; float: raw "
+             "half floats, scales 1",
+    "means": "frames[f].means[v] is variant v's mean irradiance over its own cell in frame f "
+             "(its map's light / the cell's area): caustics_means, the far field of the "
+             "filtered lookup",
     "raw": "atlas .f16 files (encoding float) are the caustic atlas (the EXR's values rounded to "
            "half floats) as little-endian IEEE 754 half floats, [row][col][channel], atlas "
            "size_px[1] rows of size_px[0] columns of len(channels) values, row 0 north, no "
@@ -123,19 +138,10 @@ SLOT_WHY = ("slot sides are multiples of 8 and every slot keeps at least gutter_
             "level 3 reads zeros, not the next slot")
 
 
-ENCODINGS = ("unorm16", "float")  # the first is the default (caustics.formats.unorm16)
-
-
+ENCODINGS = ("compressed", "unorm16", "float")  # the first is the default
 def atlas_name(frame: int, ext: str) -> str:
     """The caustic atlas of ``frame`` as ``ext`` ("exr", "png" or "f16")."""
     return f"atlas.{frame:04d}.{ext}"
-
-
-def file_checksum(data: bytes, scales: tuple[float, ...]) -> str:
-    """An atlas's checksum in tiles.json: SHA-256 (32 hex digits) of the file's bytes
-    and of its frame's ``scales`` (float64, little-endian): what a renderer uploads and
-    what it multiplies by, so neither can be edited unseen."""
-    return hashlib.sha256(data + np.asarray(scales, "<f8").tobytes()).hexdigest()[:32]
 
 
 def water_names(frame: int) -> dict[str, str]:
@@ -147,7 +153,8 @@ TABLE_NAME = "table.i32"
 LIBRARY_NAME = "caustics_mapping.glsl"  # the glsl/ library keeps its name in an export
 LIBRARY = f"library/{LIBRARY_NAME}"      # the render-time lookup, under glsl/
 COMMON_JS = "common.js"   # the 16-bit PNG decoder of both pages (this one's, export web's)
-EXAMPLE_NAMES = ("example_floor.py", "example_floor.frag", "index.html", "example.js", COMMON_JS)
+EXAMPLE_NAMES = ("example_floor.py", "example_floor.frag", "index.html", "example.js", COMMON_JS,
+                 "three.html", "three_floor.js")
 # The library's ports for other shading languages (caustics.exports.ports), by language.
 PORT_NAMES = {"hlsl": "caustics_mapping.hlsl", "wgsl": "caustics_mapping.wgsl",
               "metal": "caustics_mapping.metal"}
@@ -193,16 +200,23 @@ class CausticAtlas:
     gutter_px: int
     align_px: int
     why: str
-    encoding: Literal["unorm16", "float"]
+    encoding: Literal["compressed", "unorm16", "float"]
     decode: str
     peak: float                      # the largest irradiance of the loop
     exr: str | None                  # float: the EXRs' meaning
     png: PngScale | None             # float: the preview PNGs' scale
+    levels: int                      # mip levels stored (compressed), else 1
+    transfer: Literal["linear", "sqrt"]  # value -> irradiance / scale (core.shared.TRANSFERS)
 
     def check(self) -> None:
         if min(self.slot_px, self.columns, self.rows) < 1 or self.size_px != (
                 self.columns * self.slot_px, self.rows * self.slot_px):
             raise ValueError(f"atlas size_px {list(self.size_px)} is not its slots'")
+        compressed = self.encoding == "compressed"
+        if (self.transfer == "sqrt") != compressed or (self.levels > 1) != compressed \
+                or self.levels < 1 or (max(self.size_px) >> (self.levels - 1)) < 1:
+            raise ValueError(f"atlas transfer {self.transfer!r} and levels {self.levels} are "
+                             f"not those of the {self.encoding} encoding")
         if self.peak <= 0 or (self.encoding == "float") != (self.png is not None) \
                 or (self.exr is None) != (self.png is None):
             raise ValueError(f"atlas peak {self.peak} must be positive, and only the float "
@@ -230,23 +244,29 @@ class WaterAtlas:
 @dataclass(frozen=True)
 class TilesFrame:
     """One frame's files in tiles.json: the atlas a renderer uploads (the unorm16 PNG
-    or the float form's half floats), its checksum and each variant's scale (by
-    variant id: irradiance = atlas value x scale), the water's, and the float form's
-    EXR and preview PNG."""
+    or the float form's half floats; a compressed export's frames are layers of its
+    sets), its checksum and each variant's scale (by variant id: irradiance = decoded
+    atlas value x scale) and mean irradiance (its "means"), the water's, and the
+    float form's EXR and preview PNG."""
 
     frame: int
     time_s: float
-    atlas: FileName
-    atlas_checksum: str
+    atlas: FileName | None
+    atlas_checksum: str | None
     scales: tuple[float, ...]
-    height: FileName
-    normal: FileName
+    means: tuple[tuple[float, ...], ...]
+    height: FileName | None
+    normal: FileName | None
     atlas_exr: FileName | None = None
     atlas_png: FileName | None = None
 
     def check(self) -> None:
         if not all(0 < s <= np.finfo(np.float32).max for s in self.scales):
             raise ValueError(f"frame {self.frame}'s scales must be positive float32 numbers")
+        if len(self.means) != len(self.scales) or not all(
+                0 <= m <= np.finfo(np.float32).max for row in self.means for m in row):
+            raise ValueError(f"frame {self.frame}'s means must be one row of non-negative "
+                             "float32 numbers a variant")
 
 
 @dataclass(frozen=True)
@@ -278,7 +298,7 @@ class TilesManifest:
     pixel_size: float
     tile_res: int
     atlas: CausticAtlas
-    water: WaterAtlas
+    water: WaterAtlas | None
     tile_pixels: int
     channels: tuple[str, ...]
     reach_cells: int
@@ -290,6 +310,8 @@ class TilesManifest:
     frames: tuple[TilesFrame, ...]
     bake: BakeSource
     mapping: MappingFiles | None
+    sets: tuple[AtlasSet, ...]
+    budget: Budget | None
 
     def check(self) -> None:
         self.lookup().check()
@@ -298,28 +320,52 @@ class TilesManifest:
             raise ValueError("tile_size, pixel_size, loop_seconds and tile_res must be positive")
         if len(self.variants) > self.atlas.columns * self.atlas.rows:
             raise ValueError("the atlas has fewer slots than variants")
+        compressed = self.atlas.encoding == "compressed"
+        if (self.water is None) != compressed:
+            raise ValueError(f"water must be null exactly for the compressed encoding, not "
+                             f"{self.atlas.encoding}")
         for k, v in enumerate(self.variants):  # slot k holds the k-th variant's map
-            if v.slot_px != _slot(k, self.atlas.columns, self.atlas.slot_px) \
-                    or v.water_slot_px != _slot(k, self.water.columns, self.water.slot_px) \
+            water = self.water is None or v.water_slot_px == _slot(k, self.water.columns,
+                                                                   self.water.slot_px)
+            if v.slot_px != _slot(k, self.atlas.columns, self.atlas.slot_px) or not water \
                     or max(v.map_px) > self.atlas.slot_px:
                 raise ValueError(f"variant {v.id}'s map is not in slot {k} of the atlases")
-        unorm = self.atlas.encoding == "unorm16"
         for f in self.frames:
-            if len(f.scales) != len(self.variants) or (f.atlas_exr is None) != unorm \
-                    or (f.atlas_png is None) != unorm or not (unorm or set(f.scales) == {1.0}) \
-                    or PurePosixPath(f.atlas).suffix != (".png" if unorm else ".f16"):
+            if not self._frame_files_fit(f):
                 raise ValueError(f"frame {f.frame}'s files or scales are not those of the "
                                  f"{self.atlas.encoding} encoding")
+        if (not self.sets) != (not compressed) or (self.budget is None) != (not compressed) \
+                or len({(s.codec, s.container) for s in self.sets}) != len(self.sets):
+            raise ValueError("sets and budget must be given exactly for the compressed "
+                             "encoding, each set once")
         frames = [f.frame for f in self.frames]
         if (not frames or len(set(frames)) != len(frames) or self.loop_frames < 1
                 or not all(0 <= f < self.loop_frames for f in frames)):
             raise ValueError("frames do not list distinct frames of the loop")
 
+    def _frame_files_fit(self, f: TilesFrame) -> bool:
+        """Whether a frame entry names the files and scales of this encoding."""
+        encoding = self.atlas.encoding
+        float_files = None not in (f.atlas_exr, f.atlas_png)
+        none = f.atlas_exr is None and f.atlas_png is None
+        if len(f.scales) != len(self.variants) or not (float_files if encoding == "float"
+                                                       else none) \
+                or (encoding == "float" and set(f.scales) != {1.0}):
+            return False
+        if encoding == "compressed":
+            return None is f.atlas is f.atlas_checksum is f.height is f.normal
+        return None not in (f.atlas, f.atlas_checksum, f.height, f.normal) and \
+            PurePosixPath(f.atlas).suffix == (".png" if encoding == "unorm16" else ".f16")
+
     def _check_made_by(self, params: BakeParams) -> None:
         """ValueError unless the sizes are the ones its bake's ``params`` give."""
         surface = params.surface
-        want = {"tile_size": surface.tile_size, "pixel_size": params.pixel_size,
-                "tile_res": surface.tile_res, "tile_pixels": params.map_res,
+        kept = self.budget.tile_pixels if self.budget is not None else params.map_res
+        if self.budget is not None and self.budget.bake_tile_pixels != params.map_res:
+            raise ValueError(f"budget.bake_tile_pixels {self.budget.bake_tile_pixels} is not "
+                             f"the {params.map_res} its bake's parameters give")
+        want = {"tile_size": surface.tile_size, "pixel_size": pixel_size(params, kept),
+                "tile_res": surface.tile_res, "tile_pixels": kept,
                 "channels": params.channel_names, "corner_scheme": surface.corners,
                 "loop_frames": surface.frames, "loop_seconds": surface.water.loop_seconds}
         for name, value in want.items():
@@ -337,16 +383,25 @@ class TilesManifest:
     def lookup(self) -> Lookup:
         """The fields the render-time mapping's table is made from."""
         return Lookup(self.tile_pixels, self.channels, self.reach_cells, self.corner_scheme,
-                      self.corner_keys, self.variants)
+                      self.corner_keys, self.variants, self.atlas.transfer)
 
     def names(self) -> tuple[FileName, ...]:
         """Every file tiles.json names."""
         files = [n for f in self.frames for n in (f.atlas, f.atlas_exr, f.atlas_png,
                                                     f.height, f.normal) if n is not None]
+        files += [s.file for s in self.sets]
         if self.mapping is not None:
             files += [self.mapping.table_i32, self.mapping.library, *self.mapping.examples,
                       *self.mapping.ports]
         return tuple(files)
+
+
+def pixel_size(params: BakeParams, tile_pixels: int) -> float:
+    """The side (m) of a map pixel at ``tile_pixels`` pixels a tile: the bake's own
+    pixel size at its own resolution."""
+    if tile_pixels == params.map_res:
+        return params.pixel_size
+    return params.surface.tile_size / tile_pixels
 
 
 def _slot(k: int, columns: int, side: int) -> tuple[int, int]:
@@ -472,6 +527,16 @@ def _regions(variants: tuple[LookupVariant, ...]) -> list[unorm16.Region]:
     return [(v.slot_px, v.map_px) for v in sorted(variants, key=lambda v: v.id)]
 
 
+def read_set(folder: Path, manifest: TilesManifest, codec: str, container: str = "ktx2"
+             ) -> ktx2.Texture:
+    """The compressed caustic atlas of one of tiles.json's ``sets``, checked
+    (:func:`caustics.formats.tiles_sets.read_set`)."""
+    frames = sorted(manifest.frames, key=lambda f: f.frame)
+    return tiles_sets.read_set(Path(folder), manifest.sets, codec, container,
+                               [f.scales for f in frames], manifest.atlas.levels,
+                               manifest.atlas.size_px)
+
+
 def read_atlas(folder: Path, manifest: TilesManifest, entry: TilesFrame) -> np.ndarray:
     """The float32 caustic irradiance of one of tiles.json's ``frames`` entries:
     (rows, cols, channels), whatever the channel count: a float export's EXR, or a
@@ -480,6 +545,11 @@ def read_atlas(folder: Path, manifest: TilesManifest, entry: TilesFrame) -> np.n
     if manifest.atlas.encoding == "unorm16":
         return decode_unorm16(read_atlas_unorm16(folder, manifest, entry), manifest.variants,
                               entry.scales)
+    if manifest.atlas.encoding == "compressed":
+        first = manifest.sets[0]
+        layer = sorted(f.frame for f in manifest.frames).index(entry.frame)
+        return tiles_sets.decode_layer(read_set(folder, manifest, first.codec, first.container),
+                                       layer, _regions(manifest.variants), entry.scales)
     path = Path(folder) / entry.atlas_exr
     planes, found = exr.read_exr(path, expect=manifest.channels)
     atlas = np.stack([planes[c] for c in manifest.channels], -1).astype(np.float32)
@@ -514,7 +584,7 @@ def write_water(folder: Path, frame: int, water: dict[str, np.ndarray],
     return names
 
 
-REDO_TILES = "re-run caustics export tiles --out DIR"
-# 3: atlas encodings; 4: each atlas's checksum covers its frame's scales
-TILES = FolderKind("caustics-tiles", 4, "export tiles", TilesManifest, REDO_TILES,
+# 3: atlas encodings; 4: each atlas's checksum covers its frame's scales; 5: the
+# compressed encoding (KTX2, DDS) and its budget, every frame's means
+TILES = FolderKind("caustics-tiles", 5, "export tiles", TilesManifest, REDO_TILES,
                    "tiles.json")

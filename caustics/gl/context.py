@@ -59,6 +59,21 @@ class GL:
     ctx: moderngl.Context
     backend: str
 
+    def function(self, name: str, restype: object, *argtypes: object) -> ctypes._CFuncPtr:
+        """A GL entry point moderngl does not wrap (``glCompressedTexSubImage3D``), from
+        the backend's own loader; RunFailure if the driver lacks it."""
+        if self.backend == "osmesa":
+            lib = ctypes.CDLL(ctypes.util.find_library("OSMesa") or "libOSMesa.so.8")
+            lookup = lib.OSMesaGetProcAddress
+        else:
+            lib = ctypes.CDLL(ctypes.util.find_library("EGL") or "libEGL.so.1")
+            lookup = lib.eglGetProcAddress
+        lookup.restype, lookup.argtypes = ctypes.c_void_p, [ctypes.c_char_p]
+        address = lookup(name.encode())
+        if not address:
+            raise RunFailure(f"the {self.backend} GL driver has no {name}")
+        return ctypes.CFUNCTYPE(restype, *argtypes)(address)
+
 
 def _resolve(backend: str | None) -> str:
     choice = (backend or os.environ.get(ENV_VAR) or "auto").lower()

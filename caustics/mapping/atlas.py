@@ -110,14 +110,17 @@ def reach_cells(records: Sequence[MapRecord], tile_px: int) -> int:
 
 
 def lookup_body(bake: Bake, records: Sequence[MapRecord], caustic: Grid,
-                packed: Sequence[int]) -> Lookup:
+                packed: Sequence[int], tile_pixels: int | None = None,
+                transfer: str = "linear") -> Lookup:
     """What :func:`caustics.formats.lookup.table` reads, for an atlas of the
     ``packed`` variants (slot k holds ``packed[k]``'s map; every other variant of
-    ``records`` has no map, size 0)."""
-    return Lookup(bake.params.map_res, tuple(bake.channels),
-                  reach_cells(records, bake.params.map_res), bake.params.surface.corners,
+    ``records`` has no map, size 0), whose maps have ``tile_pixels`` pixels a tile
+    (None: the bake's) and store values by ``transfer``."""
+    px = bake.params.map_res if tile_pixels is None else tile_pixels
+    return Lookup(px, tuple(bake.channels), reach_cells(records, px),
+                  bake.params.surface.corners,
                   bake.manifest.corners, tuple(lookup_variant(bake, r, caustic, packed)
-                                               for r in records))
+                                               for r in records), transfer)
 
 
 def lookup_variant(bake: Bake, record: MapRecord, caustic: Grid, packed: Sequence[int],

@@ -14,6 +14,7 @@ integer texture, :class:`FloorMapper` draws a floor from a tiles export.
 
 from __future__ import annotations
 
+import ctypes
 from pathlib import Path
 
 import moderngl
@@ -27,14 +28,48 @@ from caustics.core.shared import (
     TABLE_ROWS,
     TABLE_WIDTH,
 )
+from caustics.formats import ktx2
 from caustics.formats import tiles as tiles_format
 from caustics.formats.lookup import table
 from caustics.formats.tiles import TILES
 from caustics.gl import shaders
 from caustics.gl.accumulate import Accumulator
 from caustics.gl.context import GL, GLObjects
-from caustics.mapping.atlas import means
 from caustics.tiling import ammann as tiling
+
+# GL's names of the compressed sets' codecs, and the texture target and parameter
+# moderngl does not wrap for them.
+GL_FORMATS = {"bc4": 0x8DBB, "eac_r11": 0x9270}  # COMPRESSED_RED_RGTC1, COMPRESSED_R11_EAC
+_GL_TEXTURE_2D_ARRAY, _GL_TEXTURE_MAX_LEVEL = 0x8C1A, 0x813D
+
+
+def compressed_array(gl: GL, texture: ktx2.Texture) -> moderngl.TextureArray:
+    """A 2D array texture holding ``texture``'s blocks and every mip level of them as
+    the GPU decodes them (moderngl makes the object, glCompressedTexImage3D fills it);
+    RunFailure if the driver refuses the codec."""
+    array = gl.ctx.texture_array((4, 4, 1), 1, dtype="f1")  # storage replaced below
+    upload = gl.function("glCompressedTexImage3D", None, ctypes.c_uint, ctypes.c_int,
+                         ctypes.c_uint, ctypes.c_int, ctypes.c_int, ctypes.c_int,
+                         ctypes.c_int, ctypes.c_int, ctypes.c_char_p)
+    parameter = gl.function("glTexParameteri", None, ctypes.c_uint, ctypes.c_uint,
+                            ctypes.c_int)
+    try:
+        _ = gl.ctx.error        # clear a flag earlier moderngl calls left: only ours below
+        array.use(location=0)   # binds it to unit 0's GL_TEXTURE_2D_ARRAY
+        for level, data in enumerate(texture.levels):
+            width, height = ktx2.level_size(texture.width, texture.height, level)
+            upload(_GL_TEXTURE_2D_ARRAY, level, GL_FORMATS[texture.codec], width, height,
+                   texture.layers, 0, len(data), data)
+        parameter(_GL_TEXTURE_2D_ARRAY, _GL_TEXTURE_MAX_LEVEL, len(texture.levels) - 1)
+        error = gl.ctx.error
+        if error != "GL_NO_ERROR":
+            raise CausticsError(f"the GL driver refused {texture.codec} blocks ({error}): "
+                                "render from an --encoding unorm16 export")
+    except BaseException:
+        array.release()
+        raise
+    array.filter = moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR
+    return array
 
 
 class TileLookup:
@@ -137,16 +172,19 @@ class MappingPass:
 
     def __init__(self, gl: GL, lookup: np.ndarray, seed: int, size: tuple[int, int],
                  layers: int, loop_seconds: float, cached: bool = True,
-                 unorm16: bool = False) -> None:
+                 unorm16: bool = False, compressed: ktx2.Texture | None = None) -> None:
         self.ctx = gl.ctx
         head = lookup[TABLE_ROW_HEADER, 0]
         self.variants, self.tile_px, self.channels = int(head[0]), int(head[1]), int(head[3])
         self._gl = GLObjects()
         try:
-            self.atlas = self._gl.keep(self.ctx.texture_array(
-                (*size, layers), 1 if self.channels == 1 else 3,
-                dtype="nu2" if unorm16 else "f4"))
-            self.atlas.filter = moderngl.NEAREST, moderngl.NEAREST
+            if compressed is not None:  # its blocks and mip levels as they are
+                self.atlas = self._gl.keep(compressed_array(gl, compressed))
+            else:
+                self.atlas = self._gl.keep(self.ctx.texture_array(
+                    (*size, layers), 1 if self.channels == 1 else 3,
+                    dtype="nu2" if unorm16 else "f4"))
+                self.atlas.filter = moderngl.NEAREST, moderngl.NEAREST
             self.means = self._gl.keep(self.ctx.texture((self.variants, layers), 3, dtype="f4"))
             self.scales = self._gl.keep(self.ctx.texture(
                 (self.variants, layers), 1, np.ones((layers, self.variants), "f4").tobytes(),
@@ -170,15 +208,17 @@ class MappingPass:
             self.release()
             raise
 
-    def write_layer(self, layer: int, atlas: np.ndarray, means: np.ndarray,
+    def write_layer(self, layer: int, atlas: np.ndarray | None, means: np.ndarray,
                     scales: tuple[float, ...] | None = None) -> None:
         """Atlas frame ``layer`` ((height, width[, 3]): float32 irradiance, or the
-        unorm16 samples), its variants' means (``(variants, 3)``,
-        :func:`caustics.mapping.atlas.means`) and slot scales (by variant id; None: 1)."""
-        width, height = self.atlas.size[:2]
-        dtype = "u2" if self.atlas.dtype == "nu2" else "f4"
-        self.atlas.write(np.ascontiguousarray(atlas, dtype=dtype).tobytes(),
-                         viewport=(0, 0, layer, width, height, 1))
+        unorm16 samples; None for a compressed atlas, uploaded whole), its variants'
+        means (``(variants, 3)``, :func:`caustics.mapping.atlas.means`) and slot
+        scales (by variant id; None: 1)."""
+        if atlas is not None:
+            width, height = self.atlas.size[:2]
+            dtype = "u2" if self.atlas.dtype == "nu2" else "f4"
+            self.atlas.write(np.ascontiguousarray(atlas, dtype=dtype).tobytes(),
+                             viewport=(0, 0, layer, width, height, 1))
         self.means.write(np.ascontiguousarray(means, dtype="f4").tobytes(),
                          viewport=(0, layer, self.variants, 1))
         if scales is not None:
@@ -235,10 +275,13 @@ class MappingPass:
 class FloorMapper(MappingPass):
     """caustics_irradiance over windows of a floor of any size, from a tiles export:
     every exported frame uploaded once as a layer of the atlas array (with mipmaps,
-    for the filtered lookup), as a host uploads it: a unorm16 export's samples as
-    R16 with its scales, a float export's float32 EXRs with scales 1."""
+    for the filtered lookup), as a host uploads it: a compressed export's ``codec``
+    set (BC4 by default, every desktop GPU's; or EAC R11) with its mip levels and
+    scales, a unorm16 export's samples as R16 with its scales, a float export's
+    float32 EXRs with scales 1; each frame's means from tiles.json."""
 
-    def __init__(self, gl: GL, tiles_dir: str | Path, seed: int, cached: bool = True) -> None:
+    def __init__(self, gl: GL, tiles_dir: str | Path, seed: int, cached: bool = True,
+                 codec: str = "bc4") -> None:
         folder = Path(tiles_dir)
         self.manifest = manifest = formats.read_typed(folder, TILES)
         frames = sorted(manifest.frames, key=lambda entry: entry.frame)
@@ -247,18 +290,19 @@ class FloorMapper(MappingPass):
                                 f"the loop's {manifest.loop_frames}: export them all")
         # Everything that can refuse is checked before a GL object exists.
         seed, lookup = tiling.check_tiling_seed(seed), table(manifest.lookup())
-        unorm16 = manifest.atlas.encoding == "unorm16"
-        stored, light = [], []  # each frame as uploaded, and its variants' means
-        for f in frames:
-            values = (tiles_format.read_atlas_unorm16 if unorm16 else tiles_format.read_atlas)(
-                folder, manifest, f)
-            layer = (tiles_format.decode_unorm16(values, manifest.variants, f.scales)
-                     if unorm16 else values)
-            stored.append(values)
-            light.append(means(manifest.lookup(), [layer])[0])
+        encoding = manifest.atlas.encoding
+        compressed = (tiles_format.read_set(folder, manifest, codec)
+                      if encoding == "compressed" else None)
+        read = (tiles_format.read_atlas_unorm16 if encoding == "unorm16"
+                else tiles_format.read_atlas)
+        stored = [None if compressed else read(folder, manifest, f) for f in frames]
+        light = np.zeros((len(frames), len(manifest.variants), 3), np.float32)
+        for k, f in enumerate(frames):  # caustics_means: (frames, variants, 3)
+            light[k, :, :len(manifest.channels)] = f.means
         super().__init__(gl, lookup, seed, manifest.atlas.size_px, len(stored),
-                         manifest.loop_seconds, cached, unorm16)
-        self.variant_means = np.stack(light)   # caustics_means: (frames, variants, 3)
+                         manifest.loop_seconds, cached, encoding == "unorm16", compressed)
+        self.variant_means = light
         for k, (values, mean) in enumerate(zip(stored, light, strict=True)):
             self.write_layer(k, values, mean, frames[k].scales)
-        self.build_mipmaps()
+        if compressed is None:
+            self.build_mipmaps()

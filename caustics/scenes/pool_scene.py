@@ -21,12 +21,10 @@ from caustics.core.frames import check_frames
 from caustics.core.shared import MAX_REACH, WALLS
 from caustics.formats import pool as pool_format
 from caustics.formats import render as render_format
-from caustics.formats import tiles as tiles_format
 from caustics.formats.pool import PoolManifest
 from caustics.formats.tiles import TILES
 from caustics.io import tone
 from caustics.light import optics
-from caustics.mapping.atlas import means
 from caustics.model.params import BakeParams
 from caustics.scenes.albedo import load_albedo, pool_tiles
 from caustics.scenes.camera import Camera
@@ -259,9 +257,10 @@ def read_pool_tiles(tiles_dir: str | Path, pool: Pool, light: bool = True) -> Po
                       np.pad(np.asarray(m.variants, np.int32), MAX_REACH))
     if not light:
         return tiles
-    lookup = manifest.lookup()
-    return tiles.lit(np.stack([means(lookup, [tiles_format.read_atlas(path, manifest, entry)])[0]
-                               for entry in sorted(manifest.frames, key=lambda e: e.frame)]))
+    light = np.zeros((manifest.loop_frames, len(manifest.variants), 3), np.float32)
+    for entry in manifest.frames:  # each variant's light over its cell, as tiles.json has it
+        light[entry.frame, :, :len(manifest.channels)] = entry.means
+    return tiles.lit(light)
 
 
 @dataclass(frozen=True)

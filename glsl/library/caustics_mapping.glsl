@@ -41,6 +41,8 @@
 #define CAUSTICS_ROW_SLOTS 17
 #define CAUSTICS_ROW_SIZES 18
 #define CAUSTICS_ROW_HEADER 19
+#define CAUSTICS_TRANSFER_LINEAR 0
+#define CAUSTICS_TRANSFER_SQRT 1
 #define CAUSTICS_MAX_REACH 2
 #define CAUSTICS_STAR_BASE 8
 #define CAUSTICS_VARIANT_BASE 64
@@ -157,15 +159,22 @@ int caustics_tile(ivec2 cell, uint seed) {
 //               texel 1: how far any map reaches beyond its cell's west, north,
 //               east and south edges, in pixels (so a pixel visits only the
 //               neighbours whose maps can cover it)
+//               texel 2: (the atlas's transfer curve, 0, 0, 0): CAUSTICS_TRANSFER_LINEAR
+//               or CAUSTICS_TRANSFER_SQRT
 
 const int CAUSTICS_BLOCK = 2 * CAUSTICS_MAX_REACH + 3;
 
-// The atlas's texels are decoded as value * caustics_scales(v, f): a unorm16 export
-// (the default) uploads its 16-bit PNGs as R16 / RGB16 unsigned normalised (or, in
-// WebGL 2 without EXT_texture_norm16, the samples / 65535 as R16F / RGB16F) with
-// each frame's tiles.json scales; a float export uploads its half floats with
-// scales of 1.  The scale is linear and constant over a slot, so hardware filtering
-// and mipmaps of the stored values are exact (the gutters keep slots apart).
+// The atlas's texels are decoded as value * caustics_scales(v, f), or value^2 *
+// caustics_scales(v, f) where the table's transfer is CAUSTICS_TRANSFER_SQRT.  A
+// compressed export (the default) uploads its KTX2 or DDS file's BC4 or EAC R11
+// blocks (the square root of irradiance over the scale) with its mip levels; a
+// unorm16 export uploads its 16-bit PNGs as R16 / RGB16 unsigned normalised (or, in
+// WebGL 2 without EXT_texture_norm16, the samples / 65535 as R16F / RGB16F); both
+// with each frame's tiles.json scales; a float export uploads its half floats with
+// scales of 1.  The scale is constant over a slot, so linear atlases filter and
+// mipmap exactly (the gutters keep slots apart); a square-root atlas is squared
+// after the GPU filters: exact for texel fetches, a little darker where a filter
+// mixes bright and dark texels.
 uniform highp sampler2DArray caustics_atlas;   // layer f: frame f's atlas (tiles.json)
 uniform highp sampler2D caustics_scales;       // R32F texel (v, f): frames[f].scales[v]
 uniform highp isampler2D caustics_table;
@@ -264,6 +273,11 @@ float caustics_scale(int v, int f) {
     return texelFetch(caustics_scales, ivec2(v, f), 0).r;
 }
 
+// A fetched or filtered atlas value as irradiance over its slot's scale.
+vec3 caustics_decode(vec3 value, int transfer) {
+    return transfer == CAUSTICS_TRANSFER_SQRT ? value * value : value;
+}
+
 bool caustics_lit(ivec2 from) {
     return from.x >= caustics_cells.x && from.x < caustics_cells.z
         && from.y >= caustics_cells.y && from.y < caustics_cells.w;
@@ -285,6 +299,7 @@ vec3 caustics_irradiance(ivec2 cell, vec2 frac, float time) {
     ivec4 extent = texelFetch(caustics_table, ivec2(1, CAUSTICS_ROW_HEADER), 0);
     ivec2 lo = max(-((tile_px - 1 - pixel + extent.zw) / tile_px), ivec2(-reach));
     ivec2 hi = min((pixel + extent.xy) / tile_px, ivec2(reach));
+    int transfer = texelFetch(caustics_table, ivec2(2, CAUSTICS_ROW_HEADER), 0).x;
     vec3 sum = vec3(0.0);
     for (int dy = lo.y; dy <= hi.y; ++dy) {
         for (int dx = lo.x; dx <= hi.x; ++dx) {
@@ -295,10 +310,10 @@ vec3 caustics_irradiance(ivec2 cell, vec2 frac, float time) {
             ivec2 texel = pixel - ivec2(dx, dy) * tile_px - place.zw;
             if (any(lessThan(texel, ivec2(0))) || any(greaterThanEqual(texel, size))) continue;
             ivec2 at = place.xy + texel;
-            sum += (1.0 - later) * caustics_scale(v, frames.x)
-                 * texelFetch(caustics_atlas, ivec3(at, frames.x), 0).rgb;
-            if (later > 0.0) sum += later * caustics_scale(v, frames.y)
-                                  * texelFetch(caustics_atlas, ivec3(at, frames.y), 0).rgb;
+            sum += (1.0 - later) * caustics_scale(v, frames.x) * caustics_decode(
+                texelFetch(caustics_atlas, ivec3(at, frames.x), 0).rgb, transfer);
+            if (later > 0.0) sum += later * caustics_scale(v, frames.y) * caustics_decode(
+                texelFetch(caustics_atlas, ivec3(at, frames.y), 0).rgb, transfer);
         }
     }
     return head.w == 1 ? vec3(sum.r) : sum;
@@ -330,6 +345,7 @@ vec3 caustics_irradiance_filtered(ivec2 cell, vec2 frac, float time, vec2 dx, ve
                       + later * texelFetch(caustics_means, ivec2(v, frames.y), 0).rgb);
     }
     if (far < 1.0) {
+        int transfer = texelFetch(caustics_table, ivec2(2, CAUSTICS_ROW_HEADER), 0).x;
         vec2 atlas = vec2(textureSize(caustics_atlas, 0).xy);
         vec2 at_px = frac * float(tile_px);
         for (int oy = -reach; oy <= reach; ++oy) {
@@ -343,12 +359,12 @@ vec3 caustics_irradiance_filtered(ivec2 cell, vec2 frac, float time, vec2 dx, ve
                     continue;
                 vec2 uv = (vec2(place.xy) + texel) / atlas;
                 sum += (1.0 - far) * (
-                    (1.0 - later) * caustics_scale(v, frames.x)
-                    * textureGrad(caustics_atlas, vec3(uv, float(frames.x)),
-                                  dx / atlas, dy / atlas).rgb
-                    + later * caustics_scale(v, frames.y)
-                    * textureGrad(caustics_atlas, vec3(uv, float(frames.y)),
-                                  dx / atlas, dy / atlas).rgb);
+                    (1.0 - later) * caustics_scale(v, frames.x) * caustics_decode(
+                        textureGrad(caustics_atlas, vec3(uv, float(frames.x)),
+                                    dx / atlas, dy / atlas).rgb, transfer)
+                    + later * caustics_scale(v, frames.y) * caustics_decode(
+                        textureGrad(caustics_atlas, vec3(uv, float(frames.y)),
+                                    dx / atlas, dy / atlas).rgb, transfer));
             }
         }
     }

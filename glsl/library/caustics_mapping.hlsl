@@ -74,41 +74,41 @@ uint caustics_mix32(inout uint x)
 int caustics_line(inout int at, bool across)
 {
     int _line = 2;
-    int _199;
-    int _225;
-    int _249;
+    int _205;
+    int _231;
+    int _255;
     for (int level = 0; level < 38; level++)
     {
         int k = (38 - level) - 1;
         int first = CAUSTICS_CHILDREN[4 * _line];
         if (across)
         {
-            _199 = CAUSTICS_BLOCK_COLS[first];
+            _205 = CAUSTICS_BLOCK_COLS[first];
         }
         else
         {
-            _199 = CAUSTICS_BLOCK_ROWS[first];
+            _205 = CAUSTICS_BLOCK_ROWS[first];
         }
-        int span = CAUSTICS_FIB[(k + _199) - 1];
+        int span = CAUSTICS_FIB[(k + _205) - 1];
         if (across)
         {
-            _225 = CAUSTICS_BLOCK_COLS[_line];
+            _231 = CAUSTICS_BLOCK_COLS[_line];
         }
         else
         {
-            _225 = CAUSTICS_BLOCK_ROWS[_line];
+            _231 = CAUSTICS_BLOCK_ROWS[_line];
         }
-        bool next = (_225 == 2) && (at >= span);
+        bool next = (_231 == 2) && (at >= span);
         at -= (next ? span : 0);
         if (next)
         {
-            _249 = CAUSTICS_CHILDREN[(4 * _line) + (across ? 1 : 2)];
+            _255 = CAUSTICS_CHILDREN[(4 * _line) + (across ? 1 : 2)];
         }
         else
         {
-            _249 = first;
+            _255 = first;
         }
-        _line = _249;
+        _line = _255;
     }
     return _line;
 }
@@ -116,33 +116,33 @@ int caustics_line(inout int at, bool across)
 int2 caustics_origin(uint seed)
 {
     uint param = seed;
-    uint _272 = caustics_mix32(param);
-    int row = 16777216 + int(_272 & 16777215u);
+    uint _278 = caustics_mix32(param);
+    int row = 16777216 + int(_278 & 16777215u);
     uint param_1 = seed ^ 2654435769u;
-    uint _282 = caustics_mix32(param_1);
-    int col = 16777216 + int(_282 & 16777215u);
+    uint _288 = caustics_mix32(param_1);
+    int col = 16777216 + int(_288 & 16777215u);
     int param_2 = row;
     bool param_3 = false;
-    int _291 = caustics_line(param_2, param_3);
-    bool tall = CAUSTICS_BLOCK_ROWS[_291] == 2;
+    int _297 = caustics_line(param_2, param_3);
+    bool tall = CAUSTICS_BLOCK_ROWS[_297] == 2;
     bool wide = tall == ((seed & 1u) == 0u);
     int _step = 0;
     for (;;)
     {
-        bool _311 = _step < 2;
-        bool _325;
-        if (_311)
+        bool _317 = _step < 2;
+        bool _331;
+        if (_317)
         {
             int param_4 = col;
             bool param_5 = true;
-            int _318 = caustics_line(param_4, param_5);
-            _325 = (CAUSTICS_BLOCK_COLS[_318] == 2) != wide;
+            int _324 = caustics_line(param_4, param_5);
+            _331 = (CAUSTICS_BLOCK_COLS[_324] == 2) != wide;
         }
         else
         {
-            _325 = _311;
+            _331 = _317;
         }
-        if (_325)
+        if (_331)
         {
             col++;
             _step++;
@@ -163,8 +163,8 @@ int caustics_tile_at(int2 cell, int2 origin)
     int tile = 2;
     int west = 2;
     int north = 2;
-    int _395;
-    int _440;
+    int _401;
+    int _446;
     for (int level = 0; level < 38; level++)
     {
         int k = (38 - level) - 1;
@@ -174,26 +174,26 @@ int caustics_tile_at(int2 cell, int2 origin)
         row -= (down ? tall : 0);
         if (down)
         {
-            _395 = CAUSTICS_CHILDREN[(4 * west) + 2];
+            _401 = CAUSTICS_CHILDREN[(4 * west) + 2];
         }
         else
         {
-            _395 = first_row;
+            _401 = first_row;
         }
-        west = _395;
+        west = _401;
         int first_col = CAUSTICS_CHILDREN[4 * north];
         int wide = CAUSTICS_FIB[(k + CAUSTICS_BLOCK_COLS[first_col]) - 1];
         bool right = (CAUSTICS_BLOCK_COLS[north] == 2) && (col >= wide);
         col -= (right ? wide : 0);
         if (right)
         {
-            _440 = CAUSTICS_CHILDREN[(4 * north) + 1];
+            _446 = CAUSTICS_CHILDREN[(4 * north) + 1];
         }
         else
         {
-            _440 = first_col;
+            _446 = first_col;
         }
-        north = _440;
+        north = _446;
         tile = CAUSTICS_CHILDREN[((4 * tile) + (down ? 2 : 0)) + int(right)];
     }
     return tile;
@@ -203,11 +203,11 @@ void caustics_fill_block(int2 cell, int reach)
 {
     uint param = caustics_seed;
     int2 origin = caustics_origin(param);
-    int _705 = (-reach) - 1;
-    for (int dy = _705; dy <= (reach + 1); dy++)
+    int _711 = (-reach) - 1;
+    for (int dy = _711; dy <= (reach + 1); dy++)
     {
-        int _718 = (-reach) - 1;
-        for (int dx = _718; dx <= (reach + 1); dx++)
+        int _724 = (-reach) - 1;
+        for (int dx = _724; dx <= (reach + 1); dx++)
         {
             int2 param_1 = cell + int2(dx, dy);
             int2 param_2 = origin;
@@ -234,35 +234,35 @@ int3 caustics_frames_at(float time, out float later)
 
 bool caustics_lit(int2 from)
 {
-    bool _771 = from.x >= caustics_cells.x;
-    bool _780;
-    if (_771)
+    bool _790 = from.x >= caustics_cells.x;
+    bool _799;
+    if (_790)
     {
-        _780 = from.x < caustics_cells.z;
+        _799 = from.x < caustics_cells.z;
     }
     else
     {
-        _780 = _771;
+        _799 = _790;
     }
-    bool _788;
-    if (_780)
+    bool _807;
+    if (_799)
     {
-        _788 = from.y >= caustics_cells.y;
+        _807 = from.y >= caustics_cells.y;
     }
     else
     {
-        _788 = _780;
+        _807 = _799;
     }
-    bool _797;
-    if (_788)
+    bool _816;
+    if (_807)
     {
-        _797 = from.y < caustics_cells.w;
+        _816 = from.y < caustics_cells.w;
     }
     else
     {
-        _797 = _788;
+        _816 = _807;
     }
-    return _797;
+    return _816;
 }
 
 int caustics_block_tile(int2 local)
@@ -299,17 +299,17 @@ int caustics_block_variant(int2 local, int count)
     int _step = 0;
     for (;;)
     {
-        bool _615 = _step < 12;
-        bool _622;
-        if (_615)
+        bool _621 = _step < 12;
+        bool _628;
+        if (_621)
         {
-            _622 = (hi - lo) > 1;
+            _628 = (hi - lo) > 1;
         }
         else
         {
-            _622 = _615;
+            _628 = _621;
         }
-        if (_622)
+        if (_628)
         {
             int mid = (lo + hi) / 2;
             int found = caustics_table.Load(int3(int2(mid, 16), 0)).x;
@@ -344,6 +344,20 @@ float caustics_scale(int v, int f)
     return caustics_scales.Load(int3(int2(v, f), 0)).x;
 }
 
+float3 caustics_decode(float3 value, int transfer)
+{
+    float3 _775;
+    if (transfer == 1)
+    {
+        _775 = value * value;
+    }
+    else
+    {
+        _775 = value;
+    }
+    return _775;
+}
+
 float3 caustics_irradiance(int2 cell, float2 frac, float time)
 {
     int4 head = caustics_table.Load(int3(int2(0, 19), 0));
@@ -354,13 +368,14 @@ float3 caustics_irradiance(int2 cell, float2 frac, float time)
     caustics_begin(param, param_1);
     float param_2 = time;
     float param_3;
-    int3 _823 = caustics_frames_at(param_2, param_3);
+    int3 _842 = caustics_frames_at(param_2, param_3);
     float later = param_3;
-    int3 frames = _823;
+    int3 frames = _842;
     int2 pixel = clamp(int2(floor(frac * float(tile_px))), int2(0, 0), (tile_px - 1).xx);
     int4 extent = caustics_table.Load(int3(int2(1, 19), 0));
     int2 lo = max((-((((tile_px - 1).xx - pixel) + extent.zw) / tile_px.xx)), (-reach).xx);
     int2 hi = min(((pixel + extent.xy) / tile_px.xx), reach.xx);
+    int transfer = caustics_table.Load(int3(int2(2, 19), 0)).x;
     float3 sum = 0.0f.xxx;
     for (int dy = lo.y; dy <= hi.y; dy++)
     {
@@ -378,42 +393,46 @@ float3 caustics_irradiance(int2 cell, float2 frac, float time)
             int4 place = caustics_table.Load(int3(int2(v, 17), 0));
             int2 size = caustics_table.Load(int3(int2(v, 18), 0)).xy;
             int2 texel = (pixel - (int2(dx, dy) * tile_px.xx)) - place.zw;
-            bool _947 = any(bool2(texel.x < int2(0, 0).x, texel.y < int2(0, 0).y));
-            bool _955;
-            if (!_947)
+            bool _970 = any(bool2(texel.x < int2(0, 0).x, texel.y < int2(0, 0).y));
+            bool _978;
+            if (!_970)
             {
-                _955 = any(bool2(texel.x >= size.x, texel.y >= size.y));
+                _978 = any(bool2(texel.x >= size.x, texel.y >= size.y));
             }
             else
             {
-                _955 = _947;
+                _978 = _970;
             }
-            if (_955)
+            if (_978)
             {
                 continue;
             }
             int2 at = place.xy + texel;
             int param_8 = v;
             int param_9 = frames.x;
-            sum += (caustics_atlas.Load(int4(int3(at, frames.x), 0)).xyz * ((1.0f - later) * caustics_scale(param_8, param_9)));
+            float3 param_10 = caustics_atlas.Load(int4(int3(at, frames.x), 0)).xyz;
+            int param_11 = transfer;
+            sum += (caustics_decode(param_10, param_11) * ((1.0f - later) * caustics_scale(param_8, param_9)));
             if (later > 0.0f)
             {
-                int param_10 = v;
-                int param_11 = frames.y;
-                sum += (caustics_atlas.Load(int4(int3(at, frames.y), 0)).xyz * (later * caustics_scale(param_10, param_11)));
+                int param_12 = v;
+                int param_13 = frames.y;
+                float3 param_14 = caustics_atlas.Load(int4(int3(at, frames.y), 0)).xyz;
+                int param_15 = transfer;
+                sum += (caustics_decode(param_14, param_15) * (later * caustics_scale(param_12, param_13)));
             }
         }
     }
-    float3 _1020;
+    float3 _1051;
     if (head.w == 1)
     {
-        _1020 = sum.x.xxx;
+        _1051 = sum.x.xxx;
     }
     else
     {
-        _1020 = sum;
+        _1051 = sum;
     }
-    return _1020;
+    return _1051;
 }
 
 int caustics_tile(int2 cell, uint seed)
@@ -434,24 +453,24 @@ float3 caustics_irradiance_filtered(int2 cell, float2 frac, float time, float2 d
     caustics_begin(param, param_1);
     float param_2 = time;
     float param_3;
-    int3 _1050 = caustics_frames_at(param_2, param_3);
+    int3 _1081 = caustics_frames_at(param_2, param_3);
     float later = param_3;
-    int3 frames = _1050;
+    int3 frames = _1081;
     float lod = log2(max(max(length(dx), length(dy)), 9.9999999747524270787835121154785e-07f));
     float far = clamp(lod - 2.0f, 0.0f, 1.0f);
     float3 sum = 0.0f.xxx;
-    bool _1068 = far > 0.0f;
-    bool _1074;
-    if (_1068)
+    bool _1099 = far > 0.0f;
+    bool _1105;
+    if (_1099)
     {
         int2 param_4 = cell;
-        _1074 = caustics_lit(param_4);
+        _1105 = caustics_lit(param_4);
     }
     else
     {
-        _1074 = _1068;
+        _1105 = _1099;
     }
-    if (_1074)
+    if (_1105)
     {
         int2 param_5 = cell;
         int2 param_6 = int2(0, 0);
@@ -461,14 +480,15 @@ float3 caustics_irradiance_filtered(int2 cell, float2 frac, float time, float2 d
     }
     if (far < 1.0f)
     {
-        uint _1116_dummy_parameter;
-        float2 atlas = float2(int3(spvTextureSize(caustics_atlas, uint(0), _1116_dummy_parameter)).xy);
+        int transfer = caustics_table.Load(int3(int2(2, 19), 0)).x;
+        uint _1151_dummy_parameter;
+        float2 atlas = float2(int3(spvTextureSize(caustics_atlas, uint(0), _1151_dummy_parameter)).xy);
         float2 at_px = frac * float(tile_px);
-        int _1126 = -reach;
-        for (int oy = _1126; oy <= reach; oy++)
+        int _1161 = -reach;
+        for (int oy = _1161; oy <= reach; oy++)
         {
-            int _1137 = -reach;
-            for (int ox = _1137; ox <= reach; ox++)
+            int _1172 = -reach;
+            for (int ox = _1172; ox <= reach; ox++)
             {
                 int2 param_8 = cell + int2(ox, oy);
                 if (!caustics_lit(param_8))
@@ -482,38 +502,42 @@ float3 caustics_irradiance_filtered(int2 cell, float2 frac, float time, float2 d
                 int4 place = caustics_table.Load(int3(int2(v_1, 17), 0));
                 float2 size = float2(caustics_table.Load(int3(int2(v_1, 18), 0)).xy);
                 float2 texel = at_px - float2((int2(ox, oy) * tile_px.xx) + place.zw);
-                bool _1197 = any(bool2(texel.x < (-1.0f).xx.x, texel.y < (-1.0f).xx.y));
-                bool _1207;
-                if (!_1197)
+                bool _1232 = any(bool2(texel.x < (-1.0f).xx.x, texel.y < (-1.0f).xx.y));
+                bool _1242;
+                if (!_1232)
                 {
-                    float2 _1204 = size + 1.0f.xx;
-                    _1207 = any(bool2(texel.x > _1204.x, texel.y > _1204.y));
+                    float2 _1239 = size + 1.0f.xx;
+                    _1242 = any(bool2(texel.x > _1239.x, texel.y > _1239.y));
                 }
                 else
                 {
-                    _1207 = _1197;
+                    _1242 = _1232;
                 }
-                if (_1207)
+                if (_1242)
                 {
                     continue;
                 }
                 float2 uv = (float2(place.xy) + texel) / atlas;
                 int param_12 = v_1;
                 int param_13 = frames.x;
-                int param_14 = v_1;
-                int param_15 = frames.y;
-                sum += (((caustics_atlas.SampleGrad(sampler_caustics_atlas, float3(uv, float(frames.x)), dx / atlas, dy / atlas).xyz * ((1.0f - later) * caustics_scale(param_12, param_13))) + (caustics_atlas.SampleGrad(sampler_caustics_atlas, float3(uv, float(frames.y)), dx / atlas, dy / atlas).xyz * (later * caustics_scale(param_14, param_15)))) * (1.0f - far));
+                float3 param_14 = caustics_atlas.SampleGrad(sampler_caustics_atlas, float3(uv, float(frames.x)), dx / atlas, dy / atlas).xyz;
+                int param_15 = transfer;
+                int param_16 = v_1;
+                int param_17 = frames.y;
+                float3 param_18 = caustics_atlas.SampleGrad(sampler_caustics_atlas, float3(uv, float(frames.y)), dx / atlas, dy / atlas).xyz;
+                int param_19 = transfer;
+                sum += (((caustics_decode(param_14, param_15) * ((1.0f - later) * caustics_scale(param_12, param_13))) + (caustics_decode(param_18, param_19) * (later * caustics_scale(param_16, param_17)))) * (1.0f - far));
             }
         }
     }
-    float3 _1291;
+    float3 _1334;
     if (head.w == 1)
     {
-        _1291 = sum.x.xxx;
+        _1334 = sum.x.xxx;
     }
     else
     {
-        _1291 = sum;
+        _1334 = sum;
     }
-    return _1291;
+    return _1334;
 }

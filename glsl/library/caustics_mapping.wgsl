@@ -598,6 +598,26 @@ fn caustics_scale(v: i32, f: i32) -> f32 {
     return _e34.x;
 }
 
+fn caustics_decode(value: vec3<f32>, transfer: i32) -> vec3<f32> {
+    var value_1: vec3<f32>;
+    var transfer_1: i32;
+    var local_41: vec3<f32>;
+
+    value_1 = value;
+    transfer_1 = transfer;
+    let _e30 = transfer_1;
+    if (_e30 == 1i) {
+        let _e33 = value_1;
+        let _e34 = value_1;
+        local_41 = (_e33 * _e34);
+    } else {
+        let _e36 = value_1;
+        local_41 = _e36;
+    }
+    let _e38 = local_41;
+    return _e38;
+}
+
 fn caustics_lit(from_: vec2<i32>) -> bool {
     var from_1: vec2<i32>;
 
@@ -626,6 +646,7 @@ fn caustics_irradiance(cell_10: vec2<i32>, frac: vec2<f32>, time_2: f32) -> vec3
     var extent: vec4<i32>;
     var lo_1: vec2<i32>;
     var hi_1: vec2<i32>;
+    var transfer_2: i32;
     var sum: vec3<f32> = vec3(0f);
     var dy_1: i32;
     var dx_1: i32;
@@ -634,7 +655,7 @@ fn caustics_irradiance(cell_10: vec2<i32>, frac: vec2<f32>, time_2: f32) -> vec3
     var size: vec2<i32>;
     var texel: vec2<i32>;
     var at_2: vec2<i32>;
-    var local_41: vec3<f32>;
+    var local_42: vec3<f32>;
 
     cell_11 = cell_10;
     frac_1 = frac;
@@ -668,103 +689,109 @@ fn caustics_irradiance(cell_10: vec2<i32>, frac: vec2<f32>, time_2: f32) -> vec3
     let _e94 = tile_px;
     let _e97 = reach_4;
     hi_1 = min(((_e90 + _e91.xy) / vec2(_e94)), vec2(_e97));
-    let _e104 = lo_1;
-    dy_1 = _e104.y;
+    let _e105 = textureLoad(caustics_table, vec2<i32>(2i, 19i), 0i);
+    transfer_2 = _e105.x;
+    let _e111 = lo_1;
+    dy_1 = _e111.y;
     loop {
-        let _e107 = dy_1;
-        let _e108 = hi_1;
-        if !((_e107 <= _e108.y)) {
+        let _e114 = dy_1;
+        let _e115 = hi_1;
+        if !((_e114 <= _e115.y)) {
             break;
         }
         {
-            let _e115 = lo_1;
-            dx_1 = _e115.x;
+            let _e122 = lo_1;
+            dx_1 = _e122.x;
             loop {
-                let _e118 = dx_1;
-                let _e119 = hi_1;
-                if !((_e118 <= _e119.x)) {
+                let _e125 = dx_1;
+                let _e126 = hi_1;
+                if !((_e125 <= _e126.x)) {
                     break;
                 }
                 {
-                    let _e126 = cell_11;
-                    let _e127 = dx_1;
-                    let _e128 = dy_1;
-                    let _e131 = caustics_lit((_e126 + vec2<i32>(_e127, _e128)));
-                    if !(_e131) {
-                        continue;
-                    }
                     let _e133 = cell_11;
                     let _e134 = dx_1;
                     let _e135 = dy_1;
-                    let _e137 = head;
-                    let _e139 = caustics_variant(_e133, vec2<i32>(_e134, _e135), _e137.x);
-                    v_2 = _e139;
-                    let _e141 = v_2;
-                    let _e145 = textureLoad(caustics_table, vec2<i32>(_e141, 17i), 0i);
-                    place = _e145;
-                    let _e147 = v_2;
-                    let _e151 = textureLoad(caustics_table, vec2<i32>(_e147, 18i), 0i);
-                    size = _e151.xy;
-                    let _e154 = pixel;
-                    let _e155 = dx_1;
-                    let _e156 = dy_1;
-                    let _e158 = tile_px;
-                    let _e161 = place;
-                    texel = ((_e154 - (vec2<i32>(_e155, _e156) * _e158)) - _e161.zw);
-                    let _e165 = texel;
-                    let _e170 = texel;
-                    let _e171 = size;
-                    if (any((_e165 < vec2(0i))) || any((_e170 >= _e171))) {
+                    let _e138 = caustics_lit((_e133 + vec2<i32>(_e134, _e135)));
+                    if !(_e138) {
                         continue;
                     }
-                    let _e175 = place;
+                    let _e140 = cell_11;
+                    let _e141 = dx_1;
+                    let _e142 = dy_1;
+                    let _e144 = head;
+                    let _e146 = caustics_variant(_e140, vec2<i32>(_e141, _e142), _e144.x);
+                    v_2 = _e146;
+                    let _e148 = v_2;
+                    let _e152 = textureLoad(caustics_table, vec2<i32>(_e148, 17i), 0i);
+                    place = _e152;
+                    let _e154 = v_2;
+                    let _e158 = textureLoad(caustics_table, vec2<i32>(_e154, 18i), 0i);
+                    size = _e158.xy;
+                    let _e161 = pixel;
+                    let _e162 = dx_1;
+                    let _e163 = dy_1;
+                    let _e165 = tile_px;
+                    let _e168 = place;
+                    texel = ((_e161 - (vec2<i32>(_e162, _e163) * _e165)) - _e168.zw);
+                    let _e172 = texel;
                     let _e177 = texel;
-                    at_2 = (_e175.xy + _e177);
-                    let _e180 = sum;
-                    let _e182 = later_1;
-                    let _e184 = v_2;
-                    let _e185 = frames;
-                    let _e187 = caustics_scale(_e184, _e185.x);
-                    let _e189 = at_2;
-                    let _e190 = frames;
-                    let _e194 = vec3<i32>(_e189.x, _e189.y, _e190.x);
-                    let _e198 = textureLoad(caustics_atlas, _e194.xy, _e194.z, 0i);
-                    sum = (_e180 + (((1f - _e182) * _e187) * _e198.xyz));
-                    let _e202 = later_1;
-                    if (_e202 > 0f) {
-                        let _e205 = sum;
-                        let _e206 = later_1;
-                        let _e207 = v_2;
-                        let _e208 = frames;
-                        let _e210 = caustics_scale(_e207, _e208.y);
-                        let _e212 = at_2;
-                        let _e213 = frames;
-                        let _e217 = vec3<i32>(_e212.x, _e212.y, _e213.y);
-                        let _e221 = textureLoad(caustics_atlas, _e217.xy, _e217.z, 0i);
-                        sum = (_e205 + ((_e206 * _e210) * _e221.xyz));
+                    let _e178 = size;
+                    if (any((_e172 < vec2(0i))) || any((_e177 >= _e178))) {
+                        continue;
+                    }
+                    let _e182 = place;
+                    let _e184 = texel;
+                    at_2 = (_e182.xy + _e184);
+                    let _e187 = sum;
+                    let _e189 = later_1;
+                    let _e191 = v_2;
+                    let _e192 = frames;
+                    let _e194 = caustics_scale(_e191, _e192.x);
+                    let _e196 = at_2;
+                    let _e197 = frames;
+                    let _e201 = vec3<i32>(_e196.x, _e196.y, _e197.x);
+                    let _e205 = textureLoad(caustics_atlas, _e201.xy, _e201.z, 0i);
+                    let _e207 = transfer_2;
+                    let _e208 = caustics_decode(_e205.xyz, _e207);
+                    sum = (_e187 + (((1f - _e189) * _e194) * _e208));
+                    let _e211 = later_1;
+                    if (_e211 > 0f) {
+                        let _e214 = sum;
+                        let _e215 = later_1;
+                        let _e216 = v_2;
+                        let _e217 = frames;
+                        let _e219 = caustics_scale(_e216, _e217.y);
+                        let _e221 = at_2;
+                        let _e222 = frames;
+                        let _e226 = vec3<i32>(_e221.x, _e221.y, _e222.y);
+                        let _e230 = textureLoad(caustics_atlas, _e226.xy, _e226.z, 0i);
+                        let _e232 = transfer_2;
+                        let _e233 = caustics_decode(_e230.xyz, _e232);
+                        sum = (_e214 + ((_e215 * _e219) * _e233));
                     }
                 }
                 continuing {
-                    let _e123 = dx_1;
-                    dx_1 = (_e123 + 1i);
+                    let _e130 = dx_1;
+                    dx_1 = (_e130 + 1i);
                 }
             }
         }
         continuing {
-            let _e112 = dy_1;
-            dy_1 = (_e112 + 1i);
+            let _e119 = dy_1;
+            dy_1 = (_e119 + 1i);
         }
     }
-    let _e225 = head;
-    if (_e225.w == 1i) {
-        let _e229 = sum;
-        local_41 = vec3(_e229.x);
+    let _e236 = head;
+    if (_e236.w == 1i) {
+        let _e240 = sum;
+        local_42 = vec3(_e240.x);
     } else {
-        let _e232 = sum;
-        local_41 = _e232;
+        let _e243 = sum;
+        local_42 = _e243;
     }
-    let _e234 = local_41;
-    return _e234;
+    let _e245 = local_42;
+    return _e245;
 }
 
 fn caustics_irradiance_filtered(cell_12: vec2<i32>, frac_2: vec2<f32>, time_4: f32, dx_2: vec2<f32>, dy_2: vec2<f32>) -> vec3<f32> {
@@ -782,6 +809,7 @@ fn caustics_irradiance_filtered(cell_12: vec2<i32>, frac_2: vec2<f32>, time_4: f
     var far: f32;
     var sum_1: vec3<f32> = vec3(0f);
     var v_3: i32;
+    var transfer_3: i32;
     var atlas: vec2<f32>;
     var at_px: vec2<f32>;
     var oy: i32;
@@ -791,7 +819,7 @@ fn caustics_irradiance_filtered(cell_12: vec2<i32>, frac_2: vec2<f32>, time_4: f
     var size_1: vec2<f32>;
     var texel_1: vec2<f32>;
     var uv: vec2<f32>;
-    var local_42: vec3<f32>;
+    var local_43: vec3<f32>;
 
     cell_13 = cell_12;
     frac_3 = frac_2;
@@ -840,114 +868,120 @@ fn caustics_irradiance_filtered(cell_12: vec2<i32>, frac_2: vec2<f32>, time_4: f
     let _e113 = far;
     if (_e113 < 1f) {
         {
-            let _e117 = textureDimensions(caustics_atlas, 0i);
-            let _e120 = textureNumLayers(caustics_atlas);
-            atlas = vec2<f32>(vec3<i32>(vec3<u32>(_e117.x, _e117.y, _e120)).xy);
-            let _e126 = frac_3;
-            let _e127 = tile_px_1;
-            at_px = (_e126 * f32(_e127));
-            let _e131 = reach_5;
-            oy = -(_e131);
+            let _e120 = textureLoad(caustics_table, vec2<i32>(2i, 19i), 0i);
+            transfer_3 = _e120.x;
+            let _e124 = textureDimensions(caustics_atlas, 0i);
+            let _e127 = textureNumLayers(caustics_atlas);
+            atlas = vec2<f32>(vec3<i32>(vec3<u32>(_e124.x, _e124.y, _e127)).xy);
+            let _e133 = frac_3;
+            let _e134 = tile_px_1;
+            at_px = (_e133 * f32(_e134));
+            let _e138 = reach_5;
+            oy = -(_e138);
             loop {
-                let _e134 = oy;
-                let _e135 = reach_5;
-                if !((_e134 <= _e135)) {
+                let _e141 = oy;
+                let _e142 = reach_5;
+                if !((_e141 <= _e142)) {
                     break;
                 }
                 {
-                    let _e141 = reach_5;
-                    ox = -(_e141);
+                    let _e148 = reach_5;
+                    ox = -(_e148);
                     loop {
-                        let _e144 = ox;
-                        let _e145 = reach_5;
-                        if !((_e144 <= _e145)) {
+                        let _e151 = ox;
+                        let _e152 = reach_5;
+                        if !((_e151 <= _e152)) {
                             break;
                         }
                         {
-                            let _e151 = cell_13;
-                            let _e152 = ox;
-                            let _e153 = oy;
-                            let _e156 = caustics_lit((_e151 + vec2<i32>(_e152, _e153)));
-                            if !(_e156) {
-                                continue;
-                            }
                             let _e158 = cell_13;
                             let _e159 = ox;
                             let _e160 = oy;
-                            let _e162 = head_1;
-                            let _e164 = caustics_variant(_e158, vec2<i32>(_e159, _e160), _e162.x);
-                            v_4 = _e164;
-                            let _e166 = v_4;
-                            let _e170 = textureLoad(caustics_table, vec2<i32>(_e166, 17i), 0i);
-                            place_1 = _e170;
-                            let _e172 = v_4;
-                            let _e176 = textureLoad(caustics_table, vec2<i32>(_e172, 18i), 0i);
-                            size_1 = vec2<f32>(_e176.xy);
-                            let _e180 = at_px;
-                            let _e181 = ox;
-                            let _e182 = oy;
-                            let _e184 = tile_px_1;
-                            let _e186 = place_1;
-                            texel_1 = (_e180 - vec2<f32>(((vec2<i32>(_e181, _e182) * _e184) + _e186.zw)));
-                            let _e192 = texel_1;
-                            let _e198 = texel_1;
-                            let _e199 = size_1;
-                            if (any((_e192 < vec2(-1f))) || any((_e198 > (_e199 + vec2(1f))))) {
+                            let _e163 = caustics_lit((_e158 + vec2<i32>(_e159, _e160)));
+                            if !(_e163) {
                                 continue;
                             }
-                            let _e206 = place_1;
-                            let _e209 = texel_1;
-                            let _e211 = atlas;
-                            uv = ((vec2<f32>(_e206.xy) + _e209) / _e211);
-                            let _e214 = sum_1;
-                            let _e216 = far;
-                            let _e219 = later_2;
-                            let _e221 = v_4;
-                            let _e222 = frames_1;
-                            let _e224 = caustics_scale(_e221, _e222.x);
-                            let _e226 = uv;
-                            let _e227 = frames_1;
-                            let _e232 = vec3<f32>(_e226.x, _e226.y, f32(_e227.x));
-                            let _e233 = dx_3;
-                            let _e234 = atlas;
-                            let _e236 = dy_3;
-                            let _e237 = atlas;
-                            let _e242 = textureSampleGrad(caustics_atlas, sampler_caustics_atlas, _e232.xy, i32(_e232.z), (_e233 / _e234), (_e236 / _e237));
-                            let _e245 = later_2;
-                            let _e246 = v_4;
-                            let _e247 = frames_1;
-                            let _e249 = caustics_scale(_e246, _e247.y);
-                            let _e251 = uv;
-                            let _e252 = frames_1;
-                            let _e257 = vec3<f32>(_e251.x, _e251.y, f32(_e252.y));
-                            let _e258 = dx_3;
-                            let _e259 = atlas;
-                            let _e261 = dy_3;
-                            let _e262 = atlas;
-                            let _e267 = textureSampleGrad(caustics_atlas, sampler_caustics_atlas, _e257.xy, i32(_e257.z), (_e258 / _e259), (_e261 / _e262));
-                            sum_1 = (_e214 + ((1f - _e216) * ((((1f - _e219) * _e224) * _e242.xyz) + ((_e245 * _e249) * _e267.xyz))));
+                            let _e165 = cell_13;
+                            let _e166 = ox;
+                            let _e167 = oy;
+                            let _e169 = head_1;
+                            let _e171 = caustics_variant(_e165, vec2<i32>(_e166, _e167), _e169.x);
+                            v_4 = _e171;
+                            let _e173 = v_4;
+                            let _e177 = textureLoad(caustics_table, vec2<i32>(_e173, 17i), 0i);
+                            place_1 = _e177;
+                            let _e179 = v_4;
+                            let _e183 = textureLoad(caustics_table, vec2<i32>(_e179, 18i), 0i);
+                            size_1 = vec2<f32>(_e183.xy);
+                            let _e187 = at_px;
+                            let _e188 = ox;
+                            let _e189 = oy;
+                            let _e191 = tile_px_1;
+                            let _e193 = place_1;
+                            texel_1 = (_e187 - vec2<f32>(((vec2<i32>(_e188, _e189) * _e191) + _e193.zw)));
+                            let _e199 = texel_1;
+                            let _e205 = texel_1;
+                            let _e206 = size_1;
+                            if (any((_e199 < vec2(-1f))) || any((_e205 > (_e206 + vec2(1f))))) {
+                                continue;
+                            }
+                            let _e213 = place_1;
+                            let _e216 = texel_1;
+                            let _e218 = atlas;
+                            uv = ((vec2<f32>(_e213.xy) + _e216) / _e218);
+                            let _e221 = sum_1;
+                            let _e223 = far;
+                            let _e226 = later_2;
+                            let _e228 = v_4;
+                            let _e229 = frames_1;
+                            let _e231 = caustics_scale(_e228, _e229.x);
+                            let _e233 = uv;
+                            let _e234 = frames_1;
+                            let _e239 = vec3<f32>(_e233.x, _e233.y, f32(_e234.x));
+                            let _e240 = dx_3;
+                            let _e241 = atlas;
+                            let _e243 = dy_3;
+                            let _e244 = atlas;
+                            let _e249 = textureSampleGrad(caustics_atlas, sampler_caustics_atlas, _e239.xy, i32(_e239.z), (_e240 / _e241), (_e243 / _e244));
+                            let _e251 = transfer_3;
+                            let _e252 = caustics_decode(_e249.xyz, _e251);
+                            let _e254 = later_2;
+                            let _e255 = v_4;
+                            let _e256 = frames_1;
+                            let _e258 = caustics_scale(_e255, _e256.y);
+                            let _e260 = uv;
+                            let _e261 = frames_1;
+                            let _e266 = vec3<f32>(_e260.x, _e260.y, f32(_e261.y));
+                            let _e267 = dx_3;
+                            let _e268 = atlas;
+                            let _e270 = dy_3;
+                            let _e271 = atlas;
+                            let _e276 = textureSampleGrad(caustics_atlas, sampler_caustics_atlas, _e266.xy, i32(_e266.z), (_e267 / _e268), (_e270 / _e271));
+                            let _e278 = transfer_3;
+                            let _e279 = caustics_decode(_e276.xyz, _e278);
+                            sum_1 = (_e221 + ((1f - _e223) * ((((1f - _e226) * _e231) * _e252) + ((_e254 * _e258) * _e279))));
                         }
                         continuing {
-                            let _e148 = ox;
-                            ox = (_e148 + 1i);
+                            let _e155 = ox;
+                            ox = (_e155 + 1i);
                         }
                     }
                 }
                 continuing {
-                    let _e138 = oy;
-                    oy = (_e138 + 1i);
+                    let _e145 = oy;
+                    oy = (_e145 + 1i);
                 }
             }
         }
     }
-    let _e273 = head_1;
-    if (_e273.w == 1i) {
-        let _e277 = sum_1;
-        local_42 = vec3(_e277.x);
+    let _e284 = head_1;
+    if (_e284.w == 1i) {
+        let _e288 = sum_1;
+        local_43 = vec3(_e288.x);
     } else {
-        let _e280 = sum_1;
-        local_42 = _e280;
+        let _e291 = sum_1;
+        local_43 = _e291;
     }
-    let _e282 = local_42;
-    return _e282;
+    let _e293 = local_43;
+    return _e293;
 }

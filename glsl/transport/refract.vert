@@ -35,6 +35,8 @@ uniform float u_cell_pixels;   // lattice spacing in map pixels
 #define CAUSTICS_ROW_SLOTS 17
 #define CAUSTICS_ROW_SIZES 18
 #define CAUSTICS_ROW_HEADER 19
+#define CAUSTICS_TRANSFER_LINEAR 0
+#define CAUSTICS_TRANSFER_SQRT 1
 #define CAUSTICS_MAX_REACH 2
 #define CAUSTICS_STAR_BASE 8
 #define CAUSTICS_VARIANT_BASE 64

@@ -20,7 +20,7 @@
 // BEGIN GENERATED tiles_js
 // from caustics.formats.shipped (python -m caustics.gl.generated rewrites this block)
 const KIND = "caustics-tiles";  // tiles.json's kind
-const VERSION = 4;  // the tiles.json version this reads, and no other
+const VERSION = 5;  // the tiles.json version this reads, and no other
 const ENCODINGS = ["unorm16", "float"];  // atlas.encoding: 16-bit PNGs, raw half floats
 const UNORM16 = 65535;  // the PNG sample that stands for its slot's scale
 const EXPOSURE_PEAKS = 4.0;  // exposure = this / the loop's peak irradiance
@@ -136,6 +136,9 @@ function checkManifest(m) {
     variants[id] = {slot: [x, y], offset, size: [w, h]};
   });
   const encoding = field(atlas, "encoding", "atlas.encoding");
+  if (encoding === "compressed")  // BC4/EAC blocks: an engine's set, see three.html
+    fail("this folder holds the compressed (KTX2, DDS) set, which this page does not read: " +
+         "open three.html, or export with caustics export tiles --encoding unorm16");
   if (!ENCODINGS.includes(encoding)) corrupt("atlas.encoding", encoding, show(ENCODINGS));
   const loopFrames = integer(field(m, "loop_frames", "loop_frames"), "loop_frames", 1);
   const frames = field(m, "frames", "frames");

@@ -47,7 +47,7 @@ import numpy as np
 # BEGIN GENERATED tiles_py
 # from caustics.formats.shipped (python -m caustics.gl.generated rewrites this block)
 KIND = 'caustics-tiles'  # tiles.json's kind
-VERSION = 4  # the tiles.json version this reads, and no other
+VERSION = 5  # the tiles.json version this reads, and no other
 ENCODINGS = ('unorm16', 'float')  # atlas.encoding: 16-bit PNGs, raw half floats
 UNORM16 = 65535  # the PNG sample that stands for its slot's scale
 EXPOSURE_PEAKS = 4.0  # exposure = this / the loop's peak irradiance
@@ -269,6 +269,10 @@ def check_fields(doc: _Fields) -> Manifest:
         raise _Corrupt(f"variants' ids are not 0 to their count - 1 (at most {TABLE_SHAPE[1]})")
     loop_frames = doc.integer("loop_frames", 1)
     encoding, where = atlas.get("encoding")
+    if encoding == "compressed":  # BC4/EAC blocks: an engine's set, see three.html
+        raise ExampleError("this folder holds the compressed (KTX2, DDS) set, which this "
+                           "script does not read: open three.html, or export with "
+                           "caustics export tiles --encoding unorm16")
     if encoding not in ENCODINGS:
         raise _Corrupt(f"{where} is {_show(encoding)}, not one of {list(ENCODINGS)}")
     atlases, scales = {}, {}
