@@ -256,8 +256,9 @@ def test_an_rgb_bake_exports_every_channel(shared_bake, tmp_path):
     assert doc.channels == ("R", "G", "B") and [e.frame for e in doc.frames] == [2]
     check_slots(tmp_path / "tiles", doc, source)
     with pytest.raises(CausticsError, match="holds one channel .Y., and this bake has R, G, B"):
-        export_tiles(source, tmp_path / "compressed", frames=[2])
-    rgb = export_tiles(source, tmp_path / "rgb", frames=[2], encoding="unorm16")
+        export_tiles(source, tmp_path / "compressed", frames=[2], budget="16MiB")
+    rgb = export_tiles(source, tmp_path / "rgb", frames=[2])  # unorm16, as it holds RGB
+    assert rgb.atlas.encoding == "unorm16"
     decoded = tiles_format.read_atlas(tmp_path / "rgb", rgb, rgb.frames[0])
     exact = atlas(tmp_path / "tiles", doc, 2)
     assert np.abs(decoded - exact).max() <= max(rgb.frames[0].scales) * (1 / 65535 / 2 + 2**-22)

@@ -71,13 +71,15 @@ def _alone(kind):
 # or None for a reader that makes none).
 READERS = {"bake": _bake, "surface": _alone(surface_format.SURFACE),
            "pool": _made_from_bake(pool_format.POOL),
-           "tiles": _made_from_bake(tiles_format.TILES),
+           "tiles": _made_from_bake(tiles_format.TILES),     # compressed, the default
+           "tiles16": _made_from_bake(tiles_format.TILES),   # unorm16, with water
            "render": _alone(render_format.RENDER),
            "gltf": _alone(gltf_format.GLTF),
            "blender": _alone(blender_format.BLENDER),
            "web": _alone(web_format.WEB)}
-PARAMS = {"bake": ("params",), "pool": ("bake", "params"), "tiles": ("bake", "params")}
-MANIFESTS = {"tiles": "tiles.json"}
+PARAMS = {"bake": ("params",), "pool": ("bake", "params"), "tiles": ("bake", "params"),
+          "tiles16": ("bake", "params")}
+MANIFESTS = {"tiles": "tiles.json", "tiles16": "tiles.json"}
 KINDS = [pytest.param(k, marks=needs_bpy) if k == "blender" else k for k in sorted(READERS)]
 HOSTILE = [None, True, -1, 0, 2**70, 1e308, -1e-300, "", "../../etc/passwd", "/etc/passwd",
            "x" * 300, [], [0], {}, {"a": 1}, [[1, 2], [3]], "NaN"]
@@ -105,7 +107,7 @@ ONCE_WRONG = [
     ("tiles", ("corner_keys", "*"), "add", []),
     ("tiles", ("tile_pixels",), "replace", 2**70),      # beyond the int32 table
     ("tiles", ("variants", "*", "offset_px", "*"), "replace", 2**70),
-    ("tiles", ("water", "columns"), "replace", 0),      # a slot modulo 0
+    ("tiles16", ("water", "columns"), "replace", 0),    # a slot modulo 0
     ("tiles", ("frames", "*", "scales", "*"), "replace", 2.0),  # a brighter slot
     ("bake", ("maps", "*", "file"), "replace", "x" * 300),  # too long to look up
     ("blender", ("loop_frames",), "replace", 2**70),    # list(range(2**70))
@@ -120,10 +122,11 @@ STEPS = {"bake": ["bake", *BAKE], "surface": ["surface", *SURFACE],
          "pool": ["pool", "--bake", "{bake}", "--size", "2x2", "--quiet"],
          "render": ["render", "pool", "--pool", "{pool}", "--size", "32x18", "--frames", "0",
                     "--no-video", "--quiet"],
-         "tiles": ["export", "tiles", "--bake", "{bake}", "--quiet"],
+         "tiles": ["export", "tiles", "--bake", "{bake}", "--quiet"],   # compressed
+         "tiles16": ["export", "tiles", "--bake", "{bake}", "--encoding", "unorm16", "--quiet"],
          "gltf": ["export", "gltf", "--pool", "{pool}", "--quiet"],
          "blender": ["export", "blender", "--pool", "{pool}", "--quiet"],
-         "web": ["export", "web", "--pool", "{pool}", "--tiles", "{tiles}", "--quiet"]}
+         "web": ["export", "web", "--pool", "{pool}", "--tiles", "{tiles16}", "--quiet"]}
 
 
 @pytest.fixture(scope="module")
@@ -326,15 +329,18 @@ def test_a_name_leading_outside_the_folder_is_refused(folders, tmp_path):
 
 
 @pytest.mark.parametrize("damage", ["truncated", "other frame", "directory", "fifo", "garbage"])
-@pytest.mark.parametrize("reader", ["render pool", "export gltf", "floor mapper"])
+@pytest.mark.parametrize("reader", ["render pool", "export gltf", "floor mapper",
+                                    "floor mapper, unorm16"])
 def test_a_damaged_file_is_one_line(folders, tmp_path, gl, damage, reader):
     """A file of the folder cut short, swapped for another frame's, replaced by a
     directory, a named pipe (which would block) or garbage: the reader ends in one
     line, exit 1 or 2, and writes nothing."""
-    kind = "tiles" if reader == "floor mapper" else "pool"
+    kind = {"floor mapper": "tiles", "floor mapper, unorm16": "tiles16"}.get(reader, "pool")
     folder = _copy(folders(kind), tmp_path / "work")
-    victim, other = ((folder / "atlas.0000.png", folder / "atlas.0001.png") if kind == "tiles"
-                     else (folder / "floor.0000.exr", folder / "floor.0001.exr"))
+    victim, other = {"tiles": ("atlas.bc4.ktx2", "atlas.eac_r11.ktx2"),
+                     "tiles16": ("atlas.0000.png", "atlas.0001.png"),
+                     "pool": ("floor.0000.exr", "floor.0001.exr")}[kind]
+    victim, other = folder / victim, folder / other
     if damage == "truncated":
         victim.write_bytes(victim.read_bytes()[:500])
     elif damage == "other frame":
@@ -348,7 +354,7 @@ def test_a_damaged_file_is_one_line(folders, tmp_path, gl, damage, reader):
     else:
         victim.write_bytes(b"\x00garbage" * 100)
     out = tmp_path / "out"
-    if reader == "floor mapper":
+    if reader.startswith("floor mapper"):
         with pytest.raises(CausticsError) as caught:
             FloorMapper(gl, folder, 0)
         _one_line(caught.value)
@@ -360,13 +366,15 @@ def test_a_damaged_file_is_one_line(folders, tmp_path, gl, damage, reader):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("kind", ["tiles", "tiles16"])
 @pytest.mark.parametrize("field, index, shift", [("slot_px", 0, 8), ("water_slot_px", 1, 1),
                                                   ("offset_px", 0, 1), ("map_px", 1, 1)])
-def test_a_moved_map_is_refused_not_drawn_elsewhere(folders, tmp_path, field, index, shift):
+def test_a_moved_map_is_refused_not_drawn_elsewhere(folders, tmp_path, field, index, shift,
+                                                    kind):
     """A variant's slot, water slot, offset or size moved by a pixel would change the
     light FloorMapper draws, silently: tiles.json must agree with the atlas's packing
     and with the table written from it."""
-    tiles = _copy(folders("tiles"), tmp_path)
+    tiles = _copy(folders(kind), tmp_path)
     doc = json.loads((tiles / "tiles.json").read_text())
     doc["variants"][1][field][index] += shift
     (tiles / "tiles.json").write_text(json.dumps(doc))

@@ -92,6 +92,10 @@ def run_tiles(args: argparse.Namespace) -> int:
     width, height = manifest.atlas.size_px
     if manifest.budget is not None:
         progress.message(budget_line(manifest.budget, len(manifest.frames)))
+    elif args.encoding is None and args.budget is None:
+        progress.message("export tiles: the compressed set holds one channel (Y), and this "
+                         f"bake has {', '.join(bake.channels)}: wrote the bake's own set, "
+                         "unorm16")
     progress.message(f"export tiles: {width}x{height}-pixel {manifest.atlas.encoding} atlases, "
                      f"wrote {args.out / TILES.manifest}")
     return 0

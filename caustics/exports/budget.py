@@ -27,7 +27,7 @@ from caustics.mapping.resample import shrunk_size
 DEFAULT_BUDGET = "64MiB"
 LEVELS = 4               # mip levels 0-3: the filtered lookup's far field starts at 3
 MIN_TILE_PIXELS = 16     # coarser maps lose the caustic network itself
-_UNITS = {"B": 1, "KB": 10**3, "MB": 10**6, "GB": 10**9,
+_UNITS = {"": 1, "B": 1, "KB": 10**3, "MB": 10**6, "GB": 10**9,
           "KIB": 2**10, "MIB": 2**20, "GIB": 2**30}
 _SIZE = re.compile(r"(\d+(?:\.\d+)?)\s*([A-Za-z]*)")
 
@@ -50,8 +50,13 @@ def parse_budget(text: str) -> int | None:
 
 
 def mib(size: int) -> str:
-    """``size`` bytes in MiB, for messages (one decimal)."""
-    return f"{size / 2**20:.1f} MiB"
+    """``size`` bytes in MiB (KiB below one MiB), for messages (one decimal)."""
+    return f"{size / 2**20:.1f} MiB" if size >= 2**20 else f"{size / 2**10:.1f} KiB"
+
+
+def at_least(size: int) -> str:
+    """A ``--budget`` that holds ``size`` bytes: whole MiB, or whole KiB below one MiB."""
+    return f"{-(-size // 2**20)}MiB" if size >= 2**20 else f"{-(-size // 2**10)}KiB"
 
 
 @dataclass(frozen=True)
@@ -112,7 +117,7 @@ def choose(records: Sequence[MapRecord], map_res: int, frames: int,
     raise CausticsError(f"a budget of {mib(budget)} cannot hold the loop's {frames} frames: "
                         f"the smallest set ({smallest.tile_pixels} pixels a tile) needs "
                         f"{mib(smallest.gpu_bytes)}; give --budget "
-                        f"{-(-smallest.gpu_bytes // 2**20)}MiB or more")
+                        f"{at_least(smallest.gpu_bytes)} or more")
 
 
 def at_resolution(records: Sequence[MapRecord], map_res: int, frames: int,

@@ -157,7 +157,7 @@ def export_tiles(bake: Bake, out: str | Path, frames: list[int] | None = None,
                  budget: str | None = None) -> TilesManifest:
     """Write the tiles folder of ``bake`` for ``frames`` (None = all) into ``out`` in
     ``encoding`` ("compressed", "unorm16" or "float"; None: compressed, or unorm16
-    with ``budget`` "full") within ``budget`` (the compressed encoding's, as
+    with ``budget`` "full" or for an RGB bake) within ``budget`` (the compressed encoding's, as
     :func:`caustics.exports.budget.parse_budget` reads it; None: 64 MiB; "full":
     the bake's resolution); ``png_bits``, 8 or 16 (default), is the float form's
     preview PNGs'.
@@ -172,11 +172,13 @@ def export_tiles(bake: Bake, out: str | Path, frames: list[int] | None = None,
         return _export_tiles(bake, out, frames, png_bits, progress, encoding, force, budget)
 
 
-def _encoding(encoding: str | None, budget: str | None) -> tuple[str, int | None]:
-    """The encoding and the budget's bytes (None: the bake's resolution)."""
+def _encoding(encoding: str | None, budget: str | None, mono: bool) -> tuple[str, int | None]:
+    """The encoding and the budget's bytes (None: the bake's resolution); an RGB bake
+    given neither is exported unorm16 (the compressed sets hold one channel)."""
     size = budgets.parse_budget(budget if budget is not None else budgets.DEFAULT_BUDGET)
     if encoding is None:
-        encoding = tiles_format.ENCODINGS[0] if size is not None else "unorm16"
+        compressed = size is not None and (mono or budget is not None)
+        encoding = tiles_format.ENCODINGS[0] if compressed else "unorm16"
     if encoding not in tiles_format.ENCODINGS:
         raise CausticsError(f"encoding {encoding!r} must be one of "
                             f"{', '.join(tiles_format.ENCODINGS)}")
@@ -190,7 +192,7 @@ def _export_tiles(bake: Bake, out: str | Path, frames: list[int] | None,
                   png_bits: int | None, progress: ProgressFn | None,
                   encoding: str | None, force: bool, budget: str | None) -> TilesManifest:
     frames = select_frames(frames, bake.frames)
-    encoding, size = _encoding(encoding, budget)
+    encoding, size = _encoding(encoding, budget, bake.channels == ("Y",))
     if png_bits is not None and encoding != "float":
         raise CausticsError("PNG bits set the float encoding's preview PNGs: add "
                             "--encoding float, or leave --png-bits out")

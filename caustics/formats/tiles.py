@@ -138,6 +138,7 @@ SLOT_WHY = ("slot sides are multiples of 8 and every slot keeps at least gutter_
             "level 3 reads zeros, not the next slot")
 
 
+FLOAT32_MAX = float(np.finfo(np.float32).max)  # a Python float: no cast of a huge int
 ENCODINGS = ("compressed", "unorm16", "float")  # the first is the default
 def atlas_name(frame: int, ext: str) -> str:
     """The caustic atlas of ``frame`` as ``ext`` ("exr", "png" or "f16")."""
@@ -261,10 +262,10 @@ class TilesFrame:
     atlas_png: FileName | None = None
 
     def check(self) -> None:
-        if not all(0 < s <= np.finfo(np.float32).max for s in self.scales):
+        if not all(0 < s <= FLOAT32_MAX for s in self.scales):
             raise ValueError(f"frame {self.frame}'s scales must be positive float32 numbers")
         if len(self.means) != len(self.scales) or not all(
-                0 <= m <= np.finfo(np.float32).max for row in self.means for m in row):
+                0 <= m <= FLOAT32_MAX for row in self.means for m in row):
             raise ValueError(f"frame {self.frame}'s means must be one row of non-negative "
                              "float32 numbers a variant")
 
@@ -325,8 +326,8 @@ class TilesManifest:
             raise ValueError(f"water must be null exactly for the compressed encoding, not "
                              f"{self.atlas.encoding}")
         for k, v in enumerate(self.variants):  # slot k holds the k-th variant's map
-            water = self.water is None or v.water_slot_px == _slot(k, self.water.columns,
-                                                                   self.water.slot_px)
+            water = v.water_slot_px == ((0, 0) if self.water is None else
+                                        _slot(k, self.water.columns, self.water.slot_px))
             if v.slot_px != _slot(k, self.atlas.columns, self.atlas.slot_px) or not water \
                     or max(v.map_px) > self.atlas.slot_px:
                 raise ValueError(f"variant {v.id}'s map is not in slot {k} of the atlases")
