@@ -44,8 +44,8 @@ PAGE_LEVELS = 2
 
 @pytest.fixture(scope="module")
 def exported(shared_bake, tmp_path_factory) -> Path:
-    """A small star-scheme bake (73 variants, 4 frames), its tiles export (unorm16, the
-    default) and its float export."""
+    """A small star-scheme bake (73 variants, 4 frames), its unorm16 tiles export and
+    its float export."""
     root = tmp_path_factory.mktemp("example")
     (root / "bake").symlink_to(shared_bake(small_params(frames=4)))
     export_tiles(load_bake(root / "bake"), root / "tiles", encoding="unorm16")
@@ -390,3 +390,26 @@ def test_the_page_refuses_a_tiles_json_of_another_version(exported, tmp_path):
     assert _title(dom.stdout).startswith(
         f"error: tiles.json is version 99, and this page reads version {TILES.version}"
     ), dom.stdout
+
+
+@pytest.fixture(scope="module")
+def compressed_export(exported) -> Path:
+    """The default export of the same bake: the compressed sets the examples leave to
+    three.html."""
+    export_tiles(load_bake(exported / "bake"), exported / "compressed")
+    return exported / "compressed"
+
+
+def test_the_script_sends_a_compressed_set_to_three_html_in_one_line(compressed_export,
+                                                                     tmp_path):
+    done = _example(compressed_export, "--out", str(tmp_path / "floor.png"))
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(lines) == 1 and "open three.html" in lines[0], \
+        done.stderr
+    assert not (tmp_path / "floor.png").exists()
+
+
+@pytest.mark.browser
+def test_the_page_sends_a_compressed_set_to_three_html(compressed_export):
+    dom = _chromium((compressed_export / "index.html").as_uri(), "--dump-dom")
+    assert _title(dom.stdout).startswith("error: this folder holds the compressed"), dom.stdout

@@ -104,9 +104,9 @@ def _title(dom: str) -> str:
     return found.group(1) if found else ""
 
 
-def _page(served, folder: Path, query: str) -> str:
+def _page(served, folder: Path, query: str, *args: str) -> str:
     """three.html?query's title once Chromium's virtual time has run out."""
-    done = _chromium(served(folder / "three.html") + "?" + query, "--dump-dom")
+    done = _chromium(served(folder / "three.html") + "?" + query, "--dump-dom", *args)
     return _title(done.stdout) or f"(no title) {done.stdout[-500:]} {done.stderr[-2000:]}"
 
 
@@ -202,8 +202,9 @@ def test_the_check_view_is_the_floor_mappers(gl, exported, served, tmp_path, cod
 @pytest.mark.browser
 def test_the_orbit_view_draws(exported, served, tmp_path):
     """The default view (12 x 8 cells, perspective, OrbitControls, the filtered lookup,
-    animated) compiles and draws its first frame."""
-    assert _page(served, exported / "tiles", "seed=5") == "ready"
+    animated) compiles and draws its first frame.  A small window: SwiftShader draws
+    every animation frame of the virtual time budget, and a large one takes minutes."""
+    assert _page(served, exported / "tiles", "seed=5", "--window-size=160,120") == "ready"
 
 
 def _truncate(name: str) -> Callable[[Path], None]:
@@ -277,5 +278,5 @@ def test_the_page_refuses_a_damaged_folder(exported, served, tmp_path, damage, q
     "error: ...", naming it."""
     folder = _copy(exported, tmp_path)
     damage(folder)
-    title = _page(served, folder, "check=1&cells=2x2&" + query)
+    title = _page(served, folder, query + "&check=1&cells=2x2")  # the first cells= counts
     assert title.startswith(message), title
