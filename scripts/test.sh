@@ -14,8 +14,8 @@ scripts/setup.sh
 # not install them): tests/test_example.py opens the exported WebGL 2 page in
 # headless Chromium, tests/test_video.py reads the videos' colour tags with ffprobe,
 # tests/test_ports.py remakes the shader ports (SPIRV-Cross, naga) and runs them on
-# Vulkan on the CPU (lavapipe), tests/test_gltf.py runs the Khronos glTF validator
-# and tests/test_containers.py ktx-parse (node).
+# Vulkan on the CPU (lavapipe), tests/test_gltf.py runs the Khronos glTF validator,
+# tests/test_containers.py ktx-parse (node) and tests/test_three.py three.js.
 test_pkgs=()
 command -v chromium >/dev/null 2>&1 || test_pkgs+=(chromium)
 command -v ffprobe >/dev/null 2>&1 || test_pkgs+=(ffmpeg)
@@ -50,6 +50,11 @@ fi
 if [ ! -d .venv/ktx-parse/node_modules/ktx-parse ]; then
     echo "test: installing ktx-parse with npm" >&2
     npm install --silent --prefix .venv/ktx-parse ktx-parse@2.0.0
+fi
+# tests/test_three.py's three.js (npm), pinned as three.html's header names it, in the venv.
+if [ ! -d .venv/three/node_modules/three ]; then
+    echo "test: installing three.js with npm" >&2
+    npm install --silent --prefix .venv/three three@0.187.0
 fi
 .venv/bin/ruff check caustics tests benchmarks
 .venv/bin/python -m pytest -q "${marks[@]}" "$@"

@@ -19,15 +19,15 @@ from caustics import formats
 from caustics.core.errors import CausticsError
 from caustics.exports import ports
 from caustics.exports.tiles import export_tiles
+from caustics.formats import tiles_sets
 from caustics.formats.bake import load_bake
 from caustics.formats.tiles import (
     LIBRARY,
     TILES,
-    read_atlas,
     read_atlas_unorm16,
+    read_set,
 )
 from caustics.gl import sources
-from caustics.mapping.atlas import means
 from caustics.mapping.lookup import table
 from caustics.tiling import ammann as tiling
 
@@ -111,35 +111,39 @@ def test_the_msl_round_trips_through_spirv_cross(made, tmp_path):
 # --- execution: the ports on lavapipe against the GLSL on llvmpipe ------------------
 
 
-@pytest.fixture(scope="module")
-def exported(shared_bake, tmp_path_factory) -> Path:
-    """A small bake's tiles export (4 frames, unorm16)."""
+@pytest.fixture(scope="module", params=["unorm16", "compressed"])
+def exported(request, shared_bake, tmp_path_factory) -> Path:
+    """A small bake's tiles export (4 frames): unorm16 (linear) and compressed (the
+    square-root transfer the ports decode as the GLSL does)."""
     root = tmp_path_factory.mktemp("ports")
     (root / "bake").symlink_to(shared_bake(small_params(frames=4)))
-    export_tiles(load_bake(root / "bake"), root / "tiles", encoding="unorm16")
+    export_tiles(load_bake(root / "bake"), root / "tiles", encoding=request.param)
     return root / "tiles"
 
 
 @pytest.fixture(scope="module")
 def resources(exported):
     """The textures of :func:`exported`, as arrays: the atlas layers RGBA float32 (the
-    16-bit samples / 65535, as a GPU reads them), caustics_table, the means RGBA, the
-    slot scales; the seed and the uniforms."""
+    16-bit samples / 65535, or the BC4 set's decoded level 0, as a GPU reads them),
+    caustics_table, the means RGBA, the slot scales; the seed and the uniforms."""
     root = exported.parent
     manifest = formats.read_typed(root / "tiles", TILES)
     frames = sorted(manifest.frames, key=lambda entry: entry.frame)
-    unorm16 = manifest.atlas.encoding == "unorm16"  # the default: samples and slot scales
-    layers = [read_atlas_unorm16(root / "tiles", manifest, f).astype(np.float32)
-              / np.float32(65535) if unorm16 else read_atlas(root / "tiles", manifest, f)
-              for f in frames]
+    if manifest.atlas.encoding == "compressed":
+        texture = read_set(root / "tiles", manifest, "bc4")
+        layers = [tiles_sets.layer_values(texture, k)[..., None].astype(np.float32)
+                  for k in range(len(frames))]
+    else:
+        layers = [read_atlas_unorm16(root / "tiles", manifest, f).astype(np.float32)
+                  / np.float32(65535) for f in frames]
     scales = np.array([f.scales for f in frames], np.float32)  # 1 in a float export
     height, width = layers[0].shape[:2]
     atlas = np.zeros((len(layers), height, width, 4), np.float32)
     for f, layer in enumerate(layers):
         atlas[f, :, :, :layer.shape[2]] = layer
     mean = np.zeros((len(layers), len(manifest.variants), 4), np.float32)
-    mean[:, :, :3] = means(manifest.lookup(), [read_atlas(root / "tiles", manifest, f)
-                                               for f in frames])
+    for k, f in enumerate(frames):
+        mean[k, :, :1] = f.means
     low, high = -tiling.DOMAIN, tiling.DOMAIN
     uniforms = {"caustics_seed": 3, "caustics_frames": len(layers),
                 "caustics_loop_seconds": manifest.loop_seconds,
