@@ -292,3 +292,41 @@ def test_a_damaged_set_is_refused_in_one_line(gl, compressed, tmp_path, damage, 
     with pytest.raises(CausticsError) as caught:
         FloorMapper(gl, folder, 5)
     assert words in str(caught.value) and "\n" not in str(caught.value), caught.value
+
+
+@pytest.mark.parametrize("codec", blocks.CODECS)
+def test_the_predicted_error_is_frame_0s_decoded_error(compressed, baked, codec):
+    """tiles.json's predicted error is what it says: frame 0's decoded maps against
+    the bake's, relative L1 after the 1-pixel blur (here at the bake's resolution)."""
+    folder, doc = compressed
+    bake = load_bake(baked)
+    texture = tiles_format.read_set(folder, doc, codec)
+    first = min(doc.frames, key=lambda f: f.frame)
+    values = tiles_format.tiles_sets.layer_values(texture, 0)
+    error = total = 0.0
+    for v in doc.variants:
+        (x, y), (w, h) = v.slot_px, v.map_px
+        ref = _blur(bake.read(v.id, first.frame).astype(np.float64))
+        error += np.abs(_blur(values[y:y + h, x:x + w] ** 2 * first.scales[v.id]) - ref).sum()
+        total += ref.sum()
+    assert doc.budget.predicted_rel_l1[codec] == pytest.approx(error / total, rel=1e-6)
+    assert 0 < error / total < 0.04
+
+
+@pytest.mark.parametrize("damage", ["truncate", "garble", "ktx2 bytes"])
+def test_a_damaged_dds_is_refused_in_one_line(compressed, tmp_path, damage):
+    folder = _copy(compressed, tmp_path)
+    path = folder / "atlas.bc4.dds"
+    data = path.read_bytes()
+    doc = formats.read_typed(folder, TILES)
+    scales = [f.scales for f in sorted(doc.frames, key=lambda f: f.frame)]
+    new = {"truncate": data[:-8], "garble": data[:4] + b"\xff" * 40 + data[44:],
+           "ktx2 bytes": (folder / "atlas.bc4.ktx2").read_bytes()}[damage]
+    path.write_bytes(new)
+    doc = replace(doc, sets=tuple(  # the checksum made to match: the reader itself refuses
+        replace(s, checksum=tiles_format.file_checksum(new, tuple(x for f in scales for x in f)))
+        if s.file == path.name else s for s in doc.sets))
+    with pytest.raises(CausticsError) as caught:
+        tiles_format.read_set(folder, doc, "bc4", "dds")
+    assert "is not a caustics DDS file" in str(caught.value), caught.value
+    assert "\n" not in str(caught.value)
