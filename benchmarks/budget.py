@@ -39,6 +39,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -114,7 +115,6 @@ def timed_export(source, root: Path, name: str, runs: int) -> tuple[Path, float]
 
 
 def _remove(folder: Path) -> None:
-    import shutil
     shutil.rmtree(folder, ignore_errors=True)
 
 
@@ -185,9 +185,9 @@ def zstd_levels(folder: Path, runs: int) -> list[dict[str, object]]:
         for level in (*ZSTD_LEVELS, None):
             log(f"zstd: {codec} level {level}")
             data: list[bytes] = []
-            encode = median_time(lambda level=level: data.append(
-                ktx2.encode_ktx2(texture, metadata, level)), runs)
-            decode = median_time(lambda: ktx2.decode_ktx2(data[-1]), runs)
+            encode = median_time(lambda t=texture, m=metadata, z=level, d=data: d.append(
+                ktx2.encode_ktx2(t, m, z)), runs)
+            decode = median_time(lambda d=data: ktx2.decode_ktx2(d[-1]), runs)
             out.append({"codec": codec, "level": level, "bytes": len(data[-1]),
                         "blocks_bytes": raw, "encode_s": encode, "decode_s": decode})
     return out
@@ -281,7 +281,8 @@ def print_table(r: dict) -> None:
               f"{row['psnr']['fig7']:9.2f} {row['psnr']['fig8']:9.2f} "
               f"{row['rel_l1_fig7'] * 100:8.3f}% {row['export_s']:8.1f}")
     f = r["float"]
-    print(f"  {'float (ref)':<16} {'':>7} {'':>8} {'exr ' + format(f['disk']['exr'] / 1e6, '.2f'):>17}"
+    exr_mb = f"exr {f['disk']['exr'] / 1e6:.2f}"
+    print(f"  {'float (ref)':<16} {'':>7} {'':>8} {exr_mb:>17}"
           f" {'':>8} {'':>8} {'':>8} {'':>8} {'':>9} {'':>9} {'':>9} {f['export_s']:8.1f}")
     if r["zstd"]:
         print(f"  64MiB set's KTX2 rewritten (encode_ktx2 of read_set's texture; shipped "

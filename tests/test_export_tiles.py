@@ -322,3 +322,14 @@ def test_bad_input_is_one_line_and_writes_nothing(baked, tmp_path, capsys, case,
     assert message in err, err
     assert not (tmp_path / "tiles").exists()
     assert {p: p.read_bytes() for p in source.rglob("*") if p.is_file()} == before
+
+
+def test_png_bits_16_is_what_unorm16_writes(encoded, baked, tmp_path):
+    """``--png-bits 16`` is unorm16's own depth, so it is accepted (the same bytes);
+    8 bits are the float form's alone."""
+    assert cli.main(["export", "tiles", "--bake", str(baked), "--out", str(tmp_path / "t"),
+                     "--encoding", "unorm16", "--png-bits", "16", "--quiet"]) == 0
+    name = encoded[1].frames[0].atlas
+    assert (tmp_path / "t" / name).read_bytes() == (encoded[0] / name).read_bytes()
+    assert cli.main(["export", "tiles", "--bake", str(baked), "--out", str(tmp_path / "u"),
+                     "--encoding", "unorm16", "--png-bits", "8", "--quiet"]) == 2

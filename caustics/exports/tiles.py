@@ -193,9 +193,9 @@ def _export_tiles(bake: Bake, out: str | Path, frames: list[int] | None,
                   encoding: str | None, force: bool, budget: str | None) -> TilesManifest:
     frames = select_frames(frames, bake.frames)
     encoding, size = _encoding(encoding, budget, bake.channels == ("Y",))
-    if png_bits is not None and encoding != "float":
-        raise CausticsError("PNG bits set the float encoding's preview PNGs: add "
-                            "--encoding float, or leave --png-bits out")
+    if png_bits is not None and encoding != "float" and (encoding, png_bits) != ("unorm16", 16):
+        raise CausticsError("PNG bits set the float encoding's preview PNGs (unorm16's are "
+                            "always 16-bit): add --encoding float, or leave --png-bits out")
     png_bits = 16 if png_bits is None else png_bits
     if png_bits not in (8, 16) or isinstance(png_bits, bool):
         raise CausticsError(f"PNG bits {png_bits!r} must be 8 or 16")
