@@ -189,8 +189,10 @@ def test_a_budget_keeps_the_largest_resolution_that_fits_and_all_the_light(budge
 def test_the_gpu_draws_the_compressed_set_as_the_float_set(gl, compressed, floats, codec):
     """FloorMapper uploads the blocks and mip levels as they are (llvmpipe decodes
     them): the exact lookup within 4 % relative L1 after a 1-pixel blur of the float
-    set's (measured 1.8 % BC4, 2.0 % EAC), the filtered lookup's mean within 4 %
-    (squaring after filtering darkens: measured -2.6 % on the 45-degree bake)."""
+    set's (measured 1.8 % BC4, 2.0 % EAC), the filtered one within 7 % at 4 map
+    pixels a screen pixel (measured 5.0 %, 4.1 %: level 2's few texels), its mean
+    within 2 % (it decodes texels before filtering; filtering the
+    roots darkened it by 2.6 % on the 45-degree bake, and edges more)."""
     images = {}
     for name, folder in (("ours", compressed[0]), ("float", floats[0])):
         mapper = FloorMapper(gl, folder, 5, codec=codec)
@@ -201,7 +203,8 @@ def test_the_gpu_draws_the_compressed_set_as_the_float_set(gl, compressed, float
             mapper.release()
     (exact, filtered), (ref, ref_filtered) = images["ours"], images["float"]
     assert np.abs(_blur(exact) - _blur(ref)).sum() / _blur(ref).sum() <= 0.04
-    assert filtered.mean() == pytest.approx(ref_filtered.mean(), rel=0.04)
+    assert np.abs(filtered - ref_filtered).sum() / ref_filtered.sum() <= 0.07
+    assert filtered.mean() == pytest.approx(ref_filtered.mean(), rel=0.02)
 
 
 def test_a_budgeted_floor_keeps_its_light_on_the_gpu(gl, budgeted, floats):

@@ -228,3 +228,14 @@ def test_a_small_file_is_complete_when_close_returns(tmp_path):
     writer.add(0, 0, np.full((64, 64), 0.98, np.float32))
     writer.close()
     np.testing.assert_array_equal(tiled_exr.read_level(tmp_path / "c.exr", 0), np.float32(0.98))
+
+
+def test_a_floor_wider_than_openimageios_default_limit_reads_back(tmp_path):
+    """OpenImageIO refuses images over 1,048,576 px a side as 'possibly corrupt' unless
+    told otherwise (a pool --size 4100x1 of 256-pixel maps ended in its two lines of
+    text); caustics' floors may be wider, so it reads them."""
+    width = 2**20 + 4
+    image = np.zeros((2, width, 3), np.float32)
+    image[0, -1, 1] = 3.0
+    path = _write(tmp_path / "wide.exr", image, 4096, order_seed=0)
+    np.testing.assert_array_equal(tiled_exr.read_level(path, 0), image)

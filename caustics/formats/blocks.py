@@ -9,9 +9,9 @@ scale.  Measured on the 45-degree bake's maps (peak 102 times the mean), after a
 1-pixel blur: linear 8-bit samples alone miss 4.4 % relative L1 and linear EAC
 5.5 %, the square root 0.6 % and 1.7 % (BC4 with rgbcx: 5.3 % linear, 1.7 %
 square root).  The encoders take 8-bit samples, so the curve decides the dark
-end, where most of the floor is.  The square is applied after the GPU filters:
-exact for texel fetches, within the squared mean's spread for bilinear and mip
-filtering (docs/tiles.md measures it at Figure 7's view).
+end, where most of the floor is.  The library squares each texel before it
+filters (``caustics_trilinear`` in glsl/library/caustics_mapping.glsl): filtering
+square roots would darken every edge, most visibly where two cells' maps meet.
 
 Encoders: EAC R11 with etcpak (``compress_eac_r``: its buffer is twice the
 blocks' bytes, the first half the blocks), BC4 with rgbcx (bc7enc_rdo, through

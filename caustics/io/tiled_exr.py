@@ -50,6 +50,9 @@ def load_oiio() -> ModuleType:
     with deferred():
         import OpenImageIO
 
+    # Its reader refuses images wider than 1,048,576 px as "possibly corrupt" by
+    # default; caustics' floors reach the whole tiling (2^24 cells of map pixels).
+    OpenImageIO.attribute("limits:resolution", 2**31 - 1)
     return OpenImageIO
 
 
@@ -251,8 +254,9 @@ def read_level(path: Path, level: int, rows: tuple[int, int] | None = None) -> n
     level's height)."""
     oiio = load_oiio()
     image = oiio.ImageInput.open(str(path))
-    if image is None:
-        raise RunFailure(f"OpenImageIO cannot read {path}: {oiio.geterror()}")
+    if image is None:  # its first line: OpenImageIO adds advice lines
+        reason = (oiio.geterror().strip().splitlines() or ["unreadable"])[0]
+        raise RunFailure(f"OpenImageIO cannot read {path}: {reason}")
     try:
         if not image.seek_subimage(0, level):
             raise RunFailure(f"{path} has no MIP level {level}")

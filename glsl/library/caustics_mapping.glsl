@@ -171,10 +171,9 @@ const int CAUSTICS_BLOCK = 2 * CAUSTICS_MAX_REACH + 3;
 // unorm16 export uploads its 16-bit PNGs as R16 / RGB16 unsigned normalised (or, in
 // WebGL 2 without EXT_texture_norm16, the samples / 65535 as R16F / RGB16F); both
 // with each frame's tiles.json scales; a float export uploads its half floats with
-// scales of 1.  The scale is constant over a slot, so linear atlases filter and
-// mipmap exactly (the gutters keep slots apart); a square-root atlas is squared
-// after the GPU filters: exact for texel fetches, a little darker where a filter
-// mixes bright and dark texels.
+// scales of 1.  The scale is constant over a slot, and both lookups decode texels
+// before they add or filter them (caustics_trilinear), so every atlas filters and
+// mipmaps in irradiance (the gutters keep slots apart).
 uniform highp sampler2DArray caustics_atlas;   // layer f: frame f's atlas (tiles.json)
 uniform highp sampler2D caustics_scales;       // R32F texel (v, f): frames[f].scales[v]
 uniform highp isampler2D caustics_table;
@@ -323,13 +322,42 @@ vec3 caustics_irradiance(ivec2 cell, vec2 frac, float time) {
 // are the derivatives of the floor position, in map pixels (east, south), along
 // the screen's x and y (from the continuous position, so cell borders do not
 // change them).  Below 4 map pixels a screen pixel (mip level 2) each
-// neighbour's map is sampled trilinearly with those gradients: the maps are
+// neighbour's map is sampled trilinearly at the level those gradients give
+// (caustics_trilinear: the texels decoded first, so a square-root atlas filters
+// in irradiance, not in its roots, which would darken every edge): the maps are
 // summed after filtering, which equals filtering the sum, and each slot's zero
 // gutter (8 pixels) keeps mip levels up to 3 from mixing slots.  From 4 to 8 map
 // pixels (levels 2 to 3) it blends linearly in the level into the far field,
 // each cell's mean irradiance (caustics_means), which is what a footprint of
 // many cells averages; from 8 on it is the far field alone.
-// Needs the atlas with mipmaps and LINEAR_MIPMAP_LINEAR.
+// Needs the atlas's mip levels 0 to 3.
+// Mip level ``level`` of layer ``layer`` at ``at`` (level-0 atlas pixels from its
+// north-west corner), bilinear over the four nearest texels, each decoded.
+vec3 caustics_bilinear(vec2 at, int level, int layer, int transfer) {
+    ivec2 size = textureSize(caustics_atlas, level).xy;
+    vec2 p = at / exp2(float(level)) - 0.5;
+    ivec2 i = ivec2(floor(p));
+    vec2 w = p - vec2(i);
+    ivec2 lo = clamp(i, ivec2(0), size - 1), hi = clamp(i + 1, ivec2(0), size - 1);
+    vec3 a = caustics_decode(texelFetch(caustics_atlas, ivec3(lo.x, lo.y, layer), level).rgb,
+                             transfer);
+    vec3 b = caustics_decode(texelFetch(caustics_atlas, ivec3(hi.x, lo.y, layer), level).rgb,
+                             transfer);
+    vec3 c = caustics_decode(texelFetch(caustics_atlas, ivec3(lo.x, hi.y, layer), level).rgb,
+                             transfer);
+    vec3 d = caustics_decode(texelFetch(caustics_atlas, ivec3(hi.x, hi.y, layer), level).rgb,
+                             transfer);
+    return mix(mix(a, b, w.x), mix(c, d, w.x), w.y);
+}
+
+// Trilinear filtering at mip level ``lod`` (clamped to levels 0 to 3), in irradiance.
+vec3 caustics_trilinear(vec2 at, float lod, int layer, int transfer) {
+    float level = clamp(lod, 0.0, 3.0);
+    int below = min(int(floor(level)), 2);
+    return mix(caustics_bilinear(at, below, layer, transfer),
+               caustics_bilinear(at, below + 1, layer, transfer), level - float(below));
+}
+
 vec3 caustics_irradiance_filtered(ivec2 cell, vec2 frac, float time, vec2 dx, vec2 dy) {
     ivec4 head = texelFetch(caustics_table, ivec2(0, CAUSTICS_ROW_HEADER), 0);
     int tile_px = head.y, reach = head.z;
@@ -346,7 +374,6 @@ vec3 caustics_irradiance_filtered(ivec2 cell, vec2 frac, float time, vec2 dx, ve
     }
     if (far < 1.0) {
         int transfer = texelFetch(caustics_table, ivec2(2, CAUSTICS_ROW_HEADER), 0).x;
-        vec2 atlas = vec2(textureSize(caustics_atlas, 0).xy);
         vec2 at_px = frac * float(tile_px);
         for (int oy = -reach; oy <= reach; ++oy) {
             for (int ox = -reach; ox <= reach; ++ox) {
@@ -357,14 +384,12 @@ vec3 caustics_irradiance_filtered(ivec2 cell, vec2 frac, float time, vec2 dx, ve
                 vec2 texel = at_px - vec2(ivec2(ox, oy) * tile_px + place.zw);
                 if (any(lessThan(texel, vec2(-1.0))) || any(greaterThan(texel, size + 1.0)))
                     continue;
-                vec2 uv = (vec2(place.xy) + texel) / atlas;
+                vec2 at = vec2(place.xy) + texel;
                 sum += (1.0 - far) * (
-                    (1.0 - later) * caustics_scale(v, frames.x) * caustics_decode(
-                        textureGrad(caustics_atlas, vec3(uv, float(frames.x)),
-                                    dx / atlas, dy / atlas).rgb, transfer)
-                    + later * caustics_scale(v, frames.y) * caustics_decode(
-                        textureGrad(caustics_atlas, vec3(uv, float(frames.y)),
-                                    dx / atlas, dy / atlas).rgb, transfer));
+                    (1.0 - later) * caustics_scale(v, frames.x)
+                    * caustics_trilinear(at, lod, frames.x, transfer)
+                    + later * caustics_scale(v, frames.y)
+                    * caustics_trilinear(at, lod, frames.y, transfer));
             }
         }
     }

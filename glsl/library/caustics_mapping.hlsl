@@ -6,10 +6,9 @@
 // Resources (register t/s/b N, space 0):
 //   0: uniform buffer caustics_uniforms (std140): uint caustics_seed, int caustics_frames, float caustics_loop_seconds, ivec4 caustics_cells
 //   1: caustics_atlas: Texture2DArray<float4>
-//   2: sampler_caustics_atlas: SamplerState, linear, mipmap linear (for caustics_atlas)
-//   3: caustics_scales: Texture2D<float4>
-//   4: caustics_table: Texture2D<int4>
-//   5: caustics_means: Texture2D<float4>
+//   2: caustics_scales: Texture2D<float4>
+//   3: caustics_table: Texture2D<int4>
+//   4: caustics_means: Texture2D<float4>
 // Texture formats and the table's layout: docs/engine-ports.md and caustics_mapping.glsl.
 
 
@@ -27,11 +26,10 @@ cbuffer caustics_uniforms : register(b0)
     int4 caustics_cells : packoffset(c1);
 };
 
-Texture2D<int4> caustics_table : register(t4);
-Texture2D<float4> caustics_scales : register(t3);
+Texture2D<int4> caustics_table : register(t3);
+Texture2D<float4> caustics_scales : register(t2);
 Texture2DArray<float4> caustics_atlas : register(t1);
-Texture2D<float4> caustics_means : register(t5);
-SamplerState sampler_caustics_atlas : register(s2);
+Texture2D<float4> caustics_means : register(t4);
 
 static int caustics_block[49];
 
@@ -74,41 +72,41 @@ uint caustics_mix32(inout uint x)
 int caustics_line(inout int at, bool across)
 {
     int _line = 2;
-    int _205;
-    int _231;
-    int _255;
+    int _219;
+    int _245;
+    int _269;
     for (int level = 0; level < 38; level++)
     {
         int k = (38 - level) - 1;
         int first = CAUSTICS_CHILDREN[4 * _line];
         if (across)
         {
-            _205 = CAUSTICS_BLOCK_COLS[first];
+            _219 = CAUSTICS_BLOCK_COLS[first];
         }
         else
         {
-            _205 = CAUSTICS_BLOCK_ROWS[first];
+            _219 = CAUSTICS_BLOCK_ROWS[first];
         }
-        int span = CAUSTICS_FIB[(k + _205) - 1];
+        int span = CAUSTICS_FIB[(k + _219) - 1];
         if (across)
         {
-            _231 = CAUSTICS_BLOCK_COLS[_line];
+            _245 = CAUSTICS_BLOCK_COLS[_line];
         }
         else
         {
-            _231 = CAUSTICS_BLOCK_ROWS[_line];
+            _245 = CAUSTICS_BLOCK_ROWS[_line];
         }
-        bool next = (_231 == 2) && (at >= span);
+        bool next = (_245 == 2) && (at >= span);
         at -= (next ? span : 0);
         if (next)
         {
-            _255 = CAUSTICS_CHILDREN[(4 * _line) + (across ? 1 : 2)];
+            _269 = CAUSTICS_CHILDREN[(4 * _line) + (across ? 1 : 2)];
         }
         else
         {
-            _255 = first;
+            _269 = first;
         }
-        _line = _255;
+        _line = _269;
     }
     return _line;
 }
@@ -116,33 +114,33 @@ int caustics_line(inout int at, bool across)
 int2 caustics_origin(uint seed)
 {
     uint param = seed;
-    uint _278 = caustics_mix32(param);
-    int row = 16777216 + int(_278 & 16777215u);
+    uint _292 = caustics_mix32(param);
+    int row = 16777216 + int(_292 & 16777215u);
     uint param_1 = seed ^ 2654435769u;
-    uint _288 = caustics_mix32(param_1);
-    int col = 16777216 + int(_288 & 16777215u);
+    uint _302 = caustics_mix32(param_1);
+    int col = 16777216 + int(_302 & 16777215u);
     int param_2 = row;
     bool param_3 = false;
-    int _297 = caustics_line(param_2, param_3);
-    bool tall = CAUSTICS_BLOCK_ROWS[_297] == 2;
+    int _311 = caustics_line(param_2, param_3);
+    bool tall = CAUSTICS_BLOCK_ROWS[_311] == 2;
     bool wide = tall == ((seed & 1u) == 0u);
     int _step = 0;
     for (;;)
     {
-        bool _317 = _step < 2;
-        bool _331;
-        if (_317)
+        bool _331 = _step < 2;
+        bool _345;
+        if (_331)
         {
             int param_4 = col;
             bool param_5 = true;
-            int _324 = caustics_line(param_4, param_5);
-            _331 = (CAUSTICS_BLOCK_COLS[_324] == 2) != wide;
+            int _338 = caustics_line(param_4, param_5);
+            _345 = (CAUSTICS_BLOCK_COLS[_338] == 2) != wide;
         }
         else
         {
-            _331 = _317;
+            _345 = _331;
         }
-        if (_331)
+        if (_345)
         {
             col++;
             _step++;
@@ -163,8 +161,8 @@ int caustics_tile_at(int2 cell, int2 origin)
     int tile = 2;
     int west = 2;
     int north = 2;
-    int _401;
-    int _446;
+    int _415;
+    int _460;
     for (int level = 0; level < 38; level++)
     {
         int k = (38 - level) - 1;
@@ -174,26 +172,26 @@ int caustics_tile_at(int2 cell, int2 origin)
         row -= (down ? tall : 0);
         if (down)
         {
-            _401 = CAUSTICS_CHILDREN[(4 * west) + 2];
+            _415 = CAUSTICS_CHILDREN[(4 * west) + 2];
         }
         else
         {
-            _401 = first_row;
+            _415 = first_row;
         }
-        west = _401;
+        west = _415;
         int first_col = CAUSTICS_CHILDREN[4 * north];
         int wide = CAUSTICS_FIB[(k + CAUSTICS_BLOCK_COLS[first_col]) - 1];
         bool right = (CAUSTICS_BLOCK_COLS[north] == 2) && (col >= wide);
         col -= (right ? wide : 0);
         if (right)
         {
-            _446 = CAUSTICS_CHILDREN[(4 * north) + 1];
+            _460 = CAUSTICS_CHILDREN[(4 * north) + 1];
         }
         else
         {
-            _446 = first_col;
+            _460 = first_col;
         }
-        north = _446;
+        north = _460;
         tile = CAUSTICS_CHILDREN[((4 * tile) + (down ? 2 : 0)) + int(right)];
     }
     return tile;
@@ -203,11 +201,11 @@ void caustics_fill_block(int2 cell, int reach)
 {
     uint param = caustics_seed;
     int2 origin = caustics_origin(param);
-    int _711 = (-reach) - 1;
-    for (int dy = _711; dy <= (reach + 1); dy++)
+    int _725 = (-reach) - 1;
+    for (int dy = _725; dy <= (reach + 1); dy++)
     {
-        int _724 = (-reach) - 1;
-        for (int dx = _724; dx <= (reach + 1); dx++)
+        int _738 = (-reach) - 1;
+        for (int dx = _738; dx <= (reach + 1); dx++)
         {
             int2 param_1 = cell + int2(dx, dy);
             int2 param_2 = origin;
@@ -234,35 +232,35 @@ int3 caustics_frames_at(float time, out float later)
 
 bool caustics_lit(int2 from)
 {
-    bool _790 = from.x >= caustics_cells.x;
-    bool _799;
-    if (_790)
+    bool _804 = from.x >= caustics_cells.x;
+    bool _813;
+    if (_804)
     {
-        _799 = from.x < caustics_cells.z;
+        _813 = from.x < caustics_cells.z;
     }
     else
     {
-        _799 = _790;
+        _813 = _804;
     }
-    bool _807;
-    if (_799)
+    bool _821;
+    if (_813)
     {
-        _807 = from.y >= caustics_cells.y;
+        _821 = from.y >= caustics_cells.y;
     }
     else
     {
-        _807 = _799;
+        _821 = _813;
     }
-    bool _816;
-    if (_807)
+    bool _830;
+    if (_821)
     {
-        _816 = from.y < caustics_cells.w;
+        _830 = from.y < caustics_cells.w;
     }
     else
     {
-        _816 = _807;
+        _830 = _821;
     }
-    return _816;
+    return _830;
 }
 
 int caustics_block_tile(int2 local)
@@ -299,17 +297,17 @@ int caustics_block_variant(int2 local, int count)
     int _step = 0;
     for (;;)
     {
-        bool _621 = _step < 12;
-        bool _628;
-        if (_621)
+        bool _635 = _step < 12;
+        bool _642;
+        if (_635)
         {
-            _628 = (hi - lo) > 1;
+            _642 = (hi - lo) > 1;
         }
         else
         {
-            _628 = _621;
+            _642 = _635;
         }
-        if (_628)
+        if (_642)
         {
             int mid = (lo + hi) / 2;
             int found = caustics_table.Load(int3(int2(mid, 16), 0)).x;
@@ -346,16 +344,16 @@ float caustics_scale(int v, int f)
 
 float3 caustics_decode(float3 value, int transfer)
 {
-    float3 _775;
+    float3 _789;
     if (transfer == 1)
     {
-        _775 = value * value;
+        _789 = value * value;
     }
     else
     {
-        _775 = value;
+        _789 = value;
     }
-    return _775;
+    return _789;
 }
 
 float3 caustics_irradiance(int2 cell, float2 frac, float time)
@@ -368,9 +366,9 @@ float3 caustics_irradiance(int2 cell, float2 frac, float time)
     caustics_begin(param, param_1);
     float param_2 = time;
     float param_3;
-    int3 _842 = caustics_frames_at(param_2, param_3);
+    int3 _856 = caustics_frames_at(param_2, param_3);
     float later = param_3;
-    int3 frames = _842;
+    int3 frames = _856;
     int2 pixel = clamp(int2(floor(frac * float(tile_px))), int2(0, 0), (tile_px - 1).xx);
     int4 extent = caustics_table.Load(int3(int2(1, 19), 0));
     int2 lo = max((-((((tile_px - 1).xx - pixel) + extent.zw) / tile_px.xx)), (-reach).xx);
@@ -393,17 +391,17 @@ float3 caustics_irradiance(int2 cell, float2 frac, float time)
             int4 place = caustics_table.Load(int3(int2(v, 17), 0));
             int2 size = caustics_table.Load(int3(int2(v, 18), 0)).xy;
             int2 texel = (pixel - (int2(dx, dy) * tile_px.xx)) - place.zw;
-            bool _970 = any(bool2(texel.x < int2(0, 0).x, texel.y < int2(0, 0).y));
-            bool _978;
-            if (!_970)
+            bool _984 = any(bool2(texel.x < int2(0, 0).x, texel.y < int2(0, 0).y));
+            bool _992;
+            if (!_984)
             {
-                _978 = any(bool2(texel.x >= size.x, texel.y >= size.y));
+                _992 = any(bool2(texel.x >= size.x, texel.y >= size.y));
             }
             else
             {
-                _978 = _970;
+                _992 = _984;
             }
-            if (_978)
+            if (_992)
             {
                 continue;
             }
@@ -423,16 +421,16 @@ float3 caustics_irradiance(int2 cell, float2 frac, float time)
             }
         }
     }
-    float3 _1051;
+    float3 _1065;
     if (head.w == 1)
     {
-        _1051 = sum.x.xxx;
+        _1065 = sum.x.xxx;
     }
     else
     {
-        _1051 = sum;
+        _1065 = sum;
     }
-    return _1051;
+    return _1065;
 }
 
 int caustics_tile(int2 cell, uint seed)
@@ -441,6 +439,45 @@ int caustics_tile(int2 cell, uint seed)
     int2 param_1 = cell;
     int2 param_2 = caustics_origin(param);
     return caustics_tile_at(param_1, param_2);
+}
+
+float3 caustics_bilinear(float2 at, int level, int layer, int transfer)
+{
+    uint _1079_dummy_parameter;
+    int2 size = int3(spvTextureSize(caustics_atlas, uint(level), _1079_dummy_parameter)).xy;
+    float2 p = (at / exp2(float(level)).xx) - 0.5f.xx;
+    int2 i = int2(floor(p));
+    float2 w = p - float2(i);
+    int2 lo = clamp(i, int2(0, 0), size - int2(1, 1));
+    int2 hi = clamp(i + int2(1, 1), int2(0, 0), size - int2(1, 1));
+    float3 param = caustics_atlas.Load(int4(int3(lo.x, lo.y, layer), level)).xyz;
+    int param_1 = transfer;
+    float3 a = caustics_decode(param, param_1);
+    float3 param_2 = caustics_atlas.Load(int4(int3(hi.x, lo.y, layer), level)).xyz;
+    int param_3 = transfer;
+    float3 b = caustics_decode(param_2, param_3);
+    float3 param_4 = caustics_atlas.Load(int4(int3(lo.x, hi.y, layer), level)).xyz;
+    int param_5 = transfer;
+    float3 c = caustics_decode(param_4, param_5);
+    float3 param_6 = caustics_atlas.Load(int4(int3(hi.x, hi.y, layer), level)).xyz;
+    int param_7 = transfer;
+    float3 d = caustics_decode(param_6, param_7);
+    return lerp(lerp(a, b, w.x.xxx), lerp(c, d, w.x.xxx), w.y.xxx);
+}
+
+float3 caustics_trilinear(float2 at, float lod, int layer, int transfer)
+{
+    float level = clamp(lod, 0.0f, 3.0f);
+    int below = min(int(floor(level)), 2);
+    float2 param = at;
+    int param_1 = below;
+    int param_2 = layer;
+    int param_3 = transfer;
+    float2 param_4 = at;
+    int param_5 = below + 1;
+    int param_6 = layer;
+    int param_7 = transfer;
+    return lerp(caustics_bilinear(param, param_1, param_2, param_3), caustics_bilinear(param_4, param_5, param_6, param_7), (level - float(below)).xxx);
 }
 
 float3 caustics_irradiance_filtered(int2 cell, float2 frac, float time, float2 dx, float2 dy)
@@ -453,24 +490,24 @@ float3 caustics_irradiance_filtered(int2 cell, float2 frac, float time, float2 d
     caustics_begin(param, param_1);
     float param_2 = time;
     float param_3;
-    int3 _1081 = caustics_frames_at(param_2, param_3);
+    int3 _1247 = caustics_frames_at(param_2, param_3);
     float later = param_3;
-    int3 frames = _1081;
+    int3 frames = _1247;
     float lod = log2(max(max(length(dx), length(dy)), 9.9999999747524270787835121154785e-07f));
     float far = clamp(lod - 2.0f, 0.0f, 1.0f);
     float3 sum = 0.0f.xxx;
-    bool _1099 = far > 0.0f;
-    bool _1105;
-    if (_1099)
+    bool _1265 = far > 0.0f;
+    bool _1271;
+    if (_1265)
     {
         int2 param_4 = cell;
-        _1105 = caustics_lit(param_4);
+        _1271 = caustics_lit(param_4);
     }
     else
     {
-        _1105 = _1099;
+        _1271 = _1265;
     }
-    if (_1105)
+    if (_1271)
     {
         int2 param_5 = cell;
         int2 param_6 = int2(0, 0);
@@ -481,14 +518,12 @@ float3 caustics_irradiance_filtered(int2 cell, float2 frac, float time, float2 d
     if (far < 1.0f)
     {
         int transfer = caustics_table.Load(int3(int2(2, 19), 0)).x;
-        uint _1151_dummy_parameter;
-        float2 atlas = float2(int3(spvTextureSize(caustics_atlas, uint(0), _1151_dummy_parameter)).xy);
         float2 at_px = frac * float(tile_px);
-        int _1161 = -reach;
-        for (int oy = _1161; oy <= reach; oy++)
+        int _1322 = -reach;
+        for (int oy = _1322; oy <= reach; oy++)
         {
-            int _1172 = -reach;
-            for (int ox = _1172; ox <= reach; ox++)
+            int _1333 = -reach;
+            for (int ox = _1333; ox <= reach; ox++)
             {
                 int2 param_8 = cell + int2(ox, oy);
                 if (!caustics_lit(param_8))
@@ -502,42 +537,46 @@ float3 caustics_irradiance_filtered(int2 cell, float2 frac, float time, float2 d
                 int4 place = caustics_table.Load(int3(int2(v_1, 17), 0));
                 float2 size = float2(caustics_table.Load(int3(int2(v_1, 18), 0)).xy);
                 float2 texel = at_px - float2((int2(ox, oy) * tile_px.xx) + place.zw);
-                bool _1232 = any(bool2(texel.x < (-1.0f).xx.x, texel.y < (-1.0f).xx.y));
-                bool _1242;
-                if (!_1232)
+                bool _1393 = any(bool2(texel.x < (-1.0f).xx.x, texel.y < (-1.0f).xx.y));
+                bool _1403;
+                if (!_1393)
                 {
-                    float2 _1239 = size + 1.0f.xx;
-                    _1242 = any(bool2(texel.x > _1239.x, texel.y > _1239.y));
+                    float2 _1400 = size + 1.0f.xx;
+                    _1403 = any(bool2(texel.x > _1400.x, texel.y > _1400.y));
                 }
                 else
                 {
-                    _1242 = _1232;
+                    _1403 = _1393;
                 }
-                if (_1242)
+                if (_1403)
                 {
                     continue;
                 }
-                float2 uv = (float2(place.xy) + texel) / atlas;
+                float2 at = float2(place.xy) + texel;
                 int param_12 = v_1;
                 int param_13 = frames.x;
-                float3 param_14 = caustics_atlas.SampleGrad(sampler_caustics_atlas, float3(uv, float(frames.x)), dx / atlas, dy / atlas).xyz;
-                int param_15 = transfer;
-                int param_16 = v_1;
-                int param_17 = frames.y;
-                float3 param_18 = caustics_atlas.SampleGrad(sampler_caustics_atlas, float3(uv, float(frames.y)), dx / atlas, dy / atlas).xyz;
-                int param_19 = transfer;
-                sum += (((caustics_decode(param_14, param_15) * ((1.0f - later) * caustics_scale(param_12, param_13))) + (caustics_decode(param_18, param_19) * (later * caustics_scale(param_16, param_17)))) * (1.0f - far));
+                float2 param_14 = at;
+                float param_15 = lod;
+                int param_16 = frames.x;
+                int param_17 = transfer;
+                int param_18 = v_1;
+                int param_19 = frames.y;
+                float2 param_20 = at;
+                float param_21 = lod;
+                int param_22 = frames.y;
+                int param_23 = transfer;
+                sum += (((caustics_trilinear(param_14, param_15, param_16, param_17) * ((1.0f - later) * caustics_scale(param_12, param_13))) + (caustics_trilinear(param_20, param_21, param_22, param_23) * (later * caustics_scale(param_18, param_19)))) * (1.0f - far));
             }
         }
     }
-    float3 _1334;
+    float3 _1465;
     if (head.w == 1)
     {
-        _1334 = sum.x.xxx;
+        _1465 = sum.x.xxx;
     }
     else
     {
-        _1334 = sum;
+        _1465 = sum;
     }
-    return _1334;
+    return _1465;
 }

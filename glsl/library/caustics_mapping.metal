@@ -6,10 +6,9 @@
 // Resources (the SPIR-V bindings the port was made from; in Metal, your function's argument indices):
 //   0: uniform buffer caustics_uniforms (std140): uint caustics_seed, int caustics_frames, float caustics_loop_seconds, ivec4 caustics_cells
 //   1: caustics_atlas: Texture2DArray<float4>
-//   2: sampler_caustics_atlas: SamplerState, linear, mipmap linear (for caustics_atlas)
-//   3: caustics_scales: Texture2D<float4>
-//   4: caustics_table: Texture2D<int4>
-//   5: caustics_means: Texture2D<float4>
+//   2: caustics_scales: Texture2D<float4>
+//   3: caustics_table: Texture2D<int4>
+//   4: caustics_means: Texture2D<float4>
 // Texture formats and the table's layout: docs/engine-ports.md and caustics_mapping.glsl.
 
 #pragma clang diagnostic ignored "-Wmissing-prototypes"
@@ -94,41 +93,41 @@ static inline __attribute__((always_inline))
 int caustics_line(thread int& at, thread const bool& across)
 {
     int line = 2;
-    int _205;
-    int _231;
-    int _255;
+    int _219;
+    int _245;
+    int _269;
     for (int level0 = 0; level0 < 38; level0++)
     {
         int k = (38 - level0) - 1;
         int first = CAUSTICS_CHILDREN[4 * line];
         if (across)
         {
-            _205 = CAUSTICS_BLOCK_COLS[first];
+            _219 = CAUSTICS_BLOCK_COLS[first];
         }
         else
         {
-            _205 = CAUSTICS_BLOCK_ROWS[first];
+            _219 = CAUSTICS_BLOCK_ROWS[first];
         }
-        int span = CAUSTICS_FIB[(k + _205) - 1];
+        int span = CAUSTICS_FIB[(k + _219) - 1];
         if (across)
         {
-            _231 = CAUSTICS_BLOCK_COLS[line];
+            _245 = CAUSTICS_BLOCK_COLS[line];
         }
         else
         {
-            _231 = CAUSTICS_BLOCK_ROWS[line];
+            _245 = CAUSTICS_BLOCK_ROWS[line];
         }
-        bool next = (_231 == 2) && (at >= span);
+        bool next = (_245 == 2) && (at >= span);
         at -= (next ? span : 0);
         if (next)
         {
-            _255 = CAUSTICS_CHILDREN[(4 * line) + (across ? 1 : 2)];
+            _269 = CAUSTICS_CHILDREN[(4 * line) + (across ? 1 : 2)];
         }
         else
         {
-            _255 = first;
+            _269 = first;
         }
-        line = _255;
+        line = _269;
     }
     return line;
 }
@@ -137,33 +136,33 @@ static inline __attribute__((always_inline))
 int2 caustics_origin(thread const uint& seed)
 {
     uint param = seed;
-    uint _278 = caustics_mix32(param);
-    int row = 16777216 + int(_278 & 16777215u);
+    uint _292 = caustics_mix32(param);
+    int row = 16777216 + int(_292 & 16777215u);
     uint param_1 = seed ^ 2654435769u;
-    uint _288 = caustics_mix32(param_1);
-    int col = 16777216 + int(_288 & 16777215u);
+    uint _302 = caustics_mix32(param_1);
+    int col = 16777216 + int(_302 & 16777215u);
     int param_2 = row;
     bool param_3 = false;
-    int _297 = caustics_line(param_2, param_3);
-    bool tall = CAUSTICS_BLOCK_ROWS[_297] == 2;
+    int _311 = caustics_line(param_2, param_3);
+    bool tall = CAUSTICS_BLOCK_ROWS[_311] == 2;
     bool wide = tall == ((seed & 1u) == 0u);
     int _step = 0;
     for (;;)
     {
-        bool _317 = _step < 2;
-        bool _331;
-        if (_317)
+        bool _331 = _step < 2;
+        bool _345;
+        if (_331)
         {
             int param_4 = col;
             bool param_5 = true;
-            int _324 = caustics_line(param_4, param_5);
-            _331 = (CAUSTICS_BLOCK_COLS[_324] == 2) != wide;
+            int _338 = caustics_line(param_4, param_5);
+            _345 = (CAUSTICS_BLOCK_COLS[_338] == 2) != wide;
         }
         else
         {
-            _331 = _317;
+            _345 = _331;
         }
-        if (_331)
+        if (_345)
         {
             col++;
             _step++;
@@ -185,8 +184,8 @@ int caustics_tile_at(thread const int2& cell, thread const int2& origin)
     int tile = 2;
     int west = 2;
     int north = 2;
-    int _401;
-    int _446;
+    int _415;
+    int _460;
     for (int level0 = 0; level0 < 38; level0++)
     {
         int k = (38 - level0) - 1;
@@ -196,26 +195,26 @@ int caustics_tile_at(thread const int2& cell, thread const int2& origin)
         row -= (down ? tall : 0);
         if (down)
         {
-            _401 = CAUSTICS_CHILDREN[(4 * west) + 2];
+            _415 = CAUSTICS_CHILDREN[(4 * west) + 2];
         }
         else
         {
-            _401 = first_row;
+            _415 = first_row;
         }
-        west = _401;
+        west = _415;
         int first_col = CAUSTICS_CHILDREN[4 * north];
         int wide = CAUSTICS_FIB[(k + CAUSTICS_BLOCK_COLS[first_col]) - 1];
         bool right = (CAUSTICS_BLOCK_COLS[north] == 2) && (col >= wide);
         col -= (right ? wide : 0);
         if (right)
         {
-            _446 = CAUSTICS_CHILDREN[(4 * north) + 1];
+            _460 = CAUSTICS_CHILDREN[(4 * north) + 1];
         }
         else
         {
-            _446 = first_col;
+            _460 = first_col;
         }
-        north = _446;
+        north = _460;
         tile = CAUSTICS_CHILDREN[((4 * tile) + (down ? 2 : 0)) + int(right)];
     }
     return tile;
@@ -226,11 +225,11 @@ void caustics_fill_block(thread const int2& cell, thread const int& reach, threa
 {
     uint param = caustics.caustics_seed;
     int2 origin = caustics_origin(param);
-    int _711 = (-reach) - 1;
-    for (int dy = _711; dy <= (reach + 1); dy++)
+    int _725 = (-reach) - 1;
+    for (int dy = _725; dy <= (reach + 1); dy++)
     {
-        int _724 = (-reach) - 1;
-        for (int dx = _724; dx <= (reach + 1); dx++)
+        int _738 = (-reach) - 1;
+        for (int dx = _738; dx <= (reach + 1); dx++)
         {
             int2 param_1 = cell + int2(dx, dy);
             int2 param_2 = origin;
@@ -260,35 +259,35 @@ int3 caustics_frames_at(thread const float& time, thread float& later, constant 
 static inline __attribute__((always_inline))
 bool caustics_lit(thread const int2& from, constant caustics_uniforms& caustics)
 {
-    bool _790 = from.x >= caustics.caustics_cells.x;
-    bool _799;
-    if (_790)
+    bool _804 = from.x >= caustics.caustics_cells.x;
+    bool _813;
+    if (_804)
     {
-        _799 = from.x < caustics.caustics_cells.z;
+        _813 = from.x < caustics.caustics_cells.z;
     }
     else
     {
-        _799 = _790;
+        _813 = _804;
     }
-    bool _807;
-    if (_799)
+    bool _821;
+    if (_813)
     {
-        _807 = from.y >= caustics.caustics_cells.y;
+        _821 = from.y >= caustics.caustics_cells.y;
     }
     else
     {
-        _807 = _799;
+        _821 = _813;
     }
-    bool _816;
-    if (_807)
+    bool _830;
+    if (_821)
     {
-        _816 = from.y < caustics.caustics_cells.w;
+        _830 = from.y < caustics.caustics_cells.w;
     }
     else
     {
-        _816 = _807;
+        _830 = _821;
     }
-    return _816;
+    return _830;
 }
 
 static inline __attribute__((always_inline))
@@ -328,17 +327,17 @@ int caustics_block_variant(thread const int2& local, thread const int& count, th
     int _step = 0;
     for (;;)
     {
-        bool _621 = _step < 12;
-        bool _628;
-        if (_621)
+        bool _635 = _step < 12;
+        bool _642;
+        if (_635)
         {
-            _628 = (hi - lo) > 1;
+            _642 = (hi - lo) > 1;
         }
         else
         {
-            _628 = _621;
+            _642 = _635;
         }
-        if (_628)
+        if (_642)
         {
             int mid = (lo + hi) / 2;
             int found = caustics_table.read(uint2(int2(mid, 16)), 0).x;
@@ -378,16 +377,16 @@ float caustics_scale(thread const int& v, thread const int& f, texture2d<float> 
 static inline __attribute__((always_inline))
 float3 caustics_decode(thread const float3& value, thread const int& transfer)
 {
-    float3 _775;
+    float3 _789;
     if (transfer == 1)
     {
-        _775 = value * value;
+        _789 = value * value;
     }
     else
     {
-        _775 = value;
+        _789 = value;
     }
-    return _775;
+    return _789;
 }
 
 static inline __attribute__((always_inline))
@@ -401,9 +400,9 @@ float3 caustics_irradiance(thread const int2& cell, thread const float2& frac, t
     caustics_begin(param, param_1, caustics_block, caustics);
     float param_2 = time;
     float param_3;
-    int3 _842 = caustics_frames_at(param_2, param_3, caustics);
+    int3 _856 = caustics_frames_at(param_2, param_3, caustics);
     float later = param_3;
-    int3 frames = _842;
+    int3 frames = _856;
     int2 pixel = clamp(int2(floor(frac * float(tile_px))), int2(0), int2(tile_px - 1));
     int4 extent = caustics_table.read(uint2(int2(1, 19)), 0);
     int2 lo = max((-(((int2(tile_px - 1) - pixel) + extent.zw) / int2(tile_px))), int2(-reach));
@@ -426,48 +425,48 @@ float3 caustics_irradiance(thread const int2& cell, thread const float2& frac, t
             int4 place = caustics_table.read(uint2(int2(v, 17)), 0);
             int2 size = caustics_table.read(uint2(int2(v, 18)), 0).xy;
             int2 texel = (pixel - (int2(dx, dy) * int2(tile_px))) - place.zw;
-            bool _970 = any(texel < int2(0));
-            bool _978;
-            if (!_970)
+            bool _984 = any(texel < int2(0));
+            bool _992;
+            if (!_984)
             {
-                _978 = any(texel >= size);
+                _992 = any(texel >= size);
             }
             else
             {
-                _978 = _970;
+                _992 = _984;
             }
-            if (_978)
+            if (_992)
             {
                 continue;
             }
             int2 at = place.xy + texel;
             int param_8 = v;
             int param_9 = frames.x;
-            int3 _1006 = int3(at, frames.x);
-            float3 param_10 = caustics_atlas.read(uint2(_1006.xy), uint(_1006.z), 0).xyz;
+            int3 _1020 = int3(at, frames.x);
+            float3 param_10 = caustics_atlas.read(uint2(_1020.xy), uint(_1020.z), 0).xyz;
             int param_11 = transfer;
             sum += (caustics_decode(param_10, param_11) * ((1.0 - later) * caustics_scale(param_8, param_9, caustics_scales)));
             if (later > 0.0)
             {
                 int param_12 = v;
                 int param_13 = frames.y;
-                int3 _1034 = int3(at, frames.y);
-                float3 param_14 = caustics_atlas.read(uint2(_1034.xy), uint(_1034.z), 0).xyz;
+                int3 _1048 = int3(at, frames.y);
+                float3 param_14 = caustics_atlas.read(uint2(_1048.xy), uint(_1048.z), 0).xyz;
                 int param_15 = transfer;
                 sum += (caustics_decode(param_14, param_15) * (later * caustics_scale(param_12, param_13, caustics_scales)));
             }
         }
     }
-    float3 _1051;
+    float3 _1065;
     if (head.w == 1)
     {
-        _1051 = float3(sum.x);
+        _1065 = float3(sum.x);
     }
     else
     {
-        _1051 = sum;
+        _1065 = sum;
     }
-    return _1051;
+    return _1065;
 }
 
 static inline __attribute__((always_inline))
@@ -480,7 +479,51 @@ int caustics_tile(thread const int2& cell, thread const uint& seed)
 }
 
 static inline __attribute__((always_inline))
-float3 caustics_irradiance_filtered(thread const int2& cell, thread const float2& frac, thread const float& time, thread const float2& dx, thread const float2& dy, thread spvUnsafeArray<int, 49>& caustics_block, texture2d<int> caustics_table, constant caustics_uniforms& caustics, texture2d<float> caustics_scales, texture2d_array<float> caustics_atlas, texture2d<float> caustics_means, sampler sampler_caustics_atlas)
+float3 caustics_bilinear(thread const float2& at, thread const int& level0, thread const int& layer, thread const int& transfer, texture2d_array<float> caustics_atlas)
+{
+    int2 size = int3(caustics_atlas.get_width(level0), caustics_atlas.get_height(level0), caustics_atlas.get_array_size()).xy;
+    float2 p = (at / float2(exp2(float(level0)))) - float2(0.5);
+    int2 i = int2(floor(p));
+    float2 w = p - float2(i);
+    int2 lo = clamp(i, int2(0), size - int2(1));
+    int2 hi = clamp(i + int2(1), int2(0), size - int2(1));
+    int3 _1121 = int3(lo.x, lo.y, layer);
+    float3 param = caustics_atlas.read(uint2(_1121.xy), uint(_1121.z), level0).xyz;
+    int param_1 = transfer;
+    float3 a = caustics_decode(param, param_1);
+    int3 _1136 = int3(hi.x, lo.y, layer);
+    float3 param_2 = caustics_atlas.read(uint2(_1136.xy), uint(_1136.z), level0).xyz;
+    int param_3 = transfer;
+    float3 b = caustics_decode(param_2, param_3);
+    int3 _1151 = int3(lo.x, hi.y, layer);
+    float3 param_4 = caustics_atlas.read(uint2(_1151.xy), uint(_1151.z), level0).xyz;
+    int param_5 = transfer;
+    float3 c = caustics_decode(param_4, param_5);
+    int3 _1166 = int3(hi.x, hi.y, layer);
+    float3 param_6 = caustics_atlas.read(uint2(_1166.xy), uint(_1166.z), level0).xyz;
+    int param_7 = transfer;
+    float3 d = caustics_decode(param_6, param_7);
+    return mix(mix(a, b, float3(w.x)), mix(c, d, float3(w.x)), float3(w.y));
+}
+
+static inline __attribute__((always_inline))
+float3 caustics_trilinear(thread const float2& at, thread const float& lod, thread const int& layer, thread const int& transfer, texture2d_array<float> caustics_atlas)
+{
+    float level0 = fast::clamp(lod, 0.0, 3.0);
+    int below = min(int(floor(level0)), 2);
+    float2 param = at;
+    int param_1 = below;
+    int param_2 = layer;
+    int param_3 = transfer;
+    float2 param_4 = at;
+    int param_5 = below + 1;
+    int param_6 = layer;
+    int param_7 = transfer;
+    return mix(caustics_bilinear(param, param_1, param_2, param_3, caustics_atlas), caustics_bilinear(param_4, param_5, param_6, param_7, caustics_atlas), float3(level0 - float(below)));
+}
+
+static inline __attribute__((always_inline))
+float3 caustics_irradiance_filtered(thread const int2& cell, thread const float2& frac, thread const float& time, thread const float2& dx, thread const float2& dy, thread spvUnsafeArray<int, 49>& caustics_block, texture2d<int> caustics_table, constant caustics_uniforms& caustics, texture2d<float> caustics_scales, texture2d_array<float> caustics_atlas, texture2d<float> caustics_means)
 {
     int4 head = caustics_table.read(uint2(int2(0, 19)), 0);
     int tile_px = head.y;
@@ -490,24 +533,24 @@ float3 caustics_irradiance_filtered(thread const int2& cell, thread const float2
     caustics_begin(param, param_1, caustics_block, caustics);
     float param_2 = time;
     float param_3;
-    int3 _1081 = caustics_frames_at(param_2, param_3, caustics);
+    int3 _1247 = caustics_frames_at(param_2, param_3, caustics);
     float later = param_3;
-    int3 frames = _1081;
+    int3 frames = _1247;
     float lod = log2(fast::max(fast::max(length(dx), length(dy)), 9.9999999747524270787835121154785e-07));
     float far = fast::clamp(lod - 2.0, 0.0, 1.0);
     float3 sum = float3(0.0);
-    bool _1099 = far > 0.0;
-    bool _1105;
-    if (_1099)
+    bool _1265 = far > 0.0;
+    bool _1271;
+    if (_1265)
     {
         int2 param_4 = cell;
-        _1105 = caustics_lit(param_4, caustics);
+        _1271 = caustics_lit(param_4, caustics);
     }
     else
     {
-        _1105 = _1099;
+        _1271 = _1265;
     }
-    if (_1105)
+    if (_1271)
     {
         int2 param_5 = cell;
         int2 param_6 = int2(0);
@@ -518,13 +561,12 @@ float3 caustics_irradiance_filtered(thread const int2& cell, thread const float2
     if (far < 1.0)
     {
         int transfer = caustics_table.read(uint2(int2(2, 19)), 0).x;
-        float2 atlas = float2(int3(caustics_atlas.get_width(), caustics_atlas.get_height(), caustics_atlas.get_array_size()).xy);
         float2 at_px = frac * float(tile_px);
-        int _1161 = -reach;
-        for (int oy = _1161; oy <= reach; oy++)
+        int _1322 = -reach;
+        for (int oy = _1322; oy <= reach; oy++)
         {
-            int _1172 = -reach;
-            for (int ox = _1172; ox <= reach; ox++)
+            int _1333 = -reach;
+            for (int ox = _1333; ox <= reach; ox++)
             {
                 int2 param_8 = cell + int2(ox, oy);
                 if (!caustics_lit(param_8, caustics))
@@ -538,43 +580,45 @@ float3 caustics_irradiance_filtered(thread const int2& cell, thread const float2
                 int4 place = caustics_table.read(uint2(int2(v_1, 17)), 0);
                 float2 size = float2(caustics_table.read(uint2(int2(v_1, 18)), 0).xy);
                 float2 texel = at_px - float2((int2(ox, oy) * int2(tile_px)) + place.zw);
-                bool _1232 = any(texel < float2(-1.0));
-                bool _1242;
-                if (!_1232)
+                bool _1393 = any(texel < float2(-1.0));
+                bool _1403;
+                if (!_1393)
                 {
-                    _1242 = any(texel > (size + float2(1.0)));
+                    _1403 = any(texel > (size + float2(1.0)));
                 }
                 else
                 {
-                    _1242 = _1232;
+                    _1403 = _1393;
                 }
-                if (_1242)
+                if (_1403)
                 {
                     continue;
                 }
-                float2 uv = (float2(place.xy) + texel) / atlas;
+                float2 at = float2(place.xy) + texel;
                 int param_12 = v_1;
                 int param_13 = frames.x;
-                float3 _1278 = float3(uv, float(frames.x));
-                float3 param_14 = caustics_atlas.sample(sampler_caustics_atlas, _1278.xy, uint(round(_1278.z)), gradient2d(dx / atlas, dy / atlas)).xyz;
-                int param_15 = transfer;
-                int param_16 = v_1;
-                int param_17 = frames.y;
-                float3 _1309 = float3(uv, float(frames.y));
-                float3 param_18 = caustics_atlas.sample(sampler_caustics_atlas, _1309.xy, uint(round(_1309.z)), gradient2d(dx / atlas, dy / atlas)).xyz;
-                int param_19 = transfer;
-                sum += (((caustics_decode(param_14, param_15) * ((1.0 - later) * caustics_scale(param_12, param_13, caustics_scales))) + (caustics_decode(param_18, param_19) * (later * caustics_scale(param_16, param_17, caustics_scales)))) * (1.0 - far));
+                float2 param_14 = at;
+                float param_15 = lod;
+                int param_16 = frames.x;
+                int param_17 = transfer;
+                int param_18 = v_1;
+                int param_19 = frames.y;
+                float2 param_20 = at;
+                float param_21 = lod;
+                int param_22 = frames.y;
+                int param_23 = transfer;
+                sum += (((caustics_trilinear(param_14, param_15, param_16, param_17, caustics_atlas) * ((1.0 - later) * caustics_scale(param_12, param_13, caustics_scales))) + (caustics_trilinear(param_20, param_21, param_22, param_23, caustics_atlas) * (later * caustics_scale(param_18, param_19, caustics_scales)))) * (1.0 - far));
             }
         }
     }
-    float3 _1334;
+    float3 _1465;
     if (head.w == 1)
     {
-        _1334 = float3(sum.x);
+        _1465 = float3(sum.x);
     }
     else
     {
-        _1334 = sum;
+        _1465 = sum;
     }
-    return _1334;
+    return _1465;
 }

@@ -6,10 +6,9 @@
 // Resources (@group(0) @binding(N) in your pipeline layout):
 //   0: uniform buffer caustics_uniforms (std140): uint caustics_seed, int caustics_frames, float caustics_loop_seconds, ivec4 caustics_cells
 //   1: caustics_atlas: texture_2d_array<f32>
-//   2: sampler_caustics_atlas: sampler, linear, mipmap linear (for caustics_atlas)
-//   3: caustics_scales: texture_2d<f32>
-//   4: caustics_table: texture_2d<i32>
-//   5: caustics_means: texture_2d<f32>
+//   2: caustics_scales: texture_2d<f32>
+//   3: caustics_table: texture_2d<i32>
+//   4: caustics_means: texture_2d<f32>
 // Texture formats and the table's layout: docs/engine-ports.md and caustics_mapping.glsl.
 
 struct caustics_uniforms {
@@ -36,12 +35,10 @@ var<uniform> caustics: caustics_uniforms;
 @group(0) @binding(1) 
 var caustics_atlas: texture_2d_array<f32>;
 @group(0) @binding(2) 
-var sampler_caustics_atlas: sampler;
-@group(0) @binding(3) 
 var caustics_scales: texture_2d<f32>;
-@group(0) @binding(4) 
+@group(0) @binding(3) 
 var caustics_table: texture_2d<i32>;
-@group(0) @binding(5) 
+@group(0) @binding(4) 
 var caustics_means: texture_2d<f32>;
 var<private> caustics_block: array<i32, 49>;
 
@@ -49,19 +46,19 @@ fn caustics_mix32_(x: u32) -> u32 {
     var x_1: u32;
 
     x_1 = x;
+    let _e25 = x_1;
     let _e26 = x_1;
-    let _e27 = x_1;
-    x_1 = (_e26 ^ (_e27 >> 16u));
-    let _e32 = x_1;
-    x_1 = (_e32 * 2146121005u);
+    x_1 = (_e25 ^ (_e26 >> 16u));
+    let _e31 = x_1;
+    x_1 = (_e31 * 2146121005u);
+    let _e34 = x_1;
     let _e35 = x_1;
-    let _e36 = x_1;
-    x_1 = (_e35 ^ (_e36 >> 15u));
-    let _e41 = x_1;
-    x_1 = (_e41 * 2221713035u);
+    x_1 = (_e34 ^ (_e35 >> 15u));
+    let _e40 = x_1;
+    x_1 = (_e40 * 2221713035u);
+    let _e43 = x_1;
     let _e44 = x_1;
-    let _e45 = x_1;
-    return (_e44 ^ (_e45 >> 16u));
+    return (_e43 ^ (_e44 >> 16u));
 }
 
 fn caustics_line(at: i32, across: bool) -> i32 {
@@ -89,80 +86,80 @@ fn caustics_line(at: i32, across: bool) -> i32 {
     at_1 = at;
     across_1 = across;
     loop {
-        let _e31 = level;
-        if !((_e31 < CAUSTICS_LEVELS)) {
+        let _e30 = level;
+        if !((_e30 < CAUSTICS_LEVELS)) {
             break;
         }
         {
-            let _e37 = level;
-            k = ((CAUSTICS_LEVELS - _e37) - 1i);
-            let _e43 = line;
-            let _e48 = local[(4i * _e43)];
-            first = _e48;
-            let _e50 = k;
-            let _e51 = across_1;
-            if _e51 {
-                let _e52 = first;
-                let _e56 = local_1[_e52];
-                local_3 = _e56;
+            let _e36 = level;
+            k = ((CAUSTICS_LEVELS - _e36) - 1i);
+            let _e42 = line;
+            let _e47 = local[(4i * _e42)];
+            first = _e47;
+            let _e49 = k;
+            let _e50 = across_1;
+            if _e50 {
+                let _e51 = first;
+                let _e55 = local_1[_e51];
+                local_3 = _e55;
             } else {
-                let _e57 = first;
-                let _e61 = local_2[_e57];
-                local_3 = _e61;
+                let _e56 = first;
+                let _e60 = local_2[_e56];
+                local_3 = _e60;
             }
-            let _e63 = local_3;
-            let _e70 = local_4[((_e50 + _e63) - 1i)];
-            span = _e70;
-            let _e72 = across_1;
-            if _e72 {
-                let _e73 = line;
-                let _e77 = local_5[_e73];
-                local_7 = _e77;
+            let _e62 = local_3;
+            let _e69 = local_4[((_e49 + _e62) - 1i)];
+            span = _e69;
+            let _e71 = across_1;
+            if _e71 {
+                let _e72 = line;
+                let _e76 = local_5[_e72];
+                local_7 = _e76;
             } else {
-                let _e78 = line;
-                let _e82 = local_6[_e78];
-                local_7 = _e82;
+                let _e77 = line;
+                let _e81 = local_6[_e77];
+                local_7 = _e81;
             }
-            let _e84 = local_7;
-            let _e87 = at_1;
-            let _e88 = span;
-            next = ((_e84 == 2i) && (_e87 >= _e88));
-            let _e92 = at_1;
-            let _e93 = next;
-            if _e93 {
-                let _e94 = span;
-                local_8 = _e94;
+            let _e83 = local_7;
+            let _e86 = at_1;
+            let _e87 = span;
+            next = ((_e83 == 2i) && (_e86 >= _e87));
+            let _e91 = at_1;
+            let _e92 = next;
+            if _e92 {
+                let _e93 = span;
+                local_8 = _e93;
             } else {
                 local_8 = 0i;
             }
-            let _e97 = local_8;
-            at_1 = (_e92 - _e97);
-            let _e99 = next;
-            if _e99 {
-                let _e101 = line;
-                let _e103 = across_1;
-                if _e103 {
+            let _e96 = local_8;
+            at_1 = (_e91 - _e96);
+            let _e98 = next;
+            if _e98 {
+                let _e100 = line;
+                let _e102 = across_1;
+                if _e102 {
                     local_9 = 1i;
                 } else {
                     local_9 = 2i;
                 }
-                let _e107 = local_9;
-                let _e112 = local_10[((4i * _e101) + _e107)];
-                local_11 = _e112;
+                let _e106 = local_9;
+                let _e111 = local_10[((4i * _e100) + _e106)];
+                local_11 = _e111;
             } else {
-                let _e113 = first;
-                local_11 = _e113;
+                let _e112 = first;
+                local_11 = _e112;
             }
-            let _e115 = local_11;
-            line = _e115;
+            let _e114 = local_11;
+            line = _e114;
         }
         continuing {
-            let _e34 = level;
-            level = (_e34 + 1i);
+            let _e33 = level;
+            level = (_e33 + 1i);
         }
     }
-    let _e116 = line;
-    return _e116;
+    let _e115 = line;
+    return _e115;
 }
 
 fn caustics_origin(seed: u32) -> vec2<i32> {
@@ -176,38 +173,38 @@ fn caustics_origin(seed: u32) -> vec2<i32> {
     var local_13: array<i32, 16> = CAUSTICS_BLOCK_COLS;
 
     seed_1 = seed;
-    let _e26 = seed_1;
-    let _e27 = caustics_mix32_(_e26);
-    row = (CAUSTICS_DOMAIN + i32((_e27 & CAUSTICS_OFFSET_MASK)));
-    let _e32 = seed_1;
-    let _e35 = caustics_mix32_((_e32 ^ 2654435769u));
-    col = (CAUSTICS_DOMAIN + i32((_e35 & CAUSTICS_OFFSET_MASK)));
-    let _e40 = row;
-    let _e42 = caustics_line(_e40, false);
-    let _e46 = local_12[_e42];
-    tall = (_e46 == 2i);
-    let _e50 = tall;
-    let _e51 = seed_1;
-    wide = (_e50 == ((_e51 & 1u) == 0u));
+    let _e25 = seed_1;
+    let _e26 = caustics_mix32_(_e25);
+    row = (CAUSTICS_DOMAIN + i32((_e26 & CAUSTICS_OFFSET_MASK)));
+    let _e31 = seed_1;
+    let _e34 = caustics_mix32_((_e31 ^ 2654435769u));
+    col = (CAUSTICS_DOMAIN + i32((_e34 & CAUSTICS_OFFSET_MASK)));
+    let _e39 = row;
+    let _e41 = caustics_line(_e39, false);
+    let _e45 = local_12[_e41];
+    tall = (_e45 == 2i);
+    let _e49 = tall;
+    let _e50 = seed_1;
+    wide = (_e49 == ((_e50 & 1u) == 0u));
     loop {
-        let _e60 = step_;
-        let _e62 = col;
-        let _e64 = caustics_line(_e62, true);
-        let _e68 = local_13[_e64];
-        let _e71 = wide;
-        if !(((_e60 < CAUSTICS_ORIGIN_STEPS) && ((_e68 == 2i) != _e71))) {
+        let _e59 = step_;
+        let _e61 = col;
+        let _e63 = caustics_line(_e61, true);
+        let _e67 = local_13[_e63];
+        let _e70 = wide;
+        if !(((_e59 < CAUSTICS_ORIGIN_STEPS) && ((_e67 == 2i) != _e70))) {
             break;
         }
-        let _e78 = col;
-        col = (_e78 + 1i);
+        let _e77 = col;
+        col = (_e77 + 1i);
         continuing {
-            let _e75 = step_;
-            step_ = (_e75 + 1i);
+            let _e74 = step_;
+            step_ = (_e74 + 1i);
         }
     }
-    let _e81 = col;
-    let _e82 = row;
-    return vec2<i32>(_e81, _e82);
+    let _e80 = col;
+    let _e81 = row;
+    return vec2<i32>(_e80, _e81);
 }
 
 fn caustics_tile_at(cell: vec2<i32>, origin: vec2<i32>) -> i32 {
@@ -246,113 +243,113 @@ fn caustics_tile_at(cell: vec2<i32>, origin: vec2<i32>) -> i32 {
 
     cell_1 = cell;
     origin_1 = origin;
-    let _e28 = cell_1;
-    let _e30 = origin_1;
-    row_1 = (_e28.y + _e30.y);
-    let _e34 = cell_1;
-    let _e36 = origin_1;
-    col_1 = (_e34.x + _e36.x);
+    let _e27 = cell_1;
+    let _e29 = origin_1;
+    row_1 = (_e27.y + _e29.y);
+    let _e33 = cell_1;
+    let _e35 = origin_1;
+    col_1 = (_e33.x + _e35.x);
     loop {
-        let _e45 = level_1;
-        if !((_e45 < CAUSTICS_LEVELS)) {
+        let _e44 = level_1;
+        if !((_e44 < CAUSTICS_LEVELS)) {
             break;
         }
         {
-            let _e51 = level_1;
-            k_1 = ((CAUSTICS_LEVELS - _e51) - 1i);
-            let _e57 = west;
-            let _e62 = local_14[(4i * _e57)];
-            first_row = _e62;
-            let _e64 = k_1;
-            let _e65 = first_row;
-            let _e69 = local_15[_e65];
-            let _e76 = local_16[((_e64 + _e69) - 1i)];
-            tall_1 = _e76;
-            let _e78 = west;
-            let _e82 = local_17[_e78];
-            let _e85 = row_1;
-            let _e86 = tall_1;
-            down = ((_e82 == 2i) && (_e85 >= _e86));
-            let _e90 = row_1;
-            let _e91 = down;
-            if _e91 {
-                let _e92 = tall_1;
-                local_18 = _e92;
+            let _e50 = level_1;
+            k_1 = ((CAUSTICS_LEVELS - _e50) - 1i);
+            let _e56 = west;
+            let _e61 = local_14[(4i * _e56)];
+            first_row = _e61;
+            let _e63 = k_1;
+            let _e64 = first_row;
+            let _e68 = local_15[_e64];
+            let _e75 = local_16[((_e63 + _e68) - 1i)];
+            tall_1 = _e75;
+            let _e77 = west;
+            let _e81 = local_17[_e77];
+            let _e84 = row_1;
+            let _e85 = tall_1;
+            down = ((_e81 == 2i) && (_e84 >= _e85));
+            let _e89 = row_1;
+            let _e90 = down;
+            if _e90 {
+                let _e91 = tall_1;
+                local_18 = _e91;
             } else {
                 local_18 = 0i;
             }
-            let _e95 = local_18;
-            row_1 = (_e90 - _e95);
-            let _e97 = down;
-            if _e97 {
-                let _e99 = west;
-                let _e106 = local_19[((4i * _e99) + 2i)];
-                local_20 = _e106;
+            let _e94 = local_18;
+            row_1 = (_e89 - _e94);
+            let _e96 = down;
+            if _e96 {
+                let _e98 = west;
+                let _e105 = local_19[((4i * _e98) + 2i)];
+                local_20 = _e105;
             } else {
-                let _e107 = first_row;
-                local_20 = _e107;
+                let _e106 = first_row;
+                local_20 = _e106;
             }
-            let _e109 = local_20;
-            west = _e109;
-            let _e111 = north;
-            let _e116 = local_21[(4i * _e111)];
-            first_col = _e116;
-            let _e118 = k_1;
-            let _e119 = first_col;
-            let _e123 = local_22[_e119];
-            let _e130 = local_23[((_e118 + _e123) - 1i)];
-            wide_1 = _e130;
-            let _e132 = north;
-            let _e136 = local_24[_e132];
-            let _e139 = col_1;
-            let _e140 = wide_1;
-            right = ((_e136 == 2i) && (_e139 >= _e140));
-            let _e144 = col_1;
-            let _e145 = right;
-            if _e145 {
-                let _e146 = wide_1;
-                local_25 = _e146;
+            let _e108 = local_20;
+            west = _e108;
+            let _e110 = north;
+            let _e115 = local_21[(4i * _e110)];
+            first_col = _e115;
+            let _e117 = k_1;
+            let _e118 = first_col;
+            let _e122 = local_22[_e118];
+            let _e129 = local_23[((_e117 + _e122) - 1i)];
+            wide_1 = _e129;
+            let _e131 = north;
+            let _e135 = local_24[_e131];
+            let _e138 = col_1;
+            let _e139 = wide_1;
+            right = ((_e135 == 2i) && (_e138 >= _e139));
+            let _e143 = col_1;
+            let _e144 = right;
+            if _e144 {
+                let _e145 = wide_1;
+                local_25 = _e145;
             } else {
                 local_25 = 0i;
             }
-            let _e149 = local_25;
-            col_1 = (_e144 - _e149);
-            let _e151 = right;
-            if _e151 {
-                let _e153 = north;
-                let _e160 = local_26[((4i * _e153) + 1i)];
-                local_27 = _e160;
+            let _e148 = local_25;
+            col_1 = (_e143 - _e148);
+            let _e150 = right;
+            if _e150 {
+                let _e152 = north;
+                let _e159 = local_26[((4i * _e152) + 1i)];
+                local_27 = _e159;
             } else {
-                let _e161 = first_col;
-                local_27 = _e161;
+                let _e160 = first_col;
+                local_27 = _e160;
             }
-            let _e163 = local_27;
-            north = _e163;
-            let _e165 = tile;
-            let _e167 = down;
-            if _e167 {
+            let _e162 = local_27;
+            north = _e162;
+            let _e164 = tile;
+            let _e166 = down;
+            if _e166 {
                 local_28 = 2i;
             } else {
                 local_28 = 0i;
             }
-            let _e171 = local_28;
-            let _e173 = right;
-            if _e173 {
+            let _e170 = local_28;
+            let _e172 = right;
+            if _e172 {
                 local_29 = 1i;
             } else {
                 local_29 = 0i;
             }
-            let _e177 = local_29;
-            let _e182 = local_30[(((4i * _e165) + _e171) + _e177)];
-            tile = _e182;
+            let _e176 = local_29;
+            let _e181 = local_30[(((4i * _e164) + _e170) + _e176)];
+            tile = _e181;
         }
         continuing {
-            let _e48 = level_1;
-            level_1 = (_e48 + 1i);
+            let _e47 = level_1;
+            level_1 = (_e47 + 1i);
         }
     }
-    let _e183 = tile;
-    return _e183;
+    let _e182 = tile;
+    return _e182;
 }
 
 fn caustics_tile(cell_2: vec2<i32>, seed_2: u32) -> i32 {
@@ -361,21 +358,21 @@ fn caustics_tile(cell_2: vec2<i32>, seed_2: u32) -> i32 {
 
     cell_3 = cell_2;
     seed_3 = seed_2;
-    let _e28 = cell_3;
-    let _e29 = seed_3;
-    let _e30 = caustics_origin(_e29);
-    let _e31 = caustics_tile_at(_e28, _e30);
-    return _e31;
+    let _e27 = cell_3;
+    let _e28 = seed_3;
+    let _e29 = caustics_origin(_e28);
+    let _e30 = caustics_tile_at(_e27, _e29);
+    return _e30;
 }
 
 fn caustics_block_tile(local_31: vec2<i32>) -> i32 {
     var local_32: vec2<i32>;
 
     local_32 = local_31;
-    let _e28 = local_32;
-    let _e35 = local_32;
-    let _e43 = caustics_block[((((((_e28.y + 2i) + 1i) * CAUSTICS_BLOCK) + _e35.x) + 2i) + 1i)];
-    return _e43;
+    let _e27 = local_32;
+    let _e34 = local_32;
+    let _e42 = caustics_block[((((((_e27.y + 2i) + 1i) * CAUSTICS_BLOCK) + _e34.x) + 2i) + 1i)];
+    return _e42;
 }
 
 fn caustics_corner(local_33: vec2<i32>) -> i32 {
@@ -392,34 +389,34 @@ fn caustics_corner(local_33: vec2<i32>) -> i32 {
     var code: i32;
 
     local_34 = local_33;
-    let _e28 = local_34;
-    let _e35 = caustics_block_tile((_e28 + vec2<i32>(-1i, -1i)));
-    nw = _e35;
-    let _e37 = local_34;
-    let _e43 = caustics_block_tile((_e37 + vec2<i32>(0i, -1i)));
-    ne = _e43;
-    let _e45 = local_34;
-    let _e46 = caustics_block_tile(_e45);
-    se = _e46;
-    let _e48 = local_34;
-    let _e54 = caustics_block_tile((_e48 + vec2<i32>(-1i, 0i)));
-    sw = _e54;
-    let _e59 = nw;
-    let _e66 = local_35[((4i * _e59) + 2i)];
-    let _e67 = b;
-    let _e70 = ne;
-    let _e77 = local_36[((4i * _e70) + 3i)];
-    let _e79 = b;
-    let _e82 = sw;
-    let _e89 = local_37[((4i * _e82) + 2i)];
-    let _e91 = b;
-    let _e94 = nw;
-    let _e101 = local_38[((4i * _e94) + 3i)];
-    code = ((((((_e66 * _e67) + _e77) * _e79) + _e89) * _e91) + _e101);
-    let _e104 = code;
-    let _e107 = code;
-    let _e112 = textureLoad(caustics_table, vec2<i32>((_e104 % 256i), (_e107 / 256i)), 0i);
-    return _e112.x;
+    let _e27 = local_34;
+    let _e34 = caustics_block_tile((_e27 + vec2<i32>(-1i, -1i)));
+    nw = _e34;
+    let _e36 = local_34;
+    let _e42 = caustics_block_tile((_e36 + vec2<i32>(0i, -1i)));
+    ne = _e42;
+    let _e44 = local_34;
+    let _e45 = caustics_block_tile(_e44);
+    se = _e45;
+    let _e47 = local_34;
+    let _e53 = caustics_block_tile((_e47 + vec2<i32>(-1i, 0i)));
+    sw = _e53;
+    let _e58 = nw;
+    let _e65 = local_35[((4i * _e58) + 2i)];
+    let _e66 = b;
+    let _e69 = ne;
+    let _e76 = local_36[((4i * _e69) + 3i)];
+    let _e78 = b;
+    let _e81 = sw;
+    let _e88 = local_37[((4i * _e81) + 2i)];
+    let _e90 = b;
+    let _e93 = nw;
+    let _e100 = local_38[((4i * _e93) + 3i)];
+    code = ((((((_e65 * _e66) + _e76) * _e78) + _e88) * _e90) + _e100);
+    let _e103 = code;
+    let _e106 = code;
+    let _e111 = textureLoad(caustics_table, vec2<i32>((_e103 % 256i), (_e106 / 256i)), 0i);
+    return _e111.x;
 }
 
 fn caustics_block_variant(local_39: vec2<i32>, count: i32) -> i32 {
@@ -435,55 +432,55 @@ fn caustics_block_variant(local_39: vec2<i32>, count: i32) -> i32 {
 
     local_40 = local_39;
     count_1 = count;
-    let _e32 = local_40;
-    let _e33 = caustics_block_tile(_e32);
-    let _e34 = b_1;
-    let _e36 = local_40;
-    let _e37 = caustics_corner(_e36);
-    let _e39 = b_1;
-    let _e41 = local_40;
-    let _e46 = caustics_corner((_e41 + vec2<i32>(1i, 0i)));
-    let _e48 = b_1;
-    let _e50 = local_40;
-    let _e55 = caustics_corner((_e50 + vec2<i32>(1i, 1i)));
-    let _e57 = b_1;
-    let _e59 = local_40;
-    let _e64 = caustics_corner((_e59 + vec2<i32>(0i, 1i)));
-    code_1 = ((((((((_e33 * _e34) + _e37) * _e39) + _e46) * _e48) + _e55) * _e57) + _e64);
-    let _e69 = count_1;
-    hi = _e69;
+    let _e31 = local_40;
+    let _e32 = caustics_block_tile(_e31);
+    let _e33 = b_1;
+    let _e35 = local_40;
+    let _e36 = caustics_corner(_e35);
+    let _e38 = b_1;
+    let _e40 = local_40;
+    let _e45 = caustics_corner((_e40 + vec2<i32>(1i, 0i)));
+    let _e47 = b_1;
+    let _e49 = local_40;
+    let _e54 = caustics_corner((_e49 + vec2<i32>(1i, 1i)));
+    let _e56 = b_1;
+    let _e58 = local_40;
+    let _e63 = caustics_corner((_e58 + vec2<i32>(0i, 1i)));
+    code_1 = ((((((((_e32 * _e33) + _e36) * _e38) + _e45) * _e47) + _e54) * _e56) + _e63);
+    let _e68 = count_1;
+    hi = _e68;
     loop {
-        let _e73 = step_1;
-        let _e76 = hi;
-        let _e77 = lo;
-        if !(((_e73 < 12i) && ((_e76 - _e77) > 1i))) {
+        let _e72 = step_1;
+        let _e75 = hi;
+        let _e76 = lo;
+        if !(((_e72 < 12i) && ((_e75 - _e76) > 1i))) {
             break;
         }
         {
-            let _e86 = lo;
-            let _e87 = hi;
-            mid = ((_e86 + _e87) / 2i);
-            let _e92 = mid;
-            let _e96 = textureLoad(caustics_table, vec2<i32>(_e92, 16i), 0i);
-            found = _e96.x;
-            let _e99 = found;
-            let _e100 = code_1;
-            if (_e99 <= _e100) {
-                let _e102 = mid;
-                lo = _e102;
+            let _e85 = lo;
+            let _e86 = hi;
+            mid = ((_e85 + _e86) / 2i);
+            let _e91 = mid;
+            let _e95 = textureLoad(caustics_table, vec2<i32>(_e91, 16i), 0i);
+            found = _e95.x;
+            let _e98 = found;
+            let _e99 = code_1;
+            if (_e98 <= _e99) {
+                let _e101 = mid;
+                lo = _e101;
             } else {
-                let _e103 = mid;
-                hi = _e103;
+                let _e102 = mid;
+                hi = _e102;
             }
         }
         continuing {
-            let _e83 = step_1;
-            step_1 = (_e83 + 1i);
+            let _e82 = step_1;
+            step_1 = (_e82 + 1i);
         }
     }
-    let _e104 = lo;
-    let _e108 = textureLoad(caustics_table, vec2<i32>(_e104, 16i), 0i);
-    return _e108.y;
+    let _e103 = lo;
+    let _e107 = textureLoad(caustics_table, vec2<i32>(_e103, 16i), 0i);
+    return _e107.y;
 }
 
 fn caustics_variant(cell_4: vec2<i32>, offset: vec2<i32>, count_2: i32) -> i32 {
@@ -494,10 +491,10 @@ fn caustics_variant(cell_4: vec2<i32>, offset: vec2<i32>, count_2: i32) -> i32 {
     cell_5 = cell_4;
     offset_1 = offset;
     count_3 = count_2;
-    let _e32 = offset_1;
-    let _e33 = count_3;
-    let _e34 = caustics_block_variant(_e32, _e33);
-    return _e34;
+    let _e31 = offset_1;
+    let _e32 = count_3;
+    let _e33 = caustics_block_variant(_e31, _e32);
+    return _e33;
 }
 
 fn caustics_frames_at(time: f32, later: ptr<function, f32>) -> vec3<i32> {
@@ -506,23 +503,23 @@ fn caustics_frames_at(time: f32, later: ptr<function, f32>) -> vec3<i32> {
     var first_1: i32;
 
     time_1 = time;
-    let _e29 = time_1;
-    let _e30 = caustics;
-    let _e36 = caustics;
-    let _e39 = caustics;
-    phase = (((_e29 - (floor((_e29 / _e30.caustics_loop_seconds)) * _e30.caustics_loop_seconds)) / _e36.caustics_loop_seconds) * f32(_e39.caustics_frames));
-    let _e44 = phase;
-    first_1 = i32(floor(_e44));
-    let _e48 = phase;
-    let _e49 = first_1;
-    (*later) = (_e48 - f32(_e49));
-    let _e52 = first_1;
-    let _e53 = caustics;
-    first_1 = (_e52 % _e53.caustics_frames);
+    let _e28 = time_1;
+    let _e29 = caustics;
+    let _e35 = caustics;
+    let _e38 = caustics;
+    phase = (((_e28 - (floor((_e28 / _e29.caustics_loop_seconds)) * _e29.caustics_loop_seconds)) / _e35.caustics_loop_seconds) * f32(_e38.caustics_frames));
+    let _e43 = phase;
+    first_1 = i32(floor(_e43));
+    let _e47 = phase;
+    let _e48 = first_1;
+    (*later) = (_e47 - f32(_e48));
+    let _e51 = first_1;
+    let _e52 = caustics;
+    first_1 = (_e51 % _e52.caustics_frames);
+    let _e55 = first_1;
     let _e56 = first_1;
-    let _e57 = first_1;
-    let _e60 = caustics;
-    return vec3<i32>(_e56, ((_e57 + 1i) % _e60.caustics_frames), 0i);
+    let _e59 = caustics;
+    return vec3<i32>(_e55, ((_e56 + 1i) % _e59.caustics_frames), 0i);
 }
 
 fn caustics_fill_block(cell_6: vec2<i32>, reach: i32) {
@@ -534,41 +531,41 @@ fn caustics_fill_block(cell_6: vec2<i32>, reach: i32) {
 
     cell_7 = cell_6;
     reach_1 = reach;
-    let _e30 = caustics;
-    let _e32 = caustics_origin(_e30.caustics_seed);
-    origin_2 = _e32;
-    let _e34 = reach_1;
-    dy = (-(_e34) - 1i);
+    let _e29 = caustics;
+    let _e31 = caustics_origin(_e29.caustics_seed);
+    origin_2 = _e31;
+    let _e33 = reach_1;
+    dy = (-(_e33) - 1i);
     loop {
-        let _e39 = dy;
-        let _e40 = reach_1;
-        if !((_e39 <= (_e40 + 1i))) {
+        let _e38 = dy;
+        let _e39 = reach_1;
+        if !((_e38 <= (_e39 + 1i))) {
             break;
         }
-        let _e48 = reach_1;
-        dx = (-(_e48) - 1i);
+        let _e47 = reach_1;
+        dx = (-(_e47) - 1i);
         loop {
-            let _e53 = dx;
-            let _e54 = reach_1;
-            if !((_e53 <= (_e54 + 1i))) {
+            let _e52 = dx;
+            let _e53 = reach_1;
+            if !((_e52 <= (_e53 + 1i))) {
                 break;
             }
-            let _e62 = dy;
-            let _e68 = dx;
-            let _e75 = cell_7;
-            let _e76 = dx;
-            let _e77 = dy;
-            let _e80 = origin_2;
-            let _e81 = caustics_tile_at((_e75 + vec2<i32>(_e76, _e77)), _e80);
-            caustics_block[((((((_e62 + 2i) + 1i) * CAUSTICS_BLOCK) + _e68) + 2i) + 1i)] = _e81;
+            let _e61 = dy;
+            let _e67 = dx;
+            let _e74 = cell_7;
+            let _e75 = dx;
+            let _e76 = dy;
+            let _e79 = origin_2;
+            let _e80 = caustics_tile_at((_e74 + vec2<i32>(_e75, _e76)), _e79);
+            caustics_block[((((((_e61 + 2i) + 1i) * CAUSTICS_BLOCK) + _e67) + 2i) + 1i)] = _e80;
             continuing {
-                let _e59 = dx;
-                dx = (_e59 + 1i);
+                let _e58 = dx;
+                dx = (_e58 + 1i);
             }
         }
         continuing {
-            let _e45 = dy;
-            dy = (_e45 + 1i);
+            let _e44 = dy;
+            dy = (_e44 + 1i);
         }
     }
     return;
@@ -580,9 +577,9 @@ fn caustics_begin(cell_8: vec2<i32>, reach_2: i32) {
 
     cell_9 = cell_8;
     reach_3 = reach_2;
-    let _e30 = cell_9;
-    let _e31 = reach_3;
-    caustics_fill_block(_e30, _e31);
+    let _e29 = cell_9;
+    let _e30 = reach_3;
+    caustics_fill_block(_e29, _e30);
     return;
 }
 
@@ -592,10 +589,10 @@ fn caustics_scale(v: i32, f: i32) -> f32 {
 
     v_1 = v;
     f_1 = f;
-    let _e30 = v_1;
-    let _e31 = f_1;
-    let _e34 = textureLoad(caustics_scales, vec2<i32>(_e30, _e31), 0i);
-    return _e34.x;
+    let _e29 = v_1;
+    let _e30 = f_1;
+    let _e33 = textureLoad(caustics_scales, vec2<i32>(_e29, _e30), 0i);
+    return _e33.x;
 }
 
 fn caustics_decode(value: vec3<f32>, transfer: i32) -> vec3<f32> {
@@ -605,32 +602,32 @@ fn caustics_decode(value: vec3<f32>, transfer: i32) -> vec3<f32> {
 
     value_1 = value;
     transfer_1 = transfer;
-    let _e30 = transfer_1;
-    if (_e30 == 1i) {
+    let _e29 = transfer_1;
+    if (_e29 == 1i) {
+        let _e32 = value_1;
         let _e33 = value_1;
-        let _e34 = value_1;
-        local_41 = (_e33 * _e34);
+        local_41 = (_e32 * _e33);
     } else {
-        let _e36 = value_1;
-        local_41 = _e36;
+        let _e35 = value_1;
+        local_41 = _e35;
     }
-    let _e38 = local_41;
-    return _e38;
+    let _e37 = local_41;
+    return _e37;
 }
 
 fn caustics_lit(from_: vec2<i32>) -> bool {
     var from_1: vec2<i32>;
 
     from_1 = from_;
-    let _e28 = from_1;
-    let _e30 = caustics;
-    let _e34 = from_1;
-    let _e36 = caustics;
-    let _e41 = from_1;
-    let _e43 = caustics;
-    let _e48 = from_1;
-    let _e50 = caustics;
-    return ((((_e28.x >= _e30.caustics_cells.x) && (_e34.x < _e36.caustics_cells.z)) && (_e41.y >= _e43.caustics_cells.y)) && (_e48.y < _e50.caustics_cells.w));
+    let _e27 = from_1;
+    let _e29 = caustics;
+    let _e33 = from_1;
+    let _e35 = caustics;
+    let _e40 = from_1;
+    let _e42 = caustics;
+    let _e47 = from_1;
+    let _e49 = caustics;
+    return ((((_e27.x >= _e29.caustics_cells.x) && (_e33.x < _e35.caustics_cells.z)) && (_e40.y >= _e42.caustics_cells.y)) && (_e47.y < _e49.caustics_cells.w));
 }
 
 fn caustics_irradiance(cell_10: vec2<i32>, frac: vec2<f32>, time_2: f32) -> vec3<f32> {
@@ -660,138 +657,253 @@ fn caustics_irradiance(cell_10: vec2<i32>, frac: vec2<f32>, time_2: f32) -> vec3
     cell_11 = cell_10;
     frac_1 = frac;
     time_3 = time_2;
-    let _e36 = textureLoad(caustics_table, vec2<i32>(0i, 19i), 0i);
-    head = _e36;
-    let _e38 = head;
-    tile_px = _e38.y;
-    let _e41 = head;
-    reach_4 = _e41.z;
-    let _e44 = cell_11;
-    let _e45 = reach_4;
-    caustics_begin(_e44, _e45);
-    let _e47 = time_3;
-    let _e50 = caustics_frames_at(_e47, (&later_1));
-    frames = _e50;
-    let _e52 = frac_1;
-    let _e53 = tile_px;
-    let _e60 = tile_px;
-    pixel = clamp(vec2<i32>(floor((_e52 * f32(_e53)))), vec2(0i), vec2((_e60 - 1i)));
-    let _e70 = textureLoad(caustics_table, vec2<i32>(1i, 19i), 0i);
-    extent = _e70;
-    let _e72 = tile_px;
-    let _e75 = pixel;
-    let _e78 = extent;
-    let _e81 = tile_px;
-    let _e85 = reach_4;
-    lo_1 = max(-((((vec2((_e72 - 1i)) - _e75) + _e78.zw) / vec2(_e81))), vec2(-(_e85)));
-    let _e90 = pixel;
-    let _e91 = extent;
-    let _e94 = tile_px;
-    let _e97 = reach_4;
-    hi_1 = min(((_e90 + _e91.xy) / vec2(_e94)), vec2(_e97));
-    let _e105 = textureLoad(caustics_table, vec2<i32>(2i, 19i), 0i);
-    transfer_2 = _e105.x;
-    let _e111 = lo_1;
-    dy_1 = _e111.y;
+    let _e35 = textureLoad(caustics_table, vec2<i32>(0i, 19i), 0i);
+    head = _e35;
+    let _e37 = head;
+    tile_px = _e37.y;
+    let _e40 = head;
+    reach_4 = _e40.z;
+    let _e43 = cell_11;
+    let _e44 = reach_4;
+    caustics_begin(_e43, _e44);
+    let _e46 = time_3;
+    let _e49 = caustics_frames_at(_e46, (&later_1));
+    frames = _e49;
+    let _e51 = frac_1;
+    let _e52 = tile_px;
+    let _e59 = tile_px;
+    pixel = clamp(vec2<i32>(floor((_e51 * f32(_e52)))), vec2(0i), vec2((_e59 - 1i)));
+    let _e69 = textureLoad(caustics_table, vec2<i32>(1i, 19i), 0i);
+    extent = _e69;
+    let _e71 = tile_px;
+    let _e74 = pixel;
+    let _e77 = extent;
+    let _e80 = tile_px;
+    let _e84 = reach_4;
+    lo_1 = max(-((((vec2((_e71 - 1i)) - _e74) + _e77.zw) / vec2(_e80))), vec2(-(_e84)));
+    let _e89 = pixel;
+    let _e90 = extent;
+    let _e93 = tile_px;
+    let _e96 = reach_4;
+    hi_1 = min(((_e89 + _e90.xy) / vec2(_e93)), vec2(_e96));
+    let _e104 = textureLoad(caustics_table, vec2<i32>(2i, 19i), 0i);
+    transfer_2 = _e104.x;
+    let _e110 = lo_1;
+    dy_1 = _e110.y;
     loop {
-        let _e114 = dy_1;
-        let _e115 = hi_1;
-        if !((_e114 <= _e115.y)) {
+        let _e113 = dy_1;
+        let _e114 = hi_1;
+        if !((_e113 <= _e114.y)) {
             break;
         }
         {
-            let _e122 = lo_1;
-            dx_1 = _e122.x;
+            let _e121 = lo_1;
+            dx_1 = _e121.x;
             loop {
-                let _e125 = dx_1;
-                let _e126 = hi_1;
-                if !((_e125 <= _e126.x)) {
+                let _e124 = dx_1;
+                let _e125 = hi_1;
+                if !((_e124 <= _e125.x)) {
                     break;
                 }
                 {
-                    let _e133 = cell_11;
-                    let _e134 = dx_1;
-                    let _e135 = dy_1;
-                    let _e138 = caustics_lit((_e133 + vec2<i32>(_e134, _e135)));
-                    if !(_e138) {
+                    let _e132 = cell_11;
+                    let _e133 = dx_1;
+                    let _e134 = dy_1;
+                    let _e137 = caustics_lit((_e132 + vec2<i32>(_e133, _e134)));
+                    if !(_e137) {
                         continue;
                     }
-                    let _e140 = cell_11;
-                    let _e141 = dx_1;
-                    let _e142 = dy_1;
-                    let _e144 = head;
-                    let _e146 = caustics_variant(_e140, vec2<i32>(_e141, _e142), _e144.x);
-                    v_2 = _e146;
-                    let _e148 = v_2;
-                    let _e152 = textureLoad(caustics_table, vec2<i32>(_e148, 17i), 0i);
-                    place = _e152;
-                    let _e154 = v_2;
-                    let _e158 = textureLoad(caustics_table, vec2<i32>(_e154, 18i), 0i);
-                    size = _e158.xy;
-                    let _e161 = pixel;
-                    let _e162 = dx_1;
-                    let _e163 = dy_1;
-                    let _e165 = tile_px;
-                    let _e168 = place;
-                    texel = ((_e161 - (vec2<i32>(_e162, _e163) * _e165)) - _e168.zw);
-                    let _e172 = texel;
-                    let _e177 = texel;
-                    let _e178 = size;
-                    if (any((_e172 < vec2(0i))) || any((_e177 >= _e178))) {
+                    let _e139 = cell_11;
+                    let _e140 = dx_1;
+                    let _e141 = dy_1;
+                    let _e143 = head;
+                    let _e145 = caustics_variant(_e139, vec2<i32>(_e140, _e141), _e143.x);
+                    v_2 = _e145;
+                    let _e147 = v_2;
+                    let _e151 = textureLoad(caustics_table, vec2<i32>(_e147, 17i), 0i);
+                    place = _e151;
+                    let _e153 = v_2;
+                    let _e157 = textureLoad(caustics_table, vec2<i32>(_e153, 18i), 0i);
+                    size = _e157.xy;
+                    let _e160 = pixel;
+                    let _e161 = dx_1;
+                    let _e162 = dy_1;
+                    let _e164 = tile_px;
+                    let _e167 = place;
+                    texel = ((_e160 - (vec2<i32>(_e161, _e162) * _e164)) - _e167.zw);
+                    let _e171 = texel;
+                    let _e176 = texel;
+                    let _e177 = size;
+                    if (any((_e171 < vec2(0i))) || any((_e176 >= _e177))) {
                         continue;
                     }
-                    let _e182 = place;
-                    let _e184 = texel;
-                    at_2 = (_e182.xy + _e184);
-                    let _e187 = sum;
-                    let _e189 = later_1;
-                    let _e191 = v_2;
-                    let _e192 = frames;
-                    let _e194 = caustics_scale(_e191, _e192.x);
-                    let _e196 = at_2;
-                    let _e197 = frames;
-                    let _e201 = vec3<i32>(_e196.x, _e196.y, _e197.x);
-                    let _e205 = textureLoad(caustics_atlas, _e201.xy, _e201.z, 0i);
-                    let _e207 = transfer_2;
-                    let _e208 = caustics_decode(_e205.xyz, _e207);
-                    sum = (_e187 + (((1f - _e189) * _e194) * _e208));
-                    let _e211 = later_1;
-                    if (_e211 > 0f) {
-                        let _e214 = sum;
-                        let _e215 = later_1;
-                        let _e216 = v_2;
-                        let _e217 = frames;
-                        let _e219 = caustics_scale(_e216, _e217.y);
-                        let _e221 = at_2;
-                        let _e222 = frames;
-                        let _e226 = vec3<i32>(_e221.x, _e221.y, _e222.y);
-                        let _e230 = textureLoad(caustics_atlas, _e226.xy, _e226.z, 0i);
-                        let _e232 = transfer_2;
-                        let _e233 = caustics_decode(_e230.xyz, _e232);
-                        sum = (_e214 + ((_e215 * _e219) * _e233));
+                    let _e181 = place;
+                    let _e183 = texel;
+                    at_2 = (_e181.xy + _e183);
+                    let _e186 = sum;
+                    let _e188 = later_1;
+                    let _e190 = v_2;
+                    let _e191 = frames;
+                    let _e193 = caustics_scale(_e190, _e191.x);
+                    let _e195 = at_2;
+                    let _e196 = frames;
+                    let _e200 = vec3<i32>(_e195.x, _e195.y, _e196.x);
+                    let _e204 = textureLoad(caustics_atlas, _e200.xy, _e200.z, 0i);
+                    let _e206 = transfer_2;
+                    let _e207 = caustics_decode(_e204.xyz, _e206);
+                    sum = (_e186 + (((1f - _e188) * _e193) * _e207));
+                    let _e210 = later_1;
+                    if (_e210 > 0f) {
+                        let _e213 = sum;
+                        let _e214 = later_1;
+                        let _e215 = v_2;
+                        let _e216 = frames;
+                        let _e218 = caustics_scale(_e215, _e216.y);
+                        let _e220 = at_2;
+                        let _e221 = frames;
+                        let _e225 = vec3<i32>(_e220.x, _e220.y, _e221.y);
+                        let _e229 = textureLoad(caustics_atlas, _e225.xy, _e225.z, 0i);
+                        let _e231 = transfer_2;
+                        let _e232 = caustics_decode(_e229.xyz, _e231);
+                        sum = (_e213 + ((_e214 * _e218) * _e232));
                     }
                 }
                 continuing {
-                    let _e130 = dx_1;
-                    dx_1 = (_e130 + 1i);
+                    let _e129 = dx_1;
+                    dx_1 = (_e129 + 1i);
                 }
             }
         }
         continuing {
-            let _e119 = dy_1;
-            dy_1 = (_e119 + 1i);
+            let _e118 = dy_1;
+            dy_1 = (_e118 + 1i);
         }
     }
-    let _e236 = head;
-    if (_e236.w == 1i) {
-        let _e240 = sum;
-        local_42 = vec3(_e240.x);
+    let _e235 = head;
+    if (_e235.w == 1i) {
+        let _e239 = sum;
+        local_42 = vec3(_e239.x);
     } else {
-        let _e243 = sum;
-        local_42 = _e243;
+        let _e242 = sum;
+        local_42 = _e242;
     }
-    let _e245 = local_42;
-    return _e245;
+    let _e244 = local_42;
+    return _e244;
+}
+
+fn caustics_bilinear(at_3: vec2<f32>, level_2: i32, layer: i32, transfer_3: i32) -> vec3<f32> {
+    var at_4: vec2<f32>;
+    var level_3: i32;
+    var layer_1: i32;
+    var transfer_4: i32;
+    var size_1: vec2<i32>;
+    var p: vec2<f32>;
+    var i: vec2<i32>;
+    var w: vec2<f32>;
+    var lo_2: vec2<i32>;
+    var hi_2: vec2<i32>;
+    var a: vec3<f32>;
+    var b_2: vec3<f32>;
+    var c: vec3<f32>;
+    var d: vec3<f32>;
+
+    at_4 = at_3;
+    level_3 = level_2;
+    layer_1 = layer;
+    transfer_4 = transfer_3;
+    let _e33 = level_3;
+    let _e34 = textureDimensions(caustics_atlas, _e33);
+    let _e37 = textureNumLayers(caustics_atlas);
+    size_1 = vec3<i32>(vec3<u32>(_e34.x, _e34.y, _e37)).xy;
+    let _e42 = at_4;
+    let _e43 = level_3;
+    p = ((_e42 / vec2(exp2(f32(_e43)))) - vec2(0.5f));
+    let _e52 = p;
+    i = vec2<i32>(floor(_e52));
+    let _e56 = p;
+    let _e57 = i;
+    w = (_e56 - vec2<f32>(_e57));
+    let _e61 = i;
+    let _e64 = size_1;
+    lo_2 = clamp(_e61, vec2(0i), (_e64 - vec2(1i)));
+    let _e70 = i;
+    let _e76 = size_1;
+    hi_2 = clamp((_e70 + vec2(1i)), vec2(0i), (_e76 - vec2(1i)));
+    let _e82 = lo_2;
+    let _e84 = lo_2;
+    let _e86 = layer_1;
+    let _e87 = vec3<i32>(_e82.x, _e84.y, _e86);
+    let _e88 = level_3;
+    let _e91 = textureLoad(caustics_atlas, _e87.xy, _e87.z, _e88);
+    let _e93 = transfer_4;
+    let _e94 = caustics_decode(_e91.xyz, _e93);
+    a = _e94;
+    let _e96 = hi_2;
+    let _e98 = lo_2;
+    let _e100 = layer_1;
+    let _e101 = vec3<i32>(_e96.x, _e98.y, _e100);
+    let _e102 = level_3;
+    let _e105 = textureLoad(caustics_atlas, _e101.xy, _e101.z, _e102);
+    let _e107 = transfer_4;
+    let _e108 = caustics_decode(_e105.xyz, _e107);
+    b_2 = _e108;
+    let _e110 = lo_2;
+    let _e112 = hi_2;
+    let _e114 = layer_1;
+    let _e115 = vec3<i32>(_e110.x, _e112.y, _e114);
+    let _e116 = level_3;
+    let _e119 = textureLoad(caustics_atlas, _e115.xy, _e115.z, _e116);
+    let _e121 = transfer_4;
+    let _e122 = caustics_decode(_e119.xyz, _e121);
+    c = _e122;
+    let _e124 = hi_2;
+    let _e126 = hi_2;
+    let _e128 = layer_1;
+    let _e129 = vec3<i32>(_e124.x, _e126.y, _e128);
+    let _e130 = level_3;
+    let _e133 = textureLoad(caustics_atlas, _e129.xy, _e129.z, _e130);
+    let _e135 = transfer_4;
+    let _e136 = caustics_decode(_e133.xyz, _e135);
+    d = _e136;
+    let _e138 = a;
+    let _e139 = b_2;
+    let _e140 = w;
+    let _e144 = c;
+    let _e145 = d;
+    let _e146 = w;
+    let _e150 = w;
+    return mix(mix(_e138, _e139, vec3(_e140.x)), mix(_e144, _e145, vec3(_e146.x)), vec3(_e150.y));
+}
+
+fn caustics_trilinear(at_5: vec2<f32>, lod: f32, layer_2: i32, transfer_5: i32) -> vec3<f32> {
+    var at_6: vec2<f32>;
+    var lod_1: f32;
+    var layer_3: i32;
+    var transfer_6: i32;
+    var level_4: f32;
+    var below: i32;
+
+    at_6 = at_5;
+    lod_1 = lod;
+    layer_3 = layer_2;
+    transfer_6 = transfer_5;
+    let _e33 = lod_1;
+    level_4 = clamp(_e33, 0f, 3f);
+    let _e38 = level_4;
+    below = min(i32(floor(_e38)), 2i);
+    let _e44 = at_6;
+    let _e45 = below;
+    let _e46 = layer_3;
+    let _e47 = transfer_6;
+    let _e48 = caustics_bilinear(_e44, _e45, _e46, _e47);
+    let _e49 = at_6;
+    let _e50 = below;
+    let _e53 = layer_3;
+    let _e54 = transfer_6;
+    let _e55 = caustics_bilinear(_e49, (_e50 + 1i), _e53, _e54);
+    let _e56 = level_4;
+    let _e57 = below;
+    return mix(_e48, _e55, vec3((_e56 - f32(_e57))));
 }
 
 fn caustics_irradiance_filtered(cell_12: vec2<i32>, frac_2: vec2<f32>, time_4: f32, dx_2: vec2<f32>, dy_2: vec2<f32>) -> vec3<f32> {
@@ -805,20 +917,19 @@ fn caustics_irradiance_filtered(cell_12: vec2<i32>, frac_2: vec2<f32>, time_4: f
     var reach_5: i32;
     var later_2: f32;
     var frames_1: vec3<i32>;
-    var lod: f32;
+    var lod_2: f32;
     var far: f32;
     var sum_1: vec3<f32> = vec3(0f);
     var v_3: i32;
-    var transfer_3: i32;
-    var atlas: vec2<f32>;
+    var transfer_7: i32;
     var at_px: vec2<f32>;
     var oy: i32;
     var ox: i32;
     var v_4: i32;
     var place_1: vec4<i32>;
-    var size_1: vec2<f32>;
+    var size_2: vec2<f32>;
     var texel_1: vec2<f32>;
-    var uv: vec2<f32>;
+    var at_7: vec2<f32>;
     var local_43: vec3<f32>;
 
     cell_13 = cell_12;
@@ -826,162 +937,148 @@ fn caustics_irradiance_filtered(cell_12: vec2<i32>, frac_2: vec2<f32>, time_4: f
     time_5 = time_4;
     dx_3 = dx_2;
     dy_3 = dy_2;
-    let _e40 = textureLoad(caustics_table, vec2<i32>(0i, 19i), 0i);
-    head_1 = _e40;
-    let _e42 = head_1;
-    tile_px_1 = _e42.y;
-    let _e45 = head_1;
-    reach_5 = _e45.z;
-    let _e48 = cell_13;
-    let _e49 = reach_5;
-    caustics_begin(_e48, _e49);
-    let _e51 = time_5;
-    let _e54 = caustics_frames_at(_e51, (&later_2));
-    frames_1 = _e54;
-    let _e56 = dx_3;
-    let _e58 = dy_3;
-    lod = log2(max(max(length(_e56), length(_e58)), 0.000001f));
-    let _e65 = lod;
-    far = clamp((_e65 - 2f), 0f, 1f);
-    let _e75 = far;
-    let _e78 = cell_13;
-    let _e79 = caustics_lit(_e78);
-    if ((_e75 > 0f) && _e79) {
+    let _e39 = textureLoad(caustics_table, vec2<i32>(0i, 19i), 0i);
+    head_1 = _e39;
+    let _e41 = head_1;
+    tile_px_1 = _e41.y;
+    let _e44 = head_1;
+    reach_5 = _e44.z;
+    let _e47 = cell_13;
+    let _e48 = reach_5;
+    caustics_begin(_e47, _e48);
+    let _e50 = time_5;
+    let _e53 = caustics_frames_at(_e50, (&later_2));
+    frames_1 = _e53;
+    let _e55 = dx_3;
+    let _e57 = dy_3;
+    lod_2 = log2(max(max(length(_e55), length(_e57)), 0.000001f));
+    let _e64 = lod_2;
+    far = clamp((_e64 - 2f), 0f, 1f);
+    let _e74 = far;
+    let _e77 = cell_13;
+    let _e78 = caustics_lit(_e77);
+    if ((_e74 > 0f) && _e78) {
         {
-            let _e81 = cell_13;
-            let _e84 = head_1;
-            let _e86 = caustics_variant(_e81, vec2(0i), _e84.x);
-            v_3 = _e86;
-            let _e88 = sum_1;
-            let _e89 = far;
-            let _e91 = later_2;
-            let _e93 = v_3;
-            let _e94 = frames_1;
-            let _e98 = textureLoad(caustics_means, vec2<i32>(_e93, _e94.x), 0i);
-            let _e101 = later_2;
-            let _e102 = v_3;
-            let _e103 = frames_1;
-            let _e107 = textureLoad(caustics_means, vec2<i32>(_e102, _e103.y), 0i);
-            sum_1 = (_e88 + (_e89 * (((1f - _e91) * _e98.xyz) + (_e101 * _e107.xyz))));
+            let _e80 = cell_13;
+            let _e83 = head_1;
+            let _e85 = caustics_variant(_e80, vec2(0i), _e83.x);
+            v_3 = _e85;
+            let _e87 = sum_1;
+            let _e88 = far;
+            let _e90 = later_2;
+            let _e92 = v_3;
+            let _e93 = frames_1;
+            let _e97 = textureLoad(caustics_means, vec2<i32>(_e92, _e93.x), 0i);
+            let _e100 = later_2;
+            let _e101 = v_3;
+            let _e102 = frames_1;
+            let _e106 = textureLoad(caustics_means, vec2<i32>(_e101, _e102.y), 0i);
+            sum_1 = (_e87 + (_e88 * (((1f - _e90) * _e97.xyz) + (_e100 * _e106.xyz))));
         }
     }
-    let _e113 = far;
-    if (_e113 < 1f) {
+    let _e112 = far;
+    if (_e112 < 1f) {
         {
-            let _e120 = textureLoad(caustics_table, vec2<i32>(2i, 19i), 0i);
-            transfer_3 = _e120.x;
-            let _e124 = textureDimensions(caustics_atlas, 0i);
-            let _e127 = textureNumLayers(caustics_atlas);
-            atlas = vec2<f32>(vec3<i32>(vec3<u32>(_e124.x, _e124.y, _e127)).xy);
-            let _e133 = frac_3;
-            let _e134 = tile_px_1;
-            at_px = (_e133 * f32(_e134));
-            let _e138 = reach_5;
-            oy = -(_e138);
+            let _e119 = textureLoad(caustics_table, vec2<i32>(2i, 19i), 0i);
+            transfer_7 = _e119.x;
+            let _e122 = frac_3;
+            let _e123 = tile_px_1;
+            at_px = (_e122 * f32(_e123));
+            let _e127 = reach_5;
+            oy = -(_e127);
             loop {
-                let _e141 = oy;
-                let _e142 = reach_5;
-                if !((_e141 <= _e142)) {
+                let _e130 = oy;
+                let _e131 = reach_5;
+                if !((_e130 <= _e131)) {
                     break;
                 }
                 {
-                    let _e148 = reach_5;
-                    ox = -(_e148);
+                    let _e137 = reach_5;
+                    ox = -(_e137);
                     loop {
-                        let _e151 = ox;
-                        let _e152 = reach_5;
-                        if !((_e151 <= _e152)) {
+                        let _e140 = ox;
+                        let _e141 = reach_5;
+                        if !((_e140 <= _e141)) {
                             break;
                         }
                         {
-                            let _e158 = cell_13;
-                            let _e159 = ox;
-                            let _e160 = oy;
-                            let _e163 = caustics_lit((_e158 + vec2<i32>(_e159, _e160)));
-                            if !(_e163) {
+                            let _e147 = cell_13;
+                            let _e148 = ox;
+                            let _e149 = oy;
+                            let _e152 = caustics_lit((_e147 + vec2<i32>(_e148, _e149)));
+                            if !(_e152) {
                                 continue;
                             }
-                            let _e165 = cell_13;
-                            let _e166 = ox;
-                            let _e167 = oy;
-                            let _e169 = head_1;
-                            let _e171 = caustics_variant(_e165, vec2<i32>(_e166, _e167), _e169.x);
-                            v_4 = _e171;
-                            let _e173 = v_4;
-                            let _e177 = textureLoad(caustics_table, vec2<i32>(_e173, 17i), 0i);
-                            place_1 = _e177;
-                            let _e179 = v_4;
-                            let _e183 = textureLoad(caustics_table, vec2<i32>(_e179, 18i), 0i);
-                            size_1 = vec2<f32>(_e183.xy);
-                            let _e187 = at_px;
-                            let _e188 = ox;
-                            let _e189 = oy;
-                            let _e191 = tile_px_1;
-                            let _e193 = place_1;
-                            texel_1 = (_e187 - vec2<f32>(((vec2<i32>(_e188, _e189) * _e191) + _e193.zw)));
-                            let _e199 = texel_1;
+                            let _e154 = cell_13;
+                            let _e155 = ox;
+                            let _e156 = oy;
+                            let _e158 = head_1;
+                            let _e160 = caustics_variant(_e154, vec2<i32>(_e155, _e156), _e158.x);
+                            v_4 = _e160;
+                            let _e162 = v_4;
+                            let _e166 = textureLoad(caustics_table, vec2<i32>(_e162, 17i), 0i);
+                            place_1 = _e166;
+                            let _e168 = v_4;
+                            let _e172 = textureLoad(caustics_table, vec2<i32>(_e168, 18i), 0i);
+                            size_2 = vec2<f32>(_e172.xy);
+                            let _e176 = at_px;
+                            let _e177 = ox;
+                            let _e178 = oy;
+                            let _e180 = tile_px_1;
+                            let _e182 = place_1;
+                            texel_1 = (_e176 - vec2<f32>(((vec2<i32>(_e177, _e178) * _e180) + _e182.zw)));
+                            let _e188 = texel_1;
+                            let _e194 = texel_1;
+                            let _e195 = size_2;
+                            if (any((_e188 < vec2(-1f))) || any((_e194 > (_e195 + vec2(1f))))) {
+                                continue;
+                            }
+                            let _e202 = place_1;
                             let _e205 = texel_1;
-                            let _e206 = size_1;
-                            if (any((_e199 < vec2(-1f))) || any((_e205 > (_e206 + vec2(1f))))) {
-                                continue;
-                            }
-                            let _e213 = place_1;
-                            let _e216 = texel_1;
-                            let _e218 = atlas;
-                            uv = ((vec2<f32>(_e213.xy) + _e216) / _e218);
-                            let _e221 = sum_1;
-                            let _e223 = far;
-                            let _e226 = later_2;
+                            at_7 = (vec2<f32>(_e202.xy) + _e205);
+                            let _e208 = sum_1;
+                            let _e210 = far;
+                            let _e213 = later_2;
+                            let _e215 = v_4;
+                            let _e216 = frames_1;
+                            let _e218 = caustics_scale(_e215, _e216.x);
+                            let _e220 = at_7;
+                            let _e221 = lod_2;
+                            let _e222 = frames_1;
+                            let _e224 = transfer_7;
+                            let _e225 = caustics_trilinear(_e220, _e221, _e222.x, _e224);
+                            let _e227 = later_2;
                             let _e228 = v_4;
                             let _e229 = frames_1;
-                            let _e231 = caustics_scale(_e228, _e229.x);
-                            let _e233 = uv;
-                            let _e234 = frames_1;
-                            let _e239 = vec3<f32>(_e233.x, _e233.y, f32(_e234.x));
-                            let _e240 = dx_3;
-                            let _e241 = atlas;
-                            let _e243 = dy_3;
-                            let _e244 = atlas;
-                            let _e249 = textureSampleGrad(caustics_atlas, sampler_caustics_atlas, _e239.xy, i32(_e239.z), (_e240 / _e241), (_e243 / _e244));
-                            let _e251 = transfer_3;
-                            let _e252 = caustics_decode(_e249.xyz, _e251);
-                            let _e254 = later_2;
-                            let _e255 = v_4;
-                            let _e256 = frames_1;
-                            let _e258 = caustics_scale(_e255, _e256.y);
-                            let _e260 = uv;
-                            let _e261 = frames_1;
-                            let _e266 = vec3<f32>(_e260.x, _e260.y, f32(_e261.y));
-                            let _e267 = dx_3;
-                            let _e268 = atlas;
-                            let _e270 = dy_3;
-                            let _e271 = atlas;
-                            let _e276 = textureSampleGrad(caustics_atlas, sampler_caustics_atlas, _e266.xy, i32(_e266.z), (_e267 / _e268), (_e270 / _e271));
-                            let _e278 = transfer_3;
-                            let _e279 = caustics_decode(_e276.xyz, _e278);
-                            sum_1 = (_e221 + ((1f - _e223) * ((((1f - _e226) * _e231) * _e252) + ((_e254 * _e258) * _e279))));
+                            let _e231 = caustics_scale(_e228, _e229.y);
+                            let _e233 = at_7;
+                            let _e234 = lod_2;
+                            let _e235 = frames_1;
+                            let _e237 = transfer_7;
+                            let _e238 = caustics_trilinear(_e233, _e234, _e235.y, _e237);
+                            sum_1 = (_e208 + ((1f - _e210) * ((((1f - _e213) * _e218) * _e225) + ((_e227 * _e231) * _e238))));
                         }
                         continuing {
-                            let _e155 = ox;
-                            ox = (_e155 + 1i);
+                            let _e144 = ox;
+                            ox = (_e144 + 1i);
                         }
                     }
                 }
                 continuing {
-                    let _e145 = oy;
-                    oy = (_e145 + 1i);
+                    let _e134 = oy;
+                    oy = (_e134 + 1i);
                 }
             }
         }
     }
-    let _e284 = head_1;
-    if (_e284.w == 1i) {
-        let _e288 = sum_1;
-        local_43 = vec3(_e288.x);
+    let _e243 = head_1;
+    if (_e243.w == 1i) {
+        let _e247 = sum_1;
+        local_43 = vec3(_e247.x);
     } else {
-        let _e291 = sum_1;
-        local_43 = _e291;
+        let _e250 = sum_1;
+        local_43 = _e250;
     }
-    let _e293 = local_43;
-    return _e293;
+    let _e252 = local_43;
+    return _e252;
 }
