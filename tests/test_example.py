@@ -75,7 +75,7 @@ def test_the_export_ships_raw_data_the_library_and_the_examples(exported):
     mapping = manifest.mapping
     assert (mapping.table_i32, mapping.library, *mapping.examples) == (
         "table.i32", "caustics_mapping.glsl", "example_floor.py", "example_floor.frag",
-        "index.html", "example.js", "common.js")
+        "index.html", "example.js", "common.js", "three.html", "three_floor.js")
     np.testing.assert_array_equal(tiles_format.read_table(folder, manifest),
                                   table(manifest.lookup()))
     # The library as a host takes it: glsl/'s text, its generated blocks current.

@@ -57,7 +57,8 @@ def test_each_port_has_the_entry_points_and_how_to_bind(made, library):
         assert head.startswith(f"// caustics_mapping.{lang}: the render-time mapping library")
         for binding in bindings:
             assert f"  {binding.binding}: " in head and binding.name in head, (lang, binding)
-        assert "caustics_uniforms" in head and "sampler_caustics_atlas" in head
+        # no sampler: every texture is read by address, the atlas filtered after decoding
+        assert "caustics_uniforms" in head and "sampler_" not in head
         for entry in ports.ENTRY_POINTS:
             assert f"{entry}(" in text.split("\n\n", 1)[1], (lang, entry)
         # The stub that made the tools keep the functions is gone.
@@ -98,7 +99,7 @@ def test_the_msl_round_trips_through_spirv_cross(made, tmp_path):
     metal = made["metal"]
     assert "#include <metal_stdlib>" in metal
     signature = metal[metal.index("float3 caustics_irradiance_filtered("):].split("\n")[0]
-    for resource in ("texture2d_array<float> caustics_atlas", "sampler sampler_caustics_atlas",
+    for resource in ("texture2d_array<float> caustics_atlas",
                      "texture2d<int> caustics_table", "constant caustics_uniforms& caustics"):
         assert resource in signature, resource
     (tmp_path / "vulkan.comp").write_text(ports.prepared(sources.standalone(LIBRARY))[0])

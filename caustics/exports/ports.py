@@ -247,7 +247,7 @@ _HOW = {
              f"cbuffer {UNIFORM_BLOCK}.", "register t/s/b N, space 0"),
     "metal": ("Metal (MSL 2.0): #include it; Metal has no global resources, so the "
               "entry points take them as trailing arguments (see each signature), passed "
-              "on from your function's [[buffer]], [[texture]] and [[sampler]] arguments, "
+              "on from your function's [[buffer]] and [[texture]] arguments, "
               "and caustics_block, a local spvUnsafeArray of your function.",
               "the SPIR-V bindings the port was made from; in Metal, your function's "
               "argument indices"),
