@@ -265,3 +265,17 @@ def test_a_field_of_view_of_1e_30_degrees_is_refused():
 
     with pytest.raises(formats.CausticsError, match="use 0.1 to 170 degrees"):
         Camera((0.0, 0.0, 5.0), (1.0, 1.0, 0.0), 1e-30)
+
+
+def test_a_view_figure_7_cannot_hold_names_the_callers_own_fix(small_pool, monkeypatch):
+    """render pool is told to give --camera; export web and blender, which take no
+    --camera, are told what they can change."""
+    from caustics import formats
+    from caustics.scenes import pool_scene
+
+    geometry = pool_scene.read_pool(small_pool).geometry
+    monkeypatch.setattr(pool_scene, "FIG7_FIT", 1e-9)  # no distance fits it
+    with pytest.raises(formats.CausticsError, match="give --camera$"):
+        pool_scene.preset_camera(geometry, "fig7")
+    with pytest.raises(formats.CausticsError, match="this export takes no --camera"):
+        pool_scene.preset_camera(geometry, "fig7", pool_scene.NO_CAMERA)

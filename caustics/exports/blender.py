@@ -115,7 +115,7 @@ def read_pool(folder: str | Path) -> BlenderPool:
                             "export a smaller pool (--size) or one baked with a lower "
                             "--tile-res")
     geometry = pool_scene.read_pool(folder).geometry
-    view = pool_scene.preset_camera(geometry, "fig7")
+    view = pool_scene.preset_camera(geometry, "fig7", pool_scene.NO_CAMERA)
     return BlenderPool(folder, manifest, params,
                        RenderCamera(view.eye, view.target, view.fov_deg, "fig7"),
                        optics.sun_direction(params.sun_elevation, params.sun_azimuth),

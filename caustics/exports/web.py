@@ -279,7 +279,8 @@ def _passes(staging: Path, pool: scene.Pool, tiles: draw.PoolTiles, albedo: np.n
     uniforms by pass that change with the frame (:func:`_classified`)."""
     g = pool.geometry
     sizes = [PAGE_SIZE, (PAGE_SIZE[0] + 2, PAGE_SIZE[1] + 1)]
-    cases = [(c, s) for c in (scene.preset_camera(g, p) for p in scene.PRESETS) for s in sizes]
+    cases = [(c, s) for c in (scene.preset_camera(g, p, scene.NO_CAMERA) for p in scene.PRESETS)
+             for s in sizes]
     statics = [(draw.scene_uniforms(g, tiles, s), _quantities(cases[0][0], s)) for s in sizes]
     mean = albedo.mean(axis=(0, 1), dtype=np.float64)
 
@@ -381,7 +382,7 @@ def _resolve_pass(staging: Path) -> WebPass:
 
 
 def _views(pool: scene.Pool) -> dict[str, WebView]:
-    cameras = {p: scene.preset_camera(pool.geometry, p) for p in scene.PRESETS}
+    cameras = {p: scene.preset_camera(pool.geometry, p, scene.NO_CAMERA) for p in scene.PRESETS}
     return {p: WebView(c.eye, c.target, c.fov_deg) for p, c in cameras.items()}
 
 

@@ -122,22 +122,27 @@ def _geometry(manifest: PoolManifest, params: BakeParams) -> PoolGeometry:
 FIG7_TOWARDS_EYE = (-0.42, -0.62, 0.66)
 FIG7_FIT = 0.92
 FIG7_ASPECT = (16, 9)   # width, height: the default --size's (640x360)
+# How an export without --camera (web, blender) ends the refusal of a pool Figure 7
+# cannot hold.
+NO_CAMERA = "make the pool with a lower --freeboard (this export takes no --camera)"
 
 
-def preset_camera(geometry: PoolGeometry, preset: str) -> Camera:
+def preset_camera(geometry: PoolGeometry, preset: str,
+                  fix: str = "give --camera") -> Camera:
     """The ``preset`` view of a pool: "fig7" from above its south-west corner,
     looking down across it at its centre, the whole pool and its coping in view (a
     16:9 picture; :data:`FIG7_FIT`); "fig8" a close-up from above the water of the
-    floor and the far (north) wall."""
+    floor and the far (north) wall.  ``fix`` ends the refusal of a pool Figure 7
+    cannot hold (the caller's own option)."""
     w, length = geometry.size
     d, span = geometry.depth, max(geometry.size)
     if preset == "fig7":
-        return _fig7(geometry)
+        return _fig7(geometry, fix)
     return Camera((0.45 * w, 0.45 * length, 0.35 * d + 0.15 * span),
                   (0.55 * w, 0.95 * length, -0.6 * d), 45.0)
 
 
-def _fig7(geometry: PoolGeometry) -> Camera:
+def _fig7(geometry: PoolGeometry, fix: str) -> Camera:
     """Figure 7's camera: its distance found by bisection (the corners' reach in the
     picture shrinks as the eye backs away), then its target moved on the water's
     plane to where the corners' middle in the picture looks, and fitted again, so
@@ -170,7 +175,7 @@ def _fig7(geometry: PoolGeometry) -> Camera:
         corners_seen = seen(view)
         if corners_seen is None or np.abs(corners_seen).max() > FIG7_FIT:
             raise CausticsError(f"Figure 7's view cannot hold a {w:g} x {length:g} m pool "
-                                f"whose walls rise {geometry.freeboard:g} m: give --camera")
+                                f"whose walls rise {geometry.freeboard:g} m: {fix}")
         middle = (corners_seen.min(axis=0) + corners_seen.max(axis=0)) / 2
         aspect = FIG7_ASPECT[0] / FIG7_ASPECT[1]
         half = math.tan(math.radians(view.fov_deg) / 2)
