@@ -20,10 +20,16 @@ hold_from_start(_held)
 
 
 def run() -> int:
-    """Run the command line on ``sys.argv``; returns the exit status."""
+    """Run the command line on ``sys.argv``; returns the exit status.  Once the
+    command has returned, its outputs are complete and reported: a signal from then
+    on (the interpreter's shutdown, its threads and native libraries' clean-up) no
+    longer changes the status or kills the process without a word."""
     from caustics.cli import main  # after the hold: this import takes a while
 
-    return main()
+    status = main()
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, signal.SIG_IGN)
+    return status
 
 
 if __name__ == "__main__":

@@ -223,3 +223,18 @@ def test_an_early_ctrl_c_is_never_a_traceback(tmp_path, delay):
     else:
         assert done.returncode in (0, 130), (done.returncode, done.stderr)
     assert formats.folder_kind(tmp_path / "b") in (None, BAKE.name)
+
+
+@pytest.mark.subprocess
+def test_a_signal_after_the_command_returned_changes_nothing(tmp_path):
+    """A SIGTERM that lands once the command has written and reported its output (as
+    the interpreter shuts down) used to end the process with 143 and no word; the
+    output is complete, so the command's own status stands."""
+    script = ("import os, signal, sys; import caustics.__main__ as m; "
+              "sys.argv = ['caustics', 'tiling', '3x2', '--quiet']; status = m.run(); "
+              "os.kill(os.getpid(), signal.SIGTERM); os.kill(os.getpid(), signal.SIGINT); "
+              "print('status', status)")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120, cwd=tmp_path)
+    assert done.returncode == 0 and "status 0" in done.stdout, done.stderr
+    assert done.stderr == ""
