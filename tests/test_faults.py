@@ -225,7 +225,6 @@ def test_an_early_ctrl_c_is_never_a_traceback(tmp_path, delay):
     assert formats.folder_kind(tmp_path / "b") in (None, BAKE.name)
 
 
-@pytest.mark.subprocess
 def test_a_signal_after_the_command_returned_changes_nothing(tmp_path):
     """A SIGTERM that lands once the command has written and reported its output (as
     the interpreter shuts down) used to end the process with 143 and no word; the
