@@ -8,6 +8,7 @@ refused with one line and exit 2, and every file in it stays byte for byte.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import stat
@@ -26,12 +27,12 @@ SURFACE = ["--tile-res", "8", "--frames", "3", "--min-wavelength", "0.3", "--loo
 
 @pytest.fixture(scope="module")
 def inputs(tmp_path_factory) -> dict[str, Path]:
-    """One small bake, its tiles export and a small pool of it (its whole loop, with
-    walls and surface)."""
+    """One small bake, its unorm16 tiles export (the page's) and a small pool of it
+    (its whole loop, with walls and surface)."""
     root = tmp_path_factory.mktemp("inputs")
     assert cli("bake", *BAKE, "--out", root / "bake")[0] == 0
-    assert cli("export", "tiles", "--bake", root / "bake", "--quiet", "--out",
-               root / "tiles")[0] == 0
+    assert cli("export", "tiles", "--bake", root / "bake", "--encoding", "unorm16", "--quiet",
+               "--out", root / "tiles")[0] == 0
     assert cli("pool", "--bake", root / "bake", "--size", "2x2", "--quiet", "--out",
                root / "pool")[0] == 0
     return {"bake": root / "bake", "pool": root / "pool", "tiles": root / "tiles"}
@@ -201,6 +202,27 @@ def test_what_a_user_adds_to_a_caustics_folder_is_refused_then_moved_aside(input
     assert not (out / "notes.txt").exists() and not (out / "mine").exists()
     assert edited.read_bytes() != before[edited.relative_to(out)], "made again"
     assert cli(*args)[0] == 0, "the new folder holds only what caustics wrote"
+
+
+@pytest.mark.parametrize("command", ["export tiles", "bake"])
+def test_an_older_caustics_folder_is_refused_then_kept_whole(inputs, tmp_path, command):
+    """A folder an older caustics wrote lists no files in its marker, so a user's file
+    in it cannot be told from caustics' own: refused, and --force keeps all of it."""
+    out = tmp_path / "out"
+    args = [*commands(inputs)[command], "--out", out]
+    assert cli(*args)[0] == 0
+    marker = out / ".caustics-kind"
+    doc = json.loads(marker.read_text())
+    del doc["files"]
+    marker.write_text(json.dumps(doc))
+    (out / "notes.txt").write_text("mine")
+    before = _snapshot(out)
+    _refused(args, "written by an older caustics", "--force")
+    assert _snapshot(out) == before
+    code, err = cli(*args, "--force")
+    assert code == 0 and "out.kept" in err, err
+    assert (tmp_path / "out.kept" / "notes.txt").read_text() == "mine"
+    assert cli(*args)[0] == 0, "the new folder lists its files"
 
 
 @pytest.mark.slow

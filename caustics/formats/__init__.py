@@ -286,6 +286,12 @@ def _refuse_foreign(out: Path, kind: FolderKind) -> None:
         foreign = foreign_entries(out, kind)
     except OSError as exc:
         raise os_error(exc, out) from exc
+    if foreign is None and any(p.name != MARKER for p in out.iterdir()):
+        raise CausticsError(f"{out} was written by an older caustics, which did not list "
+                            "its files, so what you added cannot be told from its own, and "
+                            f"caustics {kind.command} replaces its --out whole: choose another "
+                            f"--out, or pass --force to move its contents into "
+                            f"{_aside_path(out).name} beside it")
     if foreign:
         more = f" and {len(foreign) - 1} more" if len(foreign) > 1 else ""
         raise CausticsError(f"{out / foreign[0]}{more} in {out} was not written by caustics "
@@ -319,7 +325,9 @@ def building(folder: str | Path, kind: FolderKind, inputs: tuple[str | Path, ...
         write_json_atomic(staging / MARKER, marker)
         yield staging
         write_json_atomic(staging / MARKER, {**marker, "files": _inventory(staging)})
-        foreign = foreign_entries(out, kind) if out.is_dir() else None
+        foreign = foreign_entries(out, kind) if out.is_dir() else []
+        if foreign is None:  # an older caustics' folder: keep all of it, it may be yours
+            foreign = sorted(p.name for p in out.iterdir() if p.name != MARKER)
         if foreign:
             try:
                 aside = _move_aside(out, foreign)
