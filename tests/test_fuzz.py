@@ -115,6 +115,9 @@ OPTIONS = {
 OPTIONS["export tiles"] = {"--bake": OPTIONS["pool"]["--bake"],
                            "--frames": OPTIONS["pool"]["--frames"],
                            "--out": OPTIONS["pool"]["--out"], "--png-bits": ["8", "16", "4"],
+                           "--budget": ["16MiB", "full", "1KiB", "0", "1e400MiB", "64 MiB",
+                                        "3.5GB", "12 parsecs", "-5MiB", "99999999999999GiB"],
+                           "--encoding": ["compressed", "unorm16", "float", "astc"],
                            "--quiet": [FLAG], "--force": [FLAG]}
 POOLS = [POOL, POOL, MISSING, TMP, FILE, BAKE, "", " "]
 PICTURE = ["32x18", "64x36", "2x2", "101x50", "0x0", "16386x2", "8192x8192", "-2x2"]
