@@ -579,16 +579,24 @@ def test_a_wrong_frame_of_the_tiles_is_seen(gl, tiled, tmp_path):
     assert psnr(rendered(tiled["by_images"]), rendered(tmp_path / "r")) < TILES_PSNR_DB - 5
 
 
+# Two encodings of the same maps, where the floor's footprint varies across 2x2
+# pixel quads: measured 118.0 dB with the library's constant-level fetches; 51.0 dB
+# when each pixel fetched at its own trilinear level (llvmpipe read some pixels of
+# a quad at a neighbour's level: isolated speckles, different for each format).
+ENCODINGS_PSNR_DB = 80.0
+
+
 @pytest.mark.slow
 def test_a_float_tiles_export_lights_the_floor_as_the_unorm16_one(gl, shared_bake, tiled,
                                                                   tmp_path):
-    """The float encoding (half floats, scales 1) and the default unorm16 one (16-bit
-    samples x a scale per slot) are one light: their pictures agree to 50 dB (the
-    encodings round the maps by about 1e-4 and 5e-4 of their peaks)."""
+    """The float encoding (float32, scales 1) and unorm16 (16-bit samples x a scale per
+    slot) are one light: Figure 7's view from each agrees to
+    ENCODINGS_PSNR_DB (the encodings round the maps by about 1e-4 and 5e-4 of their
+    peaks), so the filtered lookup reads every pixel's mip levels alike."""
     export_tiles(load_bake(shared_bake(tiled_params())), tmp_path / "tiles", encoding="float")
     render_pool(gl, tiled["pool"], tmp_path / "r", PoolRenderOptions(
         size=TILED_SIZE, frames=[GOLDEN_FRAME], video=False, tiles=tmp_path / "tiles"))
-    assert psnr(rendered(tmp_path / "r"), rendered(tiled["by_tiles"])) >= 50.0
+    assert psnr(rendered(tmp_path / "r"), rendered(tiled["by_tiles"])) >= ENCODINGS_PSNR_DB
 
 
 @pytest.mark.slow

@@ -384,7 +384,7 @@ def _atlas(caustic: Grid, encoding: str, peak: float, bits: int,
     if encoding == "compressed":
         decode = ("irradiance = value^2 * the frame's scales[variant] (BC4 or EAC R11 "
                   "blocks of the square root of irradiance over the scale, the slot's largest "
-                  "value in that frame; square after filtering)")
+                  "value in that frame; square each texel, then filter)")
         exr, scale = None, None
     elif encoding == "unorm16":
         decode = (f"irradiance = value / {unorm16.UNORM16} * the frame's scales[variant] "

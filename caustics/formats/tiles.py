@@ -118,7 +118,8 @@ CONVENTIONS = {
              "texel of variant v's slot is its decoded value times the frame's scales[v] "
              "(caustics_scales, texel (v, frame)); compressed (atlas.transfer sqrt): one KTX2 "
              "or DDS array texture for the loop, layer f frame f, BC4 or EAC R11 blocks with "
-             "atlas.levels mip levels, irradiance = value^2 * scale (square after filtering); "
+             "atlas.levels mip levels, irradiance = value^2 * scale (square each texel, then "
+             "filter); "
              "unorm16: each frame's 16-bit PNG (grey or RGB, every row Up-filtered), value = "
              "sample / 65535, linear, so it is filtered and mipmapped as it is; float: raw "
              "half floats, scales 1",

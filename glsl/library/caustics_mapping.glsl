@@ -350,12 +350,19 @@ vec3 caustics_bilinear(vec2 at, int level, int layer, int transfer) {
     return mix(mix(a, b, w.x), mix(c, d, w.x), w.y);
 }
 
-// Trilinear filtering at mip level ``lod`` (clamped to levels 0 to 3), in irradiance.
+// Trilinear filtering at mip level ``lod`` (clamped to levels 0 to 3; a NaN, from the
+// derivatives of a pixel whose neighbours see no floor, is level 0), in irradiance.
+// Each fetch names its level as a constant: Mesa's llvmpipe fetched some pixels of
+// a 2x2 quad at a neighbour's level when the level varied across it (isolated
+// speckles, 47 dB between an R16 and a float32 atlas of the same maps).
 vec3 caustics_trilinear(vec2 at, float lod, int layer, int transfer) {
-    float level = clamp(lod, 0.0, 3.0);
-    int below = min(int(floor(level)), 2);
-    return mix(caustics_bilinear(at, below, layer, transfer),
-               caustics_bilinear(at, below + 1, layer, transfer), level - float(below));
+    float level = lod > 0.0 ? min(lod, 3.0) : 0.0;   // comparisons with NaN are false
+    vec3 sum = vec3(0.0);
+    for (int k = 0; k <= 3; ++k) {
+        float w = 1.0 - abs(level - float(k));
+        if (w > 0.0) sum += w * caustics_bilinear(at, k, layer, transfer);
+    }
+    return sum;
 }
 
 vec3 caustics_irradiance_filtered(ivec2 cell, vec2 frac, float time, vec2 dx, vec2 dy) {
@@ -365,7 +372,7 @@ vec3 caustics_irradiance_filtered(ivec2 cell, vec2 frac, float time, vec2 dx, ve
     float later;
     ivec3 frames = caustics_frames_at(time, later);
     float lod = log2(max(max(length(dx), length(dy)), 1e-6));
-    float far = clamp(lod - 2.0, 0.0, 1.0);
+    float far = lod > 2.0 ? min(lod - 2.0, 1.0) : 0.0;   // NaN: the maps, not the far field
     vec3 sum = vec3(0.0);
     if (far > 0.0 && caustics_lit(cell)) {
         int v = caustics_variant(cell, ivec2(0), head.x);

@@ -467,17 +467,30 @@ float3 caustics_bilinear(float2 at, int level, int layer, int transfer)
 
 float3 caustics_trilinear(float2 at, float lod, int layer, int transfer)
 {
-    float level = clamp(lod, 0.0f, 3.0f);
-    int below = min(int(floor(level)), 2);
-    float2 param = at;
-    int param_1 = below;
-    int param_2 = layer;
-    int param_3 = transfer;
-    float2 param_4 = at;
-    int param_5 = below + 1;
-    int param_6 = layer;
-    int param_7 = transfer;
-    return lerp(caustics_bilinear(param, param_1, param_2, param_3), caustics_bilinear(param_4, param_5, param_6, param_7), (level - float(below)).xxx);
+    float _1195;
+    if (lod > 0.0f)
+    {
+        _1195 = min(lod, 3.0f);
+    }
+    else
+    {
+        _1195 = 0.0f;
+    }
+    float level = _1195;
+    float3 sum = 0.0f.xxx;
+    for (int k = 0; k <= 3; k++)
+    {
+        float w = 1.0f - abs(level - float(k));
+        if (w > 0.0f)
+        {
+            float2 param = at;
+            int param_1 = k;
+            int param_2 = layer;
+            int param_3 = transfer;
+            sum += (caustics_bilinear(param, param_1, param_2, param_3) * w);
+        }
+    }
+    return sum;
 }
 
 float3 caustics_irradiance_filtered(int2 cell, float2 frac, float time, float2 dx, float2 dy)
@@ -490,24 +503,33 @@ float3 caustics_irradiance_filtered(int2 cell, float2 frac, float time, float2 d
     caustics_begin(param, param_1);
     float param_2 = time;
     float param_3;
-    int3 _1247 = caustics_frames_at(param_2, param_3);
+    int3 _1260 = caustics_frames_at(param_2, param_3);
     float later = param_3;
-    int3 frames = _1247;
+    int3 frames = _1260;
     float lod = log2(max(max(length(dx), length(dy)), 9.9999999747524270787835121154785e-07f));
-    float far = clamp(lod - 2.0f, 0.0f, 1.0f);
-    float3 sum = 0.0f.xxx;
-    bool _1265 = far > 0.0f;
-    bool _1271;
-    if (_1265)
+    float _1275;
+    if (lod > 2.0f)
     {
-        int2 param_4 = cell;
-        _1271 = caustics_lit(param_4);
+        _1275 = min(lod - 2.0f, 1.0f);
     }
     else
     {
-        _1271 = _1265;
+        _1275 = 0.0f;
     }
-    if (_1271)
+    float far = _1275;
+    float3 sum = 0.0f.xxx;
+    bool _1285 = far > 0.0f;
+    bool _1291;
+    if (_1285)
+    {
+        int2 param_4 = cell;
+        _1291 = caustics_lit(param_4);
+    }
+    else
+    {
+        _1291 = _1285;
+    }
+    if (_1291)
     {
         int2 param_5 = cell;
         int2 param_6 = int2(0, 0);
@@ -519,11 +541,11 @@ float3 caustics_irradiance_filtered(int2 cell, float2 frac, float time, float2 d
     {
         int transfer = caustics_table.Load(int3(int2(2, 19), 0)).x;
         float2 at_px = frac * float(tile_px);
-        int _1322 = -reach;
-        for (int oy = _1322; oy <= reach; oy++)
+        int _1342 = -reach;
+        for (int oy = _1342; oy <= reach; oy++)
         {
-            int _1333 = -reach;
-            for (int ox = _1333; ox <= reach; ox++)
+            int _1353 = -reach;
+            for (int ox = _1353; ox <= reach; ox++)
             {
                 int2 param_8 = cell + int2(ox, oy);
                 if (!caustics_lit(param_8))
@@ -537,18 +559,18 @@ float3 caustics_irradiance_filtered(int2 cell, float2 frac, float time, float2 d
                 int4 place = caustics_table.Load(int3(int2(v_1, 17), 0));
                 float2 size = float2(caustics_table.Load(int3(int2(v_1, 18), 0)).xy);
                 float2 texel = at_px - float2((int2(ox, oy) * tile_px.xx) + place.zw);
-                bool _1393 = any(bool2(texel.x < (-1.0f).xx.x, texel.y < (-1.0f).xx.y));
-                bool _1403;
-                if (!_1393)
+                bool _1413 = any(bool2(texel.x < (-1.0f).xx.x, texel.y < (-1.0f).xx.y));
+                bool _1423;
+                if (!_1413)
                 {
-                    float2 _1400 = size + 1.0f.xx;
-                    _1403 = any(bool2(texel.x > _1400.x, texel.y > _1400.y));
+                    float2 _1420 = size + 1.0f.xx;
+                    _1423 = any(bool2(texel.x > _1420.x, texel.y > _1420.y));
                 }
                 else
                 {
-                    _1403 = _1393;
+                    _1423 = _1413;
                 }
-                if (_1403)
+                if (_1423)
                 {
                     continue;
                 }
@@ -569,14 +591,14 @@ float3 caustics_irradiance_filtered(int2 cell, float2 frac, float time, float2 d
             }
         }
     }
-    float3 _1465;
+    float3 _1485;
     if (head.w == 1)
     {
-        _1465 = sum.x.xxx;
+        _1485 = sum.x.xxx;
     }
     else
     {
-        _1465 = sum;
+        _1485 = sum;
     }
-    return _1465;
+    return _1485;
 }

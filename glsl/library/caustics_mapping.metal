@@ -509,17 +509,30 @@ float3 caustics_bilinear(thread const float2& at, thread const int& level0, thre
 static inline __attribute__((always_inline))
 float3 caustics_trilinear(thread const float2& at, thread const float& lod, thread const int& layer, thread const int& transfer, texture2d_array<float> caustics_atlas)
 {
-    float level0 = fast::clamp(lod, 0.0, 3.0);
-    int below = min(int(floor(level0)), 2);
-    float2 param = at;
-    int param_1 = below;
-    int param_2 = layer;
-    int param_3 = transfer;
-    float2 param_4 = at;
-    int param_5 = below + 1;
-    int param_6 = layer;
-    int param_7 = transfer;
-    return mix(caustics_bilinear(param, param_1, param_2, param_3, caustics_atlas), caustics_bilinear(param_4, param_5, param_6, param_7, caustics_atlas), float3(level0 - float(below)));
+    float _1195;
+    if (lod > 0.0)
+    {
+        _1195 = fast::min(lod, 3.0);
+    }
+    else
+    {
+        _1195 = 0.0;
+    }
+    float level0 = _1195;
+    float3 sum = float3(0.0);
+    for (int k = 0; k <= 3; k++)
+    {
+        float w = 1.0 - abs(level0 - float(k));
+        if (w > 0.0)
+        {
+            float2 param = at;
+            int param_1 = k;
+            int param_2 = layer;
+            int param_3 = transfer;
+            sum += (caustics_bilinear(param, param_1, param_2, param_3, caustics_atlas) * w);
+        }
+    }
+    return sum;
 }
 
 static inline __attribute__((always_inline))
@@ -533,24 +546,33 @@ float3 caustics_irradiance_filtered(thread const int2& cell, thread const float2
     caustics_begin(param, param_1, caustics_block, caustics);
     float param_2 = time;
     float param_3;
-    int3 _1247 = caustics_frames_at(param_2, param_3, caustics);
+    int3 _1260 = caustics_frames_at(param_2, param_3, caustics);
     float later = param_3;
-    int3 frames = _1247;
+    int3 frames = _1260;
     float lod = log2(fast::max(fast::max(length(dx), length(dy)), 9.9999999747524270787835121154785e-07));
-    float far = fast::clamp(lod - 2.0, 0.0, 1.0);
-    float3 sum = float3(0.0);
-    bool _1265 = far > 0.0;
-    bool _1271;
-    if (_1265)
+    float _1275;
+    if (lod > 2.0)
     {
-        int2 param_4 = cell;
-        _1271 = caustics_lit(param_4, caustics);
+        _1275 = fast::min(lod - 2.0, 1.0);
     }
     else
     {
-        _1271 = _1265;
+        _1275 = 0.0;
     }
-    if (_1271)
+    float far = _1275;
+    float3 sum = float3(0.0);
+    bool _1285 = far > 0.0;
+    bool _1291;
+    if (_1285)
+    {
+        int2 param_4 = cell;
+        _1291 = caustics_lit(param_4, caustics);
+    }
+    else
+    {
+        _1291 = _1285;
+    }
+    if (_1291)
     {
         int2 param_5 = cell;
         int2 param_6 = int2(0);
@@ -562,11 +584,11 @@ float3 caustics_irradiance_filtered(thread const int2& cell, thread const float2
     {
         int transfer = caustics_table.read(uint2(int2(2, 19)), 0).x;
         float2 at_px = frac * float(tile_px);
-        int _1322 = -reach;
-        for (int oy = _1322; oy <= reach; oy++)
+        int _1342 = -reach;
+        for (int oy = _1342; oy <= reach; oy++)
         {
-            int _1333 = -reach;
-            for (int ox = _1333; ox <= reach; ox++)
+            int _1353 = -reach;
+            for (int ox = _1353; ox <= reach; ox++)
             {
                 int2 param_8 = cell + int2(ox, oy);
                 if (!caustics_lit(param_8, caustics))
@@ -580,17 +602,17 @@ float3 caustics_irradiance_filtered(thread const int2& cell, thread const float2
                 int4 place = caustics_table.read(uint2(int2(v_1, 17)), 0);
                 float2 size = float2(caustics_table.read(uint2(int2(v_1, 18)), 0).xy);
                 float2 texel = at_px - float2((int2(ox, oy) * int2(tile_px)) + place.zw);
-                bool _1393 = any(texel < float2(-1.0));
-                bool _1403;
-                if (!_1393)
+                bool _1413 = any(texel < float2(-1.0));
+                bool _1423;
+                if (!_1413)
                 {
-                    _1403 = any(texel > (size + float2(1.0)));
+                    _1423 = any(texel > (size + float2(1.0)));
                 }
                 else
                 {
-                    _1403 = _1393;
+                    _1423 = _1413;
                 }
-                if (_1403)
+                if (_1423)
                 {
                     continue;
                 }
@@ -611,14 +633,14 @@ float3 caustics_irradiance_filtered(thread const int2& cell, thread const float2
             }
         }
     }
-    float3 _1465;
+    float3 _1485;
     if (head.w == 1)
     {
-        _1465 = float3(sum.x);
+        _1485 = float3(sum.x);
     }
     else
     {
-        _1465 = sum;
+        _1485 = sum;
     }
-    return _1465;
+    return _1485;
 }

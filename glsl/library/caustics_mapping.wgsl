@@ -880,30 +880,53 @@ fn caustics_trilinear(at_5: vec2<f32>, lod: f32, layer_2: i32, transfer_5: i32) 
     var lod_1: f32;
     var layer_3: i32;
     var transfer_6: i32;
+    var local_43: f32;
     var level_4: f32;
-    var below: i32;
+    var sum_1: vec3<f32> = vec3(0f);
+    var k_2: i32 = 0i;
+    var w_1: f32;
 
     at_6 = at_5;
     lod_1 = lod;
     layer_3 = layer_2;
     transfer_6 = transfer_5;
     let _e33 = lod_1;
-    level_4 = clamp(_e33, 0f, 3f);
-    let _e38 = level_4;
-    below = min(i32(floor(_e38)), 2i);
-    let _e44 = at_6;
-    let _e45 = below;
-    let _e46 = layer_3;
-    let _e47 = transfer_6;
-    let _e48 = caustics_bilinear(_e44, _e45, _e46, _e47);
-    let _e49 = at_6;
-    let _e50 = below;
-    let _e53 = layer_3;
-    let _e54 = transfer_6;
-    let _e55 = caustics_bilinear(_e49, (_e50 + 1i), _e53, _e54);
-    let _e56 = level_4;
-    let _e57 = below;
-    return mix(_e48, _e55, vec3((_e56 - f32(_e57))));
+    if (_e33 > 0f) {
+        let _e36 = lod_1;
+        local_43 = min(_e36, 3f);
+    } else {
+        local_43 = 0f;
+    }
+    let _e41 = local_43;
+    level_4 = _e41;
+    loop {
+        let _e48 = k_2;
+        if !((_e48 <= 3i)) {
+            break;
+        }
+        {
+            let _e56 = level_4;
+            let _e57 = k_2;
+            w_1 = (1f - abs((_e56 - f32(_e57))));
+            let _e63 = w_1;
+            if (_e63 > 0f) {
+                let _e66 = sum_1;
+                let _e67 = w_1;
+                let _e68 = at_6;
+                let _e69 = k_2;
+                let _e70 = layer_3;
+                let _e71 = transfer_6;
+                let _e72 = caustics_bilinear(_e68, _e69, _e70, _e71);
+                sum_1 = (_e66 + (_e67 * _e72));
+            }
+        }
+        continuing {
+            let _e52 = k_2;
+            k_2 = (_e52 + 1i);
+        }
+    }
+    let _e75 = sum_1;
+    return _e75;
 }
 
 fn caustics_irradiance_filtered(cell_12: vec2<i32>, frac_2: vec2<f32>, time_4: f32, dx_2: vec2<f32>, dy_2: vec2<f32>) -> vec3<f32> {
@@ -918,8 +941,9 @@ fn caustics_irradiance_filtered(cell_12: vec2<i32>, frac_2: vec2<f32>, time_4: f
     var later_2: f32;
     var frames_1: vec3<i32>;
     var lod_2: f32;
+    var local_44: f32;
     var far: f32;
-    var sum_1: vec3<f32> = vec3(0f);
+    var sum_2: vec3<f32> = vec3(0f);
     var v_3: i32;
     var transfer_7: i32;
     var at_px: vec2<f32>;
@@ -930,7 +954,7 @@ fn caustics_irradiance_filtered(cell_12: vec2<i32>, frac_2: vec2<f32>, time_4: f
     var size_2: vec2<f32>;
     var texel_1: vec2<f32>;
     var at_7: vec2<f32>;
-    var local_43: vec3<f32>;
+    var local_45: vec3<f32>;
 
     cell_13 = cell_12;
     frac_3 = frac_2;
@@ -953,132 +977,139 @@ fn caustics_irradiance_filtered(cell_12: vec2<i32>, frac_2: vec2<f32>, time_4: f
     let _e57 = dy_3;
     lod_2 = log2(max(max(length(_e55), length(_e57)), 0.000001f));
     let _e64 = lod_2;
-    far = clamp((_e64 - 2f), 0f, 1f);
-    let _e74 = far;
-    let _e77 = cell_13;
-    let _e78 = caustics_lit(_e77);
-    if ((_e74 > 0f) && _e78) {
+    if (_e64 > 2f) {
+        let _e67 = lod_2;
+        local_44 = min((_e67 - 2f), 1f);
+    } else {
+        local_44 = 0f;
+    }
+    let _e74 = local_44;
+    far = _e74;
+    let _e79 = far;
+    let _e82 = cell_13;
+    let _e83 = caustics_lit(_e82);
+    if ((_e79 > 0f) && _e83) {
         {
-            let _e80 = cell_13;
-            let _e83 = head_1;
-            let _e85 = caustics_variant(_e80, vec2(0i), _e83.x);
-            v_3 = _e85;
-            let _e87 = sum_1;
-            let _e88 = far;
-            let _e90 = later_2;
-            let _e92 = v_3;
-            let _e93 = frames_1;
-            let _e97 = textureLoad(caustics_means, vec2<i32>(_e92, _e93.x), 0i);
-            let _e100 = later_2;
-            let _e101 = v_3;
-            let _e102 = frames_1;
-            let _e106 = textureLoad(caustics_means, vec2<i32>(_e101, _e102.y), 0i);
-            sum_1 = (_e87 + (_e88 * (((1f - _e90) * _e97.xyz) + (_e100 * _e106.xyz))));
+            let _e85 = cell_13;
+            let _e88 = head_1;
+            let _e90 = caustics_variant(_e85, vec2(0i), _e88.x);
+            v_3 = _e90;
+            let _e92 = sum_2;
+            let _e93 = far;
+            let _e95 = later_2;
+            let _e97 = v_3;
+            let _e98 = frames_1;
+            let _e102 = textureLoad(caustics_means, vec2<i32>(_e97, _e98.x), 0i);
+            let _e105 = later_2;
+            let _e106 = v_3;
+            let _e107 = frames_1;
+            let _e111 = textureLoad(caustics_means, vec2<i32>(_e106, _e107.y), 0i);
+            sum_2 = (_e92 + (_e93 * (((1f - _e95) * _e102.xyz) + (_e105 * _e111.xyz))));
         }
     }
-    let _e112 = far;
-    if (_e112 < 1f) {
+    let _e117 = far;
+    if (_e117 < 1f) {
         {
-            let _e119 = textureLoad(caustics_table, vec2<i32>(2i, 19i), 0i);
-            transfer_7 = _e119.x;
-            let _e122 = frac_3;
-            let _e123 = tile_px_1;
-            at_px = (_e122 * f32(_e123));
-            let _e127 = reach_5;
-            oy = -(_e127);
+            let _e124 = textureLoad(caustics_table, vec2<i32>(2i, 19i), 0i);
+            transfer_7 = _e124.x;
+            let _e127 = frac_3;
+            let _e128 = tile_px_1;
+            at_px = (_e127 * f32(_e128));
+            let _e132 = reach_5;
+            oy = -(_e132);
             loop {
-                let _e130 = oy;
-                let _e131 = reach_5;
-                if !((_e130 <= _e131)) {
+                let _e135 = oy;
+                let _e136 = reach_5;
+                if !((_e135 <= _e136)) {
                     break;
                 }
                 {
-                    let _e137 = reach_5;
-                    ox = -(_e137);
+                    let _e142 = reach_5;
+                    ox = -(_e142);
                     loop {
-                        let _e140 = ox;
-                        let _e141 = reach_5;
-                        if !((_e140 <= _e141)) {
+                        let _e145 = ox;
+                        let _e146 = reach_5;
+                        if !((_e145 <= _e146)) {
                             break;
                         }
                         {
-                            let _e147 = cell_13;
-                            let _e148 = ox;
-                            let _e149 = oy;
-                            let _e152 = caustics_lit((_e147 + vec2<i32>(_e148, _e149)));
-                            if !(_e152) {
+                            let _e152 = cell_13;
+                            let _e153 = ox;
+                            let _e154 = oy;
+                            let _e157 = caustics_lit((_e152 + vec2<i32>(_e153, _e154)));
+                            if !(_e157) {
                                 continue;
                             }
-                            let _e154 = cell_13;
-                            let _e155 = ox;
-                            let _e156 = oy;
-                            let _e158 = head_1;
-                            let _e160 = caustics_variant(_e154, vec2<i32>(_e155, _e156), _e158.x);
-                            v_4 = _e160;
-                            let _e162 = v_4;
-                            let _e166 = textureLoad(caustics_table, vec2<i32>(_e162, 17i), 0i);
-                            place_1 = _e166;
-                            let _e168 = v_4;
-                            let _e172 = textureLoad(caustics_table, vec2<i32>(_e168, 18i), 0i);
-                            size_2 = vec2<f32>(_e172.xy);
-                            let _e176 = at_px;
-                            let _e177 = ox;
-                            let _e178 = oy;
-                            let _e180 = tile_px_1;
-                            let _e182 = place_1;
-                            texel_1 = (_e176 - vec2<f32>(((vec2<i32>(_e177, _e178) * _e180) + _e182.zw)));
-                            let _e188 = texel_1;
-                            let _e194 = texel_1;
-                            let _e195 = size_2;
-                            if (any((_e188 < vec2(-1f))) || any((_e194 > (_e195 + vec2(1f))))) {
+                            let _e159 = cell_13;
+                            let _e160 = ox;
+                            let _e161 = oy;
+                            let _e163 = head_1;
+                            let _e165 = caustics_variant(_e159, vec2<i32>(_e160, _e161), _e163.x);
+                            v_4 = _e165;
+                            let _e167 = v_4;
+                            let _e171 = textureLoad(caustics_table, vec2<i32>(_e167, 17i), 0i);
+                            place_1 = _e171;
+                            let _e173 = v_4;
+                            let _e177 = textureLoad(caustics_table, vec2<i32>(_e173, 18i), 0i);
+                            size_2 = vec2<f32>(_e177.xy);
+                            let _e181 = at_px;
+                            let _e182 = ox;
+                            let _e183 = oy;
+                            let _e185 = tile_px_1;
+                            let _e187 = place_1;
+                            texel_1 = (_e181 - vec2<f32>(((vec2<i32>(_e182, _e183) * _e185) + _e187.zw)));
+                            let _e193 = texel_1;
+                            let _e199 = texel_1;
+                            let _e200 = size_2;
+                            if (any((_e193 < vec2(-1f))) || any((_e199 > (_e200 + vec2(1f))))) {
                                 continue;
                             }
-                            let _e202 = place_1;
-                            let _e205 = texel_1;
-                            at_7 = (vec2<f32>(_e202.xy) + _e205);
-                            let _e208 = sum_1;
-                            let _e210 = far;
-                            let _e213 = later_2;
-                            let _e215 = v_4;
-                            let _e216 = frames_1;
-                            let _e218 = caustics_scale(_e215, _e216.x);
-                            let _e220 = at_7;
-                            let _e221 = lod_2;
-                            let _e222 = frames_1;
-                            let _e224 = transfer_7;
-                            let _e225 = caustics_trilinear(_e220, _e221, _e222.x, _e224);
-                            let _e227 = later_2;
-                            let _e228 = v_4;
-                            let _e229 = frames_1;
-                            let _e231 = caustics_scale(_e228, _e229.y);
-                            let _e233 = at_7;
-                            let _e234 = lod_2;
-                            let _e235 = frames_1;
-                            let _e237 = transfer_7;
-                            let _e238 = caustics_trilinear(_e233, _e234, _e235.y, _e237);
-                            sum_1 = (_e208 + ((1f - _e210) * ((((1f - _e213) * _e218) * _e225) + ((_e227 * _e231) * _e238))));
+                            let _e207 = place_1;
+                            let _e210 = texel_1;
+                            at_7 = (vec2<f32>(_e207.xy) + _e210);
+                            let _e213 = sum_2;
+                            let _e215 = far;
+                            let _e218 = later_2;
+                            let _e220 = v_4;
+                            let _e221 = frames_1;
+                            let _e223 = caustics_scale(_e220, _e221.x);
+                            let _e225 = at_7;
+                            let _e226 = lod_2;
+                            let _e227 = frames_1;
+                            let _e229 = transfer_7;
+                            let _e230 = caustics_trilinear(_e225, _e226, _e227.x, _e229);
+                            let _e232 = later_2;
+                            let _e233 = v_4;
+                            let _e234 = frames_1;
+                            let _e236 = caustics_scale(_e233, _e234.y);
+                            let _e238 = at_7;
+                            let _e239 = lod_2;
+                            let _e240 = frames_1;
+                            let _e242 = transfer_7;
+                            let _e243 = caustics_trilinear(_e238, _e239, _e240.y, _e242);
+                            sum_2 = (_e213 + ((1f - _e215) * ((((1f - _e218) * _e223) * _e230) + ((_e232 * _e236) * _e243))));
                         }
                         continuing {
-                            let _e144 = ox;
-                            ox = (_e144 + 1i);
+                            let _e149 = ox;
+                            ox = (_e149 + 1i);
                         }
                     }
                 }
                 continuing {
-                    let _e134 = oy;
-                    oy = (_e134 + 1i);
+                    let _e139 = oy;
+                    oy = (_e139 + 1i);
                 }
             }
         }
     }
-    let _e243 = head_1;
-    if (_e243.w == 1i) {
-        let _e247 = sum_1;
-        local_43 = vec3(_e247.x);
+    let _e248 = head_1;
+    if (_e248.w == 1i) {
+        let _e252 = sum_2;
+        local_45 = vec3(_e252.x);
     } else {
-        let _e250 = sum_1;
-        local_43 = _e250;
+        let _e255 = sum_2;
+        local_45 = _e255;
     }
-    let _e252 = local_43;
-    return _e252;
+    let _e257 = local_45;
+    return _e257;
 }
