@@ -26,9 +26,10 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from caustics import formats
 from caustics.core.progress import Progress
 from caustics.exports.web import HEADLESS_CHROMIUM
-from caustics.formats.web import read_web_manifest
+from caustics.formats.web import WEB
 from caustics.io.video import gif_frame, write_gif
 
 BROWSER_TIMEOUT_S = 600
@@ -63,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quiet", action="store_true", help="no progress line")
     args = parser.parse_args(argv)
     width, height = (int(v) for v in args.size.split("x"))
-    manifest = read_web_manifest(args.web)
+    manifest = formats.read_typed(args.web, WEB)
     count = manifest.loop_frames * max(args.loops, 1)
     progress = Progress(quiet=args.quiet)
     frames = []

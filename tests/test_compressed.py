@@ -207,6 +207,29 @@ def test_the_gpu_draws_the_compressed_set_as_the_float_set(gl, compressed, float
     assert filtered.mean() == pytest.approx(ref_filtered.mean(), rel=0.02)
 
 
+@pytest.mark.parametrize("codec", blocks.CODECS)
+def test_a_still_mapper_uploads_one_layer_of_blocks(gl, compressed, codec):
+    """FloorMapper(still=True) on a compressed set (render pool's): one layer of
+    blocks with its mip levels, rewritten in place when another frame is shown,
+    drawing frame k as the whole loop's mapper does at frame k's time (exactly:
+    the same blocks)."""
+    still = FloorMapper(gl, compressed[0], 5, codec=codec, still=True)
+    whole = FloorMapper(gl, compressed[0], 5, codec=codec)
+    try:
+        assert still.atlas.size[2] == 1
+        loop = still.manifest.loop_seconds / still.manifest.loop_frames
+        for frame in (3, 1):
+            still.show(frame)
+            for filtered, scale in ((False, 1), (True, 4)):
+                ours = still.render(0, 0, 3, 4, 0.0, scale=scale, filtered=filtered)
+                theirs = whole.render(0, 0, 3, 4, frame * loop, scale=scale,
+                                      filtered=filtered)
+                assert np.abs(ours - theirs).max() <= 1e-5 * theirs.mean()
+    finally:
+        still.release()
+        whole.release()
+
+
 def test_a_budgeted_floor_keeps_its_light_on_the_gpu(gl, budgeted, floats):
     """Fewer pixels a tile, the same light over a window of cells (1 %)."""
     means = []

@@ -13,6 +13,7 @@ import os
 import struct
 import subprocess
 import sys
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -63,6 +64,29 @@ def test_ktx2_round_trips(case, zstd_level):
     data = encode_ktx2(made, METADATA, zstd_level)
     assert decode_ktx2(data) == (made, METADATA)
     assert encode_ktx2(made, METADATA, zstd_level) == data   # the same bytes again
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_ktx2_round_trips_with_zlib(case):
+    """Scheme 3 (what the web page inflates with DecompressionStream): one RFC 1950
+    stream a level, read back; a stream cut short or with bytes after it refused."""
+    made = texture(*case)
+    data = encode_ktx2(made, METADATA, None, zlib_level=9)
+    assert struct.unpack_from("<I", data, 44)[0] == ktx2.SCHEME_ZLIB
+    assert decode_ktx2(data) == (made, METADATA)
+    offset, length, _ = ktx2.LEVEL.unpack_from(data, ktx2.LEVELS_AT)
+    assert zlib.decompress(data[offset:offset + length]) == made.levels[0]
+    with pytest.raises(ValueError, match="zlib_level"):
+        encode_ktx2(made, METADATA, 19, zlib_level=9)
+
+
+def test_a_damaged_zlib_level_is_refused():
+    made = texture(*CASES[1])
+    data = bytearray(encode_ktx2(made, METADATA, None, zlib_level=9))
+    offset, length, _ = ktx2.LEVEL.unpack_from(data, ktx2.LEVELS_AT)
+    data[offset + length // 2] ^= 0xFF
+    with pytest.raises(ValueError, match="level 0"):
+        decode_ktx2(bytes(data))
 
 
 @pytest.mark.parametrize("case", [c for c in CASES if c[0] in ("bc4", "bc5")])
@@ -419,13 +443,15 @@ import(require('url').pathToFileURL(require.resolve(process.argv[1])).href).then
 def test_ktx_parse_reads_what_we_write(tmp_path):
     """ktx-parse 2.0.0 (npm, run by node) reads every field back: the header, each
     level's bytes (inflated here where zstd), the descriptor and the key/values."""
-    cases = [(c, z) for c in CASES[1:5] for z in (None, 19)] + [(CASES[5], None),
-                                                                (CASES[6], 19)]
+    cases = [(c, z) for c in CASES[1:5] for z in (None, 19, "zlib")] + [(CASES[5], None),
+                                                                        (CASES[6], 19)]
     paths, made = [], []
     for n, (case, zstd_level) in enumerate(cases):
         made.append((texture(*case), zstd_level))
         paths.append(tmp_path / f"{n}.ktx2")
-        paths[-1].write_bytes(encode_ktx2(made[-1][0], METADATA, zstd_level))
+        paths[-1].write_bytes(encode_ktx2(made[-1][0], METADATA, None, zlib_level=9)
+                              if zstd_level == "zlib" else
+                              encode_ktx2(made[-1][0], METADATA, zstd_level))
     done = subprocess.run(["node", "-e", KTX_PARSE_SCRIPT, str(KTX_PARSE), *map(str, paths)],
                           capture_output=True, text=True, timeout=60, check=True)
     for (tex, zstd_level), parsed in zip(made, json.loads(done.stdout), strict=True):
@@ -436,10 +462,12 @@ def test_ktx_parse_reads_what_we_write(tmp_path):
             "vkFormat": codec.vk_format, "typeSize": 1, "pixelWidth": tex.width,
             "pixelHeight": tex.height, "pixelDepth": 0, "layerCount": tex.layers,
             "faceCount": 1, "levelCount": len(tex.levels),
-            "supercompressionScheme": 0 if zstd_level is None else 2}
+            "supercompressionScheme": {None: 0, "zlib": 3}.get(zstd_level, 2)}
         for level, read in zip(tex.levels, parsed["levels"], strict=True):
             stored = bytes.fromhex(read["data"])
-            if zstd_level is not None:
+            if zstd_level == "zlib":
+                stored = zlib.decompress(stored)
+            elif zstd_level is not None:
                 stored = zstandard.ZstdDecompressor().decompress(stored)
             assert stored == level and read["uncompressedByteLength"] == len(level)
         assert parsed["dfd"] == [{

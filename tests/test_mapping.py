@@ -267,3 +267,37 @@ def test_the_default_export_draws_the_float_exports_floor(gl, exported, mapper, 
             assert floats.std() > 0.1 * floats.mean()
     finally:
         encoded.release()
+
+
+@pytest.mark.parametrize("encoding", ["tiles", "unorm16"])
+def test_a_still_mapper_reads_and_holds_only_the_frames_it_shows(gl, exported, encoding,
+                                                                 monkeypatch):
+    """FloorMapper(still=True), as render pool uses it: one atlas layer, each frame
+    read when shown, and frame k drawn at any time as the whole loop's mapper draws
+    it at frame k's time (to 1e-5 of the mean: the same texels)."""
+    from caustics.formats import tiles as tiles_format
+    read = []
+    for name in ("read_atlas", "read_atlas_unorm16"):
+        real = getattr(tiles_format, name)
+        monkeypatch.setattr(tiles_format, name, lambda folder, manifest, entry, real=real:
+                            read.append(entry.frame) or real(folder, manifest, entry))
+    still = FloorMapper(gl, exported / encoding, seed=3, still=True)
+    whole = FloorMapper(gl, exported / encoding, seed=3)
+    try:
+        assert still.atlas.size[2] == 1 and whole.atlas.size[2] == 4
+        read.clear()
+        loop = still.manifest.loop_seconds / still.manifest.loop_frames
+        for frame in (2, 2, 3):
+            still.show(frame)
+            for filtered, scale in ((False, 1), (True, 4)):
+                ours = still.render(0, 0, 2, 3, 0.123, scale=scale, filtered=filtered)
+                theirs = whole.render(0, 0, 2, 3, frame * loop, scale=scale, filtered=filtered)
+                assert np.abs(ours - theirs).max() <= 1e-5 * theirs.mean()
+        assert read == [2, 3]   # shown again: not read again
+        with pytest.raises(CausticsError, match="must be one of the loop's 0 to 3"):
+            still.show(4)
+        with pytest.raises(CausticsError, match="still=True"):
+            whole.show(0)
+    finally:
+        still.release()
+        whole.release()

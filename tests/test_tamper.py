@@ -76,7 +76,8 @@ READERS = {"bake": _bake, "surface": _alone(surface_format.SURFACE),
            "render": _alone(render_format.RENDER),
            "gltf": _alone(gltf_format.GLTF),
            "blender": _alone(blender_format.BLENDER),
-           "web": _alone(web_format.WEB)}
+           "web": _alone(web_format.WEB),        # of the unorm16 set: PNG atlases
+           "webc": _alone(web_format.WEB)}       # of the compressed set: KTX2 atlases
 PARAMS = {"bake": ("params",), "pool": ("bake", "params"), "tiles": ("bake", "params"),
           "tiles16": ("bake", "params")}
 MANIFESTS = {"tiles": "tiles.json", "tiles16": "tiles.json"}
@@ -126,7 +127,8 @@ STEPS = {"bake": ["bake", *BAKE], "surface": ["surface", *SURFACE],
          "tiles16": ["export", "tiles", "--bake", "{bake}", "--encoding", "unorm16", "--quiet"],
          "gltf": ["export", "gltf", "--pool", "{pool}", "--quiet"],
          "blender": ["export", "blender", "--pool", "{pool}", "--quiet"],
-         "web": ["export", "web", "--pool", "{pool}", "--tiles", "{tiles16}", "--quiet"]}
+         "web": ["export", "web", "--pool", "{pool}", "--tiles", "{tiles16}", "--quiet"],
+         "webc": ["export", "web", "--pool", "{pool}", "--tiles", "{tiles}", "--quiet"]}
 
 
 @pytest.fixture(scope="module")

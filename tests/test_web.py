@@ -8,6 +8,7 @@ import json
 import re
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +26,8 @@ from caustics.exports.web import (
     folder_bytes,
     uniform_types,
 )
+from caustics.formats import ktx2
+from caustics.formats import tiles as tiles_format
 from caustics.formats import web as web_format
 from caustics.formats.bake import load_bake
 from caustics.formats.tiles import COMMON_JS
@@ -35,7 +38,7 @@ from caustics.scenes import pool as scene
 from caustics.scenes import pool_draw as draw
 from caustics.scenes import pool_scene
 
-from .conftest import cli
+from .conftest import REPO, cli
 from .test_pool import small_params
 
 # The page against render pool, on the 8-bit PNGs: both draw the same shader files,
@@ -47,6 +50,9 @@ from .test_pool import small_params
 # binding, frame, matrix or mesh costs far more (a texture bound to the wrong unit:
 # 14 dB; the lookup's time off by a frame moves every caustic line).
 PAGE_PSNR_DB = 45.0
+# The page's EAC R11 blocks against render pool's BC4 ones (two encoders' errors; a
+# wrong layer or decode costs tens of dB).
+EAC_PSNR_DB = 40.0
 BROWSER_TIMEOUT_S = 600   # SwiftShader draws the lookup at 1280 x 720 rays in ~1 min here
 # Chromium's own performance notes (a readback of the canvas for the screenshot), not
 # errors of the page.
@@ -220,7 +226,7 @@ def test_a_second_export_gives_the_same_bytes(exported, tmp_path):
     ("out in pool", "is inside the input folder"),
     ("out is tiles", "is the input folder"),
     ("tiles of another bake", "are of bake"),
-    ("float tiles", "the page reads the 16-bit"),
+    ("float tiles", "the page reads a compressed set or 16-bit PNGs"),
     ("no tiles", "no tiles.json"),
 ])
 def test_refusals_are_one_line_and_write_nothing(exported, gl, shared_bake, tmp_path, case,
@@ -371,3 +377,111 @@ def test_a_cut_manifest_is_named_not_status_200(exported, tmp_path):
                      "--dump-dom")
     title = re.search(r"<title>(.*?)</title>", done.stdout, re.S).group(1)
     assert title.startswith("error: manifest.json is not valid JSON"), title
+
+
+# --- the page on a compressed tiles set ------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def compressed_web(exported) -> Path:
+    """The same pool's page from the bake's default (compressed) tiles export."""
+    root = exported
+    export_tiles(load_bake(root / "bake"), root / "ctiles")
+    export_web(root / "pool", root / "ctiles", root / "cweb")
+    return root
+
+
+@pytest.mark.slow
+def test_a_compressed_sets_page_holds_its_blocks_for_the_browser(compressed_web):
+    """The page's atlas is the tiles set's own blocks, every level, in one KTX2 file a
+    codec (BC4 first, then EAC R11), each level a ZLIB stream (which the browser
+    inflates); no 16-bit PNG atlas."""
+    folder = compressed_web / "cweb"
+    manifest = formats.read_typed(folder, WEB)
+    atlas = manifest.textures["caustics_atlas"]
+    tiles = formats.read_typed(compressed_web / "ctiles", tiles_format.TILES)
+    assert (atlas.encoding, atlas.codecs, atlas.levels, atlas.layers) == (
+        "ktx2", ("bc4", "eac_r11"), tiles.atlas.levels, tiles.loop_frames)
+    for codec, file in zip(atlas.codecs, atlas.files, strict=True):
+        data = (folder / file.file).read_bytes()
+        assert int.from_bytes(data[44:48], "little") == ktx2.SCHEME_ZLIB
+        texture, _ = ktx2.decode_ktx2(data)
+        assert texture == tiles_format.read_set(compressed_web / "ctiles", tiles, codec)
+    assert not list(folder.glob("atlas.*.png"))
+
+
+@pytest.mark.slow
+@pytest.mark.browser
+@pytest.mark.parametrize("codec", web_format.WEB_CODECS)
+def test_a_compressed_sets_page_draws_render_pools_picture(compressed_web, gl, tmp_path,
+                                                           codec):
+    """The page from the compressed set, with each codec (?codec=), against render pool
+    --tiles of that set, which draws its BC4 blocks: BC4 to PAGE_PSNR_DB (measured
+    50.4 dB), EAC R11 to EAC_PSNR_DB (measured 44.7 dB: another encoder's errors in
+    every block; 50.3 dB on a 3 x 2 m pool of a 9-frame 64-pixel bake)."""
+    render = tmp_path / "render"
+    scene.render_pool(gl, compressed_web / "pool", render, pool_scene.PoolRenderOptions(
+        size=(640, 360), frames=[1], preset="fig7", video=False,
+        tiles=compressed_web / "ctiles"))
+    shot = tmp_path / "page.png"
+    done = _chromium((compressed_web / "cweb" / "index.html").as_uri()
+                     + f"?view=fig7&frame=1&size=640x360&codec={codec}",
+                     f"--screenshot={shot}", "--window-size=640,360")
+    assert _console(done.stderr) == ["caustics: ready"], done.stderr[-4000:]
+    with Image.open(shot) as image:
+        page = np.asarray(image.convert("RGB"))
+    with Image.open(render / "frame.0001.png") as image:
+        expected = np.asarray(image.convert("RGB"))
+    measured = psnr(page, expected)
+    assert measured >= (PAGE_PSNR_DB if codec == "bc4" else EAC_PSNR_DB)
+
+
+@pytest.mark.slow
+@pytest.mark.browser
+@pytest.mark.parametrize("damage,words", [
+    ("cut", "atlas.bc4.ktx2 is cut short: level 0 ends at byte"),
+    ("scheme", "atlas.bc4.ktx2 is supercompressed with scheme 2, not ZLIB (3)"),
+    ("garbled", "atlas.bc4.ktx2 has a level 0 that does not inflate"),
+    ("codec", "codec=astc must be one of bc4, eac_r11")])
+def test_a_damaged_compressed_atlas_is_named_on_the_page(compressed_web, tmp_path, damage,
+                                                         words):
+    """A KTX2 file cut short, of another scheme or garbled, and a codec the folder
+    lacks, each end in document.title "error: ..." naming the file or the query."""
+    folder = tmp_path / "web"
+    shutil.copytree(compressed_web / "cweb", folder)
+    path, query = folder / "atlas.bc4.ktx2", "?view=fig7&frame=0&size=64x36&codec=bc4"
+    data = bytearray(path.read_bytes())
+    offset, length, _ = ktx2.LEVEL.unpack_from(data, ktx2.LEVELS_AT)
+    if damage == "cut":
+        data = data[:offset + length // 2]
+    elif damage == "scheme":
+        data[44:48] = (2).to_bytes(4, "little")
+    elif damage == "garbled":
+        data[offset + 2:offset + length] = bytes(length - 2)
+    else:
+        query = query.replace("codec=bc4", "codec=astc")
+    path.write_bytes(bytes(data))
+    done = _chromium((folder / "index.html").as_uri() + query, "--dump-dom")
+    title = re.search(r"<title>(.*?)</title>", done.stdout, re.S).group(1)
+    assert title.startswith("error: ") and words in title, title
+
+
+@pytest.mark.slow
+@pytest.mark.browser
+def test_the_readmes_page_gif_is_made_from_the_page(exported, tmp_path):
+    """scripts/page_gif.py (scripts/pictures.sh's README GIF): one GIF frame a loop
+    frame, each a picture of the pool swinging about its target, not a blank page."""
+    out = tmp_path / "page.gif"
+    done = subprocess.run([sys.executable, str(REPO / "scripts" / "page_gif.py"),
+                           str(exported / "web"), "--out", str(out), "--size", "64x36",
+                           "--quiet"], capture_output=True, text=True,
+                          timeout=BROWSER_TIMEOUT_S)
+    assert done.returncode == 0, done.stderr[-2000:]
+    with Image.open(out) as gif:
+        frames = []
+        for k in range(gif.n_frames):
+            gif.seek(k)
+            frames.append(np.asarray(gif.convert("RGB"), np.float64))
+    assert len(frames) == formats.read_typed(exported / "web", WEB).loop_frames
+    assert all(f.shape == (36, 64, 3) and f.std() > 10 for f in frames)
+    assert np.abs(frames[0] - frames[1]).mean() > 0.5   # it swings and the water moves

@@ -295,7 +295,8 @@ def _write_compressed(out: Path, bake: Bake, frames: list[int], plan: _Plan,
     for codec in blocks.CODECS:
         texture = ktx2.Texture(codec, width, height, len(frames),
                                tuple(bytes(b) for b in coded[codec]))
-        containers = {"ktx2": ktx2.encode_ktx2(texture, _metadata(bake), ZSTD_LEVEL)}
+        containers = {"ktx2": ktx2.encode_ktx2(texture, ktx2_metadata(bake.params_hash),
+                                               ZSTD_LEVEL)}
         if codec == "bc4":
             containers["dds"] = dds.encode_dds(texture)
         for container, data in containers.items():
@@ -305,9 +306,10 @@ def _write_compressed(out: Path, bake: Bake, frames: list[int], plan: _Plan,
     return entries, tuple(sets), {c: e[0] / max(e[1], 1e-30) for c, e in error.items()}
 
 
-def _metadata(bake: Bake) -> dict[str, str]:
-    """The key/value data a compressed set carries beside KTX2's own."""
-    return {"caustics.bake": bake.params_hash,
+def ktx2_metadata(params_hash: str) -> dict[str, str]:
+    """The key/value data a compressed set's KTX2 files carry beside KTX2's own, for
+    the bake of ``params_hash``."""
+    return {"caustics.bake": params_hash,
             "caustics.decode": "irradiance = value^2 * tiles.json frames[layer].scales[variant]"}
 
 

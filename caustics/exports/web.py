@@ -35,7 +35,7 @@ from caustics import formats
 from caustics.core.errors import CausticsError
 from caustics.core.progress import ProgressFn
 from caustics.core.shared import WALLS
-from caustics.exports.tiles import EXAMPLES_DIR
+from caustics.exports.tiles import EXAMPLES_DIR, ktx2_metadata
 from caustics.formats import pool as pool_format
 from caustics.formats import tiles as tiles_format
 from caustics.formats import web as web_format
@@ -88,10 +88,10 @@ def export_web(pool_dir: str | Path, tiles_dir: str | Path, out: str | Path,
     with formats.reading(pool_dir, tiles_dir):
         pool = scene.read_pool(pool_dir, floor=False)
         tiles = scene.read_pool_tiles(tiles_dir, pool)
-        if tiles.manifest.atlas.encoding != "unorm16":
-            raise CausticsError(f"tiles {tiles.path} are of encoding "
-                                f"{tiles.manifest.atlas.encoding}; the page reads the 16-bit "
-                                "PNGs: export the tiles with --encoding unorm16")
+        if tiles.manifest.atlas.encoding == "float":
+            raise CausticsError(f"tiles {tiles.path} are of encoding float; the page reads "
+                                "a compressed set or 16-bit PNGs: export the tiles without "
+                                "--encoding float")
         if sorted(pool.manifest.frames) != list(range(pool.manifest.loop_frames)):
             raise CausticsError(f"pool {pool.path} lacks frames of its loop, which the page "
                                 "plays: make the pool with every frame")
@@ -147,11 +147,13 @@ _FILTERS = {"NEAREST": "nearest", "LINEAR": "linear", "LINEAR_MIPMAP_LINEAR": "m
 
 
 def _texture(name: str, files: list[WebFile], size: tuple[int, int], channels: int,
-             encoding: str = "png16", per_frame: bool = False, layers: int = 0) -> WebTexture:
+             encoding: str = "png16", per_frame: bool = False, layers: int = 0,
+             levels: int = 1, codecs: tuple[str, ...] = ()) -> WebTexture:
     """The texture ``name`` of :data:`caustics.scenes.pool_draw.TEXTURES` as the page uploads it:
     its filter, wrap and anisotropy; a 16-bit PNG as RGB16F when the spec is RGB or
     the file colour (a grey file broadcast), RGBA16F if it has mip levels (which
-    WebGL 2 builds only in renderable formats), else R16F; a raw file as it is."""
+    WebGL 2 builds only in renderable formats), else R16F; a raw or KTX2 file as it
+    is (``levels`` and ``codecs``: a KTX2 texture's)."""
     spec = draw.TEXTURES[name]
     colour = spec.format.startswith("RGB") or channels > 1
     components = channels if encoding != "png16" else \
@@ -160,7 +162,7 @@ def _texture(name: str, files: list[WebFile], size: tuple[int, int], channels: i
                       filter=_FILTERS[spec.min_filter],
                       wrap="repeat" if spec.wrap == "REPEAT" else "clamp",
                       anisotropy=spec.anisotropy, per_frame=per_frame, layers=layers,
-                      files=tuple(files))
+                      levels=levels, codecs=codecs, files=tuple(files))
 
 
 def _shape(image: np.ndarray) -> tuple[tuple[int, int], int]:
@@ -206,14 +208,30 @@ def _mesh_samples(height: np.ndarray, step: int, fill: float) -> np.ndarray:
     return kept
 
 
+def _atlas(staging: Path, tiles: draw.PoolTiles, entries: list) -> WebTexture:
+    """The tiles export's atlas as the page loads it: a unorm16 set's 16-bit PNGs,
+    copied, or a compressed set's blocks, each codec's (read and checked against
+    tiles.json) in a KTX2 file the browser inflates (ZLIB)."""
+    m = tiles.manifest
+    if m.atlas.encoding == "unorm16":
+        for entry in entries:
+            web_format.copy_in(formats.member(tiles.path, entry.atlas, "export the tiles again"),
+                               staging, entry.atlas)
+        return _texture("caustics_atlas", [WebFile(e.atlas, 1.0, 0.0) for e in entries],
+                        m.atlas.size_px, len(m.channels), layers=len(entries))
+    files = [web_format.write_ktx2(staging, tiles_format.read_set(tiles.path, m, codec),
+                                   ktx2_metadata(m.bake.params_hash))
+             for codec in web_format.WEB_CODECS]
+    return _texture("caustics_atlas", files, m.atlas.size_px, 1, "ktx2", layers=len(entries),
+                    levels=m.atlas.levels, codecs=web_format.WEB_CODECS)
+
+
 def _tiles_textures(staging: Path, tiles: draw.PoolTiles) -> dict[str, WebTexture]:
-    """The tiles export's atlases (its 16-bit PNGs, copied), scales, table and means, and
-    the pool's cells' variants (the variant cache)."""
+    """The tiles export's atlases (:func:`_atlas`), scales, table and means, and the
+    pool's cells' variants (the variant cache)."""
     m = tiles.manifest
     entries = sorted(m.frames, key=lambda f: f.frame)
-    for entry in entries:
-        web_format.copy_in(formats.member(tiles.path, entry.atlas, "export the tiles again"),
-                           staging, entry.atlas)
+    atlas = _atlas(staging, tiles, entries)
     scales = np.array([e.scales for e in entries], dtype="<f4")     # [frame][variant]
     means = tiles.variant_means                                     # [frame][variant][3]
     table = tiles_format.read_table(tiles.path, m).astype("<i4")    # [row][texel][4]
@@ -227,8 +245,7 @@ def _tiles_textures(staging: Path, tiles: draw.PoolTiles) -> dict[str, WebTextur
         "caustics_variant_cache": _texture(
             "caustics_variant_cache", [WebFile(FileName("variants.i32"), 1.0, 0.0)],
             (cells.shape[1], cells.shape[0]), 1, "i32"),
-        "caustics_atlas": _texture("caustics_atlas", [WebFile(e.atlas, 1.0, 0.0) for e in entries],
-                                   m.atlas.size_px, len(m.channels), layers=len(entries)),
+        "caustics_atlas": atlas,
         "caustics_scales": _texture("caustics_scales", [WebFile(FileName("scales.f32"), 1.0, 0.0)],
                                     size, 1, "f32"),
         "caustics_means": _texture("caustics_means", [WebFile(FileName("means.f32"), 1.0, 0.0)],

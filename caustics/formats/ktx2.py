@@ -4,16 +4,18 @@ read back here (KTX File Format Specification 2.0, github.com/KhronosGroup/KTX-S
 A file holds one :class:`Texture`: a 2D array (``layerCount`` = its layers, written
 even for one layer: caustics' textures are arrays) of one of :data:`CODECS`, with
 ``levelCount`` mip levels, each level's images optionally supercompressed with
-Zstandard (scheme 2, one frame a level, content size and checksum in each frame).
+Zstandard (scheme 2, one frame a level, content size and checksum in each frame)
+or, for web pages, whose browsers inflate it themselves, ZLIB (scheme 3, one RFC
+1950 stream a level).
 Layout, as the specification orders it::
 
     identifier, header (vkFormat, typeSize 1, pixelWidth/Height, pixelDepth 0,
-    layerCount, faceCount 1, levelCount, supercompressionScheme 0 or 2), index,
+    layerCount, faceCount 1, levelCount, supercompressionScheme 0, 2 or 3), index,
     level index (level 0 first), data format descriptor (one basic block),
     key/value data (sorted by key: the caller's metadata, KTXorientation "rd",
     KTXwriter "caustics VERSION"; each entry NUL-terminated UTF-8 and padded to 4),
     then the levels, the smallest first, each at a multiple of lcm(block bytes, 4)
-    (1 with Zstandard).
+    (1 when supercompressed).
 
 Within a level the layers follow one another, layer 0 first; within a layer the
 4x4 blocks go row by row, row 0 at the top (``KTXorientation`` ``rd``).
@@ -27,6 +29,7 @@ from __future__ import annotations
 import importlib.metadata
 import math
 import struct
+import zlib
 from dataclasses import dataclass
 
 import zstandard
@@ -37,7 +40,7 @@ HEADER = struct.Struct("<9I")  # vkFormat ... supercompressionScheme
 INDEX = struct.Struct("<4I2Q")  # dfd offset, length; kvd offset, length; sgd offset, length
 LEVEL = struct.Struct("<3Q")   # byteOffset, byteLength, uncompressedByteLength
 LEVELS_AT = len(IDENTIFIER) + HEADER.size + INDEX.size  # 80: the level index
-SCHEME_NONE, SCHEME_ZSTD = 0, 2
+SCHEME_NONE, SCHEME_ZSTD, SCHEME_ZLIB = 0, 2, 3   # ZLIB: RFC 1950 streams
 ORIENTATION = "rd"             # first texel top-left: s to the right, t down
 _READ_KEYS = ("KTXorientation", "KTXwriter", "KTXwriterScParams")  # KTX keys understood
 
@@ -52,9 +55,10 @@ SAMPLE_UPPER_UNORM = 0xFFFFFFFF  # sampleUpper of an unsigned normalised channel
 @dataclass(frozen=True)
 class Codec:
     """A block codec: its name, bytes per 4x4 block, VkFormat, DXGI_FORMAT (None where
-    Direct3D has none), KTX2 data format descriptor colour model, and channels (1: R,
+    Direct3D has none), KTX2 data format descriptor colour model, channels (1: R,
     2: RG; each channel is one 64-bit half of a block, channel id = its index:
-    KHR_DF_CHANNEL_BC4_DATA, BC5_RED/GREEN, ETC2_RED/GREEN)."""
+    KHR_DF_CHANNEL_BC4_DATA, BC5_RED/GREEN, ETC2_RED/GREEN), and OpenGL's (and
+    WebGL 2's) internal format with the WebGL extension that offers it."""
 
     name: str
     block_bytes: int
@@ -62,13 +66,20 @@ class Codec:
     dxgi_format: int | None
     df_model: int
     channels: int
+    gl_format: int
+    webgl_extension: str
 
 
+_RGTC, _ETC = "EXT_texture_compression_rgtc", "WEBGL_compressed_texture_etc"
 CODECS = {c.name: c for c in (
-    Codec("bc4", 8, 139, 80, DF_MODEL_BC4, 1),          # VK_FORMAT_BC4_UNORM_BLOCK
-    Codec("bc5", 16, 141, 83, DF_MODEL_BC5, 2),         # VK_FORMAT_BC5_UNORM_BLOCK
-    Codec("eac_r11", 8, 153, None, DF_MODEL_ETC2, 1),   # VK_FORMAT_EAC_R11_UNORM_BLOCK
-    Codec("eac_rg11", 16, 155, None, DF_MODEL_ETC2, 2),  # VK_FORMAT_EAC_R11G11_UNORM_BLOCK
+    # VK_FORMAT_BC4_UNORM_BLOCK, GL_COMPRESSED_RED_RGTC1
+    Codec("bc4", 8, 139, 80, DF_MODEL_BC4, 1, 0x8DBB, _RGTC),
+    # VK_FORMAT_BC5_UNORM_BLOCK, GL_COMPRESSED_RG_RGTC2
+    Codec("bc5", 16, 141, 83, DF_MODEL_BC5, 2, 0x8DBD, _RGTC),
+    # VK_FORMAT_EAC_R11_UNORM_BLOCK, GL_COMPRESSED_R11_EAC
+    Codec("eac_r11", 8, 153, None, DF_MODEL_ETC2, 1, 0x9270, _ETC),
+    # VK_FORMAT_EAC_R11G11_UNORM_BLOCK, GL_COMPRESSED_RG11_EAC
+    Codec("eac_rg11", 16, 155, None, DF_MODEL_ETC2, 2, 0x9272, _ETC),
 )}
 _BY_VK = {c.vk_format: c for c in CODECS.values()}
 
@@ -151,6 +162,16 @@ class Texture:
                 raise ValueError(error)
         object.__setattr__(self, "levels", levels)
 
+    def layer(self, index: int) -> Texture:
+        """Layer ``index`` alone, every mip level of it (a one-layer texture)."""
+        if not 0 <= index < self.layers:
+            raise ValueError(f"layer {index} of a {self.layers}-layer texture")
+        parts = []
+        for k, level in enumerate(self.levels):
+            size = level_bytes(self.codec, self.width, self.height, 1, k)
+            parts.append(level[index * size:(index + 1) * size])
+        return Texture(self.codec, self.width, self.height, 1, tuple(parts))
+
 
 def _writer() -> str:
     """KTXwriter's value: this caustics and its version."""
@@ -212,23 +233,31 @@ def _alignment(codec: Codec, scheme: int) -> int:
 
 
 def encode_ktx2(texture: Texture, metadata: dict[str, str],
-                zstd_level: int | None = 19) -> bytes:
+                zstd_level: int | None = 19, *, zlib_level: int | None = None) -> bytes:
     """``texture`` as a KTX 2.0 file, with ``metadata`` (string keys and values; no key
     may start with KTX or ktx: ValueError) in its key/value data.
 
-    ``zstd_level`` (1 to 22) supercompresses each level with Zstandard; None stores
-    the blocks as they are.  The same arguments give the same bytes."""
+    ``zstd_level`` (1 to 22) supercompresses each level with Zstandard; ``zlib_level``
+    (1 to 9, with ``zstd_level`` None) with ZLIB instead, which a browser inflates
+    itself (``DecompressionStream("deflate")``); both None store the blocks as they
+    are.  The same arguments give the same bytes."""
     codec = codec_of(texture.codec)
     if zstd_level is not None and (type(zstd_level) is not int
                                    or not 1 <= zstd_level <= zstandard.MAX_COMPRESSION_LEVEL):
         raise ValueError(f"zstd_level {zstd_level!r} is not None or 1 to "
                          f"{zstandard.MAX_COMPRESSION_LEVEL}")
-    scheme = SCHEME_NONE if zstd_level is None else SCHEME_ZSTD
+    if zlib_level is not None and (type(zlib_level) is not int or not 1 <= zlib_level <= 9
+                                   or zstd_level is not None):
+        raise ValueError(f"zlib_level {zlib_level!r} is not 1 to 9 with zstd_level None")
+    scheme = (SCHEME_ZSTD if zstd_level is not None else
+              SCHEME_ZLIB if zlib_level is not None else SCHEME_NONE)
     stored = list(texture.levels)
     if scheme == SCHEME_ZSTD:
         compressor = zstandard.ZstdCompressor(level=zstd_level, write_checksum=True,
                                               write_content_size=True)
         stored = [compressor.compress(level) for level in texture.levels]
+    elif scheme == SCHEME_ZLIB:
+        stored = [zlib.compress(level, zlib_level) for level in texture.levels]
     dfd = data_format_descriptor(codec)
     kvd = _key_value_data(metadata)
     count = len(stored)
@@ -298,8 +327,20 @@ def _metadata(entries: dict[str, str]) -> dict[str, str]:
     return {k: v for k, v in entries.items() if k[:3] not in ("KTX", "ktx")}
 
 
-def _inflate(stored: bytes, want: int, level: int) -> bytes:
-    """A level's one Zstandard frame inflated, checked to be ``want`` bytes."""
+def _inflate(stored: bytes, want: int, level: int, scheme: int) -> bytes:
+    """A level's one Zstandard frame or ZLIB stream inflated, checked to be ``want``
+    bytes."""
+    if scheme == SCHEME_ZLIB:
+        inflater = zlib.decompressobj()
+        try:
+            out = inflater.decompress(stored, want)
+        except zlib.error as exc:
+            raise ValueError(f"level {level} does not inflate (zlib: {exc})") from None
+        if not inflater.eof or inflater.unconsumed_tail or inflater.unused_data:
+            raise ValueError(f"level {level}'s zlib stream is not {want} bytes, whole")
+        if len(out) != want:
+            raise ValueError(f"level {level} inflates to {len(out)} bytes, not {want}")
+        return out
     try:
         size = zstandard.frame_content_size(stored)
         if size not in (-1, want):
@@ -317,7 +358,7 @@ def decode_ktx2(data: bytes) -> tuple[Texture, dict[str, str]]:
     """The texture and the caller's metadata (the keys not starting with KTX) of a
     KTX 2.0 file as :func:`encode_ktx2` writes it: a 2D array (layerCount 0 reads as
     one layer) of one of :data:`CODECS`, mip levels complete from level 0, laid out
-    and padded as the specification says, with no supercompression or Zstandard.
+    and padded as the specification says, with no supercompression, Zstandard or ZLIB.
     ValueError, with a short reason, for anything else."""
     data = bytes(data)
     if data[:len(IDENTIFIER)] != IDENTIFIER[:len(data)] or not data:
@@ -341,9 +382,9 @@ def decode_ktx2(data: bytes) -> tuple[Texture, dict[str, str]]:
     if not 1 <= count <= max_levels(width, height):
         raise ValueError(f"levelCount is {count}; a {width}x{height} block-compressed "
                          f"texture has from 1 to {max_levels(width, height)}")
-    if scheme not in (SCHEME_NONE, SCHEME_ZSTD):
-        raise ValueError(f"supercompressionScheme {scheme} is neither none (0) nor "
-                         "Zstandard (2)")
+    if scheme not in (SCHEME_NONE, SCHEME_ZSTD, SCHEME_ZLIB):
+        raise ValueError(f"supercompressionScheme {scheme} is none of none (0), "
+                         "Zstandard (2) and ZLIB (3)")
     levels_end = LEVELS_AT + LEVEL.size * count
     _within(data, levels_end, "the level index")
     index = [LEVEL.unpack_from(data, LEVELS_AT + LEVEL.size * k) for k in range(count)]
@@ -366,7 +407,8 @@ def decode_ktx2(data: bytes) -> tuple[Texture, dict[str, str]]:
     else:
         metadata = {}
     if sgd_at or sgd_length:
-        raise ValueError("it has supercompression global data, which neither scheme uses")
+        raise ValueError("it has supercompression global data, which none of its schemes "
+                         "uses")
     align, at, levels = _alignment(codec, scheme), kvd_end, [b""] * count
     for k in reversed(range(count)):   # stored smallest first
         offset, length, uncompressed = index[k]
@@ -384,7 +426,8 @@ def decode_ktx2(data: bytes) -> tuple[Texture, dict[str, str]]:
             raise ValueError(f"the padding before level {k} is not zeros")
         _within(data, offset + length, f"level {k}")
         stored = data[offset:offset + length]
-        levels[k] = stored if scheme == SCHEME_NONE else _inflate(stored, uncompressed, k)
+        levels[k] = (stored if scheme == SCHEME_NONE else
+                     _inflate(stored, uncompressed, k, scheme))
         at = offset + length
     if at != len(data):
         extra = len(data) - at

@@ -25,8 +25,8 @@ import json
 from collections.abc import Callable
 
 from caustics.core import limits, shared
+from caustics.formats import ktx2, unorm16
 from caustics.formats import tiles as tiles_format
-from caustics.formats import unorm16
 from caustics.formats import web as web_format
 from caustics.formats.tiles import TILES
 from caustics.formats.web import WEB
@@ -73,6 +73,14 @@ def web_constants() -> list[Constant]:
         ("UNORM16", unorm16.UNORM16, "a 16-bit PNG's sample that stands for its scale"),
         ("VIEW", web_format.VIEW_QUANTITIES, "what the page computes from its camera"),
         ("RAYS", web_format.RAYS, "the texture name of the supersampled float target"),
+        ("CODECS", {name: {"vk_format": ktx2.codec_of(name).vk_format,
+                           "gl_format": ktx2.codec_of(name).gl_format,
+                           "extension": ktx2.codec_of(name).webgl_extension,
+                           "block_bytes": ktx2.codec_of(name).block_bytes}
+                    for name in web_format.WEB_CODECS},
+         "a ktx2 texture's codecs: KTX2 vkFormat, WebGL format and extension, 4x4 block bytes"),
+        ("KTX2_ID", list(ktx2.IDENTIFIER), "a KTX 2.0 file's first 12 bytes"),
+        ("KTX2_ZLIB", ktx2.SCHEME_ZLIB, "supercompressionScheme ZLIB, the page's"),
     ]
 
 

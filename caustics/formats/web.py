@@ -11,6 +11,8 @@
                                    per layer): 16-bit PNGs, linear, every row Up-filtered,
                                    value = sample / 65535 * scale + offset (the file's)
     WEBDIR/TEXTURE.i32, .f32       a raw texture: little-endian int32 RGBA or float32
+    WEBDIR/atlas.CODEC.ktx2        a compressed tiles set's atlas, one file a codec (bc4,
+                                   eac_r11), its levels ZLIB streams (KTX2 scheme 3)
     WEBDIR/BUFFER.f32, .u32        a raw vertex (float32) or index (uint32) buffer
     WEBDIR/manifest.json           written last: what the page draws, by name
 
@@ -35,6 +37,7 @@ import numpy as np
 
 from caustics.formats import FolderKind, unorm16
 from caustics.formats.bake import BakeSource
+from caustics.formats.ktx2 import Texture, encode_ktx2
 from caustics.formats.schema import FileName
 from caustics.formats.tiles import COMMON_JS
 from caustics.io.atomic import write_bytes_atomic
@@ -46,6 +49,10 @@ SHADERS = "shaders"   # the folder of the passes' ES sources
 # the eye (m), the rays' target size (pixels).
 VIEW_QUANTITIES = ("view_projection", "inverse_view_projection", "eye", "viewport")
 RAYS = "rays"         # the texture name of the supersampled float target a pass reads
+# The block codecs a page may load, the order it prefers them: BC4 (desktop GPUs),
+# then EAC R11 (every WebGL 2 device with ETC, phones); ZLIB, which browsers inflate.
+WEB_CODECS = ("bc4", "eac_r11")
+ZLIB_LEVEL = 9
 
 
 @dataclass(frozen=True)
@@ -72,27 +79,40 @@ class WebTexture:
     """A texture: ``size`` (width, height) texels, ``channels`` of its files and the
     ``components`` uploaded (1: R, 3: RGB, 4: RGBA; grey broadcast to RGB, alpha 1);
     ``encoding`` png16 (half floats: R16F, RGB16F, RGBA16F), f32 (R32F / RGBA32F,
-    ``channels`` floats a texel) or i32 (R32I / RGBA32I); ``filter``
-    nearest, linear or mipmap (trilinear, mip levels built); ``files`` one per frame
-    of the loop (``per_frame``: the picture's frame is bound), or one per layer of a
-    2D array (``layers`` > 0), or one."""
+    ``channels`` floats a texel), i32 (R32I / RGBA32I) or ktx2 (a block-compressed
+    2D array, :mod:`caustics.formats.ktx2` with ZLIB supercompression: one file a
+    codec of ``codecs``, in the order the page prefers, of which it loads the first
+    its browser decodes); ``filter`` nearest, linear or mipmap (trilinear: the
+    file's ``levels`` mip levels, or where that is 1 levels the page builds);
+    ``files`` one per frame of the loop (``per_frame``: the picture's frame is
+    bound), or one per layer of a 2D array (``layers`` > 0), or one, or (ktx2) one
+    per codec, each holding every layer."""
 
     size: tuple[int, int]
     channels: int
     components: Literal[1, 3, 4]
-    encoding: Literal["png16", "f32", "i32"]
+    encoding: Literal["png16", "f32", "i32", "ktx2"]
     filter: Literal["nearest", "linear", "mipmap"]
     wrap: Literal["clamp", "repeat"]
     anisotropy: float
     per_frame: bool
     layers: int
+    levels: int
+    codecs: tuple[str, ...]
     files: tuple[WebFile, ...]
 
     def check(self) -> None:
+        blocks = self.encoding == "ktx2"
         if min(self.size) < 1 or self.channels not in (1, 3, 4) or not self.files \
-                or (self.per_frame and self.layers) or (self.layers and self.layers !=
-                                                        len(self.files)):
-            raise ValueError("a texture's size, channels, frames or layers do not agree")
+                or (self.per_frame and self.layers) or self.levels < 1 \
+                or (blocks and (not self.layers or self.per_frame or self.channels != 1
+                                or len(self.codecs) != len(self.files)
+                                or len(set(self.codecs)) != len(self.codecs)
+                                or any(c not in WEB_CODECS for c in self.codecs))) \
+                or (not blocks and (self.codecs or self.levels != 1 or (
+                    self.layers and self.layers != len(self.files)))):
+            raise ValueError("a texture's size, channels, frames, layers, levels or codecs "
+                             "do not agree")
 
 
 @dataclass(frozen=True)
@@ -251,6 +271,20 @@ def write_raw(folder: Path, name: str, values: np.ndarray) -> FileName:
     return FileName(name)
 
 
+def atlas_file(codec: str) -> str:
+    """The page's KTX2 file of a compressed tiles set's ``codec``."""
+    return f"atlas.{codec}.ktx2"
+
+
+def write_ktx2(folder: Path, texture: Texture, metadata: dict[str, str]) -> WebFile:
+    """``texture`` as the KTX2 file :func:`atlas_file` names, each level a ZLIB
+    stream (scheme 3), which the page inflates with DecompressionStream."""
+    name = atlas_file(texture.codec)
+    write_bytes_atomic(folder / name, encode_ktx2(texture, metadata, None,
+                                                  zlib_level=ZLIB_LEVEL))
+    return WebFile(FileName(name), 1.0, 0.0)
+
+
 def write_shader(folder: Path, path: str, defines: dict[str, int], text: str) -> FileName:
     """A pass's stage as ``shaders/PATH`` (with its defines' names, when it has any)."""
     stem, _, ext = path.rpartition(".")
@@ -260,5 +294,5 @@ def write_shader(folder: Path, path: str, defines: dict[str, int], text: str) ->
     return FileName(f"{SHADERS}/{name}")
 
 
-WEB = FolderKind("caustics-web", 1, "export web", WebManifest,
+WEB = FolderKind("caustics-web", 2, "export web", WebManifest,
                  "re-run caustics export web with --out {folder}")  # the pool as a page

@@ -37,9 +37,7 @@ from caustics.gl.accumulate import Accumulator
 from caustics.gl.context import GL, GLObjects
 from caustics.tiling import ammann as tiling
 
-# GL's names of the compressed sets' codecs, and the texture target and parameter
-# moderngl does not wrap for them.
-GL_FORMATS = {"bc4": 0x8DBB, "eac_r11": 0x9270}  # COMPRESSED_RED_RGTC1, COMPRESSED_R11_EAC
+# The texture target and parameter moderngl does not wrap for compressed arrays.
 _GL_TEXTURE_2D_ARRAY, _GL_TEXTURE_MAX_LEVEL = 0x8C1A, 0x813D
 
 
@@ -48,28 +46,50 @@ def compressed_array(gl: GL, texture: ktx2.Texture) -> moderngl.TextureArray:
     the GPU decodes them (moderngl makes the object, glCompressedTexImage3D fills it);
     RunFailure if the driver refuses the codec."""
     array = gl.ctx.texture_array((4, 4, 1), 1, dtype="f1")  # storage replaced below
-    upload = gl.function("glCompressedTexImage3D", None, ctypes.c_uint, ctypes.c_int,
-                         ctypes.c_uint, ctypes.c_int, ctypes.c_int, ctypes.c_int,
-                         ctypes.c_int, ctypes.c_int, ctypes.c_char_p)
-    parameter = gl.function("glTexParameteri", None, ctypes.c_uint, ctypes.c_uint,
-                            ctypes.c_int)
     try:
-        _ = gl.ctx.error        # clear a flag earlier moderngl calls left: only ours below
-        array.use(location=0)   # binds it to unit 0's GL_TEXTURE_2D_ARRAY
-        for level, data in enumerate(texture.levels):
-            width, height = ktx2.level_size(texture.width, texture.height, level)
-            upload(_GL_TEXTURE_2D_ARRAY, level, GL_FORMATS[texture.codec], width, height,
-                   texture.layers, 0, len(data), data)
-        parameter(_GL_TEXTURE_2D_ARRAY, _GL_TEXTURE_MAX_LEVEL, len(texture.levels) - 1)
-        error = gl.ctx.error
-        if error != "GL_NO_ERROR":
-            raise CausticsError(f"the GL driver refused {texture.codec} blocks ({error}): "
-                                "render from an --encoding unorm16 export")
+        _compressed_levels(gl, array, texture, "glCompressedTexImage3D")
     except BaseException:
         array.release()
         raise
     array.filter = moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR
     return array
+
+
+def rewrite_compressed(gl: GL, array: moderngl.TextureArray, texture: ktx2.Texture) -> None:
+    """Replace the blocks of every level of ``array`` (made by :func:`compressed_array`
+    from a texture of ``texture``'s codec and shape) by ``texture``'s, in place."""
+    _compressed_levels(gl, array, texture, "glCompressedTexSubImage3D")
+
+
+def _compressed_levels(gl: GL, array: moderngl.TextureArray, texture: ktx2.Texture,
+                       entry: str) -> None:
+    """Upload every level of ``texture`` into ``array`` with ``entry``
+    (glCompressedTexImage3D: new storage; glCompressedTexSubImage3D: the same storage)."""
+    sub = entry == "glCompressedTexSubImage3D"
+    enum, num, data_p = ctypes.c_uint, ctypes.c_int, ctypes.c_char_p
+    upload = gl.function(entry, None, *(
+        # target, level, x/y/z offsets, width, height, depth, format, size, data
+        (enum, num, num, num, num, num, num, num, enum, num, data_p) if sub else
+        # target, level, internal format, width, height, depth, border, size, data
+        (enum, num, enum, num, num, num, num, num, data_p)))
+    parameter = gl.function("glTexParameteri", None, enum, enum, num)
+    _ = gl.ctx.error        # clear a flag earlier moderngl calls left: only ours below
+    array.use(location=0)   # binds it to unit 0's GL_TEXTURE_2D_ARRAY
+    for level, data in enumerate(texture.levels):
+        width, height = ktx2.level_size(texture.width, texture.height, level)
+        code = ktx2.codec_of(texture.codec).gl_format
+        if sub:
+            upload(_GL_TEXTURE_2D_ARRAY, level, 0, 0, 0, width, height, texture.layers, code,
+                   len(data), data)
+        else:
+            upload(_GL_TEXTURE_2D_ARRAY, level, code, width, height, texture.layers, 0,
+                   len(data), data)
+    if not sub:
+        parameter(_GL_TEXTURE_2D_ARRAY, _GL_TEXTURE_MAX_LEVEL, len(texture.levels) - 1)
+    error = gl.ctx.error
+    if error != "GL_NO_ERROR":
+        raise CausticsError(f"the GL driver refused {texture.codec} blocks ({error}): "
+                            "render from an --encoding unorm16 export")
 
 
 class TileLookup:
@@ -273,15 +293,20 @@ class MappingPass:
 
 
 class FloorMapper(MappingPass):
-    """caustics_irradiance over windows of a floor of any size, from a tiles export:
-    every exported frame uploaded once as a layer of the atlas array (with mipmaps,
-    for the filtered lookup), as a host uploads it: a compressed export's ``codec``
-    set (BC4 by default, every desktop GPU's; or EAC R11) with its mip levels and
-    scales, a unorm16 export's samples as R16 with its scales, a float export's
-    float32 EXRs with scales 1; each frame's means from tiles.json."""
+    """caustics_irradiance over windows of a floor of any size, from a tiles export,
+    uploaded as a host uploads it: a compressed export's ``codec`` set (BC4 by
+    default, every desktop GPU's; or EAC R11) with its mip levels and scales, a
+    unorm16 export's samples as R16 with its scales, a float export's float32 EXRs
+    with scales 1 (both with mipmaps, for the filtered lookup); each frame's means
+    from tiles.json.
+
+    Every frame of the loop is a layer of the atlas array, read and uploaded once,
+    unless ``still``: then the array holds one layer, the frame :meth:`show` last
+    uploaded, and the lookup reads it at any time (``caustics_frames`` 1), so a
+    renderer that draws frames one by one reads and holds only those frames."""
 
     def __init__(self, gl: GL, tiles_dir: str | Path, seed: int, cached: bool = True,
-                 codec: str = "bc4") -> None:
+                 codec: str = "bc4", still: bool = False) -> None:
         folder = Path(tiles_dir)
         self.manifest = manifest = formats.read_typed(folder, TILES)
         frames = sorted(manifest.frames, key=lambda entry: entry.frame)
@@ -291,18 +316,50 @@ class FloorMapper(MappingPass):
         # Everything that can refuse is checked before a GL object exists.
         seed, lookup = tiling.check_tiling_seed(seed), table(manifest.lookup())
         encoding = manifest.atlas.encoding
-        compressed = (tiles_format.read_set(folder, manifest, codec)
-                      if encoding == "compressed" else None)
-        read = (tiles_format.read_atlas_unorm16 if encoding == "unorm16"
-                else tiles_format.read_atlas)
-        stored = [None if compressed else read(folder, manifest, f) for f in frames]
+        self._gl_context, self._folder, self._frames = gl, folder, frames
+        self._texture = (tiles_format.read_set(folder, manifest, codec)
+                         if encoding == "compressed" else None)
+        self._read = (tiles_format.read_atlas_unorm16 if encoding == "unorm16"
+                      else tiles_format.read_atlas)
         light = np.zeros((len(frames), len(manifest.variants), 3), np.float32)
         for k, f in enumerate(frames):  # caustics_means: (frames, variants, 3)
             light[k, :, :len(manifest.channels)] = f.means
-        super().__init__(gl, lookup, seed, manifest.atlas.size_px, len(stored),
-                         manifest.loop_seconds, cached, encoding == "unorm16", compressed)
         self.variant_means = light
-        for k, (values, mean) in enumerate(zip(stored, light, strict=True)):
-            self.write_layer(k, values, mean, frames[k].scales)
-        if compressed is None:
+        self.still = still
+        self.shown: int | None = None
+        shown = [0] if still else list(range(len(frames)))
+        stored = [self._atlas(k) for k in shown]
+        texture = self._texture.layer(0) if still and self._texture else self._texture
+        super().__init__(gl, lookup, seed, manifest.atlas.size_px, len(shown),
+                         manifest.loop_seconds, cached, encoding == "unorm16", texture)
+        for layer, (frame, values) in enumerate(zip(shown, stored, strict=True)):
+            self.write_layer(layer, values, light[frame], frames[frame].scales)
+        self.shown = 0 if still else None
+        if self._texture is None:
             self.build_mipmaps()
+
+    def _atlas(self, frame: int) -> np.ndarray | None:
+        """Frame ``frame``'s atlas as write_layer takes it (None: a compressed set's,
+        which is uploaded as blocks)."""
+        if self._texture is not None:
+            return None
+        return self._read(self._folder, self.manifest, self._frames[frame])
+
+    def show(self, frame: int) -> None:
+        """Upload frame ``frame`` of the loop into a ``still`` mapper's one layer."""
+        if not self.still:
+            raise CausticsError("show() is for a FloorMapper made with still=True: "
+                                "this one holds every frame")
+        if isinstance(frame, bool) or not isinstance(frame, int) or \
+                not 0 <= frame < len(self._frames):
+            raise CausticsError(f"frame {frame!r} must be one of the loop's "
+                                f"0 to {len(self._frames) - 1}")
+        if frame == self.shown:
+            return
+        if self._texture is not None:
+            rewrite_compressed(self._gl_context, self.atlas, self._texture.layer(frame))
+        values = self._atlas(frame)
+        self.write_layer(0, values, self.variant_means[frame], self._frames[frame].scales)
+        if values is not None:
+            self.build_mipmaps()
+        self.shown = frame

@@ -117,8 +117,10 @@ class PoolRenderer:
                                              np.ascontiguousarray(albedo, "f4").tobytes(),
                                              dtype="f4")), "albedo")
         if lookup:
-            mapper = self._gl.keep(FloorMapper(gl, self.tiles.path, self.tiles.seed))
-            if self.tiles.variant_means is None:   # the means of the atlases just uploaded
+            # One frame at a time: only the frames drawn are read and held.
+            self._mapper = mapper = self._gl.keep(
+                FloorMapper(gl, self.tiles.path, self.tiles.seed, still=True))
+            if self.tiles.variant_means is None:   # tiles.json's means of every frame
                 self.tiles = self.tiles.lit(mapper.variant_means)
             self._textures.update({"caustics_atlas": mapper.atlas, "caustics_table": mapper.table,
                                    "caustics_scales": mapper.scales, "caustics_means": mapper.means,
@@ -128,7 +130,8 @@ class PoolRenderer:
         # One texture unit per texture, in a fixed order, the same for every pass.
         self._units = {name: unit for unit, name in enumerate(
             dict.fromkeys(t for uses in samplers.values() for t in uses.values()))}
-        for name, values in scene_uniforms(self.geometry, self.tiles, self.size).items():
+        for name, values in scene_uniforms(self.geometry, self.tiles, self.size,
+                                           still=True).items():
             set_uniforms(self.programs[name], {
                 **values, **{u: self._units[t] for u, t in samplers[name].items()}})
 
@@ -163,6 +166,7 @@ class PoolRenderer:
             light = frame.floor.mean(axis=(0, 1), dtype=np.float64)
         else:
             light = self.tiles.floor_irradiance(time_s)
+            self._mapper.show(frame.index)
         for name, image in images.items():
             self._upload(name, image)
         for name, unit in self._units.items():

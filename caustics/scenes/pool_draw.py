@@ -234,12 +234,15 @@ class PoolTiles:
 
 
 def scene_uniforms(geometry: PoolGeometry, tiles: PoolTiles | None,
-                   picture_size: tuple[int, int]) -> dict[str, dict[str, object]]:
+                   picture_size: tuple[int, int], still: bool = False
+                   ) -> dict[str, dict[str, object]]:
     """By pass name, the uniforms that stay the same for every picture of a scene of
     ``picture_size`` (width, height) pixels (samplers apart): tuples for vectors,
     lists of them for arrays (u_wall_*: one per wall in WALLS order); ``tiles``
-    (None: the floor image) adds the library's.  Lengths in m, u_map_pixel the
-    caustic maps' pixel (m)."""
+    (None: the floor image) adds the library's, for an atlas of every frame of the
+    loop or, ``still``, of the one frame drawn (caustics_frames 1: a
+    :class:`caustics.mapping.lookup.FloorMapper` made ``still``).  Lengths in m,
+    u_map_pixel the caustic maps' pixel (m)."""
     g = geometry
     width, height = picture_size
     sky = clear_sky(g.to_sun)   # glsl/scenes/sky.glsl's, as much of it as a pass uses
@@ -252,7 +255,7 @@ def scene_uniforms(geometry: PoolGeometry, tiles: PoolTiles | None,
         "u_wall_length": [g.walls[w].length for w in WALLS]}
     if tiles is not None:
         m = tiles.manifest
-        water.update({"caustics_frames": m.loop_frames,
+        water.update({"caustics_frames": 1 if still else m.loop_frames,
                       "caustics_loop_seconds": m.loop_seconds, "caustics_cells": tiles.cells,
                       "caustics_variant_origin": tiles.variant_origin,
                       "u_map_pixel": m.pixel_size})

@@ -270,10 +270,11 @@ def read_pool_tiles(tiles_dir: str | Path, pool: Pool, light: bool = True) -> Po
 
 @dataclass(frozen=True)
 class PoolFrame:
-    """One frame's inputs: floor (None when a tiles export lights it) and wall
-    irradiance (rows, cols, 3), the surface's height (rows, cols) and normals
-    (rows, cols, 3) on its vertex grid."""
+    """One frame's inputs: its frame of the loop, floor (None when a tiles export
+    lights it) and wall irradiance (rows, cols, 3), the surface's height (rows,
+    cols) and normals (rows, cols, 3) on its vertex grid."""
 
+    index: int
     floor: np.ndarray | None
     walls: dict[str, np.ndarray]
     height: np.ndarray
@@ -292,6 +293,6 @@ def frame_inputs(pool: Pool, frame: int, floor: bool) -> PoolFrame:
     walls = pool_format.read_walls(pool.path, manifest, entry)
     water = pool_format.read_surface(pool.path, manifest, entry)
     image = pool_format.read_floor(pool.path, manifest, entry, MAX_FLOOR_SIDE) if floor else None
-    return PoolFrame(None if image is None else rgb(image),
+    return PoolFrame(frame, None if image is None else rgb(image),
                      {name: rgb(image) for name, image in walls.items()},
                      water["height"], water["normal"])

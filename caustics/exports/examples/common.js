@@ -1,6 +1,10 @@
 // common.js: the 16-bit PNGs caustics writes, decoded; shared by the tiles export's
 // example page (example.js) and the web export's page (pool.js), and shipped beside each.
 //
+// inflate(parts): a Promise of the bytes of one zlib stream (RFC 1950) given in parts
+// (Uint8Arrays), inflated by the browser's DecompressionStream (a PNG's IDAT chunks,
+// a KTX2 level supercompressed with ZLIB).
+//
 // decodePng16(data, width, height, channels): an ArrayBuffer holding a 16-bit grey
 // (channels 1) or RGB (3) PNG as caustics writes it (no interlace, every row
 // Up-filtered, caustics.formats.unorm16.encode_png) -> a Promise of its samples in a
@@ -38,6 +42,12 @@ function compileShader(gl, type, source, name) {
   return shader;
 }
 
+// One zlib stream (RFC 1950), given in parts (Uint8Arrays), inflated by the browser.
+async function inflate(parts) {
+  const stream = new Blob(parts).stream().pipeThrough(new DecompressionStream("deflate"));
+  return new Uint8Array(await new Response(stream).arrayBuffer());
+}
+
 async function decodePng16(data, width, height, channels) {
   const bytes = new Uint8Array(data), view = new DataView(data);
   const signature = [137, 80, 78, 71, 13, 10, 26, 10];
@@ -59,8 +69,7 @@ async function decodePng16(data, width, height, channels) {
   if (String(header) !== String(want)) throw new Error(`its header is ${JSON.stringify(header)}`);
   let rows;
   try {
-    const stream = new Blob(idat).stream().pipeThrough(new DecompressionStream("deflate"));
-    rows = new Uint8Array(await new Response(stream).arrayBuffer());
+    rows = await inflate(idat);
   } catch (error) {
     throw new Error(`its pixels do not inflate: ${error && error.message || error}`);
   }
@@ -79,4 +88,4 @@ async function decodePng16(data, width, height, channels) {
   return samples;
 }
 
-if (typeof module === "object") module.exports = {decodePng16};   // node, for the tests
+if (typeof module === "object") module.exports = {decodePng16, inflate};   // node, for the tests

@@ -11,21 +11,25 @@
 // averages each block and tone-maps it onto the canvas.
 // Textures: 16-bit PNGs (every row Up-filtered, as caustics writes them) decoded by
 // common.js to sample / 65535 * scale + offset and uploaded as half floats (2^-11 relative); raw
-// .f32 / .i32 files as they are.  A texture with a file per frame is uploaded for the picture's frame.
+// .f32 / .i32 files as they are; a block-compressed atlas (ktx2) from the KTX2 file of the
+// first codec the browser decodes (BC4, else EAC R11), its levels inflated by the browser
+// (ZLIB) and uploaded as blocks.  A texture with a file per frame is uploaded for the picture's frame.
 // Query: ?view=fig7|fig8&frame=N&size=WxH (CSS pixels)&orbit=DEG (the view turned about
-// its target, counter-clockwise seen from above): a view or frame given is shown paused.  When the first picture is drawn document.title is "ready"; on any failure
+// its target, counter-clockwise seen from above)&codec=bc4|eac_r11 (the compressed atlas's
+// codec, instead of the first the browser decodes): a view or frame given is shown paused.  When the first picture is drawn document.title is "ready"; on any failure
 // (and on any error reported to the console) it is "error: ..." with the log in <pre>.
 "use strict";
-// index.html checks this after the script: a file cut short or empty still ends in error:.
-window.causticsPage = true;
 
 // BEGIN GENERATED web_js
 // from caustics.formats.shipped (python -m caustics.gl.generated rewrites this block)
 const KIND = "caustics-web";  // manifest.json's kind
-const VERSION = 1;  // the manifest version this page reads, and no other
+const VERSION = 2;  // the manifest version this page reads, and no other
 const UNORM16 = 65535;  // a 16-bit PNG's sample that stands for its scale
 const VIEW = ["view_projection", "inverse_view_projection", "eye", "viewport"];  // what the page computes from its camera
 const RAYS = "rays";  // the texture name of the supersampled float target
+const CODECS = {"bc4": {"vk_format": 139, "gl_format": 36283, "extension": "EXT_texture_compression_rgtc", "block_bytes": 8}, "eac_r11": {"vk_format": 153, "gl_format": 37488, "extension": "WEBGL_compressed_texture_etc", "block_bytes": 8}};  // a ktx2 texture's codecs: KTX2 vkFormat, WebGL format and extension, 4x4 block bytes
+const KTX2_ID = [171, 75, 84, 88, 32, 50, 48, 187, 13, 10, 26, 10];  // a KTX 2.0 file's first 12 bytes
+const KTX2_ZLIB = 3;  // supercompressionScheme ZLIB, the page's
 // END GENERATED web_js
 const MAX_PIXEL_RATIO = 2;   // canvas pixels per CSS pixel, at most (phones have 3)
 const ORBIT_RADIANS_PER_PIXEL = 0.005;
@@ -159,8 +163,71 @@ class Pass {
   }
 }
 
-// A texture of the manifest: WebGL object, format, and (per frame) the frames' texels.
-async function makeTexture(gl, name, spec, files, anisotropic) {
+// A ktx2 texture's KTX2 file (caustics.formats.ktx2, every level a ZLIB stream) checked
+// against the manifest, each level inflated by the browser and uploaded as the
+// codec's blocks into the texture bound to TEXTURE_2D_ARRAY.
+async function uploadBlocks(gl, spec, file, data, codecName) {
+  const codec = CODECS[codecName], [width, height] = spec.size;
+  const bytes = new Uint8Array(data), view = new DataView(data);
+  const bad = why => fail(`${file} ${why}: export the page again (caustics export web)`);
+  if (bytes.length < 80 || KTX2_ID.some((b, i) => bytes[i] !== b)) bad("is not a KTX2 file");
+  const u32 = at => view.getUint32(at, true);
+  const u64 = at => u32(at) + u32(at + 4) * 2 ** 32;
+  const [vkFormat, w, h, depth, layers, faces, levels, scheme] =
+    [12, 20, 24, 28, 32, 36, 40, 44].map(u32);
+  if (vkFormat !== codec.vk_format)
+    bad(`holds vkFormat ${vkFormat}, not ${codec.vk_format} (${codecName})`);
+  if (w !== width || h !== height || depth !== 0 || faces !== 1 || layers !== spec.layers)
+    bad(`is ${w}x${h}, ${layers} layers (depth ${depth}, ${faces} faces), not the ` +
+        `manifest's ${width}x${height}, ${spec.layers} layers`);
+  if (levels !== spec.levels) bad(`has ${levels} mip levels, not the manifest's ${spec.levels}`);
+  if (scheme !== KTX2_ZLIB) bad(`is supercompressed with scheme ${scheme}, not ZLIB (${KTX2_ZLIB})`);
+  if (bytes.length < 80 + 24 * levels) bad("is cut short (its level index)");
+  const target = gl.TEXTURE_2D_ARRAY;
+  gl.texStorage3D(target, levels, codec.gl_format, width, height, layers);
+  for (let k = 0; k < levels; k++) {
+    const at = 80 + 24 * k, [offset, length, raw] = [u64(at), u64(at + 8), u64(at + 16)];
+    const side = [Math.max(1, width >> k), Math.max(1, height >> k)];
+    const want = Math.ceil(side[0] / 4) * Math.ceil(side[1] / 4) * codec.block_bytes * layers;
+    if (offset + length > bytes.length)
+      bad(`is cut short: level ${k} ends at byte ${offset + length} of ${bytes.length}`);
+    if (raw !== want)
+      bad(`has a level ${k} of ${raw} bytes, not the ${want} of ${layers} layers of ` +
+          `${side[0]}x${side[1]} ${codecName} blocks`);
+    let blocks;
+    try {   // common.js's
+      blocks = await inflate([bytes.subarray(offset, offset + length)]);
+    } catch (error) {
+      bad(`has a level ${k} that does not inflate (${error && error.message || error})`);
+    }
+    if (blocks.length !== want) bad(`has a level ${k} that inflates to ${blocks.length} bytes, not ${want}`);
+    gl.compressedTexSubImage3D(target, k, 0, 0, 0, side[0], side[1], layers, codec.gl_format,
+                               blocks);
+  }
+}
+
+// The codec of ktx2 texture `name` the page loads: the first of the manifest's that
+// this browser's WebGL 2 decodes, or the one ?codec= names.
+function chooseCodec(gl, name, spec, asked) {
+  const offered = spec.codecs.filter(c => gl.getExtension(CODECS[c].extension));
+  if (asked !== null) {
+    if (!spec.codecs.includes(asked))
+      fail(`codec=${asked} must be one of ${spec.codecs.join(", ")}`);
+    if (!offered.includes(asked))
+      fail(`this browser's WebGL 2 does not decode ${asked} (no ${CODECS[asked].extension}): ` +
+           "leave codec= out");
+    return asked;
+  }
+  if (!offered.length)
+    fail(`this browser's WebGL 2 decodes none of ${spec.codecs.join(", ")} (` +
+         `${spec.codecs.map(c => CODECS[c].extension).join(", ")}), which ${name} holds: ` +
+         "export the page from a tiles set of --encoding unorm16");
+  return offered[0];
+}
+
+// A texture of the manifest: WebGL object, format, and (per frame) the frames' texels;
+// a ktx2 texture's `files` hold only its codec's file.
+async function makeTexture(gl, name, spec, files, anisotropic, codec) {
   const [width, height] = spec.size;
   const halves = {1: [gl.R16F, gl.RED], 3: [gl.RGB16F, gl.RGB], 4: [gl.RGBA16F, gl.RGBA]};
   const formats = {
@@ -168,10 +235,15 @@ async function makeTexture(gl, name, spec, files, anisotropic) {
     f32: spec.components === 1 ? [gl.R32F, gl.RED, gl.FLOAT] : [gl.RGBA32F, gl.RGBA, gl.FLOAT],
     i32: spec.components === 1 ? [gl.R32I, gl.RED_INTEGER, gl.INT]
       : [gl.RGBA32I, gl.RGBA_INTEGER, gl.INT]};
-  const [internal, format, type] = formats[spec.encoding];
   const target = spec.layers ? gl.TEXTURE_2D_ARRAY : gl.TEXTURE_2D;
   const texture = gl.createTexture();
   gl.bindTexture(target, texture);
+  if (spec.encoding === "ktx2") {
+    await uploadBlocks(gl, spec, spec.files[spec.codecs.indexOf(codec)].file, files[0], codec);
+    files[0] = null;
+    return finish(gl, name, spec, target, texture, anisotropic, null, () => {});
+  }
+  const [internal, format, type] = formats[spec.encoding];
   const levels = spec.filter === "mipmap" ? Math.floor(Math.log2(Math.max(width, height))) + 1 : 1;
   if (spec.layers) gl.texStorage3D(target, levels, internal, width, height, spec.layers);
   else gl.texStorage2D(target, levels, internal, width, height);
@@ -196,6 +268,12 @@ async function makeTexture(gl, name, spec, files, anisotropic) {
     }
   }
   if (spec.layers && levels > 1) gl.generateMipmap(target);
+  return finish(gl, name, spec, target, texture, anisotropic, values, upload);
+}
+
+// A texture's filtering and wrapping as its spec says, and how a pass binds it.
+function finish(gl, name, spec, target, texture, anisotropic, values, upload) {
+  gl.bindTexture(target, texture);
   const linear = spec.filter === "nearest" ? gl.NEAREST : gl.LINEAR;
   gl.texParameteri(target, gl.TEXTURE_MIN_FILTER,
                    spec.filter === "mipmap" ? gl.LINEAR_MIPMAP_LINEAR : linear);
@@ -340,11 +418,12 @@ class Orbit {
 function query() {
   const q = new URLSearchParams(window.location.search);
   const frame = q.get("frame"), size = q.get("size"), view = q.get("view"), turn = q.get("orbit");
+  const codec = q.get("codec");
   if (frame !== null && !/^\d+$/.test(frame)) fail(`frame=${frame} must be a whole number`);
   if (size !== null && !/^[1-9]\d*x[1-9]\d*$/.test(size)) fail(`size=${size} must be WxH pixels`);
   if (turn !== null && !Number.isFinite(Number(turn)))
     fail(`orbit=${turn} must be a number of degrees`);
-  return {view, frame: frame === null ? null : Number(frame),
+  return {view, codec, frame: frame === null ? null : Number(frame),
           size: size === null ? null : size.split("x").map(Number),
           orbit: turn === null ? 0 : Number(turn)};
 }
@@ -383,11 +462,18 @@ async function main() {
   const bufferNames = [...new Set(manifest.passes.flatMap(p => [p.draw.vertices, p.draw.indices])
                                                 .filter(n => n))];
   const textureNames = Object.keys(manifest.textures);
+  // A block-compressed texture: only the file of the codec this browser decodes.
+  const codecs = Object.fromEntries(textureNames.filter(t => manifest.textures[t].encoding === "ktx2")
+    .map(t => [t, chooseCodec(gl, t, manifest.textures[t], asked.codec)]));
+  const loaded = t => {
+    const spec = manifest.textures[t];
+    return t in codecs ? [spec.files[spec.codecs.indexOf(codecs[t])]] : spec.files;
+  };
   const [shaderTexts, buffers, textureFiles] = await Promise.all([
     Promise.all(shaderNames.map(n => load(n, "text"))),
     Promise.all(bufferNames.map(n => load(n, "arraybuffer"))),
     Promise.all(textureNames.map(t => Promise.all(
-      manifest.textures[t].files.map(f => load(f.file, "arraybuffer")))))]);
+      loaded(t).map(f => load(f.file, "arraybuffer")))))]);
   const sources = Object.fromEntries(shaderNames.map((n, i) => [n, shaderTexts[i]]));
   const bufferData = Object.fromEntries(bufferNames.map((n, i) => [n, buffers[i]]));
   // Every draw within its buffers (a manifest asking for 10^9 vertices would hang the
@@ -405,7 +491,7 @@ async function main() {
   const textures = {};
   for (const [i, name] of textureNames.entries())
     textures[name] = await makeTexture(gl, name, manifest.textures[name], textureFiles[i],
-                                       anisotropic);
+                                       anisotropic, codecs[name]);
 
   const types = glslTypes(gl);
   const passes = manifest.passes.map(spec => {
@@ -568,3 +654,6 @@ main().catch(error => {
     try { fail(String(error && error.message || error)); } catch (e) { /* reported */ }
   }
 });
+// Last: index.html checks it after the script, so a file cut short anywhere (even where
+// what is left still parses) or empty ends in error:, not in "loading" for ever.
+window.causticsPage = true;
