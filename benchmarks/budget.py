@@ -18,7 +18,8 @@ reference), into a temporary folder, and prints one row a set:
 - disk MB of each codec's own files: atlas.bc4.ktx2, atlas.eac_r11.ktx2 and
   atlas.bc4.dds each alone; unorm16's caustic atlas PNGs (atlas.*.png) together;
 - the error tiles.json predicts by codec (``budget.predicted_rel_l1``);
-- PSNR (dB) of ``render pool --tiles SET`` (frame 0, 1280x720) at the fig7 and
+- PSNR (dB) of ``render pool --tiles SET`` (frame 0, 1280x720; a compressed set's
+  BC4 file, as :class:`caustics.mapping.lookup.FloorMapper` uploads it) at the fig7 and
   fig8 presets against the same render from the float set: both renders' linear
   EXRs tone-mapped with :func:`caustics.io.tone.tonemap` at
   :data:`caustics.io.tone.SCENE_EXPOSURE` (sRGB-encoded floats in [0, 1], not

@@ -9,22 +9,15 @@ c=.venv/bin/caustics
 py=.venv/bin/python
 a=assets/readme
 $c export tiles --bake out/bake --out out/tiles
-# The page and example_floor.py read the bake's own set (16-bit PNGs).
+# example_floor.py reads the bake's own set (16-bit PNGs).
 $c export tiles --bake out/bake --out out/tiles16 --encoding unorm16
 $c render pool --pool out/pool --tiles out/tiles --out out/render
 $c render pool --pool out/pool --tiles out/tiles --out out/render_fig8 --preset fig8 --frames 0 --no-video
 $c render ocean --bake out/bake --out out/ocean
 $c render ocean --bake out/bake --out out/shallow --shallow --tiles 16x16 \
     --camera 6,5,1.2 7,7.5,-2 60 --frames 0 --no-video
-$c export web --pool out/pool --tiles out/tiles16 --out out/web
-# The page's GIF is of a pool of a coarser bake (64 map pixels a tile): the default
-# bake's 32 unorm16 atlases need about 1 GB of GPU memory, more than headless
-# Chromium's software WebGL draws in time (the page reads no compressed set yet).
-$c bake --depth 2.0 --map-res 64 --out out/bake64
-$c pool --bake out/bake64 --size 8x5 --out out/pool64
-$c export tiles --bake out/bake64 --out out/tiles64 --encoding unorm16
-$c export web --pool out/pool64 --tiles out/tiles64 --out out/web64
-$py scripts/page_gif.py out/web64 --out "$a/page.gif" --size 480x270 --degrees 20
+$c export web --pool out/pool --tiles out/tiles --out out/web
+$py scripts/page_gif.py out/web --out "$a/page.gif" --size 480x270 --degrees 20
 $c bake --depth 2.0 --sun 45,135 --frames 16 --out out/bake45
 $c pool --bake out/bake45 --size 6x4 --frames 0 --out out/pool45
 cp out/render/frame.0000.png "$a/render_pool.png"

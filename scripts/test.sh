@@ -56,5 +56,5 @@ if [ ! -d .venv/three/node_modules/three ]; then
     echo "test: installing three.js with npm" >&2
     npm install --silent --prefix .venv/three three@0.187.0
 fi
-.venv/bin/ruff check caustics tests benchmarks
+.venv/bin/ruff check caustics tests benchmarks scripts
 .venv/bin/python -m pytest -q "${marks[@]}" "$@"

@@ -13,14 +13,15 @@ computed there (:data:`caustics.formats.web.VIEW_QUANTITIES`); this module check
 that each per-picture uniform of the scene is one of those, by value, at the
 preset views.
 
-Files are compact: the tiles export's 16-bit PNG atlases as they are, and the
-pool's albedo, water heights (the water mesh's samples only) and normals and wall
-light as 16-bit PNGs with a scale and offset each (finer than the half floats the
-page uploads).  The folder's size is that of the tiles' atlases and the pool's water
-grids: 406 MB for the default bake and 8x5 pool (too much for a phone), 128 MB with
-a ``--map-res 64`` bake.  The page's last pass averages each supersampled block and
-tone-maps it (glsl/web/resolve.frag, caustics_tone at
-:data:`caustics.io.tone.SCENE_EXPOSURE`).
+Files are compact: a compressed tiles set's blocks in one KTX2 file a codec (ZLIB
+levels, which browsers inflate; the page loads one), or a unorm16 set's 16-bit PNG
+atlases as they are, and the pool's albedo, water heights (the water mesh's samples
+only) and normals and wall light as 16-bit PNGs with a scale and offset each (finer
+than the half floats the page uploads).  The folder's size is that of the atlases
+and the pool's water and walls: 196 MB for the default bake's 64 MiB set and 8x5
+pool, 406 MB from its unorm16 set (measured, BENCHMARKS.md).  The page's last
+pass averages each supersampled block and tone-maps it (glsl/web/resolve.frag,
+caustics_tone at :data:`caustics.io.tone.SCENE_EXPOSURE`).
 """
 
 from __future__ import annotations

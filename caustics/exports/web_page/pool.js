@@ -641,12 +641,14 @@ async function main() {
 
   draw();
   gl.finish();
+  const readyMs = performance.now();   // since the page's navigation began
   document.title = "ready";
   console.log("caustics: ready");
   start = performance.now() - state.frame * 1000 / manifest.fps;
   if (state.playing) schedule();
-  // Exposed for scripts that drive the page (scripts/page_gif.py): orbit, frame, draw.
-  window.caustics = {orbit, state, draw: () => { draw(); gl.finish(); }};
+  // Exposed for scripts that drive the page (scripts/page_gif.py, benchmarks/page.py):
+  // orbit, frame, draw, and when the first picture was ready (ms).
+  window.caustics = {orbit, state, readyMs, draw: () => { draw(); gl.finish(); }};
 }
 
 main().catch(error => {
