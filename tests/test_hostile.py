@@ -213,6 +213,7 @@ def test_help_shows_sizes_as_the_options_take_them():
         assert f"(default: {default})" in " ".join(out.getvalue().split())
 
 
+@pytest.mark.slow   # a float export: 11 s
 def test_a_nan_texel_in_a_float_atlas_is_refused(small_pool, tmp_path):
     """The reported silent picture: one NaN texel in a float atlas made 297 of 1,728
     render values NaN (every filtered lookup touching it)."""

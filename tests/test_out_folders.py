@@ -204,6 +204,7 @@ def test_what_a_user_adds_to_a_caustics_folder_is_refused_then_moved_aside(input
     assert cli(*args)[0] == 0, "the new folder holds only what caustics wrote"
 
 
+@pytest.mark.slow   # two exports and bakes: 43 s of the quick tier's time
 @pytest.mark.parametrize("command", ["export tiles", "bake"])
 def test_an_older_caustics_folder_is_refused_then_kept_whole(inputs, tmp_path, command):
     """A folder an older caustics wrote lists no files in its marker, so a user's file

@@ -22,11 +22,13 @@ LINEAR, SRGB = "lin_rec709_scene", "srgb_rec709_scene"
 
 @pytest.fixture(scope="module")
 def folders(tmp_path_factory):
-    """A small bake, its pool, both tiles encodings, a render and a web page."""
+    """A small bake, its pool, the tiles encodings with PNGs (unorm16, float) and the
+    default compressed one, a render and a web page (of the compressed set)."""
     root = tmp_path_factory.mktemp("tags")
     steps = {"bake": ("bake", *BAKE),
              "pool": ("pool", "--bake", root / "bake", "--size", "2x2"),
              "export_tiles": ("export", "tiles", "--bake", root / "bake"),
+             "tiles16": ("export", "tiles", "--bake", root / "bake", "--encoding", "unorm16"),
              "float": ("export", "tiles", "--bake", root / "bake", "--encoding", "float"),
              "render_pool": ("render", "pool", "--pool", root / "pool", "--size", "32x18",
                              "--frames", "0", "--no-video"),
@@ -49,7 +51,7 @@ def colour_space(path) -> str:
 
 
 @pytest.mark.parametrize("folder,pattern,expected", [
-    ("export_tiles", "atlas.*.png", LINEAR), ("float", "atlas.*.png", LINEAR),
+    ("tiles16", "atlas.*.png", LINEAR), ("float", "atlas.*.png", LINEAR),
     ("export_web", "*.png", LINEAR), ("pool", "floor.*.png", SRGB),
     ("pool", "wall_*.png", SRGB), ("pool", "box.png", SRGB), ("render_pool", "*.png", SRGB),
     ("bake", "contact_sheet.png", SRGB)])
