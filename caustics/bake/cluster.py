@@ -121,8 +121,8 @@ def _check_location(address: str, scheme: str, location: str) -> None:
     process only, a port beyond 1 to 65535, an IPv4 address with a part over 255."""
     fix = "give the cluster's address, like tcp://host:8786"
     if scheme not in NETWORK_SCHEMES:
-        raise CausticsError(f"--scheduler {address!r} is a {scheme} address, which no other "
-                            f"process reaches: {fix}")
+        raise CausticsError(f"--scheduler {address!r} is an address of scheme {scheme}, "
+                            f"which no other process reaches: {fix}")
     host, _, port = location.rpartition(":")
     if not host or not port.isascii() or not port.isdigit() or not 1 <= int(port) <= 65535:
         raise CausticsError(f"--scheduler {address!r} has no port 1 to 65535: {fix}")
