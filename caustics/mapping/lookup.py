@@ -303,7 +303,8 @@ class FloorMapper(MappingPass):
     Every frame of the loop is a layer of the atlas array, read and uploaded once,
     unless ``still``: then the array holds one layer, the frame :meth:`show` last
     uploaded, and the lookup reads it at any time (``caustics_frames`` 1), so a
-    renderer that draws frames one by one reads and holds only those frames."""
+    renderer that draws frames one by one uploads only those frames (and reads only
+    theirs of a unorm16 or float set; a compressed set is one file, read whole)."""
 
     def __init__(self, gl: GL, tiles_dir: str | Path, seed: int, cached: bool = True,
                  codec: str = "bc4", still: bool = False) -> None:
@@ -326,7 +327,6 @@ class FloorMapper(MappingPass):
             light[k, :, :len(manifest.channels)] = f.means
         self.variant_means = light
         self.still = still
-        self.shown: int | None = None
         shown = [0] if still else list(range(len(frames)))
         stored = [self._atlas(k) for k in shown]
         texture = self._texture.layer(0) if still and self._texture else self._texture
@@ -334,7 +334,7 @@ class FloorMapper(MappingPass):
                          manifest.loop_seconds, cached, encoding == "unorm16", texture)
         for layer, (frame, values) in enumerate(zip(shown, stored, strict=True)):
             self.write_layer(layer, values, light[frame], frames[frame].scales)
-        self.shown = 0 if still else None
+        self.shown: int | None = 0 if still else None
         if self._texture is None:
             self.build_mipmaps()
 
