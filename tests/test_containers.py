@@ -6,7 +6,6 @@ blocks from etcpak and rgbcx carried through both containers."""
 
 from __future__ import annotations
 
-import ctypes
 import importlib.metadata
 import json
 import os
@@ -23,7 +22,7 @@ import zstandard
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from caustics.formats import ktx2
+from caustics.formats import blocks, ktx2
 from caustics.formats.dds import decode_dds, encode_dds
 from caustics.formats.ktx2 import Texture, decode_ktx2, encode_ktx2, level_bytes
 
@@ -491,25 +490,6 @@ def _source(w: int, h: int, phase: float) -> np.ndarray:
                     ).astype(np.uint8)
 
 
-def _blocks(codec: str, image: np.ndarray) -> bytes:
-    """``image``'s blocks in ``codec``: EAC R11 by etcpak (whose buffer is twice the
-    blocks' bytes: the blocks come first), BC4 as channel 0 of rgbcx's BC5 (bc7enc)."""
-    h, w = image.shape
-    rgba = np.zeros((h, w, 4), np.uint8)
-    rgba[..., 0], rgba[..., 3] = image, 255
-    size = (w // 4) * (h // 4) * 8
-    if codec == "eac_r11":
-        import etcpak
-
-        return etcpak.compress_eac_r(rgba.tobytes(), w, h)[:size]
-    from bc7enc import bc7
-
-    src = ctypes.create_string_buffer(rgba.tobytes(), rgba.nbytes)
-    dst = ctypes.create_string_buffer(2 * size)
-    bc7.compress_image_bc5(src, w, h, dst, 0, 0)
-    return np.frombuffer(dst.raw, np.uint8).reshape(-1, 16)[:, :8].tobytes()
-
-
 TOLERANCE = (12, 4.0)   # 8-bit steps: the largest and the mean error of either codec
 
 
@@ -517,14 +497,15 @@ TOLERANCE = (12, 4.0)   # 8-bit steps: the largest and the mean error of either 
                                              ("bc4", "dds"), ("eac_r11", "ktx2"),
                                              ("eac_r11", "ktx2-zstd")])
 def test_texture2ddecoder_decodes_blocks_carried_through_the_container(codec, container):
-    """Two layers of two levels of etcpak/rgbcx blocks, through the container and back,
+    """Two layers of two levels of etcpak/rgbcx blocks (the export's own encoder,
+    :func:`caustics.formats.blocks.encode`), through the container and back,
     decode with texture2ddecoder (BGRA8: the value is channel 2) to within
     :data:`TOLERANCE` of their source images, each layer and level its own."""
     sizes = [(32, 16), (16, 8)]
     images = [[_source(w, h, layer + 2 * k) for layer in range(2)]
               for k, (w, h) in enumerate(sizes)]
-    made = Texture(codec, 32, 16, 2, tuple(b"".join(_blocks(codec, i) for i in level)
-                                           for level in images))
+    made = Texture(codec, 32, 16, 2, tuple(b"".join(blocks.encode(codec, i / 255.0)
+                                                    for i in level) for level in images))
     if container == "dds":
         back = decode_dds(encode_dds(made))
     else:
@@ -533,8 +514,8 @@ def test_texture2ddecoder_decodes_blocks_carried_through_the_container(codec, co
     for k, (w, h) in enumerate(sizes):
         per_layer = level_bytes(codec, 32, 16, 1, k)
         for layer in range(2):
-            blocks = back.levels[k][layer * per_layer:(layer + 1) * per_layer]
-            bgra = np.frombuffer(decode(blocks, w, h), np.uint8).reshape(h, w, 4)
+            stored = back.levels[k][layer * per_layer:(layer + 1) * per_layer]
+            bgra = np.frombuffer(decode(stored, w, h), np.uint8).reshape(h, w, 4)
             error = np.abs(bgra[..., 2].astype(int) - images[k][layer])
             assert error.max() <= TOLERANCE[0] and error.mean() <= TOLERANCE[1], (k, layer)
             other = images[k][1 - layer]
