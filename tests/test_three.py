@@ -10,7 +10,6 @@ import http.server
 import json
 import re
 import shutil
-import subprocess
 import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -22,7 +21,6 @@ from PIL import Image
 from caustics import formats
 from caustics.core import shared
 from caustics.exports.tiles import EXAMPLES_DIR, export_tiles
-from caustics.exports.web import HEADLESS_CHROMIUM
 from caustics.formats import ktx2
 from caustics.formats import tiles as tiles_format
 from caustics.formats.bake import load_bake
@@ -31,6 +29,9 @@ from caustics.formats.tiles import TILES, TilesManifest
 from caustics.mapping.lookup import FloorMapper
 from caustics.tiling.ammann import DOMAIN
 
+# test_example's Chromium (HEADLESS_CHROMIUM: SwiftShader, virtual time): each run's
+# URLs here are new (the session's folders, a new port), so no cache serves an earlier file.
+from .test_example import _chromium, _title
 from .test_pool import small_params
 
 pytestmark = pytest.mark.slow
@@ -87,21 +88,6 @@ def served(tmp_path_factory) -> Iterator[Callable[[Path], str]]:
     server.shutdown()
     server.server_close()
     thread.join(timeout=10)
-
-
-def _chromium(url: str, *args: str) -> subprocess.CompletedProcess:
-    """test_example's way: HEADLESS_CHROMIUM (SwiftShader, virtual time) and ``args``.
-    Each run's URLs are new (the session's folders, a new port), so no cache serves
-    an earlier file."""
-    browser = shutil.which("chromium")
-    assert browser, "chromium is missing: run ./scripts/test.sh (apt-get install -y chromium)"
-    return subprocess.run([browser, *HEADLESS_CHROMIUM, *args, url], capture_output=True,
-                          text=True, timeout=120)
-
-
-def _title(dom: str) -> str:
-    found = re.search(r"<title>(.*?)</title>", dom, re.S)
-    return found.group(1) if found else ""
 
 
 def _page(served, folder: Path, query: str, *args: str) -> str:
@@ -263,6 +249,7 @@ _DAMAGES = [
     (lambda f: (f / "tiles.json").write_text((f / "tiles.json").read_text()[:100]), "",
      "error: tiles.json is not valid JSON"),
     (lambda f: (f / "table.i32").unlink(), "", "error: table.i32: status 404"),
+    (lambda f: (f / "common.js").unlink(), "", "error: common.js did not load"),
     (lambda f: (f / "node_modules").unlink(), "", "error: three_floor.js or three cannot be"),
     (lambda f: None, "codec=astc", "error: codec=astc must be bc4 or eac_r11"),
     (lambda f: None, "cells=0x3", "error: cells=0x3 must be 1 to"),

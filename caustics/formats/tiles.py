@@ -41,7 +41,7 @@
     TILESDIR/example_floor.py      two small examples that draw a floor from this folder
     TILESDIR/index.html, example.js  (moderngl; WebGL 2 in a browser), see their headers,
     TILESDIR/example_floor.frag    and the view's shader main they share
-    TILESDIR/common.js              the page's 16-bit PNG decoder
+    TILESDIR/common.js              the pages' tiles.json checks and 16-bit PNG decoder
     TILESDIR/tiles.json            written last: everything a renderer needs
 
 ``table.i32``, the library and the examples are written when the render-time
@@ -154,7 +154,7 @@ def water_names(frame: int) -> dict[str, str]:
 TABLE_NAME = "table.i32"
 LIBRARY_NAME = "caustics_mapping.glsl"  # the glsl/ library keeps its name in an export
 LIBRARY = f"library/{LIBRARY_NAME}"      # the render-time lookup, under glsl/
-COMMON_JS = "common.js"   # the 16-bit PNG decoder of both pages (this one's, export web's)
+COMMON_JS = "common.js"   # the pages' shared checks and decoders (these, export web's)
 EXAMPLE_NAMES = ("example_floor.py", "example_floor.frag", "index.html", "example.js", COMMON_JS,
                  "three.html", "three_floor.js")
 # The library's ports for other shading languages (caustics.exports.ports), by language.

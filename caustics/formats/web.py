@@ -4,7 +4,7 @@
 
     WEBDIR/.caustics-kind          "caustics-web"
     WEBDIR/index.html, pool.js     the page (caustics/exports/web_page/), see their headers
-    WEBDIR/common.js                its 16-bit PNG decoder, the tiles example page's
+    WEBDIR/common.js                its 16-bit PNG decoder and inflate, the tiles pages' too
     WEBDIR/shaders/NAME            each pass's shaders as GLSL ES 3.00, the files of
                                    ``render pool`` resolved (caustics.gl.sources.es_source)
     WEBDIR/TEXTURE.png             a texture (or one per frame, TEXTURE.FFFF.png, or one
@@ -42,7 +42,7 @@ from caustics.formats.schema import FileName
 from caustics.formats.tiles import COMMON_JS
 from caustics.io.atomic import write_bytes_atomic
 
-PAGE_NAMES = ("index.html", "pool.js", COMMON_JS)   # common.js: the tiles example page's
+PAGE_NAMES = ("index.html", "pool.js", COMMON_JS)   # common.js: the tiles pages' too
 SHADERS = "shaders"   # the folder of the passes' ES sources
 # What the page computes per picture for a uniform that names one of these: the
 # camera's world -> clip matrix and its inverse (column-major, as GL takes them),

@@ -1,5 +1,14 @@
-// common.js: the 16-bit PNGs caustics writes, decoded; shared by the tiles export's
-// example page (example.js) and the web export's page (pool.js), and shipped beside each.
+// common.js: what the pages caustics ships share, shipped beside each: the tiles
+// export's pages (example.js, three_floor.js) and the web export's page (pool.js).
+//
+// tilesChecks(fail, redo): the checks of a tiles export's tiles.json that the tiles
+// folder's pages share (example.js, three_floor.js), each calling the page's
+// fail(message) with the field's path and `redo`, the fix, when the value is not what
+// it must be: show, corrupt, field, integer, integers, positive, nonNegative, fileName,
+// variants (tiles.json's variants by id: {slot, offset, size}, each map inside the
+// atlas), frames (each frame of the loop once, its scales checked, a page's own
+// fields read by `more`) and tableRows (table.i32's header texel and variant rows
+// against tiles.json).
 //
 // inflate(parts): a Promise of the bytes of one zlib stream (RFC 1950) given in parts
 // (Uint8Arrays), inflated by the browser's DecompressionStream (a PNG's IDAT chunks,
@@ -31,6 +40,113 @@ function load(name, type) {
                                              "browser with --allow-file-access-from-files)"));
     request.send();
   });
+}
+
+function tilesChecks(fail, redo) {
+  const INT_MAX = 2147483647, FLOAT_MAX = 3.4028234663852886e38;
+  const show = value => {
+    const text = JSON.stringify(value);
+    return text === undefined ? String(value) : text.length <= 40 ? text : text.slice(0, 37) + "...";
+  };
+  const corrupt = (where, value, what) =>
+    fail(`tiles.json is corrupt: ${where} is ${show(value)}, not ${what}; ${redo}`);
+  // object[key] of tiles.json, `where` its path there; fail() if it is missing.
+  const field = (object, key, where) => {
+    if (object === null || typeof object !== "object" || Array.isArray(object) || !(key in object))
+      fail(`tiles.json is corrupt: ${where} is missing; ${redo}`);
+    return object[key];
+  };
+  const integer = (value, where, low, high = INT_MAX) => {
+    if (!Number.isInteger(value) || value < low || value > high)
+      corrupt(where, value, `an integer from ${low} to ${high}`);
+    return value;
+  };
+  const integers = (value, where, count, low = -INT_MAX) => {
+    if (!Array.isArray(value) || value.length !== count)
+      corrupt(where, value, `a list of ${count} integers`);
+    return value.map((v, i) => integer(v, `${where}[${i}]`, low));
+  };
+  const positive = (value, where) => {
+    if (typeof value !== "number" || !(value > 0 && value <= FLOAT_MAX))
+      corrupt(where, value, "a positive number");
+    return value;
+  };
+  const nonNegative = (value, where) => {
+    if (typeof value !== "number" || !(value >= 0 && value <= FLOAT_MAX))
+      corrupt(where, value, "a number >= 0");
+    return value;
+  };
+  // A file of the folder: relative, no "." or ".." part, nothing a URL reads as more.
+  const fileName = (value, where) => {
+    if (typeof value !== "string" || value === "" || value.startsWith("/")
+        || /[\\?#:%\0]/.test(value) || value.split("/").some(p => ["", ".", ".."].includes(p)))
+      corrupt(where, value, "a file name inside the folder");
+    return value;
+  };
+  // tiles.json's variants by id, in a width x height atlas, at most `most` of them.
+  const variants = (m, width, height, most) => {
+    const entries = field(m, "variants", "variants");
+    if (!Array.isArray(entries) || entries.length < 1 || entries.length > most)
+      corrupt("variants", entries, `a list of 1 to ${most} variants`);
+    const byId = [];
+    entries.forEach((v, i) => {
+      const where = `variants[${i}]`;
+      const id = integer(field(v, "id", `${where}.id`), `${where}.id`, 0, entries.length - 1);
+      const [x, y] = integers(field(v, "slot_px", `${where}.slot_px`), `${where}.slot_px`, 2, 0);
+      const [w, h] = integers(field(v, "map_px", `${where}.map_px`), `${where}.map_px`, 2, 0);
+      const offset = integers(field(v, "offset_px", `${where}.offset_px`), `${where}.offset_px`, 2);
+      if (x + w > width || y + h > height)
+        fail(`tiles.json is corrupt: ${where}'s map does not fit the atlas; ${redo}`);
+      if (byId[id]) fail(`tiles.json is corrupt: ${where} repeats variant ${id}; ${redo}`);
+      byId[id] = {slot: [x, y], offset, size: [w, h]};
+    });
+    return byId;
+  };
+  // Every frame of the loop once, by frame: {loopFrames, scales (a positive number a
+  // variant), more (what more(entry, where) returns)}.
+  const frames = (m, variantCount, more) => {
+    const loopFrames = integer(field(m, "loop_frames", "loop_frames"), "loop_frames", 1);
+    const list = field(m, "frames", "frames");
+    if (!Array.isArray(list)) corrupt("frames", list, "a list");
+    const scales = [], extra = [];
+    list.forEach((f, i) => {
+      const where = `frames[${i}]`;
+      const frame = integer(field(f, "frame", `${where}.frame`), `${where}.frame`, 0,
+                            loopFrames - 1);
+      if (scales[frame] !== undefined)
+        fail(`tiles.json is corrupt: ${where} repeats frame ${frame}; ${redo}`);
+      const values = field(f, "scales", `${where}.scales`);
+      if (!Array.isArray(values) || values.length !== variantCount)
+        corrupt(`${where}.scales`, values, `a list of ${variantCount} numbers`);
+      scales[frame] = values.map((s, k) => positive(s, `${where}.scales[${k}]`));
+      extra[frame] = more(f, where);
+    });
+    if (list.length !== loopFrames)
+      fail(`tiles.json lists ${list.length} of the loop's ${loopFrames} frames: export them all`);
+    return {loopFrames, scales, more: extra};
+  };
+  // table.i32 (`values`, Int32Array, `shape` rows x texels x 4) against tiles.json:
+  // texel 0 of row `rows.header` is `header`, and texel v of rows `rows.slots` and
+  // `rows.sizes` variant v's slot and offset, and size (zeros past the last).
+  const tableRows = (name, values, shape, rows, header, byId) => {
+    const texel = (row, i) => Array.from(values.subarray((row * shape[1] + i) * 4,
+                                                         (row * shape[1] + i + 1) * 4));
+    if (String(texel(rows.header, 0)) !== String(header))
+      fail(`${name}'s header (row ${rows.header}, texel 0) is [${texel(rows.header, 0)}], ` +
+           `not tiles.json's (variants, tile_pixels, reach_cells, channels) [${header}]: ${redo}`);
+    for (let k = 0; k < shape[1]; k++) {
+      const v = byId[k];
+      const want = {[rows.slots]: v ? [...v.slot, ...v.offset] : [0, 0, 0, 0],
+                    [rows.sizes]: v ? [...v.size, 0, 0] : [0, 0, 0, 0]};
+      for (const row of [rows.slots, rows.sizes])
+        if (String(texel(row, k)) !== String(want[row]))
+          fail(`${name}'s row ${row}, texel ${k} is [${texel(row, k)}], not variant ` +
+               `${k}'s [${want[row]}] in tiles.json: ${redo}`);
+    }
+    return texel;
+  };
+  return {show, corrupt, field, integer, integers, positive, nonNegative, fileName, variants,
+          frames, tableRows};
 }
 
 function compileShader(gl, type, source, name) {
@@ -88,4 +204,4 @@ async function decodePng16(data, width, height, channels) {
   return samples;
 }
 
-if (typeof module === "object") module.exports = {decodePng16, inflate};   // node, for the tests
+if (typeof module === "object") module.exports = {decodePng16, inflate, tilesChecks};   // node, for the tests

@@ -32,7 +32,6 @@ const ROW_SLOTS = 17;  // texel v: (slot x, slot y, offset x, offset y)
 const ROW_SIZES = 18;  // texel v: (map width, map height, 0, 0)
 const ROW_HEADER = 19;  // texel 0: (variants, pixels per tile, reach, channels)
 // END GENERATED tiles_js
-const INT_MAX = 2147483647;
 // caustics_table is TABLE_SHAPE; the rows ROW_* are checked against tiles.json (texel v
 // of a variant row is variant v's).
 const REDO = "export the tiles again (caustics export tiles --out DIR)";
@@ -59,47 +58,9 @@ function fail(message) {
 // field it reads of its type and range, every raw file of the size tiles.json's
 // shapes give, and the table's header and variant rows must say what tiles.json says.
 
-function show(value) {
-  const text = JSON.stringify(value);
-  return text === undefined ? String(value) : text.length <= 40 ? text : text.slice(0, 37) + "...";
-}
-
-function corrupt(where, value, what) {
-  fail(`tiles.json is corrupt: ${where} is ${show(value)}, not ${what}; ${REDO}`);
-}
-
-// object[key] of tiles.json, `where` its path there; fail() if it is missing.
-function field(object, key, where) {
-  if (object === null || typeof object !== "object" || Array.isArray(object) || !(key in object))
-    fail(`tiles.json is corrupt: ${where} is missing; ${REDO}`);
-  return object[key];
-}
-
-function integer(value, where, low, high = INT_MAX) {
-  if (!Number.isInteger(value) || value < low || value > high)
-    corrupt(where, value, `an integer from ${low} to ${high}`);
-  return value;
-}
-
-function integers(value, where, count, low = -INT_MAX) {
-  if (!Array.isArray(value) || value.length !== count)
-    corrupt(where, value, `a list of ${count} integers`);
-  return value.map((v, i) => integer(v, `${where}[${i}]`, low));
-}
-
-function positive(value, where) {
-  if (typeof value !== "number" || !(value > 0 && value <= 3.4028234663852886e38))
-    corrupt(where, value, "a positive number");
-  return value;
-}
-
-// A file of this folder: relative, no "." or ".." part, nothing a URL reads as more.
-function fileName(value, where) {
-  if (typeof value !== "string" || value === "" || value.startsWith("/")
-      || /[\\?#:%\0]/.test(value) || value.split("/").some(p => ["", ".", ".."].includes(p)))
-    corrupt(where, value, "a file name inside the folder");
-  return value;
-}
+// common.js's tiles.json checks (loaded before this file), failing through fail().
+const {show, corrupt, field, integer, integers, positive, fileName, variants: checkVariants,
+       frames: checkFrames, tableRows} = tilesChecks(fail, REDO);
 
 // tiles.json's fields the page reads, checked (the rules example_floor.py checks):
 // {width, height, channels, encoding, px, reach, loopSeconds, peak, variants (by id),
@@ -120,43 +81,14 @@ function checkManifest(m) {
     corrupt("mapping.table_shape", shape, JSON.stringify(TABLE_SHAPE));
   const [width, height] = integers(field(atlas, "size_px", "atlas.size_px"), "atlas.size_px",
                                    2, 1);
-  const entries = field(m, "variants", "variants");
-  if (!Array.isArray(entries) || entries.length < 1 || entries.length > TABLE_SHAPE[1])
-    corrupt("variants", entries, `a list of 1 to ${TABLE_SHAPE[1]} variants`);
-  const variants = [];
-  entries.forEach((v, i) => {
-    const where = `variants[${i}]`;
-    const id = integer(field(v, "id", `${where}.id`), `${where}.id`, 0, entries.length - 1);
-    const [x, y] = integers(field(v, "slot_px", `${where}.slot_px`), `${where}.slot_px`, 2, 0);
-    const [w, h] = integers(field(v, "map_px", `${where}.map_px`), `${where}.map_px`, 2, 0);
-    const offset = integers(field(v, "offset_px", `${where}.offset_px`), `${where}.offset_px`, 2);
-    if (x + w > width || y + h > height)
-      fail(`tiles.json is corrupt: ${where}'s map does not fit the atlas; ${REDO}`);
-    if (variants[id]) fail(`tiles.json is corrupt: ${where} repeats variant ${id}; ${REDO}`);
-    variants[id] = {slot: [x, y], offset, size: [w, h]};
-  });
+  const variants = checkVariants(m, width, height, TABLE_SHAPE[1]);
   const encoding = field(atlas, "encoding", "atlas.encoding");
   if (encoding === "compressed")  // BC4/EAC blocks: an engine's set, see three.html
     fail("this folder holds the compressed (KTX2, DDS) set, which this page does not read: " +
          "open three.html, or export with caustics export tiles --encoding unorm16");
   if (!ENCODINGS.includes(encoding)) corrupt("atlas.encoding", encoding, show(ENCODINGS));
-  const loopFrames = integer(field(m, "loop_frames", "loop_frames"), "loop_frames", 1);
-  const frames = field(m, "frames", "frames");
-  if (!Array.isArray(frames)) corrupt("frames", frames, "a list");
-  const atlases = [], scales = [];
-  frames.forEach((f, i) => {
-    const where = `frames[${i}]`;
-    const frame = integer(field(f, "frame", `${where}.frame`), `${where}.frame`, 0, loopFrames - 1);
-    if (atlases[frame] !== undefined)
-      fail(`tiles.json is corrupt: ${where} repeats frame ${frame}; ${REDO}`);
-    atlases[frame] = fileName(field(f, "atlas", `${where}.atlas`), `${where}.atlas`);
-    const list = field(f, "scales", `${where}.scales`);
-    if (!Array.isArray(list) || list.length !== entries.length)
-      corrupt(`${where}.scales`, list, `a list of ${entries.length} numbers`);
-    scales[frame] = list.map((s, k) => positive(s, `${where}.scales[${k}]`));
-  });
-  if (frames.length !== loopFrames)
-    fail(`tiles.json lists ${frames.length} of the loop's ${loopFrames} frames: export them all`);
+  const {scales, more: atlases} = checkFrames(m, variants.length, (f, where) =>
+    fileName(field(f, "atlas", `${where}.atlas`), `${where}.atlas`));
   return {
     width, height, channels: channels.length, encoding, variants, atlases, scales,
     px: integer(field(m, "tile_pixels", "tile_pixels"), "tile_pixels", 1, MAX_SIDE),
@@ -179,22 +111,9 @@ function checkFiles(tiles, library, table, layers) {
     layers.forEach((data, f) => bytes(tiles.atlases[f], data, tiles.width * tiles.height *
       tiles.channels * 2, `a ${tiles.width}x${tiles.height} atlas of ${tiles.channels} half floats`));
   bytes(tiles.table, table, TABLE_SHAPE[0] * TABLE_SHAPE[1] * 16, "20 x 256 RGBA32I texels");
-  const values = new Int32Array(table);
-  const texel = (row, i) => Array.from(values.subarray((row * TABLE_SHAPE[1] + i) * 4,
-                                                       (row * TABLE_SHAPE[1] + i + 1) * 4));
-  const header = [tiles.variants.length, tiles.px, tiles.reach, tiles.channels];
-  if (String(texel(ROW_HEADER, 0)) !== String(header))
-    fail(`${tiles.table}'s header (row ${ROW_HEADER}, texel 0) is [${texel(ROW_HEADER, 0)}], ` +
-         `not tiles.json's (variants, tile_pixels, reach_cells, channels) [${header}]: ${REDO}`);
-  for (let k = 0; k < TABLE_SHAPE[1]; k++) {
-    const v = tiles.variants[k];
-    const want = {[ROW_SLOTS]: v ? [...v.slot, ...v.offset] : [0, 0, 0, 0],
-                  [ROW_SIZES]: v ? [...v.size, 0, 0] : [0, 0, 0, 0]};
-    for (const row of [ROW_SLOTS, ROW_SIZES])
-      if (String(texel(row, k)) !== String(want[row]))
-        fail(`${tiles.table}'s row ${row}, texel ${k} is [${texel(row, k)}], not variant ` +
-             `${k}'s [${want[row]}] in tiles.json: ${REDO}`);
-  }
+  tableRows(tiles.table, new Int32Array(table), TABLE_SHAPE,
+            {header: ROW_HEADER, slots: ROW_SLOTS, sizes: ROW_SIZES},
+            [tiles.variants.length, tiles.px, tiles.reach, tiles.channels], tiles.variants);
   if (!library.includes("caustics_irradiance"))
     fail(`${tiles.library} has no caustics_irradiance: it is not the file this page ` +
          `needs; ${REDO}`);

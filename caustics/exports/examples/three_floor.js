@@ -5,7 +5,8 @@
 // sets tiles.json's `sets` lists (a KTX2 2D array texture, layer f frame f, BC4 or EAC
 // R11 blocks of sqrt(irradiance / scale), mip levels, zstd), table.i32 (caustics_table:
 // little-endian int32, 20 rows x 256 texels x RGBA) and caustics_mapping.glsl, the
-// lookup library, which the fragment shader includes as it is.  Uniforms, as
+// lookup library, which the fragment shader includes as it is; common.js (three.html
+// loads it first) checks tiles.json as it does for example.js.  Uniforms, as
 // caustics_mapping.glsl names them:
 //   caustics_atlas   the KTX2 set (three's KTX2Loader), a CompressedArrayTexture
 //   caustics_table   table.i32 as an RGBA32I DataTexture, 256 x 20
@@ -44,7 +45,6 @@ const TABLE_SHAPE = [20, 256, 4];  // caustics_table: rows, texels a row, RGBA32
 const ROW_SLOTS = 17;              // texel v: (slot x, slot y, offset x, offset y)
 const ROW_SIZES = 18;              // texel v: (map width, map height, 0, 0)
 const ROW_HEADER = 19;             // texel 0: (variants, pixels per tile, reach, channels)
-const INT_MAX = 2147483647;
 const REDO = "export the tiles again (caustics export tiles --out DIR)";
 
 // The two codecs of a compressed export: the WebGL extension that decodes each, its
@@ -65,11 +65,6 @@ function fail(message) {
   document.getElementById("log").textContent = message;
   document.title = "error: " + message.split("\n")[0];
   throw new Refused(message);
-}
-
-function show(value) {
-  const text = JSON.stringify(value);
-  return text === undefined ? String(value) : text.length <= 40 ? text : text.slice(0, 37) + "...";
 }
 
 // --- the folder, checked before any WebGL work -------------------------------------
@@ -98,46 +93,11 @@ async function load(name, type) {
   }
 }
 
-function corrupt(where, value, what) {
-  fail(`tiles.json is corrupt: ${where} is ${show(value)}, not ${what}; ${REDO}`);
-}
-
-function field(object, key, where) {
-  if (object === null || typeof object !== "object" || Array.isArray(object) || !(key in object))
-    fail(`tiles.json is corrupt: ${where} is missing; ${REDO}`);
-  return object[key];
-}
-
-function integer(value, where, low, high = INT_MAX) {
-  if (!Number.isInteger(value) || value < low || value > high)
-    corrupt(where, value, `an integer from ${low} to ${high}`);
-  return value;
-}
-
-function integers(value, where, count, low = -INT_MAX) {
-  if (!Array.isArray(value) || value.length !== count)
-    corrupt(where, value, `a list of ${count} integers`);
-  return value.map((v, i) => integer(v, `${where}[${i}]`, low));
-}
-
-function nonNegative(value, where) {
-  if (typeof value !== "number" || !(value >= 0 && value <= 3.4028234663852886e38))
-    corrupt(where, value, "a number >= 0");
-  return value;
-}
-
-function positive(value, where) {
-  if (typeof value !== "number" || !(value > 0 && value <= 3.4028234663852886e38))
-    corrupt(where, value, "a positive number");
-  return value;
-}
-
-function fileName(value, where) {
-  if (typeof value !== "string" || value === "" || value.startsWith("/")
-      || /[\\?#:%\0]/.test(value) || value.split("/").some(p => ["", ".", ".."].includes(p)))
-    corrupt(where, value, "a file name inside the folder");
-  return value;
-}
+// common.js's tiles.json checks (three.html loads it before this module).
+if (typeof tilesChecks !== "function")
+  fail("common.js did not load: it must be beside three.html (export the tiles again)");
+const {show, corrupt, field, integer, integers, positive, nonNegative, fileName,
+       variants: checkVariants, frames: checkFrames, tableRows} = tilesChecks(fail, REDO);
 
 // tiles.json's fields this page reads, checked.
 function checkManifest(m) {
@@ -164,44 +124,16 @@ function checkManifest(m) {
                                    2, 1);
   const levels = integer(field(atlas, "levels", "atlas.levels"), "atlas.levels", 1,
                          1 + Math.floor(Math.log2(Math.max(width, height))));
-  const entries = field(m, "variants", "variants");
-  if (!Array.isArray(entries) || entries.length < 1 || entries.length > TABLE_SHAPE[1])
-    corrupt("variants", entries, `a list of 1 to ${TABLE_SHAPE[1]} variants`);
-  const variants = [];
-  entries.forEach((v, i) => {
-    const where = `variants[${i}]`;
-    const id = integer(field(v, "id", `${where}.id`), `${where}.id`, 0, entries.length - 1);
-    const [x, y] = integers(field(v, "slot_px", `${where}.slot_px`), `${where}.slot_px`, 2, 0);
-    const [w, h] = integers(field(v, "map_px", `${where}.map_px`), `${where}.map_px`, 2, 0);
-    const offset = integers(field(v, "offset_px", `${where}.offset_px`), `${where}.offset_px`, 2);
-    if (x + w > width || y + h > height)
-      fail(`tiles.json is corrupt: ${where}'s map does not fit the atlas; ${REDO}`);
-    if (variants[id]) fail(`tiles.json is corrupt: ${where} repeats variant ${id}; ${REDO}`);
-    variants[id] = {slot: [x, y], offset, size: [w, h]};
-  });
-  const loopFrames = integer(field(m, "loop_frames", "loop_frames"), "loop_frames", 1);
-  const frames = field(m, "frames", "frames");
-  if (!Array.isArray(frames)) corrupt("frames", frames, "a list");
-  const scales = [], means = [];
-  frames.forEach((f, i) => {
-    const where = `frames[${i}]`;
-    const frame = integer(field(f, "frame", `${where}.frame`), `${where}.frame`, 0, loopFrames - 1);
-    if (scales[frame] !== undefined)
-      fail(`tiles.json is corrupt: ${where} repeats frame ${frame}; ${REDO}`);
-    const list = field(f, "scales", `${where}.scales`);
-    if (!Array.isArray(list) || list.length !== entries.length)
-      corrupt(`${where}.scales`, list, `a list of ${entries.length} numbers`);
-    scales[frame] = list.map((s, k) => positive(s, `${where}.scales[${k}]`));
+  const variants = checkVariants(m, width, height, TABLE_SHAPE[1]);
+  const {loopFrames, scales, more: means} = checkFrames(m, variants.length, (f, where) => {
     const light = field(f, "means", `${where}.means`);
-    if (!Array.isArray(light) || light.length !== entries.length)
-      corrupt(`${where}.means`, light, `a list of ${entries.length} [mean]s`);
-    means[frame] = light.map((v, k) => {
+    if (!Array.isArray(light) || light.length !== variants.length)
+      corrupt(`${where}.means`, light, `a list of ${variants.length} [mean]s`);
+    return light.map((v, k) => {
       if (!Array.isArray(v) || v.length !== 1) corrupt(`${where}.means[${k}]`, v, "[a number]");
       return nonNegative(v[0], `${where}.means[${k}][0]`);
     });
   });
-  if (frames.length !== loopFrames)
-    fail(`tiles.json lists ${frames.length} of the loop's ${loopFrames} frames: export them all`);
   const sets = field(m, "sets", "sets");
   if (!Array.isArray(sets)) corrupt("sets", sets, "a list");
   const files = {};
@@ -233,25 +165,12 @@ function checkTable(tiles, table, library) {
   if (table.byteLength !== expected)
     fail(`${tiles.table} is ${table.byteLength} bytes, not the ${expected} of 20 x 256 ` +
          `RGBA32I texels: ${REDO}`);
-  const values = new Int32Array(table);
-  const texel = (row, i) => Array.from(values.subarray((row * TABLE_SHAPE[1] + i) * 4,
-                                                       (row * TABLE_SHAPE[1] + i + 1) * 4));
-  const header = [tiles.variants.length, tiles.px, tiles.reach, 1];
-  if (String(texel(ROW_HEADER, 0)) !== String(header))
-    fail(`${tiles.table}'s header (row ${ROW_HEADER}, texel 0) is [${texel(ROW_HEADER, 0)}], ` +
-         `not tiles.json's (variants, tile_pixels, reach_cells, channels) [${header}]: ${REDO}`);
+  const texel = tableRows(tiles.table, new Int32Array(table), TABLE_SHAPE,
+                          {header: ROW_HEADER, slots: ROW_SLOTS, sizes: ROW_SIZES},
+                          [tiles.variants.length, tiles.px, tiles.reach, 1], tiles.variants);
   if (texel(ROW_HEADER, 2)[0] !== TRANSFER_SQRT)
     fail(`${tiles.table}'s transfer (row ${ROW_HEADER}, texel 2) is ` +
          `${texel(ROW_HEADER, 2)[0]}, not tiles.json's sqrt (${TRANSFER_SQRT}): ${REDO}`);
-  for (let k = 0; k < TABLE_SHAPE[1]; k++) {
-    const v = tiles.variants[k];
-    const want = {[ROW_SLOTS]: v ? [...v.slot, ...v.offset] : [0, 0, 0, 0],
-                  [ROW_SIZES]: v ? [...v.size, 0, 0] : [0, 0, 0, 0]};
-    for (const row of [ROW_SLOTS, ROW_SIZES])
-      if (String(texel(row, k)) !== String(want[row]))
-        fail(`${tiles.table}'s row ${row}, texel ${k} is [${texel(row, k)}], not variant ` +
-             `${k}'s [${want[row]}] in tiles.json: ${REDO}`);
-  }
   for (const name of ["caustics_irradiance(", "caustics_irradiance_filtered("])
     if (!library.includes(name))
       fail(`${tiles.library} has no ${name.slice(0, -1)}: it is not the file this page ` +
